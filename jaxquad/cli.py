@@ -1,0 +1,140 @@
+"""Command line: a thin layer over the Python API.
+
+    jaxquad simulate [--law paper|equivalent] [--reference attitude|hover|step] [--T 10]
+                     [--dt 1e-3] [--dt-ctrl DT] [--aero-moment signed|paper] [--x64]
+                     [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
+    jaxquad report paper [--out reports/paper]
+
+Bad input exits with status 2 and one line on stderr, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+
+from .errors import ConfigError
+from .indices import INDEX_NAMES
+from .settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
+from .state import CHANNELS
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, status 2, no usage dump
+        self.exit(2, f"jaxquad: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="jaxquad", description="Quadrotor super-twisting SMC batch simulator.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    s = sub.add_parser("simulate", help="simulate one vehicle and print its indices")
+    s.add_argument("--law", choices=LAWS, default="equivalent")
+    s.add_argument("--reference", choices=REFERENCES, default="attitude")
+    s.add_argument("--T", type=float, default=10.0, help="horizon [s]")
+    s.add_argument("--dt", type=float, default=1e-3, help="plant RK4 step [s]")
+    s.add_argument("--dt-ctrl", type=float, default=None, help="controller sample time [s] (default dt)")
+    s.add_argument("--aero-moment", choices=AERO_MOMENTS, default="signed")
+    s.add_argument("--x64", action="store_true", help="float64 (default float32)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a leaf, e.g. plant.m=0.6, gains.z.lambda=40 (repeatable)")
+    s.add_argument("--gains", metavar="FILE", help="gains TOML file ([z] lambda=..., alpha=...)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.add_argument("--plot", metavar="FILE.png", help="save tracking and input plots")
+
+    r = sub.add_parser("report", help="regenerate a report under reports/")
+    r.add_argument("which", choices=["paper"])
+    r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
+    return p
+
+
+def load_gains_file(path: str):
+    """Read a gains TOML file into :class:`~jaxquad.params.Gains`."""
+    from .params import gains_from_mapping
+    try:
+        with open(path, "rb") as fh:
+            table = tomllib.load(fh)
+    except OSError as exc:
+        raise ConfigError("--gains", f"cannot read {path!r}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("--gains", f"{path!r} is not valid TOML: {exc}") from None
+    return gains_from_mapping(table)
+
+
+def _record_every(n_ctrl: int, target: int = 100_000) -> int:
+    """Smallest divisor of n_ctrl that keeps at most ~target samples.
+
+    Decimating a signal that chatters at the sampling rate aliases it (every k-th sample of a
+    period-2 oscillation is one side of it), so plots keep every sample up to 1e5 of them.
+    """
+    for k in range(max(1, n_ctrl // target), n_ctrl + 1):
+        if n_ctrl % k == 0:
+            return k
+    return n_ctrl
+
+
+def cmd_simulate(args) -> int:
+    import dataclasses
+
+    from .params import Params, parse_assignments, with_values
+    from .rollout import simulate
+    settings = Settings(T=args.T, dt=args.dt, dt_ctrl=args.dt_ctrl, law=args.law,
+                        reference=args.reference, aero_moment=args.aero_moment, x64=args.x64)
+    params = Params()
+    if args.gains:
+        params = dataclasses.replace(params, gains=load_gains_file(args.gains))
+    params = with_values(params, parse_assignments(args.set, params))
+    if args.plot:
+        settings = dataclasses.replace(settings, record_every=_record_every(settings.n_ctrl))
+    result = simulate(params, settings)
+    out = result.to_dict()
+    if args.plot:
+        from .plotting import plot_rollout
+        plot_rollout(result.trajectory, args.plot,
+                     title=f"law={settings.law}, reference={settings.reference}, dt={settings.dt:g} s")
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(format_table(out, settings))
+    return 0
+
+
+def format_table(out: dict, settings: Settings) -> str:
+    """Readable text table of a :meth:`Result.to_dict` output."""
+    names = list(INDEX_NAMES)
+    head = f"{'channel':<8}" + "".join(f"{n:>13}" for n in names) + f"{'final_error':>13}"
+    lines = [f"law={settings.law}  reference={settings.reference}  T={settings.T:g} s  "
+             f"dt={settings.dt:g} s  dt_ctrl={settings.dt_ctrl:g} s  "
+             f"{'float64' if settings.x64 else 'float32'}", head, "-" * len(head)]
+    for ch in CHANNELS:
+        m = out["metrics"][ch]
+        lines.append(f"{ch:<8}" + "".join(f"{m[n]:>13.5g}" for n in names)
+                     + f"{out['final_error'][ch]:>13.4g}")
+    status = "DIVERGED at t = %.4g s (%s)" % (out["t_diverged"], out["reason"]) \
+        if out["diverged"] else "did not diverge"
+    lines.append(f"peak rotor speed {out['peak_rpm']:.0f} rpm; {status}")
+    return "\n".join(lines)
+
+
+def cmd_report(args) -> int:
+    from .report_paper import write_paper_report
+    path = write_paper_report(args.out or "reports/paper")
+    print(f"wrote {path}")
+    return 0
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return cmd_simulate(args)
+        return cmd_report(args)
+    except ConfigError as exc:
+        print(f"jaxquad: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,312 @@
+"""The closed loop in one ``lax.scan``: ZOH controller, mixer, RK4 plant, online indices.
+
+One vehicle per call (:func:`rollout`); :func:`simulate` validates and jits it,
+:func:`simulate_batch` vmaps it over any leaves given as ``(N,)`` arrays.
+
+Timeline of one control sample k (t_k = k dt_ctrl, SPEC 7):
+
+1. the controller samples the state, evaluates the reference and its derivatives, and
+   computes u with the residual rotor speed Wr of the previous interval;
+2. the mixer turns u into rotor-speed commands (model l, b, d; clipped to [0, w_max]);
+3. for each of the ``dt_ctrl/dt`` plant steps: the rotors move towards their commands
+   (first-order lag, none by default), the realised thrust and torques are applied over one
+   RK4 step, the indices add that step's terms, and the failure checks of SPEC 8 run;
+4. the super-twisting integral term w advances by explicit Euler over dt_ctrl.
+
+A variant that fails is marked with the time and reason; its whole carry is frozen from
+then on (``jnp.where``), so it never turns a neighbour's numbers into NaN.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import indices as ix
+from .control import control
+from .dynamics import rk4_step, vector_field
+from .mixer import motor_lag, realised_input, rotor_commands, rpm
+from .params import Params, validate, with_values
+from .references import REFERENCES, with_derivatives
+from .settings import Settings
+from .state import CHANNELS, Channels, Rotors, State, channel_outputs
+
+#: Failure reasons (``Result.reason``).
+REASONS = {0: "none", 1: "non-finite state", 2: "angle bound |phi| or |theta| >= pi/2",
+           3: "distance from origin above bound"}
+
+
+class Status(NamedTuple):
+    """Failure flag, time [s] (NaN while alive) and reason code (see :data:`REASONS`)."""
+
+    diverged: bool
+    t_diverged: float
+    reason: int
+
+
+class Carry(NamedTuple):
+    """Everything the scan carries for one vehicle (all scalar leaves)."""
+
+    s: State                     # plant state
+    w: Channels                  # super-twisting integral terms
+    rotors: Rotors               # actual rotor speeds [rad/s]
+    Wr: float                    # residual rotor speed of the last interval [rad/s]
+    acc: Channels                # a ChannelAccumulator per channel
+    peak_w: float                # peak rotor speed [rad/s]
+    status: Status
+
+
+class Trajectory(NamedTuple):
+    """Samples at every ``record_every``-th control instant; leaves have shape (n_rec,).
+
+    t [s]; s: state; r: reference; u: input the plant received over the following plant
+    step; sigma: sliding variables; w: rotor speeds over that step [rad/s].
+    """
+
+    t: float
+    s: State
+    r: Channels
+    u: Channels
+    sigma: Channels
+    w: Rotors
+
+
+class Result(NamedTuple):
+    """What a rollout returns (leaves scalar for one vehicle, ``(N,)`` for a batch).
+
+    Attributes:
+        metrics: a :class:`~jaxquad.indices.ChannelIndices` per channel (z, phi, theta, psi).
+        peak_rpm: peak rotor speed [rpm]. diverged: failure flag. t_diverged: time [s] of
+        failure (NaN if none). reason: failure code (:data:`REASONS`).
+        final_error: r(T) - y(T) per channel [m, rad]. final_state: state at T (or frozen at
+        failure). trajectory: :class:`Trajectory` or None.
+    """
+
+    metrics: Channels
+    peak_rpm: float
+    diverged: bool
+    t_diverged: float
+    reason: int
+    final_error: Channels
+    final_state: State
+    trajectory: Trajectory | None = None
+
+    def to_dict(self) -> dict:
+        """The ``--json`` layout: plain Python numbers (one vehicle only)."""
+        metrics = {ch: {name: float(getattr(getattr(self.metrics, ch), name))
+                        for name in ix.INDEX_NAMES} for ch in CHANNELS}
+        t_div = float(self.t_diverged)
+        return {
+            "metrics": metrics,
+            "peak_rpm": float(self.peak_rpm),
+            "diverged": bool(self.diverged),
+            "t_diverged": None if math.isnan(t_div) else t_div,
+            "reason": REASONS[int(self.reason)],
+            "final_error": {ch: float(getattr(self.final_error, ch)) for ch in CHANNELS},
+        }
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat table columns: ``z.ISE``, ``phi.IAE``, ..., ``peak_rpm``, ``diverged``, ..."""
+        out = {}
+        for ch in CHANNELS:
+            m = getattr(self.metrics, ch)
+            for name in ix.INDEX_NAMES:
+                out[f"{ch}.{name}"] = np.asarray(getattr(m, name))
+        out["peak_rpm"] = np.asarray(self.peak_rpm)
+        out["diverged"] = np.asarray(self.diverged)
+        out["t_diverged"] = np.asarray(self.t_diverged)
+        out["reason"] = np.asarray(self.reason)
+        for ch in CHANNELS:
+            out[f"{ch}.final_error"] = np.asarray(getattr(self.final_error, ch))
+        return out
+
+
+def _freeze(alive, new, old):
+    """``new`` where alive, else ``old``, leaf by leaf."""
+    return jax.tree.map(lambda a, b: jnp.where(alive, a, b), new, old)
+
+
+def _failure(s: State, max_distance):
+    """Reason code of SPEC 8 for state s (0: fine)."""
+    finite = jnp.isfinite(jnp.asarray(0.0, s.x.dtype) + sum(s))     # NaN/inf anywhere
+    angle = (jnp.abs(s.phi) >= jnp.pi / 2) | (jnp.abs(s.theta) >= jnp.pi / 2)
+    far = s.x * s.x + s.y * s.y + s.z * s.z > max_distance * max_distance
+    return jnp.where(~finite, 1, jnp.where(angle, 2, jnp.where(far, 3, 0)))
+
+
+def _init_carry(params: Params, dtype) -> Carry:
+    zero = jnp.zeros((), dtype)
+    m = params.model
+    # Motors start at the model's hover speed (Wr = 0); only matters with a motor lag.
+    hover = jnp.sqrt(m.m * m.g / (4.0 * m.b)).astype(dtype)
+    acc = ix.init_channel(dtype)
+    return Carry(
+        s=jax.tree.map(lambda v: jnp.asarray(v, dtype), params.init),
+        w=Channels(zero, zero, zero, zero),
+        rotors=Rotors(hover, hover, hover, hover),
+        Wr=zero,
+        acc=Channels(acc, acc, acc, acc),
+        peak_w=zero,
+        status=Status(jnp.asarray(False), jnp.asarray(jnp.nan, dtype), jnp.asarray(0, jnp.int32)),
+    )
+
+
+def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool):
+    """Advance one control interval (steps 1-4 of the module docstring)."""
+    dtype = carry.s.x.dtype
+    dt_c = jnp.asarray(cfg.dt_ctrl, dtype)
+    dt = jnp.asarray(cfg.dt, dtype)
+    t0 = k.astype(dtype) * dt_c
+    r, dr, ddr = with_derivatives(cfg.reference, t0, params.ref)
+    u_cmd, w_next, sigma = control(cfg.law, carry.s, carry.Wr, r, dr, ddr, carry.w,
+                                   params.gains, params.model, dt_c, cfg.aero_moment,
+                                   cfg.smooth, params.eps)
+    w_cmd = rotor_commands(u_cmd, params.model, params.plant.w_max)
+    ref_fn = REFERENCES[cfg.reference]
+
+    def plant_step(j, c: Carry) -> Carry:
+        t = t0 + j * dt
+        alive = ~c.status.diverged
+        rotors = motor_lag(c.rotors, w_cmd, params.plant.tau_motor, dt)
+        inp = realised_input(rotors, params.plant)
+        rj = r if cfg.substeps == 1 else ref_fn(t, params.ref)
+        y, _ = channel_outputs(c.s)
+        u = Channels(inp.u1, inp.u2, inp.u3, inp.u4)
+        acc = Channels(*(ix.update_channel(a, ri - yi, ui, t, dt, alive)
+                         for a, ri, yi, ui in zip(c.acc, rj, y, u)))
+        s_new = rk4_step(vector_field, t, c.s, inp, params.plant, dt, cfg.aero_moment)
+        reason = _failure(s_new, cfg.max_distance)
+        fails = alive & (reason > 0)
+        status = Status(c.status.diverged | fails,
+                        jnp.where(fails, t + dt, c.status.t_diverged),
+                        jnp.where(fails, reason, c.status.reason).astype(jnp.int32))
+        ok = alive & ~fails
+        peak = jnp.maximum(jnp.maximum(rotors.w1, rotors.w2), jnp.maximum(rotors.w3, rotors.w4))
+        return Carry(s=_freeze(ok, s_new, c.s), w=c.w, rotors=_freeze(ok, rotors, c.rotors),
+                     Wr=jnp.where(ok, inp.Wr, c.Wr), acc=acc,
+                     peak_w=jnp.where(alive, jnp.maximum(c.peak_w, peak), c.peak_w),
+                     status=status)
+
+    alive0 = ~carry.status.diverged
+    if cfg.substeps == 1:
+        out = plant_step(0, carry)
+    else:
+        out = jax.lax.fori_loop(0, cfg.substeps, plant_step, carry)
+    out = out._replace(w=_freeze(alive0 & ~out.status.diverged, w_next, carry.w))
+    if not record:
+        return out, None
+    rotors0 = motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt)
+    inp0 = realised_input(rotors0, params.plant)
+    rec = Trajectory(t=t0, s=carry.s, r=r, u=Channels(inp0.u1, inp0.u2, inp0.u3, inp0.u4),
+                     sigma=sigma, w=rotors0)
+    return out, rec
+
+
+def rollout(params: Params, settings: Settings) -> Result:
+    """Simulate one vehicle over [0, T] (pure function: jit, vmap, grad it freely).
+
+    Args:
+        params: parameter tree (scalar leaves). Leaves must already have the dtype wanted.
+        settings: static settings.
+
+    Returns:
+        :class:`Result` with scalar leaves (and a trajectory if ``record_every > 0``).
+    """
+    cfg = settings
+    dtype = jnp.float64 if cfg.x64 else jnp.float32
+    carry = _init_carry(params, dtype)
+    ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
+    record = cfg.record_every > 0
+    step = functools.partial(_control_sample, params=params, cfg=cfg, record=record)
+    if not record:
+        carry, _ = jax.lax.scan(step, carry, ks, unroll=cfg.unroll)
+        traj = None
+    else:
+        blocks = ks.reshape(-1, cfg.record_every)
+
+        def block(c, kb):
+            c, recs = jax.lax.scan(step, c, kb, unroll=cfg.unroll)
+            return c, jax.tree.map(lambda a: a[0], recs)
+
+        carry, traj = jax.lax.scan(block, carry, blocks)
+    return _finish(carry, params, cfg, traj)
+
+
+def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
+    T = cfg.T
+    metrics = Channels(*(ix.finalize_channel(a, T) for a in carry.acc))
+    t_end = jnp.where(carry.status.diverged, carry.status.t_diverged,
+                      jnp.asarray(T, carry.s.x.dtype))
+    r_end = REFERENCES[cfg.reference](t_end, params.ref)
+    y_end, _ = channel_outputs(carry.s)
+    final_error = Channels(*(ri - yi for ri, yi in zip(r_end, y_end)))
+    return Result(metrics=metrics, peak_rpm=rpm(carry.peak_w), diverged=carry.status.diverged,
+                  t_diverged=carry.status.t_diverged, reason=carry.status.reason,
+                  final_error=final_error, final_state=carry.s, trajectory=traj)
+
+
+# ----------------------------------------------------------------------------- entry points
+def ensure_precision(settings: Settings) -> None:
+    """Turn on float64 support process-wide when a float64 run is asked for."""
+    if settings.x64 and not jax.config.jax_enable_x64:
+        jax.config.update("jax_enable_x64", True)
+
+
+def cast(tree, settings: Settings):
+    """Cast every leaf to the run's float dtype."""
+    dtype = jnp.float64 if settings.x64 else jnp.float32
+    return jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
+
+
+_rollout_jit = jax.jit(rollout, static_argnums=1)
+
+
+def simulate(params: Params | None = None, settings: Settings | None = None) -> Result:
+    """Validate, compile (once per settings) and run one vehicle.
+
+    Args:
+        params: parameter tree; defaults to the paper's vehicle and Table I gains.
+        settings: static settings; defaults to :class:`Settings()`.
+
+    Returns:
+        :class:`Result` with scalar leaves.
+
+    Raises:
+        ConfigError: a leaf is out of range (before anything is compiled).
+    """
+    params = Params() if params is None else params
+    settings = Settings() if settings is None else settings
+    validate(params)
+    ensure_precision(settings)
+    return _rollout_jit(cast(params, settings), settings)
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _batched(base: Params, overrides: dict, settings: Settings) -> Result:
+    return jax.vmap(lambda ov: rollout(with_values(base, ov), settings))(overrides)
+
+
+def simulate_batch(overrides: dict, params: Params | None = None,
+                   settings: Settings | None = None) -> Result:
+    """Run N variants at once: ``overrides`` maps dotted keys to ``(N,)`` arrays.
+
+    Example: ``simulate_batch({"plant.m": np.linspace(0.4, 0.6, 8)})``. Leaves not named
+    keep their value from ``params``. Returns a :class:`Result` whose leaves have shape (N,).
+    """
+    params = Params() if params is None else params
+    settings = Settings() if settings is None else settings
+    if not overrides:
+        raise ValueError("simulate_batch needs at least one varied key")
+    sizes = {k: np.shape(v) for k, v in overrides.items()}
+    n = {s[0] if len(s) == 1 else None for s in sizes.values()}
+    if len(n) != 1 or None in n:
+        raise ValueError(f"overrides must be 1-D arrays of one common length; got shapes {sizes}")
+    validate(with_values(params, {k: np.asarray(v, float) for k, v in overrides.items()}))
+    ensure_precision(settings)
+    overrides = {k: v for k, v in cast(dict(overrides), settings).items()}
+    return _batched(cast(params, settings), overrides, settings)

@@ -1,0 +1,105 @@
+"""Static simulation settings: everything that changes shapes or code paths.
+
+A :class:`Settings` is hashable and is passed to ``jit`` as a static argument; changing
+any field recompiles, changing a :class:`~jaxquad.params.Params` leaf does not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import ConfigError
+
+LAWS = ("equivalent", "paper")
+REFERENCES = ("attitude", "hover", "step")
+AERO_MOMENTS = ("signed", "paper")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How to simulate (SPEC 7).
+
+    Attributes:
+        T: horizon [s]. dt: plant (RK4) step [s]; must divide T.
+        dt_ctrl: controller sample time [s]; a whole multiple of dt (None: equal to dt).
+        law: ``"equivalent"`` (model-based equivalent control + super-twisting, default)
+            or ``"paper"`` (super-twisting drives the input directly, eq 3.3).
+        reference: ``"attitude"`` (eq 3.17), ``"hover"`` or ``"step"``.
+        aero_moment: ``"signed"`` (k w|w|, default) or ``"paper"`` (k w^2, eq 2.10 literally).
+        x64: float64 instead of float32 (turns on ``jax_enable_x64`` process-wide).
+        record_every: keep the trajectory every this many control samples (0: keep none,
+            only the indices in the scan carry); must divide the number of control samples.
+        smooth: use the smooth surrogate law of SPEC 6 (tanh of width ``Params.eps``); for
+            gradient-based tuning only, never for reported results.
+        unroll: ``lax.scan`` unroll factor of the control-sample loop (speed only).
+        max_distance: failure when |position| exceeds this [m] (SPEC 8).
+    """
+
+    T: float = 10.0
+    dt: float = 1e-3
+    dt_ctrl: float | None = None
+    law: str = "equivalent"
+    reference: str = "attitude"
+    aero_moment: str = "signed"
+    x64: bool = False
+    record_every: int = 0
+    smooth: bool = False
+    unroll: int = 1
+    max_distance: float = 1000.0
+
+    def __post_init__(self):
+        if self.dt_ctrl is None:
+            object.__setattr__(self, "dt_ctrl", self.dt)
+        self.validate()
+
+    # ------------------------------------------------------------------ derived sizes
+    @property
+    def substeps(self) -> int:
+        """Plant RK4 steps per control sample."""
+        return int(round(self.dt_ctrl / self.dt))
+
+    @property
+    def n_ctrl(self) -> int:
+        """Number of control samples over [0, T)."""
+        return int(round(self.T / self.dt_ctrl))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of plant steps over [0, T)."""
+        return self.n_ctrl * self.substeps
+
+    # ------------------------------------------------------------------ checks
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the field, value and allowed range."""
+        for name in ("T", "dt", "dt_ctrl", "max_distance"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ConfigError(f"settings.{name}", f"value {v!r} is out of range; allowed: finite and > 0")
+        if not _is_multiple(self.T, self.dt):
+            raise ConfigError("settings.dt", f"value {self.dt!r} does not divide T = {self.T!r}; "
+                              "allowed: T/dt a whole number")
+        if not _is_multiple(self.dt_ctrl, self.dt):
+            raise ConfigError("settings.dt_ctrl", f"value {self.dt_ctrl!r} is not a whole multiple "
+                              f"of dt = {self.dt!r}; allowed: dt_ctrl = k*dt, k = 1, 2, ...")
+        if not _is_multiple(self.T, self.dt_ctrl):
+            raise ConfigError("settings.dt_ctrl", f"value {self.dt_ctrl!r} does not divide "
+                              f"T = {self.T!r}; allowed: T/dt_ctrl a whole number")
+        for name, allowed in (("law", LAWS), ("reference", REFERENCES),
+                              ("aero_moment", AERO_MOMENTS)):
+            if getattr(self, name) not in allowed:
+                raise ConfigError(f"settings.{name}", f"unknown value {getattr(self, name)!r}; "
+                                  f"allowed: {', '.join(allowed)}")
+        for name in ("record_every", "unroll"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < (0 if name == "record_every" else 1):
+                raise ConfigError(f"settings.{name}", f"value {v!r} is out of range; allowed: "
+                                  f"integer >= {0 if name == 'record_every' else 1}")
+        if self.record_every and self.n_ctrl % self.record_every:
+            raise ConfigError("settings.record_every", f"value {self.record_every} does not "
+                              f"divide the {self.n_ctrl} control samples")
+
+
+def _is_multiple(a: float, b: float) -> bool:
+    k = a / b
+    return round(k) >= 1 and abs(k - round(k)) <= 1e-9 * max(1.0, k)

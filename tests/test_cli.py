@@ -1,0 +1,52 @@
+"""The command line, in-process (same code path as the console script)."""
+
+import json
+import subprocess
+import sys
+
+from jaxquad.cli import main
+
+FAST = ["--T", "0.5", "--x64"]
+
+
+def test_json_has_the_contract_keys(capsys):
+    assert main(["simulate", "--json", *FAST, "--set", "plant.m=0.55", "--set", "gains.z.lambda=40"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {"metrics", "peak_rpm", "diverged", "t_diverged", "final_error"}
+    for ch in ("z", "phi", "theta", "psi"):
+        assert set(out["metrics"][ch]) >= {"ISE", "IAE", "ITSE", "ITAE", "MSE", "effort",
+                                           "peak_u", "chattering"}
+    assert out["diverged"] is False and out["t_diverged"] is None
+
+
+def test_set_changes_the_result(capsys):
+    main(["simulate", "--json", *FAST])
+    base = json.loads(capsys.readouterr().out)
+    main(["simulate", "--json", *FAST, "--set", "model.k3=0.1"])
+    other = json.loads(capsys.readouterr().out)
+    assert other["metrics"]["z"]["ISE"] != base["metrics"]["z"]["ISE"]
+
+
+def test_table_output_and_plot(tmp_path, capsys):
+    png = tmp_path / "run.png"
+    assert main(["simulate", *FAST, "--plot", str(png)]) == 0
+    text = capsys.readouterr().out
+    assert "channel" in text and "ISE" in text and "peak rotor speed" in text
+    assert png.stat().st_size > 10_000
+
+
+def test_bad_key_and_value_exit_2_with_one_line(capsys):
+    assert main(["simulate", "--set", "plant.mass=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plant.mass: unknown key 'mass'" in err[0]
+    assert main(["simulate", "--set", "plant.m=-1"]) == 2
+    assert "plant.m: value -1.0 is out of range; allowed: > 0" in capsys.readouterr().err
+    assert main(["simulate", "--dt", "0.3"]) == 2
+    assert "settings.dt" in capsys.readouterr().err
+
+
+def test_console_script_prints_no_traceback():
+    proc = subprocess.run([sys.executable, "-m", "jaxquad.cli", "simulate", "--law", "pid"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
