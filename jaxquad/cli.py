@@ -3,6 +3,7 @@
     jaxquad simulate [--law paper|equivalent] [--reference attitude|hover|step] [--T 10]
                      [--dt 1e-3] [--dt-ctrl DT] [--aero-moment signed|paper] [--x64]
                      [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
+    jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
     jaxquad report paper [--out reports/paper]
 
 Bad input exits with status 2 and one line on stderr, no traceback.
@@ -43,6 +44,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gains", metavar="FILE", help="gains TOML file ([z] lambda=..., alpha=...)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--plot", metavar="FILE.png", help="save tracking and input plots")
+
+    w = sub.add_parser("sweep", help="run a sweep spec: results.parquet, summary.md, heatmaps")
+    w.add_argument("spec", metavar="FILE", help="sweep spec (TOML), e.g. sweeps/quick.toml")
+    w.add_argument("--out", help="output folder (default reports/sweeps/<spec name>)")
+    w.add_argument("--resume", action="store_true", help="continue a killed run of the same spec")
+    w.add_argument("--force", action="store_true", help="overwrite an OUT holding another spec")
+    w.add_argument("--devices", type=int, default=None,
+                   help="local devices to shard each chunk over (default: all)")
+    w.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    w.add_argument("--coordinator", help="jax.distributed coordinator HOST:PORT (multi-process)")
+    w.add_argument("--num-processes", type=int, default=1)
+    w.add_argument("--process-id", type=int, default=0)
 
     r = sub.add_parser("report", help="regenerate a report under reports/")
     r.add_argument("which", choices=["paper"])
@@ -125,11 +138,34 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    import time
+
+    from .engine import default_out, run_sweep
+    from .spec import load_spec
+    spec = load_spec(args.spec)
+    if args.coordinator:
+        import jax
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(args.coordinator, num_processes=args.num_processes,
+                                   process_id=args.process_id)
+    out = args.out or default_out(spec)
+    t0 = time.time()
+    df = run_sweep(spec, out=out, resume=args.resume, force=args.force, devices=args.devices,
+                   progress=not args.no_progress)
+    if df is not None:
+        print(f"{len(df)} variants in {time.time() - t0:.1f} s; {int(df['diverged'].sum())} diverged; "
+              f"wrote {out}/results.parquet and {out}/summary.md")
+    return 0
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "simulate":
             return cmd_simulate(args)
+        if args.command == "sweep":
+            return cmd_sweep(args)
         return cmd_report(args)
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)

@@ -39,7 +39,13 @@ def angular_drift(s: State, Wr, v: Model, aero_moment: str):
     return drift_phi, drift_theta, drift_psi
 
 
-def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed") -> State:
+def wave(w, t):
+    """Value of a :class:`~jaxquad.params.Wave` at time t [s]."""
+    return w.const + w.amp * jnp.sin(2.0 * jnp.pi * w.freq * t + w.phase)
+
+
+def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed",
+                 disturbance=None) -> State:
     """ds/dt of the quadrotor (SPEC 2).
 
     Args:
@@ -48,11 +54,12 @@ def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed") -
         u: plant input: thrust u1 [N], torques u2..u4 [N m], residual rotor speed Wr [rad/s].
         p: the true vehicle's constants.
         aero_moment: ``"signed"`` or ``"paper"`` (static).
+        disturbance: optional :class:`~jaxquad.params.Disturbance`: world-frame forces [N]
+            and body torques [N m] added to the plant, evaluated at t.
 
     Returns:
         The time derivative as a :class:`State` (d/dt of each component).
     """
-    del t
     sphi, cphi = jnp.sin(s.phi), jnp.cos(s.phi)
     sth, cth = jnp.sin(s.theta), jnp.cos(s.theta)
     spsi, cpsi = jnp.sin(s.psi), jnp.cos(s.psi)
@@ -64,6 +71,12 @@ def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed") -
     ddphi = u.u2 / p.Ixx + drift_phi                                           # (2.20)
     ddtheta = u.u3 / p.Iyy + drift_theta                                       # (2.21)
     ddpsi = u.u4 / p.Izz + drift_psi                                           # (2.22)
+    if disturbance is not None:
+        d = disturbance
+        ddx, ddy, ddz = (ddx + wave(d.fx, t) / p.m, ddy + wave(d.fy, t) / p.m,
+                         ddz + wave(d.fz, t) / p.m)
+        ddphi, ddtheta, ddpsi = (ddphi + wave(d.tx, t) / p.Ixx, ddtheta + wave(d.ty, t) / p.Iyy,
+                                 ddpsi + wave(d.tz, t) / p.Izz)
     return State(s.dx, s.dy, s.dz, s.dphi, s.dtheta, s.dpsi,
                  ddx, ddy, ddz, ddphi, ddtheta, ddpsi)
 
@@ -73,7 +86,7 @@ def _axpy(a, x, y):
     return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
 
 
-def rk4_step(f, t, s, u, p, dt, aero_moment: str = "signed"):
+def rk4_step(f, t, s, u, p, dt, aero_moment: str = "signed", disturbance=None):
     """One classic Runge-Kutta 4 step of ``ds/dt = f(t, s, u, p)`` with u held constant.
 
     Args:
@@ -85,10 +98,10 @@ def rk4_step(f, t, s, u, p, dt, aero_moment: str = "signed"):
         The state at t + dt.
     """
     half = 0.5 * dt
-    k1 = f(t, s, u, p, aero_moment)
-    k2 = f(t + half, _axpy(half, k1, s), u, p, aero_moment)
-    k3 = f(t + half, _axpy(half, k2, s), u, p, aero_moment)
-    k4 = f(t + dt, _axpy(dt, k3, s), u, p, aero_moment)
+    k1 = f(t, s, u, p, aero_moment, disturbance)
+    k2 = f(t + half, _axpy(half, k1, s), u, p, aero_moment, disturbance)
+    k3 = f(t + half, _axpy(half, k2, s), u, p, aero_moment, disturbance)
+    k4 = f(t + dt, _axpy(dt, k3, s), u, p, aero_moment, disturbance)
     sixth = dt / 6.0
     return jax.tree.map(lambda si, a, b, c, d: si + sixth * (a + 2.0 * (b + c) + d),
                         s, k1, k2, k3, k4)

@@ -8,12 +8,15 @@ Leaves can be swept by ``vmap`` (give a leaf shape ``(N,)``) and differentiated.
       gains  : Gains         per channel z, phi, theta, psi: ChannelGains(lam, alpha, c, u_max)
       ref    : RefParams     set-points of the ``hover`` and ``step`` references
       init   : State         initial state (zeros: level, at rest at z = 0)
+      disturbance: Disturbance  external forces/torques, constant + sinusoid (zero)
+      noise  : State         std of Gaussian noise on each measured state component (zero)
       eps    : float         width of the smooth surrogate law (SPEC 6), used only when
                              ``Settings.smooth`` is on (tuning), never for reported results
 
 Dotted keys address leaves the same way everywhere (CLI ``--set``, sweep specs):
 ``plant.m``, ``model.k1``, ``gains.z.lambda`` (alias of ``gains.z.lam``), ``gains.psi.c``,
-``gains.z.u_max``, ``plant.w_max``, ``init.phi``, ``ref.z``.
+``gains.z.u_max``, ``plant.w_max``, ``init.phi``, ``ref.z``, ``disturbance.fz.amp``,
+``disturbance.tx.freq``, ``noise.phi``.
 """
 
 from __future__ import annotations
@@ -122,6 +125,34 @@ class RefParams:
 
 @_pytree
 @dataclass(frozen=True)
+class Wave:
+    """A constant plus a sinusoid: const + amp * sin(2 pi freq t + phase).
+
+    Units of const and amp are those of the quantity (N or N m); freq in Hz, phase in rad.
+    """
+
+    const: Any = 0.0
+    amp: Any = 0.0
+    freq: Any = 0.0
+    phase: Any = 0.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class Disturbance:
+    """External disturbance on the plant: forces fx, fy, fz [N] in the world frame, torques
+    tx, ty, tz [N m] about the body axes, each a :class:`Wave`. Zero by default."""
+
+    fx: Wave = field(default_factory=Wave)
+    fy: Wave = field(default_factory=Wave)
+    fz: Wave = field(default_factory=Wave)
+    tx: Wave = field(default_factory=Wave)
+    ty: Wave = field(default_factory=Wave)
+    tz: Wave = field(default_factory=Wave)
+
+
+@_pytree
+@dataclass(frozen=True)
 class Params:
     """Everything a rollout needs that may vary between variants (see module docstring)."""
 
@@ -130,7 +161,21 @@ class Params:
     gains: Gains = field(default_factory=Gains)
     ref: RefParams = field(default_factory=RefParams)
     init: State = field(default_factory=State)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    noise: State = field(default_factory=State)
     eps: Any = 0.05
+
+
+def uses_disturbance(params: Params) -> bool:
+    """True when any disturbance amplitude or constant is non-zero (concrete values)."""
+    d = params.disturbance
+    return any(np.any(np.asarray(getattr(w, k)) != 0) for w in
+               (d.fx, d.fy, d.fz, d.tx, d.ty, d.tz) for k in ("const", "amp"))
+
+
+def uses_noise(params: Params) -> bool:
+    """True when any measurement-noise standard deviation is non-zero (concrete values)."""
+    return any(np.any(np.asarray(v) != 0) for v in params.noise)
 
 
 # ----------------------------------------------------------------------------- ranges
@@ -151,7 +196,10 @@ _RANGES: dict[str, tuple[Callable, str, bool]] = {
     "w_max": (_positive, "> 0 (inf = no limit)", True),
     "u_max": (_positive, "> 0 (inf = no saturation logic)", True),
     "eps": (_positive, "> 0", False),
+    "freq": (_non_negative, ">= 0", False),
 }
+#: Ranges that depend on the group, not only on the last name (noise std is not a state).
+_GROUP_RANGES = {"noise": (_non_negative, ">= 0", False)}
 
 _ALIASES = {"lambda": "lam"}
 
@@ -178,7 +226,8 @@ def validate(params: Params) -> None:
         name = ".".join(_key_name(k) for k in path)
         last = name.rsplit(".", 1)[-1]
         values = np.asarray(leaf, dtype=float).ravel()
-        pred, text, inf_ok = _RANGES.get(last, (lambda v: np.ones_like(v, bool), "finite", False))
+        pred, text, inf_ok = _GROUP_RANGES.get(name.split(".", 1)[0]) or _RANGES.get(
+            last, (lambda v: np.ones_like(v, bool), "finite", False))
         finite = np.isfinite(values) | (inf_ok & (values == np.inf))
         bad = ~finite | ~pred(np.where(np.isfinite(values), values, 1.0))
         if bad.any():

@@ -31,7 +31,7 @@ from . import indices as ix
 from .control import control
 from .dynamics import rk4_step, vector_field
 from .mixer import motor_lag, realised_input, rotor_commands, rpm
-from .params import Params, validate, with_values
+from .params import Params, uses_disturbance, uses_noise, validate, with_values
 from .references import REFERENCES, with_derivatives
 from .settings import Settings
 from .state import CHANNELS, Channels, Rotors, State, channel_outputs
@@ -156,18 +156,32 @@ def _init_carry(params: Params, dtype) -> Carry:
     )
 
 
-def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool):
+def measured_state(s: State, k, params: Params, cfg: Settings, key) -> State:
+    """The state the controller sees at sample k: s plus Gaussian noise if enabled.
+
+    The noise of sample k comes from ``fold_in(key, k)``, so it depends only on the variant's
+    key and the sample, never on the batch or chunk the variant runs in.
+    """
+    if not cfg.noise:
+        return s
+    z = jax.random.normal(jax.random.fold_in(key, k), (len(s),), s.x.dtype)
+    return State(*(si + std * z[i] for i, (si, std) in enumerate(zip(s, params.noise))))
+
+
+def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool, key=None):
     """Advance one control interval (steps 1-4 of the module docstring)."""
     dtype = carry.s.x.dtype
     dt_c = jnp.asarray(cfg.dt_ctrl, dtype)
     dt = jnp.asarray(cfg.dt, dtype)
     t0 = k.astype(dtype) * dt_c
     r, dr, ddr = with_derivatives(cfg.reference, t0, params.ref)
-    u_cmd, w_next, sigma = control(cfg.law, carry.s, carry.Wr, r, dr, ddr, carry.w,
+    seen = measured_state(carry.s, k, params, cfg, key)
+    u_cmd, w_next, sigma = control(cfg.law, seen, carry.Wr, r, dr, ddr, carry.w,
                                    params.gains, params.model, dt_c, cfg.aero_moment,
                                    cfg.smooth, params.eps)
     w_cmd = rotor_commands(u_cmd, params.model, params.plant.w_max)
     ref_fn = REFERENCES[cfg.reference]
+    disturbance = params.disturbance if cfg.disturbance else None
 
     def plant_step(j, c: Carry) -> Carry:
         t = t0 + j * dt
@@ -179,7 +193,8 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
         u = Channels(inp.u1, inp.u2, inp.u3, inp.u4)
         acc = Channels(*(ix.update_channel(a, ri - yi, ui, t, dt, alive)
                          for a, ri, yi, ui in zip(c.acc, rj, y, u)))
-        s_new = rk4_step(vector_field, t, c.s, inp, params.plant, dt, cfg.aero_moment)
+        s_new = rk4_step(vector_field, t, c.s, inp, params.plant, dt, cfg.aero_moment,
+                         disturbance)
         reason = _failure(s_new, cfg.max_distance)
         fails = alive & (reason > 0)
         status = Status(c.status.diverged | fails,
@@ -207,12 +222,14 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
     return out, rec
 
 
-def rollout(params: Params, settings: Settings) -> Result:
+def rollout(params: Params, settings: Settings, key=None) -> Result:
     """Simulate one vehicle over [0, T] (pure function: jit, vmap, grad it freely).
 
     Args:
         params: parameter tree (scalar leaves). Leaves must already have the dtype wanted.
         settings: static settings.
+        key: PRNG key (``jax.random.PRNGKey``) of this variant's measurement noise; needed
+            only when ``settings.noise`` is on.
 
     Returns:
         :class:`Result` with scalar leaves (and a trajectory if ``record_every > 0``).
@@ -222,7 +239,9 @@ def rollout(params: Params, settings: Settings) -> Result:
     carry = _init_carry(params, dtype)
     ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
     record = cfg.record_every > 0
-    step = functools.partial(_control_sample, params=params, cfg=cfg, record=record)
+    if cfg.noise and key is None:
+        raise ValueError("settings.noise needs a PRNG key")
+    step = functools.partial(_control_sample, params=params, cfg=cfg, record=record, key=key)
     if not record:
         carry, _ = jax.lax.scan(step, carry, ks, unroll=cfg.unroll)
         traj = None
@@ -263,15 +282,33 @@ def cast(tree, settings: Settings):
     return jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
 
 
+def with_features(params: Params, settings: Settings) -> Settings:
+    """Turn on the static disturbance/noise paths when the (concrete) parameters use them."""
+    import dataclasses
+    if uses_disturbance(params) and not settings.disturbance:
+        settings = dataclasses.replace(settings, disturbance=True)
+    if uses_noise(params) and not settings.noise:
+        settings = dataclasses.replace(settings, noise=True)
+    return settings
+
+
+def variant_keys(seed: int, index) -> jax.Array:
+    """Per-variant PRNG keys: ``fold_in(PRNGKey(seed), variant index)``; index shape (N,)."""
+    base = jax.random.PRNGKey(seed)
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(index, jnp.uint32))
+
+
 _rollout_jit = jax.jit(rollout, static_argnums=1)
 
 
-def simulate(params: Params | None = None, settings: Settings | None = None) -> Result:
+def simulate(params: Params | None = None, settings: Settings | None = None,
+             seed: int = 0) -> Result:
     """Validate, compile (once per settings) and run one vehicle.
 
     Args:
         params: parameter tree; defaults to the paper's vehicle and Table I gains.
         settings: static settings; defaults to :class:`Settings()`.
+        seed: measurement-noise seed (the run is variant 0 of that seed).
 
     Returns:
         :class:`Result` with scalar leaves.
@@ -282,21 +319,31 @@ def simulate(params: Params | None = None, settings: Settings | None = None) -> 
     params = Params() if params is None else params
     settings = Settings() if settings is None else settings
     validate(params)
+    settings = with_features(params, settings)
     ensure_precision(settings)
-    return _rollout_jit(cast(params, settings), settings)
+    return _rollout_jit(cast(params, settings), settings, variant_keys(seed, [0])[0])
 
 
 @functools.partial(jax.jit, static_argnums=2)
-def _batched(base: Params, overrides: dict, settings: Settings) -> Result:
-    return jax.vmap(lambda ov: rollout(with_values(base, ov), settings))(overrides)
+def _batched(base: Params, overrides: dict, settings: Settings, keys) -> Result:
+    return jax.vmap(lambda ov, key: rollout(with_values(base, ov), settings, key))(overrides, keys)
 
 
 def simulate_batch(overrides: dict, params: Params | None = None,
-                   settings: Settings | None = None) -> Result:
+                   settings: Settings | None = None, seed: int = 0, first_index: int = 0,
+                   sharding=None) -> Result:
     """Run N variants at once: ``overrides`` maps dotted keys to ``(N,)`` arrays.
 
     Example: ``simulate_batch({"plant.m": np.linspace(0.4, 0.6, 8)})``. Leaves not named
-    keep their value from ``params``. Returns a :class:`Result` whose leaves have shape (N,).
+    keep their value from ``params``. Variant i gets the noise key of global index
+    ``first_index + i`` (so chunked and unchunked runs agree).
+
+    Args:
+        sharding: optional ``jax.sharding.Sharding`` for the batch axis (see
+            :mod:`jaxquad.engine`); the computation follows the data.
+
+    Returns:
+        A :class:`Result` whose leaves have shape (N,).
     """
     params = Params() if params is None else params
     settings = Settings() if settings is None else settings
@@ -306,7 +353,12 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     n = {s[0] if len(s) == 1 else None for s in sizes.values()}
     if len(n) != 1 or None in n:
         raise ValueError(f"overrides must be 1-D arrays of one common length; got shapes {sizes}")
-    validate(with_values(params, {k: np.asarray(v, float) for k, v in overrides.items()}))
+    full = with_values(params, {k: np.asarray(v, float) for k, v in overrides.items()})
+    validate(full)
+    settings = with_features(full, settings)
     ensure_precision(settings)
-    overrides = {k: v for k, v in cast(dict(overrides), settings).items()}
-    return _batched(cast(params, settings), overrides, settings)
+    overrides = cast(dict(overrides), settings)
+    keys = variant_keys(seed, first_index + np.arange(n.pop()))
+    if sharding is not None:
+        overrides, keys = jax.device_put((overrides, keys), sharding)
+    return _batched(cast(params, settings), overrides, settings, keys)

@@ -34,6 +34,10 @@ class Settings:
             gradient-based tuning only, never for reported results.
         unroll: ``lax.scan`` unroll factor of the control-sample loop (speed only).
         max_distance: failure when |position| exceeds this [m] (SPEC 8).
+        disturbance: evaluate the external disturbance (``Params.disturbance``) in the plant.
+        noise: add Gaussian measurement noise (``Params.noise``) to the state the controller
+            sees. Both are static so that the default loop pays nothing for them;
+            :func:`~jaxquad.rollout.simulate` turns them on when the parameters need them.
     """
 
     T: float = 10.0
@@ -47,6 +51,8 @@ class Settings:
     smooth: bool = False
     unroll: int = 1
     max_distance: float = 1000.0
+    disturbance: bool = False
+    noise: bool = False
 
     def __post_init__(self):
         if self.dt_ctrl is None:

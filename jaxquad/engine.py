@@ -1,0 +1,225 @@
+"""Run a sweep: fixed-size chunks, atomic parquet parts, manifest, resume, devices, hosts.
+
+Layout of an output folder ``OUT``::
+
+    OUT/manifest.json              spec name and sha256, variant and chunk counts
+    OUT/parts/part-00000.parquet   one per chunk, written to a temporary name then renamed
+    OUT/results.parquet            the merged table, one row per variant
+    OUT/summary.md, OUT/*.png      the report (jaxquad.sweep_report)
+
+Every chunk has the same size (the last is padded by repeating its final variant, and the
+padding dropped), so one compiled function serves the whole sweep and peak memory depends on
+the chunk size, never on the number of variants. A killed run loses at most the chunk in
+flight: ``resume=True`` skips every chunk whose part exists. A variant's measurement-noise key
+depends only on the seed and its global index, so results do not depend on chunking.
+
+Devices: the batch axis of each chunk is sharded over ``devices`` local devices on a one-axis
+mesh. Hosts: under ``jax.distributed`` each process takes chunks ``i`` with
+``i % process_count == process_index`` and writes its own parts; process 0 merges.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+
+from .errors import ConfigError
+from .params import validate, with_values
+from .rollout import REASONS, simulate_batch
+from .sampling import variant_table
+from .spec import SweepSpec, public_key
+
+REASON_LABELS = {0: "none", 1: "non-finite", 2: "angle-bound", 3: "distance"}
+
+
+def default_out(spec: SweepSpec) -> str:
+    """``reports/sweeps/<spec name>``."""
+    return os.path.join("reports", "sweeps", spec.name)
+
+
+def batch_sharding(devices: int | None):
+    """NamedSharding of the batch axis over the first ``devices`` local devices (None: 1)."""
+    import jax
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    local = jax.local_devices()
+    n = len(local) if devices is None else devices
+    if n < 1 or n > len(local):
+        raise ConfigError("--devices", f"value {n} is out of range; allowed: 1..{len(local)} "
+                                       "(local devices)")
+    if n == 1:
+        return None, 1
+    mesh = Mesh(np.array(local[:n]), ("batch",), axis_types=(jax.sharding.AxisType.Auto,))
+    return NamedSharding(mesh, PartitionSpec("batch")), n
+
+
+class Progress:
+    """Variants done, variants per second and ETA on stderr (one line, redrawn)."""
+
+    def __init__(self, total: int, done: int = 0, enabled: bool = True):
+        self.total, self.done, self.enabled = total, done, enabled
+        self.start, self.start_done, self.last = time.time(), done, 0.0
+        self.tty = sys.stderr.isatty()
+
+    def advance(self, n: int) -> None:
+        self.done += n
+        now = time.time()
+        if not self.enabled or (not self.tty and now - self.last < 5 and self.done < self.total):
+            return
+        self.last = now
+        rate = (self.done - self.start_done) / max(now - self.start, 1e-9)
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        bar = "#" * int(30 * self.done / self.total)
+        line = (f"[{bar:<30}] {self.done}/{self.total} variants  {rate:,.0f} variants/s  "
+                f"ETA {eta:,.0f} s")
+        print(("\r" if self.tty else "") + line, end="" if self.tty else "\n", file=sys.stderr,
+              flush=True)
+        if self.tty and self.done >= self.total:
+            print(file=sys.stderr)
+
+
+def _manifest(spec: SweepSpec, n: int, chunk: int) -> dict:
+    return {"spec": spec.name, "spec_sha256": spec.digest(), "variants": n, "chunk": chunk,
+            "chunks": -(-n // chunk), "spec_path": spec.path}
+
+
+def _write_atomic(df: pd.DataFrame, path: str) -> None:
+    tmp = f"{path}.tmp-{os.getpid()}"
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def prepare_out(spec: SweepSpec, out: str, manifest: dict, resume: bool, force: bool) -> None:
+    """Create OUT, or check that it belongs to this spec (see the module docstring)."""
+    path = os.path.join(out, "manifest.json")
+    if os.path.exists(path):
+        with open(path) as fh:
+            old = json.load(fh)
+        same = old.get("spec_sha256") == manifest["spec_sha256"] and old.get("chunk") == manifest["chunk"]
+        if resume and not same:
+            raise ConfigError("--resume", f"{out} holds a run of a different spec (or chunk size) "
+                                          f"({old.get('spec')!r}, sha256 {old.get('spec_sha256', '')[:12]}); "
+                                          "refusing to mix results: use another --out, or --force to start over")
+        if not same and not force:
+            raise ConfigError("--out", f"{out} holds results of another spec ({old.get('spec')!r}); "
+                                       "use --force to overwrite it or --out to choose another folder")
+        if not resume:
+            shutil.rmtree(out)
+    elif os.path.exists(out) and os.listdir(out) and not force:
+        raise ConfigError("--out", f"{out} exists and is not a sweep folder; use --force or another --out")
+    os.makedirs(os.path.join(out, "parts"), exist_ok=True)
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "w") as fh:
+        json.dump(manifest, fh, indent=1)
+    os.replace(tmp, path)
+
+
+def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) -> pd.DataFrame:
+    """Simulate one chunk of variant rows (padded to ``chunk``) and return its result rows."""
+    n = len(rows)
+    pad = np.r_[np.arange(n), np.full(chunk - n, n - 1)]
+    overrides = {k: rows[k].to_numpy(float)[pad] for k in spec.varied}
+    result = simulate_batch(overrides, spec.base, spec.settings, seed=spec.seed,
+                            first_index=int(rows["variant"].iloc[0]), sharding=sharding)
+    cols = {k: v[:n] for k, v in result.columns().items()}
+    cols["reason"] = np.array([REASON_LABELS[int(c)] for c in cols["reason"]])
+    out = rows.rename(columns={k: public_key(k) for k in spec.varied}).reset_index(drop=True)
+    out["seed"] = spec.seed
+    return pd.concat([out, pd.DataFrame(cols)], axis=1)
+
+
+def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, force: bool = False,
+              devices: int | None = 1, progress: bool = True, report: bool = True,
+              stop_after: int | None = None) -> pd.DataFrame | None:
+    """Run (or resume) a sweep and return its results table.
+
+    Args:
+        spec: a validated spec (:func:`jaxquad.spec.load_spec`).
+        out: output folder (default ``reports/sweeps/<name>``).
+        resume: continue from the parts already written. force: overwrite another spec's OUT.
+        devices: local devices to shard each chunk over (None: all).
+        progress: draw the progress line on stderr. report: write summary.md and figures.
+        stop_after: stop after this many chunks (tests of resume); returns None then.
+
+    Returns:
+        The merged table (one row per variant; varied values under their dotted names,
+        indices as ``z.ISE``, ..., ``peak_rpm``, ``diverged``, ``t_diverged``, ``variant``,
+        ``seed``), or None on the processes other than 0 under ``jax.distributed``.
+    """
+    import jax
+    out = out or default_out(spec)
+    table = variant_table(spec)
+    validate(with_values(spec.base, {k: table[k].to_numpy(float) for k in spec.varied}))
+    sharding, ndev = batch_sharding(devices)
+    chunk = min(spec.chunk, len(table))
+    chunk = -(-chunk // ndev) * ndev                        # whole multiple of the devices
+    manifest = _manifest(spec, len(table), chunk)
+    rank, size = jax.process_index(), jax.process_count()
+    if rank == 0:
+        prepare_out(spec, out, manifest, resume, force)
+    _barrier("jaxquad-prepared")
+    parts = os.path.join(out, "parts")
+    mine = [i for i in range(manifest["chunks"]) if i % size == rank]
+    todo = [i for i in mine if not os.path.exists(_part(parts, i))]
+    bar = Progress(len(table), done=len(table) - sum(_chunk_len(i, chunk, len(table)) for i in todo)
+                   if size == 1 else 0, enabled=progress)
+    t0 = time.time()
+    for n_done, i in enumerate(todo):
+        if stop_after is not None and n_done >= stop_after:
+            return None
+        rows = table.iloc[i * chunk:(i + 1) * chunk]
+        _write_atomic(run_chunk(spec, rows, chunk, sharding), _part(parts, i))
+        bar.advance(len(rows))
+    elapsed = time.time() - t0
+    _barrier("jaxquad-parts-written")
+    if rank != 0:
+        return None
+    results = merge(out)
+    if report:
+        from .sweep_report import write_report
+        write_report(spec, results, out, elapsed=elapsed, chunk=chunk, devices=ndev * size)
+    return results
+
+
+def _chunk_len(i: int, chunk: int, n: int) -> int:
+    return min(chunk, n - i * chunk)
+
+
+def _part(parts: str, i: int) -> str:
+    return os.path.join(parts, f"part-{i:05d}.parquet")
+
+
+def _barrier(name: str) -> None:
+    import jax
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+        multihost_utils.sync_global_devices(name)
+
+
+def merge(out: str) -> pd.DataFrame:
+    """Concatenate every part of OUT into ``OUT/results.parquet`` (all parts must exist)."""
+    with open(os.path.join(out, "manifest.json")) as fh:
+        manifest = json.load(fh)
+    parts = os.path.join(out, "parts")
+    missing = [i for i in range(manifest["chunks"]) if not os.path.exists(_part(parts, i))]
+    if missing:
+        raise ConfigError(out, f"{len(missing)} of {manifest['chunks']} parts missing (first: "
+                               f"part-{missing[0]:05d}); run again with --resume")
+    df = pd.concat([pd.read_parquet(_part(parts, i)) for i in range(manifest["chunks"])],
+                   ignore_index=True)
+    _write_atomic(df, os.path.join(out, "results.parquet"))
+    return df
+
+
+def sweep(path: str, **kwargs) -> pd.DataFrame:
+    """Load the spec at ``path`` and :func:`run_sweep` it (keyword arguments as there)."""
+    from .spec import load_spec
+    return run_sweep(load_spec(path), **kwargs)
+
+
+__all__ = ["run_sweep", "sweep", "merge", "run_chunk", "default_out", "REASONS"]

@@ -1,0 +1,209 @@
+"""Sweeps: spec validation, variant tables, chunked execution, resume, sharding, hosts."""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from jaxquad.engine import run_sweep
+from jaxquad.errors import ConfigError
+from jaxquad.sampling import variant_table
+from jaxquad.spec import load_spec, parse_spec
+from jaxquad.sweep_report import wilson_interval
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+SMALL = """
+T = 0.3
+dt = 1e-3
+chunk = 5
+seed = 3
+[grid]
+"gains.phi.lambda" = [5.0, 15.0, 40.0]
+[montecarlo]
+samples = 4
+[montecarlo.fields]
+"plant.m" = { dist = "uniform", low = 0.7, high = 1.3, relative = true }
+"plant.k4" = { dist = "lognormal", median = 5.56e-4, sigma = 0.3 }
+"""
+
+
+def _write(tmp_path, text, name="spec.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return str(path)
+
+
+def _same(a: pd.DataFrame, b: pd.DataFrame):
+    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True),
+                                  check_exact=True)
+
+
+@pytest.mark.parametrize("text,message", [
+    ('T = 1.0\nsteps = 3\n[grid]\n"plant.m" = [0.5]', "spec.toml: steps: unknown key"),
+    ('[grid]\n"plant.mass" = [0.5]', "spec.toml: [grid] plant.mass: unknown key 'mass'"),
+    ('[grid]\n"plant.m" = { linspace = [0.4, 0.6, 0] }', "spec.toml: [grid] plant.m: empty range"),
+    ('[grid]\n"plant.m" = []', "spec.toml: [grid] plant.m: empty range"),
+    ('[grid]\n"plant.m" = [0.5, -0.1]', "spec.toml: [grid] plant.m: value -0.1 (variant 1) is out of range"),
+    ('[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.m" = { dist = "normal", mean = 0.5, std = 0.1 }',
+     "spec.toml: [montecarlo.fields] plant.m: normal can produce values in [-inf, inf], outside the allowed range (> 0)"),
+    ('[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.m" = { dist = "uniform", low = 1.3, high = 0.7, relative = true }',
+     "spec.toml: [montecarlo.fields] plant.m: empty range"),
+    ('[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.k1" = { dist = "uniform", low = -0.5, high = 1.0 }',
+     "spec.toml: [montecarlo.fields] plant.k1: uniform can produce values in [-0.5, 1]"),
+    ('law = "pid"\n[grid]\n"plant.m" = [0.5]', "spec.toml: law: unknown value 'pid'"),
+    ('[fixed]\n"gains.z.alpha" = -1\n[grid]\n"plant.m" = [0.5]', "spec.toml: [fixed] gains.z.alpha: value -1.0 is out of range"),
+    ('T = 1.0', "spec.toml: [grid]: nothing varies"),
+])
+def test_bad_specs_are_refused_naming_the_key(tmp_path, text, message):
+    with pytest.raises(ConfigError) as err:
+        load_spec(_write(tmp_path, text))
+    assert str(err.value).startswith(message), str(err.value)
+
+
+def test_variant_table_grid_times_monte_carlo(tmp_path):
+    spec = load_spec(_write(tmp_path, SMALL))
+    table = variant_table(spec)
+    assert len(table) == spec.n_variants == 12
+    assert list(table["variant"]) == list(range(12))
+    # every cell flies the same 4 plants (common random numbers)
+    for _, g in table.groupby("cell"):
+        np.testing.assert_array_equal(g["plant.m"].to_numpy(), table["plant.m"].to_numpy()[:4])
+    assert table["plant.m"].between(0.35, 0.65).all()
+    assert sorted(table["gains.phi.lam"].unique()) == [5.0, 15.0, 40.0]
+
+
+@pytest.mark.parametrize("sampler", ["random", "sobol", "lhs"])
+def test_samplers_cover_the_range(sampler):
+    spec = parse_spec({"montecarlo": {"samples": 256, "sampler": sampler, "fields": {
+        "plant.m": {"dist": "uniform", "low": 0.4, "high": 0.6}}}})
+    m = variant_table(spec)["plant.m"].to_numpy()
+    assert m.min() >= 0.4 and m.max() <= 0.6
+    # a stratified sampler puts exactly 1/8 of the points in each eighth
+    counts = np.histogram(m, bins=8, range=(0.4, 0.6))[0]
+    if sampler != "random":
+        assert (counts == 32).all(), counts
+    assert abs(m.mean() - 0.5) < 0.01
+
+
+def test_truncnormal_and_relative_lognormal_stay_in_support():
+    spec = parse_spec({"montecarlo": {"samples": 500, "fields": {
+        "plant.k1": {"dist": "truncnormal", "mean": 1.0, "std": 0.5, "low": 0.5, "high": 1.2,
+                     "relative": True},
+        "plant.Ixx": {"dist": "lognormal", "median": 1.0, "sigma": 0.2, "relative": True}}}})
+    t = variant_table(spec)
+    assert t["plant.k1"].between(0.5 * 0.3729, 1.2 * 0.3729).all()
+    assert (t["plant.Ixx"] > 0).all() and abs(np.median(t["plant.Ixx"]) / 0.005 - 1) < 0.05
+
+
+def test_chunked_sweep_has_one_row_per_variant_and_is_reproducible(tmp_path):
+    spec = load_spec(_write(tmp_path, SMALL))
+    a = run_sweep(spec, out=str(tmp_path / "a"), devices=1, progress=False)
+    assert len(a) == 12 and list(a["variant"]) == list(range(12))
+    assert {"plant.m", "gains.phi.lambda", "z.ISE", "phi.IAE", "peak_rpm", "diverged",
+            "t_diverged", "variant", "seed"} <= set(a.columns)
+    assert len(os.listdir(tmp_path / "a" / "parts")) == 3          # 12 variants, chunk 5
+    b = run_sweep(spec, out=str(tmp_path / "b"), devices=1, progress=False, report=False)
+    _same(a, b)
+    _same(a, pd.read_parquet(tmp_path / "a" / "results.parquet"))
+    assert (tmp_path / "a" / "summary.md").exists() and (tmp_path / "a" / "heatmap_z_ISE.png").exists()
+
+
+def test_sharded_over_4_devices_equals_unsharded(tmp_path):
+    import jax
+    assert len(jax.devices()) == 4
+    spec = load_spec(_write(tmp_path, SMALL.replace("chunk = 5", "chunk = 8")))
+    one = run_sweep(spec, out=str(tmp_path / "one"), devices=1, progress=False, report=False)
+    four = run_sweep(spec, out=str(tmp_path / "four"), devices=4, progress=False, report=False)
+    _same(one, four)
+
+
+def test_resume_is_refused_for_another_spec_and_out_is_protected(tmp_path):
+    spec = load_spec(_write(tmp_path, SMALL))
+    out = str(tmp_path / "o")
+    run_sweep(spec, out=out, devices=1, progress=False, report=False)
+    other = load_spec(_write(tmp_path, SMALL.replace("seed = 3", "seed = 4"), "other.toml"))
+    with pytest.raises(ConfigError, match="holds a run of a different spec"):
+        run_sweep(other, out=out, resume=True, devices=1, progress=False)
+    with pytest.raises(ConfigError, match="holds results of another spec"):
+        run_sweep(other, out=out, devices=1, progress=False)
+    run_sweep(other, out=out, force=True, devices=1, progress=False, report=False)
+    assert json.load(open(os.path.join(out, "manifest.json")))["spec"] == "other"
+
+
+def test_resume_after_stopping_equals_an_uninterrupted_run(tmp_path):
+    spec = load_spec(_write(tmp_path, SMALL))
+    out = str(tmp_path / "r")
+    assert run_sweep(spec, out=out, devices=1, progress=False, stop_after=1) is None
+    assert len(os.listdir(os.path.join(out, "parts"))) == 1
+    resumed = run_sweep(spec, out=out, resume=True, devices=1, progress=False, report=False)
+    full = run_sweep(spec, out=str(tmp_path / "full"), devices=1, progress=False, report=False)
+    _same(resumed, full)
+
+
+def _cli(*args, **kw):
+    env = dict(os.environ, PYTHONPATH=ROOT, XLA_FLAGS="")
+    return subprocess.Popen([sys.executable, "-m", "jaxquad.cli", "sweep", *args, "--no-progress"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(tmp_path):
+    spec = _write(tmp_path, """
+        T = 10.0
+        dt = 1e-3
+        chunk = 4
+        [grid]
+        "gains.z.lambda" = { linspace = [20.0, 80.0, 10] }
+        "gains.z.alpha" = [1.0, 4.0, 9.0, 16.0]
+        """)
+    out = str(tmp_path / "killed")
+    proc = _cli(spec, "--out", out)
+    parts = os.path.join(out, "parts")
+    deadline = time.time() + 120
+    while time.time() < deadline and not (os.path.isdir(parts) and any(
+            p.endswith(".parquet") for p in os.listdir(parts))):
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = [p for p in os.listdir(parts) if p.endswith(".parquet")]
+    assert 1 <= len(done) < 10, done                 # killed in the middle
+    assert _cli(spec, "--out", out, "--resume").wait() == 0
+    full = str(tmp_path / "full")
+    assert _cli(spec, "--out", full).wait() == 0
+    _same(pd.read_parquet(os.path.join(out, "results.parquet")),
+          pd.read_parquet(os.path.join(full, "results.parquet")))
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_on_localhost_produce_the_same_table_as_one(tmp_path):
+    spec = _write(tmp_path, SMALL)
+    one = str(tmp_path / "one")
+    assert _cli(spec, "--out", one).wait() == 0
+    two = str(tmp_path / "two")
+    coord = f"127.0.0.1:{_free_port()}"
+    procs = [_cli(spec, "--out", two, "--coordinator", coord, "--num-processes", "2",
+                  "--process-id", str(i)) for i in range(2)]
+    codes = [p.wait(timeout=300) for p in procs]
+    assert codes == [0, 0], [p.stderr.read() for p in procs]
+    _same(pd.read_parquet(os.path.join(one, "results.parquet")),
+          pd.read_parquet(os.path.join(two, "results.parquet")))
+
+
+def test_wilson_interval_closed_form():
+    lo, hi = wilson_interval(0, 100)
+    assert lo == 0.0 and abs(hi - 3.84 / 103.84) < 1e-3      # z^2/(n+z^2)
+    lo, hi = wilson_interval(50, 100)
+    assert abs((lo + hi) / 2 - 0.5) < 1e-12 and abs(hi - 0.5970) < 1e-3
