@@ -6,7 +6,7 @@ The public API re-exported here; see the README for a tour.
 from .errors import ConfigError
 from .params import (ChannelGains, Gains, Model, Params, Plant, RefParams, canonical_key,
                      validate, with_values)
-from .rollout import Result, Trajectory, rollout, simulate, simulate_batch
+from .closed_loop import Result, Trajectory, rollout, simulate, simulate_batch
 from .settings import Settings
 from .state import Channels, Input, Rotors, State
 

@@ -92,7 +92,7 @@ def cmd_simulate(args) -> int:
     import dataclasses
 
     from .params import Params, parse_assignments, with_values
-    from .rollout import simulate
+    from .closed_loop import simulate
     settings = Settings(T=args.T, dt=args.dt, dt_ctrl=args.dt_ctrl, law=args.law,
                         reference=args.reference, aero_moment=args.aero_moment, x64=args.x64)
     params = Params()

@@ -31,7 +31,7 @@ import pandas as pd
 
 from .errors import ConfigError
 from .params import validate, with_values
-from .rollout import REASONS, simulate_batch
+from .closed_loop import REASONS, simulate_batch
 from .sampling import variant_table
 from .spec import SweepSpec, public_key
 
@@ -83,9 +83,9 @@ class Progress:
             print(file=sys.stderr)
 
 
-def _manifest(spec: SweepSpec, n: int, chunk: int) -> dict:
+def _manifest(spec: SweepSpec, n: int, chunk: int, chunks: int) -> dict:
     return {"spec": spec.name, "spec_sha256": spec.digest(), "variants": n, "chunk": chunk,
-            "chunks": -(-n // chunk), "spec_path": spec.path}
+            "chunks": chunks, "spec_path": spec.path}
 
 
 def _write_atomic(df: pd.DataFrame, path: str) -> None:
@@ -119,13 +119,27 @@ def prepare_out(spec: SweepSpec, out: str, manifest: dict, resume: bool, force: 
     os.replace(tmp, path)
 
 
+def chunk_plan(spec: SweepSpec, table: pd.DataFrame, chunk: int) -> list[np.ndarray]:
+    """Row positions of every chunk. Chunks never mix values of a static axis
+    (``settings.dt_ctrl``): variants are grouped by them first, in order of appearance."""
+    static = spec.varied_static
+    groups = [np.arange(len(table))] if not static else \
+        [idx for _, idx in table.groupby(static, sort=False).indices.items()]
+    plan = []
+    for idx in groups:
+        plan += [idx[i:i + chunk] for i in range(0, len(idx), chunk)]
+    return plan
+
+
 def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) -> pd.DataFrame:
     """Simulate one chunk of variant rows (padded to ``chunk``) and return its result rows."""
     n = len(rows)
     pad = np.r_[np.arange(n), np.full(chunk - n, n - 1)]
-    overrides = {k: rows[k].to_numpy(float)[pad] for k in spec.varied}
-    result = simulate_batch(overrides, spec.base, spec.settings, seed=spec.seed,
-                            first_index=int(rows["variant"].iloc[0]), sharding=sharding)
+    overrides = {k: rows[k].to_numpy(float)[pad] for k in spec.varied_leaves}
+    settings = spec.settings_for({k: rows[k].iloc[0] for k in spec.varied_static})
+    variant = rows["variant"].to_numpy()[pad]
+    result = simulate_batch(overrides, spec.base, settings, seed=spec.seed,
+                            variant_index=variant, sharding=sharding)
     cols = {k: v[:n] for k, v in result.columns().items()}
     cols["reason"] = np.array([REASON_LABELS[int(c)] for c in cols["reason"]])
     out = rows.rename(columns={k: public_key(k) for k in spec.varied}).reset_index(drop=True)
@@ -154,11 +168,12 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
     import jax
     out = out or default_out(spec)
     table = variant_table(spec)
-    validate(with_values(spec.base, {k: table[k].to_numpy(float) for k in spec.varied}))
+    validate(with_values(spec.base, {k: table[k].to_numpy(float) for k in spec.varied_leaves}))
     sharding, ndev = batch_sharding(devices)
     chunk = min(spec.chunk, len(table))
     chunk = -(-chunk // ndev) * ndev                        # whole multiple of the devices
-    manifest = _manifest(spec, len(table), chunk)
+    plan = chunk_plan(spec, table, chunk)
+    manifest = _manifest(spec, len(table), chunk, len(plan))
     rank, size = jax.process_index(), jax.process_count()
     if rank == 0:
         prepare_out(spec, out, manifest, resume, force)
@@ -166,13 +181,13 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
     parts = os.path.join(out, "parts")
     mine = [i for i in range(manifest["chunks"]) if i % size == rank]
     todo = [i for i in mine if not os.path.exists(_part(parts, i))]
-    bar = Progress(len(table), done=len(table) - sum(_chunk_len(i, chunk, len(table)) for i in todo)
+    bar = Progress(len(table), done=len(table) - sum(len(plan[i]) for i in todo)
                    if size == 1 else 0, enabled=progress)
     t0 = time.time()
     for n_done, i in enumerate(todo):
         if stop_after is not None and n_done >= stop_after:
             return None
-        rows = table.iloc[i * chunk:(i + 1) * chunk]
+        rows = table.iloc[plan[i]]
         _write_atomic(run_chunk(spec, rows, chunk, sharding), _part(parts, i))
         bar.advance(len(rows))
     elapsed = time.time() - t0
@@ -184,10 +199,6 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
         from .sweep_report import write_report
         write_report(spec, results, out, elapsed=elapsed, chunk=chunk, devices=ndev * size)
     return results
-
-
-def _chunk_len(i: int, chunk: int, n: int) -> int:
-    return min(chunk, n - i * chunk)
 
 
 def _part(parts: str, i: int) -> str:
@@ -211,7 +222,7 @@ def merge(out: str) -> pd.DataFrame:
         raise ConfigError(out, f"{len(missing)} of {manifest['chunks']} parts missing (first: "
                                f"part-{missing[0]:05d}); run again with --resume")
     df = pd.concat([pd.read_parquet(_part(parts, i)) for i in range(manifest["chunks"])],
-                   ignore_index=True)
+                   ignore_index=True).sort_values("variant", kind="stable").reset_index(drop=True)
     _write_atomic(df, os.path.join(out, "results.parquet"))
     return df
 

@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from .indices import INDEX_NAMES  # noqa: E402
 from .params import Params  # noqa: E402
 from .plotting import plot_input, plot_tracking  # noqa: E402
-from .rollout import simulate  # noqa: E402
+from .closed_loop import simulate  # noqa: E402
 from .settings import Settings  # noqa: E402
 from .state import CHANNELS  # noqa: E402
 

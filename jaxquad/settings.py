@@ -37,7 +37,7 @@ class Settings:
         disturbance: evaluate the external disturbance (``Params.disturbance``) in the plant.
         noise: add Gaussian measurement noise (``Params.noise``) to the state the controller
             sees. Both are static so that the default loop pays nothing for them;
-            :func:`~jaxquad.rollout.simulate` turns them on when the parameters need them.
+            :func:`~jaxquad.closed_loop.simulate` turns them on when the parameters need them.
     """
 
     T: float = 10.0

@@ -20,6 +20,8 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
     "gains.z.lambda" = { linspace = [5.0, 80.0, 8] }     # start, stop, num
     "gains.z.alpha"  = { logspace = [-1.0, 1.5, 8] }     # 10^start .. 10^stop, num
     "plant.m"        = [0.4, 0.5, 0.6]                   # explicit values
+    "settings.dt_ctrl" = [1e-3, 2e-3, 5e-3]              # controller sample time [s] (static:
+                                                         #   one compiled function per value)
 
     [montecarlo]                   # M plants (per grid cell, when there is a grid)
     samples = 64
@@ -67,6 +69,8 @@ TOP_KEYS = {"name", "description", "seed", "chunk", "gains_file", "fixed", "grid
 MC_KEYS = {"samples", "sampler", "sensitivity", "fields"}
 REPORT_KEYS = {"index", "heatmaps", "axes", "statistic", "tolerance"}
 SAMPLERS = ("random", "sobol", "lhs")
+#: Static settings that a grid axis may vary; each value compiles its own function.
+STATIC_AXES = ("settings.dt_ctrl",)
 STATISTICS = ("mean", "median", "p95", "max")
 DISTRIBUTIONS = {  # name -> required parameters
     "uniform": ("low", "high"),
@@ -132,6 +136,21 @@ class SweepSpec:
     def varied(self) -> list[str]:
         """Varied keys: grid axes first, then Monte Carlo fields."""
         return list(self.grid) + [d.key for d in self.mc]
+
+    @property
+    def varied_leaves(self) -> list[str]:
+        """Varied parameter leaves (what ``simulate_batch`` receives)."""
+        return [k for k in self.varied if k not in STATIC_AXES]
+
+    @property
+    def varied_static(self) -> list[str]:
+        """Varied static settings (``settings.dt_ctrl``): one compiled group per value."""
+        return [k for k in self.grid if k in STATIC_AXES]
+
+    def settings_for(self, static_values: dict) -> Settings:
+        """The spec's settings with the static axes set (``{"settings.dt_ctrl": 2e-3}``)."""
+        return dataclasses.replace(self.settings, **{k.split(".", 1)[1]: float(v)
+                                                     for k, v in static_values.items()})
 
     @property
     def n_cells(self) -> int:
@@ -204,6 +223,16 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         raise _err(path, f"[fixed] {public_key(exc.field)}", str(exc).split(": ", 1)[1]) from None
     grid = {}
     for key, axis in _table(raw, "grid", path).items():
+        if key.startswith("settings."):
+            if key not in STATIC_AXES:
+                raise _err(path, f"[grid] {key}", f"not a sweepable setting; allowed: {', '.join(STATIC_AXES)}")
+            grid[key] = _axis(axis, f"[grid] {key}", path)
+            for v in grid[key]:
+                try:
+                    dataclasses.replace(settings, **{key.split(".", 1)[1]: float(v)})
+                except ConfigError as exc:
+                    raise _err(path, f"[grid] {key}", str(exc).split(": ", 1)[1]) from None
+            continue
         ckey = _key(key, path, "[grid]")
         grid[ckey] = _axis(axis, f"[grid] {key}", path)
         _check_values(base, ckey, grid[ckey], f"[grid] {key}", path)
@@ -359,7 +388,8 @@ def _report(rep: dict, grid: dict, mc: list, path: str) -> dict:
         raise _err(path, "[report] statistic", f"unknown value {out['statistic']!r}; allowed: "
                                                f"{', '.join(STATISTICS)}")
     varied = list(grid) + [d.key for d in mc]
-    axes = [_key(a, path, "[report] axes") for a in rep.get("axes", varied[:2])]
+    axes = [a if a in STATIC_AXES else _key(a, path, "[report] axes")
+            for a in rep.get("axes", varied[:2])]
     for a in axes:
         if a not in varied:
             raise _err(path, "[report] axes", f"{public_key(a)!r} is not varied; varied: "

@@ -23,7 +23,7 @@ _UNITS = {"m": "kg", "l": "m", "Ixx": "kg m²", "Iyy": "kg m²", "Izz": "kg m²"
           "b": "N s²", "d": "N m s²", "k1": "N s/m", "k2": "N s/m", "k3": "N s/m",
           "k4": "N m s²", "k5": "N m s²", "k6": "N m s²", "g": "m/s²", "w_max": "rad/s",
           "tau_motor": "s", "c": "1/s", "const": "N or N m", "amp": "N or N m", "freq": "Hz",
-          "phase": "rad", "eps": "-"}
+          "phase": "rad", "eps": "-", "dt_ctrl": "s"}
 _STATE_UNITS = {"x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad",
                 "dx": "m/s", "dy": "m/s", "dz": "m/s", "dphi": "rad/s", "dtheta": "rad/s",
                 "dpsi": "rad/s"}
@@ -230,10 +230,11 @@ def sobol_table(df: pd.DataFrame, spec: SweepSpec, indices: list[str]) -> pd.Dat
         by = {lab: v[(d0["design"] == lab).to_numpy()] for lab in d0["design"].unique()}
         f_ab = np.stack([by[f"AB{i}"] for i in range(len(spec.mc))])[:, None, :]
         res = sobol_indices(func={"f_A": by["A"][None], "f_B": by["B"][None], "f_AB": f_ab}, n=n)
+        first = np.reshape(res.first_order, (-1, len(spec.mc)))[0]   # scipy drops s = 1
+        total = np.reshape(res.total_order, (-1, len(spec.mc)))[0]
         for i, dist in enumerate(spec.mc):
             rows.append({"index": col, "field": public_key(dist.key),
-                         "first_order": float(res.first_order[0, i]),
-                         "total": float(res.total_order[0, i])})
+                         "first_order": float(first[i]), "total": float(total[i])})
     return pd.DataFrame(rows)
 
 
@@ -279,8 +280,10 @@ def write_report(spec: SweepSpec, df: pd.DataFrame, out: str, elapsed: float | N
                                   if spec.grid and spec.mc else ""),
              f"* chunk {chunk}, devices {devices}, seed {spec.seed}"]
     if elapsed is not None:
-        lines.append(f"* wall time {elapsed:.1f} s for the chunks run in this invocation "
-                     f"({n / max(elapsed, 1e-9):,.0f} variants/s if all were run now)")
+        import resource
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        lines.append(f"* wall time {elapsed:.1f} s for the chunks run by this invocation "
+                     f"(compilation included); peak RSS of the process {rss:.0f} MB")
     for k, v in spec.grid.items():
         lines.append(f"* grid `{public_key(k)}`: {len(v)} values in [{v.min():g}, {v.max():g}]")
     for d in spec.mc:

@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 
 from jaxquad.dynamics import rk4_step, vector_field
 from jaxquad.params import Params, Plant
-from jaxquad.rollout import simulate
+from jaxquad.closed_loop import simulate
 from jaxquad.settings import Settings
 from jaxquad.state import Input, State, as_array
 

@@ -6,7 +6,7 @@ import pytest
 from jaxquad.errors import ConfigError
 from jaxquad.params import (Params, canonical_key, gains_from_mapping, get, leaf_paths,
                             parse_assignments, validate, with_values)
-from jaxquad.rollout import simulate, simulate_batch
+from jaxquad.closed_loop import simulate, simulate_batch
 from jaxquad.settings import Settings
 
 

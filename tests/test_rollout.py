@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jaxquad.params import Params, with_values
-from jaxquad.rollout import simulate, simulate_batch
+from jaxquad.closed_loop import simulate, simulate_batch
 from jaxquad.settings import Settings
 from jaxquad.state import CHANNELS, as_array
 
@@ -74,8 +74,11 @@ def test_diverging_variant_is_flagged_and_leaves_neighbours_untouched():
     tame = _flat(simulate_batch({"gains.phi.alpha": np.array([5.0, 5.5, 4.0])}, settings=settings))
     for key in cols:
         np.testing.assert_array_equal(cols[key][[0, 2]], tame[key][[0, 2]], err_msg=key)
-    # the failed variant's state is frozen at its last admissible value
-    assert abs(float(batch.final_state.phi[1])) < np.pi / 2
+    # the failed variant's state is frozen at the first sample outside the bounds
+    assert np.pi / 2 <= abs(float(batch.final_state.phi[1])) < 2.0
+    shorter = simulate_batch({"gains.phi.alpha": alphas}, settings=Settings(T=1.0, x64=True))
+    np.testing.assert_array_equal(as_array(shorter.final_state)[1], as_array(batch.final_state)[1])
+    assert float(shorter.t_diverged[1]) == t_div
 
 
 def test_online_indices_equal_the_same_sums_over_the_recorded_trajectory():

@@ -207,3 +207,55 @@ def test_wilson_interval_closed_form():
     assert lo == 0.0 and abs(hi - 3.84 / 103.84) < 1e-3      # z^2/(n+z^2)
     lo, hi = wilson_interval(50, 100)
     assert abs((lo + hi) / 2 - 0.5) < 1e-12 and abs(hi - 0.5970) < 1e-3
+
+
+def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(tmp_path):
+    from jaxquad.params import Params, with_values
+    from jaxquad.closed_loop import simulate
+    from jaxquad.settings import Settings
+    spec = load_spec(_write(tmp_path, """
+        T = 0.2
+        dt = 1e-3
+        chunk = 4
+        [grid]
+        "settings.dt_ctrl" = [1e-3, 2e-3]
+        "plant.m" = [0.45, 0.55]
+        """))
+    df = run_sweep(spec, out=str(tmp_path / "dtc"), devices=1, progress=False, report=False)
+    assert list(df["variant"]) == [0, 1, 2, 3]
+    for _, row in df.iterrows():
+        single = simulate(with_values(Params(), {"plant.m": row["plant.m"]}),
+                          Settings(T=0.2, dt=1e-3, dt_ctrl=row["settings.dt_ctrl"]))
+        assert float(single.metrics.z.ISE) == pytest.approx(row["z.ISE"], rel=1e-5)
+    assert df.loc[0, "z.ISE"] != df.loc[2, "z.ISE"]
+    with pytest.raises(ConfigError, match="not a whole multiple"):
+        load_spec(_write(tmp_path, '[grid]\n"settings.dt_ctrl" = [1.5e-3]', "bad.toml"))
+
+
+def test_sobol_indices_find_the_only_parameter_that_matters(tmp_path):
+    # Hover at 1 m, level: rotational drag k4 never acts (dphi = 0), the mass does.
+    spec = load_spec(_write(tmp_path, """
+        reference = "hover"
+        law = "equivalent"
+        T = 1.0
+        dt = 1e-3
+        chunk = 256
+        [montecarlo]
+        samples = 64
+        sampler = "sobol"
+        sensitivity = true
+        [montecarlo.fields]
+        "plant.m" = { dist = "uniform", low = 0.7, high = 1.3, relative = true }
+        "plant.k4" = { dist = "uniform", low = 0.5, high = 2.0, relative = true }
+        [report]
+        index = "z.ISE"
+        axes = ["plant.m", "plant.k4"]
+        """))
+    out = str(tmp_path / "sob")
+    df = run_sweep(spec, out=out, devices=1, progress=False)
+    assert len(df) == 64 * 4
+    from jaxquad.sweep_report import sobol_table
+    sob = sobol_table(df, spec, ["z.ISE"]).set_index("field")
+    assert sob.loc["plant.m", "total"] > 0.9
+    assert abs(sob.loc["plant.k4", "total"]) < 1e-6 and abs(sob.loc["plant.k4", "first_order"]) < 1e-6
+    assert "Sobol" in open(os.path.join(out, "summary.md")).read()

@@ -14,7 +14,10 @@ Timeline of one control sample k (t_k = k dt_ctrl, SPEC 7):
 4. the super-twisting integral term w advances by explicit Euler over dt_ctrl.
 
 A variant that fails is marked with the time and reason; its whole carry is frozen from
-then on (``jnp.where``), so it never turns a neighbour's numbers into NaN.
+then on (``jnp.where``), so it never turns a neighbour's numbers into NaN. The check runs on
+the state sampled at each plant step t_k (and at T): ``t_diverged`` is the first t_k at
+which the state is out of bounds, and the frozen ``final_state`` is that state (non-finite
+components, if that was the reason, are reported as they are).
 """
 
 from __future__ import annotations
@@ -139,6 +142,14 @@ def _failure(s: State, max_distance):
     return jnp.where(~finite, 1, jnp.where(angle, 2, jnp.where(far, 3, 0)))
 
 
+def _check(status: Status, s: State, t, max_distance) -> Status:
+    """Mark a variant failed at time t if its state s violates SPEC 8 (first time only)."""
+    reason = _failure(s, max_distance)
+    fails = ~status.diverged & (reason > 0)
+    return Status(status.diverged | fails, jnp.where(fails, t, status.t_diverged),
+                  jnp.where(fails, reason, status.reason).astype(jnp.int32))
+
+
 def _init_carry(params: Params, dtype) -> Carry:
     zero = jnp.zeros((), dtype)
     m = params.model
@@ -185,6 +196,10 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
 
     def plant_step(j, c: Carry) -> Carry:
         t = t0 + j * dt
+        # The failure check looks at the state *entering* this step, never at the one the
+        # step produces: a mask that depends on the new state would make XLA recompute the
+        # whole RK4 step inside every output's fusion (measured 25x slower).
+        c = c._replace(status=_check(c.status, c.s, t, cfg.max_distance))
         alive = ~c.status.diverged
         rotors = motor_lag(c.rotors, w_cmd, params.plant.tau_motor, dt)
         inp = realised_input(rotors, params.plant)
@@ -195,17 +210,11 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
                          for a, ri, yi, ui in zip(c.acc, rj, y, u)))
         s_new = rk4_step(vector_field, t, c.s, inp, params.plant, dt, cfg.aero_moment,
                          disturbance)
-        reason = _failure(s_new, cfg.max_distance)
-        fails = alive & (reason > 0)
-        status = Status(c.status.diverged | fails,
-                        jnp.where(fails, t + dt, c.status.t_diverged),
-                        jnp.where(fails, reason, c.status.reason).astype(jnp.int32))
-        ok = alive & ~fails
         peak = jnp.maximum(jnp.maximum(rotors.w1, rotors.w2), jnp.maximum(rotors.w3, rotors.w4))
-        return Carry(s=_freeze(ok, s_new, c.s), w=c.w, rotors=_freeze(ok, rotors, c.rotors),
-                     Wr=jnp.where(ok, inp.Wr, c.Wr), acc=acc,
+        return Carry(s=_freeze(alive, s_new, c.s), w=c.w, rotors=_freeze(alive, rotors, c.rotors),
+                     Wr=jnp.where(alive, inp.Wr, c.Wr), acc=acc,
                      peak_w=jnp.where(alive, jnp.maximum(c.peak_w, peak), c.peak_w),
-                     status=status)
+                     status=c.status)
 
     alive0 = ~carry.status.diverged
     if cfg.substeps == 1:
@@ -258,6 +267,8 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
 
 def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
     T = cfg.T
+    carry = carry._replace(status=_check(carry.status, carry.s, jnp.asarray(T, carry.s.x.dtype),
+                                         cfg.max_distance))
     metrics = Channels(*(ix.finalize_channel(a, T) for a in carry.acc))
     t_end = jnp.where(carry.status.diverged, carry.status.t_diverged,
                       jnp.asarray(T, carry.s.x.dtype))
@@ -331,12 +342,13 @@ def _batched(base: Params, overrides: dict, settings: Settings, keys) -> Result:
 
 def simulate_batch(overrides: dict, params: Params | None = None,
                    settings: Settings | None = None, seed: int = 0, first_index: int = 0,
-                   sharding=None) -> Result:
+                   variant_index=None, sharding=None) -> Result:
     """Run N variants at once: ``overrides`` maps dotted keys to ``(N,)`` arrays.
 
     Example: ``simulate_batch({"plant.m": np.linspace(0.4, 0.6, 8)})``. Leaves not named
     keep their value from ``params``. Variant i gets the noise key of global index
-    ``first_index + i`` (so chunked and unchunked runs agree).
+    ``first_index + i``, or ``variant_index[i]`` when given (so chunked and unchunked runs
+    agree).
 
     Args:
         sharding: optional ``jax.sharding.Sharding`` for the batch axis (see
@@ -358,7 +370,8 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     settings = with_features(full, settings)
     ensure_precision(settings)
     overrides = cast(dict(overrides), settings)
-    keys = variant_keys(seed, first_index + np.arange(n.pop()))
+    index = first_index + np.arange(n.pop()) if variant_index is None else variant_index
+    keys = variant_keys(seed, index)
     if sharding is not None:
         overrides, keys = jax.device_put((overrides, keys), sharding)
     return _batched(cast(params, settings), overrides, settings, keys)
