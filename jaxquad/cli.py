@@ -159,8 +159,20 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def use_all_cores() -> None:
+    """Expose one CPU device per core (before the backend starts), so that a sweep can shard
+    its batch over all of them: one thread per device ran 1.8x faster on 2 cores than XLA's
+    own threading of a single device (benchmarks/README.md). Respects a user's XLA_FLAGS."""
+    import os
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "sweep":
+        use_all_cores()
     try:
         if args.command == "simulate":
             return cmd_simulate(args)

@@ -191,14 +191,21 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
         _write_atomic(run_chunk(spec, rows, chunk, sharding), _part(parts, i))
         bar.advance(len(rows))
     elapsed = time.time() - t0
+    rss_chunks = _peak_rss_mb()
     _barrier("jaxquad-parts-written")
     if rank != 0:
         return None
     results = merge(out)
     if report:
         from .sweep_report import write_report
-        write_report(spec, results, out, elapsed=elapsed, chunk=chunk, devices=ndev * size)
+        write_report(spec, results, out, elapsed=elapsed, chunk=chunk, devices=ndev * size,
+                     rss_chunks_mb=rss_chunks)
     return results
+
+
+def _peak_rss_mb() -> float:
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def _part(parts: str, i: int) -> str:
@@ -221,9 +228,26 @@ def merge(out: str) -> pd.DataFrame:
     if missing:
         raise ConfigError(out, f"{len(missing)} of {manifest['chunks']} parts missing (first: "
                                f"part-{missing[0]:05d}); run again with --resume")
-    df = pd.concat([pd.read_parquet(_part(parts, i)) for i in range(manifest["chunks"])],
-                   ignore_index=True).sort_values("variant", kind="stable").reset_index(drop=True)
-    _write_atomic(df, os.path.join(out, "results.parquet"))
+    # Stream the parts into one file, a part at a time (memory: one part, not N rows).
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    path = os.path.join(out, "results.parquet")
+    tmp = f"{path}.tmp-{os.getpid()}"
+    order = sorted(range(manifest["chunks"]), key=lambda i: int(
+        pq.read_table(_part(parts, i), columns=["variant"]).column(0)[0].as_py()))
+    writer = None
+    for i in order:
+        table = pq.read_table(_part(parts, i))
+        table = table.take(pa.compute.sort_indices(table, [("variant", "ascending")]))
+        if writer is None:
+            writer = pq.ParquetWriter(tmp, table.schema)
+        writer.write_table(table)
+    writer.close()
+    df = pd.read_parquet(tmp)
+    if not df["variant"].is_monotonic_increasing:   # static axes interleave the chunks
+        df = df.sort_values("variant", kind="stable").reset_index(drop=True)
+        df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
     return df
 
 

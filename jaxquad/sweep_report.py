@@ -259,7 +259,8 @@ def _md_table(df: pd.DataFrame) -> str:
 
 
 def write_report(spec: SweepSpec, df: pd.DataFrame, out: str, elapsed: float | None = None,
-                 chunk: int | None = None, devices: int = 1) -> str:
+                 chunk: int | None = None, devices: int = 1,
+                 rss_chunks_mb: float | None = None) -> str:
     """Write ``summary.md`` and the figures into ``out``; returns the summary's path."""
     rep = spec.report
     index = rep["index"]
@@ -283,7 +284,11 @@ def write_report(spec: SweepSpec, df: pd.DataFrame, out: str, elapsed: float | N
         import resource
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         lines.append(f"* wall time {elapsed:.1f} s for the chunks run by this invocation "
-                     f"(compilation included); peak RSS of the process {rss:.0f} MB")
+                     f"(compilation included)")
+        if rss_chunks_mb is not None:
+            lines.append(f"* peak RSS {rss_chunks_mb:.0f} MB while simulating (set by the chunk "
+                         f"size, not by N); {rss:.0f} MB including the merge and this report "
+                         "(which hold the N-row table)")
     for k, v in spec.grid.items():
         lines.append(f"* grid `{public_key(k)}`: {len(v)} values in [{v.min():g}, {v.max():g}]")
     for d in spec.mc:

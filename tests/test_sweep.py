@@ -218,8 +218,8 @@ def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(
         dt = 1e-3
         chunk = 4
         [grid]
-        "settings.dt_ctrl" = [1e-3, 2e-3]
         "plant.m" = [0.45, 0.55]
+        "settings.dt_ctrl" = [1e-3, 2e-3]
         """))
     df = run_sweep(spec, out=str(tmp_path / "dtc"), devices=1, progress=False, report=False)
     assert list(df["variant"]) == [0, 1, 2, 3]
@@ -227,7 +227,7 @@ def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(
         single = simulate(with_values(Params(), {"plant.m": row["plant.m"]}),
                           Settings(T=0.2, dt=1e-3, dt_ctrl=row["settings.dt_ctrl"]))
         assert float(single.metrics.z.ISE) == pytest.approx(row["z.ISE"], rel=1e-5)
-    assert df.loc[0, "z.ISE"] != df.loc[2, "z.ISE"]
+    assert df.loc[0, "z.ISE"] != df.loc[1, "z.ISE"]     # same mass, other sample time
     with pytest.raises(ConfigError, match="not a whole multiple"):
         load_spec(_write(tmp_path, '[grid]\n"settings.dt_ctrl" = [1.5e-3]', "bad.toml"))
 

@@ -1,0 +1,202 @@
+"""Throughput of the standard workload, side by side with numpy and numba baselines.
+
+Standard workload (issue 5): law ``equivalent``, ``attitude`` reference, T = 10 s,
+dt = dt_ctrl = 1 ms (10,000 steps); plant m and k1..k6 each scaled by an independent
+U(0.7, 1.3) factor (seed 0), model nominal; indices accumulated online, no trajectory kept.
+Figure of merit: variant-steps per second = N x steps / wall seconds, after compilation.
+
+Every (implementation, N) runs in a fresh subprocess, so compile time and peak RSS are its
+own. Usage::
+
+    python benchmarks/throughput.py                       # the full table -> reports/benchmarks.md
+    python benchmarks/throughput.py --sizes 1000,10000 --impl jax32,numba --out /tmp/b.md
+
+Implementations: ``jax32``/``jax64`` (jaxquad, batch sharded over all local CPU devices, one
+per core), ``jax32-1dev`` (one device, XLA's own threads), ``numba`` (prange over variants,
+all cores), ``numpy`` (vectorised over the batch, Python loop over time; measured on a
+shorter horizon, ``--numpy-T``, since its cost per step does not depend on T).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+KEYS = ["m", "k1", "k2", "k3", "k4", "k5", "k6"]
+
+
+def factors(n: int, seed: int = 0):
+    import numpy as np
+    rng = np.random.default_rng(seed)
+    return {k: rng.uniform(0.7, 1.3, n) for k in KEYS}
+
+
+def rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def worker(impl: str, n: int, T: float, repeats: int) -> dict:
+    """Run one configuration in this process; returns timings (called in a subprocess)."""
+    import numpy as np
+    sys.path.insert(0, HERE)
+    import baseline_numpy as bn
+    f = factors(n)
+    plant = dict(bn.TABLE_II)
+    plant.update({k: bn.TABLE_II[k] * f[k] for k in KEYS})
+    steps = int(round(T / 1e-3))
+    rss0 = rss_mb()
+    if impl.startswith("jax"):
+        import jax
+        if impl == "jax64":
+            jax.config.update("jax_enable_x64", True)
+        from jaxquad import Settings, simulate_batch
+        from jaxquad.engine import batch_sharding
+        settings = Settings(T=T, dt=1e-3, x64=impl == "jax64")
+        devices = 1 if impl.endswith("1dev") else None
+        sharding, ndev = batch_sharding(devices)
+        if ndev > 1 and n % ndev:
+            sharding, ndev = None, 1
+        ov = {f"plant.{k}": plant[k] for k in KEYS}
+
+        def run():
+            jax.block_until_ready(simulate_batch(ov, settings=settings, sharding=sharding))
+    elif impl == "numba":
+        import baseline_numba as bb
+
+        def run():
+            bb.run(plant, T=T, dt=1e-3)
+        ndev = None
+    else:
+        def run():
+            bn.simulate(plant, T=T, dt=1e-3)
+        ndev = None
+    t0 = time.perf_counter()
+    run()                                   # compile (and a first run)
+    first = time.perf_counter() - t0
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run()
+        walls.append(time.perf_counter() - t0)
+    wall = statistics.median(walls)
+    return {"impl": impl, "N": n, "T": T, "steps": steps, "wall_s": wall, "walls": walls,
+            "compile_s": max(first - wall, 0.0), "rate": n * steps / wall,
+            "rss_start_mb": rss0, "rss_peak_mb": rss_mb(), "devices": ndev}
+
+
+def run_config(impl, n, T, repeats, timeout) -> dict:
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    if impl.startswith("jax") and not impl.endswith("1dev"):
+        env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") +
+                            f" --xla_force_host_platform_device_count={os.cpu_count()}")
+    cmd = [sys.executable, __file__, "--worker", impl, str(n), str(T), str(repeats)]
+    try:
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"impl": impl, "N": n, "error": f"timeout after {timeout} s"}
+    if out.returncode:
+        return {"impl": impl, "N": n, "error": out.stderr.strip().splitlines()[-1]}
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import jax
+    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+            f"jax {jax.__version__}, backend {jax.default_backend()}")
+
+
+def render(results: list[dict], args) -> str:
+    by = {(r["impl"], r["N"]): r for r in results}
+    lines = ["# Throughput: the standard workload", "",
+             f"Generated by `python benchmarks/throughput.py {' '.join(sys.argv[1:])}` on "
+             f"{time.strftime('%Y-%m-%d')}; machine: {machine()}.", "",
+             "Workload: law `equivalent`, `attitude` reference, dt = dt_ctrl = 1 ms, plant m and "
+             "k1..k6 scaled by U(0.7, 1.3) (seed 0), model nominal, indices online, no "
+             f"trajectory. Horizon T = {args.T:g} s (numpy: {args.numpy_T:g} s). Rate = "
+             "variant-steps per second after compilation, median of "
+             f"{args.repeats} runs; compile = first call minus a steady call; RSS = peak "
+             "resident memory of the process (each configuration in its own process).", "",
+             "| implementation | N | variant-steps/s | wall [s] | compile [s] | peak RSS [MB] |",
+             "|---|---|---|---|---|---|"]
+    for r in results:
+        if "error" in r:
+            lines.append(f"| {r['impl']} | {r['N']} | {r['error']} | | | |")
+            continue
+        lines.append(f"| {r['impl']} | {r['N']} | {r['rate']:.3g} | {r['wall_s']:.3g} | "
+                     f"{r['compile_s']:.2f} | {r['rss_peak_mb']:.0f} |")
+    lines += ["", "## Ratios measured in this run", "",
+              "| N | jax32 / numba | jax32 / numpy | jax64 / numba | jax32 / jax32-1dev |",
+              "|---|---|---|---|---|"]
+    for n in args.sizes:
+        def rate(impl):
+            r = by.get((impl, n))
+            return r["rate"] if r and "rate" in r else None
+
+        def ratio(a, b):
+            ra, rb = rate(a), rate(b)
+            return f"{ra / rb:.2f}" if ra and rb else "-"
+        lines.append(f"| {n} | {ratio('jax32', 'numba')} | {ratio('jax32', 'numpy')} | "
+                     f"{ratio('jax64', 'numba')} | {ratio('jax32', 'jax32-1dev')} |")
+    mem = [by.get(("jax32", n)) for n in (10_000, 100_000)]
+    if all(m and "rss_peak_mb" in m for m in mem):
+        per = (mem[1]["rss_peak_mb"] - mem[0]["rss_peak_mb"]) * 1024 * 1024 / 90_000
+        lines += ["", f"Memory growth per variant (jax32, N = 1e4 -> 1e5): {per:.0f} bytes."]
+    return "\n".join(lines) + "\n"
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--worker", nargs=4, help=argparse.SUPPRESS)
+    p.add_argument("--sizes", default="1,100,1000,10000,100000")
+    p.add_argument("--impl", default="jax32,jax64,jax32-1dev,numba,numpy")
+    p.add_argument("--T", type=float, default=10.0)
+    p.add_argument("--numpy-T", type=float, default=0.5)
+    p.add_argument("--numpy-max", type=int, default=100_000)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--timeout", type=float, default=1800)
+    p.add_argument("--out", default=os.path.join(ROOT, "reports", "benchmarks.md"))
+    p.add_argument("--json", default=None, help="also write raw results here")
+    args = p.parse_args()
+    if args.worker:
+        impl, n, T, rep = args.worker
+        print(json.dumps(worker(impl, int(n), float(T), int(rep))))
+        return
+    args.sizes = [int(float(s)) for s in args.sizes.split(",")]
+    results = []
+    for n in args.sizes:
+        for impl in args.impl.split(","):
+            if impl == "numpy" and n > args.numpy_max:
+                continue
+            T = args.numpy_T if impl == "numpy" else args.T
+            reps = 1 if n * T >= 1e6 else args.repeats
+            r = run_config(impl, n, T, reps, args.timeout)
+            results.append(r)
+            print(json.dumps(r), flush=True)
+    with open(args.out, "w") as fh:
+        fh.write(render(results, args))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=1)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
