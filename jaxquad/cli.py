@@ -4,6 +4,7 @@
                      [--dt 1e-3] [--dt-ctrl DT] [--aero-moment signed|paper] [--x64]
                      [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
+    jaxquad tune FILE [--out OUT]
     jaxquad report paper [--out reports/paper]
 
 Bad input exits with status 2 and one line on stderr, no traceback.
@@ -56,6 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--coordinator", help="jax.distributed coordinator HOST:PORT (multi-process)")
     w.add_argument("--num-processes", type=int, default=1)
     w.add_argument("--process-id", type=int, default=0)
+
+    t = sub.add_parser("tune", help="tune gains with optax through the rollout")
+    t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
+    t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
 
     r = sub.add_parser("report", help="regenerate a report under reports/")
     r.add_argument("which", choices=["paper"])
@@ -169,15 +174,30 @@ def use_all_cores() -> None:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
 
 
+def cmd_tune(args) -> int:
+    import os
+
+    from .tuning import load_tune_spec, run_tuning
+    spec = load_tune_spec(args.spec)
+    out = args.out or os.path.join("reports", "tuning", spec.sweep.name)
+    summary = run_tuning(spec, out, progress=lambda line: print(line, flush=True))
+    for lab, v, r in zip(summary["labels"], summary["heldout_objective"], summary["reduction_vs_initial"]):
+        print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
+    print(f"wrote {out}/gains.toml, {out}/summary.md, {out}/convergence.png")
+    return 0
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    if args.command == "sweep":
+    if args.command in ("sweep", "tune"):
         use_all_cores()
     try:
         if args.command == "simulate":
             return cmd_simulate(args)
         if args.command == "sweep":
             return cmd_sweep(args)
+        if args.command == "tune":
+            return cmd_tune(args)
         return cmd_report(args)
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)

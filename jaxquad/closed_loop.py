@@ -251,7 +251,16 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     if cfg.noise and key is None:
         raise ValueError("settings.noise needs a PRNG key")
     step = functools.partial(_control_sample, params=params, cfg=cfg, record=record, key=key)
-    if not record:
+    if not record and cfg.checkpoint_every:
+        # Reverse mode stores one carry per block and recomputes inside a block:
+        # memory ~ (n/b + b) carries instead of n (b = checkpoint_every; sqrt(n) is best).
+        @jax.checkpoint
+        def block(c, kb):
+            return jax.lax.scan(step, c, kb, unroll=cfg.unroll)[0], None
+
+        carry, _ = jax.lax.scan(block, carry, ks.reshape(-1, cfg.checkpoint_every))
+        traj = None
+    elif not record:
         carry, _ = jax.lax.scan(step, carry, ks, unroll=cfg.unroll)
         traj = None
     else:

@@ -29,9 +29,16 @@ def forces_from_inputs(u: Channels, v: Model):
     return (0.5 * (odd - pitch), 0.5 * (even - roll), 0.5 * (odd + pitch), 0.5 * (even + roll))
 
 
+def _safe_sqrt(x):
+    """sqrt(x) for x >= 0 whose derivative at 0 is 0, not inf (so gradients stay finite
+    when a rotor is commanded to stop)."""
+    positive = x > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
 def rotor_commands(u: Channels, model: Model, w_max) -> Rotors:
     """Rotor speed commands [rad/s] for the commanded inputs, clipped to [0, w_max]."""
-    return Rotors(*(jnp.minimum(jnp.sqrt(jnp.maximum(f, 0.0) / model.b), w_max)
+    return Rotors(*(jnp.minimum(_safe_sqrt(jnp.maximum(f, 0.0) / model.b), w_max)
                     for f in forces_from_inputs(u, model)))
 
 

@@ -33,6 +33,8 @@ class Settings:
         smooth: use the smooth surrogate law of SPEC 6 (tanh of width ``Params.eps``); for
             gradient-based tuning only, never for reported results.
         unroll: ``lax.scan`` unroll factor of the control-sample loop (speed only).
+        checkpoint_every: for gradients: checkpoint the scan in blocks of this many control
+            samples (0: none), so reverse mode stores n/b + b carries instead of n.
         max_distance: failure when |position| exceeds this [m] (SPEC 8).
         disturbance: evaluate the external disturbance (``Params.disturbance``) in the plant.
         noise: add Gaussian measurement noise (``Params.noise``) to the state the controller
@@ -50,6 +52,7 @@ class Settings:
     record_every: int = 0
     smooth: bool = False
     unroll: int = 1
+    checkpoint_every: int = 0
     max_distance: float = 1000.0
     disturbance: bool = False
     noise: bool = False
@@ -101,6 +104,10 @@ class Settings:
             if not isinstance(v, int) or v < (0 if name == "record_every" else 1):
                 raise ConfigError(f"settings.{name}", f"value {v!r} is out of range; allowed: "
                                   f"integer >= {0 if name == 'record_every' else 1}")
+        if not isinstance(self.checkpoint_every, int) or self.checkpoint_every < 0 or (
+                self.checkpoint_every and self.n_ctrl % self.checkpoint_every):
+            raise ConfigError("settings.checkpoint_every", f"value {self.checkpoint_every!r} must "
+                              f"be 0 or an integer dividing the {self.n_ctrl} control samples")
         if self.record_every and self.n_ctrl % self.record_every:
             raise ConfigError("settings.record_every", f"value {self.record_every} does not "
                               f"divide the {self.n_ctrl} control samples")

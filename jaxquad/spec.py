@@ -63,7 +63,7 @@ from .errors import ConfigError
 from .params import Params, canonical_key, gains_from_mapping, validate, with_values
 from .settings import Settings
 
-SETTINGS_KEYS = ("law", "reference", "T", "dt", "dt_ctrl", "aero_moment", "x64")
+SETTINGS_KEYS = ("law", "reference", "T", "dt", "dt_ctrl", "aero_moment", "x64", "checkpoint_every")
 TOP_KEYS = {"name", "description", "seed", "chunk", "gains_file", "fixed", "grid",
             "montecarlo", "report", *SETTINGS_KEYS}
 MC_KEYS = {"samples", "sampler", "sensitivity", "fields"}

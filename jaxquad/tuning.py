@@ -1,0 +1,420 @@
+"""Gain auto-tuning with optax, by differentiating through the rollout.
+
+The objective of one plant is a weighted sum of its indices (SPEC 9), set per channel in the
+spec, plus a penalty if it diverged::
+
+    J(plant) = sum_ch sum_term w[ch][term] * index[ch][term] + diverged_penalty * diverged
+
+and the robust objective over a batch of plants is their mean, or their CVaR at level a (the
+mean of the worst (1 - a) share), so that the worst plants count. Gains are optimised in log
+space (they stay positive). During optimisation the law is the smooth surrogate of SPEC 6
+with a width eps annealed geometrically from ``eps_start`` to ``eps_end``; every number this
+module reports (held-out comparison, random search) comes from the true discontinuous law.
+
+A tuning spec is a sweep spec (law, reference, T, dt, seed, ``[fixed]``, ``[montecarlo]`` for
+the training plants) plus::
+
+    [tune]
+    channels = ["z", "phi", "theta", "psi"]     # which channels' gains move
+    gains = ["lambda", "alpha"]                 # which gains ("c" too, if wanted)
+    steps = 60                                  # optimiser iterations (early stop on plateau)
+    optimizer = "adam"                          # any optax optimiser by name: adam, sgd, adamw, ...
+    learning_rate = 0.1                         # in log-gain units
+    clip = 1.0                                  # global-norm gradient clipping
+    resample = true                             # new training plants every step (else fixed)
+    statistic = "cvar"                          # or "mean"
+    cvar_level = 0.8
+    eps_start = 0.5                             # smooth-law width, annealed to eps_end
+    eps_end = 0.01
+    patience = 15                               # early stop after this many steps without
+    min_improvement = 1e-3                      #   a relative improvement of this much
+    diverged_penalty = 100.0
+    random_search_box = 30.0                    # candidates log-uniform in [g/box, g*box]
+    stability_weight = 0.0                      # hook for the (3.4) margin penalty (issue 6)
+
+    [objective.z]                               # weights per channel and index
+    ITAE = 1.0
+    chattering = 1e-4
+
+    [heldout]                                   # plants nobody tunes on
+    samples = 256
+    seed = 99
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+import tomllib
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .closed_loop import cast, ensure_precision, rollout, simulate_batch, variant_keys
+from .errors import ConfigError
+from .params import Params, get, with_values
+from .sampling import variant_table
+from .spec import SweepSpec, parse_spec, public_key
+from .state import CHANNELS
+
+TERMS = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "effort", "peak_u", "chattering")
+GAIN_NAMES = {"lambda": "lam", "alpha": "alpha", "c": "c"}
+TUNE_DEFAULTS = dict(channels=list(CHANNELS), gains=["lambda", "alpha"], steps=60,
+                     optimizer="adam", learning_rate=0.1, clip=1.0, resample=True,
+                     statistic="cvar", cvar_level=0.8, eps_start=0.5, eps_end=0.01,
+                     patience=15, min_improvement=1e-3, diverged_penalty=100.0,
+                     random_search_box=30.0, stability_weight=0.0)
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """A parsed tuning spec: the training-plant sweep, the tuner's options, the weights."""
+
+    sweep: SweepSpec
+    options: dict
+    weights: dict            # channel -> {term: weight}
+    heldout_samples: int
+    heldout_seed: int
+
+    @property
+    def keys(self) -> list[str]:
+        """Canonical dotted keys of the tuned gains, e.g. ``gains.z.lam``."""
+        return [f"gains.{ch}.{GAIN_NAMES[g]}" for ch in self.options["channels"]
+                for g in self.options["gains"]]
+
+
+def load_tune_spec(path: str) -> TuneSpec:
+    """Read and validate a tuning spec; errors name the offending key."""
+    try:
+        with open(path, "rb") as fh:
+            raw = tomllib.load(fh)
+    except OSError as exc:
+        raise ConfigError(path, f"cannot read: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path, f"not valid TOML: {exc}") from None
+    return parse_tune_spec(raw, path)
+
+
+def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
+    raw = dict(raw)
+    tune = dict(raw.pop("tune", {}))
+    objective = raw.pop("objective", {})
+    heldout = raw.pop("heldout", {})
+    name = os.path.basename(path)
+    unknown = set(tune) - set(TUNE_DEFAULTS)
+    if unknown:
+        raise ConfigError(f"{name}: [tune] {sorted(unknown)[0]}",
+                          f"unknown key; allowed: {', '.join(TUNE_DEFAULTS)}")
+    options = {**TUNE_DEFAULTS, **tune}
+    for ch in options["channels"]:
+        if ch not in CHANNELS:
+            raise ConfigError(f"{name}: [tune] channels", f"unknown channel {ch!r}; allowed: {', '.join(CHANNELS)}")
+    for g in options["gains"]:
+        if g not in GAIN_NAMES:
+            raise ConfigError(f"{name}: [tune] gains", f"unknown gain {g!r}; allowed: {', '.join(GAIN_NAMES)}")
+    if options["statistic"] not in ("mean", "cvar"):
+        raise ConfigError(f"{name}: [tune] statistic", f"unknown value {options['statistic']!r}; allowed: mean, cvar")
+    if not 0 <= options["cvar_level"] < 1:
+        raise ConfigError(f"{name}: [tune] cvar_level", f"value {options['cvar_level']} out of range; allowed: [0, 1)")
+    if not hasattr(optax, options["optimizer"]):
+        raise ConfigError(f"{name}: [tune] optimizer", f"unknown optax optimiser {options['optimizer']!r}")
+    for k in ("steps", "patience"):
+        if not isinstance(options[k], int) or options[k] < 1:
+            raise ConfigError(f"{name}: [tune] {k}", f"value {options[k]!r} out of range; allowed: integer >= 1")
+    for k in ("learning_rate", "clip", "eps_start", "eps_end", "random_search_box"):
+        if not (isinstance(options[k], (int, float)) and options[k] > 0):
+            raise ConfigError(f"{name}: [tune] {k}", f"value {options[k]!r} out of range; allowed: > 0")
+    weights = {}
+    for ch, terms in objective.items():
+        if ch not in CHANNELS or not isinstance(terms, dict):
+            raise ConfigError(f"{name}: [objective.{ch}]", f"unknown channel; allowed: {', '.join(CHANNELS)}")
+        for term, w in terms.items():
+            if term not in TERMS:
+                raise ConfigError(f"{name}: [objective.{ch}] {term}", f"unknown index; allowed: {', '.join(TERMS)}")
+            if not isinstance(w, (int, float)) or w < 0:
+                raise ConfigError(f"{name}: [objective.{ch}] {term}", f"weight {w!r} out of range; allowed: >= 0")
+        weights[ch] = {t: float(w) for t, w in terms.items()}
+    if not weights:
+        raise ConfigError(f"{name}: [objective]", "empty: give at least one weight, e.g. [objective.z] ITAE = 1")
+    for k in set(heldout) - {"samples", "seed"}:
+        raise ConfigError(f"{name}: [heldout] {k}", "unknown key; allowed: samples, seed")
+    sweep = parse_spec(raw, path)
+    if not sweep.mc:
+        raise ConfigError(f"{name}: [montecarlo]", "a tuning spec needs training plants ([montecarlo.fields])")
+    return TuneSpec(sweep=sweep, options=options, weights=weights,
+                    heldout_samples=int(heldout.get("samples", 256)),
+                    heldout_seed=int(heldout.get("seed", sweep.seed + 1)))
+
+
+# ----------------------------------------------------------------------------- objective
+def plant_objective(result, weights: dict, diverged_penalty: float):
+    """J of one plant (or of a batch, elementwise) from a rollout :class:`Result`."""
+    total = 0.0
+    for ch, terms in weights.items():
+        m = getattr(result.metrics, ch)
+        for term, w in terms.items():
+            total = total + w * getattr(m, term)
+    return total + jnp.where(result.diverged, diverged_penalty, 0.0)
+
+
+def robust_statistic(values, statistic: str, level: float):
+    """Mean, or CVaR at ``level`` (mean of the worst ceil((1 - level) n) values)."""
+    if statistic == "mean":
+        return jnp.mean(values)
+    n = values.shape[0]
+    k = max(1, int(math.ceil((1.0 - level) * n)))
+    return jnp.mean(jnp.sort(values)[n - k:])
+
+
+def make_objective(spec: TuneSpec, settings):
+    """``f(log_gains, plant_overrides, eps) -> robust objective`` (pure, differentiable).
+
+    Args:
+        log_gains: (G,) natural logs of the tuned gains in the order of ``spec.keys``.
+        plant_overrides: dict of dotted plant keys -> (B,) arrays.
+        eps: smooth-law width (used only when ``settings.smooth``).
+    """
+    base = cast(spec.sweep.base, settings)
+    keys = spec.keys
+    opts = spec.options
+
+    def one(ov, log_gains, eps, key):
+        values = {k: jnp.exp(log_gains[i]) for i, k in enumerate(keys)}
+        values.update(ov)
+        values["eps"] = eps
+        return plant_objective(rollout(with_values(base, values), settings, key), spec.weights,
+                               opts["diverged_penalty"])
+
+    def objective(log_gains, plant_overrides, eps):
+        n = len(next(iter(plant_overrides.values())))
+        keys_ = variant_keys(spec.sweep.seed, np.arange(n))
+        per_plant = jax.vmap(one, in_axes=(0, None, None, 0))(plant_overrides, log_gains, eps, keys_)
+        return robust_statistic(per_plant, opts["statistic"], opts["cvar_level"])
+
+    return objective
+
+
+def draw_plants(spec: TuneSpec, samples: int, seed: int) -> dict:
+    """Training or held-out plants: the spec's Monte Carlo fields with another size/seed."""
+    s = dataclasses.replace(spec.sweep, samples=samples, seed=seed, grid={}, sensitivity=False)
+    table = variant_table(s)
+    return {d.key: table[d.key].to_numpy(float) for d in s.mc}
+
+
+def initial_log_gains(spec: TuneSpec) -> np.ndarray:
+    return np.log(np.array([float(get(spec.sweep.base, k)) for k in spec.keys]))
+
+
+# ----------------------------------------------------------------------------- evaluation
+def evaluate(spec: TuneSpec, gain_sets: np.ndarray, plants: dict, chunk: int = 4096) -> np.ndarray:
+    """Robust objective of each gain set (rows of (S, G) gains) with the TRUE law.
+
+    Every (gain set, plant) pair is one rollout; pairs are run in chunks of ``chunk``.
+    Returns (S,) objective values.
+    """
+    settings = spec.sweep.settings
+    n = len(next(iter(plants.values())))
+    S = gain_sets.shape[0]
+    per = np.empty(S * n)
+    flat_gains = np.repeat(gain_sets, n, axis=0)
+    flat_plants = {k: np.tile(v, S) for k, v in plants.items()}
+    total = S * n
+    for start in range(0, total, chunk):
+        stop = min(start + chunk, total)
+        size = chunk if total > chunk else total
+        idx = np.r_[np.arange(start, stop), np.full(size - (stop - start), stop - 1)]
+        ov = {k: flat_gains[idx, i] for i, k in enumerate(spec.keys)}
+        ov.update({k: v[idx] for k, v in flat_plants.items()})
+        res = simulate_batch(ov, spec.sweep.base, settings, seed=spec.sweep.seed,
+                             variant_index=idx % n)
+        j = np.asarray(plant_objective(res, spec.weights, spec.options["diverged_penalty"]))
+        per[start:stop] = j[:stop - start]
+    per = per.reshape(S, n)
+    return np.array([float(robust_statistic(jnp.asarray(row), spec.options["statistic"],
+                                            spec.options["cvar_level"])) for row in per])
+
+
+def random_search(spec: TuneSpec, candidates: int, plants: dict, seed: int) -> tuple[np.ndarray, float]:
+    """Best of ``candidates`` gain sets drawn log-uniformly in [g0/box, g0*box] (true law)."""
+    rng = np.random.default_rng(seed)
+    g0 = np.exp(initial_log_gains(spec))
+    box = math.log(spec.options["random_search_box"])
+    sets = g0 * np.exp(rng.uniform(-box, box, (candidates, len(g0))))
+    values = evaluate(spec, sets, plants)
+    best = int(np.nanargmin(np.where(np.isfinite(values), values, np.inf)))
+    return sets[best], float(values[best])
+
+
+# ----------------------------------------------------------------------------- the tuner
+@dataclass
+class TuneResult:
+    """Outcome of :func:`tune`: tuned gains, per-iteration history, rollouts used."""
+
+    keys: list
+    gains: np.ndarray
+    history: list           # dicts: step, objective, grad_norm, eps, gains
+    rollouts: int
+    wall_s: float
+
+
+def tune(spec: TuneSpec, progress=print) -> TuneResult:
+    """Run the optimiser (see the module docstring). Deterministic for a fixed spec seed.
+
+    Each iteration takes one gradient step on the smooth-law objective and evaluates the
+    current gains with the TRUE law on the same plants; the result is the iterate with the
+    best true-law objective (the smooth law steers, the true law decides). Both rollouts of
+    an iteration count towards ``rollouts`` (the random-search budget).
+    """
+    opts = spec.options
+    smooth = dataclasses.replace(spec.sweep.settings, smooth=True)
+    true = dataclasses.replace(spec.sweep.settings, smooth=False)
+    ensure_precision(smooth)
+    dtype = jnp.float64 if smooth.x64 else jnp.float32
+    value_and_grad = jax.jit(jax.value_and_grad(make_objective(spec, smooth)))
+    true_objective = jax.jit(make_objective(spec, true))
+    optimiser = optax.chain(optax.clip_by_global_norm(opts["clip"]),
+                            getattr(optax, opts["optimizer"])(opts["learning_rate"]))
+    optimiser = optax.apply_if_finite(optimiser, max_consecutive_errors=5)
+    theta = jnp.asarray(initial_log_gains(spec), dtype)
+    state = optimiser.init(theta)
+    b = spec.sweep.samples
+    fixed = draw_plants(spec, b, spec.sweep.seed)
+    history, best, best_theta, stale = [], math.inf, theta, 0
+    steps = opts["steps"]
+    t0 = time.time()
+    rollouts = 0
+    for k in range(steps):
+        frac = k / max(steps - 1, 1)
+        eps = opts["eps_start"] * (opts["eps_end"] / opts["eps_start"]) ** frac
+        plants = draw_plants(spec, b, spec.sweep.seed + 1000 + k) if opts["resample"] else fixed
+        plants = {key: jnp.asarray(v, dtype) for key, v in plants.items()}
+        value, grad = value_and_grad(theta, plants, jnp.asarray(eps, dtype))
+        true_value = float(true_objective(theta, plants, jnp.asarray(eps, dtype)))
+        rollouts += 2 * b
+        gnorm = float(optax.tree.norm(grad))
+        entry = {"step": k, "objective": float(value), "true_objective": true_value,
+                 "grad_norm": gnorm, "eps": eps, "gains": np.exp(np.asarray(theta)).tolist()}
+        history.append(entry)
+        if progress:
+            gains = ", ".join(f"{public_key(key)[6:]}={g:.4g}" for key, g in zip(spec.keys, entry["gains"]))
+            progress(f"step {k:3d}  smooth {float(value):.5g}  true {true_value:.5g}  "
+                     f"|grad| {gnorm:.3g}  eps {eps:.3g}  {gains}")
+        if math.isfinite(true_value) and true_value < best * (1 - opts["min_improvement"]):
+            best, best_theta, stale = true_value, theta, 0
+        else:
+            stale += 1
+        if stale >= opts["patience"]:
+            if progress:
+                progress(f"early stop: no true-law improvement of {opts['min_improvement']:.0e} "
+                         f"in {stale} steps")
+            break
+        updates, state = optimiser.update(grad, state, theta)
+        theta = optax.apply_updates(theta, updates)
+    return TuneResult(keys=spec.keys, gains=np.exp(np.asarray(best_theta, float)), history=history,
+                      rollouts=rollouts, wall_s=time.time() - t0)
+
+
+# ----------------------------------------------------------------------------- outputs
+def write_gains_toml(keys: list, gains: np.ndarray, path: str, base: Params | None = None) -> None:
+    """``[z] lambda = ...`` for every channel (tuned values, the rest from ``base``)."""
+    base = Params() if base is None else base
+    values = dict(zip(keys, gains))
+    lines = ["# Gains written by `jaxquad tune`; read by `jaxquad simulate --gains FILE` and",
+             "# by sweep specs (gains_file = ...).", ""]
+    for ch in CHANNELS:
+        lines.append(f"[{ch}]")
+        for name, leaf in (("lambda", "lam"), ("alpha", "alpha"), ("c", "c"), ("u_max", "u_max")):
+            key = f"gains.{ch}.{leaf}"
+            v = float(values.get(key, get(base, key)))
+            lines.append(f"{name} = {'inf' if math.isinf(v) else repr(v)}")
+        lines.append("")
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines))
+
+
+def run_tuning(spec: TuneSpec, out: str, progress=print) -> dict:
+    """Tune, compare on held-out plants with the true law, write OUT/ (see the CLI)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    os.makedirs(out, exist_ok=True)
+    result = tune(spec, progress=progress)
+    write_gains_toml(result.keys, result.gains, os.path.join(out, "gains.toml"), spec.sweep.base)
+    # convergence plot
+    h = result.history
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    ax[0].semilogy([e["step"] for e in h], [e["objective"] for e in h], label="smooth law (gradient)")
+    ax[0].semilogy([e["step"] for e in h], [e["true_objective"] for e in h], label="true law")
+    ax[0].set_xlabel("iteration")
+    ax[0].set_ylabel(f"robust objective ({spec.options['statistic']}), training plants")
+    ax[0].legend(fontsize=8)
+    ax[1].semilogy([e["step"] for e in h], [max(e["grad_norm"], 1e-12) for e in h])
+    ax[1].set_xlabel("iteration")
+    ax[1].set_ylabel("gradient norm (log-gains)")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle(f"tuning {spec.sweep.name}: {spec.sweep.settings.law} law", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "convergence.png"), dpi=80)
+    plt.close(fig)
+    # held-out comparison, true law
+    b = spec.sweep.samples
+    train = draw_plants(spec, b, spec.sweep.seed)
+    heldout = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
+    n_same = max(1, result.rollouts // b)         # candidates for the same rollout budget
+    t0 = time.time()
+    rs1, _ = random_search(spec, n_same, train, seed=spec.sweep.seed + 7)
+    rs10, _ = random_search(spec, 10 * n_same, train, seed=spec.sweep.seed + 8)
+    rs_wall = time.time() - t0
+    table_i = np.exp(initial_log_gains(spec))
+    sets = np.stack([table_i, result.gains, rs1, rs10])
+    values = evaluate(spec, sets, heldout)
+    labels = ["initial (spec/Table I) gains", "tuned gains",
+              f"random search, {n_same * b} rollouts", f"random search, {10 * n_same * b} rollouts"]
+    summary = {"labels": labels, "heldout_objective": values.tolist(),
+               "reduction_vs_initial": (1 - values / values[0]).tolist(),
+               "rollouts": [0, result.rollouts, n_same * b, 10 * n_same * b],
+               "tuner_wall_s": result.wall_s, "random_search_wall_s": rs_wall,
+               "gains": {lab: dict(zip([public_key(k) for k in spec.keys], map(float, g)))
+                         for lab, g in zip(labels, sets)}}
+    write_summary(spec, result, summary, os.path.join(out, "summary.md"))
+    return summary
+
+
+def write_summary(spec: TuneSpec, result: TuneResult, summary: dict, path: str) -> None:
+    s = spec.sweep.settings
+    o = spec.options
+    lines = [f"# Tuning `{spec.sweep.name}`", "", spec.sweep.description, "",
+             "Generated by `jaxquad tune`; do not edit by hand.", "",
+             f"* law `{s.law}`, reference `{s.reference}`, T = {s.T:g} s, dt = {s.dt:g} s, "
+             f"{'float64' if s.x64 else 'float32'}",
+             f"* tuned: {', '.join(public_key(k) for k in spec.keys)} (log space)",
+             f"* objective per plant: " + " + ".join(f"{w:g}*{ch}.{t}" for ch, terms in spec.weights.items()
+                                                      for t, w in terms.items())
+             + f" + {o['diverged_penalty']:g}*diverged; over plants: {o['statistic']}"
+             + (f" at level {o['cvar_level']:g}" if o["statistic"] == "cvar" else ""),
+             f"* training: {spec.sweep.samples} plants per step ({'resampled' if o['resample'] else 'fixed'}), "
+             f"optax {o['optimizer']} lr {o['learning_rate']:g}, clip {o['clip']:g}, smooth law eps "
+             f"{o['eps_start']:g} -> {o['eps_end']:g}; {len(result.history)} iterations, "
+             f"{result.rollouts} rollouts (forward + backward), {result.wall_s:.0f} s",
+             f"* held-out: {spec.heldout_samples} plants (seed {spec.heldout_seed}), TRUE law; random "
+             f"search: log-uniform in [g/{o['random_search_box']:g}, g*{o['random_search_box']:g}] "
+             f"around the initial gains, best on the training plants, {summary['random_search_wall_s']:.0f} s",
+             "", "| gains | held-out robust objective | reduction vs initial | rollouts |",
+             "|---|---|---|---|"]
+    for lab, v, r, n in zip(summary["labels"], summary["heldout_objective"],
+                            summary["reduction_vs_initial"], summary["rollouts"]):
+        lines.append(f"| {lab} | {v:.5g} | {r:.1%} | {n} |")
+    lines += ["", "## Gains", "", "| gain | " + " | ".join(summary["labels"]) + " |",
+              "|---|" + "---|" * len(summary["labels"])]
+    for k in spec.keys:
+        pk = public_key(k)
+        lines.append(f"| {pk} | " + " | ".join(f"{summary['gains'][lab][pk]:.4g}" for lab in summary["labels"]) + " |")
+    lines += ["", "![convergence](convergence.png)", ""]
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines))

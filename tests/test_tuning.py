@@ -1,0 +1,93 @@
+"""Tuning: gradients against finite differences, vmap of gradients, NaN-free at sigma = 0,
+and a small run that lowers the objective reproducibly."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxquad.errors import ConfigError
+from jaxquad.tuning import (draw_plants, evaluate, initial_log_gains, make_objective,
+                            parse_tune_spec, tune)
+
+
+def _spec(**over):
+    raw = {"law": "equivalent", "reference": "attitude", "T": 0.3, "dt": 1e-3, "x64": True,
+           "seed": 3,
+           "tune": {"channels": ["z", "phi"], "gains": ["lambda", "alpha"], "steps": 6,
+                    "learning_rate": 0.2, "statistic": "mean", "eps_start": 0.05, "eps_end": 0.01,
+                    "patience": 6},
+           "objective": {"z": {"ITAE": 1.0, "ISE": 1.0}, "phi": {"ITAE": 10.0}},
+           "montecarlo": {"samples": 3, "fields": {
+               "plant.m": {"dist": "uniform", "low": 0.8, "high": 1.2, "relative": True}}},
+           "heldout": {"samples": 4, "seed": 9}}
+    for k, v in over.items():
+        raw[k] = v
+    return parse_tune_spec(raw)
+
+
+def _objective(spec, smooth=True):
+    settings = dataclasses.replace(spec.sweep.settings, smooth=smooth)
+    return make_objective(spec, settings)
+
+
+def test_gradient_matches_central_finite_differences_on_the_smooth_law():
+    spec = _spec()
+    f = _objective(spec)
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
+    theta = jnp.asarray(initial_log_gains(spec))
+    eps = jnp.asarray(0.05)
+    g = jax.grad(f)(theta, plants, eps)
+    h = 1e-5
+    for i in range(theta.shape[0]):
+        e = jnp.zeros_like(theta).at[i].set(h)
+        fd = (f(theta + e, plants, eps) - f(theta - e, plants, eps)) / (2 * h)
+        assert float(g[i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-10), i
+
+
+def test_vmap_of_the_gradient_over_plants_equals_per_plant_gradients():
+    spec = _spec()
+    f = _objective(spec)
+    plants = draw_plants(spec, 3, 1)
+    theta = jnp.asarray(initial_log_gains(spec))
+    eps = jnp.asarray(0.05)
+
+    def per_plant(th, m):
+        return f(th, {"plant.m": m[None]}, eps)
+
+    batched = jax.vmap(jax.grad(per_plant), in_axes=(None, 0))(theta, jnp.asarray(plants["plant.m"]))
+    for i, m in enumerate(plants["plant.m"]):
+        single = jax.grad(per_plant)(theta, jnp.asarray(m))
+        np.testing.assert_allclose(batched[i], single, rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize("smooth", [True, False])
+def test_gradient_is_finite_when_sigma_starts_at_zero(smooth):
+    # hover at the starting altitude, level: e = de = 0, so sigma = 0 in every channel
+    spec = _spec(reference="hover", fixed={"ref.z": 0.0})
+    f = _objective(spec, smooth=smooth)
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
+    g = jax.grad(f)(jnp.asarray(initial_log_gains(spec)), plants, jnp.asarray(0.05))
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_small_tuning_run_lowers_the_true_objective_and_is_reproducible():
+    spec = _spec()
+    a = tune(spec, progress=None)
+    b = tune(spec, progress=None)
+    np.testing.assert_array_equal(a.gains, b.gains)
+    plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    before, after = evaluate(spec, np.stack([np.exp(initial_log_gains(spec)), a.gains]), plants)
+    assert after < before
+    assert a.rollouts == 2 * spec.sweep.samples * len(a.history)
+
+
+def test_bad_tuning_specs_name_the_key():
+    with pytest.raises(ConfigError, match=r"\[tune\] gains: unknown gain 'beta'"):
+        _spec(tune={"gains": ["beta"]})
+    with pytest.raises(ConfigError, match=r"\[objective.z\] ITTE: unknown index"):
+        _spec(objective={"z": {"ITTE": 1.0}})
+    with pytest.raises(ConfigError, match=r"\[tune\] statistic"):
+        _spec(tune={"statistic": "median"})
