@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tomllib
 
 from .errors import ConfigError
 from .indices import INDEX_NAMES
@@ -71,14 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
 def load_gains_file(path: str):
     """Read a gains TOML file into :class:`~jaxquad.params.Gains`."""
     from .params import gains_from_mapping
-    try:
-        with open(path, "rb") as fh:
-            table = tomllib.load(fh)
-    except OSError as exc:
-        raise ConfigError("--gains", f"cannot read {path!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("--gains", f"{path!r} is not valid TOML: {exc}") from None
-    return gains_from_mapping(table)
+    from .spec import read_toml
+    return gains_from_mapping(read_toml(path))
 
 
 def _record_every(n_ctrl: int, target: int = 100_000) -> int:

@@ -256,6 +256,13 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
         # memory ~ (n/b + b) carries instead of n (b = checkpoint_every; sqrt(n) is best).
         @jax.checkpoint
         def block(c, kb):
+            if cfg.truncate_gradient:
+                # Truncated backpropagation: a chattering loop's sensitivities grow without
+                # bound over many samples (measured 1e107 after 1 s under the paper law), so
+                # the gradient follows the gains through each block only, not across blocks.
+                c = c._replace(s=jax.lax.stop_gradient(c.s), w=jax.lax.stop_gradient(c.w),
+                               rotors=jax.lax.stop_gradient(c.rotors),
+                               Wr=jax.lax.stop_gradient(c.Wr))
             return jax.lax.scan(step, c, kb, unroll=cfg.unroll)[0], None
 
         carry, _ = jax.lax.scan(block, carry, ks.reshape(-1, cfg.checkpoint_every))

@@ -35,6 +35,9 @@ class Settings:
         unroll: ``lax.scan`` unroll factor of the control-sample loop (speed only).
         checkpoint_every: for gradients: checkpoint the scan in blocks of this many control
             samples (0: none), so reverse mode stores n/b + b carries instead of n.
+        truncate_gradient: with ``checkpoint_every``: stop gradients of the dynamic state at
+            each block boundary (truncated backpropagation, for chattering loops whose
+            sensitivities explode); the indices still accumulate over the whole run.
         max_distance: failure when |position| exceeds this [m] (SPEC 8).
         disturbance: evaluate the external disturbance (``Params.disturbance``) in the plant.
         noise: add Gaussian measurement noise (``Params.noise``) to the state the controller
@@ -53,6 +56,7 @@ class Settings:
     smooth: bool = False
     unroll: int = 1
     checkpoint_every: int = 0
+    truncate_gradient: bool = False
     max_distance: float = 1000.0
     disturbance: bool = False
     noise: bool = False
@@ -108,6 +112,9 @@ class Settings:
                 self.checkpoint_every and self.n_ctrl % self.checkpoint_every):
             raise ConfigError("settings.checkpoint_every", f"value {self.checkpoint_every!r} must "
                               f"be 0 or an integer dividing the {self.n_ctrl} control samples")
+        if self.truncate_gradient and not self.checkpoint_every:
+            raise ConfigError("settings.truncate_gradient", "needs checkpoint_every > 0 (the "
+                              "truncation window)")
         if self.record_every and self.n_ctrl % self.record_every:
             raise ConfigError("settings.record_every", f"value {self.record_every} does not "
                               f"divide the {self.n_ctrl} control samples")

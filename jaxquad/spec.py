@@ -63,7 +63,8 @@ from .errors import ConfigError
 from .params import Params, canonical_key, gains_from_mapping, validate, with_values
 from .settings import Settings
 
-SETTINGS_KEYS = ("law", "reference", "T", "dt", "dt_ctrl", "aero_moment", "x64", "checkpoint_every")
+SETTINGS_KEYS = ("law", "reference", "T", "dt", "dt_ctrl", "aero_moment", "x64", "checkpoint_every",
+                 "truncate_gradient")
 TOP_KEYS = {"name", "description", "seed", "chunk", "gains_file", "fixed", "grid",
             "montecarlo", "report", *SETTINGS_KEYS}
 MC_KEYS = {"samples", "sampler", "sensitivity", "fields"}
@@ -176,16 +177,20 @@ def _err(path: str, where: str, message: str) -> ConfigError:
     return ConfigError(f"{os.path.basename(path) or 'spec'}: {where}", message)
 
 
-def load_spec(path: str) -> SweepSpec:
-    """Read and validate a spec file; raise :class:`ConfigError` naming the offending key."""
+def read_toml(path: str) -> dict:
+    """Parse a TOML file; unreadable or invalid files raise :class:`ConfigError`."""
     try:
         with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
+            return tomllib.load(fh)
     except OSError as exc:
         raise ConfigError(path, f"cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, f"not valid TOML: {exc}") from None
-    return parse_spec(raw, path)
+
+
+def load_spec(path: str) -> SweepSpec:
+    """Read and validate a spec file; raise :class:`ConfigError` naming the offending key."""
+    return parse_spec(read_toml(path), path)
 
 
 def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
@@ -206,10 +211,9 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     if "gains_file" in raw:
         gpath = os.path.join(os.path.dirname(path), raw["gains_file"])
         try:
-            with open(gpath, "rb") as fh:
-                base = dataclasses.replace(base, gains=gains_from_mapping(tomllib.load(fh)))
-        except OSError as exc:
-            raise _err(path, "gains_file", f"cannot read {gpath!r}: {exc.strerror}") from None
+            base = dataclasses.replace(base, gains=gains_from_mapping(read_toml(gpath)))
+        except ConfigError as exc:
+            raise _err(path, "gains_file", str(exc)) from None
     fixed = {}
     for key, value in _table(raw, "fixed", path).items():
         ckey = _key(key, path, "[fixed]")

@@ -30,6 +30,8 @@ the training plants) plus::
     min_improvement = 1e-3                      #   a relative improvement of this much
     diverged_penalty = 100.0
     random_search_box = 30.0                    # candidates log-uniform in [g/box, g*box]
+    init_candidates = 0                         # multi-start: begin from the best of this many
+                                                #   random candidates (true law; counted in rollouts)
     stability_weight = 0.0                      # hook for the (3.4) margin penalty (issue 6)
 
     [objective.z]                               # weights per channel and index
@@ -47,7 +49,6 @@ import dataclasses
 import math
 import os
 import time
-import tomllib
 from dataclasses import dataclass
 
 import jax
@@ -59,7 +60,7 @@ from .closed_loop import cast, ensure_precision, rollout, simulate_batch, varian
 from .errors import ConfigError
 from .params import Params, get, with_values
 from .sampling import variant_table
-from .spec import SweepSpec, parse_spec, public_key
+from .spec import SweepSpec, parse_spec, public_key, read_toml
 from .state import CHANNELS
 
 TERMS = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "effort", "peak_u", "chattering")
@@ -68,7 +69,7 @@ TUNE_DEFAULTS = dict(channels=list(CHANNELS), gains=["lambda", "alpha"], steps=6
                      optimizer="adam", learning_rate=0.1, clip=1.0, resample=True,
                      statistic="cvar", cvar_level=0.8, eps_start=0.5, eps_end=0.01,
                      patience=15, min_improvement=1e-3, diverged_penalty=100.0,
-                     random_search_box=30.0, stability_weight=0.0)
+                     random_search_box=30.0, init_candidates=0, stability_weight=0.0)
 
 
 @dataclass(frozen=True)
@@ -90,14 +91,7 @@ class TuneSpec:
 
 def load_tune_spec(path: str) -> TuneSpec:
     """Read and validate a tuning spec; errors name the offending key."""
-    try:
-        with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
-    except OSError as exc:
-        raise ConfigError(path, f"cannot read: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, f"not valid TOML: {exc}") from None
-    return parse_tune_spec(raw, path)
+    return parse_tune_spec(read_toml(path), path)
 
 
 def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
@@ -119,6 +113,9 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
             raise ConfigError(f"{name}: [tune] gains", f"unknown gain {g!r}; allowed: {', '.join(GAIN_NAMES)}")
     if options["statistic"] not in ("mean", "cvar"):
         raise ConfigError(f"{name}: [tune] statistic", f"unknown value {options['statistic']!r}; allowed: mean, cvar")
+    if not isinstance(options["init_candidates"], int) or options["init_candidates"] < 0:
+        raise ConfigError(f"{name}: [tune] init_candidates", f"value {options['init_candidates']!r} "
+                          "out of range; allowed: integer >= 0")
     if not 0 <= options["cvar_level"] < 1:
         raise ConfigError(f"{name}: [tune] cvar_level", f"value {options['cvar_level']} out of range; allowed: [0, 1)")
     if not hasattr(optax, options["optimizer"]):
@@ -279,15 +276,26 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
     true_objective = jax.jit(make_objective(spec, true))
     optimiser = optax.chain(optax.clip_by_global_norm(opts["clip"]),
                             getattr(optax, opts["optimizer"])(opts["learning_rate"]))
-    optimiser = optax.apply_if_finite(optimiser, max_consecutive_errors=5)
-    theta = jnp.asarray(initial_log_gains(spec), dtype)
-    state = optimiser.init(theta)
+    t0 = time.time()
     b = spec.sweep.samples
     fixed = draw_plants(spec, b, spec.sweep.seed)
-    history, best, best_theta, stale = [], math.inf, theta, 0
-    steps = opts["steps"]
-    t0 = time.time()
+    start = initial_log_gains(spec)
     rollouts = 0
+    if opts["init_candidates"]:
+        # Global first, local next: the candidates and the initial gains compete on the
+        # training plants with the true law; the gradient refines the winner.
+        g, v = random_search(spec, opts["init_candidates"], fixed, seed=spec.sweep.seed + 5)
+        v0 = float(evaluate(spec, np.exp(start)[None], fixed)[0])
+        rollouts += (opts["init_candidates"] + 1) * b
+        if v < v0:
+            start = np.log(g)
+        if progress:
+            progress(f"multi-start: best of {opts['init_candidates']} candidates {v:.5g} vs initial "
+                     f"{v0:.5g}: starting from the {'candidate' if v < v0 else 'initial gains'}")
+    theta = jnp.asarray(start, dtype)
+    state = optimiser.init(theta)
+    history, best, best_theta, stale, skipped = [], math.inf, theta, 0, 0
+    steps = opts["steps"]
     for k in range(steps):
         frac = k / max(steps - 1, 1)
         eps = opts["eps_start"] * (opts["eps_end"] / opts["eps_start"]) ** frac
@@ -297,6 +305,7 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
         true_value = float(true_objective(theta, plants, jnp.asarray(eps, dtype)))
         rollouts += 2 * b
         gnorm = float(optax.tree.norm(grad))
+        finite = math.isfinite(gnorm) and math.isfinite(float(value))
         entry = {"step": k, "objective": float(value), "true_objective": true_value,
                  "grad_norm": gnorm, "eps": eps, "gains": np.exp(np.asarray(theta)).tolist()}
         history.append(entry)
@@ -313,6 +322,11 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
                 progress(f"early stop: no true-law improvement of {opts['min_improvement']:.0e} "
                          f"in {stale} steps")
             break
+        if not finite:          # non-finite guard: skip the step, keep the optimiser state
+            skipped += 1
+            if progress:
+                progress(f"step {k:3d}: non-finite gradient, step skipped ({skipped} so far)")
+            continue
         updates, state = optimiser.update(grad, state, theta)
         theta = optax.apply_updates(theta, updates)
     return TuneResult(keys=spec.keys, gains=np.exp(np.asarray(best_theta, float)), history=history,

@@ -50,3 +50,22 @@ def test_console_script_prints_no_traceback():
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_gains_file_written_by_the_tuner_is_read_by_simulate_and_sweeps(tmp_path, capsys):
+    import numpy as np
+
+    from jaxquad.spec import load_spec
+    from jaxquad.tuning import write_gains_toml
+    path = tmp_path / "gains.toml"
+    write_gains_toml(["gains.z.lam", "gains.phi.alpha"], np.array([22.5, 7.0]), str(path))
+    assert main(["simulate", "--json", *FAST, "--gains", str(path)]) == 0
+    tuned = json.loads(capsys.readouterr().out)
+    main(["simulate", "--json", *FAST])
+    default = json.loads(capsys.readouterr().out)
+    assert tuned["metrics"]["z"]["ISE"] != default["metrics"]["z"]["ISE"]
+    spec = tmp_path / "s.toml"
+    spec.write_text('gains_file = "gains.toml"\n[grid]\n"plant.m" = [0.5]\n')
+    g = load_spec(str(spec)).base.gains
+    assert (g.z.lam, g.phi.alpha, g.theta.lam) == (22.5, 7.0, 15.0)
+    assert main(["simulate", "--gains", str(tmp_path / "missing.toml")]) == 2
