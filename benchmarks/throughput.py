@@ -170,6 +170,9 @@ def main():
     p.add_argument("--T", type=float, default=10.0)
     p.add_argument("--numpy-T", type=float, default=0.5)
     p.add_argument("--numpy-max", type=int, default=100_000)
+    p.add_argument("--large", type=int, default=100_000,
+                   help="from this N on, run only --impl-large (keeps the full table under ~20 min)")
+    p.add_argument("--impl-large", default="jax32,numba,numpy")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--timeout", type=float, default=1800)
     p.add_argument("--out", default=os.path.join(ROOT, "reports", "benchmarks.md"))
@@ -182,7 +185,10 @@ def main():
     args.sizes = [int(float(s)) for s in args.sizes.split(",")]
     results = []
     for n in args.sizes:
-        for impl in args.impl.split(","):
+        impls = args.impl.split(",")
+        if n >= args.large:
+            impls = [i for i in impls if i in args.impl_large.split(",")]
+        for impl in impls:
             if impl == "numpy" and n > args.numpy_max:
                 continue
             T = args.numpy_T if impl == "numpy" else args.T

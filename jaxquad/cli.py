@@ -5,6 +5,7 @@
                      [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
     jaxquad tune FILE [--out OUT]
+    jaxquad stability-table [--out CSV] [--dt 2e-4]
     jaxquad report paper [--out reports/paper]
 
 Bad input exits with status 2 and one line on stderr, no traceback.
@@ -60,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("tune", help="tune gains with optax through the rollout")
     t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
     t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
+
+    c = sub.add_parser("stability-table",
+                       help="regenerate the worst-case contraction table (jaxquad/data/worst_case_r.csv)")
+    c.add_argument("--out", default=None, help="CSV path (default: the shipped table)")
+    c.add_argument("--dt", type=float, default=2e-4, help="integration step of the normalised loop")
 
     r = sub.add_parser("report", help="regenerate a report under reports/")
     r.add_argument("which", choices=["paper"])
@@ -191,6 +197,10 @@ def main(argv=None) -> int:
             return cmd_sweep(args)
         if args.command == "tune":
             return cmd_tune(args)
+        if args.command == "stability-table":
+            from .criteria import TABLE_PATH, write_table
+            print(f"wrote {write_table(args.out or TABLE_PATH, dt=args.dt)}")
+            return 0
         return cmd_report(args)
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)

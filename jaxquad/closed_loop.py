@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import indices as ix
+from . import stability
 from .control import control
 from .dynamics import rk4_step, vector_field
 from .mixer import motor_lag, realised_input, rotor_commands, rpm
@@ -62,6 +63,7 @@ class Carry(NamedTuple):
     acc: Channels                # a ChannelAccumulator per channel
     peak_w: float                # peak rotor speed [rad/s]
     status: Status
+    stab: Channels | None = None # a-posteriori extrema of (3.4), if settings.stability
 
 
 class Trajectory(NamedTuple):
@@ -98,6 +100,26 @@ class Result(NamedTuple):
     final_error: Channels
     final_state: State
     trajectory: Trajectory | None = None
+    stability: Channels | None = None
+
+    def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
+        """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
+
+        Args:
+            gains: the :class:`~jaxquad.params.Gains` the run used (leaves scalar or (N,)).
+            q: the q used where U_M is infinite.
+        """
+        from .stability import condition
+        out = {}
+        for ch in CHANNELS:
+            a = getattr(self.stability, ch)
+            g = getattr(gains, ch)
+            cond = condition(a.max_dh, a.max_dk, a.max_h_over_k, a.min_k, a.max_k, g.lam,
+                             g.alpha, g.u_max, q)
+            out[f"{ch}.cond_holds"] = cond.pop("holds")
+            for k, v in cond.items():
+                out[f"{ch}.{k}"] = v
+        return out
 
     def to_dict(self) -> dict:
         """The ``--json`` layout: plain Python numbers (one vehicle only)."""
@@ -150,7 +172,7 @@ def _check(status: Status, s: State, t, max_distance) -> Status:
                   jnp.where(fails, reason, status.reason).astype(jnp.int32))
 
 
-def _init_carry(params: Params, dtype) -> Carry:
+def _init_carry(params: Params, dtype, with_stability: bool = False) -> Carry:
     zero = jnp.zeros((), dtype)
     m = params.model
     # Motors start at the model's hover speed (Wr = 0); only matters with a motor lag.
@@ -164,6 +186,7 @@ def _init_carry(params: Params, dtype) -> Carry:
         acc=Channels(acc, acc, acc, acc),
         peak_w=zero,
         status=Status(jnp.asarray(False), jnp.asarray(jnp.nan, dtype), jnp.asarray(0, jnp.int32)),
+        stab=Channels(*([stability.init_accumulator(dtype)] * 4)) if with_stability else None,
     )
 
 
@@ -222,6 +245,10 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
     else:
         out = jax.lax.fori_loop(0, cfg.substeps, plant_step, carry)
     out = out._replace(w=_freeze(alive0 & ~out.status.diverged, w_next, carry.w))
+    if cfg.stability:
+        inp0 = realised_input(motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt), params.plant)
+        out = out._replace(stab=stability.update(carry.stab, cfg.law, t0, carry.s, inp0, carry.Wr,
+                                                 params, cfg.reference, cfg.aero_moment, alive0))
     if not record:
         return out, None
     rotors0 = motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt)
@@ -245,7 +272,7 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     """
     cfg = settings
     dtype = jnp.float64 if cfg.x64 else jnp.float32
-    carry = _init_carry(params, dtype)
+    carry = _init_carry(params, dtype, cfg.stability)
     ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
     record = cfg.record_every > 0
     if cfg.noise and key is None:
@@ -293,7 +320,8 @@ def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
     final_error = Channels(*(ri - yi for ri, yi in zip(r_end, y_end)))
     return Result(metrics=metrics, peak_rpm=rpm(carry.peak_w), diverged=carry.status.diverged,
                   t_diverged=carry.status.t_diverged, reason=carry.status.reason,
-                  final_error=final_error, final_state=carry.s, trajectory=traj)
+                  final_error=final_error, final_state=carry.s, trajectory=traj,
+                  stability=carry.stab)
 
 
 # ----------------------------------------------------------------------------- entry points

@@ -140,7 +140,11 @@ def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) ->
     variant = rows["variant"].to_numpy()[pad]
     result = simulate_batch(overrides, spec.base, settings, seed=spec.seed,
                             variant_index=variant, sharding=sharding)
-    cols = {k: v[:n] for k, v in result.columns().items()}
+    cols = result.columns()
+    if settings.stability:
+        gains = with_values(spec.base, {k: np.asarray(v) for k, v in overrides.items()}).gains
+        cols.update(result.stability_columns(gains, settings.stability_q))
+    cols = {k: np.broadcast_to(v, (chunk,))[:n] for k, v in cols.items()}
     cols["reason"] = np.array([REASON_LABELS[int(c)] for c in cols["reason"]])
     out = rows.rename(columns={k: public_key(k) for k in spec.varied}).reset_index(drop=True)
     out["seed"] = spec.seed

@@ -43,6 +43,8 @@ class Settings:
         noise: add Gaussian measurement noise (``Params.noise``) to the state the controller
             sees. Both are static so that the default loop pays nothing for them;
             :func:`~jaxquad.closed_loop.simulate` turns them on when the parameters need them.
+        stability: accumulate the a-posteriori bounds of condition (3.4) in the carry
+            (:mod:`jaxquad.stability`); ``stability_q`` is the q used when U_M is infinite.
     """
 
     T: float = 10.0
@@ -60,6 +62,8 @@ class Settings:
     max_distance: float = 1000.0
     disturbance: bool = False
     noise: bool = False
+    stability: bool = False
+    stability_q: float = 0.5
 
     def __post_init__(self):
         if self.dt_ctrl is None:
@@ -112,6 +116,9 @@ class Settings:
                 self.checkpoint_every and self.n_ctrl % self.checkpoint_every):
             raise ConfigError("settings.checkpoint_every", f"value {self.checkpoint_every!r} must "
                               f"be 0 or an integer dividing the {self.n_ctrl} control samples")
+        if not 0 < self.stability_q < 1:
+            raise ConfigError("settings.stability_q", f"value {self.stability_q!r} is out of range; "
+                              "allowed: 0 < q < 1")
         if self.truncate_gradient and not self.checkpoint_every:
             raise ConfigError("settings.truncate_gradient", "needs checkpoint_every > 0 (the "
                               "truncation window)")

@@ -11,6 +11,7 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
     dt = 1e-3
     seed = 0                       # Monte Carlo sampling and measurement-noise seed
     chunk = 1024                   # variants per compiled call (memory ~ chunk, not N)
+    stability = true               # add condition (3.4) columns: z.cond_holds, z.C, ...
     gains_file = "tuned.toml"      # optional, relative to the spec file
 
     [fixed]                        # overrides for every variant (dotted keys, as --set)
@@ -64,7 +65,7 @@ from .params import Params, canonical_key, gains_from_mapping, validate, with_va
 from .settings import Settings
 
 SETTINGS_KEYS = ("law", "reference", "T", "dt", "dt_ctrl", "aero_moment", "x64", "checkpoint_every",
-                 "truncate_gradient")
+                 "truncate_gradient", "stability", "stability_q")
 TOP_KEYS = {"name", "description", "seed", "chunk", "gains_file", "fixed", "grid",
             "montecarlo", "report", *SETTINGS_KEYS}
 MC_KEYS = {"samples", "sampler", "sensitivity", "fields"}

@@ -259,3 +259,25 @@ def test_sobol_indices_find_the_only_parameter_that_matters(tmp_path):
     assert sob.loc["plant.m", "total"] > 0.9
     assert abs(sob.loc["plant.k4", "total"]) < 1e-6 and abs(sob.loc["plant.k4", "first_order"]) < 1e-6
     assert "Sobol" in open(os.path.join(out, "summary.md")).read()
+
+
+def test_stability_columns_in_a_sweep_table(tmp_path):
+    spec = load_spec(_write(tmp_path, """
+        T = 0.5
+        dt = 1e-3
+        stability = true
+        chunk = 4
+        [grid]
+        "plant.m" = [0.5, 0.6]
+        "gains.phi.alpha" = [5.0, 50.0]
+        """))
+    df = run_sweep(spec, out=str(tmp_path / "st"), devices=1, progress=False, report=False)
+    for ch in ("z", "phi", "theta", "psi"):
+        for col in ("cond_holds", "C", "K_m", "K_M", "q", "U_M", "lambda_margin", "alpha_margin"):
+            assert f"{ch}.{col}" in df.columns
+    nominal = df[df["plant.m"] == 0.5]
+    assert (nominal["z.C"] < 1e-4).all()                    # exact model: h_eff = 0 (float32)
+    assert (df.loc[df["plant.m"] == 0.6, "z.K_m"] - 0.5 / 0.6).abs().max() < 1e-5
+    # alpha enters the margin linearly: K_m alpha / C
+    a = df[(df["plant.m"] == 0.6)].set_index("gains.phi.alpha")["phi.alpha_margin"]
+    assert a.loc[50.0] / a.loc[5.0] == pytest.approx(10.0, rel=1e-5)
