@@ -6,7 +6,7 @@
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
     jaxquad tune FILE [--out OUT]
     jaxquad stability-table [--out CSV] [--dt 2e-4]
-    jaxquad report paper [--out reports/paper]
+    jaxquad report paper|stability [--out reports/<which>]
 
 Bad input exits with status 2 and one line on stderr, no traceback.
 """
@@ -68,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--dt", type=float, default=2e-4, help="integration step of the normalised loop")
 
     r = sub.add_parser("report", help="regenerate a report under reports/")
-    r.add_argument("which", choices=["paper"])
+    r.add_argument("which", choices=["paper", "stability"])
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
     return p
 
@@ -136,6 +136,11 @@ def format_table(out: dict, settings: Settings) -> str:
 
 
 def cmd_report(args) -> int:
+    if args.which == "stability":
+        from .stability_maps import write_report
+        path = write_report(args.out or "reports/stability")
+        print(f"wrote {path}")
+        return 0
     from .report_paper import write_paper_report
     path = write_paper_report(args.out or "reports/paper")
     print(f"wrote {path}")
