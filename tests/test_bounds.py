@@ -55,3 +55,16 @@ def test_exact_model_equivalent_bounds_leave_z_and_psi_free():
     mism = a_priori(with_values(Params(), {"plant.m": np.array([0.5, 0.6])}), "equivalent")["z"]
     assert float(mism["C"][0]) == 0.0 and float(mism["C"][1]) > 0
     assert float(mism["K_m"][1]) == pytest.approx(0.5 / 0.6)
+
+
+def test_every_variant_certified_by_condition_3_4_converges_in_simulation():
+    # property: a sufficient condition is never contradicted (paper law, saturation logic
+    # at the certificate's U_M, the paper's fine step)
+    from jaxquad.settings import Settings
+    from jaxquad.stability_maps import gain_grid
+    df = gain_grid("phi", np.logspace(-1, 2, 6), np.logspace(-1, 3, 6),
+                   Settings(law="paper", T=1.0, dt=1e-4))
+    for cert in ("phi.a_priori", "phi.a_posteriori"):
+        certified = df[cert].to_numpy(bool)
+        assert certified.any(), cert
+        assert df.loc[certified, "phi.converged"].all(), df.loc[certified & ~df["phi.converged"]]
