@@ -142,8 +142,12 @@ def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) ->
                             variant_index=variant, sharding=sharding)
     cols = result.columns()
     if settings.stability:
-        gains = with_values(spec.base, {k: np.asarray(v) for k, v in overrides.items()}).gains
-        cols.update(result.stability_columns(gains, settings.stability_q))
+        from .bounds import a_priori
+        full = with_values(spec.base, {k: np.asarray(v) for k, v in overrides.items()})
+        cols.update(result.stability_columns(full.gains, settings.stability_q))
+        for ch, cond in a_priori(full, settings.law, settings.reference, q=settings.stability_q).items():
+            cols[f"{ch}.apriori.cond_holds"] = cond.pop("holds")
+            cols.update({f"{ch}.apriori.{k}": v for k, v in cond.items()})
     cols = {k: np.broadcast_to(v, (chunk,))[:n] for k, v in cols.items()}
     cols["reason"] = np.array([REASON_LABELS[int(c)] for c in cols["reason"]])
     out = rows.rename(columns={k: public_key(k) for k in spec.varied}).reset_index(drop=True)

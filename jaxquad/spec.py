@@ -11,7 +11,8 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
     dt = 1e-3
     seed = 0                       # Monte Carlo sampling and measurement-noise seed
     chunk = 1024                   # variants per compiled call (memory ~ chunk, not N)
-    stability = true               # add condition (3.4) columns: z.cond_holds, z.C, ...
+    stability = true               # add condition (3.4) columns: a posteriori z.cond_holds, z.C,
+                                   #   z.lambda_margin, ...; a priori z.apriori.cond_holds, ...
     gains_file = "tuned.toml"      # optional, relative to the spec file
 
     [fixed]                        # overrides for every variant (dotted keys, as --set)

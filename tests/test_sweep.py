@@ -274,7 +274,8 @@ def test_stability_columns_in_a_sweep_table(tmp_path):
     df = run_sweep(spec, out=str(tmp_path / "st"), devices=1, progress=False, report=False)
     for ch in ("z", "phi", "theta", "psi"):
         for col in ("cond_holds", "C", "K_m", "K_M", "q", "U_M", "lambda_margin", "alpha_margin"):
-            assert f"{ch}.{col}" in df.columns
+            assert f"{ch}.{col}" in df.columns                  # a posteriori
+            assert f"{ch}.apriori.{col}" in df.columns          # a priori (jaxquad.bounds)
     nominal = df[df["plant.m"] == 0.5]
     assert (nominal["z.C"] < 1e-4).all()                    # exact model: h_eff = 0 (float32)
     assert (df.loc[df["plant.m"] == 0.6, "z.K_m"] - 0.5 / 0.6).abs().max() < 1e-5
