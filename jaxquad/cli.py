@@ -6,7 +6,7 @@
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
     jaxquad tune FILE [--out OUT]
     jaxquad stability-table [--out CSV] [--dt 2e-4]
-    jaxquad report paper|stability [--out reports/<which>]
+    jaxquad report paper|stability|helix [--out reports/<which>]
 
 Bad input exits with status 2 and one line on stderr, no traceback.
 """
@@ -44,7 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a leaf, e.g. plant.m=0.6, gains.z.lambda=40 (repeatable)")
     s.add_argument("--gains", metavar="FILE", help="gains TOML file ([z] lambda=..., alpha=...)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
-    s.add_argument("--plot", metavar="FILE.png", help="save tracking and input plots")
+    s.add_argument("--plot", metavar="FILE.png", help="save tracking and input plots (and, for "
+                   "position references, FILE_path.png: 3D path and per-axis errors)")
+    s.add_argument("--yaw", choices=["constant", "path"], default="constant",
+                   help="position references: yaw set-point")
+    s.add_argument("--start", choices=["trajectory", "rest"], default="trajectory",
+                   help="position references: start on the path or at rest")
 
     w = sub.add_parser("sweep", help="run a sweep spec: results.parquet, summary.md, heatmaps")
     w.add_argument("spec", metavar="FILE", help="sweep spec (TOML), e.g. sweeps/quick.toml")
@@ -68,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--dt", type=float, default=2e-4, help="integration step of the normalised loop")
 
     r = sub.add_parser("report", help="regenerate a report under reports/")
-    r.add_argument("which", choices=["paper", "stability"])
+    r.add_argument("which", choices=["paper", "stability", "helix"])
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
     return p
 
@@ -98,7 +103,8 @@ def cmd_simulate(args) -> int:
     from .params import Params, parse_assignments, with_values
     from .closed_loop import simulate
     settings = Settings(T=args.T, dt=args.dt, dt_ctrl=args.dt_ctrl, law=args.law,
-                        reference=args.reference, aero_moment=args.aero_moment, x64=args.x64)
+                        reference=args.reference, aero_moment=args.aero_moment, x64=args.x64,
+                        yaw=args.yaw, start=args.start)
     params = Params()
     if args.gains:
         params = dataclasses.replace(params, gains=load_gains_file(args.gains))
@@ -131,11 +137,20 @@ def format_table(out: dict, settings: Settings) -> str:
                      + f"{out['final_error'][ch]:>13.4g}")
     status = "DIVERGED at t = %.4g s (%s)" % (out["t_diverged"], out["reason"]) \
         if out["diverged"] else "did not diverge"
+    for ax, m in out.get("position_metrics", {}).items():
+        lines.append(f"{ax:<8}" + "".join(f"{m[n]:>13.5g}" if n in m else f"{'-':>13}" for n in names))
+    if "tilt_limited" in out:
+        lines.append(f"tilt limit active for {out['tilt_limited_time']:.3g} s"
+                     + (" (FLAGGED: the path needs more tilt than allowed)" if out["tilt_limited"] else ""))
     lines.append(f"peak rotor speed {out['peak_rpm']:.0f} rpm; {status}")
     return "\n".join(lines)
 
 
 def cmd_report(args) -> int:
+    if args.which == "helix":
+        from .report_helix import write_helix_report
+        print(f"wrote {write_helix_report(args.out or 'reports/helix')}")
+        return 0
     if args.which == "stability":
         from .stability_maps import write_report
         path = write_report(args.out or "reports/stability")

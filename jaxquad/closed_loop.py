@@ -31,7 +31,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import indices as ix
-from . import stability
+from . import outer_loop, stability, trajectory
+from .outer_loop import FilterState
+from .trajectory import Path
 from .control import control
 from .dynamics import rk4_step, vector_field
 from .mixer import motor_lag, realised_input, rotor_commands, rpm
@@ -42,7 +44,7 @@ from .state import CHANNELS, Channels, Rotors, State, channel_outputs
 
 #: Failure reasons (``Result.reason``).
 REASONS = {0: "none", 1: "non-finite state", 2: "angle bound |phi| or |theta| >= pi/2",
-           3: "distance from origin above bound"}
+           3: "distance from origin above bound", 4: "position error above bound"}
 
 
 class Status(NamedTuple):
@@ -64,6 +66,8 @@ class Carry(NamedTuple):
     peak_w: float                # peak rotor speed [rad/s]
     status: Status
     stab: Channels | None = None # a-posteriori extrema of (3.4), if settings.stability
+    outer: tuple | None = None   # position references: (FilterState, (x, y) accumulators,
+                                 #   time with the tilt limit active [s])
 
 
 class Trajectory(NamedTuple):
@@ -79,6 +83,7 @@ class Trajectory(NamedTuple):
     u: Channels
     sigma: Channels
     w: Rotors
+    path: Path | None = None      # position references: the path p_ref(t) [m]
 
 
 class Result(NamedTuple):
@@ -101,6 +106,9 @@ class Result(NamedTuple):
     final_state: State
     trajectory: Trajectory | None = None
     stability: Channels | None = None
+    position_metrics: tuple | None = None   # (x, y) ChannelIndices for position references
+    tilt_limited: bool | None = None        # the angle set-points hit the tilt limit
+    tilt_limited_time: float | None = None  # for this long [s]
 
     def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
         """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
@@ -133,7 +141,17 @@ class Result(NamedTuple):
             "t_diverged": None if math.isnan(t_div) else t_div,
             "reason": REASONS[int(self.reason)],
             "final_error": {ch: float(getattr(self.final_error, ch)) for ch in CHANNELS},
+            **self._position_dict(),
         }
+
+    def _position_dict(self) -> dict:
+        if self.position_metrics is None:
+            return {}
+        return {"position_metrics": {ax: {name: float(getattr(m, name)) for name in ix.INDEX_NAMES
+                                          if name not in ("effort", "peak_u", "chattering", "chatter_hz")}
+                                     for ax, m in zip(("x", "y"), self.position_metrics)},
+                "tilt_limited": bool(self.tilt_limited),
+                "tilt_limited_time": float(self.tilt_limited_time)}
 
     def columns(self) -> dict[str, np.ndarray]:
         """Flat table columns: ``z.ISE``, ``phi.IAE``, ..., ``peak_rpm``, ``diverged``, ..."""
@@ -148,6 +166,12 @@ class Result(NamedTuple):
         out["reason"] = np.asarray(self.reason)
         for ch in CHANNELS:
             out[f"{ch}.final_error"] = np.asarray(getattr(self.final_error, ch))
+        if self.position_metrics is not None:
+            for ax, m in zip(("x", "y"), self.position_metrics):
+                for name in ("ISE", "IAE", "ITSE", "ITAE", "MSE"):
+                    out[f"{ax}.{name}"] = np.asarray(getattr(m, name))
+            out["tilt_limited"] = np.asarray(self.tilt_limited)
+            out["tilt_limited_time"] = np.asarray(self.tilt_limited_time)
         return out
 
 
@@ -172,14 +196,30 @@ def _check(status: Status, s: State, t, max_distance) -> Status:
                   jnp.where(fails, reason, status.reason).astype(jnp.int32))
 
 
-def _init_carry(params: Params, dtype, with_stability: bool = False) -> Carry:
+def _initial_state(params: Params, cfg: Settings, dtype) -> State:
+    """``Params.init``, plus the path's start and velocity for position references."""
+    s0 = jax.tree.map(lambda v: jnp.asarray(v, dtype), params.init)
+    if not cfg.position or cfg.start == "rest":
+        return s0
+    p, dp, _ = trajectory.with_derivatives(cfg.reference, jnp.zeros((), dtype), params.ref)
+    return s0._replace(x=s0.x + p.x, y=s0.y + p.y, z=s0.z + p.z,
+                       dx=s0.dx + dp.x, dy=s0.dy + dp.y, dz=s0.dz + dp.z)
+
+
+def _init_carry(params: Params, dtype, with_stability: bool = False,
+                cfg: Settings | None = None) -> Carry:
     zero = jnp.zeros((), dtype)
     m = params.model
     # Motors start at the model's hover speed (Wr = 0); only matters with a motor lag.
     hover = jnp.sqrt(m.m * m.g / (4.0 * m.b)).astype(dtype)
     acc = ix.init_channel(dtype)
+    outer = None
+    if cfg is not None and cfg.position:
+        outer = (FilterState(zero, zero, zero, zero), (acc, acc), zero)
     return Carry(
-        s=jax.tree.map(lambda v: jnp.asarray(v, dtype), params.init),
+        s=_initial_state(params, cfg, dtype) if cfg is not None else
+        jax.tree.map(lambda v: jnp.asarray(v, dtype), params.init),
+        outer=outer,
         w=Channels(zero, zero, zero, zero),
         rotors=Rotors(hover, hover, hover, hover),
         Wr=zero,
@@ -202,19 +242,51 @@ def measured_state(s: State, k, params: Params, cfg: Settings, key) -> State:
     return State(*(si + std * z[i] for i, (si, std) in enumerate(zip(s, params.noise))))
 
 
+def _outer_loop(carry: Carry, seen: State, t0, dt_c, params: Params, cfg: Settings):
+    """Inner-loop references from the position reference (module :mod:`jaxquad.outer_loop`).
+
+    Returns (r, dr, ddr) for the channels z, phi, theta, psi and (next filter state, whether
+    the tilt limit clipped the set-points at this sample).
+    """
+    o = params.outer
+    p, dp, ddp = trajectory.with_derivatives(cfg.reference, t0, params.ref)
+    if cfg.yaw == "path":
+        def heading(tt):
+            _, v, _ = trajectory.with_derivatives(cfg.reference, tt, params.ref)
+            return jnp.arctan2(v.y, v.x)
+        (psi_d, dpsi_d), (_, ddpsi_d) = jax.jvp(lambda tt: jax.jvp(heading, (tt,), (jnp.ones_like(tt),)),
+                                                (t0,), (jnp.ones_like(t0),))
+    else:
+        psi_d = dpsi_d = ddpsi_d = jnp.zeros_like(t0)
+    ax, ay, az = outer_loop.commanded_acceleration(p, dp, ddp, seen, o, params.model)
+    phi_raw, theta_raw, _ = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
+    limited = (jnp.abs(phi_raw) > o.tilt_max) | (jnp.abs(theta_raw) > o.tilt_max)
+    phi_d = jnp.clip(phi_raw, -o.tilt_max, o.tilt_max)
+    theta_d = jnp.clip(theta_raw, -o.tilt_max, o.tilt_max)
+    f = carry.outer[0]
+    nxt, (ddphi, ddtheta) = outer_loop.filter_step(f, phi_d, theta_d, o.wn, o.zeta, dt_c)
+    r = Channels(p.z, f.phi, f.theta, psi_d)
+    dr = Channels(dp.z, f.dphi, f.dtheta, dpsi_d)
+    ddr = Channels(ddp.z, ddphi, ddtheta, ddpsi_d)
+    return r, dr, ddr, (nxt, limited)
+
+
 def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool, key=None):
     """Advance one control interval (steps 1-4 of the module docstring)."""
     dtype = carry.s.x.dtype
     dt_c = jnp.asarray(cfg.dt_ctrl, dtype)
     dt = jnp.asarray(cfg.dt, dtype)
     t0 = k.astype(dtype) * dt_c
-    r, dr, ddr = with_derivatives(cfg.reference, t0, params.ref)
     seen = measured_state(carry.s, k, params, cfg, key)
+    if cfg.position:
+        r, dr, ddr, outer_next = _outer_loop(carry, seen, t0, dt_c, params, cfg)
+    else:
+        r, dr, ddr = with_derivatives(cfg.reference, t0, params.ref)
     u_cmd, w_next, sigma = control(cfg.law, seen, carry.Wr, r, dr, ddr, carry.w,
                                    params.gains, params.model, dt_c, cfg.aero_moment,
                                    cfg.smooth, params.eps)
     w_cmd = rotor_commands(u_cmd, params.model, params.plant.w_max)
-    ref_fn = REFERENCES[cfg.reference]
+    ref_fn = None if cfg.position else REFERENCES[cfg.reference]
     disturbance = params.disturbance if cfg.disturbance else None
 
     def plant_step(j, c: Carry) -> Carry:
@@ -223,10 +295,18 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
         # step produces: a mask that depends on the new state would make XLA recompute the
         # whole RK4 step inside every output's fusion (measured 25x slower).
         c = c._replace(status=_check(c.status, c.s, t, cfg.max_distance))
+        if cfg.position:
+            path = trajectory.POSITION_REFERENCES[cfg.reference](t, params.ref)
+            ex, ey, ez = path.x - c.s.x, path.y - c.s.y, path.z - c.s.z
+            far = ex * ex + ey * ey + ez * ez > cfg.max_position_error ** 2
+            fails = ~c.status.diverged & far
+            c = c._replace(status=Status(c.status.diverged | fails,
+                                         jnp.where(fails, t, c.status.t_diverged),
+                                         jnp.where(fails, 4, c.status.reason).astype(jnp.int32)))
         alive = ~c.status.diverged
         rotors = motor_lag(c.rotors, w_cmd, params.plant.tau_motor, dt)
         inp = realised_input(rotors, params.plant)
-        rj = r if cfg.substeps == 1 else ref_fn(t, params.ref)
+        rj = r if (cfg.substeps == 1 or cfg.position) else ref_fn(t, params.ref)
         y, _ = channel_outputs(c.s)
         u = Channels(inp.u1, inp.u2, inp.u3, inp.u4)
         acc = Channels(*(ix.update_channel(a, ri - yi, ui, t, dt, alive)
@@ -234,10 +314,15 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
         s_new = rk4_step(vector_field, t, c.s, inp, params.plant, dt, cfg.aero_moment,
                          disturbance)
         peak = jnp.maximum(jnp.maximum(rotors.w1, rotors.w2), jnp.maximum(rotors.w3, rotors.w4))
+        outer = c.outer
+        if cfg.position:
+            zero = jnp.zeros_like(ex)
+            pacc = tuple(ix.update_channel(a, e, zero, t, dt, alive) for a, e in zip(c.outer[1], (ex, ey)))
+            outer = (c.outer[0], pacc, c.outer[2])
         return Carry(s=_freeze(alive, s_new, c.s), w=c.w, rotors=_freeze(alive, rotors, c.rotors),
                      Wr=jnp.where(alive, inp.Wr, c.Wr), acc=acc,
                      peak_w=jnp.where(alive, jnp.maximum(c.peak_w, peak), c.peak_w),
-                     status=c.status)
+                     status=c.status, stab=c.stab, outer=outer)
 
     alive0 = ~carry.status.diverged
     if cfg.substeps == 1:
@@ -245,6 +330,11 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
     else:
         out = jax.lax.fori_loop(0, cfg.substeps, plant_step, carry)
     out = out._replace(w=_freeze(alive0 & ~out.status.diverged, w_next, carry.w))
+    if cfg.position:
+        filt, limited = outer_next
+        keep = alive0 & ~out.status.diverged
+        out = out._replace(outer=(_freeze(keep, filt, carry.outer[0]), out.outer[1],
+                                  out.outer[2] + jnp.where(keep & limited, dt_c, 0.0)))
     if cfg.stability:
         inp0 = realised_input(motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt), params.plant)
         out = out._replace(stab=stability.update(carry.stab, cfg.law, t0, carry.s, inp0, carry.Wr,
@@ -253,8 +343,9 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
         return out, None
     rotors0 = motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt)
     inp0 = realised_input(rotors0, params.plant)
+    path = trajectory.POSITION_REFERENCES[cfg.reference](t0, params.ref) if cfg.position else None
     rec = Trajectory(t=t0, s=carry.s, r=r, u=Channels(inp0.u1, inp0.u2, inp0.u3, inp0.u4),
-                     sigma=sigma, w=rotors0)
+                     sigma=sigma, w=rotors0, path=path)
     return out, rec
 
 
@@ -272,7 +363,7 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     """
     cfg = settings
     dtype = jnp.float64 if cfg.x64 else jnp.float32
-    carry = _init_carry(params, dtype, cfg.stability)
+    carry = _init_carry(params, dtype, cfg.stability, cfg)
     ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
     record = cfg.record_every > 0
     if cfg.noise and key is None:
@@ -315,13 +406,21 @@ def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
     metrics = Channels(*(ix.finalize_channel(a, T) for a in carry.acc))
     t_end = jnp.where(carry.status.diverged, carry.status.t_diverged,
                       jnp.asarray(T, carry.s.x.dtype))
-    r_end = REFERENCES[cfg.reference](t_end, params.ref)
     y_end, _ = channel_outputs(carry.s)
+    extra = {}
+    if cfg.position:
+        f = carry.outer[0]
+        path = trajectory.POSITION_REFERENCES[cfg.reference](t_end, params.ref)
+        r_end = Channels(path.z, f.phi, f.theta, 0.0 * f.phi)
+        extra = dict(position_metrics=tuple(ix.finalize_channel(a, T) for a in carry.outer[1]),
+                     tilt_limited=carry.outer[2] > 0, tilt_limited_time=carry.outer[2])
+    else:
+        r_end = REFERENCES[cfg.reference](t_end, params.ref)
     final_error = Channels(*(ri - yi for ri, yi in zip(r_end, y_end)))
     return Result(metrics=metrics, peak_rpm=rpm(carry.peak_w), diverged=carry.status.diverged,
                   t_diverged=carry.status.t_diverged, reason=carry.status.reason,
                   final_error=final_error, final_state=carry.s, trajectory=traj,
-                  stability=carry.stab)
+                  stability=carry.stab, **extra)
 
 
 # ----------------------------------------------------------------------------- entry points

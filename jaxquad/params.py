@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import jax
 import numpy as np
@@ -112,15 +112,51 @@ class Gains:
     psi: ChannelGains = field(default_factory=lambda: ChannelGains(5.0, 1.0))
 
 
+class Point(NamedTuple):
+    """A waypoint [m]."""
+
+    x: Any = 0.0
+    y: Any = 0.0
+    z: Any = 0.0
+
+
 @_pytree
 @dataclass(frozen=True)
 class RefParams:
-    """Constant set-points of the ``step`` reference [m, rad]; ``hover`` uses z only."""
+    """Reference leaves. ``step``: constant set-points z [m], phi, theta, psi [rad] (``hover``
+    uses z only). ``oblique-helix-v``: drift speed v [m/s]. ``waypoints``: wp0..wp3 [m] and
+    the duration of each leg leg_T [s]."""
 
     z: Any = 1.0
     phi: Any = 0.1
     theta: Any = 0.1
     psi: Any = 0.1
+    v: Any = 1.0
+    wp0: Point = field(default_factory=lambda: Point(0.0, 0.0, 1.0))
+    wp1: Point = field(default_factory=lambda: Point(3.0, 0.0, 2.0))
+    wp2: Point = field(default_factory=lambda: Point(3.0, 3.0, 3.0))
+    wp3: Point = field(default_factory=lambda: Point(0.0, 3.0, 2.0))
+    leg_T: Any = 3.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class OuterGains:
+    """Outer position loop (position references only; :mod:`jaxquad.outer_loop`).
+
+    Attributes:
+        kp_xy [1/s^2], kd_xy [1/s]: PD gains on horizontal position; kp_z, kd_z: on altitude
+        (for the commanded vertical acceleration of the inversion). tilt_max [rad]: limit of
+        the angle set-points. wn [rad/s], zeta: command filter of the set-points.
+    """
+
+    kp_xy: Any = 4.0
+    kd_xy: Any = 4.0
+    kp_z: Any = 4.0
+    kd_z: Any = 4.0
+    tilt_max: Any = 0.6
+    wn: Any = 30.0
+    zeta: Any = 1.0
 
 
 @_pytree
@@ -163,6 +199,7 @@ class Params:
     init: State = field(default_factory=State)
     disturbance: Disturbance = field(default_factory=Disturbance)
     noise: State = field(default_factory=State)
+    outer: OuterGains = field(default_factory=OuterGains)
     eps: Any = 0.05
 
 
@@ -197,6 +234,11 @@ _RANGES: dict[str, tuple[Callable, str, bool]] = {
     "u_max": (_positive, "> 0 (inf = no saturation logic)", True),
     "eps": (_positive, "> 0", False),
     "freq": (_non_negative, ">= 0", False),
+    **{k: (_non_negative, ">= 0", False) for k in ("kp_xy", "kd_xy", "kp_z", "kd_z")},
+    "tilt_max": (lambda v: (v > 0) & (v < 1.5707963), "in (0, pi/2)", False),
+    "wn": (_positive, "> 0", False),
+    "zeta": (_positive, "> 0", False),
+    "leg_T": (_positive, "> 0", False),
 }
 #: Ranges that depend on the group, not only on the last name (noise std is not a state).
 _GROUP_RANGES = {"noise": (_non_negative, ">= 0", False)}

@@ -35,8 +35,39 @@ def plot_input(ax, traj, channel: str, label: str | None = None):
     ax.grid(alpha=0.3)
 
 
+def plot_path(traj, path: str, title: str = "") -> None:
+    """Position references: 3D path (reference and flown) and the per-axis errors."""
+    t = np.asarray(traj.t)
+    ref = [np.asarray(v) for v in traj.path]
+    flown = [np.asarray(traj.s.x), np.asarray(traj.s.y), np.asarray(traj.s.z)]
+    fig = plt.figure(figsize=(13, 5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.plot(*ref, "k--", lw=1.0, label="reference")
+    ax.plot(*flown, lw=1.2, label="flown")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=8)
+    ax2 = fig.add_subplot(1, 2, 2)
+    for name, r, f in zip("xyz", ref, flown):
+        ax2.plot(t, r - f, lw=1.0, label=f"e_{name} = {name}_ref - {name}")
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("position error [m]")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
 def plot_rollout(traj, path: str, title: str = "") -> None:
-    """Save a 2x4 figure: tracking of z, phi, theta, psi (top) and u1..u4 (bottom)."""
+    """Save a 2x4 figure: tracking of z, phi, theta, psi (top) and u1..u4 (bottom); for a
+    position reference also ``<path>_path.png`` (3D path and per-axis errors)."""
+    if getattr(traj, "path", None) is not None:
+        stem, ext = path.rsplit(".", 1) if "." in path else (path, "png")
+        plot_path(traj, f"{stem}_path.{ext}", title)
     fig, axes = plt.subplots(2, 4, figsize=(16, 6.5))
     for i, ch in enumerate(CHANNELS):
         plot_tracking(axes[0, i], traj, ch)

@@ -41,7 +41,22 @@ def step(t, ref: RefParams) -> Channels:
                     psi=ref.psi + zero)
 
 
-REFERENCES: dict[str, Callable] = {"attitude": attitude, "hover": hover, "step": step}
+def helix_literal(t, ref: RefParams) -> Channels:
+    """Eq 3.18 as printed: metres fed to *angle* references (phi_d = 4 sin t, psi_d = 5 cos t,
+    z_d = 2 + t). Leaves the angle bounds (2.1) at once: a labelled reproduction only."""
+    zero = 0.0 * t
+    return Channels(z=2.0 + t, phi=4.0 * jnp.sin(t), theta=zero, psi=5.0 * jnp.cos(t))
+
+
+def oblique_helix_literal(t, ref: RefParams) -> Channels:
+    """Eq 3.19 as printed: theta_d = 5 t, psi_d = 5 cos t, z_d = t (leaves (2.1))."""
+    zero = 0.0 * t
+    return Channels(z=t, phi=zero, theta=5.0 * t, psi=5.0 * jnp.cos(t))
+
+
+REFERENCES: dict[str, Callable] = {"attitude": attitude, "hover": hover, "step": step,
+                                   "helix-literal": helix_literal,
+                                   "oblique-helix-literal": oblique_helix_literal}
 
 
 def with_derivatives(kind: str, t, ref: RefParams):

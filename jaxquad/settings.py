@@ -12,7 +12,9 @@ from dataclasses import dataclass
 from .errors import ConfigError
 
 LAWS = ("equivalent", "paper")
-REFERENCES = ("attitude", "hover", "step")
+ANGLE_REFERENCES = ("attitude", "hover", "step", "helix-literal", "oblique-helix-literal")
+POSITION_REFERENCES = ("helix", "oblique-helix", "oblique-helix-v", "waypoints")
+REFERENCES = ANGLE_REFERENCES + POSITION_REFERENCES
 AERO_MOMENTS = ("signed", "paper")
 
 
@@ -25,7 +27,16 @@ class Settings:
         dt_ctrl: controller sample time [s]; a whole multiple of dt (None: equal to dt).
         law: ``"equivalent"`` (model-based equivalent control + super-twisting, default)
             or ``"paper"`` (super-twisting drives the input directly, eq 3.3).
-        reference: ``"attitude"`` (eq 3.17), ``"hover"`` or ``"step"``.
+        reference: angle references ``"attitude"`` (eq 3.17), ``"hover"``, ``"step"``, and the
+            paper's literal helix runs ``"helix-literal"``, ``"oblique-helix-literal"`` (metres
+            fed to angle references: they leave (2.1), a labelled reproduction); position
+            references ``"helix"``, ``"oblique-helix"``, ``"oblique-helix-v"``, ``"waypoints"``
+            flown with the outer loop of :mod:`jaxquad.outer_loop`.
+        yaw: position references: ``"constant"`` (psi_d = 0) or ``"path"`` (heading).
+        start: position references: ``"trajectory"`` (on the path at t = 0, with its
+            velocity) or ``"rest"`` (``Params.init``, at rest). ``Params.init`` offsets add to
+            the trajectory start.
+        max_position_error: failure when |p - p_ref| exceeds this [m] (SPEC 8).
         aero_moment: ``"signed"`` (k w|w|, default) or ``"paper"`` (k w^2, eq 2.10 literally).
         x64: float64 instead of float32 (turns on ``jax_enable_x64`` process-wide).
         record_every: keep the trajectory every this many control samples (0: keep none,
@@ -64,6 +75,9 @@ class Settings:
     noise: bool = False
     stability: bool = False
     stability_q: float = 0.5
+    yaw: str = "constant"
+    start: str = "trajectory"
+    max_position_error: float = 100.0
 
     def __post_init__(self):
         if self.dt_ctrl is None:
@@ -71,6 +85,11 @@ class Settings:
         self.validate()
 
     # ------------------------------------------------------------------ derived sizes
+    @property
+    def position(self) -> bool:
+        """True for position references (outer loop on)."""
+        return self.reference in POSITION_REFERENCES
+
     @property
     def substeps(self) -> int:
         """Plant RK4 steps per control sample."""
@@ -103,7 +122,8 @@ class Settings:
             raise ConfigError("settings.dt_ctrl", f"value {self.dt_ctrl!r} does not divide "
                               f"T = {self.T!r}; allowed: T/dt_ctrl a whole number")
         for name, allowed in (("law", LAWS), ("reference", REFERENCES),
-                              ("aero_moment", AERO_MOMENTS)):
+                              ("aero_moment", AERO_MOMENTS), ("yaw", ("constant", "path")),
+                              ("start", ("trajectory", "rest"))):
             if getattr(self, name) not in allowed:
                 raise ConfigError(f"settings.{name}", f"unknown value {getattr(self, name)!r}; "
                                   f"allowed: {', '.join(allowed)}")
@@ -116,6 +136,10 @@ class Settings:
                 self.checkpoint_every and self.n_ctrl % self.checkpoint_every):
             raise ConfigError("settings.checkpoint_every", f"value {self.checkpoint_every!r} must "
                               f"be 0 or an integer dividing the {self.n_ctrl} control samples")
+        if self.stability and self.position:
+            raise ConfigError("settings.stability", "the (3.4) columns are not available for "
+                              "position references yet (their inner references come from the "
+                              "command filter); allowed: an angle reference")
         if not 0 < self.stability_q < 1:
             raise ConfigError("settings.stability_q", f"value {self.stability_q!r} is out of range; "
                               "allowed: 0 < q < 1")

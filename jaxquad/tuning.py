@@ -61,6 +61,7 @@ from .errors import ConfigError
 from .params import Params, get, with_values
 from .sampling import variant_table
 from .spec import SweepSpec, parse_spec, public_key, read_toml
+from .settings import POSITION_REFERENCES
 from .state import CHANNELS
 
 TERMS = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "effort", "peak_u", "chattering")
@@ -127,9 +128,10 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
         if not (isinstance(options[k], (int, float)) and options[k] > 0):
             raise ConfigError(f"{name}: [tune] {k}", f"value {options[k]!r} out of range; allowed: > 0")
     weights = {}
+    allowed = list(CHANNELS) + (["x", "y"] if raw.get("reference") in POSITION_REFERENCES else [])
     for ch, terms in objective.items():
-        if ch not in CHANNELS or not isinstance(terms, dict):
-            raise ConfigError(f"{name}: [objective.{ch}]", f"unknown channel; allowed: {', '.join(CHANNELS)}")
+        if ch not in allowed or not isinstance(terms, dict):
+            raise ConfigError(f"{name}: [objective.{ch}]", f"unknown channel; allowed: {', '.join(allowed)}")
         for term, w in terms.items():
             if term not in TERMS:
                 raise ConfigError(f"{name}: [objective.{ch}] {term}", f"unknown index; allowed: {', '.join(TERMS)}")
@@ -153,7 +155,8 @@ def plant_objective(result, weights: dict, diverged_penalty: float):
     """J of one plant (or of a batch, elementwise) from a rollout :class:`Result`."""
     total = 0.0
     for ch, terms in weights.items():
-        m = getattr(result.metrics, ch)
+        m = result.position_metrics[("x", "y").index(ch)] if ch in ("x", "y") else \
+            getattr(result.metrics, ch)
         for term, w in terms.items():
             total = total + w * getattr(m, term)
     return total + jnp.where(result.diverged, diverged_penalty, 0.0)
