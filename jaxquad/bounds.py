@@ -71,7 +71,10 @@ def reference_bounds(reference: str, ref=None) -> dict:
     if reference == "attitude":
         a = (0.174, 0.174, 0.174)
         return {"z": (1.0, 0.0, 0.0), "phi": a, "theta": a, "psi": a}
-    return {ch: (0.0, 0.0, 0.0) for ch in CHANNELS}
+    if reference in ("hover", "step"):
+        return {ch: (0.0, 0.0, 0.0) for ch in CHANNELS}
+    raise ValueError(f"a-priori bounds are derived for the attitude, hover and step references, "
+                     f"not {reference!r}")
 
 
 def _f(x):

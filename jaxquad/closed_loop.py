@@ -242,33 +242,36 @@ def measured_state(s: State, k, params: Params, cfg: Settings, key) -> State:
     return State(*(si + std * z[i] for i, (si, std) in enumerate(zip(s, params.noise))))
 
 
-def _outer_loop(carry: Carry, seen: State, t0, dt_c, params: Params, cfg: Settings):
-    """Inner-loop references from the position reference (module :mod:`jaxquad.outer_loop`).
+def outer_references(t, s: State, f: FilterState, params: Params, cfg: Settings):
+    """Inner-loop references from a position reference (module :mod:`jaxquad.outer_loop`).
 
-    Returns (r, dr, ddr) for the channels z, phi, theta, psi and (next filter state, whether
-    the tilt limit clipped the set-points at this sample).
+    A pure function of time, the (measured) state and the command-filter state, so the
+    stability module can differentiate it along the flow.
+
+    Returns:
+        (r, dr, ddr) for the channels z, phi, theta, psi; the filter's acceleration
+        (ddphi, ddtheta); and whether the tilt limit clipped the set-points.
     """
     o = params.outer
-    p, dp, ddp = trajectory.with_derivatives(cfg.reference, t0, params.ref)
+    p, dp, ddp = trajectory.with_derivatives(cfg.reference, t, params.ref)
     if cfg.yaw == "path":
         def heading(tt):
             _, v, _ = trajectory.with_derivatives(cfg.reference, tt, params.ref)
             return jnp.arctan2(v.y, v.x)
         (psi_d, dpsi_d), (_, ddpsi_d) = jax.jvp(lambda tt: jax.jvp(heading, (tt,), (jnp.ones_like(tt),)),
-                                                (t0,), (jnp.ones_like(t0),))
+                                                (t,), (jnp.ones_like(t),))
     else:
-        psi_d = dpsi_d = ddpsi_d = jnp.zeros_like(t0)
-    ax, ay, az = outer_loop.commanded_acceleration(p, dp, ddp, seen, o, params.model)
+        psi_d = dpsi_d = ddpsi_d = jnp.zeros_like(t)
+    ax, ay, az = outer_loop.commanded_acceleration(p, dp, ddp, s, o, params.model)
     phi_raw, theta_raw, _ = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
     limited = (jnp.abs(phi_raw) > o.tilt_max) | (jnp.abs(theta_raw) > o.tilt_max)
     phi_d = jnp.clip(phi_raw, -o.tilt_max, o.tilt_max)
     theta_d = jnp.clip(theta_raw, -o.tilt_max, o.tilt_max)
-    f = carry.outer[0]
-    nxt, (ddphi, ddtheta) = outer_loop.filter_step(f, phi_d, theta_d, o.wn, o.zeta, dt_c)
+    ddphi, ddtheta = outer_loop.filter_acceleration(f, phi_d, theta_d, o.wn, o.zeta)
     r = Channels(p.z, f.phi, f.theta, psi_d)
     dr = Channels(dp.z, f.dphi, f.dtheta, dpsi_d)
     ddr = Channels(ddp.z, ddphi, ddtheta, ddpsi_d)
-    return r, dr, ddr, (nxt, limited)
+    return r, dr, ddr, limited
 
 
 def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool, key=None):
@@ -279,7 +282,10 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
     t0 = k.astype(dtype) * dt_c
     seen = measured_state(carry.s, k, params, cfg, key)
     if cfg.position:
-        r, dr, ddr, outer_next = _outer_loop(carry, seen, t0, dt_c, params, cfg)
+        r, dr, ddr, limited = outer_references(t0, seen, carry.outer[0], params, cfg)
+        f = carry.outer[0]
+        outer_next = (FilterState(f.phi + dt_c * f.dphi, f.dphi + dt_c * ddr.phi,
+                                  f.theta + dt_c * f.dtheta, f.dtheta + dt_c * ddr.theta), limited)
     else:
         r, dr, ddr = with_derivatives(cfg.reference, t0, params.ref)
     u_cmd, w_next, sigma = control(cfg.law, seen, carry.Wr, r, dr, ddr, carry.w,
@@ -337,8 +343,16 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
                                   out.outer[2] + jnp.where(keep & limited, dt_c, 0.0)))
     if cfg.stability:
         inp0 = realised_input(motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt), params.plant)
+        if cfg.position:
+            def refs(t, st, z):
+                return outer_references(t, st, z, params, cfg)[:3]
+            z, dz = carry.outer[0], FilterState(f.dphi, ddr.phi, f.dtheta, ddr.theta)
+        else:
+            def refs(t, st, z):
+                return with_derivatives(cfg.reference, t, params.ref)
+            z, dz = (), ()
         out = out._replace(stab=stability.update(carry.stab, cfg.law, t0, carry.s, inp0, carry.Wr,
-                                                 params, cfg.reference, cfg.aero_moment, alive0))
+                                                 params, refs, z, dz, cfg.aero_moment, alive0))
     if not record:
         return out, None
     rotors0 = motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt)

@@ -145,7 +145,10 @@ def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) ->
         from .bounds import a_priori
         full = with_values(spec.base, {k: np.asarray(v) for k, v in overrides.items()})
         cols.update(result.stability_columns(full.gains, settings.stability_q))
-        for ch, cond in a_priori(full, settings.law, settings.reference, q=settings.stability_q).items():
+        # a-priori bounds need bounds on the references' derivatives: derived for the angle
+        # references only (the command filter of position references is not bounded yet)
+        for ch, cond in (a_priori(full, settings.law, settings.reference, q=settings.stability_q)
+                         if not settings.position else {}).items():
             cols[f"{ch}.apriori.cond_holds"] = cond.pop("holds")
             cols.update({f"{ch}.apriori.{k}": v for k, v in cond.items()})
     cols = {k: np.broadcast_to(v, (chunk,))[:n] for k, v in cols.items()}

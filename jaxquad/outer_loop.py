@@ -63,10 +63,15 @@ def forward(phi, theta, psi, thrust, g):
             cph * cth * thrust - g)
 
 
+def filter_acceleration(f: FilterState, phi_d, theta_d, wn, zeta):
+    """Second derivatives of the filtered set-points (the filter's right-hand side)."""
+    return (wn * wn * (phi_d - f.phi) - 2.0 * zeta * wn * f.dphi,
+            wn * wn * (theta_d - f.theta) - 2.0 * zeta * wn * f.dtheta)
+
+
 def filter_step(f: FilterState, phi_d, theta_d, wn, zeta, dt):
     """One Euler step of the command filter; returns (next state, (ddphi, ddtheta))."""
-    ddphi = wn * wn * (phi_d - f.phi) - 2.0 * zeta * wn * f.dphi
-    ddtheta = wn * wn * (theta_d - f.theta) - 2.0 * zeta * wn * f.dtheta
+    ddphi, ddtheta = filter_acceleration(f, phi_d, theta_d, wn, zeta)
     nxt = FilterState(f.phi + dt * f.dphi, f.dphi + dt * ddphi,
                       f.theta + dt * f.dtheta, f.dtheta + dt * ddtheta)
     return nxt, (ddphi, ddtheta)

@@ -136,10 +136,6 @@ class Settings:
                 self.checkpoint_every and self.n_ctrl % self.checkpoint_every):
             raise ConfigError("settings.checkpoint_every", f"value {self.checkpoint_every!r} must "
                               f"be 0 or an integer dividing the {self.n_ctrl} control samples")
-        if self.stability and self.position:
-            raise ConfigError("settings.stability", "the (3.4) columns are not available for "
-                              "position references yet (their inner references come from the "
-                              "command filter); allowed: an angle reference")
         if not 0 < self.stability_q < 1:
             raise ConfigError("settings.stability_q", f"value {self.stability_q!r} is out of range; "
                               "allowed: 0 < q < 1")

@@ -56,10 +56,18 @@ def init_accumulator(dtype) -> StabilityAccumulator:
     return StabilityAccumulator(zero, zero, zero, jnp.full((), jnp.inf, dtype), zero)
 
 
-def loop_terms(law: str, t, s: State, Wr_now, Wr_prev, params: Params, reference: str,
-               aero_moment: str) -> tuple[Channels, Channels]:
-    """(h, k) of each channel at time t and state s (see the module docstring)."""
-    r, dr, ddr = with_derivatives(reference, t, params.ref)
+def loop_terms(law: str, t, s: State, Wr_now, Wr_prev, params: Params, reference,
+               aero_moment: str, z=()) -> tuple[Channels, Channels]:
+    """(h, k) of each channel at time t and state s (see the module docstring).
+
+    Args:
+        reference: a reference name, or a function ``(t, s, z) -> (r, dr, ddr)`` (position
+            references: the inner references depend on the state and the command filter z).
+    """
+    if isinstance(reference, str):
+        r, dr, ddr = with_derivatives(reference, t, params.ref)
+    else:
+        r, dr, ddr = reference(t, s, z)
     g = params.gains
     c = Channels(g.z.c, g.phi.c, g.theta.c, g.psi.c)
     hp, gp = affine_terms(s, Wr_now, dr, ddr, c, params.plant, aero_moment)
@@ -72,14 +80,19 @@ def loop_terms(law: str, t, s: State, Wr_now, Wr_prev, params: Params, reference
 
 
 def update(acc: Channels, law: str, t, s: State, inp: Input, Wr_prev, params: Params,
-           reference: str, aero_moment: str, alive) -> Channels:
-    """Fold one control sample's h, k, dh/dt, dk/dt into the accumulators."""
+           references, z, dz, aero_moment: str, alive) -> Channels:
+    """Fold one control sample's h, k, dh/dt, dk/dt into the accumulators.
+
+    Args:
+        references: ``(t, s, z) -> (r, dr, ddr)``; z, dz: extra states the references depend
+            on (the command filter of position references) and their time derivative.
+    """
     ds = vector_field(t, s, inp, params.plant, aero_moment)
 
-    def terms(tt, ss):
-        return loop_terms(law, tt, ss, inp.Wr, Wr_prev, params, reference, aero_moment)
+    def terms(tt, ss, zz):
+        return loop_terms(law, tt, ss, inp.Wr, Wr_prev, params, references, aero_moment, zz)
 
-    (h, k), (dh, dk) = jax.jvp(terms, (t, s), (jnp.ones_like(t), ds))
+    (h, k), (dh, dk) = jax.jvp(terms, (t, s, z), (jnp.ones_like(t), ds, dz))
     out = []
     for a, hi, ki, dhi, dki in zip(acc, h, k, dh, dk):
         upd = StabilityAccumulator(jnp.maximum(a.max_dh, jnp.abs(dhi)),

@@ -55,7 +55,8 @@ def test_bad_value_in_a_batch_names_the_variant():
      "of dt = 0.001; allowed: dt_ctrl = k*dt, k = 1, 2, ..."),
     (dict(dt=-1e-3), "settings.dt: value -0.001 is out of range; allowed: finite and > 0"),
     (dict(law="pid"), "settings.law: unknown value 'pid'; allowed: equivalent, paper"),
-    (dict(reference="circle"), "settings.reference: unknown value 'circle'; allowed: attitude, hover, step"),
+    (dict(reference="circle"), "settings.reference: unknown value 'circle'; allowed: attitude, hover, step, "
+     "helix-literal, oblique-helix-literal, helix, oblique-helix, oblique-helix-v, waypoints"),
 ])
 def test_bad_settings(kwargs, message):
     with pytest.raises(ConfigError) as err:

@@ -92,3 +92,13 @@ def test_tuning_objective_accepts_position_indices():
     from jaxquad.tuning import draw_plants, evaluate, initial_log_gains
     v = evaluate(spec, np.exp(initial_log_gains(spec))[None], draw_plants(spec, 2, 0))
     assert np.isfinite(v).all() and v[0] > 0
+
+
+def test_stability_columns_work_on_position_references():
+    # the inner references come from the command filter; their derivatives along the flow
+    # enter dh through forward-mode AD of the outer loop
+    r = simulate(Params(), Settings(reference="helix", T=2.0, x64=True, stability=True))
+    cols = r.stability_columns(Params().gains)
+    assert cols["z.C"] < 1e-6                   # exact model: h_eff of z vanishes
+    assert np.isfinite(cols["phi.C"]) and cols["phi.C"] > 0
+    assert set(cols) >= {"phi.cond_holds", "phi.lambda_margin", "psi.alpha_margin"}
