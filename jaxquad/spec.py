@@ -13,6 +13,8 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
     chunk = 1024                   # variants per compiled call (memory ~ chunk, not N)
     stability = true               # add condition (3.4) columns: a posteriori z.cond_holds, z.C,
                                    #   z.lambda_margin, ...; a priori z.apriori.cond_holds, ...
+    stability_q = 0.5              # q where U_M = inf
+    stability_box = { angle = 0.25, rate = 1.0, dz = 2.0, Wr = 50.0 }   # a-priori box
     gains_file = "tuned.toml"      # optional, relative to the spec file
 
     [fixed]                        # overrides for every variant (dotted keys, as --set)
@@ -68,7 +70,7 @@ from .settings import Settings
 SETTINGS_KEYS = ("law", "reference", "T", "dt", "dt_ctrl", "aero_moment", "x64", "checkpoint_every",
                  "truncate_gradient", "stability", "stability_q")
 TOP_KEYS = {"name", "description", "seed", "chunk", "gains_file", "fixed", "grid",
-            "montecarlo", "report", *SETTINGS_KEYS}
+            "montecarlo", "report", "stability_box", *SETTINGS_KEYS}
 MC_KEYS = {"samples", "sampler", "sensitivity", "fields"}
 REPORT_KEYS = {"index", "heatmaps", "axes", "statistic", "tolerance"}
 SAMPLERS = ("random", "sobol", "lhs")
@@ -131,6 +133,7 @@ class SweepSpec:
     seed: int = 0
     chunk: int = 1024
     report: dict = field(default_factory=dict)
+    box: Any = None                                      # bounds.Box of the a-priori columns
     description: str = ""
     source: str = ""                                     # canonical JSON of the spec
     path: str = ""
@@ -270,11 +273,20 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         if not isinstance(v, int) or isinstance(v, bool) or v < lo:
             raise _err(path, name, f"value {v!r} is out of range; allowed: integer >= {lo}")
     report = _report(_table(raw, "report", path), grid, mc, path)
+    from .bounds import Box
+    box_raw = _table(raw, "stability_box", path)
+    allowed_box = [f.name for f in dataclasses.fields(Box)]
+    for k, v in box_raw.items():
+        if k not in allowed_box:
+            raise _err(path, f"stability_box {k}", f"unknown key; allowed: {', '.join(allowed_box)}")
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0:
+            raise _err(path, f"stability_box {k}", f"value {v!r} is out of range; allowed: > 0")
+    box = Box(**{k: float(v) for k, v in box_raw.items()})
     name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
     source = json.dumps(_jsonable(raw), sort_keys=True)
     return SweepSpec(name=name, settings=settings, base=base, fixed=fixed, grid=grid,
                      mc=tuple(mc), samples=samples if mc else 0, sampler=sampler,
-                     sensitivity=sensitivity, seed=seed, chunk=chunk, report=report,
+                     sensitivity=sensitivity, seed=seed, chunk=chunk, report=report, box=box,
                      description=raw.get("description", ""), source=source, path=path)
 
 

@@ -57,14 +57,14 @@ def test_exact_model_equivalent_bounds_leave_z_and_psi_free():
     assert float(mism["K_m"][1]) == pytest.approx(0.5 / 0.6)
 
 
-def test_every_variant_certified_by_condition_3_4_converges_in_simulation():
+def test_every_variant_certified_by_any_criterion_converges_in_simulation():
     # property: a sufficient condition is never contradicted (paper law, saturation logic
-    # at the certificate's U_M, the paper's fine step)
+    # at the certificate's U_M, a step fine enough for the continuous-time statements)
     from jaxquad.settings import Settings
     from jaxquad.stability_maps import gain_grid
-    df = gain_grid("phi", np.logspace(-1, 2, 6), np.logspace(-1, 3, 6),
-                   Settings(law="paper", T=1.0, dt=1e-4))
-    for cert in ("phi.a_priori", "phi.a_posteriori"):
+    df = gain_grid("psi", np.logspace(-2, 2, 6), np.logspace(-1, 3, 6),
+                   Settings(law="paper", T=1.0, dt=1e-5))
+    for cert in ("psi.a_priori", "psi.a_posteriori", "psi.lyapunov", "psi.worst_case"):
         certified = df[cert].to_numpy(bool)
         assert certified.any(), cert
-        assert df.loc[certified, "phi.converged"].all(), df.loc[certified & ~df["phi.converged"]]
+        assert df.loc[certified, "psi.converged"].all(), df.loc[certified & ~df["psi.converged"]]

@@ -62,6 +62,7 @@ def _same(a: pd.DataFrame, b: pd.DataFrame):
     ('law = "pid"\n[grid]\n"plant.m" = [0.5]', "spec.toml: law: unknown value 'pid'"),
     ('[fixed]\n"gains.z.alpha" = -1\n[grid]\n"plant.m" = [0.5]', "spec.toml: [fixed] gains.z.alpha: value -1.0 is out of range"),
     ('T = 1.0', "spec.toml: [grid]: nothing varies"),
+    ('stability_box = { tilt = 0.3 }\n[grid]\n"plant.m" = [0.5]', "spec.toml: stability_box tilt: unknown key"),
 ])
 def test_bad_specs_are_refused_naming_the_key(tmp_path, text, message):
     with pytest.raises(ConfigError) as err:
@@ -266,6 +267,7 @@ def test_stability_columns_in_a_sweep_table(tmp_path):
         T = 0.5
         dt = 1e-3
         stability = true
+        stability_box = { angle = 0.25, rate = 1.0, dz = 2.0, Wr = 50.0 }
         chunk = 4
         [grid]
         "plant.m" = [0.5, 0.6]
