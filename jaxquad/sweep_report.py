@@ -238,6 +238,32 @@ def sobol_table(df: pd.DataFrame, spec: SweepSpec, indices: list[str]) -> pd.Dat
     return pd.DataFrame(rows)
 
 
+def first_order_given_data(df: pd.DataFrame, spec: SweepSpec, indices: list[str], bins: int = 20) -> pd.DataFrame:
+    """First-order Sobol indices estimated from any Monte Carlo sample (no special design).
+
+    S_i = Var(E[Y | X_i]) / Var(Y), with E[Y | X_i] the mean of Y in ``bins`` equal-count
+    bins of X_i (the correlation-ratio estimator; biased upwards by about bins/n). Total
+    indices need the Saltelli design (``sensitivity = true``). Computed over the first grid
+    cell when there is a grid; diverged variants are left out.
+    """
+    d0 = df[(df["cell"] == df["cell"].min()) & ~df["diverged"].astype(bool)]
+    rows = []
+    for col in indices:
+        y = d0[col].to_numpy(float)
+        var = y.var()
+        for dist in spec.mc:
+            x = d0[public_key(dist.key)].to_numpy(float)
+            if len(y) < 2 * bins or var == 0:
+                continue
+            order = np.argsort(x, kind="stable")
+            groups = np.array_split(y[order], bins)
+            means = np.array([g.mean() for g in groups])
+            sizes = np.array([len(g) for g in groups])
+            s1 = float(np.sum(sizes * (means - y.mean()) ** 2) / len(y) / var)
+            rows.append({"index": col, "field": public_key(dist.key), "first_order": s1})
+    return pd.DataFrame(rows)
+
+
 # ----------------------------------------------------------------------------- summary
 def _fmt(x) -> str:
     if isinstance(x, (bool, np.bool_)):
@@ -332,6 +358,13 @@ def write_report(spec: SweepSpec, df: pd.DataFrame, out: str, elapsed: float | N
         sob = sobol_table(df, spec, heat)
         lines += ["## Global sensitivity (Sobol indices, Saltelli design, scipy.stats.sobol_indices)",
                   "", _md_table(sob), ""]
+    elif spec.mc:
+        sob = first_order_given_data(df, spec, heat)
+        if len(sob):
+            lines += ["## Global sensitivity (first-order Sobol indices from the sample)", "",
+                      "Correlation-ratio estimator on 20 equal-count bins (bias ~ 20/n); for total "
+                      "indices run the study with `sensitivity = true` (Saltelli design).", "",
+                      _md_table(sob), ""]
     lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
     path = os.path.join(out, "summary.md")
     with open(path, "w") as fh:

@@ -260,6 +260,10 @@ def test_sobol_indices_find_the_only_parameter_that_matters(tmp_path):
     assert sob.loc["plant.m", "total"] > 0.9
     assert abs(sob.loc["plant.k4", "total"]) < 1e-6 and abs(sob.loc["plant.k4", "first_order"]) < 1e-6
     assert "Sobol" in open(os.path.join(out, "summary.md")).read()
+    from jaxquad.sweep_report import first_order_given_data
+    given = first_order_given_data(df, spec, ["z.ISE"]).set_index("field")
+    assert given.loc["plant.m", "first_order"] > 0.8
+    assert given.loc["plant.k4", "first_order"] < 0.2        # bias ~ bins / n = 20 / 256
 
 
 def test_stability_columns_in_a_sweep_table(tmp_path):
