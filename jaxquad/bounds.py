@@ -58,12 +58,15 @@ from .state import CHANNELS
 
 @dataclass(frozen=True)
 class Box:
-    """The region of operation: angle [rad], rate [rad/s], dz [m/s], Wr [rad/s]."""
+    """The region of operation: angle [rad], rate [rad/s], dz [m/s], Wr [rad/s]; and the
+    parameter range: every plant constant of :data:`RANGE_KEYS` within +/- param_spread
+    (relative) of its value (:func:`a_priori_range`)."""
 
     angle: float = 0.25
     rate: float = 1.0
     dz: float = 2.0
     Wr: float = 50.0
+    param_spread: float = 0.0
 
 
 def reference_bounds(reference: str, ref=None) -> dict:
@@ -81,15 +84,9 @@ def _f(x):
     return np.asarray(x, float)
 
 
-def a_priori(params: Params, law: str, reference: str = "attitude", box: Box = Box(),
-             q: float = 0.5) -> dict:
-    """Bounds and condition (3.4) per channel: ``{ch: {C, K_m, K_M, q, U_M, holds, ...}}``.
-
-    Args:
-        params: parameter tree; any leaf may be an (N,) array (vectorised over variants).
-        law: ``"paper"`` or ``"equivalent"``. reference: the reference kind (its derivative
-            bounds enter h and dh). box: the region of operation. q: used where U_M = inf.
-    """
+def _raw_bounds(params: Params, law: str, reference: str, box: Box, q: float) -> dict:
+    """The bounds of the module docstring, per channel: dH (max |dh|), dK (max |dk|),
+    HK (max |h/k|), K_m, K_M; elementwise over any array shape of the leaves."""
     p, m, g = params.plant, params.model, params.gains
     P = {k: _f(getattr(p, k)) for k in ("m", "Ixx", "Iyy", "Izz", "Jr", "k3", "k4", "k5", "k6", "g")}
     M = {k: _f(getattr(m, k)) for k in ("m", "Ixx", "Iyy", "Izz", "Jr", "k3", "k4", "k5", "k6", "g")}
@@ -175,11 +172,26 @@ def a_priori(params: Params, law: str, reference: str = "attitude", box: Box = B
             cor = abs(cor_p - k * cor_m) * rate * (A[o1] + A[o2])
             aero = 2 * abs(aero_p - k * aero_m) * rate * A[ch]
             dH[ch] = abs(1 - k) * (c[ch] * (R[ch][1] + A[ch]) + R[ch][2]) + gyro + cor + aero
+    return {ch: {"dH": dH[ch] + 0 * K_m[ch], "dK": dK[ch] + 0 * K_m[ch], "HK": H[ch] / K_m[ch],
+                 "K_m": K_m[ch] + 0 * H[ch], "K_M": K_M[ch] + 0 * H[ch]} for ch in CHANNELS}
+
+
+def a_priori(params: Params, law: str, reference: str = "attitude", box: Box = Box(),
+             q: float = 0.5) -> dict:
+    """Bounds and condition (3.4) per channel: ``{ch: {C, K_m, K_M, q, U_M, holds, ...}}``.
+
+    Args:
+        params: parameter tree; any leaf may be an (N,) array (vectorised over variants).
+        law: ``"paper"`` or ``"equivalent"``. reference: the reference kind (its derivative
+            bounds enter h and dh). box: the region of operation. q: used where U_M = inf.
+    """
+    raw = _raw_bounds(params, law, reference, box, q)
     out = {}
     for ch in CHANNELS:
-        out[ch] = condition(max_dh=dH[ch], max_dk=dK[ch], max_h_over_k=H[ch] / K_m[ch],
-                            K_m=K_m[ch], K_M=K_M[ch], lam=_f(gains[ch].lam),
-                            alpha=_f(gains[ch].alpha), u_max=_f(gains[ch].u_max), q=q)
+        g = getattr(params.gains, ch)
+        r = raw[ch]
+        out[ch] = condition(max_dh=r["dH"], max_dk=r["dK"], max_h_over_k=r["HK"], K_m=r["K_m"],
+                            K_M=r["K_M"], lam=_f(g.lam), alpha=_f(g.alpha), u_max=_f(g.u_max), q=q)
     return out
 
 
@@ -189,3 +201,47 @@ def _drift_mismatch(ch, coef_p, coef_m, k, P, M, I, rate, Wr):
     gyro_m, cor_m, aero_m = coef_m[ch]
     gyro = (gyro_p + k * gyro_m) * Wr * rate if ch != "psi" else 0.0
     return gyro + abs(cor_p - k * cor_m) * rate ** 2 + abs(aero_p - k * aero_m) * rate ** 2
+
+
+#: Plant constants a parameter range perturbs (the model stays as designed).
+RANGE_KEYS = ("m", "Ixx", "Iyy", "Izz", "Jr", "k3", "k4", "k5", "k6")
+
+
+def a_priori_range(params: Params, law: str, reference: str = "attitude", box: Box = Box(),
+                   q: float = 0.5, spread: float | None = None, keys=RANGE_KEYS) -> dict:
+    """:func:`a_priori` over a parameter range: each plant constant in ``keys`` may lie
+    anywhere in [1 - spread, 1 + spread] times its value (the model is not perturbed).
+
+    The bounds are evaluated at the 2^d corners of that box and combined conservatively
+    (C, K_M, |h/k| at their largest, K_m at its smallest), then (3.4) is evaluated on the
+    combination. Every term of the derivation above is monotone in each constant on the box
+    when no difference inside an absolute value changes sign there (c - k3/m, Izz - Iyy,
+    Ixx - Izz, Iyy - Ixx, 1 - k_eff): true for Table II with spreads up to 30 %, where the
+    corners give the exact extremes. ``spread = 0`` is :func:`a_priori`.
+    """
+    spread = box.param_spread if spread is None else spread
+    if spread == 0:
+        return a_priori(params, law, reference, box, q)
+    import dataclasses
+    import itertools
+    corners = np.array(list(itertools.product((1 - spread, 1 + spread), repeat=len(keys))))  # (K, d)
+    plant = params.plant
+    values = {k: np.asarray(getattr(plant, k), float)[..., None] * corners[:, i] for i, k in enumerate(keys)}
+    expanded = dataclasses.replace(params, plant=dataclasses.replace(plant, **values))
+    # gains and model broadcast against the corner axis
+    expand = lambda tree: jax_tree_map(lambda v: np.asarray(v, float)[..., None], tree)  # noqa: E731
+    expanded = dataclasses.replace(expanded, gains=expand(params.gains), model=expand(params.model))
+    raw = _raw_bounds(expanded, law, reference, box, q)
+    out = {}
+    for ch in CHANNELS:
+        r = raw[ch]
+        g = getattr(params.gains, ch)
+        out[ch] = condition(max_dh=r["dH"].max(-1), max_dk=r["dK"].max(-1),
+                            max_h_over_k=r["HK"].max(-1), K_m=r["K_m"].min(-1), K_M=r["K_M"].max(-1),
+                            lam=_f(g.lam), alpha=_f(g.alpha), u_max=_f(g.u_max), q=q)
+    return out
+
+
+def jax_tree_map(fn, tree):
+    import jax
+    return jax.tree.map(fn, tree)

@@ -142,13 +142,13 @@ def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) ->
                             variant_index=variant, sharding=sharding)
     cols = result.columns()
     if settings.stability:
-        from .bounds import a_priori
+        from .bounds import a_priori_range
         full = with_values(spec.base, {k: np.asarray(v) for k, v in overrides.items()})
         cols.update(result.stability_columns(full.gains, settings.stability_q))
         # a-priori bounds need bounds on the references' derivatives: derived for the angle
         # references only (the command filter of position references is not bounded yet)
-        for ch, cond in (a_priori(full, settings.law, settings.reference, spec.box,
-                                  q=settings.stability_q) if not settings.position else {}).items():
+        for ch, cond in (a_priori_range(full, settings.law, settings.reference, spec.box,
+                                        q=settings.stability_q) if not settings.position else {}).items():
             cols[f"{ch}.apriori.cond_holds"] = cond.pop("holds")
             cols.update({f"{ch}.apriori.{k}": v for k, v in cond.items()})
     cols = {k: np.broadcast_to(v, (chunk,))[:n] for k, v in cols.items()}

@@ -14,7 +14,8 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
     stability = true               # add condition (3.4) columns: a posteriori z.cond_holds, z.C,
                                    #   z.lambda_margin, ...; a priori z.apriori.cond_holds, ...
     stability_q = 0.5              # q where U_M = inf
-    stability_box = { angle = 0.25, rate = 1.0, dz = 2.0, Wr = 50.0 }   # a-priori box
+    stability_box = { angle = 0.25, rate = 1.0, dz = 2.0, Wr = 50.0, param_spread = 0.0 }
+                                   # a-priori box of states, and +/- relative plant range
     gains_file = "tuned.toml"      # optional, relative to the spec file
 
     [fixed]                        # overrides for every variant (dotted keys, as --set)
@@ -279,8 +280,10 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     for k, v in box_raw.items():
         if k not in allowed_box:
             raise _err(path, f"stability_box {k}", f"unknown key; allowed: {', '.join(allowed_box)}")
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0:
-            raise _err(path, f"stability_box {k}", f"value {v!r} is out of range; allowed: > 0")
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not (
+                v > 0 or (k == "param_spread" and 0 <= v < 1)):
+            raise _err(path, f"stability_box {k}", f"value {v!r} is out of range; allowed: > 0"
+                       + (" and < 1" if k == "param_spread" else ""))
     box = Box(**{k: float(v) for k, v in box_raw.items()})
     name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
     source = json.dumps(_jsonable(raw), sort_keys=True)

@@ -68,3 +68,22 @@ def test_every_variant_certified_by_any_criterion_converges_in_simulation():
         certified = df[cert].to_numpy(bool)
         assert certified.any(), cert
         assert df.loc[certified, "psi.converged"].all(), df.loc[certified & ~df["psi.converged"]]
+
+
+@pytest.mark.parametrize("law", ["paper", "equivalent"])
+def test_bounds_over_a_parameter_range_dominate_every_sampled_plant(law):
+    from jaxquad.bounds import RANGE_KEYS, a_priori_range
+    box = Box(param_spread=0.3)
+    whole = a_priori_range(Params(), law, box=box)
+    rng = np.random.default_rng(1)
+    nominal = Params().plant
+    factors = rng.uniform(0.7, 1.3, (64, len(RANGE_KEYS)))
+    sampled = a_priori(with_values(Params(), {f"plant.{k}": getattr(nominal, k) * factors[:, i]
+                                              for i, k in enumerate(RANGE_KEYS)}), law, box=box)
+    for ch in ("z", "phi", "theta", "psi"):
+        assert np.all(sampled[ch]["C"] <= whole[ch]["C"] * (1 + 1e-12)), ch
+        assert np.all(sampled[ch]["K_m"] >= whole[ch]["K_m"] * (1 - 1e-12)), ch
+        assert np.all(sampled[ch]["K_M"] <= whole[ch]["K_M"] * (1 + 1e-12)), ch
+    # with the range, the paper law's attitude certificate still holds (C grows, so it is harder)
+    paper = a_priori_range(Params(), "paper", box=box)
+    assert bool(paper["phi"]["holds"]) and float(paper["phi"]["C"]) > float(a_priori(Params(), "paper")["phi"]["C"])
