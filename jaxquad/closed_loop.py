@@ -196,6 +196,15 @@ def _check(status: Status, s: State, t, max_distance) -> Status:
                   jnp.where(fails, reason, status.reason).astype(jnp.int32))
 
 
+def _check_position(status: Status, s: State, t, params: Params, cfg: Settings) -> Status:
+    """Position references: failure (reason 4) when |p_ref(t) - p| exceeds the bound."""
+    path = trajectory.POSITION_REFERENCES[cfg.reference](t, params.ref)
+    ex, ey, ez = path.x - s.x, path.y - s.y, path.z - s.z
+    fails = ~status.diverged & (ex * ex + ey * ey + ez * ez > cfg.max_position_error ** 2)
+    return Status(status.diverged | fails, jnp.where(fails, t, status.t_diverged),
+                  jnp.where(fails, 4, status.reason).astype(jnp.int32))
+
+
 def _initial_state(params: Params, cfg: Settings, dtype) -> State:
     """``Params.init``, plus the path's start and velocity for position references."""
     s0 = jax.tree.map(lambda v: jnp.asarray(v, dtype), params.init)
@@ -260,6 +269,9 @@ def outer_references(t, s: State, f: FilterState, params: Params, cfg: Settings)
             return jnp.arctan2(v.y, v.x)
         (psi_d, dpsi_d), (_, ddpsi_d) = jax.jvp(lambda tt: jax.jvp(heading, (tt,), (jnp.ones_like(tt),)),
                                                 (t,), (jnp.ones_like(t),))
+        # atan2 wraps at +/- pi: take the branch of the heading nearest the measured yaw, so
+        # the yaw loop never sees a 2 pi jump
+        psi_d = psi_d + 2.0 * jnp.pi * jnp.round(jax.lax.stop_gradient(s.psi - psi_d) / (2.0 * jnp.pi))
     else:
         psi_d = dpsi_d = ddpsi_d = jnp.zeros_like(t)
     ax, ay, az = outer_loop.commanded_acceleration(p, dp, ddp, s, o, params.model)
@@ -284,8 +296,7 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
     if cfg.position:
         r, dr, ddr, limited = outer_references(t0, seen, carry.outer[0], params, cfg)
         f = carry.outer[0]
-        outer_next = (FilterState(f.phi + dt_c * f.dphi, f.dphi + dt_c * ddr.phi,
-                                  f.theta + dt_c * f.dtheta, f.dtheta + dt_c * ddr.theta), limited)
+        outer_next = (outer_loop.euler_step(f, ddr.phi, ddr.theta, dt_c), limited)
     else:
         r, dr, ddr = with_derivatives(cfg.reference, t0, params.ref)
     u_cmd, w_next, sigma = control(cfg.law, seen, carry.Wr, r, dr, ddr, carry.w,
@@ -303,16 +314,17 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
         c = c._replace(status=_check(c.status, c.s, t, cfg.max_distance))
         if cfg.position:
             path = trajectory.POSITION_REFERENCES[cfg.reference](t, params.ref)
-            ex, ey, ez = path.x - c.s.x, path.y - c.s.y, path.z - c.s.z
-            far = ex * ex + ey * ey + ez * ez > cfg.max_position_error ** 2
-            fails = ~c.status.diverged & far
-            c = c._replace(status=Status(c.status.diverged | fails,
-                                         jnp.where(fails, t, c.status.t_diverged),
-                                         jnp.where(fails, 4, c.status.reason).astype(jnp.int32)))
+            ex, ey = path.x - c.s.x, path.y - c.s.y
+            c = c._replace(status=_check_position(c.status, c.s, t, params, cfg))
         alive = ~c.status.diverged
         rotors = motor_lag(c.rotors, w_cmd, params.plant.tau_motor, dt)
         inp = realised_input(rotors, params.plant)
-        rj = r if (cfg.substeps == 1 or cfg.position) else ref_fn(t, params.ref)
+        if cfg.substeps == 1:
+            rj = r
+        elif cfg.position:          # z follows the path between samples; angles are held
+            rj = r._replace(z=path.z)
+        else:
+            rj = ref_fn(t, params.ref)
         y, _ = channel_outputs(c.s)
         u = Channels(inp.u1, inp.u2, inp.u3, inp.u4)
         acc = Channels(*(ix.update_channel(a, ri - yi, ui, t, dt, alive)
@@ -352,7 +364,8 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
                 return with_derivatives(cfg.reference, t, params.ref)
             z, dz = (), ()
         out = out._replace(stab=stability.update(carry.stab, cfg.law, t0, carry.s, inp0, carry.Wr,
-                                                 params, refs, z, dz, cfg.aero_moment, alive0))
+                                                 params, refs, z, dz, cfg.aero_moment, alive0,
+                                                 disturbance))
     if not record:
         return out, None
     rotors0 = motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt)
@@ -415,8 +428,10 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
 
 def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
     T = cfg.T
-    carry = carry._replace(status=_check(carry.status, carry.s, jnp.asarray(T, carry.s.x.dtype),
-                                         cfg.max_distance))
+    t_T = jnp.asarray(T, carry.s.x.dtype)
+    carry = carry._replace(status=_check(carry.status, carry.s, t_T, cfg.max_distance))
+    if cfg.position:
+        carry = carry._replace(status=_check_position(carry.status, carry.s, t_T, params, cfg))
     metrics = Channels(*(ix.finalize_channel(a, T) for a in carry.acc))
     t_end = jnp.where(carry.status.diverged, carry.status.t_diverged,
                       jnp.asarray(T, carry.s.x.dtype))
@@ -425,7 +440,8 @@ def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
     if cfg.position:
         f = carry.outer[0]
         path = trajectory.POSITION_REFERENCES[cfg.reference](t_end, params.ref)
-        r_end = Channels(path.z, f.phi, f.theta, 0.0 * f.phi)
+        psi_end = outer_references(t_end, carry.s, f, params, cfg)[0].psi
+        r_end = Channels(path.z, f.phi, f.theta, psi_end)
         extra = dict(position_metrics=tuple(ix.finalize_channel(a, T) for a in carry.outer[1]),
                      tilt_limited=carry.outer[2] > 0, tilt_limited_time=carry.outer[2])
     else:

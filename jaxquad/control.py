@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from .dynamics import angular_drift
@@ -35,6 +36,33 @@ def signed_sqrt(s):
 def smooth_signed_sqrt(s, eps):
     """Smooth surrogate of |s|^(1/2) sign(s): s / (s^2 + eps^2)^(1/4) (SPEC 6)."""
     return s / jnp.sqrt(jnp.sqrt(s * s + eps * eps))
+
+
+@jax.custom_jvp
+def straight_through_sign(s, eps):
+    """sign(s) forward; the derivative of tanh(s/eps) backward (straight-through surrogate)."""
+    return jnp.sign(s)
+
+
+@straight_through_sign.defjvp
+def _straight_through_sign_jvp(primals, tangents):
+    s, eps = primals
+    ds, _ = tangents
+    return jnp.sign(s), ds / eps * (1.0 - jnp.tanh(s / eps) ** 2)
+
+
+@jax.custom_jvp
+def straight_through_signed_sqrt(s, eps):
+    """|s|^(1/2) sign(s) forward; the derivative of s/(s^2 + eps^2)^(1/4) backward."""
+    return signed_sqrt(s)
+
+
+@straight_through_signed_sqrt.defjvp
+def _straight_through_signed_sqrt_jvp(primals, tangents):
+    s, eps = primals
+    ds, _ = tangents
+    r = s * s + eps * eps
+    return signed_sqrt(s), ds * (0.5 * s * s + eps * eps) / (r * jnp.sqrt(jnp.sqrt(r)))
 
 
 class Affine(NamedTuple):
@@ -73,18 +101,22 @@ def affine_terms(s: State, Wr, dr: Channels, ddr: Channels, c: Channels, v: Mode
     return Affine(h, gu)
 
 
-def super_twisting(sigma, w, g: ChannelGains, dt, smooth: bool = False, eps=None):
+def super_twisting(sigma, w, g: ChannelGains, dt, smooth=False, eps=None):
     """One sample of the super-twisting algorithm for one channel.
 
     Args:
         sigma: sliding variable. w: integral term at this sample. g: the channel's gains.
         dt: controller sample time [s] (explicit Euler for w, SPEC 7).
-        smooth: replace sign and signed sqrt by the SPEC 6 surrogate of width ``eps``.
+        smooth: False (the true law), True (the SPEC 6 surrogate of width ``eps``) or
+            ``"straight-through"`` (the true law forward, the surrogate's derivatives
+            backward: values are the true law's, gradients those of the surrogate).
 
     Returns:
         (v, w_next): the output at this sample and the integral term at the next one.
     """
-    if smooth:
+    if smooth == "straight-through":
+        root, sgn = straight_through_signed_sqrt(sigma, eps), straight_through_sign(sigma, eps)
+    elif smooth:
         root, sgn = smooth_signed_sqrt(sigma, eps), jnp.tanh(sigma / eps)
     else:
         root, sgn = signed_sqrt(sigma), jnp.sign(sigma)

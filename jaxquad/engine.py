@@ -35,7 +35,9 @@ from .closed_loop import REASONS, simulate_batch
 from .sampling import variant_table
 from .spec import SweepSpec, public_key
 
-REASON_LABELS = {0: "none", 1: "non-finite", 2: "angle-bound", 3: "distance"}
+#: Short labels of ``closed_loop.REASONS`` for the table's ``reason`` column.
+REASON_LABELS = {0: "none", 1: "non-finite", 2: "angle-bound", 3: "distance", 4: "position-error"}
+assert set(REASON_LABELS) == set(REASONS), "keep REASON_LABELS in step with closed_loop.REASONS"
 
 
 def default_out(spec: SweepSpec) -> str:
@@ -108,10 +110,16 @@ def prepare_out(spec: SweepSpec, out: str, manifest: dict, resume: bool, force: 
         if not same and not force:
             raise ConfigError("--out", f"{out} holds results of another spec ({old.get('spec')!r}); "
                                        "use --force to overwrite it or --out to choose another folder")
+        parts = os.path.join(out, "parts")
+        if same and not resume and not force and os.path.isdir(parts) and os.listdir(parts):
+            raise ConfigError("--out", f"{out} already holds parts of this spec; use --resume to "
+                                       "continue it or --force to start over")
         if not resume:
             shutil.rmtree(out)
-    elif os.path.exists(out) and os.listdir(out) and not force:
-        raise ConfigError("--out", f"{out} exists and is not a sweep folder; use --force or another --out")
+    elif os.path.exists(out) and os.listdir(out):
+        if not force:
+            raise ConfigError("--out", f"{out} exists and is not a sweep folder; use --force or another --out")
+        shutil.rmtree(os.path.join(out, "parts"), ignore_errors=True)   # no stale parts
     os.makedirs(os.path.join(out, "parts"), exist_ok=True)
     tmp = f"{path}.tmp-{os.getpid()}"
     with open(tmp, "w") as fh:
@@ -145,10 +153,12 @@ def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) ->
         from .bounds import a_priori_range
         full = with_values(spec.base, {k: np.asarray(v) for k, v in overrides.items()})
         cols.update(result.stability_columns(full.gains, settings.stability_q))
-        # a-priori bounds need bounds on the references' derivatives: derived for the angle
-        # references only (the command filter of position references is not bounded yet)
+        # a-priori bounds need bounds on the references' derivatives: derived for attitude,
+        # hover and step (not for the command filter of position references, nor for the
+        # literal helix modes, which leave the box at once)
+        derived = settings.reference in ("attitude", "hover", "step")
         for ch, cond in (a_priori_range(full, settings.law, settings.reference, spec.box,
-                                        q=settings.stability_q) if not settings.position else {}).items():
+                                        q=settings.stability_q) if derived else {}).items():
             cols[f"{ch}.apriori.cond_holds"] = cond.pop("holds")
             cols.update({f"{ch}.apriori.{k}": v for k, v in cond.items()})
     cols = {k: np.broadcast_to(v, (chunk,))[:n] for k, v in cols.items()}

@@ -49,7 +49,7 @@ def commanded_acceleration(p, dp, ddp, s, outer, model):
 def inversion(ax, ay, az, psi, g):
     """Angle set-points and thrust per mass [m/s^2] that produce (ax, ay, az) at yaw psi."""
     cpsi, spsi = jnp.cos(psi), jnp.sin(psi)
-    up = az + g
+    up = jnp.maximum(az + g, 1e-3)    # a free-fall command cannot be inverted: keep it upright
     theta = jnp.arctan((ax * cpsi + ay * spsi) / up)
     phi = jnp.arctan(jnp.cos(theta) * (ax * spsi - ay * cpsi) / up)
     return phi, theta, jnp.sqrt(ax * ax + ay * ay + up * up)
@@ -69,9 +69,7 @@ def filter_acceleration(f: FilterState, phi_d, theta_d, wn, zeta):
             wn * wn * (theta_d - f.theta) - 2.0 * zeta * wn * f.dtheta)
 
 
-def filter_step(f: FilterState, phi_d, theta_d, wn, zeta, dt):
-    """One Euler step of the command filter; returns (next state, (ddphi, ddtheta))."""
-    ddphi, ddtheta = filter_acceleration(f, phi_d, theta_d, wn, zeta)
-    nxt = FilterState(f.phi + dt * f.dphi, f.dphi + dt * ddphi,
-                      f.theta + dt * f.dtheta, f.dtheta + dt * ddtheta)
-    return nxt, (ddphi, ddtheta)
+def euler_step(f: FilterState, ddphi, ddtheta, dt) -> FilterState:
+    """The command filter after dt, given its accelerations (:func:`filter_acceleration`)."""
+    return FilterState(f.phi + dt * f.dphi, f.dphi + dt * ddphi,
+                       f.theta + dt * f.dtheta, f.dtheta + dt * ddtheta)

@@ -42,7 +42,8 @@ class Settings:
         record_every: keep the trajectory every this many control samples (0: keep none,
             only the indices in the scan carry); must divide the number of control samples.
         smooth: use the smooth surrogate law of SPEC 6 (tanh of width ``Params.eps``); for
-            gradient-based tuning only, never for reported results.
+            gradient-based tuning only, never for reported results. ``"straight-through"``:
+            the true law forward with the surrogate's derivatives backward (tuning).
         unroll: ``lax.scan`` unroll factor of the control-sample loop (speed only).
         checkpoint_every: for gradients: checkpoint the scan in blocks of this many control
             samples (0: none), so reverse mode stores n/b + b carries instead of n.
@@ -66,7 +67,7 @@ class Settings:
     aero_moment: str = "signed"
     x64: bool = False
     record_every: int = 0
-    smooth: bool = False
+    smooth: bool | str = False
     unroll: int = 1
     checkpoint_every: int = 0
     truncate_gradient: bool = False
@@ -136,6 +137,9 @@ class Settings:
                 self.checkpoint_every and self.n_ctrl % self.checkpoint_every):
             raise ConfigError("settings.checkpoint_every", f"value {self.checkpoint_every!r} must "
                               f"be 0 or an integer dividing the {self.n_ctrl} control samples")
+        if self.smooth not in (False, True, "straight-through"):
+            raise ConfigError("settings.smooth", f"value {self.smooth!r} is out of range; allowed: "
+                              "false, true, \"straight-through\"")
         if not 0 < self.stability_q < 1:
             raise ConfigError("settings.stability_q", f"value {self.stability_q!r} is out of range; "
                               "allowed: 0 < q < 1")

@@ -169,8 +169,9 @@ class SweepSpec:
         return self.n_cells * per_cell
 
     def digest(self) -> str:
-        """sha256 of the spec's canonical content: what a resume must match."""
-        return hashlib.sha256(self.source.encode()).hexdigest()
+        """sha256 of the spec's canonical content and of the resolved base parameters (so an
+        edited ``gains_file`` counts as another spec): what a resume must match."""
+        return hashlib.sha256((self.source + repr(self.base)).encode()).hexdigest()
 
 
 def public_key(key: str) -> str:

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .control import affine_terms
-from .dynamics import vector_field
+from .dynamics import vector_field, wave
 from .params import Params
 from .references import with_derivatives
 from .state import Channels, Input, State
@@ -57,7 +57,7 @@ def init_accumulator(dtype) -> StabilityAccumulator:
 
 
 def loop_terms(law: str, t, s: State, Wr_now, Wr_prev, params: Params, reference,
-               aero_moment: str, z=()) -> tuple[Channels, Channels]:
+               aero_moment: str, z=(), disturbance=None) -> tuple[Channels, Channels]:
     """(h, k) of each channel at time t and state s (see the module docstring).
 
     Args:
@@ -71,6 +71,10 @@ def loop_terms(law: str, t, s: State, Wr_now, Wr_prev, params: Params, reference
     g = params.gains
     c = Channels(g.z.c, g.phi.c, g.theta.c, g.psi.c)
     hp, gp = affine_terms(s, Wr_now, dr, ddr, c, params.plant, aero_moment)
+    if disturbance is not None:     # the plant's h carries the external accelerations too
+        p = params.plant
+        hp = Channels(hp.z - wave(disturbance.fz, t) / p.m, hp.phi - wave(disturbance.tx, t) / p.Ixx,
+                      hp.theta - wave(disturbance.ty, t) / p.Iyy, hp.psi - wave(disturbance.tz, t) / p.Izz)
     if law == "paper":
         return hp, Channels(*(jnp.abs(x) for x in gp))
     hm, gm = affine_terms(s, Wr_prev, dr, ddr, c, params.model, aero_moment)
@@ -80,17 +84,18 @@ def loop_terms(law: str, t, s: State, Wr_now, Wr_prev, params: Params, reference
 
 
 def update(acc: Channels, law: str, t, s: State, inp: Input, Wr_prev, params: Params,
-           references, z, dz, aero_moment: str, alive) -> Channels:
+           references, z, dz, aero_moment: str, alive, disturbance=None) -> Channels:
     """Fold one control sample's h, k, dh/dt, dk/dt into the accumulators.
 
     Args:
         references: ``(t, s, z) -> (r, dr, ddr)``; z, dz: extra states the references depend
             on (the command filter of position references) and their time derivative.
     """
-    ds = vector_field(t, s, inp, params.plant, aero_moment)
+    ds = vector_field(t, s, inp, params.plant, aero_moment, disturbance)
 
     def terms(tt, ss, zz):
-        return loop_terms(law, tt, ss, inp.Wr, Wr_prev, params, references, aero_moment, zz)
+        return loop_terms(law, tt, ss, inp.Wr, Wr_prev, params, references, aero_moment, zz,
+                          disturbance)
 
     (h, k), (dh, dk) = jax.jvp(terms, (t, s, z), (jnp.ones_like(t), ds, dz))
     out = []

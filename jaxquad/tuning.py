@@ -30,6 +30,8 @@ the training plants) plus::
     min_improvement = 1e-3                      #   a relative improvement of this much
     diverged_penalty = 100.0
     random_search_box = 30.0                    # candidates log-uniform in [g/box, g*box]
+    gradient = "smooth"                         # or "straight-through": the true law forward,
+                                                #   the surrogate's derivatives backward
     init_candidates = 0                         # multi-start: begin from the best of this many
                                                 #   random candidates (true law; counted in rollouts)
     stability_weight = 0.0                      # hook for the (3.4) margin penalty (issue 6)
@@ -70,7 +72,8 @@ TUNE_DEFAULTS = dict(channels=list(CHANNELS), gains=["lambda", "alpha"], steps=6
                      optimizer="adam", learning_rate=0.1, clip=1.0, resample=True,
                      statistic="cvar", cvar_level=0.8, eps_start=0.5, eps_end=0.01,
                      patience=15, min_improvement=1e-3, diverged_penalty=100.0,
-                     random_search_box=30.0, init_candidates=0, stability_weight=0.0)
+                     random_search_box=30.0, init_candidates=0, stability_weight=0.0,
+                     gradient="smooth")
 
 
 @dataclass(frozen=True)
@@ -112,6 +115,9 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
     for g in options["gains"]:
         if g not in GAIN_NAMES:
             raise ConfigError(f"{name}: [tune] gains", f"unknown gain {g!r}; allowed: {', '.join(GAIN_NAMES)}")
+    if options["gradient"] not in ("smooth", "straight-through"):
+        raise ConfigError(f"{name}: [tune] gradient", f"unknown value {options['gradient']!r}; "
+                          "allowed: smooth, straight-through")
     if options["statistic"] not in ("mean", "cvar"):
         raise ConfigError(f"{name}: [tune] statistic", f"unknown value {options['statistic']!r}; allowed: mean, cvar")
     if not isinstance(options["init_candidates"], int) or options["init_candidates"] < 0:
@@ -271,7 +277,8 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
     an iteration count towards ``rollouts`` (the random-search budget).
     """
     opts = spec.options
-    smooth = dataclasses.replace(spec.sweep.settings, smooth=True)
+    smooth = dataclasses.replace(spec.sweep.settings,
+                                 smooth=True if opts["gradient"] == "smooth" else "straight-through")
     true = dataclasses.replace(spec.sweep.settings, smooth=False)
     ensure_precision(smooth)
     dtype = jnp.float64 if smooth.x64 else jnp.float32
@@ -416,8 +423,10 @@ def write_summary(spec: TuneSpec, result: TuneResult, summary: dict, path: str) 
              + f" + {o['diverged_penalty']:g}*diverged; over plants: {o['statistic']}"
              + (f" at level {o['cvar_level']:g}" if o["statistic"] == "cvar" else ""),
              f"* training: {spec.sweep.samples} plants per step ({'resampled' if o['resample'] else 'fixed'}), "
-             f"optax {o['optimizer']} lr {o['learning_rate']:g}, clip {o['clip']:g}, smooth law eps "
-             f"{o['eps_start']:g} -> {o['eps_end']:g}; {len(result.history)} iterations, "
+             f"optax {o['optimizer']} lr {o['learning_rate']:g}, clip {o['clip']:g}, gradient "
+             f"`{o['gradient']}` of width eps {o['eps_start']:g} -> {o['eps_end']:g}"
+             + (f", backprop truncated every {s.checkpoint_every} samples" if s.truncate_gradient else "")
+             + f"; {len(result.history)} iterations, "
              f"{result.rollouts} rollouts (forward + backward), {result.wall_s:.0f} s",
              f"* held-out: {spec.heldout_samples} plants (seed {spec.heldout_seed}), TRUE law; random "
              f"search: log-uniform in [g/{o['random_search_box']:g}, g*{o['random_search_box']:g}] "

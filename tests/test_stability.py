@@ -60,3 +60,12 @@ def test_condition_closed_form():
     assert not condition(1.0, 0.0, 0.1, 2.0, 3.0, 10.0, 0.4, np.inf)["holds"]     # K_m alpha < C
     assert condition(1.0, 0.0, 0.6, 2.0, 3.0, 1e6, 5.0, 1.0)["holds"]             # q = 0.6
     assert not condition(1.0, 0.0, 1.2, 2.0, 3.0, 1e6, 5.0, 1.0)["holds"]         # q = 1.2 >= 1
+
+
+def test_a_sinusoidal_force_enters_C_with_its_closed_form_derivative():
+    # exact model, equivalent law: h_eff of z is only the disturbance, -fz(t)/m, so
+    # max|dh| = amp * 2 pi f / m
+    amp, f = 0.2, 1.5
+    p = with_values(Params(), {"disturbance.fz.amp": amp, "disturbance.fz.freq": f})
+    cols = simulate(p, S).stability_columns(p.gains)
+    assert cols["z.C"] == pytest.approx(amp * 2 * np.pi * f / 0.5, rel=1e-3)

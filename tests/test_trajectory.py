@@ -102,3 +102,19 @@ def test_stability_columns_work_on_position_references():
     assert cols["z.C"] < 1e-6                   # exact model: h_eff of z vanishes
     assert np.isfinite(cols["phi.C"]) and cols["phi.C"] > 0
     assert set(cols) >= {"phi.cond_holds", "phi.lambda_margin", "psi.alpha_margin"}
+
+
+def test_path_yaw_never_jumps_by_two_pi_on_the_helix():
+    r = simulate(Params(), Settings(reference="helix", yaw="path", T=10.0, x64=True, record_every=10))
+    psi_ref = np.asarray(r.trajectory.r.psi)
+    assert np.max(np.abs(np.diff(psi_ref))) < 0.5           # 10 ms apart: no 2 pi wrap
+    assert float(r.metrics.psi.ISE) < 0.05 and not bool(r.diverged)
+
+
+def test_a_sweep_on_a_position_reference_reports_position_error_failures(tmp_path):
+    from jaxquad.engine import run_sweep
+    from jaxquad.spec import parse_spec
+    spec = parse_spec({"reference": "helix", "T": 10.0, "chunk": 2,
+                       "grid": {"plant.w_max": [50.0, 1e4]}}, str(tmp_path / "s.toml"))
+    df = run_sweep(spec, out=str(tmp_path / "o"), devices=1, progress=False, report=False)
+    assert list(df["reason"]) == ["position-error", "none"]

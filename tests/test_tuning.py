@@ -91,3 +91,15 @@ def test_bad_tuning_specs_name_the_key():
         _spec(objective={"z": {"ITTE": 1.0}})
     with pytest.raises(ConfigError, match=r"\[tune\] statistic"):
         _spec(tune={"statistic": "median"})
+
+
+def test_straight_through_gradient_flies_the_true_law_and_stays_finite():
+    spec = _spec(law="paper", tune={"channels": ["z", "phi"], "gradient": "straight-through"})
+    true = _objective(spec, smooth=False)
+    ste = _objective(spec, smooth="straight-through")
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
+    theta = jnp.asarray(initial_log_gains(spec))
+    eps = jnp.asarray(0.01)
+    assert float(ste(theta, plants, eps)) == float(true(theta, plants, eps))   # the true law
+    grad = jax.grad(ste)(theta, plants, eps)
+    assert np.all(np.isfinite(np.asarray(grad))) and float(jnp.abs(grad).max()) > 0
