@@ -225,6 +225,9 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:         # output piped into `head` and closed early
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":
