@@ -49,6 +49,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import jax
 import numpy as np
 
 from .params import Params
@@ -229,7 +230,7 @@ def a_priori_range(params: Params, law: str, reference: str = "attitude", box: B
     values = {k: np.asarray(getattr(plant, k), float)[..., None] * corners[:, i] for i, k in enumerate(keys)}
     expanded = dataclasses.replace(params, plant=dataclasses.replace(plant, **values))
     # gains and model broadcast against the corner axis
-    expand = lambda tree: jax_tree_map(lambda v: np.asarray(v, float)[..., None], tree)  # noqa: E731
+    expand = lambda tree: jax.tree.map(lambda v: np.asarray(v, float)[..., None], tree)  # noqa: E731
     expanded = dataclasses.replace(expanded, gains=expand(params.gains), model=expand(params.model))
     raw = _raw_bounds(expanded, law, reference, box, q)
     out = {}
@@ -241,7 +242,3 @@ def a_priori_range(params: Params, law: str, reference: str = "attitude", box: B
                             lam=_f(g.lam), alpha=_f(g.alpha), u_max=_f(g.u_max), q=q)
     return out
 
-
-def jax_tree_map(fn, tree):
-    import jax
-    return jax.tree.map(fn, tree)

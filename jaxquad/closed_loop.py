@@ -353,8 +353,10 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
         keep = alive0 & ~out.status.diverged
         out = out._replace(outer=(_freeze(keep, filt, carry.outer[0]), out.outer[1],
                                   out.outer[2] + jnp.where(keep & limited, dt_c, 0.0)))
+    if cfg.stability or record:    # the input of the interval's first plant step
+        rotors0 = motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt)
+        inp0 = realised_input(rotors0, params.plant)
     if cfg.stability:
-        inp0 = realised_input(motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt), params.plant)
         if cfg.position:
             def refs(t, st, z):
                 return outer_references(t, st, z, params, cfg)[:3]
@@ -368,8 +370,6 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
                                                  disturbance))
     if not record:
         return out, None
-    rotors0 = motor_lag(carry.rotors, w_cmd, params.plant.tau_motor, dt)
-    inp0 = realised_input(rotors0, params.plant)
     path = trajectory.POSITION_REFERENCES[cfg.reference](t0, params.ref) if cfg.position else None
     rec = Trajectory(t=t0, s=carry.s, r=r, u=Channels(inp0.u1, inp0.u2, inp0.u3, inp0.u4),
                      sigma=sigma, w=rotors0, path=path)
