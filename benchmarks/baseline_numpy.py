@@ -62,6 +62,7 @@ def simulate(plant: dict, model: dict | None = None, gains: dict | None = None, 
     """
     model = dict(TABLE_II) if model is None else model
     gains = dict(TABLE_I) if gains is None else gains
+    slope = c if isinstance(c, dict) else {ch: c for ch in CH}     # sliding slope per channel
     u_max = {ch: np.inf for ch in CH} if u_max is None else u_max
     dt_ctrl = dt if dt_ctrl is None else dt_ctrl
     sub = int(round(dt_ctrl / dt))
@@ -90,7 +91,7 @@ def simulate(plant: dict, model: dict | None = None, gains: dict | None = None, 
         for ch in CH:
             i, j = idx[ch]
             lam, alpha = gains[ch]
-            sigma[ch] = c * (r[ch] - S[i]) + (dr[ch] - S[j])
+            sigma[ch] = slope[ch] * (r[ch] - S[i]) + (dr[ch] - S[j])
             sq = np.sign(sigma[ch]) * np.sqrt(np.abs(sigma[ch]))
             v[ch] = -lam * sq + w_int[ch]
             dw = np.where(np.abs(v[ch]) > u_max[ch], -v[ch], -alpha * np.sign(sigma[ch]))
@@ -99,13 +100,13 @@ def simulate(plant: dict, model: dict | None = None, gains: dict | None = None, 
             u = {ch: -v[ch] for ch in CH}
         else:
             Wr = Wr_prev
-            h = {"z": c * (dr["z"] - dz) + ddr["z"] + M["k3"] / M["m"] * dz + M["g"]}
+            h = {"z": slope["z"] * (dr["z"] - dz) + ddr["z"] + M["k3"] / M["m"] * dz + M["g"]}
             drift_ph = -M["Jr"] * Wr / M["Ixx"] * dth - (M["Izz"] - M["Iyy"]) / M["Ixx"] * dth * dps - M["k4"] / M["Ixx"] * q(dph, aero)
             drift_th = M["Jr"] * Wr / M["Iyy"] * dph - (M["Ixx"] - M["Izz"]) / M["Iyy"] * dph * dps - M["k5"] / M["Iyy"] * q(dth, aero)
             drift_ps = -(M["Iyy"] - M["Ixx"]) / M["Izz"] * dth * dph - M["k6"] / M["Izz"] * q(dps, aero)
-            h["phi"] = c * (dr["phi"] - dph) + ddr["phi"] - drift_ph
-            h["theta"] = c * (dr["theta"] - dth) + ddr["theta"] - drift_th
-            h["psi"] = c * (dr["psi"] - dps) + ddr["psi"] - drift_ps
+            h["phi"] = slope["phi"] * (dr["phi"] - dph) + ddr["phi"] - drift_ph
+            h["theta"] = slope["theta"] * (dr["theta"] - dth) + ddr["theta"] - drift_th
+            h["psi"] = slope["psi"] * (dr["psi"] - dps) + ddr["psi"] - drift_ps
             g = {"z": -np.cos(ph) * np.cos(th) / M["m"], "phi": -1 / M["Ixx"], "theta": -1 / M["Iyy"], "psi": -1 / M["Izz"]}
             u = {ch: (v[ch] - h[ch]) / g[ch] for ch in CH}
         # mixer with the model's l, b, d; realisation with the plant's

@@ -34,6 +34,10 @@ the training plants) plus::
                                                 #   the surrogate's derivatives backward
     init_candidates = 0                         # multi-start: begin from the best of this many
                                                 #   random candidates (true law; counted in rollouts)
+    backtrack = false                           # true-law acceptance: a step whose true
+    backtrack_factor = 0.5                      #   objective is worse than the best so far is
+                                                #   undone and the step length shrinks by this
+                                                #   factor (grows back by 1/sqrt(factor) on success)
     stability_weight = 0.0                      # hook for the (3.4) margin penalty (issue 6)
 
     [objective.z]                               # weights per channel and index
@@ -73,7 +77,7 @@ TUNE_DEFAULTS = dict(channels=list(CHANNELS), gains=["lambda", "alpha"], steps=6
                      statistic="cvar", cvar_level=0.8, eps_start=0.5, eps_end=0.01,
                      patience=15, min_improvement=1e-3, diverged_penalty=100.0,
                      random_search_box=30.0, init_candidates=0, stability_weight=0.0,
-                     gradient="smooth")
+                     gradient="smooth", backtrack=False, backtrack_factor=0.5)
 
 
 @dataclass(frozen=True)
@@ -130,6 +134,9 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
     for k in ("steps", "patience"):
         if not isinstance(options[k], int) or options[k] < 1:
             raise ConfigError(f"{name}: [tune] {k}", f"value {options[k]!r} out of range; allowed: integer >= 1")
+    if not (isinstance(options["backtrack_factor"], (int, float)) and 0 < options["backtrack_factor"] < 1):
+        raise ConfigError(f"{name}: [tune] backtrack_factor", f"value {options['backtrack_factor']!r} "
+                          "out of range; allowed: (0, 1)")
     for k in ("learning_rate", "clip", "eps_start", "eps_end", "random_search_box"):
         if not (isinstance(options[k], (int, float)) and options[k] > 0):
             raise ConfigError(f"{name}: [tune] {k}", f"value {options[k]!r} out of range; allowed: > 0")
@@ -305,6 +312,11 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
     theta = jnp.asarray(start, dtype)
     state = optimiser.init(theta)
     history, best, best_theta, stale, skipped = [], math.inf, theta, 0, 0
+    # Backtracking: the step that led from the best iterate is remembered (optimiser state and
+    # gradient there), so a rejected step is retried shorter without a new gradient.
+    scale, best_state, best_grad = 1.0, state, None
+    backtrack = opts["backtrack"]
+    judge = {key: jnp.asarray(v, dtype) for key, v in fixed.items()}
     steps = opts["steps"]
     for k in range(steps):
         frac = k / max(steps - 1, 1)
@@ -312,33 +324,50 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
         plants = draw_plants(spec, b, spec.sweep.seed + 1000 + k) if opts["resample"] else fixed
         plants = {key: jnp.asarray(v, dtype) for key, v in plants.items()}
         value, grad = value_and_grad(theta, plants, jnp.asarray(eps, dtype))
-        true_value = float(true_objective(theta, plants, jnp.asarray(eps, dtype)))
+        # With backtracking the true law judges every iterate on the same (fixed) plants, so
+        # that accepting or rejecting a step is not decided by the draw of the plants.
+        true_value = float(true_objective(theta, judge if backtrack else plants,
+                                          jnp.asarray(eps, dtype)))
         rollouts += 2 * b
         gnorm = float(optax.tree.norm(grad))
         finite = math.isfinite(gnorm) and math.isfinite(float(value))
         entry = {"step": k, "objective": float(value), "true_objective": true_value,
-                 "grad_norm": gnorm, "eps": eps, "gains": np.exp(np.asarray(theta)).tolist()}
+                 "grad_norm": gnorm, "eps": eps, "gains": np.exp(np.asarray(theta)).tolist(),
+                 "step_scale": scale}
         history.append(entry)
         if progress:
             gains = ", ".join(f"{public_key(key)[6:]}={g:.4g}" for key, g in zip(spec.keys, entry["gains"]))
             progress(f"step {k:3d}  smooth {float(value):.5g}  true {true_value:.5g}  "
                      f"|grad| {gnorm:.3g}  eps {eps:.3g}  {gains}")
-        if math.isfinite(true_value) and true_value < best * (1 - opts["min_improvement"]):
-            best, best_theta, stale = true_value, theta, 0
+        improved = math.isfinite(true_value) and true_value < best
+        if improved and true_value < best * (1 - opts["min_improvement"]):
+            stale = 0
         else:
             stale += 1
+        if improved:
+            best, best_theta = true_value, theta
         if stale >= opts["patience"]:
             if progress:
                 progress(f"early stop: no true-law improvement of {opts['min_improvement']:.0e} "
                          f"in {stale} steps")
             break
-        if not finite:          # non-finite guard: skip the step, keep the optimiser state
+        if backtrack and not improved and best_grad is not None:
+            # Undo: retry the step from the best iterate, shorter.
+            scale *= opts["backtrack_factor"]
+            theta, state, grad = best_theta, best_state, best_grad
+            if progress:
+                progress(f"step {k:3d}: true objective not improved, back to the best iterate, "
+                         f"step scale {scale:.3g}")
+        elif not finite:        # non-finite guard: skip the step, keep the optimiser state
             skipped += 1
             if progress:
                 progress(f"step {k:3d}: non-finite gradient, step skipped ({skipped} so far)")
             continue
+        elif backtrack:
+            best_state, best_grad = state, grad
+            scale = min(1.0, scale / math.sqrt(opts["backtrack_factor"]))
         updates, state = optimiser.update(grad, state, theta)
-        theta = optax.apply_updates(theta, updates)
+        theta = optax.apply_updates(theta, jax.tree.map(lambda u: scale * u, updates))
     return TuneResult(keys=spec.keys, gains=np.exp(np.asarray(best_theta, float)), history=history,
                       rollouts=rollouts, wall_s=time.time() - t0)
 

@@ -103,3 +103,64 @@ def test_straight_through_gradient_flies_the_true_law_and_stays_finite():
     assert float(ste(theta, plants, eps)) == float(true(theta, plants, eps))   # the true law
     grad = jax.grad(ste)(theta, plants, eps)
     assert np.all(np.isfinite(np.asarray(grad))) and float(jnp.abs(grad).max()) > 0
+
+
+def test_backtracking_retries_a_rejected_step_shorter_from_the_best_iterate():
+    # A learning rate this large overshoots, so some steps are rejected by the true law.
+    spec = _spec(tune={"channels": ["z", "phi"], "gains": ["lambda", "alpha"], "steps": 8,
+                       "learning_rate": 3.0, "statistic": "mean", "eps_start": 0.05,
+                       "eps_end": 0.01, "patience": 8, "backtrack": True, "resample": False})
+    res = tune(spec, progress=None)
+    logs = [np.log(np.asarray(h["gains"])) for h in res.history]
+    trues = [h["true_objective"] for h in res.history]
+    best, best_log, rejected = np.inf, None, 0
+    for k in range(len(trues) - 1):
+        if trues[k] < best:
+            best, best_log = trues[k], logs[k]
+        elif best_log is not None:
+            rejected += 1
+            # the retry lies on the segment from the best iterate to the rejected one, at
+            # backtrack_factor of its length
+            np.testing.assert_allclose(logs[k + 1] - best_log,
+                                       spec.options["backtrack_factor"] * (logs[k] - best_log),
+                                       rtol=1e-6, atol=1e-9)
+    assert rejected >= 1
+    plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    before, after = evaluate(spec, np.stack([np.exp(initial_log_gains(spec)), res.gains]), plants)
+    assert after <= before
+    # the result is the iterate the true law judged best
+    np.testing.assert_allclose(res.gains, res.history[int(np.argmin(trues))]["gains"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("name, target", [("tune_equivalent", 0.5), ("tune_paper", 0.8)])
+def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
+    """The gains in reports/tuning/ flown by benchmarks/baseline_numpy.py (written from the
+    spec, not from jaxquad) on plants neither the tuner nor its held-out set saw."""
+    import math
+    import os
+    import sys
+    import tomllib
+    root = os.path.dirname(os.path.dirname(__file__))
+    sys.path.insert(0, os.path.join(root, "benchmarks"))
+    import baseline_numpy as bn
+    from jaxquad.tuning import load_tune_spec
+    spec = load_tune_spec(os.path.join(root, "sweeps", f"{name}.toml"))
+    with open(os.path.join(root, "reports", "tuning", name, "gains.toml"), "rb") as fh:
+        tuned = tomllib.load(fh)
+    n = 24
+    rng = np.random.default_rng(31337)
+    plant = dict(bn.TABLE_II)
+    for k in ("m", "k1", "k2", "k3"):                        # +/-30 %, as in the spec
+        plant[k] = np.tile(bn.TABLE_II[k] * rng.uniform(0.7, 1.3, n), 2)
+    # the first n variants fly Table I gains (c = 3), the next n the tuned gains
+    two = lambda a, b: np.r_[np.full(n, a), np.full(n, b)]
+    gains = {ch: (two(bn.TABLE_I[ch][0], tuned[ch]["lambda"]), two(bn.TABLE_I[ch][1], tuned[ch]["alpha"]))
+             for ch in bn.CH}
+    slope = {ch: two(3.0, tuned[ch]["c"]) for ch in bn.CH}
+    out = bn.simulate(plant, gains=gains, c=slope, T=spec.sweep.settings.T, dt=spec.sweep.settings.dt,
+                      law=spec.sweep.settings.law)
+    J = sum(w * out[f"{ch}.{t}"] for ch, terms in spec.weights.items() for t, w in terms.items())
+    J = np.where(out["diverged"], spec.options["diverged_penalty"], 0.0) + np.nan_to_num(J, nan=0.0)
+    k = max(1, math.ceil((1 - spec.options["cvar_level"]) * n))
+    cvar = [np.mean(np.sort(J[i * n:(i + 1) * n])[n - k:]) for i in range(2)]
+    assert cvar[1] <= (1 - target) * cvar[0], cvar
