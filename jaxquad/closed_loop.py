@@ -36,11 +36,12 @@ from .outer_loop import FilterState
 from .trajectory import Path
 from .control import control
 from .dynamics import rk4_step, vector_field
+from .fusion import once
 from .mixer import motor_lag, realised_input, rotor_commands, rpm
 from .params import Params, uses_disturbance, uses_noise, validate, with_values
 from .references import REFERENCES, with_derivatives
 from .settings import Settings
-from .state import CHANNELS, Channels, Rotors, State, channel_outputs
+from .state import CHANNELS, Channels, Input, Rotors, State, channel_outputs
 
 #: Failure reasons (``Result.reason``).
 REASONS = {0: "none", 1: "non-finite state", 2: "angle bound |phi| or |theta| >= pi/2",
@@ -205,6 +206,14 @@ def _check_position(status: Status, s: State, t, params: Params, cfg: Settings) 
                   jnp.where(fails, 4, status.reason).astype(jnp.int32))
 
 
+def _check_all(status: Status, s: State, t, params: Params, cfg: Settings) -> Status:
+    """Every failure check of SPEC 8 (and the position bound) for the state s at time t."""
+    status = _check(status, s, t, cfg.max_distance)
+    if cfg.position:
+        status = _check_position(status, s, t, params, cfg)
+    return status
+
+
 def _initial_state(params: Params, cfg: Settings, dtype) -> State:
     """``Params.init``, plus the path's start and velocity for position references."""
     s0 = jax.tree.map(lambda v: jnp.asarray(v, dtype), params.init)
@@ -302,23 +311,24 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
     u_cmd, w_next, sigma = control(cfg.law, seen, carry.Wr, r, dr, ddr, carry.w,
                                    params.gains, params.model, dt_c, cfg.aero_moment,
                                    cfg.smooth, params.eps)
-    w_cmd = rotor_commands(u_cmd, params.model, params.plant.w_max)
+    u_cmd = Channels(*(once(v) for v in u_cmd))
+    w_cmd = Rotors(*(once(v) for v in rotor_commands(u_cmd, params.model, params.plant.w_max)))
     ref_fn = None if cfg.position else REFERENCES[cfg.reference]
     disturbance = params.disturbance if cfg.disturbance else None
 
     def plant_step(j, c: Carry) -> Carry:
         t = t0 + j * dt
-        # The failure check looks at the state *entering* this step, never at the one the
-        # step produces: a mask that depends on the new state would make XLA recompute the
-        # whole RK4 step inside every output's fusion (measured 25x slower).
-        c = c._replace(status=_check(c.status, c.s, t, cfg.max_distance))
+        # The carry's status already holds the check of the state entering this step (made
+        # at the end of the previous one), so ``alive`` is a buffer every output reads; a
+        # check computed here would be recomputed inside each of the ~60 outputs' fusions.
+        alive = ~c.status.diverged
         if cfg.position:
             path = trajectory.POSITION_REFERENCES[cfg.reference](t, params.ref)
             ex, ey = path.x - c.s.x, path.y - c.s.y
-            c = c._replace(status=_check_position(c.status, c.s, t, params, cfg))
-        alive = ~c.status.diverged
         rotors = motor_lag(c.rotors, w_cmd, params.plant.tau_motor, dt)
-        inp = realised_input(rotors, params.plant)
+        # once: every RK4 stage reads these; recomputing the rotor chain (safe square
+        # root, clip, lag, squares) inside each of the stages' fusions cost 1.5x
+        inp = Input(*(once(v) for v in realised_input(rotors, params.plant)))
         if cfg.substeps == 1:
             rj = r
         elif cfg.position:          # z follows the path between samples; angles are held
@@ -337,20 +347,22 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
             zero = jnp.zeros_like(ex)
             pacc = tuple(ix.update_channel(a, e, zero, t, dt, alive) for a, e in zip(c.outer[1], (ex, ey)))
             outer = (c.outer[0], pacc, c.outer[2])
-        return Carry(s=_freeze(alive, s_new, c.s), w=c.w, rotors=_freeze(alive, rotors, c.rotors),
+        s_next = _freeze(alive, s_new, c.s)
+        return Carry(s=s_next, w=c.w, rotors=_freeze(alive, rotors, c.rotors),
                      Wr=jnp.where(alive, inp.Wr, c.Wr), acc=acc,
                      peak_w=jnp.where(alive, jnp.maximum(c.peak_w, peak), c.peak_w),
-                     status=c.status, stab=c.stab, outer=outer)
+                     status=_check_all(c.status, s_next, t + dt, params, cfg), stab=c.stab,
+                     outer=outer)
 
     alive0 = ~carry.status.diverged
     if cfg.substeps == 1:
         out = plant_step(0, carry)
     else:
         out = jax.lax.fori_loop(0, cfg.substeps, plant_step, carry)
-    out = out._replace(w=_freeze(alive0 & ~out.status.diverged, w_next, carry.w))
+    out = out._replace(w=_freeze(alive0, w_next, carry.w))
     if cfg.position:
         filt, limited = outer_next
-        keep = alive0 & ~out.status.diverged
+        keep = alive0
         out = out._replace(outer=(_freeze(keep, filt, carry.outer[0]), out.outer[1],
                                   out.outer[2] + jnp.where(keep & limited, dt_c, 0.0)))
     if cfg.stability or record:    # the input of the interval's first plant step
@@ -391,6 +403,8 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     cfg = settings
     dtype = jnp.float64 if cfg.x64 else jnp.float32
     carry = _init_carry(params, dtype, cfg.stability, cfg)
+    # the initial state is checked here, every later one at the end of the step making it
+    carry = carry._replace(status=_check_all(carry.status, carry.s, jnp.zeros((), dtype), params, cfg))
     ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
     record = cfg.record_every > 0
     if cfg.noise and key is None:
@@ -428,10 +442,6 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
 
 def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
     T = cfg.T
-    t_T = jnp.asarray(T, carry.s.x.dtype)
-    carry = carry._replace(status=_check(carry.status, carry.s, t_T, cfg.max_distance))
-    if cfg.position:
-        carry = carry._replace(status=_check_position(carry.status, carry.s, t_T, params, cfg))
     metrics = Channels(*(ix.finalize_channel(a, T) for a in carry.acc))
     t_end = jnp.where(carry.status.diverged, carry.status.t_diverged,
                       jnp.asarray(T, carry.s.x.dtype))

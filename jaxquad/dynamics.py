@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .fusion import once
 from .params import Model
 from .state import Input, State
 
@@ -21,22 +22,32 @@ def aero_drag(w, aero_moment: str):
     return w * jnp.abs(w) if aero_moment == "signed" else w * w
 
 
-def angular_drift(s: State, Wr, v: Model, aero_moment: str):
-    """Angular accelerations [rad/s^2] with the torques set to zero (eqs 2.20-2.22).
+def drift_torques(s: State, Wr, v: Model, aero_moment: str):
+    """Body torques [N m] acting without the rotors' control torques (eqs 2.20-2.22 times I).
 
-    Gyroscopic (Jr*Wr), Coriolis and aerodynamic-friction terms; the controller's ``h``
-    (SPEC 5) uses the same expression with the model's constants.
+    Gyroscopic (Jr*Wr), Coriolis and aerodynamic-friction terms.
+
+    Returns:
+        (tau_phi, tau_theta, tau_psi), scalars.
+    """
+    tau_phi = (-v.Jr * Wr * s.dtheta - (v.Izz - v.Iyy) * s.dtheta * s.dpsi
+               - v.k4 * aero_drag(s.dphi, aero_moment))
+    tau_theta = (v.Jr * Wr * s.dphi - (v.Ixx - v.Izz) * s.dphi * s.dpsi
+                 - v.k5 * aero_drag(s.dtheta, aero_moment))
+    tau_psi = -(v.Iyy - v.Ixx) * s.dtheta * s.dphi - v.k6 * aero_drag(s.dpsi, aero_moment)
+    return tau_phi, tau_theta, tau_psi
+
+
+def angular_drift(s: State, Wr, v: Model, aero_moment: str):
+    """Angular accelerations [rad/s^2] with the control torques set to zero (eqs 2.20-2.22).
+
+    The controller's ``h`` (SPEC 5) uses this expression with the model's constants.
 
     Returns:
         (drift_phi, drift_theta, drift_psi), scalars.
     """
-    drift_phi = (-v.Jr * Wr / v.Ixx * s.dtheta - (v.Izz - v.Iyy) / v.Ixx * s.dtheta * s.dpsi
-                 - v.k4 / v.Ixx * aero_drag(s.dphi, aero_moment))
-    drift_theta = (v.Jr * Wr / v.Iyy * s.dphi - (v.Ixx - v.Izz) / v.Iyy * s.dphi * s.dpsi
-                   - v.k5 / v.Iyy * aero_drag(s.dtheta, aero_moment))
-    drift_psi = (-(v.Iyy - v.Ixx) / v.Izz * s.dtheta * s.dphi
-                 - v.k6 / v.Izz * aero_drag(s.dpsi, aero_moment))
-    return drift_phi, drift_theta, drift_psi
+    tau_phi, tau_theta, tau_psi = drift_torques(s, Wr, v, aero_moment)
+    return tau_phi / v.Ixx, tau_theta / v.Iyy, tau_psi / v.Izz
 
 
 def wave(w, t):
@@ -60,23 +71,26 @@ def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed",
     Returns:
         The time derivative as a :class:`State` (d/dt of each component).
     """
-    sphi, cphi = jnp.sin(s.phi), jnp.cos(s.phi)
-    sth, cth = jnp.sin(s.theta), jnp.cos(s.theta)
-    spsi, cpsi = jnp.sin(s.psi), jnp.cos(s.psi)
-    thrust = u.u1 / p.m
-    ddx = (cphi * sth * cpsi + sphi * spsi) * thrust - p.k1 / p.m * s.dx       # (2.17)
-    ddy = (cphi * sth * spsi - sphi * cpsi) * thrust - p.k2 / p.m * s.dy       # (2.18) corrected
-    ddz = cphi * cth * thrust - p.k3 / p.m * s.dz - p.g                        # (2.19)
-    drift_phi, drift_theta, drift_psi = angular_drift(s, u.Wr, p, aero_moment)
-    ddphi = u.u2 / p.Ixx + drift_phi                                           # (2.20)
-    ddtheta = u.u3 / p.Iyy + drift_theta                                       # (2.21)
-    ddpsi = u.u4 / p.Izz + drift_psi                                           # (2.22)
+    # each sine and cosine once per stage, not once per acceleration that reads it
+    sphi, cphi = once(jnp.sin(s.phi)), once(jnp.cos(s.phi))
+    sth, cth = once(jnp.sin(s.theta)), once(jnp.cos(s.theta))
+    spsi, cpsi = once(jnp.sin(s.psi)), once(jnp.cos(s.psi))
+    # Newton and Euler as "sum of forces / m" and "sum of torques / I". Besides reading like
+    # the physics, ending each acceleration in a division is what keeps XLA's CPU fusion from
+    # recomputing it inside every consumer (a division counts as expensive, products and
+    # sines do not), so each RK4 stage is computed once (3x throughput, benchmarks/README.md).
+    fx = (cphi * sth * cpsi + sphi * spsi) * u.u1 - p.k1 * s.dx                  # (2.17)
+    fy = (cphi * sth * spsi - sphi * cpsi) * u.u1 - p.k2 * s.dy                  # (2.18) corrected
+    fz = cphi * cth * u.u1 - p.k3 * s.dz                                         # (2.19)
+    tau_phi, tau_theta, tau_psi = drift_torques(s, u.Wr, p, aero_moment)
+    tau_phi, tau_theta, tau_psi = u.u2 + tau_phi, u.u3 + tau_theta, u.u4 + tau_psi  # (2.20-22)
     if disturbance is not None:
         d = disturbance
-        ddx, ddy, ddz = (ddx + wave(d.fx, t) / p.m, ddy + wave(d.fy, t) / p.m,
-                         ddz + wave(d.fz, t) / p.m)
-        ddphi, ddtheta, ddpsi = (ddphi + wave(d.tx, t) / p.Ixx, ddtheta + wave(d.ty, t) / p.Iyy,
-                                 ddpsi + wave(d.tz, t) / p.Izz)
+        fx, fy, fz = fx + wave(d.fx, t), fy + wave(d.fy, t), fz + wave(d.fz, t)
+        tau_phi, tau_theta, tau_psi = (tau_phi + wave(d.tx, t), tau_theta + wave(d.ty, t),
+                                       tau_psi + wave(d.tz, t))
+    ddx, ddy, ddz = fx / p.m, fy / p.m, fz / p.m - p.g
+    ddphi, ddtheta, ddpsi = tau_phi / p.Ixx, tau_theta / p.Iyy, tau_psi / p.Izz
     return State(s.dx, s.dy, s.dz, s.dphi, s.dtheta, s.dpsi,
                  ddx, ddy, ddz, ddphi, ddtheta, ddpsi)
 

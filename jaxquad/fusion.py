@@ -1,0 +1,32 @@
+"""A hint to XLA's fusion: compute a value once and let its consumers read it.
+
+XLA's CPU backend fuses elementwise work into loops, one per output array, and copies every
+*cheap* producer (products, sums, selects, and also sines and cosines) into each consumer
+that reads it. With ~60 scalar-leaf outputs per control step, each one recomputed the RK4
+stages and the trigonometry it depends on: the step held 80 sines and cosines where 24 are
+needed (see benchmarks/README.md). ``lax.optimization_barrier`` is dropped before fusion on
+this backend, but an *expensive* operation, a division, is never duplicated. So
+
+    once(x) = x / (1 + 0 * x)
+
+which equals x bit for bit for every finite x (0 * x is +-0, so the divisor is exactly 1; XLA
+does not fold 0 * x for floats, because of NaN), turns x into a buffer its consumers read.
+For x = +-inf or NaN it gives NaN, which the failure check treats like inf (non-finite).
+The derivative is the identity (a custom JVP keeps the hint out of the gradient).
+"""
+
+from __future__ import annotations
+
+import jax
+
+
+@jax.custom_jvp
+def once(x):
+    """x, materialised once per step (see the module docstring); shape and dtype of x."""
+    return x / (1 + 0 * x)
+
+
+@once.defjvp
+def _once_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    return once(x), dx
