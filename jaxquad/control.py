@@ -23,6 +23,7 @@ import jax.numpy as jnp
 
 from .dynamics import angular_drift
 from .fusion import once
+from .trig import sincos
 from .params import ChannelGains, Gains, Model
 from .state import Channels, State, channel_outputs
 
@@ -97,7 +98,8 @@ def affine_terms(s: State, Wr, dr: Channels, ddr: Channels, c: Channels, v: Mode
         theta=c.theta * (dr.theta - s.dtheta) + ddr.theta - drift_theta,
         psi=c.psi * (dr.psi - s.dpsi) + ddr.psi - drift_psi,
     )
-    gu = Channels(z=-once(jnp.cos(s.phi)) * once(jnp.cos(s.theta)) / v.m, phi=-1.0 / v.Ixx + 0 * s.phi,
+    cphi, cth = once(sincos(s.phi)[1]), once(sincos(s.theta)[1])
+    gu = Channels(z=-cphi * cth / v.m, phi=-1.0 / v.Ixx + 0 * s.phi,
                   theta=-1.0 / v.Iyy + 0 * s.phi, psi=-1.0 / v.Izz + 0 * s.phi)
     return Affine(h, gu)
 

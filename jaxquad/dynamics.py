@@ -11,6 +11,7 @@ import jax.numpy as jnp
 
 from .fusion import once
 from .params import Model
+from .trig import sincos
 from .state import Input, State
 
 
@@ -72,9 +73,9 @@ def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed",
         The time derivative as a :class:`State` (d/dt of each component).
     """
     # each sine and cosine once per stage, not once per acceleration that reads it
-    sphi, cphi = once(jnp.sin(s.phi)), once(jnp.cos(s.phi))
-    sth, cth = once(jnp.sin(s.theta)), once(jnp.cos(s.theta))
-    spsi, cpsi = once(jnp.sin(s.psi)), once(jnp.cos(s.psi))
+    sphi, cphi = map(once, sincos(s.phi))
+    sth, cth = map(once, sincos(s.theta))
+    spsi, cpsi = map(once, sincos(s.psi))
     # Newton and Euler as "sum of forces / m" and "sum of torques / I". Besides reading like
     # the physics, ending each acceleration in a division is what keeps XLA's CPU fusion from
     # recomputing it inside every consumer (a division counts as expensive, products and

@@ -11,7 +11,8 @@ this backend, but an *expensive* operation, a division, is never duplicated. So
 
 which equals x bit for bit for every finite x (0 * x is +-0, so the divisor is exactly 1; XLA
 does not fold 0 * x for floats, because of NaN), turns x into a buffer its consumers read.
-For x = +-inf or NaN it gives NaN, which the failure check treats like inf (non-finite).
+For x = +-inf or NaN it gives NaN, which the failure check treats like inf (non-finite);
+subnormal x is flushed to zero, as by all of XLA's CPU arithmetic.
 The derivative is the identity (a custom JVP keeps the hint out of the gradient).
 """
 

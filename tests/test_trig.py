@@ -1,0 +1,53 @@
+"""The plant's sincos against numpy's libm, its derivatives, and the once() fusion hint."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxquad.fusion import once
+from jaxquad.trig import sincos
+
+
+def _within(got, exact, x, dtype):
+    """|got - exact| <= 2 ulp(exact) + 4 |x| eps^2: two ulp, plus the absolute error a
+    three-part pi/2 leaves in the reduced argument (visible only near the zeros, x ~ k pi)."""
+    eps = np.finfo(dtype).eps
+    bound = 2 * np.spacing(np.abs(exact).astype(dtype)).astype(np.float64) + 4 * np.abs(x) * eps * eps
+    return np.abs(got.astype(np.float64) - exact) <= bound
+
+
+@pytest.mark.parametrize("dtype, limit", [(np.float32, 1e3), (np.float64, 1e6)])
+def test_sincos_is_within_two_ulp_of_libm(dtype, limit):
+    rng = np.random.default_rng(7)
+    x = np.concatenate([rng.uniform(-np.pi / 2, np.pi / 2, 20000), rng.uniform(-limit, limit, 20000),
+                        np.arange(-40, 41) * np.pi / 4]).astype(dtype)   # quadrant boundaries too
+    s, c = (np.asarray(v) for v in jax.jit(sincos)(jnp.asarray(x)))
+    assert s.dtype == dtype and c.dtype == dtype
+    exact = x.astype(np.float64)       # libm in float64 is exact to < 1 ulp of float32
+    assert np.all(_within(s, np.sin(exact), exact, dtype))
+    assert np.all(_within(c, np.cos(exact), exact, dtype))
+
+
+def test_sincos_of_non_finite_is_nan():
+    s, c = sincos(jnp.asarray([np.inf, -np.inf, np.nan]))
+    assert np.all(np.isnan(np.asarray(s))) and np.all(np.isnan(np.asarray(c)))
+
+
+def test_sincos_derivatives_are_cos_and_minus_sin():
+    x = jnp.linspace(-7.0, 7.0, 57)
+    ds = jax.vmap(jax.grad(lambda v: sincos(v)[0]))(x)
+    dc = jax.vmap(jax.grad(lambda v: sincos(v)[1]))(x)
+    np.testing.assert_allclose(ds, np.cos(np.asarray(x)), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(dc, -np.sin(np.asarray(x)), rtol=0, atol=1e-14)
+
+
+def test_once_is_the_identity_bit_for_bit_and_for_gradients():
+    rng = np.random.default_rng(3)
+    for dtype in (np.float32, np.float64):
+        x = np.concatenate([rng.normal(0, 1e3, 1000), [0.0, -0.0, 1e-30, 3e38]]).astype(dtype)
+        np.testing.assert_array_equal(np.asarray(jax.jit(once)(jnp.asarray(x))), x)
+    # subnormals are flushed to zero, as by all of XLA's CPU arithmetic
+    assert float(jax.jit(once)(jnp.asarray(-5e-324))) == 0.0
+    assert float(jax.grad(lambda v: once(v) ** 2)(3.0)) == 6.0
+    assert np.isnan(float(once(jnp.inf)))      # documented: non-finite becomes NaN
