@@ -12,7 +12,9 @@ own. Usage::
     python benchmarks/throughput.py --sizes 1000,10000 --impl jax32,numba --out /tmp/b.md
 
 Implementations: ``jax32``/``jax64`` (jaxquad, batch sharded over all local CPU devices, one
-per core), ``jax32-1dev`` (one device, XLA's own threads), ``numba`` (prange over variants,
+per core), ``jax32-1dev`` (one device, XLA's own threads), ``jax-naive``
+(baseline_jax_naive.py: a straightforward jit + vmap + scan rollout with a stacked 12-vector
+state, one device, float32), ``numba`` (prange over variants,
 all cores), ``numpy`` (vectorised over the batch, Python loop over time; measured on a
 shorter horizon, ``--numpy-T``, since its cost per step does not depend on T).
 """
@@ -69,6 +71,12 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
 
         def run():
             jax.block_until_ready(simulate_batch(ov, settings=settings, sharding=sharding))
+    elif impl == "jax-naive":
+        import baseline_jax_naive as bj
+
+        def run():
+            bj.run(plant, T=T, dt=1e-3)
+        ndev = 1
     elif impl == "numba":
         import baseline_numba as bb
 
@@ -95,7 +103,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
 
 def run_config(impl, n, T, repeats, timeout) -> dict:
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    if impl.startswith("jax") and not impl.endswith("1dev"):
+    if impl.startswith("jax") and not impl.endswith("1dev") and impl != "jax-naive":
         env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") +
                             f" --xla_force_host_platform_device_count={os.cpu_count()}")
     cmd = [sys.executable, __file__, "--worker", impl, str(n), str(T), str(repeats)]
@@ -143,8 +151,8 @@ def render(results: list[dict], args) -> str:
         lines.append(f"| {r['impl']} | {r['N']} | {r['rate']:.3g} | {r['wall_s']:.3g} | "
                      f"{r['compile_s']:.2f} | {r['rss_peak_mb']:.0f} |")
     lines += ["", "## Ratios measured in this run", "",
-              "| N | jax32 / numba | jax32 / numpy | jax64 / numba | jax32 / jax32-1dev |",
-              "|---|---|---|---|---|"]
+              "| N | jax32 / numba | jax32 / numpy | jax32 / jax-naive | jax64 / numba | jax32 / jax32-1dev |",
+              "|---|---|---|---|---|---|"]
     for n in args.sizes:
         def rate(impl):
             r = by.get((impl, n))
@@ -154,7 +162,8 @@ def render(results: list[dict], args) -> str:
             ra, rb = rate(a), rate(b)
             return f"{ra / rb:.2f}" if ra and rb else "-"
         lines.append(f"| {n} | {ratio('jax32', 'numba')} | {ratio('jax32', 'numpy')} | "
-                     f"{ratio('jax64', 'numba')} | {ratio('jax32', 'jax32-1dev')} |")
+                     f"{ratio('jax32', 'jax-naive')} | {ratio('jax64', 'numba')} | "
+                     f"{ratio('jax32', 'jax32-1dev')} |")
     mem = [by.get(("jax32", n)) for n in (10_000, 100_000)]
     if all(m and "rss_peak_mb" in m for m in mem):
         per = (mem[1]["rss_peak_mb"] - mem[0]["rss_peak_mb"]) * 1024 * 1024 / 90_000
@@ -166,7 +175,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--worker", nargs=4, help=argparse.SUPPRESS)
     p.add_argument("--sizes", default="1,100,1000,10000,100000")
-    p.add_argument("--impl", default="jax32,jax64,jax32-1dev,numba,numpy")
+    p.add_argument("--impl", default="jax32,jax64,jax32-1dev,jax-naive,numba,numpy")
     p.add_argument("--T", type=float, default=10.0)
     p.add_argument("--numpy-T", type=float, default=0.5)
     p.add_argument("--numpy-max", type=int, default=100_000)

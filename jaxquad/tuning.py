@@ -38,7 +38,10 @@ the training plants) plus::
     backtrack_factor = 0.5                      #   objective is worse than the best so far is
                                                 #   undone and the step length shrinks by this
                                                 #   factor (grows back by 1/sqrt(factor) on success)
-    stability_weight = 0.0                      # hook for the (3.4) margin penalty (issue 6)
+    stability_weight = 0.0                      # > 0: add this weight times the (3.4)
+                                                #   deficit of every tuned channel (see
+                                                #   stability_deficit) to J; runs then carry
+                                                #   the a-posteriori bounds (Settings.stability)
 
     [objective.z]                               # weights per channel and index
     ITAE = 1.0
@@ -91,6 +94,14 @@ class TuneSpec:
     heldout_seed: int
 
     @property
+    def settings(self):
+        """The runs' settings: the sweep's, with the (3.4) bounds on when they are penalised."""
+        st = self.sweep.settings
+        if self.options["stability_weight"] > 0 and not st.stability:
+            st = dataclasses.replace(st, stability=True)
+        return st
+
+    @property
     def keys(self) -> list[str]:
         """Canonical dotted keys of the tuned gains, e.g. ``gains.z.lam``."""
         return [f"gains.{ch}.{GAIN_NAMES[g]}" for ch in self.options["channels"]
@@ -137,6 +148,9 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
     if not (isinstance(options["backtrack_factor"], (int, float)) and 0 < options["backtrack_factor"] < 1):
         raise ConfigError(f"{name}: [tune] backtrack_factor", f"value {options['backtrack_factor']!r} "
                           "out of range; allowed: (0, 1)")
+    if not (isinstance(options["stability_weight"], (int, float)) and options["stability_weight"] >= 0):
+        raise ConfigError(f"{name}: [tune] stability_weight", f"value {options['stability_weight']!r} "
+                          "out of range; allowed: >= 0")
     for k in ("learning_rate", "clip", "eps_start", "eps_end", "random_search_box"):
         if not (isinstance(options[k], (int, float)) and options[k] > 0):
             raise ConfigError(f"{name}: [tune] {k}", f"value {options[k]!r} out of range; allowed: > 0")
@@ -175,6 +189,56 @@ def plant_objective(result, weights: dict, diverged_penalty: float):
     return total + jnp.where(result.diverged, diverged_penalty, 0.0)
 
 
+def stability_deficit(acc, gains, q: float):
+    """How far condition (3.4) is from holding on one run, for one channel (0 where it holds).
+
+    In log units, differentiable: ``relu(log C - log(K_m alpha))`` (the alpha condition) plus,
+    where that one holds, ``relu(log lambda_min - log lambda)``, plus ``relu(q - 1)`` when a
+    finite u_max makes q exceed 1. ``acc`` is the channel's
+    :class:`~jaxquad.stability.StabilityAccumulator` (a-posteriori bounds of the run) and
+    ``gains`` its :class:`~jaxquad.params.ChannelGains`; same formulas as
+    :func:`jaxquad.stability.condition`.
+
+    The run's bounds are held constant in the gradient (``stop_gradient``): the penalty pushes
+    lambda and alpha against the bounds measured on the current gains' runs, and re-measures
+    them at every iteration. Their own derivative is that of a maximum over a (chattering)
+    closed loop; measured 1e63 through 0.3 s of the paper law, it would drown everything.
+    """
+    acc = jax.tree.map(jax.lax.stop_gradient, acc)
+    tiny = jnp.finfo(jnp.result_type(acc.max_dh)).tiny
+    finite = jnp.isfinite(gains.u_max)
+    u_max = jnp.where(finite, gains.u_max, 1.0)
+    U_M = jnp.where(finite, u_max, acc.max_h_over_k / q)
+    q_used = jnp.where(finite, acc.max_h_over_k / u_max, q)
+    C = acc.max_dh + jnp.where(acc.max_dk > 0, U_M * acc.max_dk, 0.0)
+    K_m = jnp.maximum(acc.min_k, tiny)
+    drive = K_m * gains.alpha
+    alpha_deficit = jax.nn.relu(jnp.log(jnp.maximum(C, tiny)) - jnp.log(drive))
+    gap = drive - C
+    q_safe = jnp.minimum(q_used, 0.999)
+    lam_min = (jnp.sqrt(2.0 / jnp.where(gap > 0, gap, 1.0)) * (drive + C) * acc.max_k * (1 + q_safe)
+               / (K_m ** 2 * (1 - q_safe)))
+    lam_deficit = jnp.where(gap > 0, jax.nn.relu(jnp.log(lam_min) - jnp.log(gains.lam)), 0.0)
+    return alpha_deficit + lam_deficit + jax.nn.relu(q_used - 1.0)
+
+
+def penalised_objective(result, params: Params, spec: "TuneSpec"):
+    """J of one plant (elementwise over a batch): :func:`plant_objective` plus, when
+    ``stability_weight`` > 0, that weight times the (3.4) deficit summed over the tuned
+    channels."""
+    opts = spec.options
+    j = plant_objective(result, spec.weights, opts["diverged_penalty"])
+    if opts["stability_weight"] > 0:
+        if result.stability is None:
+            raise ValueError("stability_weight > 0 needs runs with Settings.stability = True "
+                             "(use TuneSpec.settings)")
+        q = spec.settings.stability_q
+        j = j + opts["stability_weight"] * sum(
+            stability_deficit(getattr(result.stability, ch), getattr(params.gains, ch), q)
+            for ch in opts["channels"])
+    return j
+
+
 def robust_statistic(values, statistic: str, level: float):
     """Mean, or CVaR at ``level`` (mean of the worst ceil((1 - level) n) values)."""
     if statistic == "mean":
@@ -200,8 +264,8 @@ def make_objective(spec: TuneSpec, settings):
         values = {k: jnp.exp(log_gains[i]) for i, k in enumerate(keys)}
         values.update(ov)
         values["eps"] = eps
-        return plant_objective(rollout(with_values(base, values), settings, key), spec.weights,
-                               opts["diverged_penalty"])
+        params = with_values(base, values)
+        return penalised_objective(rollout(params, settings, key), params, spec)
 
     def objective(log_gains, plant_overrides, eps):
         n = len(next(iter(plant_overrides.values())))
@@ -230,7 +294,7 @@ def evaluate(spec: TuneSpec, gain_sets: np.ndarray, plants: dict, chunk: int = 4
     Every (gain set, plant) pair is one rollout; pairs are run in chunks of ``chunk``.
     Returns (S,) objective values.
     """
-    settings = spec.sweep.settings
+    settings = spec.settings
     n = len(next(iter(plants.values())))
     S = gain_sets.shape[0]
     per = np.empty(S * n)
@@ -245,11 +309,27 @@ def evaluate(spec: TuneSpec, gain_sets: np.ndarray, plants: dict, chunk: int = 4
         ov.update({k: v[idx] for k, v in flat_plants.items()})
         res = simulate_batch(ov, spec.sweep.base, settings, seed=spec.sweep.seed,
                              variant_index=idx % n)
-        j = np.asarray(plant_objective(res, spec.weights, spec.options["diverged_penalty"]))
+        j = np.asarray(penalised_objective(res, with_values(spec.sweep.base, ov), spec))
         per[start:stop] = j[:stop - start]
     per = per.reshape(S, n)
     return np.array([float(robust_statistic(jnp.asarray(row), spec.options["statistic"],
                                             spec.options["cvar_level"])) for row in per])
+
+
+def stability_share(spec: TuneSpec, gain_sets: np.ndarray, plants: dict) -> np.ndarray:
+    """Share of the plants on which (3.4) holds a posteriori in every tuned channel, per gain
+    set (rows of (S, G) gains), true law. Returns (S,)."""
+    settings = dataclasses.replace(spec.settings, stability=True)
+    n = len(next(iter(plants.values())))
+    out = []
+    for g in gain_sets:
+        ov = {k: np.full(n, g[i]) for i, k in enumerate(spec.keys)}
+        ov.update(plants)
+        res = simulate_batch(ov, spec.sweep.base, settings, seed=spec.sweep.seed)
+        cols = res.stability_columns(with_values(spec.sweep.base, ov).gains, settings.stability_q)
+        holds = np.all([cols[f"{ch}.cond_holds"] for ch in spec.options["channels"]], axis=0)
+        out.append(float(np.mean(holds & ~np.asarray(res.diverged))))
+    return np.array(out)
 
 
 def random_search(spec: TuneSpec, candidates: int, plants: dict, seed: int) -> tuple[np.ndarray, float]:
@@ -284,9 +364,9 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
     an iteration count towards ``rollouts`` (the random-search budget).
     """
     opts = spec.options
-    smooth = dataclasses.replace(spec.sweep.settings,
+    smooth = dataclasses.replace(spec.settings,
                                  smooth=True if opts["gradient"] == "smooth" else "straight-through")
-    true = dataclasses.replace(spec.sweep.settings, smooth=False)
+    true = dataclasses.replace(spec.settings, smooth=False)
     ensure_precision(smooth)
     dtype = jnp.float64 if smooth.x64 else jnp.float32
     value_and_grad = jax.jit(jax.value_and_grad(make_objective(spec, smooth)))
@@ -430,6 +510,8 @@ def run_tuning(spec: TuneSpec, out: str, progress=print) -> dict:
     labels = ["initial (spec/Table I) gains", "tuned gains",
               f"random search, {n_same * b} rollouts", f"random search, {10 * n_same * b} rollouts"]
     summary = {"labels": labels, "heldout_objective": values.tolist(),
+               "stability_holds": (stability_share(spec, sets, heldout).tolist()
+                                   if spec.options["stability_weight"] > 0 else None),
                "reduction_vs_initial": (1 - values / values[0]).tolist(),
                "rollouts": [0, result.rollouts, n_same * b, 10 * n_same * b],
                "tuner_wall_s": result.wall_s, "random_search_wall_s": rs_wall,
@@ -455,16 +537,26 @@ def write_summary(spec: TuneSpec, result: TuneResult, summary: dict, path: str) 
              f"optax {o['optimizer']} lr {o['learning_rate']:g}, clip {o['clip']:g}, gradient "
              f"`{o['gradient']}` of width eps {o['eps_start']:g} -> {o['eps_end']:g}"
              + (f", backprop truncated every {s.checkpoint_every} samples" if s.truncate_gradient else "")
+             + (f", multi-start from the best of {o['init_candidates']} random gain sets"
+                if o["init_candidates"] else "")
+             + (f", true-law backtracking (factor {o['backtrack_factor']:g})" if o["backtrack"] else "")
              + f"; {len(result.history)} iterations, "
              f"{result.rollouts} rollouts (forward + backward), {result.wall_s:.0f} s",
              f"* held-out: {spec.heldout_samples} plants (seed {spec.heldout_seed}), TRUE law; random "
              f"search: log-uniform in [g/{o['random_search_box']:g}, g*{o['random_search_box']:g}] "
              f"around the initial gains, best on the training plants, {summary['random_search_wall_s']:.0f} s",
-             "", "| gains | held-out robust objective | reduction vs initial | rollouts |",
-             "|---|---|---|---|"]
-    for lab, v, r, n in zip(summary["labels"], summary["heldout_objective"],
-                            summary["reduction_vs_initial"], summary["rollouts"]):
-        lines.append(f"| {lab} | {v:.5g} | {r:.1%} | {n} |")
+             ]
+    holds = summary.get("stability_holds")
+    if holds is not None:
+        lines.append(f"* objective includes {o['stability_weight']:g} x the (3.4) deficit of each "
+                     "tuned channel (a posteriori bounds); last column: share of held-out plants "
+                     "on which (3.4) holds in every tuned channel")
+    lines += ["", "| gains | held-out robust objective | reduction vs initial | rollouts |"
+              + (" (3.4) holds |" if holds is not None else ""),
+              "|---|---|---|---|" + ("---|" if holds is not None else "")]
+    for i, (lab, v, r, n) in enumerate(zip(summary["labels"], summary["heldout_objective"],
+                                           summary["reduction_vs_initial"], summary["rollouts"])):
+        lines.append(f"| {lab} | {v:.5g} | {r:.1%} | {n} |" + (f" {holds[i]:.0%} |" if holds is not None else ""))
     lines += ["", "## Gains", "", "| gain | " + " | ".join(summary["labels"]) + " |",
               "|---|" + "---|" * len(summary["labels"])]
     for k in spec.keys:

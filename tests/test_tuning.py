@@ -164,3 +164,50 @@ def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
     k = max(1, math.ceil((1 - spec.options["cvar_level"]) * n))
     cvar = [np.mean(np.sort(J[i * n:(i + 1) * n])[n - k:]) for i in range(2)]
     assert cvar[1] <= (1 - target) * cvar[0], cvar
+
+
+def test_stability_deficit_is_zero_exactly_where_condition_3_4_holds():
+    from jaxquad.params import ChannelGains
+    from jaxquad.stability import StabilityAccumulator, condition
+    from jaxquad.tuning import stability_deficit
+    rng = np.random.default_rng(5)
+    n = 4000
+    acc = StabilityAccumulator(max_dh=rng.uniform(0, 5, n), max_dk=rng.uniform(0, 0.2, n),
+                               max_h_over_k=rng.uniform(0, 3, n), min_k=rng.uniform(0.2, 1.0, n),
+                               max_k=rng.uniform(1.0, 2.0, n))
+    u_max = np.where(rng.uniform(size=n) < 0.5, np.inf, rng.uniform(1, 20, n))
+    lam, alpha = np.exp(rng.uniform(-1, 5, n)), np.exp(rng.uniform(-2, 4, n))
+    gains = ChannelGains(lam=lam, alpha=alpha, c=np.ones(n), u_max=u_max)
+    deficit = np.asarray(stability_deficit(acc, gains, 0.5))
+    holds = condition(*acc[:3], acc.min_k, acc.max_k, lam, alpha, u_max, 0.5)["holds"]
+    assert holds.any() and (~holds).any()
+    assert np.all(deficit >= 0)
+    # where it holds the deficit is 0; where not, positive (up to the q < 1 edge and float ties)
+    np.testing.assert_array_equal(deficit[holds], 0.0)
+    assert np.mean(deficit[~holds] > 0) > 0.99
+
+
+def test_stability_penalty_moves_the_gains_towards_condition_3_4():
+    # equivalent law with +/-20 % mass: alpha_z = 0.01 leaves K_m alpha far below C, so (3.4)
+    # fails; a heavy penalty on its deficit must raise alpha and shrink the deficit
+    spec = _spec(T=0.3, fixed={"gains.z.alpha": 0.01},
+                 tune={"channels": ["z"], "gains": ["lambda", "alpha"], "steps": 5,
+                       "learning_rate": 1.0, "statistic": "mean", "eps_start": 0.05,
+                       "eps_end": 0.05, "patience": 5, "stability_weight": 100.0, "resample": False},
+                 objective={"z": {"ITAE": 1.0}})
+    from jaxquad.closed_loop import simulate_batch
+    from jaxquad.params import with_values
+    from jaxquad.tuning import stability_deficit
+    res = tune(spec, progress=None)
+    plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+
+    def deficit(g):
+        ov = {k: np.full(spec.sweep.samples, g[i]) for i, k in enumerate(spec.keys)}
+        ov.update(plants)
+        r = simulate_batch(ov, spec.sweep.base, spec.settings)
+        return float(np.mean(stability_deficit(r.stability.z, with_values(spec.sweep.base, ov).gains.z,
+                                               spec.settings.stability_q)))
+    g0 = np.exp(initial_log_gains(spec))
+    before, after = deficit(g0), deficit(res.gains)
+    assert res.gains[1] > 10 * g0[1]               # alpha went up
+    assert before > 2 and after < before - 1       # log units: C / (K_m alpha) fell by e or more
