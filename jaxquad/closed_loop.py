@@ -413,6 +413,11 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     if not record and cfg.checkpoint_every:
         # Reverse mode stores one carry per block and recomputes inside a block:
         # memory ~ (n/b + b) carries instead of n (b = checkpoint_every; sqrt(n) is best).
+        # and inside a block each step is rematerialised too: the backward pass then stores
+        # one carry per step instead of the step's hundreds of intermediates (writing those
+        # was a third of the gradient's time; value_and_grad 4.6x -> 3.4x a forward)
+        remat_step = jax.checkpoint(step, prevent_cse=False)
+
         @jax.checkpoint
         def block(c, kb):
             if cfg.truncate_gradient:
@@ -422,7 +427,7 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
                 c = c._replace(s=jax.lax.stop_gradient(c.s), w=jax.lax.stop_gradient(c.w),
                                rotors=jax.lax.stop_gradient(c.rotors),
                                Wr=jax.lax.stop_gradient(c.Wr))
-            return jax.lax.scan(step, c, kb, unroll=cfg.unroll)[0], None
+            return jax.lax.scan(remat_step, c, kb, unroll=cfg.unroll)[0], None
 
         carry, _ = jax.lax.scan(block, carry, ks.reshape(-1, cfg.checkpoint_every))
         traj = None
@@ -523,9 +528,15 @@ def _batched(base: Params, overrides: dict, settings: Settings, keys) -> Result:
     return jax.vmap(lambda ov, key: rollout(with_values(base, ov), settings, key))(overrides, keys)
 
 
+#: Variants per device in one call of the compiled rollout: past a few thousand the ~100
+#: arrays of a step no longer fit the cache (measured: 3.5e7 variant-steps/s at 5,000 per
+#: device, 2.1e7 at 50,000), so :func:`simulate_batch` runs larger batches in chunks.
+CHUNK_PER_DEVICE = 8192
+
+
 def simulate_batch(overrides: dict, params: Params | None = None,
                    settings: Settings | None = None, seed: int = 0, first_index: int = 0,
-                   variant_index=None, sharding=None) -> Result:
+                   variant_index=None, sharding=None, chunk: int | None = None) -> Result:
     """Run N variants at once: ``overrides`` maps dotted keys to ``(N,)`` arrays.
 
     Example: ``simulate_batch({"plant.m": np.linspace(0.4, 0.6, 8)})``. Leaves not named
@@ -536,6 +547,9 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     Args:
         sharding: optional ``jax.sharding.Sharding`` for the batch axis (see
             :mod:`jaxquad.engine`); the computation follows the data.
+        chunk: variants per call of the compiled rollout (default ``CHUNK_PER_DEVICE`` times
+            the number of devices the sharding spans); larger batches run chunk by chunk,
+            the last one padded, all with one compiled shape.
 
     Returns:
         A :class:`Result` whose leaves have shape (N,).
@@ -555,6 +569,20 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     overrides = cast(dict(overrides), settings)
     index = first_index + np.arange(n.pop()) if variant_index is None else variant_index
     keys = variant_keys(seed, index)
-    if sharding is not None:
-        overrides, keys = jax.device_put((overrides, keys), sharding)
-    return _batched(cast(params, settings), overrides, settings, keys)
+    base = cast(params, settings)
+    total = len(index)
+    if chunk is None:
+        chunk = CHUNK_PER_DEVICE * (len(sharding.device_set) if sharding is not None else 1)
+    if total <= chunk:
+        if sharding is not None:
+            overrides, keys = jax.device_put((overrides, keys), sharding)
+        return _batched(base, overrides, settings, keys)
+    parts = []
+    for start in range(0, total, chunk):
+        stop = min(start + chunk, total)
+        take = np.minimum(np.arange(start, start + chunk), total - 1)   # pad with the last variant
+        ov, ks = jax.tree.map(lambda a: a[take], (overrides, keys))
+        if sharding is not None:
+            ov, ks = jax.device_put((ov, ks), sharding)
+        parts.append(jax.tree.map(lambda a: a[:stop - start], _batched(base, ov, settings, ks)))
+    return jax.tree.map(lambda *a: jnp.concatenate(a), *parts)

@@ -50,6 +50,16 @@ def test_a_variant_gives_bit_identical_results_wherever_it_sits_in_the_batch():
         np.testing.assert_array_equal(permuted[key], base[key][perm], err_msg=key)
 
 
+def test_a_batch_run_in_chunks_equals_the_batch_in_one_call():
+    overrides = _eight_variants()
+    settings = Settings(T=0.3, dt=1e-3, x64=True)          # the true law: bit for bit
+    whole = _flat(simulate_batch(overrides, settings=settings))
+    chunked = _flat(simulate_batch(overrides, settings=settings, chunk=3))   # 3 + 3 + 2 (padded)
+    assert set(chunked) == set(whole)
+    for key in whole:
+        np.testing.assert_array_equal(chunked[key], whole[key], err_msg=key)
+
+
 def test_paper_law_altitude_row_of_table_iii():
     # SPEC 9: only the altitude row is reproducible: zero state, paper law, fine step.
     result = simulate(Params(), Settings(law="paper", dt=1e-4, x64=True))
