@@ -41,12 +41,11 @@ def test_total_derivative_matches_differences_of_the_sampled_h_on_a_smooth_run()
     r = simulate(p, s)
     tr = r.trajectory
     from jaxquad.state import State
-    hz = []
-    for i in range(0, len(tr.t), 1):
-        st = State(*(float(np.asarray(v)[i]) for v in tr.s))
-        h, _ = loop_terms("equivalent", jnp.asarray(float(tr.t[i])), st, 0.0, 0.0, p, "attitude", "signed")
-        hz.append(float(h.z))
-    fd = np.abs(np.diff(hz)) / s.dt
+    import jax
+    states = State(*(jnp.asarray(np.asarray(v)) for v in tr.s))       # every recorded sample
+    h, _ = jax.jit(jax.vmap(lambda t, st: loop_terms("equivalent", t, st, 0.0, 0.0, p, "attitude",
+                                                     "signed")))(jnp.asarray(np.asarray(tr.t)), states)
+    fd = np.abs(np.diff(np.asarray(h.z))) / s.dt
     assert float(r.stability.z.max_dh) == pytest.approx(fd.max(), rel=2e-2)
 
 
