@@ -571,12 +571,16 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     keys = variant_keys(seed, index)
     base = cast(params, settings)
     total = len(index)
+    ndev = len(sharding.device_set) if sharding is not None else 1
     if chunk is None:
-        chunk = CHUNK_PER_DEVICE * (len(sharding.device_set) if sharding is not None else 1)
+        chunk = CHUNK_PER_DEVICE * ndev
     if total <= chunk:
         if sharding is not None:
             overrides, keys = jax.device_put((overrides, keys), sharding)
         return _batched(base, overrides, settings, keys)
+    # equal chunks (a multiple of the device count), so padding wastes < one row per chunk
+    pieces = -(-total // chunk)
+    chunk = -(-total // (pieces * ndev)) * ndev
     parts = []
     for start in range(0, total, chunk):
         stop = min(start + chunk, total)
