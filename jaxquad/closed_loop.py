@@ -532,6 +532,8 @@ def _batched(base: Params, overrides: dict, settings: Settings, keys) -> Result:
 #: arrays of a step no longer fit the cache (measured: 3.5e7 variant-steps/s at 5,000 per
 #: device, 2.1e7 at 50,000), so :func:`simulate_batch` runs larger batches in chunks.
 CHUNK_PER_DEVICE = 8192
+#: Rows per device a chunk is rounded up to (see :func:`simulate_batch`).
+ALIGN_PER_DEVICE = 16
 
 
 def simulate_batch(overrides: dict, params: Params | None = None,
@@ -548,8 +550,8 @@ def simulate_batch(overrides: dict, params: Params | None = None,
         sharding: optional ``jax.sharding.Sharding`` for the batch axis (see
             :mod:`jaxquad.engine`); the computation follows the data.
         chunk: variants per call of the compiled rollout (default ``CHUNK_PER_DEVICE`` times
-            the number of devices the sharding spans); larger batches run chunk by chunk,
-            the last one padded, all with one compiled shape.
+            the number of devices the sharding spans); larger batches run in near-equal
+            chunks with one compiled shape, padded to ``ALIGN_PER_DEVICE`` rows per device.
 
     Returns:
         A :class:`Result` whose leaves have shape (N,).
@@ -574,19 +576,24 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     ndev = len(sharding.device_set) if sharding is not None else 1
     if chunk is None:
         chunk = CHUNK_PER_DEVICE * ndev
-    if total <= chunk:
+    # Near-equal chunks, each a multiple of ALIGN_PER_DEVICE rows per device (the last
+    # variant repeated as padding, dropped from the result): XLA's vector loops run 1.9x
+    # slower on odd per-device lengths (measured: N = 10,002 against 10,000).
+    pieces = -(-total // chunk)
+    unit = ndev * ALIGN_PER_DEVICE
+    size = -(-total // (pieces * unit)) * unit
+    if pieces == 1 and size == total:
         if sharding is not None:
             overrides, keys = jax.device_put((overrides, keys), sharding)
         return _batched(base, overrides, settings, keys)
-    # equal chunks (a multiple of the device count), so padding wastes < one row per chunk
-    pieces = -(-total // chunk)
-    chunk = -(-total // (pieces * ndev)) * ndev
     parts = []
-    for start in range(0, total, chunk):
-        stop = min(start + chunk, total)
-        take = np.minimum(np.arange(start, start + chunk), total - 1)   # pad with the last variant
+    for start in range(0, total, size):
+        stop = min(start + size, total)
+        take = np.minimum(np.arange(start, start + size), total - 1)
         ov, ks = jax.tree.map(lambda a: a[take], (overrides, keys))
         if sharding is not None:
             ov, ks = jax.device_put((ov, ks), sharding)
         parts.append(jax.tree.map(lambda a: a[:stop - start], _batched(base, ov, settings, ks)))
+    if len(parts) == 1:
+        return parts[0]
     return jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
