@@ -21,6 +21,10 @@ the training plants) plus::
     optimizer = "adam"                          # any optax optimiser by name: adam, sgd, adamw, ...
     learning_rate = 0.1                         # in log-gain units
     clip = 1.0                                  # global-norm gradient clipping
+    # or any optax chain, which then replaces clip + optimizer (learning rates inside):
+    # chain = [{ transform = "clip_by_global_norm", max_norm = 1.0 },
+    #          { transform = "add_decayed_weights", weight_decay = 1e-4 },
+    #          { transform = "adam", learning_rate = 0.05, b1 = 0.8 }]
     resample = true                             # new training plants every step (else fixed)
     statistic = "cvar"                          # or "mean"
     cvar_level = 0.8
@@ -80,7 +84,7 @@ TUNE_DEFAULTS = dict(channels=list(CHANNELS), gains=["lambda", "alpha"], steps=6
                      statistic="cvar", cvar_level=0.8, eps_start=0.5, eps_end=0.01,
                      patience=15, min_improvement=1e-3, diverged_penalty=100.0,
                      random_search_box=30.0, init_candidates=0, stability_weight=0.0,
-                     gradient="smooth", backtrack=False, backtrack_factor=0.5)
+                     gradient="smooth", backtrack=False, backtrack_factor=0.5, chain=None)
 
 
 @dataclass(frozen=True)
@@ -140,6 +144,8 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
                           "out of range; allowed: integer >= 0")
     if not 0 <= options["cvar_level"] < 1:
         raise ConfigError(f"{name}: [tune] cvar_level", f"value {options['cvar_level']} out of range; allowed: [0, 1)")
+    if options["chain"] is not None:
+        build_optimiser(options, name)          # errors name the transform and its arguments
     if not hasattr(optax, options["optimizer"]):
         raise ConfigError(f"{name}: [tune] optimizer", f"unknown optax optimiser {options['optimizer']!r}")
     for k in ("steps", "patience"):
@@ -175,6 +181,30 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
     return TuneSpec(sweep=sweep, options=options, weights=weights,
                     heldout_samples=int(heldout.get("samples", 256)),
                     heldout_seed=int(heldout.get("seed", sweep.seed + 1)))
+
+
+def build_optimiser(options: dict, name: str = "tune.toml") -> optax.GradientTransformation:
+    """``[tune] chain`` as an optax chain, or clip_by_global_norm(clip) + optimizer(lr)."""
+    if options["chain"] is None:
+        return optax.chain(optax.clip_by_global_norm(options["clip"]),
+                           getattr(optax, options["optimizer"])(options["learning_rate"]))
+    if not isinstance(options["chain"], list) or not options["chain"]:
+        raise ConfigError(f"{name}: [tune] chain", "must be a non-empty list of tables "
+                          "{ transform = \"<optax name>\", <arguments> }")
+    parts = []
+    for i, item in enumerate(options["chain"]):
+        where = f"{name}: [tune] chain[{i}]"
+        if not isinstance(item, dict) or "transform" not in item:
+            raise ConfigError(where, "needs transform = \"<optax name>\" (e.g. \"adam\")")
+        kwargs = {k: v for k, v in item.items() if k != "transform"}
+        fn = getattr(optax, str(item["transform"]), None)
+        if not callable(fn):
+            raise ConfigError(f"{where} transform", f"unknown optax transform {item['transform']!r}")
+        try:
+            parts.append(fn(**kwargs))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{where} {item['transform']}", f"bad arguments {kwargs}: {exc}") from None
+    return optax.chain(*parts)
 
 
 # ----------------------------------------------------------------------------- objective
@@ -371,8 +401,7 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
     dtype = jnp.float64 if smooth.x64 else jnp.float32
     value_and_grad = jax.jit(jax.value_and_grad(make_objective(spec, smooth)))
     true_objective = jax.jit(make_objective(spec, true))
-    optimiser = optax.chain(optax.clip_by_global_norm(opts["clip"]),
-                            getattr(optax, opts["optimizer"])(opts["learning_rate"]))
+    optimiser = build_optimiser(opts)
     t0 = time.time()
     b = spec.sweep.samples
     fixed = draw_plants(spec, b, spec.sweep.seed)
@@ -534,8 +563,9 @@ def write_summary(spec: TuneSpec, result: TuneResult, summary: dict, path: str) 
              + f" + {o['diverged_penalty']:g}*diverged; over plants: {o['statistic']}"
              + (f" at level {o['cvar_level']:g}" if o["statistic"] == "cvar" else ""),
              f"* training: {spec.sweep.samples} plants per step ({'resampled' if o['resample'] else 'fixed'}), "
-             f"optax {o['optimizer']} lr {o['learning_rate']:g}, clip {o['clip']:g}, gradient "
-             f"`{o['gradient']}` of width eps {o['eps_start']:g} -> {o['eps_end']:g}"
+             + (f"optax chain {[c['transform'] for c in o['chain']]}, gradient " if o["chain"] else
+                f"optax {o['optimizer']} lr {o['learning_rate']:g}, clip {o['clip']:g}, gradient ")
+             + f"`{o['gradient']}` of width eps {o['eps_start']:g} -> {o['eps_end']:g}"
              + (f", backprop truncated every {s.checkpoint_every} samples" if s.truncate_gradient else "")
              + (f", multi-start from the best of {o['init_candidates']} random gain sets"
                 if o["init_candidates"] else "")

@@ -6,6 +6,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 from jaxquad.errors import ConfigError
@@ -211,3 +212,23 @@ def test_stability_penalty_moves_the_gains_towards_condition_3_4():
     before, after = deficit(g0), deficit(res.gains)
     assert res.gains[1] > 10 * g0[1]               # alpha went up
     assert before > 2 and after < before - 1       # log units: C / (K_m alpha) fell by e or more
+
+
+def test_any_optax_chain_is_configurable_and_bad_ones_name_the_transform():
+    from jaxquad.tuning import build_optimiser
+    chain = [{"transform": "clip_by_global_norm", "max_norm": 1.0},
+             {"transform": "add_decayed_weights", "weight_decay": 1e-4},
+             {"transform": "adam", "learning_rate": 0.05, "b1": 0.8}]
+    spec = _spec(tune={"chain": chain})
+    opt = build_optimiser(spec.options)
+    # the chain behaves as the same optax chain built by hand
+    ref = optax.chain(optax.clip_by_global_norm(1.0), optax.add_decayed_weights(1e-4),
+                      optax.adam(0.05, b1=0.8))
+    g, p = jnp.asarray([3.0, -4.0]), jnp.asarray([0.5, 2.0])
+    u1, _ = opt.update(g, opt.init(p), p)
+    u2, _ = ref.update(g, ref.init(p), p)
+    np.testing.assert_allclose(u1, u2, rtol=1e-12)
+    with pytest.raises(ConfigError, match=r"chain\[1\] transform: unknown optax transform 'adamm'"):
+        _spec(tune={"chain": [chain[0], {"transform": "adamm"}]})
+    with pytest.raises(ConfigError, match=r"chain\[0\] adam: bad arguments"):
+        _spec(tune={"chain": [{"transform": "adam", "learning_rat": 0.1}]})
