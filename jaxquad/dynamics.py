@@ -79,7 +79,8 @@ def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed",
     # Newton and Euler as "sum of forces / m" and "sum of torques / I". Besides reading like
     # the physics, ending each acceleration in a division is what keeps XLA's CPU fusion from
     # recomputing it inside every consumer (a division counts as expensive, products and
-    # sines do not), so each RK4 stage is computed once (3x throughput, benchmarks/README.md).
+    # sines do not), so each RK4 stage is computed once (measured 1.4x throughput on its own;
+    # benchmarks/README.md).
     fx = (cphi * sth * cpsi + sphi * spsi) * u.u1 - p.k1 * s.dx                  # (2.17)
     fy = (cphi * sth * spsi - sphi * cpsi) * u.u1 - p.k2 * s.dy                  # (2.18) corrected
     fz = cphi * cth * u.u1 - p.k3 * s.dz                                         # (2.19)
