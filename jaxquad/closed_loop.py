@@ -362,7 +362,8 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
     out = out._replace(w=_freeze(alive0, w_next, carry.w))
     if cfg.position:
         filt, limited = outer_next
-        keep = alive0
+        # the filter stops with the variant, also when a plant sub-step inside the interval fails
+        keep = alive0 & ~out.status.diverged
         out = out._replace(outer=(_freeze(keep, filt, carry.outer[0]), out.outer[1],
                                   out.outer[2] + jnp.where(keep & limited, dt_c, 0.0)))
     if cfg.stability or record:    # the input of the interval's first plant step
@@ -573,6 +574,9 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     keys = variant_keys(seed, index)
     base = cast(params, settings)
     total = len(index)
+    if total == 0 or total != len(next(iter(overrides.values()))):
+        raise ValueError(f"simulate_batch needs N >= 1 variants and one variant_index per variant; "
+                         f"got N = {len(next(iter(overrides.values())))}, {total} indices")
     ndev = len(sharding.device_set) if sharding is not None else 1
     if chunk is None:
         chunk = CHUNK_PER_DEVICE * ndev

@@ -235,8 +235,12 @@ def stability_deficit(acc, gains, q: float):
     closed loop; measured 1e63 through 0.3 s of the paper law, it would drown everything.
     """
     acc = jax.tree.map(jax.lax.stop_gradient, acc)
+    # a run that failed at t = 0 never updated its bounds (min k = inf): no deficit (the
+    # diverged penalty covers it); sanitised first so no NaN reaches values or gradients
+    valid = jnp.isfinite(acc.min_k) & (acc.max_k > 0) & jnp.isfinite(acc.max_h_over_k)
+    acc = type(acc)(*(jnp.where(valid, v, 1.0) for v in acc))
     tiny = jnp.finfo(jnp.result_type(acc.max_dh)).tiny
-    finite = jnp.isfinite(gains.u_max)
+    finite = jnp.isfinite(gains.u_max) & (gains.u_max > 0)
     u_max = jnp.where(finite, gains.u_max, 1.0)
     U_M = jnp.where(finite, u_max, acc.max_h_over_k / q)
     q_used = jnp.where(finite, acc.max_h_over_k / u_max, q)
@@ -249,7 +253,7 @@ def stability_deficit(acc, gains, q: float):
     lam_min = (jnp.sqrt(2.0 / jnp.where(gap > 0, gap, 1.0)) * (drive + C) * acc.max_k * (1 + q_safe)
                / (K_m ** 2 * (1 - q_safe)))
     lam_deficit = jnp.where(gap > 0, jax.nn.relu(jnp.log(lam_min) - jnp.log(gains.lam)), 0.0)
-    return alpha_deficit + lam_deficit + jax.nn.relu(q_used - 1.0)
+    return jnp.where(valid, alpha_deficit + lam_deficit + jax.nn.relu(q_used - 1.0), 0.0)
 
 
 def penalised_objective(result, params: Params, spec: "TuneSpec"):
@@ -424,6 +428,7 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
     # Backtracking: the step that led from the best iterate is remembered (optimiser state and
     # gradient there), so a rejected step is retried shorter without a new gradient.
     scale, best_state, best_grad = 1.0, state, None
+    reference = math.inf        # the value at the last significant improvement (for patience)
     backtrack = opts["backtrack"]
     judge = {key: jnp.asarray(v, dtype) for key, v in fixed.items()}
     steps = opts["steps"]
@@ -449,12 +454,17 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
             progress(f"step {k:3d}  smooth {float(value):.5g}  true {true_value:.5g}  "
                      f"|grad| {gnorm:.3g}  eps {eps:.3g}  {gains}")
         improved = math.isfinite(true_value) and true_value < best
-        if improved and true_value < best * (1 - opts["min_improvement"]):
-            stale = 0
+        # patience counts steps since the last improvement of min_improvement over the value
+        # at the previous such improvement, so many small gains add up
+        if math.isfinite(true_value) and true_value < reference * (1 - opts["min_improvement"]):
+            stale, reference = 0, true_value
         else:
             stale += 1
         if improved:
             best, best_theta = true_value, theta
+            if backtrack and not finite:
+                # no usable step from here yet: the next finite gradient anchors the retries
+                best_state, best_grad = state, None
         if stale >= opts["patience"]:
             if progress:
                 progress(f"early stop: no true-law improvement of {opts['min_improvement']:.0e} "
