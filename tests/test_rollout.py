@@ -139,3 +139,11 @@ def test_float32_indices_agree_with_float64(law):
     for ch in CHANNELS:
         for name in ("ISE", "IAE", "ITSE", "ITAE", "MSE", "effort", "peak_u"):
             assert a[ch][name] == pytest.approx(b[ch][name], rel=5e-2), (ch, name)
+
+
+def test_simulate_batch_refuses_an_empty_batch_and_a_mismatched_variant_index():
+    with pytest.raises(ValueError, match="N >= 1"):
+        simulate_batch({"plant.m": np.array([])}, settings=Settings(T=0.01))
+    with pytest.raises(ValueError, match="variant_index"):
+        simulate_batch({"plant.m": np.array([0.5, 0.6])}, settings=Settings(T=0.01),
+                       variant_index=np.arange(3))

@@ -232,3 +232,15 @@ def test_any_optax_chain_is_configurable_and_bad_ones_name_the_transform():
         _spec(tune={"chain": [chain[0], {"transform": "adamm"}]})
     with pytest.raises(ConfigError, match=r"chain\[0\] adam: bad arguments"):
         _spec(tune={"chain": [{"transform": "adam", "learning_rat": 0.1}]})
+
+
+def test_stability_deficit_of_a_run_that_never_updated_its_bounds_is_zero_not_nan():
+    from jaxquad.params import ChannelGains
+    from jaxquad.stability import init_accumulator
+    from jaxquad.tuning import stability_deficit
+    acc = init_accumulator(jnp.float64)            # as left by a run that failed at t = 0
+    g = ChannelGains(lam=jnp.asarray(10.0), alpha=jnp.asarray(2.0), c=jnp.asarray(3.0),
+                     u_max=jnp.asarray(np.inf))
+    assert float(stability_deficit(acc, g, 0.5)) == 0.0
+    grad = jax.grad(lambda a: stability_deficit(acc, dataclasses.replace(g, alpha=a), 0.5))(2.0)
+    assert np.isfinite(float(grad))
