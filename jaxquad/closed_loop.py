@@ -224,19 +224,17 @@ def _initial_state(params: Params, cfg: Settings, dtype) -> State:
                        dx=s0.dx + dp.x, dy=s0.dy + dp.y, dz=s0.dz + dp.z)
 
 
-def _init_carry(params: Params, dtype, with_stability: bool = False,
-                cfg: Settings | None = None) -> Carry:
+def _init_carry(params: Params, dtype, cfg: Settings) -> Carry:
     zero = jnp.zeros((), dtype)
     m = params.model
     # Motors start at the model's hover speed (Wr = 0); only matters with a motor lag.
     hover = jnp.sqrt(m.m * m.g / (4.0 * m.b)).astype(dtype)
     acc = ix.init_channel(dtype)
     outer = None
-    if cfg is not None and cfg.position:
+    if cfg.position:
         outer = (FilterState(zero, zero, zero, zero), (acc, acc), zero)
     return Carry(
-        s=_initial_state(params, cfg, dtype) if cfg is not None else
-        jax.tree.map(lambda v: jnp.asarray(v, dtype), params.init),
+        s=_initial_state(params, cfg, dtype),
         outer=outer,
         w=Channels(zero, zero, zero, zero),
         rotors=Rotors(hover, hover, hover, hover),
@@ -244,7 +242,7 @@ def _init_carry(params: Params, dtype, with_stability: bool = False,
         acc=Channels(acc, acc, acc, acc),
         peak_w=zero,
         status=Status(jnp.asarray(False), jnp.asarray(jnp.nan, dtype), jnp.asarray(0, jnp.int32)),
-        stab=Channels(*([stability.init_accumulator(dtype)] * 4)) if with_stability else None,
+        stab=Channels(*([stability.init_accumulator(dtype)] * 4)) if cfg.stability else None,
     )
 
 
@@ -403,7 +401,7 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     """
     cfg = settings
     dtype = jnp.float64 if cfg.x64 else jnp.float32
-    carry = _init_carry(params, dtype, cfg.stability, cfg)
+    carry = _init_carry(params, dtype, cfg)
     # the initial state is checked here, every later one at the end of the step making it
     carry = carry._replace(status=_check_all(carry.status, carry.s, jnp.zeros((), dtype), params, cfg))
     ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
@@ -570,34 +568,31 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     settings = with_features(full, settings)
     ensure_precision(settings)
     overrides = cast(dict(overrides), settings)
-    index = first_index + np.arange(n.pop()) if variant_index is None else variant_index
+    n = n.pop()
+    index = first_index + np.arange(n) if variant_index is None else variant_index
+    if n == 0 or len(index) != n:
+        raise ValueError(f"simulate_batch needs N >= 1 variants and one variant_index per variant; "
+                         f"got N = {n}, {len(index)} indices")
     keys = variant_keys(seed, index)
     base = cast(params, settings)
-    total = len(index)
-    if total == 0 or total != len(next(iter(overrides.values()))):
-        raise ValueError(f"simulate_batch needs N >= 1 variants and one variant_index per variant; "
-                         f"got N = {len(next(iter(overrides.values())))}, {total} indices")
     ndev = len(sharding.device_set) if sharding is not None else 1
     if chunk is None:
         chunk = CHUNK_PER_DEVICE * ndev
     # Near-equal chunks, each a multiple of ALIGN_PER_DEVICE rows per device (the last
     # variant repeated as padding, dropped from the result): XLA's vector loops run 1.9x
     # slower on odd per-device lengths (measured: N = 10,002 against 10,000).
-    pieces = -(-total // chunk)
+    pieces = -(-n // chunk)
     unit = ndev * ALIGN_PER_DEVICE
-    size = -(-total // (pieces * unit)) * unit
-    if pieces == 1 and size == total:
-        if sharding is not None:
-            overrides, keys = jax.device_put((overrides, keys), sharding)
-        return _batched(base, overrides, settings, keys)
+    size = -(-n // (pieces * unit)) * unit
     parts = []
-    for start in range(0, total, size):
-        stop = min(start + size, total)
-        take = np.minimum(np.arange(start, start + size), total - 1)
-        ov, ks = jax.tree.map(lambda a: a[take], (overrides, keys))
+    for start in range(0, n, size):
+        stop = min(start + size, n)
+        rows = np.minimum(np.arange(start, start + size), n - 1)
+        ov, ks = (overrides, keys) if size == n else jax.tree.map(lambda a: a[rows], (overrides, keys))
         if sharding is not None:
             ov, ks = jax.device_put((ov, ks), sharding)
-        parts.append(jax.tree.map(lambda a: a[:stop - start], _batched(base, ov, settings, ks)))
+        res = _batched(base, ov, settings, ks)
+        parts.append(res if stop - start == size else jax.tree.map(lambda a: a[:stop - start], res))
     if len(parts) == 1:
         return parts[0]
     return jax.tree.map(lambda *a: jnp.concatenate(a), *parts)

@@ -322,48 +322,40 @@ def initial_log_gains(spec: TuneSpec) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- evaluation
-def evaluate(spec: TuneSpec, gain_sets: np.ndarray, plants: dict, chunk: int = 4096) -> np.ndarray:
-    """Robust objective of each gain set (rows of (S, G) gains) with the TRUE law.
-
-    Every (gain set, plant) pair is one rollout; pairs are run in chunks of ``chunk``.
-    Returns (S,) objective values.
-    """
-    settings = spec.settings
+def _pairs(spec: TuneSpec, gain_sets: np.ndarray, plants: dict) -> tuple[dict, np.ndarray]:
+    """Every (gain set, plant) pair as one variant: overrides and the plants' noise indices
+    (gain set major, so rows s*n .. s*n + n - 1 belong to gain set s)."""
     n = len(next(iter(plants.values())))
     S = gain_sets.shape[0]
-    per = np.empty(S * n)
-    flat_gains = np.repeat(gain_sets, n, axis=0)
-    flat_plants = {k: np.tile(v, S) for k, v in plants.items()}
-    total = S * n
-    for start in range(0, total, chunk):
-        stop = min(start + chunk, total)
-        size = chunk if total > chunk else total
-        idx = np.r_[np.arange(start, stop), np.full(size - (stop - start), stop - 1)]
-        ov = {k: flat_gains[idx, i] for i, k in enumerate(spec.keys)}
-        ov.update({k: v[idx] for k, v in flat_plants.items()})
-        res = simulate_batch(ov, spec.sweep.base, settings, seed=spec.sweep.seed,
-                             variant_index=idx % n)
-        j = np.asarray(penalised_objective(res, with_values(spec.sweep.base, ov), spec))
-        per[start:stop] = j[:stop - start]
-    per = per.reshape(S, n)
+    ov = {k: np.repeat(gain_sets[:, i], n) for i, k in enumerate(spec.keys)}
+    ov.update({k: np.tile(v, S) for k, v in plants.items()})
+    return ov, np.tile(np.arange(n), S)
+
+
+def evaluate(spec: TuneSpec, gain_sets: np.ndarray, plants: dict, chunk: int | None = None) -> np.ndarray:
+    """Robust objective of each gain set (rows of (S, G) gains) with the TRUE law.
+
+    Every (gain set, plant) pair is one rollout; :func:`simulate_batch` runs them in chunks
+    (``chunk``: its default when None). Returns (S,) objective values.
+    """
+    ov, index = _pairs(spec, gain_sets, plants)
+    res = simulate_batch(ov, spec.sweep.base, spec.settings, seed=spec.sweep.seed,
+                         variant_index=index, chunk=chunk)
+    per = np.asarray(penalised_objective(res, with_values(spec.sweep.base, ov), spec))
     return np.array([float(robust_statistic(jnp.asarray(row), spec.options["statistic"],
-                                            spec.options["cvar_level"])) for row in per])
+                                            spec.options["cvar_level"]))
+                     for row in per.reshape(gain_sets.shape[0], -1)])
 
 
 def stability_share(spec: TuneSpec, gain_sets: np.ndarray, plants: dict) -> np.ndarray:
     """Share of the plants on which (3.4) holds a posteriori in every tuned channel, per gain
     set (rows of (S, G) gains), true law. Returns (S,)."""
     settings = dataclasses.replace(spec.settings, stability=True)
-    n = len(next(iter(plants.values())))
-    out = []
-    for g in gain_sets:
-        ov = {k: np.full(n, g[i]) for i, k in enumerate(spec.keys)}
-        ov.update(plants)
-        res = simulate_batch(ov, spec.sweep.base, settings, seed=spec.sweep.seed)
-        cols = res.stability_columns(with_values(spec.sweep.base, ov).gains, settings.stability_q)
-        holds = np.all([cols[f"{ch}.cond_holds"] for ch in spec.options["channels"]], axis=0)
-        out.append(float(np.mean(holds & ~np.asarray(res.diverged))))
-    return np.array(out)
+    ov, index = _pairs(spec, gain_sets, plants)
+    res = simulate_batch(ov, spec.sweep.base, settings, seed=spec.sweep.seed, variant_index=index)
+    cols = res.stability_columns(with_values(spec.sweep.base, ov).gains, settings.stability_q)
+    holds = np.all([cols[f"{ch}.cond_holds"] for ch in spec.options["channels"]], axis=0)
+    return np.mean((holds & ~np.asarray(res.diverged)).reshape(gain_sets.shape[0], -1), axis=1)
 
 
 def random_search(spec: TuneSpec, candidates: int, plants: dict, seed: int) -> tuple[np.ndarray, float]:
