@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test report bench clean
+.PHONY: demo test report bench bench-crazyflow clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,5 +25,16 @@ report: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/throughput.py
 
+# crazyflow (MuJoCo/MJX, gymnasium) in its own venv, jax pinned to the project's version:
+# the reference row of benchmarks/throughput.py --impl crazyflow
+CF_VENV := .venv-crazyflow
+$(CF_VENV)/.installed:
+	$(PYTHON) -m venv $(CF_VENV)
+	$(CF_VENV)/bin/python -m pip install -q "crazyflow==0.4.0" "jax==0.10.1" "jaxlib==0.10.1"
+	touch $@
+
+bench-crazyflow: $(STAMP) $(CF_VENV)/.installed
+	$(PY) benchmarks/throughput.py --impl jax32,crazyflow --sizes 1000,10000 --out reports/benchmarks_crazyflow.md
+
 clean:
-	rm -rf $(VENV)
+	rm -rf $(VENV) $(CF_VENV)

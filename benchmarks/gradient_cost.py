@@ -3,8 +3,9 @@
 For the objective of ``sweeps/tune_equivalent.toml`` (CVaR of weighted indices, smooth law)
 over N plants and T = 10 s: median wall time of the forward objective and of
 ``jax.value_and_grad`` of it, with the scan checkpointed every ``b`` control samples (and
-without checkpointing on a smaller N, for the memory comparison). Each configuration runs in
-its own process so its peak RSS is its own.
+without checkpointing on a smaller N, for the memory comparison), with the plants split over
+all CPU devices (one per core, as ``jaxquad tune`` runs) and on one device. Each
+configuration runs in its own process so its peak RSS is its own.
 
     python benchmarks/gradient_cost.py                  # N = 1000, b = 100; N = 100 unchunked
 """
@@ -23,7 +24,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def worker(mode: str, n: int, every: int, repeats: int = 3) -> dict:
+def worker(mode: str, n: int, every: int, devices: int, repeats: int = 3) -> dict:
     sys.path.insert(0, ROOT)
     import jax
     import jax.numpy as jnp
@@ -31,7 +32,7 @@ def worker(mode: str, n: int, every: int, repeats: int = 3) -> dict:
     from jaxquad.tuning import draw_plants, initial_log_gains, load_tune_spec, make_objective
     spec = load_tune_spec(os.path.join(ROOT, "sweeps", "tune_equivalent.toml"))
     settings = dataclasses.replace(spec.sweep.settings, smooth=True, checkpoint_every=every)
-    f = make_objective(spec, settings)
+    f = make_objective(spec, settings, devices=devices or None)
     fn = jax.jit(f if mode == "forward" else jax.value_and_grad(f))
     plants = {k: jnp.asarray(v, jnp.float32) for k, v in draw_plants(spec, n, 0).items()}
     theta = jnp.asarray(initial_log_gains(spec), jnp.float32)
@@ -44,40 +45,49 @@ def worker(mode: str, n: int, every: int, repeats: int = 3) -> dict:
         t0 = time.perf_counter()
         jax.block_until_ready(fn(theta, plants, eps))
         walls.append(time.perf_counter() - t0)
-    return {"mode": mode, "N": n, "checkpoint_every": every, "wall_s": statistics.median(walls),
+    return {"mode": mode, "N": n, "checkpoint_every": every, "devices": len(jax.local_devices()) if not devices else devices,
+            "wall_s": statistics.median(walls),
             "compile_s": first - statistics.median(walls),
             "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
 def main():
     if len(sys.argv) > 1 and sys.argv[1] == "--worker":
-        print(json.dumps(worker(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))))
+        print(json.dumps(worker(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]))))
         return
-    configs = [("forward", 1000, 0), ("grad", 1000, 100), ("forward", 100, 0), ("grad", 100, 100),
-               ("grad", 100, 0)]
+    # (mode, N, checkpoint every, devices: 0 = all)
+    configs = [("forward", 1000, 0, 0), ("grad", 1000, 100, 0),
+               ("forward", 1000, 0, 1), ("grad", 1000, 100, 1),
+               ("forward", 100, 0, 1), ("grad", 100, 100, 1), ("grad", 100, 0, 1)]
+    env = dict(os.environ, XLA_FLAGS=os.environ.get("XLA_FLAGS", "") +
+               f" --xla_force_host_platform_device_count={os.cpu_count()}")
     rows = []
-    for mode, n, every in configs:
-        out = subprocess.run([sys.executable, __file__, "--worker", mode, str(n), str(every)],
-                             capture_output=True, text=True)
+    for mode, n, every, devices in configs:
+        out = subprocess.run([sys.executable, __file__, "--worker", mode, str(n), str(every), str(devices)],
+                             capture_output=True, text=True, env=env)
         row = json.loads(out.stdout.strip().splitlines()[-1]) if out.returncode == 0 else \
-            {"mode": mode, "N": n, "checkpoint_every": every, "error": out.stderr.strip()[-200:]}
+            {"mode": mode, "N": n, "checkpoint_every": every, "devices": devices,
+             "error": out.stderr.strip()[-200:]}
         print(json.dumps(row), flush=True)
         rows.append(row)
-    fwd = {r["N"]: r["wall_s"] for r in rows if r["mode"] == "forward" and "wall_s" in r}
-    lines = ["| N | what | checkpoint every | wall [s] | x forward | compile [s] | peak RSS [MB] |",
-             "|---|---|---|---|---|---|---|"]
+    fwd = {(r["N"], r["devices"]): r["wall_s"] for r in rows if r["mode"] == "forward" and "wall_s" in r}
+    lines = ["| N | devices | what | checkpoint every | wall [s] | x forward | compile [s] | peak RSS [MB] |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "error" in r:
-            lines.append(f"| {r['N']} | {r['mode']} | {r['checkpoint_every']} | {r['error']} | | | |")
+            lines.append(f"| {r['N']} | {r['devices']} | {r['mode']} | {r['checkpoint_every']} | {r['error']} | | | |")
             continue
-        ratio = r["wall_s"] / fwd[r["N"]] if r["N"] in fwd else float("nan")
-        lines.append(f"| {r['N']} | {r['mode']} | {r['checkpoint_every'] or '-'} | {r['wall_s']:.2f} | "
-                     f"{ratio:.2f} | {r['compile_s']:.1f} | {r['rss_peak_mb']:.0f} |")
+        base = fwd.get((r["N"], r["devices"]))
+        ratio = r["wall_s"] / base if base else float("nan")
+        lines.append(f"| {r['N']} | {r['devices']} | {r['mode']} | {r['checkpoint_every'] or '-'} | "
+                     f"{r['wall_s']:.2f} | {ratio:.2f} | {r['compile_s']:.1f} | {r['rss_peak_mb']:.0f} |")
     text = ["# Cost of the tuning gradient", "",
             "Generated by `python benchmarks/gradient_cost.py`: the objective of "
-            "`sweeps/tune_equivalent.toml` (smooth law, float32, T = 10 s, one CPU device), "
-            "forward against `jax.value_and_grad`, scan checkpointed every 100 control samples "
-            "or not at all; each configuration in its own process.", ""] + lines
+            "`sweeps/tune_equivalent.toml` (smooth law, float32, T = 10 s), forward against "
+            "`jax.value_and_grad`, scan checkpointed every 100 control samples or not at all, "
+            f"plants split over all {os.cpu_count()} CPU devices (shard_map, as `jaxquad tune` "
+            "runs) or on one; x forward = against the forward on the same devices; each "
+            "configuration in its own process.", ""] + lines
     out = os.path.join(ROOT, "reports", "benchmarks_gradient.md")
     with open(out, "w") as fh:
         fh.write("\n".join(text) + "\n")

@@ -16,7 +16,10 @@ per core), ``jax32-1dev`` (one device, XLA's own threads), ``jax-naive``
 (baseline_jax_naive.py: a straightforward jit + vmap + scan rollout with a stacked 12-vector
 state, one device, float32), ``numba`` (prange over variants,
 all cores), ``numpy`` (vectorised over the batch, Python loop over time; measured on a
-shorter horizon, ``--numpy-T``, since its cost per step does not depend on T).
+shorter horizon, ``--numpy-T``, since its cost per step does not depend on T), and
+``crazyflow`` (baseline_crazyflow.py: another JAX drone simulator's own 1 kHz RK4 step, worlds
+sharded over all cores; not the same loop, a reference; runs in the interpreter given by
+``--crazyflow-python``, by default ``.venv-crazyflow`` from ``make bench-crazyflow``).
 """
 
 from __future__ import annotations
@@ -77,6 +80,14 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         def run():
             bj.run(plant, T=T, dt=1e-3)
         ndev = 1
+    elif impl == "crazyflow":
+        import jax
+        import baseline_crazyflow as bc
+        sim = bc.make_sim(n)
+
+        def run():
+            jax.block_until_ready(bc.run(sim, steps))
+        ndev = len(jax.devices())
     elif impl == "numba":
         import baseline_numba as bb
 
@@ -101,12 +112,14 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
             "rss_start_mb": rss0, "rss_peak_mb": rss_mb(), "devices": ndev}
 
 
-def run_config(impl, n, T, repeats, timeout) -> dict:
+def run_config(impl, n, T, repeats, timeout, python=sys.executable) -> dict:
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    if impl.startswith("jax") and not impl.endswith("1dev") and impl != "jax-naive":
+    if (impl.startswith("jax") and not impl.endswith("1dev") and impl != "jax-naive") or impl == "crazyflow":
         env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") +
                             f" --xla_force_host_platform_device_count={os.cpu_count()}")
-    cmd = [sys.executable, __file__, "--worker", impl, str(n), str(T), str(repeats)]
+    if not os.path.exists(python):
+        return {"impl": impl, "N": n, "error": f"{python} not found (make bench-crazyflow)"}
+    cmd = [python, __file__, "--worker", impl, str(n), str(T), str(repeats)]
     try:
         out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -151,8 +164,8 @@ def render(results: list[dict], args) -> str:
         lines.append(f"| {r['impl']} | {r['N']} | {r['rate']:.3g} | {r['wall_s']:.3g} | "
                      f"{r['compile_s']:.2f} | {r['rss_peak_mb']:.0f} |")
     lines += ["", "## Ratios measured in this run", "",
-              "| N | jax32 / numba | jax32 / numpy | jax32 / jax-naive | jax64 / numba | jax32 / jax32-1dev |",
-              "|---|---|---|---|---|---|"]
+              "| N | jax32 / numba | jax32 / numpy | jax32 / jax-naive | jax64 / numba | jax32 / jax32-1dev | jax32 / crazyflow |",
+              "|---|---|---|---|---|---|---|"]
     for n in args.sizes:
         def rate(impl):
             r = by.get((impl, n))
@@ -163,7 +176,7 @@ def render(results: list[dict], args) -> str:
             return f"{ra / rb:.2f}" if ra and rb else "-"
         lines.append(f"| {n} | {ratio('jax32', 'numba')} | {ratio('jax32', 'numpy')} | "
                      f"{ratio('jax32', 'jax-naive')} | {ratio('jax64', 'numba')} | "
-                     f"{ratio('jax32', 'jax32-1dev')} |")
+                     f"{ratio('jax32', 'jax32-1dev')} | {ratio('jax32', 'crazyflow')} |")
     mem = [by.get(("jax32", n)) for n in (10_000, 100_000)]
     if all(m and "rss_peak_mb" in m for m in mem):
         per = (mem[1]["rss_peak_mb"] - mem[0]["rss_peak_mb"]) * 1024 * 1024 / 90_000
@@ -175,13 +188,15 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--worker", nargs=4, help=argparse.SUPPRESS)
     p.add_argument("--sizes", default="1,100,1000,10000,100000")
-    p.add_argument("--impl", default="jax32,jax64,jax32-1dev,jax-naive,numba,numpy")
+    p.add_argument("--impl", default="jax32,jax64,jax32-1dev,jax-naive,numba,numpy,crazyflow")
+    p.add_argument("--crazyflow-python", default=os.path.join(ROOT, ".venv-crazyflow", "bin", "python"),
+                   help="interpreter with crazyflow installed (make bench-crazyflow)")
     p.add_argument("--T", type=float, default=10.0)
     p.add_argument("--numpy-T", type=float, default=0.5)
     p.add_argument("--numpy-max", type=int, default=100_000)
     p.add_argument("--large", type=int, default=100_000,
                    help="from this N on, run only --impl-large (keeps the full table under ~20 min)")
-    p.add_argument("--impl-large", default="jax32,numba,numpy")
+    p.add_argument("--impl-large", default="jax32,numba,numpy,crazyflow")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--timeout", type=float, default=1800)
     p.add_argument("--out", default=os.path.join(ROOT, "reports", "benchmarks.md"))
@@ -202,7 +217,8 @@ def main():
                 continue
             T = args.numpy_T if impl == "numpy" else args.T
             reps = 1 if n * T >= 1e6 else args.repeats
-            r = run_config(impl, n, T, reps, args.timeout)
+            python = args.crazyflow_python if impl == "crazyflow" else sys.executable
+            r = run_config(impl, n, T, reps, args.timeout, python)
             results.append(r)
             print(json.dumps(r), flush=True)
     with open(args.out, "w") as fh:

@@ -4,7 +4,7 @@
                      [--dt 1e-3] [--dt-ctrl DT] [--aero-moment signed|paper] [--x64]
                      [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
-    jaxquad tune FILE [--out OUT]
+    jaxquad tune FILE [--out OUT] [--devices N]
     jaxquad stability-table [--out CSV] [--dt 2e-4]
     jaxquad report paper|stability|helix [--out reports/<which>]
 
@@ -66,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("tune", help="tune gains with optax through the rollout")
     t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
     t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
+    t.add_argument("--devices", type=int, default=None,
+                   help="local devices to split each batch of plants over (default: all)")
 
     c = sub.add_parser("stability-table",
                        help="regenerate the worst-case contraction table (jaxquad/data/worst_case_r.csv)")
@@ -199,7 +201,8 @@ def cmd_tune(args) -> int:
     from .tuning import load_tune_spec, run_tuning
     spec = load_tune_spec(args.spec)
     out = args.out or os.path.join("reports", "tuning", spec.sweep.name)
-    summary = run_tuning(spec, out, progress=lambda line: print(line, flush=True))
+    summary = run_tuning(spec, out, progress=lambda line: print(line, flush=True),
+                         devices=args.devices)
     for lab, v, r in zip(summary["labels"], summary["heldout_objective"], summary["reduction_vs_initial"]):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
     print(f"wrote {out}/gains.toml, {out}/summary.md, {out}/convergence.png")

@@ -70,6 +70,7 @@ import numpy as np
 import optax
 
 from .closed_loop import cast, ensure_precision, rollout, simulate_batch, variant_keys
+from .engine import batch_sharding
 from .errors import ConfigError
 from .params import Params, get, with_values
 from .sampling import variant_table
@@ -282,30 +283,51 @@ def robust_statistic(values, statistic: str, level: float):
     return jnp.mean(jnp.sort(values)[n - k:])
 
 
-def make_objective(spec: TuneSpec, settings):
+def make_objective(spec: TuneSpec, settings, devices: int | None = None):
     """``f(log_gains, plant_overrides, eps) -> robust objective`` (pure, differentiable).
 
-    Args:
+    The function's arguments:
         log_gains: (G,) natural logs of the tuned gains in the order of ``spec.keys``.
         plant_overrides: dict of dotted plant keys -> (B,) arrays.
         eps: smooth-law width (used only when ``settings.smooth``).
+
+    Args:
+        spec, settings: the tuning spec and the settings of the rollouts.
+        devices: local devices the B plants are split over (None: all; 1: no sharding). B
+            need not divide evenly: the last plant is repeated as padding, and the padding
+            is dropped before the statistic.
     """
     base = cast(spec.sweep.base, settings)
     keys = spec.keys
     opts = spec.options
+    sharding, ndev = batch_sharding(devices)
 
-    def one(ov, log_gains, eps, key):
+    def one(ov, key, log_gains, eps):
         values = {k: jnp.exp(log_gains[i]) for i, k in enumerate(keys)}
         values.update(ov)
         values["eps"] = eps
         params = with_values(base, values)
         return penalised_objective(rollout(params, settings, key), params, spec)
 
+    per_plant = jax.vmap(one, in_axes=(0, 0, None, None))
+    if sharding is not None:
+        # One block of plants per device, written out with shard_map: left to jit's sharding
+        # propagation, the backward pass through the scan ran replicated (value_and_grad 5x
+        # slower on 2 devices than on one). The gains are replicated, so their cotangents
+        # are summed over the devices. check_vma=False: the rollout's initial carry is a
+        # constant (device-invariant), its later values vary per device.
+        from jax.sharding import PartitionSpec as P
+        axis = P(sharding.mesh.axis_names[0])
+        per_plant = jax.shard_map(per_plant, mesh=sharding.mesh, in_specs=(axis, axis, P(), P()),
+                                  out_specs=axis, check_vma=False)
+
     def objective(log_gains, plant_overrides, eps):
         n = len(next(iter(plant_overrides.values())))
-        keys_ = variant_keys(spec.sweep.seed, np.arange(n))
-        per_plant = jax.vmap(one, in_axes=(0, None, None, 0))(plant_overrides, log_gains, eps, keys_)
-        return robust_statistic(per_plant, opts["statistic"], opts["cvar_level"])
+        rows = np.minimum(np.arange(-(-n // ndev) * ndev), n - 1)     # padded to the devices
+        ov = plant_overrides if len(rows) == n else {k: jnp.asarray(v)[rows]
+                                                     for k, v in plant_overrides.items()}
+        per = per_plant(ov, variant_keys(spec.sweep.seed, rows), log_gains, eps)[:n]
+        return robust_statistic(per, opts["statistic"], opts["cvar_level"])
 
     return objective
 
@@ -332,39 +354,45 @@ def _pairs(spec: TuneSpec, gain_sets: np.ndarray, plants: dict) -> tuple[dict, n
     return ov, np.tile(np.arange(n), S)
 
 
-def evaluate(spec: TuneSpec, gain_sets: np.ndarray, plants: dict, chunk: int | None = None) -> np.ndarray:
+def evaluate(spec: TuneSpec, gain_sets: np.ndarray, plants: dict, chunk: int | None = None,
+             devices: int | None = None) -> np.ndarray:
     """Robust objective of each gain set (rows of (S, G) gains) with the TRUE law.
 
     Every (gain set, plant) pair is one rollout; :func:`simulate_batch` runs them in chunks
-    (``chunk``: its default when None). Returns (S,) objective values.
+    (``chunk``: its default when None), sharded over ``devices`` local devices (None: all).
+    Returns (S,) objective values.
     """
     ov, index = _pairs(spec, gain_sets, plants)
     res = simulate_batch(ov, spec.sweep.base, spec.settings, seed=spec.sweep.seed,
-                         variant_index=index, chunk=chunk)
+                         variant_index=index, chunk=chunk, sharding=batch_sharding(devices)[0])
     per = np.asarray(penalised_objective(res, with_values(spec.sweep.base, ov), spec))
     return np.array([float(robust_statistic(jnp.asarray(row), spec.options["statistic"],
                                             spec.options["cvar_level"]))
                      for row in per.reshape(gain_sets.shape[0], -1)])
 
 
-def stability_share(spec: TuneSpec, gain_sets: np.ndarray, plants: dict) -> np.ndarray:
+def stability_share(spec: TuneSpec, gain_sets: np.ndarray, plants: dict,
+                    devices: int | None = None) -> np.ndarray:
     """Share of the plants on which (3.4) holds a posteriori in every tuned channel, per gain
-    set (rows of (S, G) gains), true law. Returns (S,)."""
+    set (rows of (S, G) gains), true law, sharded over ``devices`` (None: all). Returns (S,)."""
     settings = dataclasses.replace(spec.settings, stability=True)
     ov, index = _pairs(spec, gain_sets, plants)
-    res = simulate_batch(ov, spec.sweep.base, settings, seed=spec.sweep.seed, variant_index=index)
+    res = simulate_batch(ov, spec.sweep.base, settings, seed=spec.sweep.seed, variant_index=index,
+                         sharding=batch_sharding(devices)[0])
     cols = res.stability_columns(with_values(spec.sweep.base, ov).gains, settings.stability_q)
     holds = np.all([cols[f"{ch}.cond_holds"] for ch in spec.options["channels"]], axis=0)
     return np.mean((holds & ~np.asarray(res.diverged)).reshape(gain_sets.shape[0], -1), axis=1)
 
 
-def random_search(spec: TuneSpec, candidates: int, plants: dict, seed: int) -> tuple[np.ndarray, float]:
-    """Best of ``candidates`` gain sets drawn log-uniformly in [g0/box, g0*box] (true law)."""
+def random_search(spec: TuneSpec, candidates: int, plants: dict, seed: int,
+                  devices: int | None = None) -> tuple[np.ndarray, float]:
+    """Best of ``candidates`` gain sets drawn log-uniformly in [g0/box, g0*box] (true law;
+    sharded over ``devices``, None: all)."""
     rng = np.random.default_rng(seed)
     g0 = np.exp(initial_log_gains(spec))
     box = math.log(spec.options["random_search_box"])
     sets = g0 * np.exp(rng.uniform(-box, box, (candidates, len(g0))))
-    values = evaluate(spec, sets, plants)
+    values = evaluate(spec, sets, plants, devices=devices)
     best = int(np.nanargmin(np.where(np.isfinite(values), values, np.inf)))
     return sets[best], float(values[best])
 
@@ -381,8 +409,10 @@ class TuneResult:
     wall_s: float
 
 
-def tune(spec: TuneSpec, progress=print) -> TuneResult:
+def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResult:
     """Run the optimiser (see the module docstring). Deterministic for a fixed spec seed.
+
+    ``devices``: local devices the plants of every rollout batch are split over (None: all).
 
     Each iteration takes one gradient step on the smooth-law objective and evaluates the
     current gains with the TRUE law on the same plants; the result is the iterate with the
@@ -395,8 +425,8 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
     true = dataclasses.replace(spec.settings, smooth=False)
     ensure_precision(smooth)
     dtype = jnp.float64 if smooth.x64 else jnp.float32
-    value_and_grad = jax.jit(jax.value_and_grad(make_objective(spec, smooth)))
-    true_objective = jax.jit(make_objective(spec, true))
+    value_and_grad = jax.jit(jax.value_and_grad(make_objective(spec, smooth, devices)))
+    true_objective = jax.jit(make_objective(spec, true, devices))
     optimiser = build_optimiser(opts)
     t0 = time.time()
     b = spec.sweep.samples
@@ -406,8 +436,9 @@ def tune(spec: TuneSpec, progress=print) -> TuneResult:
     if opts["init_candidates"]:
         # Global first, local next: the candidates and the initial gains compete on the
         # training plants with the true law; the gradient refines the winner.
-        g, v = random_search(spec, opts["init_candidates"], fixed, seed=spec.sweep.seed + 5)
-        v0 = float(evaluate(spec, np.exp(start)[None], fixed)[0])
+        g, v = random_search(spec, opts["init_candidates"], fixed, seed=spec.sweep.seed + 5,
+                             devices=devices)
+        v0 = float(evaluate(spec, np.exp(start)[None], fixed, devices=devices)[0])
         rollouts += (opts["init_candidates"] + 1) * b
         if v < v0:
             start = np.log(g)
@@ -501,13 +532,14 @@ def write_gains_toml(keys: list, gains: np.ndarray, path: str, base: Params | No
         fh.write("\n".join(lines))
 
 
-def run_tuning(spec: TuneSpec, out: str, progress=print) -> dict:
-    """Tune, compare on held-out plants with the true law, write OUT/ (see the CLI)."""
+def run_tuning(spec: TuneSpec, out: str, progress=print, devices: int | None = None) -> dict:
+    """Tune, compare on held-out plants with the true law, write OUT/ (see the CLI); every
+    batch of rollouts is split over ``devices`` local devices (None: all)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     os.makedirs(out, exist_ok=True)
-    result = tune(spec, progress=progress)
+    result = tune(spec, progress=progress, devices=devices)
     write_gains_toml(result.keys, result.gains, os.path.join(out, "gains.toml"), spec.sweep.base)
     # convergence plot
     h = result.history
@@ -532,16 +564,16 @@ def run_tuning(spec: TuneSpec, out: str, progress=print) -> dict:
     heldout = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
     n_same = max(1, result.rollouts // b)         # candidates for the same rollout budget
     t0 = time.time()
-    rs1, _ = random_search(spec, n_same, train, seed=spec.sweep.seed + 7)
-    rs10, _ = random_search(spec, 10 * n_same, train, seed=spec.sweep.seed + 8)
+    rs1, _ = random_search(spec, n_same, train, seed=spec.sweep.seed + 7, devices=devices)
+    rs10, _ = random_search(spec, 10 * n_same, train, seed=spec.sweep.seed + 8, devices=devices)
     rs_wall = time.time() - t0
     table_i = np.exp(initial_log_gains(spec))
     sets = np.stack([table_i, result.gains, rs1, rs10])
-    values = evaluate(spec, sets, heldout)
+    values = evaluate(spec, sets, heldout, devices=devices)
     labels = ["initial (spec/Table I) gains", "tuned gains",
               f"random search, {n_same * b} rollouts", f"random search, {10 * n_same * b} rollouts"]
     summary = {"labels": labels, "heldout_objective": values.tolist(),
-               "stability_holds": (stability_share(spec, sets, heldout).tolist()
+               "stability_holds": (stability_share(spec, sets, heldout, devices).tolist()
                                    if spec.options["stability_weight"] > 0 else None),
                "reduction_vs_initial": (1 - values / values[0]).tolist(),
                "rollouts": [0, result.rollouts, n_same * b, 10 * n_same * b],

@@ -64,6 +64,26 @@ def test_vmap_of_the_gradient_over_plants_equals_per_plant_gradients():
         np.testing.assert_allclose(batched[i], single, rtol=1e-10, atol=1e-14)
 
 
+@pytest.mark.parametrize("n_plants", [3, 8])
+def test_objective_split_over_devices_equals_one_device(n_plants):
+    # the suite runs with 4 CPU devices: 3 plants are padded to 4 (padding must not reach the
+    # CVaR), 8 split evenly; value and gradient must equal the one-device computation
+    spec = _spec(tune={"channels": ["z", "phi"], "gains": ["lambda", "alpha"], "statistic": "cvar",
+                       "cvar_level": 0.5})
+    settings = dataclasses.replace(spec.sweep.settings, smooth=True)
+    assert len(jax.local_devices()) == 4
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, n_plants, 2).items()}
+    theta = jnp.asarray(initial_log_gains(spec))
+    eps = jnp.asarray(0.05)
+    v1, g1 = jax.value_and_grad(make_objective(spec, settings, devices=1))(theta, plants, eps)
+    v4, g4 = jax.value_and_grad(make_objective(spec, settings))(theta, plants, eps)
+    np.testing.assert_allclose(v4, v1, rtol=1e-12)
+    np.testing.assert_allclose(g4, g1, rtol=1e-10, atol=1e-14)
+    sets = np.exp(np.stack([initial_log_gains(spec), initial_log_gains(spec) + 0.3]))
+    np.testing.assert_allclose(evaluate(spec, sets, plants), evaluate(spec, sets, plants, devices=1),
+                               rtol=1e-12)
+
+
 @pytest.mark.parametrize("smooth", [True, False])
 def test_gradient_is_finite_when_sigma_starts_at_zero(smooth):
     # hover at the starting altitude, level: e = de = 0, so sigma = 0 in every channel
@@ -190,9 +210,11 @@ def test_stability_deficit_is_zero_exactly_where_condition_3_4_holds():
 
 def test_stability_penalty_moves_the_gains_towards_condition_3_4():
     # equivalent law with +/-20 % mass: alpha_z = 0.01 leaves K_m alpha far below C, so (3.4)
-    # fails; a heavy penalty on its deficit must raise alpha and shrink the deficit
+    # fails; a heavy penalty on its deficit must raise alpha and shrink the deficit. alpha
+    # alone is tuned: lambda's gradient here is ~1e-3 against alpha's 100, and Adam's
+    # normalised steps turn round-off in it (one device or four) into +-1 log-unit moves
     spec = _spec(T=0.3, fixed={"gains.z.alpha": 0.01},
-                 tune={"channels": ["z"], "gains": ["lambda", "alpha"], "steps": 5,
+                 tune={"channels": ["z"], "gains": ["alpha"], "steps": 5,
                        "learning_rate": 1.0, "statistic": "mean", "eps_start": 0.05,
                        "eps_end": 0.05, "patience": 5, "stability_weight": 100.0, "resample": False},
                  objective={"z": {"ITAE": 1.0}})
@@ -210,7 +232,7 @@ def test_stability_penalty_moves_the_gains_towards_condition_3_4():
                                                spec.settings.stability_q)))
     g0 = np.exp(initial_log_gains(spec))
     before, after = deficit(g0), deficit(res.gains)
-    assert res.gains[1] > 10 * g0[1]               # alpha went up
+    assert res.gains[0] > 10 * g0[0]               # alpha went up
     assert before > 2 and after < before - 1       # log units: C / (K_m alpha) fell by e or more
 
 
