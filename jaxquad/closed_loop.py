@@ -527,10 +527,13 @@ def _batched(base: Params, overrides: dict, settings: Settings, keys) -> Result:
     return jax.vmap(lambda ov, key: rollout(with_values(base, ov), settings, key))(overrides, keys)
 
 
-#: Variants per device in one call of the compiled rollout: past a few thousand the ~100
+#: Variants per CPU device in one call of the compiled rollout: past a few thousand the ~100
 #: arrays of a step no longer fit the cache (measured: 3.5e7 variant-steps/s at 5,000 per
 #: device, 2.1e7 at 50,000), so :func:`simulate_batch` runs larger batches in chunks.
 CHUNK_PER_DEVICE = 8192
+#: The same on an accelerator, which needs a wide batch to fill it and has no such cache
+#: edge; a few KB of carry and temporaries per variant, so a chunk takes a few GB.
+CHUNK_PER_ACCELERATOR = 1 << 20
 #: Rows per device a chunk is rounded up to (see :func:`simulate_batch`).
 ALIGN_PER_DEVICE = 16
 
@@ -548,8 +551,9 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     Args:
         sharding: optional ``jax.sharding.Sharding`` for the batch axis (see
             :mod:`jaxquad.engine`); the computation follows the data.
-        chunk: variants per call of the compiled rollout (default ``CHUNK_PER_DEVICE`` times
-            the number of devices the sharding spans); larger batches run in near-equal
+        chunk: variants per call of the compiled rollout (default ``CHUNK_PER_DEVICE``, on
+            an accelerator ``CHUNK_PER_ACCELERATOR``, times the number of devices the
+            sharding spans); larger batches run in near-equal
             chunks with one compiled shape, padded to ``ALIGN_PER_DEVICE`` rows per device.
 
     Returns:
@@ -577,7 +581,9 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     base = cast(params, settings)
     ndev = len(sharding.device_set) if sharding is not None else 1
     if chunk is None:
-        chunk = CHUNK_PER_DEVICE * ndev
+        platform = (next(iter(sharding.device_set)).platform if sharding is not None
+                    else jax.default_backend())
+        chunk = (CHUNK_PER_DEVICE if platform == "cpu" else CHUNK_PER_ACCELERATOR) * ndev
     # Near-equal chunks, each a multiple of ALIGN_PER_DEVICE rows per device (the last
     # variant repeated as padding, dropped from the result): XLA's vector loops run 1.9x
     # slower on odd per-device lengths (measured: N = 10,002 against 10,000).

@@ -23,8 +23,15 @@ import jax
 
 @jax.custom_jvp
 def once(x):
-    """x, materialised once per step (see the module docstring); shape and dtype of x."""
-    return x / (1 + 0 * x)
+    """x, materialised once per step (see the module docstring); shape and dtype of x.
+
+    Applied on the CPU, where it was measured; elsewhere it is the identity: GPU fusion
+    builds large kernels that recompute cheap producers, and a forced buffer there costs a
+    kernel launch and a round trip through memory per value (not measured yet: no GPU has
+    been lent to this project so far). ``platform_dependent`` picks by the platform the
+    computation is compiled for, not the default backend.
+    """
+    return jax.lax.platform_dependent(x, cpu=lambda v: v / (1 + 0 * v), default=lambda v: v)
 
 
 @once.defjvp
