@@ -196,7 +196,7 @@ def main():
     p.add_argument("--numpy-max", type=int, default=100_000)
     p.add_argument("--large", type=int, default=100_000,
                    help="from this N on, run only --impl-large (keeps the full table under ~20 min)")
-    p.add_argument("--impl-large", default="jax32,numba,numpy,crazyflow")
+    p.add_argument("--impl-large", default="jax32,numba,numpy")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--timeout", type=float, default=1800)
     p.add_argument("--out", default=os.path.join(ROOT, "reports", "benchmarks.md"))
