@@ -29,11 +29,12 @@ def worker(mode: str, n: int, every: int, devices: int, repeats: int = 3) -> dic
     import jax
     import jax.numpy as jnp
 
+    from jaxquad import compiler
     from jaxquad.tuning import draw_plants, initial_log_gains, load_tune_spec, make_objective
     spec = load_tune_spec(os.path.join(ROOT, "sweeps", "tune_equivalent.toml"))
     settings = dataclasses.replace(spec.sweep.settings, smooth=True, checkpoint_every=every)
     f = make_objective(spec, settings, devices=devices or None)
-    fn = jax.jit(f if mode == "forward" else jax.value_and_grad(f))
+    fn = compiler.jit(f if mode == "forward" else jax.value_and_grad(f))   # as the tuner compiles
     plants = {k: jnp.asarray(v, jnp.float32) for k, v in draw_plants(spec, n, 0).items()}
     theta = jnp.asarray(initial_log_gains(spec), jnp.float32)
     eps = jnp.asarray(1e-4, jnp.float32)

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import indices as ix
-from . import outer_loop, stability, trajectory
+from . import compiler, outer_loop, stability, trajectory
 from .outer_loop import FilterState
 from .trajectory import Path
 from .control import control
@@ -496,7 +496,7 @@ def variant_keys(seed: int, index) -> jax.Array:
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(index, jnp.uint32))
 
 
-_rollout_jit = jax.jit(rollout, static_argnums=1)
+_rollout_jit = compiler.jit(rollout, static_argnums=1)
 
 
 def simulate(params: Params | None = None, settings: Settings | None = None,
@@ -522,7 +522,7 @@ def simulate(params: Params | None = None, settings: Settings | None = None,
     return _rollout_jit(cast(params, settings), settings, variant_keys(seed, [0])[0])
 
 
-@functools.partial(jax.jit, static_argnums=2)
+@functools.partial(compiler.jit, static_argnums=2)
 def _batched(base: Params, overrides: dict, settings: Settings, keys) -> Result:
     return jax.vmap(lambda ov, key: rollout(with_values(base, ov), settings, key))(overrides, keys)
 

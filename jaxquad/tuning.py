@@ -69,6 +69,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from . import compiler
 from .closed_loop import cast, ensure_precision, rollout, simulate_batch, variant_keys
 from .engine import batch_sharding
 from .errors import ConfigError
@@ -318,8 +319,10 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
         # constant (device-invariant), its later values vary per device.
         from jax.sharding import PartitionSpec as P
         axis = P(sharding.mesh.axis_names[0])
-        per_plant = jax.shard_map(per_plant, mesh=sharding.mesh, in_specs=(axis, axis, P(), P()),
-                                  out_specs=axis, check_vma=False)
+        # (jit: called outside a jit, e.g. under vmap in a notebook, shard_map would otherwise
+        # run op by op, compiling every primitive of the rollout separately)
+        per_plant = jax.jit(jax.shard_map(per_plant, mesh=sharding.mesh, in_specs=(axis, axis, P(), P()),
+                                          out_specs=axis, check_vma=False))
 
     def objective(log_gains, plant_overrides, eps):
         n = len(next(iter(plant_overrides.values())))
@@ -425,8 +428,8 @@ def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResu
     true = dataclasses.replace(spec.settings, smooth=False)
     ensure_precision(smooth)
     dtype = jnp.float64 if smooth.x64 else jnp.float32
-    value_and_grad = jax.jit(jax.value_and_grad(make_objective(spec, smooth, devices)))
-    true_objective = jax.jit(make_objective(spec, true, devices))
+    value_and_grad = compiler.jit(jax.value_and_grad(make_objective(spec, smooth, devices)))
+    true_objective = compiler.jit(make_objective(spec, true, devices))
     optimiser = build_optimiser(opts)
     t0 = time.time()
     b = spec.sweep.samples
