@@ -5,7 +5,8 @@ over N plants and T = 10 s: median wall time of the forward objective and of
 ``jax.value_and_grad`` of it, with the scan checkpointed every ``b`` control samples (and
 without checkpointing on a smaller N, for the memory comparison), with the plants split over
 all CPU devices (one per core, as ``jaxquad tune`` runs) and on one device. Each
-configuration runs in its own process so its peak RSS is its own.
+configuration runs in its own process (its peak RSS is its own), which times the forward
+and the gradient alternately, so that the machine's noise hits both alike.
 
     python benchmarks/gradient_cost.py                  # N = 1000, b = 100; N = 100 unchunked
 """
@@ -24,7 +25,9 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def worker(mode: str, n: int, every: int, devices: int, repeats: int = 3) -> dict:
+def worker(n: int, every: int, devices: int, repeats: int = 5) -> dict:
+    """Forward and value_and_grad of the same objective, compiled as the tuner compiles them,
+    timed alternately in this process (so machine noise hits both alike)."""
     sys.path.insert(0, ROOT)
     import jax
     import jax.numpy as jnp
@@ -32,63 +35,65 @@ def worker(mode: str, n: int, every: int, devices: int, repeats: int = 3) -> dic
     from jaxquad import compiler
     from jaxquad.tuning import draw_plants, initial_log_gains, load_tune_spec, make_objective
     spec = load_tune_spec(os.path.join(ROOT, "sweeps", "tune_equivalent.toml"))
-    settings = dataclasses.replace(spec.sweep.settings, smooth=True, checkpoint_every=every)
-    f = make_objective(spec, settings, devices=devices or None)
-    fn = compiler.jit(f if mode == "forward" else jax.value_and_grad(f))   # as the tuner compiles
+    smooth = dataclasses.replace(spec.sweep.settings, smooth=True, checkpoint_every=0)
+    forward = compiler.jit(make_objective(spec, smooth, devices=devices or None))
+    grad = compiler.jit(jax.value_and_grad(make_objective(
+        spec, dataclasses.replace(smooth, checkpoint_every=every), devices=devices or None)))
     plants = {k: jnp.asarray(v, jnp.float32) for k, v in draw_plants(spec, n, 0).items()}
-    theta = jnp.asarray(initial_log_gains(spec), jnp.float32)
-    eps = jnp.asarray(1e-4, jnp.float32)
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(theta, plants, eps))
-    first = time.perf_counter() - t0
-    walls = []
-    for _ in range(repeats):
+    args = (jnp.asarray(initial_log_gains(spec), jnp.float32), plants, jnp.asarray(1e-4, jnp.float32))
+    first = {}
+    for name, fn in (("forward", forward), ("grad", grad)):
         t0 = time.perf_counter()
-        jax.block_until_ready(fn(theta, plants, eps))
-        walls.append(time.perf_counter() - t0)
-    return {"mode": mode, "N": n, "checkpoint_every": every, "devices": len(jax.local_devices()) if not devices else devices,
-            "wall_s": statistics.median(walls),
-            "compile_s": first - statistics.median(walls),
+        jax.block_until_ready(fn(*args))
+        first[name] = time.perf_counter() - t0
+    walls = {"forward": [], "grad": []}
+    for _ in range(repeats):
+        for name, fn in (("forward", forward), ("grad", grad)):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            walls[name].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) for k, v in walls.items()}
+    return {"N": n, "checkpoint_every": every, "devices": devices or len(jax.local_devices()),
+            "forward_s": med["forward"], "grad_s": med["grad"], "ratio": med["grad"] / med["forward"],
+            "forward_compile_s": first["forward"] - med["forward"],
+            "grad_compile_s": first["grad"] - med["grad"], "walls": walls,
             "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
 def main():
     if len(sys.argv) > 1 and sys.argv[1] == "--worker":
-        print(json.dumps(worker(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]))))
+        print(json.dumps(worker(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]))))
         return
-    # (mode, N, checkpoint every, devices: 0 = all)
-    configs = [("forward", 1000, 0, 0), ("grad", 1000, 100, 0),
-               ("forward", 1000, 0, 1), ("grad", 1000, 100, 1),
-               ("forward", 100, 0, 1), ("grad", 100, 100, 1), ("grad", 100, 0, 1)]
+    # (N, checkpoint every (0: none), devices (0: all))
+    configs = [(1000, 100, 0), (1000, 100, 1), (100, 100, 1), (100, 0, 1)]
     env = dict(os.environ, XLA_FLAGS=os.environ.get("XLA_FLAGS", "") +
                f" --xla_force_host_platform_device_count={os.cpu_count()}")
     rows = []
-    for mode, n, every, devices in configs:
-        out = subprocess.run([sys.executable, __file__, "--worker", mode, str(n), str(every), str(devices)],
+    for n, every, devices in configs:
+        out = subprocess.run([sys.executable, __file__, "--worker", str(n), str(every), str(devices)],
                              capture_output=True, text=True, env=env)
         row = json.loads(out.stdout.strip().splitlines()[-1]) if out.returncode == 0 else \
-            {"mode": mode, "N": n, "checkpoint_every": every, "devices": devices,
-             "error": out.stderr.strip()[-200:]}
+            {"N": n, "checkpoint_every": every, "devices": devices, "error": out.stderr.strip()[-200:]}
         print(json.dumps(row), flush=True)
         rows.append(row)
-    fwd = {(r["N"], r["devices"]): r["wall_s"] for r in rows if r["mode"] == "forward" and "wall_s" in r}
-    lines = ["| N | devices | what | checkpoint every | wall [s] | x forward | compile [s] | peak RSS [MB] |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| N | devices | checkpoint every | forward [s] | value_and_grad [s] | x forward | "
+             "compile fwd / grad [s] | peak RSS [MB] |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "error" in r:
-            lines.append(f"| {r['N']} | {r['devices']} | {r['mode']} | {r['checkpoint_every']} | {r['error']} | | | |")
+            lines.append(f"| {r['N']} | {r['devices']} | {r['checkpoint_every']} | {r['error']} | | | | |")
             continue
-        base = fwd.get((r["N"], r["devices"]))
-        ratio = r["wall_s"] / base if base else float("nan")
-        lines.append(f"| {r['N']} | {r['devices']} | {r['mode']} | {r['checkpoint_every'] or '-'} | "
-                     f"{r['wall_s']:.2f} | {ratio:.2f} | {r['compile_s']:.1f} | {r['rss_peak_mb']:.0f} |")
+        lines.append(f"| {r['N']} | {r['devices']} | {r['checkpoint_every'] or '-'} | {r['forward_s']:.2f} | "
+                     f"{r['grad_s']:.2f} | {r['ratio']:.2f} | {r['forward_compile_s']:.1f} / "
+                     f"{r['grad_compile_s']:.1f} | {r['rss_peak_mb']:.0f} |")
     text = ["# Cost of the tuning gradient", "",
             "Generated by `python benchmarks/gradient_cost.py`: the objective of "
-            "`sweeps/tune_equivalent.toml` (smooth law, float32, T = 10 s), forward against "
-            "`jax.value_and_grad`, scan checkpointed every 100 control samples or not at all, "
-            f"plants split over all {os.cpu_count()} CPU devices (shard_map, as `jaxquad tune` "
-            "runs) or on one; x forward = against the forward on the same devices; each "
-            "configuration in its own process.", ""] + lines
+            "`sweeps/tune_equivalent.toml` (smooth law, float32, T = 10 s), the forward "
+            "(unchunked scan) against `jax.value_and_grad` with the scan checkpointed every "
+            "100 control samples (or not at all), both compiled as `jaxquad tune` compiles "
+            f"them, plants split over all {os.cpu_count()} CPU devices (shard_map) or on one. "
+            "Each configuration runs in its own process, which times the forward and the "
+            "gradient alternately (medians of 5); peak RSS is that process's (the gradient's "
+            "dominates).", ""] + lines
     out = os.path.join(ROOT, "reports", "benchmarks_gradient.md")
     with open(out, "w") as fh:
         fh.write("\n".join(text) + "\n")
