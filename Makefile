@@ -33,8 +33,8 @@ $(CF_VENV)/.installed:
 	$(CF_VENV)/bin/python -m pip install -q "crazyflow==0.4.0" "jax==0.10.1" "jaxlib==0.10.1"
 	touch $@
 
-bench-crazyflow: $(STAMP) $(CF_VENV)/.installed
-	$(PY) benchmarks/throughput.py --impl jax32,crazyflow --sizes 1000,10000 --out reports/benchmarks_crazyflow.md
+# builds the venv only; `make bench` then includes the crazyflow rows
+bench-crazyflow: $(CF_VENV)/.installed
 
 clean:
 	rm -rf $(VENV) $(CF_VENV)
