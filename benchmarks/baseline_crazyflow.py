@@ -22,7 +22,8 @@ import numpy as np
 
 
 def make_sim(n: int):
-    """A crazyflow Sim of n worlds, one drone each, 1 kHz plant and attitude controller, RK4."""
+    """A crazyflow Sim of n worlds, one drone each, 1 kHz plant and attitude controller, RK4,
+    and the number of devices its worlds are sharded over (all when n divides evenly)."""
     import jax
     import jax.numpy as jnp
     from crazyflow.sim import Sim
@@ -38,7 +39,7 @@ def make_sim(n: int):
     cmd[..., 0] = 0.05                      # small roll set-point [rad]
     cmd[..., 3] = hover                     # collective thrust [N]
     sim.attitude_control(jnp.asarray(cmd, sim.data.states.pos.dtype))
-    return sim
+    return sim, (len(jax.devices()) if mesh is not None else 1)
 
 
 def run(sim, steps: int):

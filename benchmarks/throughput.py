@@ -83,11 +83,12 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
     elif impl == "crazyflow":
         import jax
         import baseline_crazyflow as bc
-        sim = bc.make_sim(n)
+        sim, ndev = bc.make_sim(n)
 
         def run():
             jax.block_until_ready(bc.run(sim, steps))
-        ndev = len(jax.devices())
+        # its second call traces and compiles again (the data's sharding changes after the
+        # first step): the warm-up below runs it twice and counts both compilations
     elif impl == "numba":
         import baseline_numba as bb
 
@@ -101,6 +102,10 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
     t0 = time.perf_counter()
     run()                                   # compile (and a first run)
     first = time.perf_counter() - t0
+    if impl == "crazyflow":
+        t0 = time.perf_counter()
+        run()                               # its second compilation (see above)
+        first += time.perf_counter() - t0
     walls = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -108,7 +113,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         walls.append(time.perf_counter() - t0)
     wall = statistics.median(walls)
     return {"impl": impl, "N": n, "T": T, "steps": steps, "wall_s": wall, "walls": walls,
-            "compile_s": max(first - wall, 0.0), "rate": n * steps / wall,
+            "compile_s": max(first - wall * (2 if impl == "crazyflow" else 1), 0.0), "rate": n * steps / wall,
             "rss_start_mb": rss0, "rss_peak_mb": rss_mb(), "devices": ndev}
 
 
@@ -164,7 +169,7 @@ def render(results: list[dict], args) -> str:
         lines.append(f"| {r['impl']} | {r['N']} | {r['rate']:.3g} | {r['wall_s']:.3g} | "
                      f"{r['compile_s']:.2f} | {r['rss_peak_mb']:.0f} |")
     lines += ["", "## Ratios measured in this run", "",
-              "| N | jax32 / numba | jax32 / numpy | jax32 / jax-naive | jax64 / numba | jax32 / jax32-1dev | jax32 / crazyflow |",
+              "| N | jax32 / numba | jax32 / numpy | jax32 / jax-naive | jax64 / numba | jax32 / jax32-1dev | jax32 / crazyflow (not the same loop) |",
               "|---|---|---|---|---|---|---|"]
     for n in args.sizes:
         def rate(impl):

@@ -27,17 +27,23 @@ CPU_COMPILER_OPTIONS = {"xla_cpu_copy_insertion_use_region_analysis": True}
 
 def jit(fun, **jit_kwargs):
     """``jax.jit(fun, **jit_kwargs)``, compiled with :data:`CPU_COMPILER_OPTIONS` when the
-    default backend is the CPU. The result is called like the jitted function and has its
-    ``lower``."""
+    default backend is the CPU and the call is a top-level one. Called like the jitted
+    function; has its ``lower``.
+
+    jax accepts ``compiler_options`` on top-level jits only: called with traced arguments
+    (inside another jit, a scan, grad or vjp) this falls back to the plain ``jax.jit``, whose
+    computation then becomes part of the caller's compilation anyway.
+    """
     on_cpu = jax.jit(fun, compiler_options=CPU_COMPILER_OPTIONS, **jit_kwargs)
     elsewhere = jax.jit(fun, **jit_kwargs)
 
-    def pick():
-        return on_cpu if jax.default_backend() == "cpu" else elsewhere
+    def pick(args, kwargs):
+        traced = any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves((args, kwargs)))
+        return on_cpu if jax.default_backend() == "cpu" and not traced else elsewhere
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        return pick()(*args, **kwargs)
+        return pick(args, kwargs)(*args, **kwargs)
 
-    call.lower = lambda *args, **kwargs: pick().lower(*args, **kwargs)
+    call.lower = lambda *args, **kwargs: pick(args, kwargs).lower(*args, **kwargs)
     return call

@@ -12,7 +12,9 @@ this backend, but an *expensive* operation, a division, is never duplicated. So
 which equals x bit for bit for every finite x (0 * x is +-0, so the divisor is exactly 1; XLA
 does not fold 0 * x for floats, because of NaN), turns x into a buffer its consumers read.
 For x = +-inf or NaN it gives NaN, which the failure check treats like inf (non-finite);
-subnormal x is flushed to zero, as by all of XLA's CPU arithmetic.
+subnormal x is flushed to zero, as by all of XLA's CPU arithmetic. (Off the CPU ``once`` is the
+identity, so a non-finite value there stays inf: a diverged variant's frozen numbers may then
+read inf where the CPU reads NaN; its flag, time and reason are the same.)
 The derivative is the identity (a custom JVP keeps the hint out of the gradient).
 """
 

@@ -59,6 +59,7 @@ the training plants) plus::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import time
@@ -294,14 +295,14 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
 
     Args:
         spec, settings: the tuning spec and the settings of the rollouts.
-        devices: local devices the B plants are split over (None: all; 1: no sharding). B
-            need not divide evenly: the last plant is repeated as padding, and the padding
-            is dropped before the statistic.
+        devices: local devices the B plants are split over (None: all; 1: no sharding; never
+            more than B). B need not divide evenly: the last plant is repeated as padding,
+            and the padding is dropped before the statistic.
     """
     base = cast(spec.sweep.base, settings)
     keys = spec.keys
     opts = spec.options
-    sharding, ndev = batch_sharding(devices)
+    most = batch_sharding(devices)[1]           # validates ``devices``
 
     def one(ov, key, log_gains, eps):
         values = {k: jnp.exp(log_gains[i]) for i, k in enumerate(keys)}
@@ -310,8 +311,14 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
         params = with_values(base, values)
         return penalised_objective(rollout(params, settings, key), params, spec)
 
-    per_plant = jax.vmap(one, in_axes=(0, 0, None, None))
-    if sharding is not None:
+    one_device = jax.vmap(one, in_axes=(0, 0, None, None))
+
+    @functools.cache
+    def per_plant(ndev: int):
+        """The (B,) per-plant objectives, split over ``ndev`` devices."""
+        sharding = batch_sharding(ndev)[0]
+        if sharding is None:
+            return one_device
         # One block of plants per device, written out with shard_map: left to jit's sharding
         # propagation, the backward pass through the scan ran replicated (value_and_grad 5x
         # slower on 2 devices than on one). The gains are replicated, so their cotangents
@@ -321,15 +328,16 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
         axis = P(sharding.mesh.axis_names[0])
         # (jit: called outside a jit, e.g. under vmap in a notebook, shard_map would otherwise
         # run op by op, compiling every primitive of the rollout separately)
-        per_plant = jax.jit(jax.shard_map(per_plant, mesh=sharding.mesh, in_specs=(axis, axis, P(), P()),
-                                          out_specs=axis, check_vma=False))
+        return jax.jit(jax.shard_map(one_device, mesh=sharding.mesh, in_specs=(axis, axis, P(), P()),
+                                     out_specs=axis, check_vma=False))
 
     def objective(log_gains, plant_overrides, eps):
         n = len(next(iter(plant_overrides.values())))
+        ndev = min(most, n)                     # e.g. one plant per call under vmap: no padding
         rows = np.minimum(np.arange(-(-n // ndev) * ndev), n - 1)     # padded to the devices
         ov = plant_overrides if len(rows) == n else {k: jnp.asarray(v)[rows]
                                                      for k, v in plant_overrides.items()}
-        per = per_plant(ov, variant_keys(spec.sweep.seed, rows), log_gains, eps)[:n]
+        per = per_plant(ndev)(ov, variant_keys(spec.sweep.seed, rows), log_gains, eps)[:n]
         return robust_statistic(per, opts["statistic"], opts["cvar_level"])
 
     return objective

@@ -64,14 +64,16 @@ def test_vmap_of_the_gradient_over_plants_equals_per_plant_gradients():
         np.testing.assert_allclose(batched[i], single, rtol=1e-10, atol=1e-14)
 
 
-@pytest.mark.parametrize("n_plants", [3, 8])
-def test_objective_split_over_devices_equals_one_device(n_plants):
-    # the suite runs with 4 CPU devices: 3 plants are padded to 4 (padding must not reach the
-    # CVaR), 8 split evenly; value and gradient must equal the one-device computation
-    spec = _spec(tune={"channels": ["z", "phi"], "gains": ["lambda", "alpha"], "statistic": "cvar",
+@pytest.mark.parametrize("n_plants, statistic", [(3, "mean"), (8, "cvar")])
+def test_objective_split_over_devices_equals_one_device(n_plants, statistic):
+    # the suite runs with 4 CPU devices: 3 plants are padded to 4 (a padding row leaking into
+    # the mean would change it), 8 split evenly (CVaR); value and gradient must equal the
+    # one-device computation
+    if len(jax.local_devices()) < 4:
+        pytest.skip("needs the suite's 4 forced CPU devices (XLA_FLAGS overridden)")
+    spec = _spec(tune={"channels": ["z", "phi"], "gains": ["lambda", "alpha"], "statistic": statistic,
                        "cvar_level": 0.5})
     settings = dataclasses.replace(spec.sweep.settings, smooth=True)
-    assert len(jax.local_devices()) == 4
     plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, n_plants, 2).items()}
     theta = jnp.asarray(initial_log_gains(spec))
     eps = jnp.asarray(0.05)
@@ -211,8 +213,10 @@ def test_stability_deficit_is_zero_exactly_where_condition_3_4_holds():
 def test_stability_penalty_moves_the_gains_towards_condition_3_4():
     # equivalent law with +/-20 % mass: alpha_z = 0.01 leaves K_m alpha far below C, so (3.4)
     # fails; a heavy penalty on its deficit must raise alpha and shrink the deficit. alpha
-    # alone is tuned: lambda's gradient here is ~1e-3 against alpha's 100, and Adam's
-    # normalised steps turn round-off in it (one device or four) into +-1 log-unit moves
+    # alone is tuned: lambda's gradient starts at ~1e-3 (alpha's: 100) and its sign is not
+    # robust: one device and four (runs differing by 1e-9 after two steps, from different
+    # compiled batch widths) ended at lambda = 469 and 1500, as Adam's normalised steps move
+    # it by a whole log-unit whatever the gradient's size
     spec = _spec(T=0.3, fixed={"gains.z.alpha": 0.01},
                  tune={"channels": ["z"], "gains": ["alpha"], "steps": 5,
                        "learning_rate": 1.0, "statistic": "mean", "eps_start": 0.05,
