@@ -88,7 +88,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         def run():
             jax.block_until_ready(bc.run(sim, steps))
         # its second call traces and compiles again (the data's sharding changes after the
-        # first step): the warm-up below runs it twice and counts both compilations
+        # first step), so it needs two warm-up calls
     elif impl == "numba":
         import baseline_numba as bb
 
@@ -99,13 +99,11 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         def run():
             bn.simulate(plant, T=T, dt=1e-3)
         ndev = None
+    warmups = 2 if impl == "crazyflow" else 1
     t0 = time.perf_counter()
-    run()                                   # compile (and a first run)
+    for _ in range(warmups):
+        run()                               # compile (and a first run)
     first = time.perf_counter() - t0
-    if impl == "crazyflow":
-        t0 = time.perf_counter()
-        run()                               # its second compilation (see above)
-        first += time.perf_counter() - t0
     walls = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -113,7 +111,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         walls.append(time.perf_counter() - t0)
     wall = statistics.median(walls)
     return {"impl": impl, "N": n, "T": T, "steps": steps, "wall_s": wall, "walls": walls,
-            "compile_s": max(first - wall * (2 if impl == "crazyflow" else 1), 0.0), "rate": n * steps / wall,
+            "compile_s": max(first - warmups * wall, 0.0), "rate": n * steps / wall,
             "rss_start_mb": rss0, "rss_peak_mb": rss_mb(), "devices": ndev}
 
 

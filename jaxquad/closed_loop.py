@@ -527,6 +527,12 @@ def _batched(base: Params, overrides: dict, settings: Settings, keys) -> Result:
     return jax.vmap(lambda ov, key: rollout(with_values(base, ov), settings, key))(overrides, keys)
 
 
+def padded_rows(n: int, size: int, start: int = 0) -> np.ndarray:
+    """Row positions start .. start + size - 1 of an n-row batch, those past the end repeating
+    row n - 1: how every fixed-shape call here pads its last, shorter batch."""
+    return np.minimum(np.arange(start, start + size), n - 1)
+
+
 #: Variants per CPU device in one call of the compiled rollout: past a few thousand the ~100
 #: arrays of a step no longer fit the cache (measured: 3.5e7 variant-steps/s at 5,000 per
 #: device, 2.1e7 at 50,000), so :func:`simulate_batch` runs larger batches in chunks.
@@ -593,7 +599,7 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     parts = []
     for start in range(0, n, size):
         stop = min(start + size, n)
-        rows = np.minimum(np.arange(start, start + size), n - 1)
+        rows = padded_rows(n, size, start)
         ov, ks = (overrides, keys) if size == n else jax.tree.map(lambda a: a[rows], (overrides, keys))
         if sharding is not None:
             ov, ks = jax.device_put((ov, ks), sharding)

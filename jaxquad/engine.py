@@ -31,7 +31,7 @@ import pandas as pd
 
 from .errors import ConfigError
 from .params import validate, with_values
-from .closed_loop import REASONS, simulate_batch
+from .closed_loop import REASONS, padded_rows, simulate_batch
 from .sampling import variant_table
 from .spec import SweepSpec, public_key
 
@@ -142,7 +142,7 @@ def chunk_plan(spec: SweepSpec, table: pd.DataFrame, chunk: int) -> list[np.ndar
 def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) -> pd.DataFrame:
     """Simulate one chunk of variant rows (padded to ``chunk``) and return its result rows."""
     n = len(rows)
-    pad = np.r_[np.arange(n), np.full(chunk - n, n - 1)]
+    pad = padded_rows(n, chunk)
     overrides = {k: rows[k].to_numpy(float)[pad] for k in spec.varied_leaves}
     settings = spec.settings_for({k: rows[k].iloc[0] for k in spec.varied_static})
     variant = rows["variant"].to_numpy()[pad]

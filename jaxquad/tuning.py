@@ -71,7 +71,8 @@ import numpy as np
 import optax
 
 from . import compiler
-from .closed_loop import cast, ensure_precision, rollout, simulate_batch, variant_keys
+from .closed_loop import (cast, ensure_precision, padded_rows, rollout, simulate_batch,
+                          variant_keys)
 from .engine import batch_sharding
 from .errors import ConfigError
 from .params import Params, get, with_values
@@ -334,7 +335,7 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
     def objective(log_gains, plant_overrides, eps):
         n = len(next(iter(plant_overrides.values())))
         ndev = min(most, n)                     # e.g. one plant per call under vmap: no padding
-        rows = np.minimum(np.arange(-(-n // ndev) * ndev), n - 1)     # padded to the devices
+        rows = padded_rows(n, -(-n // ndev) * ndev)                   # padded to the devices
         ov = plant_overrides if len(rows) == n else {k: jnp.asarray(v)[rows]
                                                      for k, v in plant_overrides.items()}
         per = per_plant(ndev)(ov, variant_keys(spec.sweep.seed, rows), log_gains, eps)[:n]
