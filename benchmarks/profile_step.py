@@ -55,16 +55,37 @@ def _fields(entry: str) -> dict[str, str]:
 
 
 def _frame_namer(text: str):
-    """stack_frame_id -> "module.function" of the frame's own location (innermost frame)."""
+    """stack_frame_id -> "module.function" where the operation was written: the innermost
+    frame, except that a private helper (``trig._horner``) is charged to the function of the
+    same module that called it (``trig.sincos``), unless that caller is a closure."""
     files, functions = _table(text, "FileNames"), _table(text, "FunctionNames")
     locations, frames = _table(text, "FileLocations"), _table(text, "StackFrames")
+
+    def own(frame_id: int) -> tuple[str, str]:
+        loc = _fields(locations[int(_fields(frames[frame_id])["file_location_id"])])
+        module = os.path.splitext(os.path.basename(files[int(loc["file_name_id"])].strip('"')))[0]
+        return module, functions[int(loc["function_name_id"])].strip(chr(34))
+
+    def parent(frame_id: int) -> int | None:
+        # (the text dump prints a frame's parent as its id + 1)
+        p = int(_fields(frames[frame_id])["parent_frame_id"]) - 1
+        return p if p in frames and p != frame_id else None
 
     def name(frame_id: int) -> str | None:
         if frame_id not in frames:
             return None
-        loc = _fields(locations[int(_fields(frames[frame_id])["file_location_id"])])
-        module = os.path.splitext(os.path.basename(files[int(loc["file_name_id"])].strip('"')))[0]
-        return f"{module}.{functions[int(loc['function_name_id'])].strip(chr(34))}"
+        module, function = own(frame_id)
+        seen = {frame_id}
+        while function.startswith("_") and "<locals>" not in function:
+            up = parent(frame_id)
+            if up is None or up in seen:
+                break
+            up_module, up_function = own(up)
+            if up_module != module or "<locals>" in up_function:
+                break
+            frame_id, function = up, up_function
+            seen.add(up)
+        return f"{module}.{function}"
     return name
 
 
@@ -108,6 +129,8 @@ def kernel_table(text: str) -> dict[str, dict]:
             inner = [ln for ln in comps.get(called, []) if " parameter(" not in ln]
             where = collections.Counter()
             for ln in inner:
+                if re.search(r"= \S+ (constant|broadcast|bitcast)\(", ln):
+                    continue        # no work of their own; their frames are the caller's
                 sid = re.search(r"stack_frame_id=(\d+)", ln)
                 who = frame(int(sid.group(1))) if sid else None
                 if who and not who.startswith("fusion."):

@@ -1,22 +1,31 @@
-"""Sine and cosine of one angle together, vectorisable: the plant's trigonometry.
+"""Sine and cosine of one angle, vectorisable: the plant's trigonometry.
 
 Why not ``jnp.sin``/``jnp.cos``: on XLA's CPU backend each costs about 7 cycles per element
 (measured: 14 us for 5,000 float32 values against 0.3 us for a multiply), and the RK4 step
-needs six per stage, so they took more than half of a step. Both functions of one angle
-share their range reduction, and what is left is two short polynomials that the compiler
-vectorises: about ten times cheaper for the pair (benchmarks/README.md).
+needs six per stage, so they took more than half of a step. What is here is a range
+reduction and one short polynomial per function, which the compiler vectorises: about ten
+times cheaper for the pair (benchmarks/README.md).
 
-Method (Cody and Waite; the polynomials are those of Cephes ``sinf``/``cosf`` for float32
-and of fdlibm ``__kernel_sin``/``__kernel_cos`` for float64):
+Method (Cody and Waite reduction, one minimax polynomial on a half period):
 
-    k = round(x / (pi/2)),   r = x - k pi/2   (pi/2 split in three parts, so r is exact
-                                               to rounding while |k| stays moderate)
-    sin r, cos r by minimax polynomials on |r| <= pi/4, then the quadrant k mod 4 swaps
-    and negates them.
+    sin x = (-1)^k       S(x - k pi),           k = round(x / pi)
+    cos x = (-1)^(m + 1) S(x - (m + 1/2) pi),   m = round(x / pi - 1/2)
+
+Both reduced arguments are x - j pi/2 for an integer j (even for the sine, odd for the
+cosine), computed with pi/2 split in three parts, so they are exact to rounding while |j|
+stays moderate, and both lie in [-pi/2, pi/2], where S is an odd polynomial fitted to sin
+(Remez, minimax relative error: 6.1e-9 for float32 with 4 coefficients, 2.8e-19 for float64
+with 8, before rounding them to the dtype). The sign (-1)^k is k's lowest bit moved into the
+result's sign bit. Unlike the classic reduction by pi/2 (two polynomials for each function
+and a quadrant select between them) each output costs one reduction and one polynomial, and
+the sine and cosine of an angle, each materialised by ``fusion.once`` in its own kernel,
+share no work that either would have to repeat (the standard workload ran 4.09e7 -> 4.49e7
+variant-steps/s in float32; benchmarks/README.md, item 12).
 
 Accuracy (tests/test_trig.py against numpy): within 2 ulp of ``numpy.sin``/``numpy.cos``
-for |x| <= 1e4 in float32 and |x| <= 1e6 in float64, far beyond any attitude the failure
-check lets through (|phi|, |theta| < pi/2). inf and NaN give NaN, like ``numpy``.
+for |x| <= 1e4 in float32 (largest error seen 1.77 ulp in 1.4e7 random arguments) and
+|x| <= 1e6 in float64, far beyond any attitude the failure check lets through
+(|phi|, |theta| < pi/2). inf and NaN give NaN, like ``numpy``.
 Derivatives are exact: d sin = cos dx, d cos = -sin dx (custom JVP).
 """
 
@@ -26,24 +35,23 @@ import jax
 import jax.numpy as jnp
 
 # pi/2 = _PIO2[0] + _PIO2[1] + _PIO2[2]; the leading parts have few significant bits, so
-# k * part is exact and the reduction loses nothing for moderate k.
+# j * part is exact and the reduction loses nothing for moderate j.
 _PIO2 = {
     jnp.dtype(jnp.float32): (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8),
     jnp.dtype(jnp.float64): (1.57079632673412561417e+00, 6.07710050630396597660e-11,
                              2.02226624879595063154e-21),
 }
-_SIN = {   # sin r = r + r^3 (S1 + z (S2 + ...)), z = r^2
-    jnp.dtype(jnp.float32): (-1.6666654611e-1, 8.3321608736e-3, -1.9515295891e-4),
-    jnp.dtype(jnp.float64): (-1.66666666666666324348e-01, 8.33333333332248946124e-03,
-                             -1.98412698298579493134e-04, 2.75573137070700676789e-06,
-                             -2.50507602534068634195e-08, 1.58969099521155010221e-10),
+# sin r = r + r^3 (S1 + z (S2 + ...)), z = r^2, |r| <= pi/2: minimax for the relative error
+# (Remez exchange in 50-digit arithmetic; 6.1e-9 and 2.8e-19 before rounding to the dtype)
+_SIN_HALF_PERIOD = {
+    jnp.dtype(jnp.float32): (-0.16666659550428117, 0.00833306624607189, -0.00019809602900828602,
+                             2.6057806353097327e-06),
+    jnp.dtype(jnp.float64): (-0.16666666666666666, 0.008333333333333194, -0.00019841269841209218,
+                             2.7557319211137305e-06, -2.505210687280485e-08, 1.6058939706015458e-10,
+                             -7.642991492141503e-13, 2.721174990054373e-15),
 }
-_COS = {   # cos r = 1 - z/2 + z^2 (C1 + z (C2 + ...))
-    jnp.dtype(jnp.float32): (4.166664568298827e-2, -1.388731625493765e-3, 2.443315711809948e-5),
-    jnp.dtype(jnp.float64): (4.16666666666666019037e-02, -1.38888888888741095749e-03,
-                             2.48015872894767294178e-05, -2.75573143513906633035e-07,
-                             2.08757232129817482790e-09, -1.13596475577881948265e-11),
-}
+# the integer of the same width, for the sign bit
+_BITS = {jnp.dtype(jnp.float32): (jnp.int32, 31), jnp.dtype(jnp.float64): (jnp.int64, 63)}
 
 
 def _horner(z, coefficients):
@@ -53,26 +61,48 @@ def _horner(z, coefficients):
     return acc
 
 
+def _reduced(x, j):
+    """x - j pi/2 for an integral float j, rounded once (float64) or twice (float32); the
+    products j * part are exact while |x| stays within the ranges of the module docstring."""
+    p1, p2, p3 = _PIO2[x.dtype]
+    t = x - j * p1                          # exact
+    if x.dtype == jnp.float32:
+        # two roundings: the polynomial's own error dominates (the 2-sum below changed
+        # nothing measurable in float32 and costs three operations per output)
+        return (t - j * p2) - j * p3
+    # float64: two roundings cost up to 2.4 ulp in the result; recovering the first one's
+    # error (Fast2Sum) leaves one (largest error seen 1.72 ulp)
+    b = j * p2
+    hi = t - b
+    return hi + (((t - hi) - b) - j * p3)
+
+
+def _half_period_sine(x, j):
+    """sin(x - j pi/2) for an integral float j that puts x - j pi/2 within [-pi/2, pi/2]."""
+    r = _reduced(x, j)
+    z = r * r
+    return r + (r * z) * _horner(z, _SIN_HALF_PERIOD[x.dtype])
+
+
+def _negate_if_odd(v, k):
+    """v (-1)^k for an integral float k: k's lowest bit moved into v's sign bit (for
+    |k| < 2^31; beyond, the reduction is meaningless anyway)."""
+    as_int, top = _BITS[v.dtype]
+    bits = jax.lax.bitcast_convert_type(v, as_int)
+    return jax.lax.bitcast_convert_type(bits ^ (k.astype(as_int) << top), v.dtype)
+
+
 @jax.custom_jvp
 def sincos(x):
     """(sin x, cos x) for a float32 or float64 array (or scalar) x [rad]; same shape."""
     x = jnp.asarray(x)
     if x.dtype not in _PIO2:
         x = x.astype(jnp.float32)
-    dt = x.dtype
-    k = jnp.round(x * jnp.asarray(2.0 / jnp.pi, dt))
-    p1, p2, p3 = _PIO2[dt]
-    r = ((x - k * p1) - k * p2) - k * p3
-    z = r * r
-    s = r + r * z * _horner(z, _SIN[dt])
-    c = 1.0 - 0.5 * z + z * z * _horner(z, _COS[dt])
-    # quadrant: k mod 4 (computed on the float, so no integer overflow for huge x)
-    q = k - 4.0 * jnp.floor(k * 0.25)
-    swap = (q == 1.0) | (q == 3.0)
-    sin_x = jnp.where(swap, c, s)
-    cos_x = jnp.where(swap, s, c)
-    sin_x = jnp.where(q >= 2.0, -sin_x, sin_x)
-    cos_x = jnp.where((q == 1.0) | (q == 2.0), -cos_x, cos_x)
+    periods = x * jnp.asarray(1.0 / jnp.pi, x.dtype)
+    k = jnp.round(periods)               # x = k pi + r
+    m = jnp.round(periods - 0.5)         # x = (m + 1/2) pi + r
+    sin_x = _negate_if_odd(_half_period_sine(x, 2.0 * k), k)
+    cos_x = _negate_if_odd(_half_period_sine(x, 2.0 * m + 1.0), m + 1.0)
     return sin_x, cos_x
 
 
