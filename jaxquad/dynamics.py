@@ -48,7 +48,8 @@ def angular_drift(s: State, Wr, v: Model, aero_moment: str):
         (drift_phi, drift_theta, drift_psi), scalars.
     """
     tau_phi, tau_theta, tau_psi = drift_torques(s, Wr, v, aero_moment)
-    return tau_phi / v.Ixx, tau_theta / v.Iyy, tau_psi / v.Izz
+    # products with reciprocals: see vector_field
+    return tau_phi * (1.0 / v.Ixx), tau_theta * (1.0 / v.Iyy), tau_psi * (1.0 / v.Izz)
 
 
 def wave(w, t):
@@ -76,11 +77,12 @@ def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed",
     sphi, cphi = map(once, sincos(s.phi))
     sth, cth = map(once, sincos(s.theta))
     spsi, cpsi = map(once, sincos(s.psi))
-    # Newton and Euler as "sum of forces / m" and "sum of torques / I". Besides reading like
-    # the physics, ending each acceleration in a division is what keeps XLA's CPU fusion from
-    # recomputing it inside every consumer (a division counts as expensive, products and
-    # sines do not), so each RK4 stage is computed once (measured 1.4x throughput on its own;
-    # benchmarks/README.md).
+    # Newton and Euler: sum of forces times 1/m, sum of torques times 1/I. The reciprocals are
+    # of constants (one scalar division per call, or per variant when a sweep varies m or I):
+    # a vector division costs about ten products on the CPU, and the step held 39 of them
+    # (benchmarks/README.md, item 13). once() keeps each acceleration a buffer, so the RK4
+    # stage that reads it does not recompute it (XLA's CPU fusion copies cheap producers
+    # into every consumer; the division used to do this, being rated expensive).
     fx = (cphi * sth * cpsi + sphi * spsi) * u.u1 - p.k1 * s.dx                  # (2.17)
     fy = (cphi * sth * spsi - sphi * cpsi) * u.u1 - p.k2 * s.dy                  # (2.18) corrected
     fz = cphi * cth * u.u1 - p.k3 * s.dz                                         # (2.19)
@@ -91,8 +93,11 @@ def vector_field(t, s: State, u: Input, p: Model, aero_moment: str = "signed",
         fx, fy, fz = fx + wave(d.fx, t), fy + wave(d.fy, t), fz + wave(d.fz, t)
         tau_phi, tau_theta, tau_psi = (tau_phi + wave(d.tx, t), tau_theta + wave(d.ty, t),
                                        tau_psi + wave(d.tz, t))
-    ddx, ddy, ddz = fx / p.m, fy / p.m, fz / p.m - p.g
-    ddphi, ddtheta, ddpsi = tau_phi / p.Ixx, tau_theta / p.Iyy, tau_psi / p.Izz
+    inv_m = 1.0 / p.m
+    ddx, ddy, ddz = once(fx * inv_m), once(fy * inv_m), once(fz * inv_m - p.g)
+    ddphi = once(tau_phi * (1.0 / p.Ixx))
+    ddtheta = once(tau_theta * (1.0 / p.Iyy))
+    ddpsi = once(tau_psi * (1.0 / p.Izz))
     return State(s.dx, s.dy, s.dz, s.dphi, s.dtheta, s.dpsi,
                  ddx, ddy, ddz, ddphi, ddtheta, ddpsi)
 

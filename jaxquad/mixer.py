@@ -20,10 +20,11 @@ from .state import Channels, Input, Rotors
 
 def forces_from_inputs(u: Channels, v: Model):
     """Invert the mixing map: rotor forces F1..F4 [N] that produce u = (u1..u4)."""
+    # (products with reciprocals of the constants: a vector division costs ~10 products)
     total = u.z
-    roll = u.phi / v.l            # F4 - F2
-    pitch = u.theta / v.l         # F3 - F1
-    yaw = u.psi / (v.d / v.b)     # (F1 + F3) - (F2 + F4)
+    roll = u.phi * (1.0 / v.l)    # F4 - F2
+    pitch = u.theta * (1.0 / v.l)  # F3 - F1
+    yaw = u.psi * (v.b / v.d)     # (F1 + F3) - (F2 + F4)
     odd = 0.5 * (total + yaw)     # F1 + F3
     even = 0.5 * (total - yaw)    # F2 + F4
     return (0.5 * (odd - pitch), 0.5 * (even - roll), 0.5 * (odd + pitch), 0.5 * (even + roll))
@@ -38,7 +39,8 @@ def _safe_sqrt(x):
 
 def rotor_commands(u: Channels, model: Model, w_max) -> Rotors:
     """Rotor speed commands [rad/s] for the commanded inputs, clipped to [0, w_max]."""
-    return Rotors(*(jnp.minimum(_safe_sqrt(jnp.maximum(f, 0.0) / model.b), w_max)
+    inv_b = 1.0 / model.b
+    return Rotors(*(jnp.minimum(_safe_sqrt(jnp.maximum(f, 0.0) * inv_b), w_max)
                     for f in forces_from_inputs(u, model)))
 
 

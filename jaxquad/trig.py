@@ -22,9 +22,10 @@ the sine and cosine of an angle, each materialised by ``fusion.once`` in its own
 share no work that either would have to repeat (the standard workload ran 4.09e7 -> 4.49e7
 variant-steps/s in float32; benchmarks/README.md, item 12).
 
-Accuracy (tests/test_trig.py against numpy): within 2 ulp of ``numpy.sin``/``numpy.cos``
-for |x| <= 1e4 in float32 (largest error seen 1.77 ulp in 1.4e7 random arguments) and
-|x| <= 1e6 in float64, far beyond any attitude the failure check lets through
+Accuracy (tests/test_trig.py): within 2 ulp of ``numpy.sin``/``numpy.cos`` for |x| <= 1e4
+in float32 (largest error seen 1.77 ulp in 1.4e7 random arguments) and |x| <= 1e6 in
+float64, where it is also within 2 ulp of the exact value (extended-precision reference;
+largest error seen 1.72 ulp); far beyond any attitude the failure check lets through
 (|phi|, |theta| < pi/2). inf and NaN give NaN, like ``numpy``.
 Derivatives are exact: d sin = cos dx, d cos = -sin dx (custom JVP).
 """

@@ -29,6 +29,20 @@ def test_sincos_is_within_two_ulp_of_libm(dtype, limit):
     assert np.all(_within(c, np.cos(exact), exact, dtype))
 
 
+@pytest.mark.skipif(np.finfo(np.longdouble).eps >= np.finfo(np.float64).eps,
+                    reason="needs an extended-precision long double (x86) as the reference")
+def test_float64_sincos_is_within_two_ulp_of_the_exact_value():
+    """Against 64-bit-mantissa long double, a sharper reference than libm: the float64
+    reduction rounded twice exceeded 2 ulp for ~40 in 10^6 arguments below 1e6 (up to 2.35
+    ulp); with its first rounding recovered (Fast2Sum) none does."""
+    x = np.random.default_rng(11).uniform(-1e6, 1e6, 1_000_000)
+    s, c = (np.asarray(v) for v in jax.jit(sincos)(jnp.asarray(x)))
+    wide = x.astype(np.longdouble)
+    for got, exact in ((s, np.sin(wide)), (c, np.cos(wide))):
+        ulp = np.spacing(np.abs(exact).astype(np.float64)).astype(np.longdouble)
+        assert np.max(np.abs(got.astype(np.longdouble) - exact) / ulp) <= 2.0
+
+
 def test_sincos_of_non_finite_is_nan():
     s, c = sincos(jnp.asarray([np.inf, -np.inf, np.nan]))
     assert np.all(np.isnan(np.asarray(s))) and np.all(np.isnan(np.asarray(c)))
