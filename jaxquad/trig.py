@@ -35,6 +35,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .fusion import once
+
 # pi/2 = _PIO2[0] + _PIO2[1] + _PIO2[2]; the leading parts have few significant bits, so
 # j * part is exact and the reduction loses nothing for moderate j.
 _PIO2 = {
@@ -110,5 +112,9 @@ def sincos(x):
 @sincos.defjvp
 def _sincos_jvp(primals, tangents):
     (x,), (dx,) = primals, tangents
-    s, c = sincos(x)
+    # both tangents (and in reverse mode both cotangent terms) read the sine and the cosine:
+    # materialised once, the backward pass reads them instead of re-evaluating both
+    # polynomials in every kernel that needs them (value_and_grad of the tuner 0.204 ->
+    # 0.197 s, 1,000 plants x 2 s, same process; benchmarks/README.md, item 14)
+    s, c = map(once, sincos(x))
     return (s, c), (c * dx, -s * dx)
