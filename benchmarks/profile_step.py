@@ -67,9 +67,11 @@ def _frame_namer(text: str):
         return module, functions[int(loc["function_name_id"])].strip(chr(34))
 
     def parent(frame_id: int) -> int | None:
-        # (the text dump prints a frame's parent as its id + 1)
+        # (the text dump prints a frame's parent as its id + 1: checked on jax 0.10.1, where
+        # every decoded parent is an earlier frame; anything else stops the walk, so a
+        # changed convention falls back to the innermost frame instead of a wrong caller)
         p = int(_fields(frames[frame_id])["parent_frame_id"]) - 1
-        return p if p in frames and p != frame_id else None
+        return p if p in frames and p < frame_id else None
 
     def name(frame_id: int) -> str | None:
         if frame_id not in frames:

@@ -19,14 +19,17 @@ with 8, before rounding them to the dtype). The sign (-1)^k is k's lowest bit mo
 result's sign bit. Unlike the classic reduction by pi/2 (two polynomials for each function
 and a quadrant select between them) each output costs one reduction and one polynomial, and
 the sine and cosine of an angle, each materialised by ``fusion.once`` in its own kernel,
-share no work that either would have to repeat (the standard workload ran 4.09e7 -> 4.49e7
-variant-steps/s in float32; benchmarks/README.md, item 12).
+share no work that either would have to repeat (the standard workload ran 3.88e7 -> 4.3e7
+variant-steps/s in float32; benchmarks/README.md, item 12). The price is accuracy near the
+peaks, where the polynomial's sum rounds at magnitude pi/2: the float32 cosine of a small
+angle is within 1.7 ulp, not 1.0 as before (the result is clipped to [-1, 1]).
 
 Accuracy (tests/test_trig.py): within 2 ulp of ``numpy.sin``/``numpy.cos`` for |x| <= 1e4
 in float32 (largest error seen 1.77 ulp in 1.4e7 random arguments) and |x| <= 1e6 in
 float64, where it is also within 2 ulp of the exact value (extended-precision reference;
-largest error seen 1.72 ulp); far beyond any attitude the failure check lets through
-(|phi|, |theta| < pi/2). inf and NaN give NaN, like ``numpy``.
+largest error seen 1.72 ulp), away from the zeros x ~ k pi, where the error is absolute,
+~|x| eps^2 (the three-part pi/2); far beyond any attitude the failure check lets through
+(|phi|, |theta| < pi/2). inf and NaN give NaN, like ``numpy``; |sin|, |cos| <= 1.
 Derivatives are exact: d sin = cos dx, d cos = -sin dx (custom JVP).
 """
 
@@ -84,7 +87,11 @@ def _half_period_sine(x, j):
     """sin(x - j pi/2) for an integral float j that puts x - j pi/2 within [-pi/2, pi/2]."""
     r = _reduced(x, j)
     z = r * r
-    return r + (r * z) * _horner(z, _SIN_HALF_PERIOD[x.dtype])
+    s = r + (r * z) * _horner(z, _SIN_HALF_PERIOD[x.dtype])
+    # near r = +-pi/2 (the peaks: the cosine of a small angle) the sum rounds at magnitude
+    # 1.57 and came out as 1 + 1 ulp for ~0.3 % of float32 arguments; the clip keeps
+    # |sin|, |cos| <= 1 (two operations; -2.5 % throughput, same-process A/B)
+    return jnp.clip(s, -1.0, 1.0)
 
 
 def _negate_if_odd(v, k):

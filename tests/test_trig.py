@@ -29,6 +29,17 @@ def test_sincos_is_within_two_ulp_of_libm(dtype, limit):
     assert np.all(_within(c, np.cos(exact), exact, dtype))
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_sincos_never_exceeds_one(dtype):
+    """Near the peaks (cos of a small angle, sin near pi/2) the polynomial's sum rounds at
+    magnitude pi/2; unclipped, ~0.3 % of float32 cosines of angles in [3e-6, 1e-4] read
+    1 + 1 ulp."""
+    x = np.concatenate([np.geomspace(1e-8, 1e-3, 200000), np.pi / 2 + np.linspace(-1e-3, 1e-3, 20001),
+                        np.pi + np.linspace(-1e-3, 1e-3, 20001)]).astype(dtype)
+    s, c = (np.asarray(v) for v in jax.jit(sincos)(jnp.asarray(np.concatenate([x, -x]))))
+    assert np.abs(s).max() <= 1.0 and np.abs(c).max() <= 1.0
+
+
 @pytest.mark.skipif(np.finfo(np.longdouble).eps >= np.finfo(np.float64).eps,
                     reason="needs an extended-precision long double (x86) as the reference")
 def test_float64_sincos_is_within_two_ulp_of_the_exact_value():
