@@ -45,13 +45,20 @@ def factors(n: int, seed: int = 0):
     return {k: rng.uniform(0.7, 1.3, n) for k in KEYS}
 
 
-def standard_overrides(n: int) -> dict:
-    """The standard workload's N variants as ``simulate_batch`` overrides: m and k1..k6 of
-    Table II scaled by the factors of :func:`factors`."""
+def standard_plant(n: int) -> dict:
+    """The standard workload's N plants for the baselines: Table II with m and k1..k6 scaled
+    by the factors of :func:`factors` ((N,) arrays; the other constants scalars)."""
     sys.path.insert(0, HERE)
     import baseline_numpy as bn
     f = factors(n)
-    return {f"plant.{k}": bn.TABLE_II[k] * f[k] for k in KEYS}
+    return {**bn.TABLE_II, **{k: bn.TABLE_II[k] * f[k] for k in KEYS}}
+
+
+def standard_overrides(n: int, plant: dict | None = None) -> dict:
+    """The same N variants as ``simulate_batch`` overrides (``plant``: the dict of
+    :func:`standard_plant`, when already made)."""
+    plant = standard_plant(n) if plant is None else plant
+    return {f"plant.{k}": plant[k] for k in KEYS}
 
 
 def rss_mb() -> float:
@@ -63,9 +70,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
     import numpy as np
     sys.path.insert(0, HERE)
     import baseline_numpy as bn
-    f = factors(n)
-    plant = dict(bn.TABLE_II)
-    plant.update({k: bn.TABLE_II[k] * f[k] for k in KEYS})
+    plant = standard_plant(n)
     steps = int(round(T / 1e-3))
     rss0 = rss_mb()
     if impl.startswith("jax"):
@@ -79,7 +84,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         sharding, ndev = batch_sharding(devices)
         if ndev > 1 and n % ndev:
             sharding, ndev = None, 1
-        ov = standard_overrides(n)
+        ov = standard_overrides(n, plant)
 
         def run():
             jax.block_until_ready(simulate_batch(ov, settings=settings, sharding=sharding))
