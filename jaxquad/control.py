@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.custom_derivatives import SymbolicZero
 
 from .dynamics import angular_drift
 from .fusion import once
@@ -35,9 +36,35 @@ def signed_sqrt(s):
     return jnp.where(zero, 0.0, jnp.sign(safe) * jnp.sqrt(jnp.abs(safe)))
 
 
+@jax.custom_jvp
 def smooth_signed_sqrt(s, eps):
     """Smooth surrogate of |s|^(1/2) sign(s): s / (s^2 + eps^2)^(1/4) (SPEC 6)."""
-    return s / jnp.sqrt(jnp.sqrt(s * s + eps * eps))
+    return s * (1.0 / jnp.sqrt(jnp.sqrt(s * s + eps * eps)))
+
+
+def _smooth_signed_sqrt_jvp(primals, tangents):
+    # The closed form, with q = s^2 + eps^2 and g = q^(-1/4):
+    #   d/ds = g (s^2/2 + eps^2) / q,   d/deps = -g s eps / (2 q).
+    # Left to autodiff, the chain of two square roots and a division gave the backward pass
+    # of the tuner 30 kernels per step (XLA never duplicates a division or a root, so each
+    # intermediate cotangent became a buffer); this gives 12 (benchmarks/README.md).
+    # (symbolic zeros: the width eps is a constant of the tuning objective, and an
+    # instantiated zero tangent would cost a product and a residual per sample)
+    s, eps = primals
+    ds, deps = tangents
+    q = s * s + eps * eps
+    g = 1.0 / jnp.sqrt(jnp.sqrt(q))
+    h = g / q
+    y = s * g
+    terms = []
+    if not isinstance(ds, SymbolicZero):
+        terms.append(ds * (h * (0.5 * s * s + eps * eps)))
+    if not isinstance(deps, SymbolicZero):
+        terms.append(-deps * (0.5 * s * eps * h))
+    return y, sum(terms[1:], terms[0]) if terms else jnp.zeros_like(y)
+
+
+smooth_signed_sqrt.defjvp(_smooth_signed_sqrt_jvp, symbolic_zeros=True)
 
 
 @jax.custom_jvp
@@ -120,7 +147,7 @@ def super_twisting(sigma, w, g: ChannelGains, dt, smooth=False, eps=None):
     if smooth == "straight-through":
         root, sgn = straight_through_signed_sqrt(sigma, eps), straight_through_sign(sigma, eps)
     elif smooth:
-        root, sgn = smooth_signed_sqrt(sigma, eps), jnp.tanh(sigma / eps)
+        root, sgn = smooth_signed_sqrt(sigma, eps), jnp.tanh(sigma * (1.0 / eps))
     else:
         root, sgn = signed_sqrt(sigma), jnp.sign(sigma)
     v = -g.lam * root + w

@@ -312,7 +312,15 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
         params = with_values(base, values)
         return penalised_objective(rollout(params, settings, key), params, spec)
 
-    one_device = jax.vmap(one, in_axes=(0, 0, None, None))
+    def one_device(ov, variant_keys, log_gains, eps):
+        """(B,) objectives of the B plants of ``ov`` for one gain vector, on one device."""
+        # The gains go in batched, one copy per plant: shared (unbatched) under vmap, every
+        # use of a gain in the step is a broadcast whose transpose sums the cotangent over
+        # the plants, so the backward pass ran ~28 reductions per step (one per gain and use).
+        # Batched, each plant's gain cotangent accumulates elementwise along the scan and the
+        # broadcast below sums them once (value_and_grad ~6 % faster, benchmarks/README.md).
+        per_plant_gains = jnp.broadcast_to(log_gains, (len(variant_keys),) + log_gains.shape)
+        return jax.vmap(one, in_axes=(0, 0, 0, None))(ov, variant_keys, per_plant_gains, eps)
 
     @functools.cache
     def per_plant(ndev: int):

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.control import affine_terms, control, signed_sqrt, super_twisting
+from jaxquad.control import affine_terms, control, signed_sqrt, smooth_signed_sqrt, super_twisting
 from jaxquad.dynamics import vector_field
 from jaxquad.mixer import realised_input, rotor_commands
 from jaxquad.params import ChannelGains, Gains, Model, Plant
@@ -67,6 +67,28 @@ def test_signed_sqrt_has_zero_not_nan_gradient_at_zero():
     grad = jax.grad(signed_sqrt)(0.0)
     assert grad == 0.0
     assert np.isclose(jax.grad(signed_sqrt)(0.04), 0.5 / 0.2)
+
+
+def test_smooth_signed_sqrt_derivatives_match_finite_differences():
+    # the hand-written JVP (closed form) against central differences of the SPEC 6 formula
+    # s / (s^2 + eps^2)^(1/4), first and second order, in both arguments
+    def spec6(s, eps):
+        return s / (s * s + eps * eps) ** 0.25
+
+    for s, eps in ((0.0, 0.1), (-0.3, 0.05), (2.0, 0.5), (1e-3, 1e-2)):
+        h = 1e-4 * eps                      # the function varies on the scale eps
+        assert np.isclose(smooth_signed_sqrt(s, eps), spec6(s, eps), rtol=1e-15)
+        ds, de = jax.grad(smooth_signed_sqrt, argnums=(0, 1))(s, eps)
+        assert np.isclose(ds, (spec6(s + h, eps) - spec6(s - h, eps)) / (2 * h), rtol=1e-7)
+        assert np.isclose(de, (spec6(s, eps + h) - spec6(s, eps - h)) / (2 * h), rtol=1e-7, atol=1e-9)
+        d2 = jax.grad(jax.grad(smooth_signed_sqrt))(s, eps)
+        h = 1e-2 * eps
+        want = (spec6(s + h, eps) - 2 * spec6(s, eps) + spec6(s - h, eps)) / h ** 2
+        assert np.isclose(d2, want, rtol=1e-3, atol=1e-6 * abs(ds) / eps)
+    # under vmap with eps unbatched and not differentiated (how the tuner calls it)
+    s = jnp.linspace(-1.0, 1.0, 7)
+    g = jax.vmap(jax.grad(smooth_signed_sqrt), in_axes=(0, None))(s, 0.2)
+    np.testing.assert_allclose(g, jax.vmap(jax.grad(spec6), in_axes=(0, None))(s, 0.2), rtol=1e-13)
 
 
 def test_reference_derivatives_come_from_autodiff():
