@@ -61,7 +61,8 @@ def _smooth_signed_sqrt_jvp(primals, tangents):
         terms.append(ds * (h * (0.5 * s * s + eps * eps)))
     if not isinstance(deps, SymbolicZero):
         terms.append(-deps * (0.5 * s * eps * h))
-    return y, sum(terms[1:], terms[0]) if terms else jnp.zeros_like(y)
+    # (jax calls the rule only when some tangent is nonzero, so terms is never empty)
+    return y, sum(terms[1:], terms[0])
 
 
 smooth_signed_sqrt.defjvp(_smooth_signed_sqrt_jvp, symbolic_zeros=True)

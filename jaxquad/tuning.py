@@ -319,6 +319,7 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
         # the plants, so the backward pass ran ~28 reductions per step (one per gain and use).
         # Batched, each plant's gain cotangent accumulates elementwise along the scan and the
         # broadcast below sums them once (value_and_grad ~6 % faster, benchmarks/README.md).
+        log_gains = jnp.asarray(log_gains)
         per_plant_gains = jnp.broadcast_to(log_gains, (len(variant_keys),) + log_gains.shape)
         return jax.vmap(one, in_axes=(0, 0, 0, None))(ov, variant_keys, per_plant_gains, eps)
 

@@ -79,6 +79,9 @@ def test_smooth_signed_sqrt_derivatives_match_finite_differences():
         h = 1e-4 * eps                      # the function varies on the scale eps
         assert np.isclose(smooth_signed_sqrt(s, eps), spec6(s, eps), rtol=1e-15)
         ds, de = jax.grad(smooth_signed_sqrt, argnums=(0, 1))(s, eps)
+        # each argument alone (the other's tangent then is a symbolic zero)
+        assert jax.grad(smooth_signed_sqrt, argnums=0)(s, eps) == ds
+        assert jax.grad(smooth_signed_sqrt, argnums=1)(s, eps) == de
         assert np.isclose(ds, (spec6(s + h, eps) - spec6(s - h, eps)) / (2 * h), rtol=1e-7)
         assert np.isclose(de, (spec6(s, eps + h) - spec6(s, eps - h)) / (2 * h), rtol=1e-7, atol=1e-9)
         d2 = jax.grad(jax.grad(smooth_signed_sqrt))(s, eps)
