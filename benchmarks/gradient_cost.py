@@ -25,9 +25,11 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def worker(n: int, every: int, devices: int, repeats: int = 5) -> dict:
-    """Forward and value_and_grad of the same objective, compiled as the tuner compiles them,
-    timed alternately in this process (so machine noise hits both alike)."""
+def objective_pair(n: int, every: int, devices: int | None = None, T: float | None = None):
+    """(forward, value_and_grad, args): the tuner's objective for ``sweeps/tune_equivalent.toml``
+    (smooth law, float32) over n plants split over ``devices`` (None: all), compiled as the
+    tuner compiles it; the forward with an unchunked scan, the gradient checkpointed every
+    ``every`` samples (0: not at all); ``T`` [s] replaces the spec's horizon."""
     sys.path.insert(0, ROOT)
     import jax
     import jax.numpy as jnp
@@ -36,22 +38,40 @@ def worker(n: int, every: int, devices: int, repeats: int = 5) -> dict:
     from jaxquad.tuning import draw_plants, initial_log_gains, load_tune_spec, make_objective
     spec = load_tune_spec(os.path.join(ROOT, "sweeps", "tune_equivalent.toml"))
     smooth = dataclasses.replace(spec.sweep.settings, smooth=True, checkpoint_every=0)
-    forward = compiler.jit(make_objective(spec, smooth, devices=devices or None))
+    if T is not None:
+        smooth = dataclasses.replace(smooth, T=T)
+    forward = compiler.jit(make_objective(spec, smooth, devices=devices))
     grad = compiler.jit(jax.value_and_grad(make_objective(
-        spec, dataclasses.replace(smooth, checkpoint_every=every), devices=devices or None)))
+        spec, dataclasses.replace(smooth, checkpoint_every=every), devices=devices)))
     plants = {k: jnp.asarray(v, jnp.float32) for k, v in draw_plants(spec, n, 0).items()}
     args = (jnp.asarray(initial_log_gains(spec), jnp.float32), plants, jnp.asarray(1e-4, jnp.float32))
+    return forward, grad, args
+
+
+def time_alternately(fns: dict, args, repeats: int) -> tuple[dict, dict]:
+    """({name: first-call seconds}, {name: [steady-call seconds]}): each function called once,
+    then all of them in turn ``repeats`` times, so that the machine's noise hits them alike."""
+    import jax
     first = {}
-    for name, fn in (("forward", forward), ("grad", grad)):
+    for name, fn in fns.items():
         t0 = time.perf_counter()
         jax.block_until_ready(fn(*args))
         first[name] = time.perf_counter() - t0
-    walls = {"forward": [], "grad": []}
+    walls = {name: [] for name in fns}
     for _ in range(repeats):
-        for name, fn in (("forward", forward), ("grad", grad)):
+        for name, fn in fns.items():
             t0 = time.perf_counter()
             jax.block_until_ready(fn(*args))
             walls[name].append(time.perf_counter() - t0)
+    return first, walls
+
+
+def worker(n: int, every: int, devices: int, repeats: int = 5) -> dict:
+    """Forward and value_and_grad of the same objective, compiled as the tuner compiles them,
+    timed alternately in this process (so machine noise hits both alike)."""
+    import jax
+    forward, grad, args = objective_pair(n, every, devices or None)
+    first, walls = time_alternately({"forward": forward, "grad": grad}, args, repeats)
     med = {k: statistics.median(v) for k, v in walls.items()}
     return {"N": n, "checkpoint_every": every, "devices": devices or len(jax.local_devices()),
             "forward_s": med["forward"], "grad_s": med["grad"], "ratio": med["grad"] / med["forward"],

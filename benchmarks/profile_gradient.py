@@ -27,19 +27,18 @@ from __future__ import annotations
 
 import argparse
 import collections
-import dataclasses
-import json
+import functools
 import os
 import re
 import statistics
 import sys
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, HERE)
 
-from profile_step import _computations, _machine, kernel_table  # noqa: E402
+from gradient_cost import objective_pair, time_alternately  # noqa: E402
+from profile_step import _computations, _machine, kernel_table, rerun_with_xla_flags, write_report  # noqa: E402
 
 CHECKPOINT_EVERY = 100
 
@@ -57,10 +56,12 @@ def _role(op_names: list[str], nested: int) -> str:
     return "step backward" if two_levels else "block recompute"
 
 
-def _executions(hlo: str, comps: dict) -> dict[str, float]:
-    """Computation -> how often one call of the entry runs it: the product of the known trip
-    counts of the while loops around it (``call``ed computations inherit their caller's)."""
-    edges = collections.defaultdict(list)            # computation -> [(callee, factor)]
+def _executions(hlo: str, comps: dict) -> tuple[dict[str, int], set[str]]:
+    """(computation -> how often one call of the entry runs it, the while bodies): a body runs
+    its loop's known trip count times per run of the computation holding the loop, and a
+    ``call``ed computation once per run of its caller."""
+    callers = collections.defaultdict(list)          # callee -> [(caller, factor)]
+    bodies = set()
     for parent, body in comps.items():
         for line in body:
             w = re.search(r" while\(.*body=%([\w.\-]+)", line)
@@ -68,28 +69,24 @@ def _executions(hlo: str, comps: dict) -> dict[str, float]:
                 trip = re.search(r'"known_trip_count":\{"n":"(\d+)"\}', line)
                 if not trip:
                     raise SystemExit(f"while loop {w.group(1)} has no known trip count")
-                edges[parent].append((w.group(1), int(trip.group(1))))
+                callers[w.group(1)].append((parent, int(trip.group(1))))
+                bodies.add(w.group(1))
             c = re.search(r" call\(.*to_apply=%([\w.\-]+)", line)
             if c:
-                edges[parent].append((c.group(1), 1))
+                callers[c.group(1)].append((parent, 1))
     entry = re.search(r"\nENTRY %([\w.\-]+) ", hlo).group(1)
-    runs = collections.Counter({entry: 1})
-    stack = [entry]
-    while stack:
-        comp = stack.pop()
-        for callee, factor in edges.get(comp, ()):
-            runs[callee] += runs[comp] * factor
-            stack.append(callee)
-    return runs
+
+    @functools.cache
+    def runs(comp: str) -> int:
+        return 1 if comp == entry else sum(runs(p) * f for p, f in callers.get(comp, ()))
+    return {c: runs(c) for c in comps}, bodies
 
 
 def loops(hlo: str, steps: int) -> list[dict]:
     """While bodies of the optimised HLO with >= 5 kernels: role, kernels per execution,
     executions per control step, kernels by kind and by source function."""
     comps, kt = _computations(hlo), kernel_table(hlo)
-    runs = _executions(hlo, comps)
-    bodies = {m.group(1) for b in comps.values() for ln in b
-              for m in [re.search(r" while\(.*body=%([\w.\-]+)", ln)] if m}
+    runs, bodies = _executions(hlo, comps)
     out = []
     for name in bodies:
         kernels, op_names, nested = [], [], 0
@@ -113,29 +110,10 @@ def loops(hlo: str, steps: int) -> list[dict]:
 
 
 def profile(n: int, T: float, repeats: int = 5) -> dict:
-    sys.path.insert(0, ROOT)
     import jax
-    import jax.numpy as jnp
-
-    from jaxquad import compiler
-    from jaxquad.tuning import draw_plants, initial_log_gains, load_tune_spec, make_objective
-
-    spec = load_tune_spec(os.path.join(ROOT, "sweeps", "tune_equivalent.toml"))
-    settings = dataclasses.replace(spec.sweep.settings, T=T, smooth=True, checkpoint_every=0)
-    steps = settings.n_ctrl
-    forward = compiler.jit(make_objective(spec, settings))
-    grad = compiler.jit(jax.value_and_grad(make_objective(
-        spec, dataclasses.replace(settings, checkpoint_every=CHECKPOINT_EVERY))))
-    plants = {k: jnp.asarray(v, jnp.float32) for k, v in draw_plants(spec, n, 0).items()}
-    args = (jnp.asarray(initial_log_gains(spec), jnp.float32), plants, jnp.asarray(1e-4, jnp.float32))
-    walls = {"forward": [], "grad": []}
-    for fn in (forward, grad):
-        jax.block_until_ready(fn(*args))
-    for _ in range(repeats):         # alternated, so that the machine's noise hits both alike
-        for name, fn in (("forward", forward), ("grad", grad)):
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(*args))
-            walls[name].append(time.perf_counter() - t0)
+    forward, grad, args = objective_pair(n, CHECKPOINT_EVERY, T=T)
+    steps = round(T / 1e-3)
+    _, walls = time_alternately({"forward": forward, "grad": grad}, args, repeats)
     return {"N": n, "T": T, "steps": steps, "devices": len(jax.local_devices()),
             "checkpoint_every": CHECKPOINT_EVERY,
             "wall_s": {k: statistics.median(v) for k, v in walls.items()}, "walls": walls,
@@ -198,20 +176,10 @@ def main():
     samples = round(args.T / 1e-3)
     if samples < CHECKPOINT_EVERY or samples % CHECKPOINT_EVERY or abs(samples * 1e-3 - args.T) > 1e-9:
         ap.error(f"--T: a positive multiple of {CHECKPOINT_EVERY * 1e-3:g} s, got {args.T}")
-    if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-        # one CPU device per core, as the tuner runs; flags are read when jax starts
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                                   f" --xla_force_host_platform_device_count={os.cpu_count()}").strip()
-        os.execv(sys.executable, [sys.executable, os.path.abspath(__file__), *sys.argv[1:]])
+    # one CPU device per core, as the tuner runs
+    rerun_with_xla_flags(__file__, f"--xla_force_host_platform_device_count={os.cpu_count()}")
     r = profile(args.n, args.T)
-    text = render(r)
-    with open(args.out, "w") as fh:
-        fh.write(text)
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(r, fh, indent=1)
-    print(text)
-
+    write_report(render(r), r, args.out, args.json)
 
 if __name__ == "__main__":
     main()

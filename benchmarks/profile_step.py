@@ -275,18 +275,29 @@ def main():
     args = ap.parse_args()
     if args.n < 1 or args.T <= 0:
         ap.error("--n must be >= 1 and --T > 0")
-    if "--xla_cpu_enable_xprof_traceme" not in os.environ.get("XLA_FLAGS", ""):
-        # flags are read when jax starts: rerun this script with them set
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_xprof_traceme=true"
-                                   f" --xla_force_host_platform_device_count={os.cpu_count()}").strip()
-        os.execv(sys.executable, [sys.executable, os.path.abspath(__file__), *sys.argv[1:]])
+    rerun_with_xla_flags(__file__, "--xla_cpu_enable_xprof_traceme=true",
+                         f"--xla_force_host_platform_device_count={os.cpu_count()}")
     r = profile(args.n, args.T)
-    text = render(r)
-    with open(args.out, "w") as fh:
+    write_report(render(r), r, args.out, args.json)
+
+
+def rerun_with_xla_flags(script: str, *flags: str) -> None:
+    """Re-execute ``script`` with ``flags`` added to XLA_FLAGS unless the first is there
+    already: XLA reads its flags once, when jax starts."""
+    current = os.environ.get("XLA_FLAGS", "")
+    if flags[0].split("=")[0] in current:
+        return
+    os.environ["XLA_FLAGS"] = " ".join([current, *flags]).strip()
+    os.execv(sys.executable, [sys.executable, os.path.abspath(script), *sys.argv[1:]])
+
+
+def write_report(text: str, numbers: dict, out: str, json_path: str | None) -> None:
+    """The markdown report to ``out`` (and the numbers as JSON to ``json_path``), echoed."""
+    with open(out, "w") as fh:
         fh.write(text)
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(r, fh, indent=1)
+    if json_path:
+        with open(json_path, "w") as fh:
+            json.dump(numbers, fh, indent=1)
     print(text)
 
 
