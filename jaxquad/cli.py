@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from .errors import ConfigError
@@ -120,10 +121,23 @@ def cmd_simulate(args) -> int:
         plot_rollout(result.trajectory, args.plot,
                      title=f"law={settings.law}, reference={settings.reference}, dt={settings.dt:g} s")
     if args.json:
-        print(json.dumps(out))
+        print(strict_json(out))
     else:
         print(format_table(out, settings))
     return 0
+
+
+def strict_json(obj) -> str:
+    """JSON that any standard parser accepts: a value that does not exist (NaN, inf) is null."""
+    def clean(x):
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        return x
+    return json.dumps(clean(obj), allow_nan=False)
 
 
 def format_table(out: dict, settings: Settings) -> str:

@@ -16,8 +16,10 @@ Timeline of one control sample k (t_k = k dt_ctrl, SPEC 7):
 A variant that fails is marked with the time and reason; its whole carry is frozen from
 then on (``jnp.where``), so it never turns a neighbour's numbers into NaN. The check runs on
 the state sampled at each plant step t_k (and at T): ``t_diverged`` is the first t_k at
-which the state is out of bounds, and the frozen ``final_state`` is that state (non-finite
-components, if that was the reason, are reported as they are).
+which the state is out of bounds, and the frozen ``final_state`` is that state. A plant step
+that would produce a non-finite state or index sum is not taken: the variant fails
+(``Reason.NON_FINITE`` at t_k + dt, the offending components in ``Result.nonfinite``) and
+keeps its last finite state and sums, so no index and no final value is ever NaN or inf.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ from .outer_loop import FilterState
 from .trajectory import Path
 from .control import control
 from .dynamics import rk4_step, vector_field
+from .failure import INDEX_OVERFLOW_BIT, REASONS, Reason
+from .failure import message as failure_message
 from .fusion import once
 from .mixer import motor_lag, realised_input, rotor_commands, rpm
 from .params import Params, uses_disturbance, uses_noise, validate, with_values
@@ -43,17 +47,14 @@ from .references import REFERENCES, with_derivatives
 from .settings import Settings
 from .state import CHANNELS, Channels, Input, Rotors, State, channel_outputs
 
-#: Failure reasons (``Result.reason``).
-REASONS = {0: "none", 1: "non-finite state", 2: "angle bound |phi| or |theta| >= pi/2",
-           3: "distance from origin above bound", 4: "position error above bound"}
-
-
 class Status(NamedTuple):
-    """Failure flag, time [s] (NaN while alive) and reason code (see :data:`REASONS`)."""
+    """Failure flag, time [s] (NaN while alive), reason code (:class:`~jaxquad.failure.Reason`)
+    and, for a non-finite failure, the mask of what went non-finite (:mod:`jaxquad.failure`)."""
 
     diverged: bool
     t_diverged: float
     reason: int
+    nonfinite: int
 
 
 class Carry(NamedTuple):
@@ -93,9 +94,11 @@ class Result(NamedTuple):
     Attributes:
         metrics: a :class:`~jaxquad.indices.ChannelIndices` per channel (z, phi, theta, psi).
         peak_rpm: peak rotor speed [rpm]. diverged: failure flag. t_diverged: time [s] of
-        failure (NaN if none). reason: failure code (:data:`REASONS`).
+        failure (NaN if none). reason: failure code (:class:`~jaxquad.failure.Reason`);
+        nonfinite: what went non-finite, for that reason (:mod:`jaxquad.failure`).
         final_error: r(T) - y(T) per channel [m, rad]. final_state: state at T (or frozen at
-        failure). trajectory: :class:`Trajectory` or None.
+        failure; the last finite state for a non-finite failure). trajectory:
+        :class:`Trajectory` or None.
     """
 
     metrics: Channels
@@ -106,6 +109,7 @@ class Result(NamedTuple):
     final_error: Channels
     final_state: State
     trajectory: Trajectory | None = None
+    nonfinite: int = 0                      # mask of what went non-finite (jaxquad.failure)
     stability: Channels | None = None
     position_metrics: tuple | None = None   # (x, y) ChannelIndices for position references
     tilt_limited: bool | None = None        # the angle set-points hit the tilt limit
@@ -140,7 +144,7 @@ class Result(NamedTuple):
             "peak_rpm": float(self.peak_rpm),
             "diverged": bool(self.diverged),
             "t_diverged": None if math.isnan(t_div) else t_div,
-            "reason": REASONS[int(self.reason)],
+            "reason": failure_message(int(self.reason), int(self.nonfinite)),
             "final_error": {ch: float(getattr(self.final_error, ch)) for ch in CHANNELS},
             **self._position_dict(),
         }
@@ -165,6 +169,7 @@ class Result(NamedTuple):
         out["diverged"] = np.asarray(self.diverged)
         out["t_diverged"] = np.asarray(self.t_diverged)
         out["reason"] = np.asarray(self.reason)
+        out["nonfinite"] = np.asarray(self.nonfinite)
         for ch in CHANNELS:
             out[f"{ch}.final_error"] = np.asarray(getattr(self.final_error, ch))
         if self.position_metrics is not None:
@@ -186,15 +191,57 @@ def _failure(s: State, max_distance):
     finite = jnp.isfinite(jnp.asarray(0.0, s.x.dtype) + sum(s))     # NaN/inf anywhere
     angle = (jnp.abs(s.phi) >= jnp.pi / 2) | (jnp.abs(s.theta) >= jnp.pi / 2)
     far = s.x * s.x + s.y * s.y + s.z * s.z > max_distance * max_distance
-    return jnp.where(~finite, 1, jnp.where(angle, 2, jnp.where(far, 3, 0)))
+    return jnp.where(~finite, int(Reason.NON_FINITE),
+                     jnp.where(angle, int(Reason.ANGLE_BOUND), jnp.where(far, int(Reason.DISTANCE), 0)))
 
 
 def _check(status: Status, s: State, t, max_distance) -> Status:
     """Mark a variant failed at time t if its state s violates SPEC 8 (first time only)."""
     reason = _failure(s, max_distance)
     fails = ~status.diverged & (reason > 0)
+    return status._replace(diverged=status.diverged | fails,
+                           t_diverged=jnp.where(fails, t, status.t_diverged),
+                           reason=jnp.where(fails, reason, status.reason).astype(jnp.int32))
+
+
+def _nonfinite_mask(s: State):
+    """Bit i set where state component i is NaN or inf; only the index bit (12) when none is
+    (then an index sum overflowed)."""
+    mask = sum(jnp.where(jnp.isfinite(v), 0, 1 << i) for i, v in enumerate(s))
+    return jnp.where(mask == 0, 1 << INDEX_OVERFLOW_BIT, mask).astype(jnp.int32)
+
+
+def _step_check(s: State, acc: Channels):
+    """One number that is inf or NaN when anything of a step is: the sum of the new state
+    and of every growing index sum (inf or NaN anywhere makes the sum non-finite)."""
+    sums = sum(a.ISE + a.IAE + a.ITSE + a.ITAE + a.effort + a.variation + a.peak_u for a in acc)
+    return sum(s) + sums
+
+
+def _mark_nonfinite(status: Status, fails, mask, t) -> Status:
+    """Mark a variant failed at time t because its step went non-finite (first time only)."""
+    fails = fails & ~status.diverged
     return Status(status.diverged | fails, jnp.where(fails, t, status.t_diverged),
-                  jnp.where(fails, reason, status.reason).astype(jnp.int32))
+                  jnp.where(fails, int(Reason.NON_FINITE), status.reason).astype(jnp.int32),
+                  jnp.where(fails, mask, status.nonfinite).astype(jnp.int32))
+
+
+def _guarded_step(alive, s_new: State, acc: Channels, r: Channels, y: Channels, u: Channels,
+                  t, dt):
+    """The plant step's update under ``Settings.guard_nonfinite``: a step that would make the
+    state or an index sum non-finite is not taken, so the variant keeps its last finite state
+    and sums (frozen by select, never by a zero weight: 0 * inf is NaN).
+
+    Returns:
+        (new state, with its leaves materialised), (new accumulators), taken (bool).
+    """
+    # once: the test and the carry's selects all read the new state and the test; XLA would
+    # otherwise recompute the RK4 combination and the ~40-term sum in each of ~60 outputs
+    s_new = State(*(once(v) for v in s_new))
+    acc_new = Channels(*(ix.update_channel(a, ri - yi, ui, t, dt, True)
+                         for a, ri, yi, ui in zip(acc, r, y, u)))
+    taken = alive & jnp.isfinite(once(_step_check(s_new, acc_new)))
+    return s_new, _freeze(taken, acc_new, acc), taken
 
 
 def _check_position(status: Status, s: State, t, params: Params, cfg: Settings) -> Status:
@@ -202,8 +249,9 @@ def _check_position(status: Status, s: State, t, params: Params, cfg: Settings) 
     path = trajectory.POSITION_REFERENCES[cfg.reference](t, params.ref)
     ex, ey, ez = path.x - s.x, path.y - s.y, path.z - s.z
     fails = ~status.diverged & (ex * ex + ey * ey + ez * ez > cfg.max_position_error ** 2)
-    return Status(status.diverged | fails, jnp.where(fails, t, status.t_diverged),
-                  jnp.where(fails, 4, status.reason).astype(jnp.int32))
+    return status._replace(diverged=status.diverged | fails,
+                           t_diverged=jnp.where(fails, t, status.t_diverged),
+                           reason=jnp.where(fails, int(Reason.POSITION_ERROR), status.reason).astype(jnp.int32))
 
 
 def _check_all(status: Status, s: State, t, params: Params, cfg: Settings) -> Status:
@@ -241,7 +289,8 @@ def _init_carry(params: Params, dtype, cfg: Settings) -> Carry:
         Wr=zero,
         acc=Channels(acc, acc, acc, acc),
         peak_w=zero,
-        status=Status(jnp.asarray(False), jnp.asarray(jnp.nan, dtype), jnp.asarray(0, jnp.int32)),
+        status=Status(jnp.asarray(False), jnp.asarray(jnp.nan, dtype), jnp.asarray(0, jnp.int32),
+                      jnp.asarray(0, jnp.int32)),
         stab=Channels(*([stability.init_accumulator(dtype)] * 4)) if cfg.stability else None,
     )
 
@@ -335,29 +384,37 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
             rj = ref_fn(t, params.ref)
         y, _ = channel_outputs(c.s)
         u = Channels(inp.u1, inp.u2, inp.u3, inp.u4)
-        acc = Channels(*(ix.update_channel(a, ri - yi, ui, t, dt, alive)
-                         for a, ri, yi, ui in zip(c.acc, rj, y, u)))
         s_new = rk4_step(vector_field, t, c.s, inp, params.plant, dt, cfg.aero_moment,
                          disturbance)
+        if cfg.guard_nonfinite:
+            s_new, acc, taken = _guarded_step(alive, s_new, c.acc, rj, y, u, t, dt)
+        else:
+            taken = alive
+            acc = Channels(*(ix.update_channel(a, ri - yi, ui, t, dt, alive)
+                             for a, ri, yi, ui in zip(c.acc, rj, y, u)))
         peak = jnp.maximum(jnp.maximum(rotors.w1, rotors.w2), jnp.maximum(rotors.w3, rotors.w4))
         outer = c.outer
         if cfg.position:
             zero = jnp.zeros_like(ex)
-            pacc = tuple(ix.update_channel(a, e, zero, t, dt, alive) for a, e in zip(c.outer[1], (ex, ey)))
+            pacc = tuple(ix.update_channel(a, e, zero, t, dt, taken) for a, e in zip(c.outer[1], (ex, ey)))
             outer = (c.outer[0], pacc, c.outer[2])
-        s_next = _freeze(alive, s_new, c.s)
-        return Carry(s=s_next, w=c.w, rotors=_freeze(alive, rotors, c.rotors),
-                     Wr=jnp.where(alive, inp.Wr, c.Wr), acc=acc,
-                     peak_w=jnp.where(alive, jnp.maximum(c.peak_w, peak), c.peak_w),
-                     status=_check_all(c.status, s_next, t + dt, params, cfg), stab=c.stab,
-                     outer=outer)
+        s_next = _freeze(taken, s_new, c.s)
+        status = _check_all(c.status, s_next, t + dt, params, cfg)
+        if cfg.guard_nonfinite:
+            status = _mark_nonfinite(status, alive & ~taken, _nonfinite_mask(s_new), t + dt)
+        return Carry(s=s_next, w=c.w, rotors=_freeze(taken, rotors, c.rotors),
+                     Wr=jnp.where(taken, inp.Wr, c.Wr), acc=acc,
+                     peak_w=jnp.where(taken, jnp.maximum(c.peak_w, peak), c.peak_w),
+                     status=status, stab=c.stab, outer=outer)
 
     alive0 = ~carry.status.diverged
     if cfg.substeps == 1:
         out = plant_step(0, carry)
     else:
         out = jax.lax.fori_loop(0, cfg.substeps, plant_step, carry)
-    out = out._replace(w=_freeze(alive0, w_next, carry.w))
+    # guarded: an interval that went non-finite advances nothing (w_next and the input may be)
+    advance = alive0 & (out.status.reason != int(Reason.NON_FINITE)) if cfg.guard_nonfinite else alive0
+    out = out._replace(w=_freeze(advance, w_next, carry.w))
     if cfg.position:
         filt, limited = outer_next
         # the filter stops with the variant, also when a plant sub-step inside the interval fails
@@ -377,7 +434,7 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
                 return with_derivatives(cfg.reference, t, params.ref)
             z, dz = (), ()
         out = out._replace(stab=stability.update(carry.stab, cfg.law, t0, carry.s, inp0, carry.Wr,
-                                                 params, refs, z, dz, cfg.aero_moment, alive0,
+                                                 params, refs, z, dz, cfg.aero_moment, advance,
                                                  disturbance))
     if not record:
         return out, None
@@ -463,7 +520,7 @@ def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
     final_error = Channels(*(ri - yi for ri, yi in zip(r_end, y_end)))
     return Result(metrics=metrics, peak_rpm=rpm(carry.peak_w), diverged=carry.status.diverged,
                   t_diverged=carry.status.t_diverged, reason=carry.status.reason,
-                  final_error=final_error, final_state=carry.s, trajectory=traj,
+                  nonfinite=carry.status.nonfinite, final_error=final_error, final_state=carry.s, trajectory=traj,
                   stability=carry.stab, **extra)
 
 
@@ -524,7 +581,43 @@ def simulate(params: Params | None = None, settings: Settings | None = None,
     validate(params)
     settings = with_features(params, settings)
     ensure_precision(settings)
-    return _rollout_jit(cast(params, settings), settings, variant_keys(seed, [0])[0])
+    params, key = cast(params, settings), variant_keys(seed, [0])[0]
+    result = _rollout_jit(params, settings, key)
+    if _went_nonfinite(result).any():
+        result = _rollout_jit(params, _guarded(settings), key)
+    return result
+
+
+def _guarded(settings: Settings) -> Settings:
+    import dataclasses
+    return dataclasses.replace(settings, guard_nonfinite=True)
+
+
+def _went_nonfinite(result: Result) -> np.ndarray:
+    """Variants to re-run with the guarded step: failed as non-finite, or holding a
+    non-finite index or final value (an index sum that overflowed); bool, shape of a leaf."""
+    bad = np.asarray(result.reason) == int(Reason.NON_FINITE)
+    for leaf in jax.tree.leaves((result.metrics, result.peak_rpm, result.final_error,
+                                 result.position_metrics)):
+        bad = bad | ~np.isfinite(np.asarray(leaf))
+    return bad
+
+
+def _rerun_guarded(result: Result, base: Params, overrides: dict, settings: Settings, seed_key,
+                   index: np.ndarray) -> Result:
+    """``result`` with the variants that went non-finite re-run under ``guard_nonfinite``
+    (in batches of ``ALIGN_PER_DEVICE`` rows: one more compiled shape, and only when needed)."""
+    rows = np.flatnonzero(_went_nonfinite(result))
+    if not len(rows):
+        return result
+    guarded = _guarded(settings)
+    for start in range(0, len(rows), ALIGN_PER_DEVICE):
+        take = rows[padded_rows(len(rows), ALIGN_PER_DEVICE, start)]
+        ov, ix_ = jax.tree.map(lambda a: a[take], (overrides, index))
+        fixed = _batched(base, ov, guarded, seed_key, ix_)
+        k = min(ALIGN_PER_DEVICE, len(rows) - start)
+        result = jax.tree.map(lambda a, b: a.at[take[:k]].set(b[:k]), result, fixed)
+    return result
 
 
 @functools.partial(compiler.jit, static_argnums=2)
@@ -635,4 +728,5 @@ def simulate_batch(overrides: dict, params: Params | None = None,
         ov, ix = jax.device_put((ov, ix), sharding) if sharding is not None else (ov, ix)
         res = _batched(base, ov, settings, seed_key, ix)
         parts.append(res if stop - start == size else _head(res, stop - start))
-    return parts[0] if len(parts) == 1 else _join(parts)
+    result = parts[0] if len(parts) == 1 else _join(parts)
+    return _rerun_guarded(result, base, overrides, settings, seed_key, index)

@@ -31,13 +31,13 @@ import pandas as pd
 
 from .errors import ConfigError
 from .params import validate, with_values
+from . import failure
 from .closed_loop import REASONS, padded_rows, simulate_batch
 from .sampling import variant_table
 from .spec import SweepSpec, public_key
 
-#: Short labels of ``closed_loop.REASONS`` for the table's ``reason`` column.
-REASON_LABELS = {0: "none", 1: "non-finite", 2: "angle-bound", 3: "distance", 4: "position-error"}
-assert set(REASON_LABELS) == set(REASONS), "keep REASON_LABELS in step with closed_loop.REASONS"
+#: Short labels of the failure codes for the table's ``reason`` column.
+REASON_LABELS = {int(r): r.label for r in failure.Reason}
 
 
 def default_out(spec: SweepSpec) -> str:
@@ -162,7 +162,7 @@ def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) ->
             cols[f"{ch}.apriori.cond_holds"] = cond.pop("holds")
             cols.update({f"{ch}.apriori.{k}": v for k, v in cond.items()})
     cols = {k: np.broadcast_to(v, (chunk,))[:n] for k, v in cols.items()}
-    cols["reason"] = np.array([REASON_LABELS[int(c)] for c in cols["reason"]])
+    cols["reason"] = np.array([failure.label(c, m) for c, m in zip(cols["reason"], cols.pop("nonfinite"))])
     out = rows.rename(columns={k: public_key(k) for k in spec.varied}).reset_index(drop=True)
     out["seed"] = spec.seed
     return pd.concat([out, pd.DataFrame(cols)], axis=1)

@@ -69,3 +69,14 @@ def test_gains_file_written_by_the_tuner_is_read_by_simulate_and_sweeps(tmp_path
     g = load_spec(str(spec)).base.gains
     assert (g.z.lam, g.phi.alpha, g.theta.lam) == (22.5, 7.0, 15.0)
     assert main(["simulate", "--gains", str(tmp_path / "missing.toml")]) == 2
+
+
+def test_json_of_a_nonfinite_run_is_strict_json(capsys):
+    assert main(["simulate", "--json", "--T", "0.5", "--set", "gains.phi.alpha=1e30"]) == 0
+    text = capsys.readouterr().out
+
+    def refuse(name):
+        raise AssertionError(f"non-standard JSON constant {name}")
+    out = json.loads(text, parse_constant=refuse)
+    assert out["diverged"] is True and out["reason"].startswith("non-finite state (")
+    assert all(v is not None for m in out["metrics"].values() for v in m.values())

@@ -147,3 +147,31 @@ def test_simulate_batch_refuses_an_empty_batch_and_a_mismatched_variant_index():
     with pytest.raises(ValueError, match="variant_index"):
         simulate_batch({"plant.m": np.array([0.5, 0.6])}, settings=Settings(T=0.01),
                        variant_index=np.arange(3))
+
+
+def test_nonfinite_variant_keeps_its_last_finite_sums_and_state():
+    # float32, alpha = 1e30 on phi: the second plant step overflows to inf/NaN. The variant
+    # is data: every value finite, the sums and state those of the last finite sample.
+    from jaxquad.failure import label
+    settings = Settings(T=0.5)
+    alphas = np.array([5.0, 1e30, 4.0])
+    batch = simulate_batch({"gains.phi.alpha": alphas}, settings=settings)
+    cols = _flat(batch)
+    for key, value in cols.items():
+        if key != "t_diverged":
+            assert np.all(np.isfinite(value.astype(float))), key
+    assert int(batch.reason[1]) == 1 and "phi" in label(1, int(batch.nonfinite[1]))
+    assert np.all(np.isfinite(as_array(batch.final_state)))
+    # independent: the same vehicle flown only up to the last finite sample, no failure
+    t_div = float(batch.t_diverged[1])
+    short = simulate(with_values(Params(), {"gains.phi.alpha": 1e30}),
+                     Settings(T=(round(t_div / settings.dt) - 1) * settings.dt))
+    assert not bool(short.diverged)
+    for ch in CHANNELS:
+        for name in ("ISE", "IAE", "ITSE", "ITAE", "effort", "peak_u"):
+            assert float(getattr(getattr(batch.metrics, ch), name)[1]) == \
+                float(getattr(getattr(short.metrics, ch), name)), (ch, name)
+    np.testing.assert_array_equal(as_array(batch.final_state)[1], as_array(short.final_state))
+    tame = _flat(simulate_batch({"gains.phi.alpha": np.array([5.0, 5.5, 4.0])}, settings=settings))
+    for key in cols:
+        np.testing.assert_array_equal(cols[key][[0, 2]], tame[key][[0, 2]], err_msg=key)
