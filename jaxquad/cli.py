@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 
 from .errors import ConfigError
@@ -191,12 +192,24 @@ def cmd_sweep(args) -> int:
                                    process_id=args.process_id)
     out = args.out or default_out(spec)
     t0 = time.time()
-    df = run_sweep(spec, out=out, resume=args.resume, force=args.force, devices=args.devices,
-                   progress=not args.no_progress)
+    # SIGTERM ends the run like Ctrl-C: the part in flight is dropped (its temporary file
+    # removed), the finished parts stay, the lock is released
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        df = run_sweep(spec, out=out, resume=args.resume, force=args.force, devices=args.devices,
+                       progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"\njaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
+              f"jaxquad sweep {args.spec} --out {out} --resume", file=sys.stderr)
+        return 130
     if df is not None:
         print(f"{len(df)} variants in {time.time() - t0:.1f} s; {int(df['diverged'].sum())} diverged; "
               f"wrote {out}/results.parquet and {out}/summary.md")
     return 0
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def use_all_cores() -> None:
@@ -241,6 +254,10 @@ def main(argv=None) -> int:
         return cmd_report(args)
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:        # a file system error the checks could not foresee
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"jaxquad: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:         # output piped into `head` and closed early
         sys.stderr.close()

@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import indices as ix
+from .errors import ConfigError
 from . import compiler, outer_loop, stability, trajectory
 from .outer_loop import FilterState
 from .trajectory import Path
@@ -547,6 +548,12 @@ def with_features(params: Params, settings: Settings) -> Settings:
     return settings
 
 
+def check_seed(seed) -> None:
+    """Refuse a seed JAX would truncate: keys keep 32 bits (2**32 repeats seed 0's noise)."""
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or not 0 <= seed < 2**32:
+        raise ConfigError("seed", f"value {seed!r} is out of range; allowed: integer 0..{2**32 - 1}")
+
+
 def variant_keys(seed: int, index) -> jax.Array:
     """Per-variant PRNG keys: ``fold_in(PRNGKey(seed), variant index)``; index shape (N,)."""
     return fold_in_each(jax.random.PRNGKey(seed), index)
@@ -578,6 +585,7 @@ def simulate(params: Params | None = None, settings: Settings | None = None,
     """
     params = Params() if params is None else params
     settings = Settings() if settings is None else settings
+    check_seed(seed)
     validate(params)
     settings = with_features(params, settings)
     ensure_precision(settings)
@@ -691,6 +699,7 @@ def simulate_batch(overrides: dict, params: Params | None = None,
     """
     params = Params() if params is None else params
     settings = Settings() if settings is None else settings
+    check_seed(seed)
     if not overrides:
         raise ValueError("simulate_batch needs at least one varied key")
     sizes = {k: np.shape(v) for k, v in overrides.items()}

@@ -1,16 +1,12 @@
 """Run a sweep: fixed-size chunks, atomic parquet parts, manifest, resume, devices, hosts.
 
-Layout of an output folder ``OUT``::
-
-    OUT/manifest.json              spec name and sha256, variant and chunk counts
-    OUT/parts/part-00000.parquet   one per chunk, written to a temporary name then renamed
-    OUT/results.parquet            the merged table, one row per variant
-    OUT/summary.md, OUT/*.png      the report (jaxquad.sweep_report)
+The output folder ``OUT`` (manifest, parts with their records, results.parquet, report) and
+the rules by which jaxquad touches it are :mod:`jaxquad.sweep_store`'s.
 
 Every chunk has the same size (the last is padded by repeating its final variant, and the
 padding dropped), so one compiled function serves the whole sweep and peak memory depends on
 the chunk size, never on the number of variants. A killed run loses at most the chunk in
-flight: ``resume=True`` skips every chunk whose part exists. A variant's measurement-noise key
+flight: ``resume=True`` skips every chunk whose part verifies. A variant's measurement-noise key
 depends only on the seed and its global index, so results do not depend on chunking.
 
 Devices: the batch axis of each chunk is sharded over ``devices`` local devices on a one-axis
@@ -20,9 +16,7 @@ mesh. Hosts: under ``jax.distributed`` each process takes chunks ``i`` with
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
 import sys
 import time
 
@@ -35,6 +29,7 @@ from . import failure
 from .closed_loop import REASONS, padded_rows, simulate_batch
 from .sampling import variant_table
 from .spec import SweepSpec, public_key
+from .sweep_store import Store, part_name
 
 #: Short labels of the failure codes for the table's ``reason`` column.
 REASON_LABELS = {int(r): r.label for r in failure.Reason}
@@ -85,48 +80,6 @@ class Progress:
             print(file=sys.stderr)
 
 
-def _manifest(spec: SweepSpec, n: int, chunk: int, chunks: int) -> dict:
-    return {"spec": spec.name, "spec_sha256": spec.digest(), "variants": n, "chunk": chunk,
-            "chunks": chunks, "spec_path": spec.path}
-
-
-def _write_atomic(df: pd.DataFrame, path: str) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}"
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
-
-
-def prepare_out(spec: SweepSpec, out: str, manifest: dict, resume: bool, force: bool) -> None:
-    """Create OUT, or check that it belongs to this spec (see the module docstring)."""
-    path = os.path.join(out, "manifest.json")
-    if os.path.exists(path):
-        with open(path) as fh:
-            old = json.load(fh)
-        same = old.get("spec_sha256") == manifest["spec_sha256"] and old.get("chunk") == manifest["chunk"]
-        if resume and not same:
-            raise ConfigError("--resume", f"{out} holds a run of a different spec (or chunk size) "
-                                          f"({old.get('spec')!r}, sha256 {old.get('spec_sha256', '')[:12]}); "
-                                          "refusing to mix results: use another --out, or --force to start over")
-        if not same and not force:
-            raise ConfigError("--out", f"{out} holds results of another spec ({old.get('spec')!r}); "
-                                       "use --force to overwrite it or --out to choose another folder")
-        parts = os.path.join(out, "parts")
-        if same and not resume and not force and os.path.isdir(parts) and os.listdir(parts):
-            raise ConfigError("--out", f"{out} already holds parts of this spec; use --resume to "
-                                       "continue it or --force to start over")
-        if not resume:
-            shutil.rmtree(out)
-    elif os.path.exists(out) and os.listdir(out):
-        if not force:
-            raise ConfigError("--out", f"{out} exists and is not a sweep folder; use --force or another --out")
-        shutil.rmtree(os.path.join(out, "parts"), ignore_errors=True)   # no stale parts
-    os.makedirs(os.path.join(out, "parts"), exist_ok=True)
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w") as fh:
-        json.dump(manifest, fh, indent=1)
-    os.replace(tmp, path)
-
-
 def chunk_plan(spec: SweepSpec, table: pd.DataFrame, chunk: int) -> list[np.ndarray]:
     """Row positions of every chunk. Chunks never mix values of a static axis
     (``settings.dt_ctrl``): variants are grouped by them first, in order of appearance."""
@@ -175,9 +128,13 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
 
     Args:
         spec: a validated spec (:func:`jaxquad.spec.load_spec`).
-        out: output folder (default ``reports/sweeps/<name>``).
-        resume: continue from the parts already written. force: overwrite another spec's OUT.
-        devices: local devices to shard each chunk over (None: all).
+        out: output folder (default ``reports/sweeps/<name>``); see :mod:`jaxquad.sweep_store`
+            for what jaxquad writes there and what it will never touch.
+        resume: continue from the parts already written (verified; a part that fails
+            verification is run again). force: start over in an OUT holding another run
+            (only files jaxquad wrote are removed).
+        devices: local devices to shard each chunk over (None: all). The chunks do not
+            depend on it, so a run may be resumed with another device count.
         progress: draw the progress line on stderr. report: write summary.md and figures.
         stop_after: stop after this many chunks (tests of resume); returns None then.
 
@@ -185,6 +142,9 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
         The merged table (one row per variant; varied values under their dotted names,
         indices as ``z.ISE``, ..., ``peak_rpm``, ``diverged``, ``t_diverged``, ``variant``,
         ``seed``), or None on the processes other than 0 under ``jax.distributed``.
+
+    Raises:
+        ConfigError: bad input, or an OUT that cannot be used safely (before any simulation).
     """
     import jax
     out = out or default_out(spec)
@@ -192,45 +152,69 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
     validate(with_values(spec.base, {k: table[k].to_numpy(float) for k in spec.varied_leaves}))
     sharding, ndev = batch_sharding(devices)
     chunk = min(spec.chunk, len(table))
-    chunk = -(-chunk // ndev) * ndev                        # whole multiple of the devices
     plan = chunk_plan(spec, table, chunk)
-    manifest = _manifest(spec, len(table), chunk, len(plan))
+    variants = [table["variant"].to_numpy()[idx] for idx in plan]
+    identity = {"spec": spec.name, "spec_sha256": spec.digest(), "variants": len(table),
+                "chunk": chunk, "chunks": len(plan), "seed": spec.seed, "spec_path": spec.path}
+    store = Store(out, identity, variants)
+    outputs = report_files(spec) if report else []
     rank, size = jax.process_index(), jax.process_count()
-    if rank == 0:
-        prepare_out(spec, out, manifest, resume, force)
-    _barrier("jaxquad-prepared")
-    parts = os.path.join(out, "parts")
-    mine = [i for i in range(manifest["chunks"]) if i % size == rank]
-    todo = [i for i in mine if not os.path.exists(_part(parts, i))]
-    bar = Progress(len(table), done=len(table) - sum(len(plan[i]) for i in todo)
-                   if size == 1 else 0, enabled=progress)
-    t0 = time.time()
-    for n_done, i in enumerate(todo):
-        if stop_after is not None and n_done >= stop_after:
+    try:
+        if rank == 0:            # the coordinator's lock covers every process's share
+            store.prepare(resume, force, outputs)
+        _barrier("jaxquad-prepared")
+        mine = [i for i in range(len(plan)) if i % size == rank]
+        todo = [i for i in mine if _needs_run(store, i, resume)]
+        bar = Progress(len(table), done=len(table) - sum(len(plan[i]) for i in todo)
+                       if size == 1 else 0, enabled=progress)
+        t0 = time.time()
+        for n_done, i in enumerate(todo):
+            if stop_after is not None and n_done >= stop_after:
+                return None
+            store.write_part(i, run_chunk(spec, table.iloc[plan[i]], chunk, sharding))
+            bar.advance(len(plan[i]))
+        elapsed = time.time() - t0
+        rss_chunks = _peak_rss_mb()
+        _barrier("jaxquad-parts-written")
+        if rank != 0:
             return None
-        rows = table.iloc[plan[i]]
-        _write_atomic(run_chunk(spec, rows, chunk, sharding), _part(parts, i))
-        bar.advance(len(rows))
-    elapsed = time.time() - t0
-    rss_chunks = _peak_rss_mb()
-    _barrier("jaxquad-parts-written")
-    if rank != 0:
-        return None
-    results = merge(out)
-    if report:
-        from .sweep_report import write_report
-        write_report(spec, results, out, elapsed=elapsed, chunk=chunk, devices=ndev * size,
-                     rss_chunks_mb=rss_chunks)
-    return results
+        for i in range(len(plan)):     # parts of other processes, or changed meanwhile
+            if (why := store.verify_part(i)):
+                print(f"jaxquad: {part_name(i)} fails verification ({why}); running it again",
+                      file=sys.stderr)
+                store.write_part(i, run_chunk(spec, table.iloc[plan[i]], chunk, sharding))
+        results, parts_sha = store.merge()
+        if report:
+            from .sweep_report import write_report
+            write_report(spec, results, out, elapsed=elapsed, chunk=chunk, devices=ndev * size,
+                         rss_chunks_mb=rss_chunks)
+        store.finish(parts_sha, outputs)
+        return results
+    finally:
+        store.lock.release()
+
+
+def _needs_run(store: Store, i: int, resume: bool) -> bool:
+    """Whether part i must be (re)computed: always on a fresh start; on resume, unless it
+    verifies (a part that exists and fails is reported)."""
+    if not resume:
+        return True
+    why = store.verify_part(i)
+    if why and why != "missing":
+        print(f"jaxquad: {part_name(i)} fails verification ({why}); running it again",
+              file=sys.stderr)
+    return why is not None
+
+
+def report_files(spec: SweepSpec) -> list[str]:
+    """Names of the files the report of ``spec`` writes into OUT (see jaxquad.sweep_report)."""
+    from .sweep_report import report_files as names
+    return names(spec)
 
 
 def _peak_rss_mb() -> float:
     import resource
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def _part(parts: str, i: int) -> str:
-    return os.path.join(parts, f"part-{i:05d}.parquet")
 
 
 def _barrier(name: str) -> None:
@@ -240,42 +224,10 @@ def _barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
-def merge(out: str) -> pd.DataFrame:
-    """Concatenate every part of OUT into ``OUT/results.parquet`` (all parts must exist)."""
-    with open(os.path.join(out, "manifest.json")) as fh:
-        manifest = json.load(fh)
-    parts = os.path.join(out, "parts")
-    missing = [i for i in range(manifest["chunks"]) if not os.path.exists(_part(parts, i))]
-    if missing:
-        raise ConfigError(out, f"{len(missing)} of {manifest['chunks']} parts missing (first: "
-                               f"part-{missing[0]:05d}); run again with --resume")
-    # Stream the parts into one file, a part at a time (memory: one part, not N rows).
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-    path = os.path.join(out, "results.parquet")
-    tmp = f"{path}.tmp-{os.getpid()}"
-    order = sorted(range(manifest["chunks"]), key=lambda i: int(
-        pq.read_table(_part(parts, i), columns=["variant"]).column(0)[0].as_py()))
-    writer = None
-    for i in order:
-        table = pq.read_table(_part(parts, i))
-        table = table.take(pa.compute.sort_indices(table, [("variant", "ascending")]))
-        if writer is None:
-            writer = pq.ParquetWriter(tmp, table.schema)
-        writer.write_table(table)
-    writer.close()
-    df = pd.read_parquet(tmp)
-    if not df["variant"].is_monotonic_increasing:   # static axes interleave the chunks
-        df = df.sort_values("variant", kind="stable").reset_index(drop=True)
-        df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
-    return df
-
-
 def sweep(path: str, **kwargs) -> pd.DataFrame:
     """Load the spec at ``path`` and :func:`run_sweep` it (keyword arguments as there)."""
     from .spec import load_spec
     return run_sweep(load_spec(path), **kwargs)
 
 
-__all__ = ["run_sweep", "sweep", "merge", "run_chunk", "default_out", "REASONS"]
+__all__ = ["run_sweep", "sweep", "run_chunk", "default_out", "REASONS"]

@@ -58,6 +58,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from typing import Any
@@ -174,6 +175,20 @@ class SweepSpec:
         return hashlib.sha256((self.source + repr(self.base)).encode()).hexdigest()
 
 
+#: Largest seed: JAX keys keep 32 bits, so 2**32 would silently repeat the noise of seed 0.
+MAX_SEED = 2**32 - 1
+_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
+
+
+def check_name(name: Any, path: str = "spec.toml") -> None:
+    """A spec name is a plain file name (it names the default OUT): letters, digits, ``-``,
+    ``_`` and ``.``, at most 100 characters, not ``.`` or ``..``."""
+    if not isinstance(name, str) or not _NAME.match(name) or name in (".", ".."):
+        shown = repr(name) if len(repr(name)) < 60 else repr(name)[:57] + "..."
+        raise _err(path, "name", f"value {shown} is not a plain file name; allowed: 1-100 "
+                                 "letters, digits, '-', '_', '.' (not '.' or '..')")
+
+
 def public_key(key: str) -> str:
     """Column name of a canonical key (``gains.z.lam`` -> ``gains.z.lambda``)."""
     parts = key.split(".")
@@ -271,9 +286,10 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         raise _err(path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]")
     seed = raw.get("seed", 0)
     chunk = raw.get("chunk", 1024)
-    for name, v, lo in (("seed", seed, 0), ("chunk", chunk, 1)):
-        if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-            raise _err(path, name, f"value {v!r} is out of range; allowed: integer >= {lo}")
+    for name, v, lo, hi in (("seed", seed, 0, MAX_SEED), ("chunk", chunk, 1, None)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
+            allowed = f"integer {lo}..{hi}" if hi is not None else f"integer >= {lo}"
+            raise _err(path, name, f"value {v!r} is out of range; allowed: {allowed}")
     report = _report(_table(raw, "report", path), grid, mc, path)
     from .bounds import Box
     box_raw = _table(raw, "stability_box", path)
@@ -287,6 +303,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
                        + (" and < 1" if k == "param_spread" else ""))
     box = Box(**{k: float(v) for k, v in box_raw.items()})
     name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
+    check_name(name, path)
     source = json.dumps(_jsonable(raw), sort_keys=True)
     return SweepSpec(name=name, settings=settings, base=base, fixed=fixed, grid=grid,
                      mc=tuple(mc), samples=samples if mc else 0, sampler=sampler,

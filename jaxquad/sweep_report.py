@@ -284,6 +284,22 @@ def _md_table(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def heatmap_name(col: str) -> str:
+    """File name of the heatmap of index ``col`` (``z.ISE`` -> ``heatmap_z_ISE.png``)."""
+    return f"heatmap_{col.replace('.', '_')}.png"
+
+
+def report_files(spec: SweepSpec) -> list[str]:
+    """Names of every file :func:`write_report` writes into OUT for this spec."""
+    names = ["summary.md", *(heatmap_name(c) for c in spec.report["heatmaps"] or [spec.report["index"]]),
+             "failure_map.png"]
+    if spec.mc:
+        names.append("ecdf.png")
+    if spec.grid and spec.mc:
+        names.append("cells.csv")
+    return names
+
+
 def write_report(spec: SweepSpec, df: pd.DataFrame, out: str, elapsed: float | None = None,
                  chunk: int | None = None, devices: int = 1,
                  rss_chunks_mb: float | None = None) -> str:
@@ -346,7 +362,7 @@ def write_report(spec: SweepSpec, df: pd.DataFrame, out: str, elapsed: float | N
                   "(all cells in `cells.csv`)", "", _md_table(cells.head(40)), ""]
     figures = []
     for col in heat:
-        name = f"heatmap_{col.replace('.', '_')}.png"
+        name = heatmap_name(col)
         heatmap(df, spec, col, os.path.join(out, name))
         figures.append(name)
     failure_map(df, spec, os.path.join(out, "failure_map.png"))

@@ -182,9 +182,12 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
     sweep = parse_spec(raw, path)
     if not sweep.mc:
         raise ConfigError(f"{name}: [montecarlo]", "a tuning spec needs training plants ([montecarlo.fields])")
+    heldout_seed = heldout.get("seed", (sweep.seed + 1) % 2**32)
+    if not isinstance(heldout_seed, int) or isinstance(heldout_seed, bool) or not 0 <= heldout_seed < 2**32:
+        raise ConfigError(f"{name}: [heldout] seed", f"value {heldout_seed!r} is out of range; "
+                                                    f"allowed: integer 0..{2**32 - 1}")
     return TuneSpec(sweep=sweep, options=options, weights=weights,
-                    heldout_samples=int(heldout.get("samples", 256)),
-                    heldout_seed=int(heldout.get("seed", sweep.seed + 1)))
+                    heldout_samples=int(heldout.get("samples", 256)), heldout_seed=heldout_seed)
 
 
 def build_optimiser(options: dict, name: str = "tune.toml") -> optax.GradientTransformation:

@@ -42,6 +42,10 @@ def _write(tmp_path, text, name="spec.toml"):
     return str(path)
 
 
+def _parts(out) -> list[str]:
+    return sorted(p for p in os.listdir(os.path.join(out, "parts")) if p.endswith(".parquet"))
+
+
 def _same(a: pd.DataFrame, b: pd.DataFrame):
     pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True),
                                   check_exact=True)
@@ -111,7 +115,7 @@ def test_chunked_sweep_has_one_row_per_variant_and_is_reproducible(tmp_path):
     assert len(a) == 12 and list(a["variant"]) == list(range(12))
     assert {"plant.m", "gains.phi.lambda", "z.ISE", "phi.IAE", "peak_rpm", "diverged",
             "t_diverged", "variant", "seed"} <= set(a.columns)
-    assert len(os.listdir(tmp_path / "a" / "parts")) == 3          # 12 variants, chunk 5
+    assert len(_parts(tmp_path / "a")) == 3          # 12 variants, chunk 5
     b = run_sweep(spec, out=str(tmp_path / "b"), devices=1, progress=False, report=False)
     _same(a, b)
     _same(a, pd.read_parquet(tmp_path / "a" / "results.parquet"))
@@ -144,7 +148,7 @@ def test_resume_after_stopping_equals_an_uninterrupted_run(tmp_path):
     spec = load_spec(_write(tmp_path, SMALL))
     out = str(tmp_path / "r")
     assert run_sweep(spec, out=out, devices=1, progress=False, stop_after=1) is None
-    assert len(os.listdir(os.path.join(out, "parts"))) == 1
+    assert len(_parts(out)) == 1
     resumed = run_sweep(spec, out=out, resume=True, devices=1, progress=False, report=False)
     full = run_sweep(spec, out=str(tmp_path / "full"), devices=1, progress=False, report=False)
     _same(resumed, full)
