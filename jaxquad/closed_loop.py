@@ -16,10 +16,12 @@ Timeline of one control sample k (t_k = k dt_ctrl, SPEC 7):
 A variant that fails is marked with the time and reason; its whole carry is frozen from
 then on (``jnp.where``), so it never turns a neighbour's numbers into NaN. The check runs on
 the state sampled at each plant step t_k (and at T): ``t_diverged`` is the first t_k at
-which the state is out of bounds, and the frozen ``final_state`` is that state. A plant step
-that would produce a non-finite state or index sum is not taken: the variant fails
-(``Reason.NON_FINITE`` at t_k + dt, the offending components in ``Result.nonfinite``) and
-keeps its last finite state and sums, so no index and no final value is ever NaN or inf.
+which the state is out of bounds, and the frozen ``final_state`` is that state. Under
+``Settings.guard_nonfinite`` a plant step that would produce a non-finite state or index sum
+is not taken: the variant fails (``Reason.NON_FINITE`` at t_k + dt, the offending components
+in ``Result.nonfinite``) keeping its last finite state and sums. :func:`simulate` and
+:func:`simulate_batch` re-run with it exactly the variants that went non-finite, so what they
+return is never NaN or inf.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from .outer_loop import FilterState
 from .trajectory import Path
 from .control import control
 from .dynamics import rk4_step, vector_field
-from .failure import INDEX_OVERFLOW_BIT, REASONS, Reason
+from .failure import INDEX_OVERFLOW_BIT, Reason
 from .failure import message as failure_message
 from .fusion import once
 from .mixer import motor_lag, realised_input, rotor_commands, rpm
@@ -196,13 +198,20 @@ def _failure(s: State, max_distance):
                      jnp.where(angle, int(Reason.ANGLE_BOUND), jnp.where(far, int(Reason.DISTANCE), 0)))
 
 
+def _fail(status: Status, fails, t, reason, mask=None) -> Status:
+    """Mark a variant failed at time t with ``reason`` (and non-finite ``mask``) where ``fails``
+    holds and it has not failed before: the first failure is the one reported."""
+    fails = fails & ~status.diverged
+    nonfinite = status.nonfinite if mask is None else jnp.where(fails, mask, status.nonfinite)
+    return Status(status.diverged | fails, jnp.where(fails, t, status.t_diverged),
+                  jnp.where(fails, reason, status.reason).astype(jnp.int32),
+                  jnp.asarray(nonfinite).astype(jnp.int32))
+
+
 def _check(status: Status, s: State, t, max_distance) -> Status:
     """Mark a variant failed at time t if its state s violates SPEC 8 (first time only)."""
     reason = _failure(s, max_distance)
-    fails = ~status.diverged & (reason > 0)
-    return status._replace(diverged=status.diverged | fails,
-                           t_diverged=jnp.where(fails, t, status.t_diverged),
-                           reason=jnp.where(fails, reason, status.reason).astype(jnp.int32))
+    return _fail(status, reason > 0, t, reason)
 
 
 def _nonfinite_mask(s: State):
@@ -217,14 +226,6 @@ def _step_check(s: State, acc: Channels):
     and of every growing index sum (inf or NaN anywhere makes the sum non-finite)."""
     sums = sum(a.ISE + a.IAE + a.ITSE + a.ITAE + a.effort + a.variation + a.peak_u for a in acc)
     return sum(s) + sums
-
-
-def _mark_nonfinite(status: Status, fails, mask, t) -> Status:
-    """Mark a variant failed at time t because its step went non-finite (first time only)."""
-    fails = fails & ~status.diverged
-    return Status(status.diverged | fails, jnp.where(fails, t, status.t_diverged),
-                  jnp.where(fails, int(Reason.NON_FINITE), status.reason).astype(jnp.int32),
-                  jnp.where(fails, mask, status.nonfinite).astype(jnp.int32))
 
 
 def _guarded_step(alive, s_new: State, acc: Channels, r: Channels, y: Channels, u: Channels,
@@ -249,10 +250,8 @@ def _check_position(status: Status, s: State, t, params: Params, cfg: Settings) 
     """Position references: failure (reason 4) when |p_ref(t) - p| exceeds the bound."""
     path = trajectory.POSITION_REFERENCES[cfg.reference](t, params.ref)
     ex, ey, ez = path.x - s.x, path.y - s.y, path.z - s.z
-    fails = ~status.diverged & (ex * ex + ey * ey + ez * ez > cfg.max_position_error ** 2)
-    return status._replace(diverged=status.diverged | fails,
-                           t_diverged=jnp.where(fails, t, status.t_diverged),
-                           reason=jnp.where(fails, int(Reason.POSITION_ERROR), status.reason).astype(jnp.int32))
+    far = ex * ex + ey * ey + ez * ez > cfg.max_position_error ** 2
+    return _fail(status, far, t, int(Reason.POSITION_ERROR))
 
 
 def _check_all(status: Status, s: State, t, params: Params, cfg: Settings) -> Status:
@@ -402,7 +401,8 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
         s_next = _freeze(taken, s_new, c.s)
         status = _check_all(c.status, s_next, t + dt, params, cfg)
         if cfg.guard_nonfinite:
-            status = _mark_nonfinite(status, alive & ~taken, _nonfinite_mask(s_new), t + dt)
+            status = _fail(status, alive & ~taken, t + dt, int(Reason.NON_FINITE),
+                           _nonfinite_mask(s_new))
         return Carry(s=s_next, w=c.w, rotors=_freeze(taken, rotors, c.rotors),
                      Wr=jnp.where(taken, inp.Wr, c.Wr), acc=acc,
                      peak_w=jnp.where(taken, jnp.maximum(c.peak_w, peak), c.peak_w),
@@ -596,6 +596,11 @@ def simulate(params: Params | None = None, settings: Settings | None = None,
     return result
 
 
+def _put_rows(rows: np.ndarray, a, b):
+    """``a`` with its rows ``rows`` replaced by the first ``len(rows)`` rows of ``b``."""
+    return a.at[rows].set(b[:len(rows)])
+
+
 def _guarded(settings: Settings) -> Settings:
     import dataclasses
     return dataclasses.replace(settings, guard_nonfinite=True)
@@ -621,10 +626,10 @@ def _rerun_guarded(result: Result, base: Params, overrides: dict, settings: Sett
     guarded = _guarded(settings)
     for start in range(0, len(rows), ALIGN_PER_DEVICE):
         take = rows[padded_rows(len(rows), ALIGN_PER_DEVICE, start)]
-        ov, ix_ = jax.tree.map(lambda a: a[take], (overrides, index))
-        fixed = _batched(base, ov, guarded, seed_key, ix_)
-        k = min(ALIGN_PER_DEVICE, len(rows) - start)
-        result = jax.tree.map(lambda a, b: a.at[take[:k]].set(b[:k]), result, fixed)
+        ov = {key: v[take] for key, v in overrides.items()}
+        fixed = _batched(base, ov, guarded, seed_key, index[take])
+        done = take[:min(ALIGN_PER_DEVICE, len(rows) - start)]
+        result = jax.tree.map(functools.partial(_put_rows, done), result, fixed)
     return result
 
 

@@ -26,7 +26,8 @@ import pandas as pd
 from .errors import ConfigError
 from .params import validate, with_values
 from . import failure
-from .closed_loop import REASONS, padded_rows, simulate_batch
+from .closed_loop import padded_rows, simulate_batch
+from .failure import REASONS
 from .sampling import variant_table
 from .spec import SweepSpec, public_key
 from .sweep_store import Store, part_name
@@ -157,6 +158,8 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
     identity = {"spec": spec.name, "spec_sha256": spec.digest(), "variants": len(table),
                 "chunk": chunk, "chunks": len(plan), "seed": spec.seed, "spec_path": spec.path}
     store = Store(out, identity, variants)
+    if report:
+        from .sweep_report import report_files, write_report
     outputs = report_files(spec) if report else []
     rank, size = jax.process_index(), jax.process_count()
     try:
@@ -179,13 +182,10 @@ def run_sweep(spec: SweepSpec, out: str | None = None, resume: bool = False, for
         if rank != 0:
             return None
         for i in range(len(plan)):     # parts of other processes, or changed meanwhile
-            if (why := store.verify_part(i)):
-                print(f"jaxquad: {part_name(i)} fails verification ({why}); running it again",
-                      file=sys.stderr)
+            if _needs_run(store, i, resume=True):
                 store.write_part(i, run_chunk(spec, table.iloc[plan[i]], chunk, sharding))
         results, parts_sha = store.merge()
         if report:
-            from .sweep_report import write_report
             write_report(spec, results, out, elapsed=elapsed, chunk=chunk, devices=ndev * size,
                          rss_chunks_mb=rss_chunks)
         store.finish(parts_sha, outputs)
@@ -204,12 +204,6 @@ def _needs_run(store: Store, i: int, resume: bool) -> bool:
         print(f"jaxquad: {part_name(i)} fails verification ({why}); running it again",
               file=sys.stderr)
     return why is not None
-
-
-def report_files(spec: SweepSpec) -> list[str]:
-    """Names of the files the report of ``spec`` writes into OUT (see jaxquad.sweep_report)."""
-    from .sweep_report import report_files as names
-    return names(spec)
 
 
 def _peak_rss_mb() -> float:

@@ -58,8 +58,9 @@ class Settings:
         stability: accumulate the a-posteriori bounds of condition (3.4) in the carry
             (:mod:`jaxquad.stability`); ``stability_q`` is the q used when U_M is infinite.
         guard_nonfinite: a plant step that would make the state or an index sum non-finite
-            is not taken (the variant fails, keeping its last finite state and sums). Costs
-            ~15 % of throughput, so :func:`~jaxquad.closed_loop.simulate` and
+            is not taken (the variant fails, keeping its last finite state and sums). It
+            slows every step (benchmarks/README.md, item 17), so
+            :func:`~jaxquad.closed_loop.simulate` and
             ``simulate_batch`` run without it and re-run only the variants that went
             non-finite with it; a bare :func:`~jaxquad.closed_loop.rollout` without it may
             return NaN or inf for such a variant.

@@ -175,8 +175,6 @@ class SweepSpec:
         return hashlib.sha256((self.source + repr(self.base)).encode()).hexdigest()
 
 
-#: Largest seed: JAX keys keep 32 bits, so 2**32 would silently repeat the noise of seed 0.
-MAX_SEED = 2**32 - 1
 _NAME = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
 
 
@@ -286,10 +284,13 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         raise _err(path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]")
     seed = raw.get("seed", 0)
     chunk = raw.get("chunk", 1024)
-    for name, v, lo, hi in (("seed", seed, 0, MAX_SEED), ("chunk", chunk, 1, None)):
-        if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
-            allowed = f"integer {lo}..{hi}" if hi is not None else f"integer >= {lo}"
-            raise _err(path, name, f"value {v!r} is out of range; allowed: {allowed}")
+    from .closed_loop import check_seed
+    try:
+        check_seed(seed)
+    except ConfigError as exc:
+        raise _err(path, "seed", str(exc).split(": ", 1)[1]) from None
+    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
+        raise _err(path, "chunk", f"value {chunk!r} is out of range; allowed: integer >= 1")
     report = _report(_table(raw, "report", path), grid, mc, path)
     from .bounds import Box
     box_raw = _table(raw, "stability_box", path)

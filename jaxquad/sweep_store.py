@@ -132,7 +132,7 @@ class Lock:
     def acquire(self) -> None:
         import fcntl
         try:
-            fh = open(self.path, "a+")
+            fh = open(self.path, "a+")  # noqa: SIM115 (held open: the flock lives with it)
         except OSError as exc:
             raise io_error(self.path, exc) from None
         try:

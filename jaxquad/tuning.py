@@ -71,7 +71,7 @@ import numpy as np
 import optax
 
 from . import compiler
-from .closed_loop import (cast, ensure_precision, padded_rows, rollout, simulate_batch,
+from .closed_loop import (cast, check_seed, ensure_precision, padded_rows, rollout, simulate_batch,
                           variant_keys)
 from .engine import batch_sharding
 from .errors import ConfigError
@@ -183,9 +183,10 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
     if not sweep.mc:
         raise ConfigError(f"{name}: [montecarlo]", "a tuning spec needs training plants ([montecarlo.fields])")
     heldout_seed = heldout.get("seed", (sweep.seed + 1) % 2**32)
-    if not isinstance(heldout_seed, int) or isinstance(heldout_seed, bool) or not 0 <= heldout_seed < 2**32:
-        raise ConfigError(f"{name}: [heldout] seed", f"value {heldout_seed!r} is out of range; "
-                                                    f"allowed: integer 0..{2**32 - 1}")
+    try:
+        check_seed(heldout_seed)
+    except ConfigError as exc:
+        raise ConfigError(f"{name}: [heldout] seed", str(exc).split(": ", 1)[1]) from None
     return TuneSpec(sweep=sweep, options=options, weights=weights,
                     heldout_samples=int(heldout.get("samples", 256)), heldout_seed=heldout_seed)
 

@@ -8,27 +8,19 @@ import json
 import os
 import shutil
 import textwrap
+from pathlib import Path
 
 import pandas as pd
 import pytest
+from test_sweep import SMALL
 
 from jaxquad.engine import run_sweep
 from jaxquad.errors import ConfigError
 from jaxquad.spec import load_spec, parse_spec
 from jaxquad.sweep_store import LOCK, Lock
 
-SPEC = """
-T = 0.05
-dt = 1e-3
-chunk = 4
-seed = 5
-[grid]
-"gains.phi.lambda" = [5.0, 15.0, 40.0]
-[montecarlo]
-samples = 4
-[montecarlo.fields]
-"plant.m" = { dist = "uniform", low = 0.7, high = 1.3, relative = true }
-"""
+# the sweep tests' 12-variant study (3 parts of chunk 5), on a horizon of 50 steps
+SPEC = SMALL.replace("T = 0.3", "T = 0.05")
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +47,7 @@ def _same(a, b):
 
 
 def _digest(path):
-    return hashlib.sha256(open(path, "rb").read()).hexdigest()
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _one_line(exc: ConfigError) -> str:
@@ -91,8 +83,8 @@ def test_resume_after_stop_equals_an_uninterrupted_run_and_cleans_temporaries(sp
     out = tmp_path / "o"
     parts = _stopped(spec, out)
     for name in ("part-00001.parquet.tmp-99999", "part-00002.json.tmp-12"):
-        open(os.path.join(parts, name), "w").close()
-    open(os.path.join(out, "results.parquet.tmp-77"), "w").close()
+        Path(parts, name).touch()
+    Path(out, "results.parquet.tmp-77").touch()
     _same(_run(spec, out, resume=True), reference)
     left = [n for d in (out, parts) for n in os.listdir(d) if ".tmp-" in n]
     assert left == []
@@ -109,21 +101,21 @@ def test_damaged_parts_are_run_again_on_resume(spec, reference, tmp_path, capsys
     out = tmp_path / "o"
     _run(spec, out)
     parts = os.path.join(out, "parts")
-    p0, p1 = os.path.join(parts, "part-00000.parquet"), os.path.join(parts, "part-00001.parquet")
+    p0, p1 = Path(parts, "part-00000.parquet"), Path(parts, "part-00001.parquet")
     if fault == "flip":
-        data = bytearray(open(p0, "rb").read())
+        data = bytearray(p0.read_bytes())
         data[len(data) // 2] ^= 0xFF
-        open(p0, "wb").write(bytes(data))
+        p0.write_bytes(bytes(data))
     elif fault == "truncate":
-        data = open(p0, "rb").read()
-        open(p0, "wb").write(data[: len(data) // 2])
+        data = p0.read_bytes()
+        p0.write_bytes(data[: len(data) // 2])
     elif fault == "swap":
-        a, b = open(p0, "rb").read(), open(p1, "rb").read()
-        open(p0, "wb").write(b)
-        open(p1, "wb").write(a)
+        a, b = p0.read_bytes(), p1.read_bytes()
+        p0.write_bytes(b)
+        p1.write_bytes(a)
     else:                               # a part and its record copied over another
         shutil.copy(p1, p0)
-        shutil.copy(p1.replace(".parquet", ".json"), p0.replace(".parquet", ".json"))
+        shutil.copy(p1.with_suffix(".json"), p0.with_suffix(".json"))
     _same(_run(spec, out, resume=True), reference)
     assert "part-00000.parquet fails verification" in capsys.readouterr().err
     _same(pd.read_parquet(os.path.join(out, "results.parquet")), reference)
@@ -173,7 +165,7 @@ def test_user_files_survive_force_runs_and_kills(spec, reference, tmp_path):
     other = parse_spec({**_raw(), "seed": 6}, "other.toml")
     _run(other, out, force=True, report=True)            # --force onto another spec
     _unchanged(files)
-    manifest = json.load(open(os.path.join(out, "manifest.json")))
+    manifest = json.loads(Path(out, "manifest.json").read_text())
     assert manifest["spec"] == "other" and "summary.md" in manifest["files"]
     _same(_run(spec, out, force=True), reference)        # and back: old report files removed
     assert not os.path.exists(os.path.join(out, "summary.md"))
@@ -189,7 +181,7 @@ def test_a_part_file_jaxquad_did_not_write_is_refused(spec, tmp_path):
     out = tmp_path / "o"
     os.makedirs(os.path.join(out, "parts"))
     mine = os.path.join(out, "parts", "part-00001.parquet")
-    open(mine, "w").write("not a parquet file of jaxquad's")
+    Path(mine).write_text("not a parquet file of jaxquad's")
     with pytest.raises(ConfigError) as exc:
         _run(spec, out, force=True)
     assert "was not written by jaxquad" in _one_line(exc)
