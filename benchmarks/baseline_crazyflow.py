@@ -27,17 +27,28 @@ def make_sim(n: int):
     import jax
     import jax.numpy as jnp
     from crazyflow.sim import Sim
+
     mesh = None
     if len(jax.devices()) > 1 and n % len(jax.devices()) == 0:
         from crazyflow.sim.sharding import WORLD_AXIS
         from jax.sharding import Mesh
+
         mesh = Mesh(np.array(jax.devices()), (WORLD_AXIS,))
-    sim = Sim(n_worlds=n, n_drones=1, dynamics="first_principles", control="attitude",
-              integrator="rk4", freq=1000, attitude_freq=1000, device="cpu", mesh=mesh)
+    sim = Sim(
+        n_worlds=n,
+        n_drones=1,
+        dynamics="first_principles",
+        control="attitude",
+        integrator="rk4",
+        freq=1000,
+        attitude_freq=1000,
+        device="cpu",
+        mesh=mesh,
+    )
     hover = float(np.asarray(sim.data.params.mass).ravel()[0]) * 9.81
     cmd = np.zeros((n, 1, 4), np.float32)
-    cmd[..., 0] = 0.05                      # small roll set-point [rad]
-    cmd[..., 3] = hover                     # collective thrust [N]
+    cmd[..., 0] = 0.05  # small roll set-point [rad]
+    cmd[..., 3] = hover  # collective thrust [N]
     sim.attitude_control(jnp.asarray(cmd, sim.data.states.pos.dtype))
     return sim, (len(jax.devices()) if mesh is not None else 1)
 

@@ -34,8 +34,18 @@ def _f(ph, th, ps, dx, dy, dz, dph, dth, dps, u1, u2, u3, u4, Wr, P, signed):
     ddx = (cph * sth * cps + sph * sps) * u1 / m - P[8] / m * dx
     ddy = (cph * sth * sps - sph * cps) * u1 / m - P[9] / m * dy
     ddz = cph * cth * u1 / m - P[10] / m * dz - P[14]
-    ddph = u2 / Ixx - Jr * Wr / Ixx * dth - (Izz - Iyy) / Ixx * dth * dps - P[11] / Ixx * _q(dph, signed)
-    ddth = u3 / Iyy + Jr * Wr / Iyy * dph - (Ixx - Izz) / Iyy * dph * dps - P[12] / Iyy * _q(dth, signed)
+    ddph = (
+        u2 / Ixx
+        - Jr * Wr / Ixx * dth
+        - (Izz - Iyy) / Ixx * dth * dps
+        - P[11] / Ixx * _q(dph, signed)
+    )
+    ddth = (
+        u3 / Iyy
+        + Jr * Wr / Iyy * dph
+        - (Ixx - Izz) / Iyy * dph * dps
+        - P[12] / Iyy * _q(dth, signed)
+    )
     ddps = u4 / Izz - (Iyy - Ixx) / Izz * dth * dph - P[13] / Izz * _q(dps, signed)
     return ddx, ddy, ddz, ddph, ddth, ddps
 
@@ -55,9 +65,12 @@ def simulate(plant, model, gains, n_steps, dt, equivalent, signed, w_max, c):
         Wr_prev = 0.0
         for k in range(n_steps):
             t = k * dt
-            if not (math.isfinite(x + y + z + ph + th + ps + dx + dy + dz + dph + dth + dps)) \
-                    or abs(ph) >= math.pi / 2 or abs(th) >= math.pi / 2 \
-                    or x * x + y * y + z * z > 1.0e6:
+            if (
+                not (math.isfinite(x + y + z + ph + th + ps + dx + dy + dz + dph + dth + dps))
+                or abs(ph) >= math.pi / 2
+                or abs(th) >= math.pi / 2
+                or x * x + y * y + z * z > 1.0e6
+            ):
                 t_div[n] = t
                 break
             a = 0.174 * math.sin(t)
@@ -80,8 +93,16 @@ def simulate(plant, model, gains, n_steps, dt, equivalent, signed, w_max, c):
             if equivalent:
                 mm, Ixx, Iyy, Izz, Jr = M[0], M[2], M[3], M[4], M[5]
                 h0 = c * (drz - dz) + 0.0 + M[10] / mm * dz + M[14]
-                dr_ph = -Jr * Wr_prev / Ixx * dth - (Izz - Iyy) / Ixx * dth * dps - M[11] / Ixx * _q(dph, signed)
-                dr_th = Jr * Wr_prev / Iyy * dph - (Ixx - Izz) / Iyy * dph * dps - M[12] / Iyy * _q(dth, signed)
+                dr_ph = (
+                    -Jr * Wr_prev / Ixx * dth
+                    - (Izz - Iyy) / Ixx * dth * dps
+                    - M[11] / Ixx * _q(dph, signed)
+                )
+                dr_th = (
+                    Jr * Wr_prev / Iyy * dph
+                    - (Ixx - Izz) / Iyy * dph * dps
+                    - M[12] / Iyy * _q(dth, signed)
+                )
                 dr_ps = -(Iyy - Ixx) / Izz * dth * dph - M[13] / Izz * _q(dps, signed)
                 h1 = c * (da - dph) + dda - dr_ph
                 h2 = c * (da - dth) + dda - dr_th
@@ -117,14 +138,60 @@ def simulate(plant, model, gains, n_steps, dt, equivalent, signed, w_max, c):
             # RK4 on the 12 states (positions enter only through their rates)
             a1 = _f(ph, th, ps, dx, dy, dz, dph, dth, dps, U1, U2, U3, U4, Wr, P, signed)
             h = 0.5 * dt
-            a2 = _f(ph + h * dph, th + h * dth, ps + h * dps, dx + h * a1[0], dy + h * a1[1], dz + h * a1[2],
-                    dph + h * a1[3], dth + h * a1[4], dps + h * a1[5], U1, U2, U3, U4, Wr, P, signed)
-            a3 = _f(ph + h * (dph + h * a1[3]), th + h * (dth + h * a1[4]), ps + h * (dps + h * a1[5]),
-                    dx + h * a2[0], dy + h * a2[1], dz + h * a2[2],
-                    dph + h * a2[3], dth + h * a2[4], dps + h * a2[5], U1, U2, U3, U4, Wr, P, signed)
-            a4 = _f(ph + dt * (dph + h * a2[3]), th + dt * (dth + h * a2[4]), ps + dt * (dps + h * a2[5]),
-                    dx + dt * a3[0], dy + dt * a3[1], dz + dt * a3[2],
-                    dph + dt * a3[3], dth + dt * a3[4], dps + dt * a3[5], U1, U2, U3, U4, Wr, P, signed)
+            a2 = _f(
+                ph + h * dph,
+                th + h * dth,
+                ps + h * dps,
+                dx + h * a1[0],
+                dy + h * a1[1],
+                dz + h * a1[2],
+                dph + h * a1[3],
+                dth + h * a1[4],
+                dps + h * a1[5],
+                U1,
+                U2,
+                U3,
+                U4,
+                Wr,
+                P,
+                signed,
+            )
+            a3 = _f(
+                ph + h * (dph + h * a1[3]),
+                th + h * (dth + h * a1[4]),
+                ps + h * (dps + h * a1[5]),
+                dx + h * a2[0],
+                dy + h * a2[1],
+                dz + h * a2[2],
+                dph + h * a2[3],
+                dth + h * a2[4],
+                dps + h * a2[5],
+                U1,
+                U2,
+                U3,
+                U4,
+                Wr,
+                P,
+                signed,
+            )
+            a4 = _f(
+                ph + dt * (dph + h * a2[3]),
+                th + dt * (dth + h * a2[4]),
+                ps + dt * (dps + h * a2[5]),
+                dx + dt * a3[0],
+                dy + dt * a3[1],
+                dz + dt * a3[2],
+                dph + dt * a3[3],
+                dth + dt * a3[4],
+                dps + dt * a3[5],
+                U1,
+                U2,
+                U3,
+                U4,
+                Wr,
+                P,
+                signed,
+            )
             # position and angle stages: rates at the four stages
             vx = (dx, dx + h * a1[0], dx + h * a2[0], dx + dt * a3[0])
             vy = (dy, dy + h * a1[1], dy + h * a2[1], dy + dt * a3[1])
@@ -149,19 +216,39 @@ def simulate(plant, model, gains, n_steps, dt, equivalent, signed, w_max, c):
     return out, t_div
 
 
-def run(plant: dict, model: dict | None = None, gains=None, T=10.0, dt=1e-3, law="equivalent",
-        aero="signed", w_max=np.inf, c=3.0):
+def run(
+    plant: dict,
+    model: dict | None = None,
+    gains=None,
+    T=10.0,
+    dt=1e-3,
+    law="equivalent",
+    aero="signed",
+    w_max=np.inf,
+    c=3.0,
+):
     """Dict front end like :func:`baseline_numpy.simulate`: (N,) arrays per ``<ch>.<index>``."""
     from baseline_numpy import CH, TABLE_I, TABLE_II
+
     model = dict(TABLE_II) if model is None else model
     gains = TABLE_I if gains is None else gains
     N = max(np.size(v) for v in list(plant.values()) + list(model.values()))
     P = np.stack([np.broadcast_to(np.asarray(plant[k], float), (N,)) for k in COLUMNS], axis=1)
     M = np.stack([np.broadcast_to(np.asarray(model[k], float), (N,)) for k in COLUMNS], axis=1)
     G = np.array([gains[ch] for ch in CH], float)
-    out, t_div = simulate(np.ascontiguousarray(P), np.ascontiguousarray(M), G,
-                          int(round(T / dt)), dt, law == "equivalent", aero == "signed",
-                          float(w_max), c)
-    res = {f"{ch}.{name}": out[:, i, j] for i, ch in enumerate(CH) for j, name in enumerate(INDICES)}
+    out, t_div = simulate(
+        np.ascontiguousarray(P),
+        np.ascontiguousarray(M),
+        G,
+        int(round(T / dt)),
+        dt,
+        law == "equivalent",
+        aero == "signed",
+        float(w_max),
+        c,
+    )
+    res = {
+        f"{ch}.{name}": out[:, i, j] for i, ch in enumerate(CH) for j, name in enumerate(INDICES)
+    }
     res["t_diverged"] = t_div
     return res

@@ -13,8 +13,23 @@ from __future__ import annotations
 
 import numpy as np
 
-TABLE_II = dict(m=0.5, l=0.5, Ixx=0.005, Iyy=0.005, Izz=0.01, Jr=2.8385e-5, b=2.9e-5, d=3e-7,
-                k1=0.3729, k2=0.3729, k3=0.3729, k4=5.56e-4, k5=5.56e-4, k6=5.56e-4, g=9.81)
+TABLE_II = dict(
+    m=0.5,
+    l=0.5,
+    Ixx=0.005,
+    Iyy=0.005,
+    Izz=0.01,
+    Jr=2.8385e-5,
+    b=2.9e-5,
+    d=3e-7,
+    k1=0.3729,
+    k2=0.3729,
+    k3=0.3729,
+    k4=5.56e-4,
+    k5=5.56e-4,
+    k6=5.56e-4,
+    g=9.81,
+)
 TABLE_I = {"z": (60.0, 1.0), "phi": (15.0, 5.0), "theta": (15.0, 5.0), "psi": (5.0, 1.0)}
 CH = ("z", "phi", "theta", "psi")
 
@@ -23,12 +38,17 @@ def reference(kind, t, setpoints=(1.0, 0.1, 0.1, 0.1)):
     """(r, dr, ddr), each a dict channel -> float, typed by hand from SPEC 8."""
     if kind == "attitude":
         a, da, dda = 0.174 * np.sin(t), 0.174 * np.cos(t), -0.174 * np.sin(t)
-        return ({"z": 0.5 + t, "phi": a, "theta": a, "psi": a},
-                {"z": 1.0, "phi": da, "theta": da, "psi": da},
-                {"z": 0.0, "phi": dda, "theta": dda, "psi": dda})
+        return (
+            {"z": 0.5 + t, "phi": a, "theta": a, "psi": a},
+            {"z": 1.0, "phi": da, "theta": da, "psi": da},
+            {"z": 0.0, "phi": dda, "theta": dda, "psi": dda},
+        )
     z, phi, theta, psi = setpoints
-    r = {"z": z, "phi": 0.0, "theta": 0.0, "psi": 0.0} if kind == "hover" else \
-        {"z": z, "phi": phi, "theta": theta, "psi": psi}
+    r = (
+        {"z": z, "phi": 0.0, "theta": 0.0, "psi": 0.0}
+        if kind == "hover"
+        else {"z": z, "phi": phi, "theta": theta, "psi": psi}
+    )
     zero = {c: 0.0 for c in CH}
     return r, zero, dict(zero)
 
@@ -40,21 +60,51 @@ def q(w, form):
 def derivatives(S, u1, u2, u3, u4, Wr, P, form):
     """SPEC 2 for arrays. S: list of 12 arrays. Returns a list of 12 arrays."""
     x, y, z, ph, th, ps, dx, dy, dz, dph, dth, dps = S
-    cph, sph, cth, sth, cps, sps = np.cos(ph), np.sin(ph), np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
+    cph, sph, cth, sth, cps, sps = (
+        np.cos(ph),
+        np.sin(ph),
+        np.cos(th),
+        np.sin(th),
+        np.cos(ps),
+        np.sin(ps),
+    )
     m = P["m"]
     ddx = (cph * sth * cps + sph * sps) * u1 / m - P["k1"] / m * dx
     ddy = (cph * sth * sps - sph * cps) * u1 / m - P["k2"] / m * dy
     ddz = cph * cth * u1 / m - P["k3"] / m * dz - P["g"]
     Ixx, Iyy, Izz = P["Ixx"], P["Iyy"], P["Izz"]
-    ddph = u2 / Ixx - P["Jr"] * Wr / Ixx * dth - (Izz - Iyy) / Ixx * dth * dps - P["k4"] / Ixx * q(dph, form)
-    ddth = u3 / Iyy + P["Jr"] * Wr / Iyy * dph - (Ixx - Izz) / Iyy * dph * dps - P["k5"] / Iyy * q(dth, form)
+    ddph = (
+        u2 / Ixx
+        - P["Jr"] * Wr / Ixx * dth
+        - (Izz - Iyy) / Ixx * dth * dps
+        - P["k4"] / Ixx * q(dph, form)
+    )
+    ddth = (
+        u3 / Iyy
+        + P["Jr"] * Wr / Iyy * dph
+        - (Ixx - Izz) / Iyy * dph * dps
+        - P["k5"] / Iyy * q(dth, form)
+    )
     ddps = u4 / Izz - (Iyy - Ixx) / Izz * dth * dph - P["k6"] / Izz * q(dps, form)
     return [dx, dy, dz, dph, dth, dps, ddx, ddy, ddz, ddph, ddth, ddps]
 
 
-def simulate(plant: dict, model: dict | None = None, gains: dict | None = None, T=10.0,
-             dt=1e-3, dt_ctrl=None, law="equivalent", reference_kind="attitude",
-             aero="signed", w_max=np.inf, u_max=None, c=3.0, tau_motor=0.0, dtype=np.float64):
+def simulate(
+    plant: dict,
+    model: dict | None = None,
+    gains: dict | None = None,
+    T=10.0,
+    dt=1e-3,
+    dt_ctrl=None,
+    law="equivalent",
+    reference_kind="attitude",
+    aero="signed",
+    w_max=np.inf,
+    u_max=None,
+    c=3.0,
+    tau_motor=0.0,
+    dtype=np.float64,
+):
     """Simulate N variants; plant/model values are floats or (N,) arrays.
 
     Returns a dict of (N,) arrays: ``<ch>.<index>`` for ISE, IAE, ITSE, ITAE, MSE, effort,
@@ -62,7 +112,7 @@ def simulate(plant: dict, model: dict | None = None, gains: dict | None = None, 
     """
     model = dict(TABLE_II) if model is None else model
     gains = dict(TABLE_I) if gains is None else gains
-    slope = c if isinstance(c, dict) else {ch: c for ch in CH}     # sliding slope per channel
+    slope = c if isinstance(c, dict) else {ch: c for ch in CH}  # sliding slope per channel
     u_max = {ch: np.inf for ch in CH} if u_max is None else u_max
     dt_ctrl = dt if dt_ctrl is None else dt_ctrl
     sub = int(round(dt_ctrl / dt))
@@ -75,7 +125,11 @@ def simulate(plant: dict, model: dict | None = None, gains: dict | None = None, 
     hover = np.sqrt(M["m"] * M["g"] / (4 * M["b"]))
     rot = [hover.copy() for _ in range(4)]
     Wr_prev = np.zeros(N, dtype)
-    acc = {f"{ch}.{k}": np.zeros(N, dtype) for ch in CH for k in ("ISE", "IAE", "ITSE", "ITAE", "effort", "peak_u", "tv")}
+    acc = {
+        f"{ch}.{k}": np.zeros(N, dtype)
+        for ch in CH
+        for k in ("ISE", "IAE", "ITSE", "ITAE", "effort", "peak_u", "tv")
+    }
     last_u = {ch: np.zeros(N, dtype) for ch in CH}
     peak_w = np.zeros(N, dtype)
     alive = np.ones(N, bool)
@@ -101,29 +155,57 @@ def simulate(plant: dict, model: dict | None = None, gains: dict | None = None, 
         else:
             Wr = Wr_prev
             h = {"z": slope["z"] * (dr["z"] - dz) + ddr["z"] + M["k3"] / M["m"] * dz + M["g"]}
-            drift_ph = -M["Jr"] * Wr / M["Ixx"] * dth - (M["Izz"] - M["Iyy"]) / M["Ixx"] * dth * dps - M["k4"] / M["Ixx"] * q(dph, aero)
-            drift_th = M["Jr"] * Wr / M["Iyy"] * dph - (M["Ixx"] - M["Izz"]) / M["Iyy"] * dph * dps - M["k5"] / M["Iyy"] * q(dth, aero)
-            drift_ps = -(M["Iyy"] - M["Ixx"]) / M["Izz"] * dth * dph - M["k6"] / M["Izz"] * q(dps, aero)
+            drift_ph = (
+                -M["Jr"] * Wr / M["Ixx"] * dth
+                - (M["Izz"] - M["Iyy"]) / M["Ixx"] * dth * dps
+                - M["k4"] / M["Ixx"] * q(dph, aero)
+            )
+            drift_th = (
+                M["Jr"] * Wr / M["Iyy"] * dph
+                - (M["Ixx"] - M["Izz"]) / M["Iyy"] * dph * dps
+                - M["k5"] / M["Iyy"] * q(dth, aero)
+            )
+            drift_ps = -(M["Iyy"] - M["Ixx"]) / M["Izz"] * dth * dph - M["k6"] / M["Izz"] * q(
+                dps, aero
+            )
             h["phi"] = slope["phi"] * (dr["phi"] - dph) + ddr["phi"] - drift_ph
             h["theta"] = slope["theta"] * (dr["theta"] - dth) + ddr["theta"] - drift_th
             h["psi"] = slope["psi"] * (dr["psi"] - dps) + ddr["psi"] - drift_ps
-            g = {"z": -np.cos(ph) * np.cos(th) / M["m"], "phi": -1 / M["Ixx"], "theta": -1 / M["Iyy"], "psi": -1 / M["Izz"]}
+            g = {
+                "z": -np.cos(ph) * np.cos(th) / M["m"],
+                "phi": -1 / M["Ixx"],
+                "theta": -1 / M["Iyy"],
+                "psi": -1 / M["Izz"],
+            }
             u = {ch: (v[ch] - h[ch]) / g[ch] for ch in CH}
         # mixer with the model's l, b, d; realisation with the plant's
         A, B, C, D = u["z"], u["phi"] / M["l"], u["theta"] / M["l"], u["psi"] / (M["d"] / M["b"])
-        F = [((A + D) / 2 - C) / 2, ((A - D) / 2 - B) / 2, ((A + D) / 2 + C) / 2, ((A - D) / 2 + B) / 2]
+        F = [
+            ((A + D) / 2 - C) / 2,
+            ((A - D) / 2 - B) / 2,
+            ((A + D) / 2 + C) / 2,
+            ((A - D) / 2 + B) / 2,
+        ]
         cmd = [np.minimum(np.sqrt(np.maximum(f, 0) / M["b"]), w_max) for f in F]
         for jsub in range(sub):
             t = t0 + jsub * dt
-            bad = ~np.isfinite(sum(S)) | (np.abs(S[3]) >= np.pi / 2) | (np.abs(S[4]) >= np.pi / 2) | \
-                (S[0] ** 2 + S[1] ** 2 + S[2] ** 2 > 1000.0 ** 2)
+            bad = (
+                ~np.isfinite(sum(S))
+                | (np.abs(S[3]) >= np.pi / 2)
+                | (np.abs(S[4]) >= np.pi / 2)
+                | (S[0] ** 2 + S[1] ** 2 + S[2] ** 2 > 1000.0**2)
+            )
             newly = alive & bad
             t_div[newly] = step * dt
             alive &= ~bad
             rot_new = [cm + keep * (w - cm) for w, cm in zip(rot, cmd)]
             f = [P["b"] * w * w for w in rot_new]
-            ur = {"z": f[0] + f[1] + f[2] + f[3], "phi": P["l"] * (f[3] - f[1]),
-                  "theta": P["l"] * (f[2] - f[0]), "psi": P["d"] / P["b"] * (f[0] - f[1] + f[2] - f[3])}
+            ur = {
+                "z": f[0] + f[1] + f[2] + f[3],
+                "phi": P["l"] * (f[3] - f[1]),
+                "theta": P["l"] * (f[2] - f[0]),
+                "psi": P["d"] / P["b"] * (f[0] - f[1] + f[2] - f[3]),
+            }
             Wr_now = rot_new[0] - rot_new[1] + rot_new[2] - rot_new[3]
             rj = reference(reference_kind, t)[0]
             wgt = np.where(alive, dt, 0.0)
@@ -134,16 +216,48 @@ def simulate(plant: dict, model: dict | None = None, gains: dict | None = None, 
                 acc[f"{ch}.ITSE"] += wgt * t * e * e
                 acc[f"{ch}.ITAE"] += wgt * t * np.abs(e)
                 acc[f"{ch}.effort"] += wgt * ur[ch] ** 2
-                acc[f"{ch}.peak_u"] = np.where(alive, np.maximum(acc[f"{ch}.peak_u"], np.abs(ur[ch])), acc[f"{ch}.peak_u"])
+                acc[f"{ch}.peak_u"] = np.where(
+                    alive, np.maximum(acc[f"{ch}.peak_u"], np.abs(ur[ch])), acc[f"{ch}.peak_u"]
+                )
                 if step > 0:
                     acc[f"{ch}.tv"] += np.where(alive, np.abs(ur[ch] - last_u[ch]), 0.0)
                 last_u[ch] = np.where(alive, ur[ch], last_u[ch])
             peak_w = np.where(alive, np.maximum(peak_w, np.maximum.reduce(rot_new)), peak_w)
             k1 = derivatives(S, ur["z"], ur["phi"], ur["theta"], ur["psi"], Wr_now, P, aero)
-            k2 = derivatives([s + dt / 2 * a for s, a in zip(S, k1)], ur["z"], ur["phi"], ur["theta"], ur["psi"], Wr_now, P, aero)
-            k3 = derivatives([s + dt / 2 * a for s, a in zip(S, k2)], ur["z"], ur["phi"], ur["theta"], ur["psi"], Wr_now, P, aero)
-            k4 = derivatives([s + dt * a for s, a in zip(S, k3)], ur["z"], ur["phi"], ur["theta"], ur["psi"], Wr_now, P, aero)
-            S = [np.where(alive, s + dt / 6 * (a + 2 * b + 2 * cc + d), s) for s, a, b, cc, d in zip(S, k1, k2, k3, k4)]
+            k2 = derivatives(
+                [s + dt / 2 * a for s, a in zip(S, k1)],
+                ur["z"],
+                ur["phi"],
+                ur["theta"],
+                ur["psi"],
+                Wr_now,
+                P,
+                aero,
+            )
+            k3 = derivatives(
+                [s + dt / 2 * a for s, a in zip(S, k2)],
+                ur["z"],
+                ur["phi"],
+                ur["theta"],
+                ur["psi"],
+                Wr_now,
+                P,
+                aero,
+            )
+            k4 = derivatives(
+                [s + dt * a for s, a in zip(S, k3)],
+                ur["z"],
+                ur["phi"],
+                ur["theta"],
+                ur["psi"],
+                Wr_now,
+                P,
+                aero,
+            )
+            S = [
+                np.where(alive, s + dt / 6 * (a + 2 * b + 2 * cc + d), s)
+                for s, a, b, cc, d in zip(S, k1, k2, k3, k4)
+            ]
             rot = [np.where(alive, rn, ro) for rn, ro in zip(rot_new, rot)]
             Wr_prev = np.where(alive, Wr_now, Wr_prev)
             step += 1

@@ -60,7 +60,7 @@ def _executions(hlo: str, comps: dict) -> tuple[dict[str, int], set[str]]:
     """(computation -> how often one call of the entry runs it, the while bodies): a body runs
     its loop's known trip count times per run of the computation holding the loop, and a
     ``call``ed computation once per run of its caller."""
-    callers = collections.defaultdict(list)          # callee -> [(caller, factor)]
+    callers = collections.defaultdict(list)  # callee -> [(caller, factor)]
     bodies = set()
     for parent, body in comps.items():
         for line in body:
@@ -79,6 +79,7 @@ def _executions(hlo: str, comps: dict) -> tuple[dict[str, int], set[str]]:
     @functools.cache
     def runs(comp: str) -> int:
         return 1 if comp == entry else sum(runs(p) * f for p, f in callers.get(comp, ()))
+
     return {c: runs(c) for c in comps}, bodies
 
 
@@ -102,24 +103,42 @@ def loops(hlo: str, steps: int) -> list[dict]:
         if len(kernels) < 5:
             continue
         per_step = runs[name] / steps
-        out.append({"role": _role(op_names, nested), "body": name, "kernels": len(kernels),
-                    "executions_per_step": per_step, "kernels_per_step": len(kernels) * per_step,
-                    "by_kind": dict(collections.Counter(kt[k]["kind"] for k in kernels)),
-                    "by_where": dict(collections.Counter(kt[k]["where"] for k in kernels).most_common(8))})
+        out.append(
+            {
+                "role": _role(op_names, nested),
+                "body": name,
+                "kernels": len(kernels),
+                "executions_per_step": per_step,
+                "kernels_per_step": len(kernels) * per_step,
+                "by_kind": dict(collections.Counter(kt[k]["kind"] for k in kernels)),
+                "by_where": dict(
+                    collections.Counter(kt[k]["where"] for k in kernels).most_common(8)
+                ),
+            }
+        )
     return sorted(out, key=lambda r: -r["kernels_per_step"])
 
 
 def profile(n: int, T: float, repeats: int = 5) -> dict:
     import jax
+
     forward, grad, args = objective_pair(n, CHECKPOINT_EVERY, T=T)
     steps = round(T / 1e-3)
     _, walls = time_alternately({"forward": forward, "grad": grad}, args, repeats)
-    return {"N": n, "T": T, "steps": steps, "devices": len(jax.local_devices()),
-            "checkpoint_every": CHECKPOINT_EVERY,
-            "wall_s": {k: statistics.median(v) for k, v in walls.items()}, "walls": walls,
-            "loops": {name: loops(fn.lower(*args).compile().as_text(), steps)
-                      for name, fn in (("forward", forward), ("grad", grad))},
-            "machine": _machine()}
+    return {
+        "N": n,
+        "T": T,
+        "steps": steps,
+        "devices": len(jax.local_devices()),
+        "checkpoint_every": CHECKPOINT_EVERY,
+        "wall_s": {k: statistics.median(v) for k, v in walls.items()},
+        "walls": walls,
+        "loops": {
+            name: loops(fn.lower(*args).compile().as_text(), steps)
+            for name, fn in (("forward", forward), ("grad", grad))
+        },
+        "machine": _machine(),
+    }
 
 
 def render(r: dict) -> str:
@@ -150,36 +169,58 @@ def render(r: dict) -> str:
         "|---|---|---|---|---|---|",
     ]
     for x in r["loops"]["grad"]:
-        kinds = ", ".join(f"{k} {v}" for k, v in sorted(x["by_kind"].items(), key=lambda kv: -kv[1]))
+        kinds = ", ".join(
+            f"{k} {v}" for k, v in sorted(x["by_kind"].items(), key=lambda kv: -kv[1])
+        )
         where = ", ".join(f"`{k}` {v}" for k, v in list(x["by_where"].items())[:5])
-        lines.append(f"| {x['role']} | {x['kernels']} | {x['executions_per_step']:.2f} | "
-                     f"{x['kernels_per_step']:.0f} | {kinds} | {where} |")
-    lines += ["", "The forward objective's loops, for comparison:", "",
-              "| pass | kernels | executions / step | kernels / step | by kind |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| {x['role']} | {x['kernels']} | {x['executions_per_step']:.2f} | "
+            f"{x['kernels_per_step']:.0f} | {kinds} | {where} |"
+        )
+    lines += [
+        "",
+        "The forward objective's loops, for comparison:",
+        "",
+        "| pass | kernels | executions / step | kernels / step | by kind |",
+        "|---|---|---|---|---|",
+    ]
     for x in r["loops"]["forward"]:
-        kinds = ", ".join(f"{k} {v}" for k, v in sorted(x["by_kind"].items(), key=lambda kv: -kv[1]))
-        lines.append(f"| {x['role']} | {x['kernels']} | {x['executions_per_step']:.2f} | "
-                     f"{x['kernels_per_step']:.0f} | {kinds} |")
+        kinds = ", ".join(
+            f"{k} {v}" for k, v in sorted(x["by_kind"].items(), key=lambda kv: -kv[1])
+        )
+        lines.append(
+            f"| {x['role']} | {x['kernels']} | {x['executions_per_step']:.2f} | "
+            f"{x['kernels_per_step']:.0f} | {kinds} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=1000, help="plants (split over all CPU devices)")
-    ap.add_argument("--T", type=float, default=10.0,
-                    help=f"horizon [s]; a multiple of {CHECKPOINT_EVERY} control samples of 1 ms")
+    ap.add_argument(
+        "--T",
+        type=float,
+        default=10.0,
+        help=f"horizon [s]; a multiple of {CHECKPOINT_EVERY} control samples of 1 ms",
+    )
     ap.add_argument("--out", default=os.path.join(ROOT, "reports", "profile_gradient.md"))
     ap.add_argument("--json", default=None, help="also write the numbers as JSON here")
     args = ap.parse_args()
     if args.n < 1:
         ap.error(f"--n: at least 1 plant, got {args.n}")
     samples = round(args.T / 1e-3)
-    if samples < CHECKPOINT_EVERY or samples % CHECKPOINT_EVERY or abs(samples * 1e-3 - args.T) > 1e-9:
+    if (
+        samples < CHECKPOINT_EVERY
+        or samples % CHECKPOINT_EVERY
+        or abs(samples * 1e-3 - args.T) > 1e-9
+    ):
         ap.error(f"--T: a positive multiple of {CHECKPOINT_EVERY * 1e-3:g} s, got {args.T}")
     # one CPU device per core, as the tuner runs
     rerun_with_xla_flags(__file__, f"--xla_force_host_platform_device_count={os.cpu_count()}")
     r = profile(args.n, args.T)
     write_report(render(r), r, args.out, args.json)
+
 
 if __name__ == "__main__":
     main()

@@ -41,6 +41,7 @@ ROOT = os.path.dirname(HERE)
 
 # ----------------------------------------------------------------------------- HLO parsing
 
+
 def _table(text: str, name: str) -> dict[int, str]:
     """One of the optimised HLO's trailing tables (FileNames, FunctionNames, ...): id -> text."""
     m = re.search(r"\n" + name + r"\n(.*?)\n(?:\n|$)", text, re.S)
@@ -88,6 +89,7 @@ def _frame_namer(text: str):
             frame_id, function = up, up_function
             seen.add(up)
         return f"{module}.{function}"
+
     return name
 
 
@@ -102,9 +104,11 @@ def _computations(text: str) -> dict[str, list[str]]:
 def _kind(body: list[str]) -> str:
     """Class of a fused computation by the elementwise (non-scalar) operations it holds; a
     scalar sine of the reference time, computed once per kernel, does not count."""
+
     def has(*ops):
         pattern = r"= \w+\[\d[^\]]*\]\S* (" + "|".join(ops) + r")\("
         return any(re.search(pattern, line) for line in body)
+
     if has("round-nearest-even", "sine", "cosine"):
         return "trig"
     if has("sqrt", "rsqrt"):
@@ -132,17 +136,21 @@ def kernel_table(text: str) -> dict[str, dict]:
             where = collections.Counter()
             for ln in inner:
                 if re.search(r"= \S+ (constant|broadcast|bitcast)\(", ln):
-                    continue        # no work of their own; their frames are the caller's
+                    continue  # no work of their own; their frames are the caller's
                 sid = re.search(r"stack_frame_id=(\d+)", ln)
                 who = frame(int(sid.group(1))) if sid else None
                 if who and not who.startswith("fusion."):
                     where[who] += 1
-            table[name] = {"kind": _kind(inner), "ops": len(inner),
-                           "where": where.most_common(1)[0][0] if where else "(unattributed)"}
+            table[name] = {
+                "kind": _kind(inner),
+                "ops": len(inner),
+                "where": where.most_common(1)[0][0] if where else "(unattributed)",
+            }
     return table
 
 
 # ----------------------------------------------------------------------------- profiling
+
 
 def profile(n: int, T: float) -> dict:
     """Compile, run once warm under the profiler; kernel statistics per step and device."""
@@ -150,21 +158,23 @@ def profile(n: int, T: float) -> dict:
     sys.path.insert(0, HERE)
     import jax
     import numpy as np
+    from throughput import standard_overrides
 
     from jaxquad import Settings, closed_loop, simulate_batch
-    from jaxquad.engine import batch_sharding
-    from throughput import standard_overrides
+    from jaxquad.studies.sweep import batch_sharding
 
     sharding, ndev = batch_sharding(None)
     most = closed_loop.CHUNK_PER_DEVICE * ndev
     if n > most:
         raise SystemExit(f"--n: at most {most} variants (one chunk), got {n}")
-    n = closed_loop.chunk_size(n, ndev, most)      # the padded size simulate_batch runs
+    n = closed_loop.chunk_size(n, ndev, most)  # the padded size simulate_batch runs
     overrides = standard_overrides(n)
     settings = Settings(T=T, dt=1e-3)
 
     def run():
-        return jax.block_until_ready(simulate_batch(overrides, settings=settings, sharding=sharding))
+        return jax.block_until_ready(
+            simulate_batch(overrides, settings=settings, sharding=sharding)
+        )
 
     run()
     t0 = time.perf_counter()
@@ -174,7 +184,11 @@ def profile(n: int, T: float) -> dict:
     base = closed_loop.cast(closed_loop.Params(), settings)
     ov = jax.device_put(closed_loop.cast(overrides, settings), sharding)
     index = jax.device_put(np.arange(n, dtype=np.uint32), sharding)
-    hlo = closed_loop._batched.lower(base, ov, settings, jax.random.PRNGKey(0), index).compile().as_text()
+    hlo = (
+        closed_loop._batched.lower(base, ov, settings, jax.random.PRNGKey(0), index)
+        .compile()
+        .as_text()
+    )
     kernels = kernel_table(hlo)
 
     out = tempfile.mkdtemp(prefix="jaxquad-profile-")
@@ -183,8 +197,9 @@ def profile(n: int, T: float) -> dict:
     run()
     traced_wall = time.perf_counter() - t0
     jax.profiler.stop_trace()
-    trace = sorted(glob.glob(os.path.join(out, "**", "*.trace.json.gz"), recursive=True),
-                   key=os.path.getmtime)[-1]
+    trace = sorted(
+        glob.glob(os.path.join(out, "**", "*.trace.json.gz"), recursive=True), key=os.path.getmtime
+    )[-1]
     events = [e for e in json.load(gzip.open(trace))["traceEvents"] if e.get("ph") == "X"]
 
     steps = settings.n_ctrl
@@ -194,11 +209,17 @@ def profile(n: int, T: float) -> dict:
             durations[e["name"]].append(e["dur"])
     # a kernel's time = calls x its median duration: on a shared machine a few calls are
     # pre-empted for milliseconds, and a sum would hand those to whichever kernel was running
-    per = {name: {"calls": len(d), "us": len(d) * statistics.median(d)} for name, d in durations.items()}
+    per = {
+        name: {"calls": len(d), "us": len(d) * statistics.median(d)}
+        for name, d in durations.items()
+    }
     # ("end: <kernel>" events mark a kernel's completion; they carry no time of their own)
-    unmatched = sum(1 for e in events if e["name"] not in kernels and "fusion" in e["name"]
-                    and not e["name"].startswith("end: "))
-    scale = 1.0 / (steps * ndev)           # per step and device
+    unmatched = sum(
+        1
+        for e in events
+        if e["name"] not in kernels and "fusion" in e["name"] and not e["name"].startswith("end: ")
+    )
+    scale = 1.0 / (steps * ndev)  # per step and device
 
     def group(key):
         rows = collections.defaultdict(lambda: {"kernels": 0.0, "ops": 0.0, "us": 0.0})
@@ -209,24 +230,46 @@ def profile(n: int, T: float) -> dict:
             r["ops"] += p["calls"] * k["ops"] * scale
             r["us"] += p["us"] * scale
         # rows that round to nothing per step run outside the time loop (set-up, final indices)
-        return {k: v for k, v in sorted(rows.items(), key=lambda kv: -kv[1]["us"]) if v["kernels"] >= 0.5}
+        return {
+            k: v
+            for k, v in sorted(rows.items(), key=lambda kv: -kv[1]["us"])
+            if v["kernels"] >= 0.5
+        }
 
     top = sorted(per.items(), key=lambda kv: -kv[1]["us"])[:15]
     return {
-        "N": n, "T": T, "steps": steps, "devices": ndev, "wall_s": wall, "traced_wall_s": traced_wall,
-        "rate": n * steps / wall, "unmatched_fusion_events": unmatched,
-        "by_kind": group("kind"), "by_where": group("where"),
-        "top": [{"kernel": name, **kernels[name], "us_per_call": p["us"] / p["calls"],
-                 "calls_per_step": p["calls"] * scale} for name, p in top],
+        "N": n,
+        "T": T,
+        "steps": steps,
+        "devices": ndev,
+        "wall_s": wall,
+        "traced_wall_s": traced_wall,
+        "rate": n * steps / wall,
+        "unmatched_fusion_events": unmatched,
+        "by_kind": group("kind"),
+        "by_where": group("where"),
+        "top": [
+            {
+                "kernel": name,
+                **kernels[name],
+                "us_per_call": p["us"] / p["calls"],
+                "calls_per_step": p["calls"] * scale,
+            }
+            for name, p in top
+        ],
         "machine": _machine(),
     }
 
 
 def _machine() -> str:
     import platform
+
     import jax
-    return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
-            f"{platform.python_version()}, jax {jax.__version__}")
+
+    return (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, jax {jax.__version__}"
+    )
 
 
 def render(r: dict) -> str:
@@ -252,17 +295,36 @@ def render(r: dict) -> str:
         "|---|---|---|---|---|",
     ]
     for k, v in r["by_kind"].items():
-        lines.append(f"| {k} | {v['kernels']:.0f} | {v['ops']:.0f} | {v['us']:.1f} | {100 * v['us'] / total:.0f} % |")
-    lines += ["", "## By where the fused operations were written", "",
-              "| function | kernels / step | fused ops / step | us / step | share |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| {k} | {v['kernels']:.0f} | {v['ops']:.0f} | {v['us']:.1f} | {100 * v['us'] / total:.0f} % |"
+        )
+    lines += [
+        "",
+        "## By where the fused operations were written",
+        "",
+        "| function | kernels / step | fused ops / step | us / step | share |",
+        "|---|---|---|---|---|",
+    ]
     for k, v in r["by_where"].items():
-        lines.append(f"| `{k}` | {v['kernels']:.0f} | {v['ops']:.0f} | {v['us']:.1f} | {100 * v['us'] / total:.0f} % |")
-    lines += ["", "## The 15 costliest kernels", "",
-              "| kernel | kind | function | ops | us / call |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| `{k}` | {v['kernels']:.0f} | {v['ops']:.0f} | {v['us']:.1f} | {100 * v['us'] / total:.0f} % |"
+        )
+    lines += [
+        "",
+        "## The 15 costliest kernels",
+        "",
+        "| kernel | kind | function | ops | us / call |",
+        "|---|---|---|---|---|",
+    ]
     for t in r["top"]:
-        lines.append(f"| `{t['kernel']}` | {t['kind']} | `{t['where']}` | {t['ops']} | {t['us_per_call']:.2f} |")
+        lines.append(
+            f"| `{t['kernel']}` | {t['kind']} | `{t['where']}` | {t['ops']} | {t['us_per_call']:.2f} |"
+        )
     if r["unmatched_fusion_events"]:
-        lines += ["", f"({r['unmatched_fusion_events']} fusion events did not match the HLO and are left out.)"]
+        lines += [
+            "",
+            f"({r['unmatched_fusion_events']} fusion events did not match the HLO and are left out.)",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -275,8 +337,11 @@ def main():
     args = ap.parse_args()
     if args.n < 1 or args.T <= 0:
         ap.error("--n must be >= 1 and --T > 0")
-    rerun_with_xla_flags(__file__, "--xla_cpu_enable_xprof_traceme=true",
-                         f"--xla_force_host_platform_device_count={os.cpu_count()}")
+    rerun_with_xla_flags(
+        __file__,
+        "--xla_cpu_enable_xprof_traceme=true",
+        f"--xla_force_host_platform_device_count={os.cpu_count()}",
+    )
     r = profile(args.n, args.T)
     write_report(render(r), r, args.out, args.json)
 

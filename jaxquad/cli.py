@@ -19,10 +19,10 @@ import math
 import signal
 import sys
 
-from .errors import ConfigError
-from .indices import INDEX_NAMES
-from .settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
-from .state import CHANNELS
+from jaxquad.errors import ConfigError
+from jaxquad.physics.state import CHANNELS
+from jaxquad.sim.indices import INDEX_NAMES
+from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
 
 
 class _Parser(argparse.ArgumentParser):
@@ -39,27 +39,50 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", choices=REFERENCES, default="attitude")
     s.add_argument("--T", type=float, default=10.0, help="horizon [s]")
     s.add_argument("--dt", type=float, default=1e-3, help="plant RK4 step [s]")
-    s.add_argument("--dt-ctrl", type=float, default=None, help="controller sample time [s] (default dt)")
+    s.add_argument(
+        "--dt-ctrl", type=float, default=None, help="controller sample time [s] (default dt)"
+    )
     s.add_argument("--aero-moment", choices=AERO_MOMENTS, default="signed")
     s.add_argument("--x64", action="store_true", help="float64 (default float32)")
-    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a leaf, e.g. plant.m=0.6, gains.z.lambda=40 (repeatable)")
+    s.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a leaf, e.g. plant.m=0.6, gains.z.lambda=40 (repeatable)",
+    )
     s.add_argument("--gains", metavar="FILE", help="gains TOML file ([z] lambda=..., alpha=...)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
-    s.add_argument("--plot", metavar="FILE.png", help="save tracking and input plots (and, for "
-                   "position references, FILE_path.png: 3D path and per-axis errors)")
-    s.add_argument("--yaw", choices=["constant", "path"], default="constant",
-                   help="position references: yaw set-point")
-    s.add_argument("--start", choices=["trajectory", "rest"], default="trajectory",
-                   help="position references: start on the path or at rest")
+    s.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="save tracking and input plots (and, for "
+        "position references, FILE_path.png: 3D path and per-axis errors)",
+    )
+    s.add_argument(
+        "--yaw",
+        choices=["constant", "path"],
+        default="constant",
+        help="position references: yaw set-point",
+    )
+    s.add_argument(
+        "--start",
+        choices=["trajectory", "rest"],
+        default="trajectory",
+        help="position references: start on the path or at rest",
+    )
 
     w = sub.add_parser("sweep", help="run a sweep spec: results.parquet, summary.md, heatmaps")
     w.add_argument("spec", metavar="FILE", help="sweep spec (TOML), e.g. sweeps/quick.toml")
     w.add_argument("--out", help="output folder (default reports/sweeps/<spec name>)")
     w.add_argument("--resume", action="store_true", help="continue a killed run of the same spec")
     w.add_argument("--force", action="store_true", help="overwrite an OUT holding another spec")
-    w.add_argument("--devices", type=int, default=None,
-                   help="local devices to shard each chunk over (default: all)")
+    w.add_argument(
+        "--devices",
+        type=int,
+        default=None,
+        help="local devices to shard each chunk over (default: all)",
+    )
     w.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     w.add_argument("--coordinator", help="jax.distributed coordinator HOST:PORT (multi-process)")
     w.add_argument("--num-processes", type=int, default=1)
@@ -68,11 +91,17 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("tune", help="tune gains with optax through the rollout")
     t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
     t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
-    t.add_argument("--devices", type=int, default=None,
-                   help="local devices to split each batch of plants over (default: all)")
+    t.add_argument(
+        "--devices",
+        type=int,
+        default=None,
+        help="local devices to split each batch of plants over (default: all)",
+    )
 
-    c = sub.add_parser("stability-table",
-                       help="regenerate the worst-case contraction table (jaxquad/data/worst_case_r.csv)")
+    c = sub.add_parser(
+        "stability-table",
+        help="regenerate the worst-case contraction table (jaxquad/data/worst_case_r.csv)",
+    )
     c.add_argument("--out", default=None, help="CSV path (default: the shipped table)")
     c.add_argument("--dt", type=float, default=2e-4, help="integration step of the normalised loop")
 
@@ -83,9 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def load_gains_file(path: str):
-    """Read a gains TOML file into :class:`~jaxquad.params.Gains`."""
-    from .params import gains_from_mapping
-    from .spec import read_toml
+    """Read a gains TOML file into :class:`~jaxquad.physics.params.Gains`."""
+    from jaxquad.physics.params import gains_from_mapping
+    from jaxquad.studies.spec import read_toml
+
     return gains_from_mapping(read_toml(path))
 
 
@@ -104,11 +134,20 @@ def _record_every(n_ctrl: int, target: int = 100_000) -> int:
 def cmd_simulate(args) -> int:
     import dataclasses
 
-    from .params import Params, parse_assignments, with_values
-    from .closed_loop import simulate
-    settings = Settings(T=args.T, dt=args.dt, dt_ctrl=args.dt_ctrl, law=args.law,
-                        reference=args.reference, aero_moment=args.aero_moment, x64=args.x64,
-                        yaw=args.yaw, start=args.start)
+    from jaxquad.physics.params import Params, parse_assignments, with_values
+    from jaxquad.sim.closed_loop import simulate
+
+    settings = Settings(
+        T=args.T,
+        dt=args.dt,
+        dt_ctrl=args.dt_ctrl,
+        law=args.law,
+        reference=args.reference,
+        aero_moment=args.aero_moment,
+        x64=args.x64,
+        yaw=args.yaw,
+        start=args.start,
+    )
     params = Params()
     if args.gains:
         params = dataclasses.replace(params, gains=load_gains_file(args.gains))
@@ -118,9 +157,13 @@ def cmd_simulate(args) -> int:
     result = simulate(params, settings)
     out = result.to_dict()
     if args.plot:
-        from .plotting import plot_rollout
-        plot_rollout(result.trajectory, args.plot,
-                     title=f"law={settings.law}, reference={settings.reference}, dt={settings.dt:g} s")
+        from jaxquad.reports.plotting import plot_rollout
+
+        plot_rollout(
+            result.trajectory,
+            args.plot,
+            title=f"law={settings.law}, reference={settings.reference}, dt={settings.dt:g} s",
+        )
     if args.json:
         print(strict_json(out))
     else:
@@ -130,6 +173,7 @@ def cmd_simulate(args) -> int:
 
 def strict_json(obj) -> str:
     """JSON that any standard parser accepts: a value that does not exist (NaN, inf) is null."""
+
     def clean(x):
         if isinstance(x, dict):
             return {k: clean(v) for k, v in x.items()}
@@ -138,6 +182,7 @@ def strict_json(obj) -> str:
         if isinstance(x, float) and not math.isfinite(x):
             return None
         return x
+
     return json.dumps(clean(obj), allow_nan=False)
 
 
@@ -145,35 +190,52 @@ def format_table(out: dict, settings: Settings) -> str:
     """Readable text table of a :meth:`Result.to_dict` output."""
     names = list(INDEX_NAMES)
     head = f"{'channel':<8}" + "".join(f"{n:>13}" for n in names) + f"{'final_error':>13}"
-    lines = [f"law={settings.law}  reference={settings.reference}  T={settings.T:g} s  "
-             f"dt={settings.dt:g} s  dt_ctrl={settings.dt_ctrl:g} s  "
-             f"{'float64' if settings.x64 else 'float32'}", head, "-" * len(head)]
+    lines = [
+        f"law={settings.law}  reference={settings.reference}  T={settings.T:g} s  "
+        f"dt={settings.dt:g} s  dt_ctrl={settings.dt_ctrl:g} s  "
+        f"{'float64' if settings.x64 else 'float32'}",
+        head,
+        "-" * len(head),
+    ]
     for ch in CHANNELS:
         m = out["metrics"][ch]
-        lines.append(f"{ch:<8}" + "".join(f"{m[n]:>13.5g}" for n in names)
-                     + f"{out['final_error'][ch]:>13.4g}")
-    status = "DIVERGED at t = %.4g s (%s)" % (out["t_diverged"], out["reason"]) \
-        if out["diverged"] else "did not diverge"
+        lines.append(
+            f"{ch:<8}"
+            + "".join(f"{m[n]:>13.5g}" for n in names)
+            + f"{out['final_error'][ch]:>13.4g}"
+        )
+    status = (
+        f"DIVERGED at t = {out['t_diverged']:.4g} s ({out['reason']})"
+        if out["diverged"]
+        else "did not diverge"
+    )
     for ax, m in out.get("position_metrics", {}).items():
-        lines.append(f"{ax:<8}" + "".join(f"{m[n]:>13.5g}" if n in m else f"{'-':>13}" for n in names))
+        lines.append(
+            f"{ax:<8}" + "".join(f"{m[n]:>13.5g}" if n in m else f"{'-':>13}" for n in names)
+        )
     if "tilt_limited" in out:
-        lines.append(f"tilt limit active for {out['tilt_limited_time']:.3g} s"
-                     + (" (FLAGGED: the path needs more tilt than allowed)" if out["tilt_limited"] else ""))
+        lines.append(
+            f"tilt limit active for {out['tilt_limited_time']:.3g} s"
+            + (" (FLAGGED: the path needs more tilt than allowed)" if out["tilt_limited"] else "")
+        )
     lines.append(f"peak rotor speed {out['peak_rpm']:.0f} rpm; {status}")
     return "\n".join(lines)
 
 
 def cmd_report(args) -> int:
     if args.which == "helix":
-        from .report_helix import write_helix_report
+        from jaxquad.reports.helix import write_helix_report
+
         print(f"wrote {write_helix_report(args.out or 'reports/helix')}")
         return 0
     if args.which == "stability":
-        from .stability_maps import write_report
+        from jaxquad.reports.stability import write_report
+
         path = write_report(args.out or "reports/stability")
         print(f"wrote {path}")
         return 0
-    from .report_paper import write_paper_report
+    from jaxquad.reports.paper import write_paper_report
+
     path = write_paper_report(args.out or "reports/paper")
     print(f"wrote {path}")
     return 0
@@ -182,29 +244,43 @@ def cmd_report(args) -> int:
 def cmd_sweep(args) -> int:
     import time
 
-    from .engine import default_out, run_sweep
-    from .spec import load_spec
+    from jaxquad.studies.spec import load_spec
+    from jaxquad.studies.sweep import default_out, run_sweep
+
     spec = load_spec(args.spec)
     if args.coordinator:
         import jax
+
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
-        jax.distributed.initialize(args.coordinator, num_processes=args.num_processes,
-                                   process_id=args.process_id)
+        jax.distributed.initialize(
+            args.coordinator, num_processes=args.num_processes, process_id=args.process_id
+        )
     out = args.out or default_out(spec)
     t0 = time.time()
     # SIGTERM ends the run like Ctrl-C: the part in flight is dropped (its temporary file
     # removed), the finished parts stay, the lock is released
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        df = run_sweep(spec, out=out, resume=args.resume, force=args.force, devices=args.devices,
-                       progress=not args.no_progress)
+        df = run_sweep(
+            spec,
+            out=out,
+            resume=args.resume,
+            force=args.force,
+            devices=args.devices,
+            progress=not args.no_progress,
+        )
     except KeyboardInterrupt:
-        print(f"\njaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
-              f"jaxquad sweep {args.spec} --out {out} --resume", file=sys.stderr)
+        print(
+            f"\njaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
+            f"jaxquad sweep {args.spec} --out {out} --resume",
+            file=sys.stderr,
+        )
         return 130
     if df is not None:
-        print(f"{len(df)} variants in {time.time() - t0:.1f} s; {int(df['diverged'].sum())} diverged; "
-              f"wrote {out}/results.parquet and {out}/summary.md")
+        print(
+            f"{len(df)} variants in {time.time() - t0:.1f} s; {int(df['diverged'].sum())} diverged; "
+            f"wrote {out}/results.parquet and {out}/summary.md"
+        )
     return 0
 
 
@@ -217,20 +293,27 @@ def use_all_cores() -> None:
     its batch over all of them: one thread per device ran 1.8x faster on 2 cores than XLA's
     own threading of a single device (benchmarks/README.md). Respects a user's XLA_FLAGS."""
     import os
+
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
+        os.environ["XLA_FLAGS"] = (
+            f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
+        )
 
 
 def cmd_tune(args) -> int:
     import os
 
-    from .tuning import load_tune_spec, run_tuning
+    from jaxquad.studies.tuning import load_tune_spec, run_tuning
+
     spec = load_tune_spec(args.spec)
     out = args.out or os.path.join("reports", "tuning", spec.sweep.name)
-    summary = run_tuning(spec, out, progress=lambda line: print(line, flush=True),
-                         devices=args.devices)
-    for lab, v, r in zip(summary["labels"], summary["heldout_objective"], summary["reduction_vs_initial"]):
+    summary = run_tuning(
+        spec, out, progress=lambda line: print(line, flush=True), devices=args.devices
+    )
+    for lab, v, r in zip(
+        summary["labels"], summary["heldout_objective"], summary["reduction_vs_initial"]
+    ):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
     print(f"wrote {out}/gains.toml, {out}/summary.md, {out}/convergence.png")
     return 0
@@ -248,18 +331,19 @@ def main(argv=None) -> int:
         if args.command == "tune":
             return cmd_tune(args)
         if args.command == "stability-table":
-            from .criteria import TABLE_PATH, write_table
+            from jaxquad.stability.criteria import TABLE_PATH, write_table
+
             print(f"wrote {write_table(args.out or TABLE_PATH, dt=args.dt)}")
             return 0
         return cmd_report(args)
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:        # a file system error the checks could not foresee
+    except OSError as exc:  # a file system error the checks could not foresee
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"jaxquad: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:         # output piped into `head` and closed early
+    except BrokenPipeError:  # output piped into `head` and closed early
         sys.stderr.close()
         return 0
 

@@ -6,9 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-from jaxquad.closed_loop import simulate_batch
-from jaxquad.params import Params, with_values
-from jaxquad.settings import Settings
+from jaxquad.physics.params import Params, with_values
+from jaxquad.sim.closed_loop import simulate_batch
+from jaxquad.sim.settings import Settings
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
 import baseline_numpy as bn  # noqa: E402
@@ -52,11 +52,28 @@ def test_knobs_match_numpy_baseline():
     plant = _plants(4, seed=1)
     model = dict(bn.TABLE_II, Ixx=0.0055, k3=0.3)
     u_max = {"z": 30.0, "phi": 2.0, "theta": 2.0, "psi": 1.0}
-    theirs = bn.simulate(plant, model=model, T=1.0, dt=5e-4, dt_ctrl=1e-3, law="equivalent",
-                         aero="paper", w_max=420.0, u_max=u_max, tau_motor=0.01)
-    extra = {"model.Ixx": 0.0055, "model.k3": 0.3, "plant.w_max": 420.0, "plant.tau_motor": 0.01,
-             **{f"gains.{ch}.u_max": v for ch, v in u_max.items()}}
-    ours = _ours(plant, Settings(T=1.0, dt=5e-4, dt_ctrl=1e-3, aero_moment="paper", x64=True), extra)
+    theirs = bn.simulate(
+        plant,
+        model=model,
+        T=1.0,
+        dt=5e-4,
+        dt_ctrl=1e-3,
+        law="equivalent",
+        aero="paper",
+        w_max=420.0,
+        u_max=u_max,
+        tau_motor=0.01,
+    )
+    extra = {
+        "model.Ixx": 0.0055,
+        "model.k3": 0.3,
+        "plant.w_max": 420.0,
+        "plant.tau_motor": 0.01,
+        **{f"gains.{ch}.u_max": v for ch, v in u_max.items()},
+    }
+    ours = _ours(
+        plant, Settings(T=1.0, dt=5e-4, dt_ctrl=1e-3, aero_moment="paper", x64=True), extra
+    )
     _compare(theirs, ours, INTEGRALS, 1e-6)
 
 
@@ -70,6 +87,7 @@ def test_paper_law_matches_numpy_baseline_on_a_fine_step():
 def test_both_laws_match_the_numba_loop():
     pytest.importorskip("numba")
     import baseline_numba as bb
+
     plant = _plants()
     for law, dt, T in (("equivalent", 1e-3, 1.0), ("paper", 1e-5, 0.2)):
         theirs = bb.run(plant, T=T, dt=dt, law=law)

@@ -10,12 +10,23 @@ FAST = ["--T", "0.5", "--x64"]
 
 
 def test_json_has_the_contract_keys(capsys):
-    assert main(["simulate", "--json", *FAST, "--set", "plant.m=0.55", "--set", "gains.z.lambda=40"]) == 0
+    assert (
+        main(["simulate", "--json", *FAST, "--set", "plant.m=0.55", "--set", "gains.z.lambda=40"])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert set(out) >= {"metrics", "peak_rpm", "diverged", "t_diverged", "final_error"}
     for ch in ("z", "phi", "theta", "psi"):
-        assert set(out["metrics"][ch]) >= {"ISE", "IAE", "ITSE", "ITAE", "MSE", "effort",
-                                           "peak_u", "chattering"}
+        assert set(out["metrics"][ch]) >= {
+            "ISE",
+            "IAE",
+            "ITSE",
+            "ITAE",
+            "MSE",
+            "effort",
+            "peak_u",
+            "chattering",
+        }
     assert out["diverged"] is False and out["t_diverged"] is None
 
 
@@ -46,8 +57,11 @@ def test_bad_key_and_value_exit_2_with_one_line(capsys):
 
 
 def test_console_script_prints_no_traceback():
-    proc = subprocess.run([sys.executable, "-m", "jaxquad.cli", "simulate", "--law", "pid"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxquad.cli", "simulate", "--law", "pid"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
@@ -55,8 +69,9 @@ def test_console_script_prints_no_traceback():
 def test_gains_file_written_by_the_tuner_is_read_by_simulate_and_sweeps(tmp_path, capsys):
     import numpy as np
 
-    from jaxquad.spec import load_spec
-    from jaxquad.tuning import write_gains_toml
+    from jaxquad.studies.spec import load_spec
+    from jaxquad.studies.tuning import write_gains_toml
+
     path = tmp_path / "gains.toml"
     write_gains_toml(["gains.z.lam", "gains.phi.alpha"], np.array([22.5, 7.0]), str(path))
     assert main(["simulate", "--json", *FAST, "--gains", str(path)]) == 0
@@ -77,6 +92,7 @@ def test_json_of_a_nonfinite_run_is_strict_json(capsys):
 
     def refuse(name):
         raise AssertionError(f"non-standard JSON constant {name}")
+
     out = json.loads(text, parse_constant=refuse)
     assert out["diverged"] is True and out["reason"].startswith("non-finite state (")
     assert all(v is not None for m in out["metrics"].values() for v in m.values())

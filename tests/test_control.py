@@ -4,21 +4,30 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.control import affine_terms, control, signed_sqrt, smooth_signed_sqrt, super_twisting
-from jaxquad.dynamics import vector_field
-from jaxquad.mixer import realised_input, rotor_commands
-from jaxquad.params import ChannelGains, Gains, Model, Plant
-from jaxquad.references import with_derivatives
-from jaxquad.state import Channels, State, channel_outputs
+from jaxquad.control.super_twisting import (
+    affine_terms,
+    control,
+    signed_sqrt,
+    smooth_signed_sqrt,
+    super_twisting,
+)
+from jaxquad.physics.dynamics import vector_field
+from jaxquad.physics.mixer import realised_input, rotor_commands
+from jaxquad.physics.params import ChannelGains, Gains, Model, Plant
+from jaxquad.physics.state import Channels, State, channel_outputs
+from jaxquad.references.angles import with_derivatives
 
-S = State(z=0.3, phi=0.12, theta=-0.08, psi=0.2, dx=0.1, dy=-0.2, dz=0.4, dphi=0.5,
-          dtheta=-0.3, dpsi=0.2)
+S = State(
+    z=0.3, phi=0.12, theta=-0.08, psi=0.2, dx=0.1, dy=-0.2, dz=0.4, dphi=0.5, dtheta=-0.3, dpsi=0.2
+)
 C = Channels(3.0, 3.0, 3.0, 3.0)
 
 
 def _dsigma(s, u, Wr, dr, ddr, plant):
     """dsigma = c (dr - dy) + ddr - ddy, with ddy from the plant's vector field."""
-    acc = vector_field(0.0, s, realised_input(rotor_commands(u, plant, np.inf), plant)._replace(Wr=Wr), plant)
+    acc = vector_field(
+        0.0, s, realised_input(rotor_commands(u, plant, np.inf), plant)._replace(Wr=Wr), plant
+    )
     ddy = Channels(acc.dz, acc.dphi, acc.dtheta, acc.dpsi)
     _, dy = channel_outputs(s)
     return Channels(*(c * (a - b) + d - e for c, a, b, d, e in zip(C, dr, dy, ddr, ddy)))
@@ -41,8 +50,12 @@ def test_equivalent_law_with_exact_model_makes_dsigma_equal_v():
     w = Channels(0.5, -0.2, 0.1, 0.3)
     gains = Gains()
     u, _, sigma = control("equivalent", S, 12.0, r, dr, ddr, w, gains, plant, 1e-3, "signed")
-    v = Channels(*(-g.lam * signed_sqrt(s) + wi for g, s, wi in
-                   zip((gains.z, gains.phi, gains.theta, gains.psi), sigma, w)))
+    v = Channels(
+        *(
+            -g.lam * signed_sqrt(s) + wi
+            for g, s, wi in zip((gains.z, gains.phi, gains.theta, gains.psi), sigma, w)
+        )
+    )
     assert np.allclose(_dsigma(S, u, 12.0, dr, ddr, plant), v, rtol=1e-10, atol=1e-10)
 
 
@@ -58,7 +71,7 @@ def test_super_twisting_integral_and_saturation_logic():
     g = ChannelGains(lam=2.0, alpha=3.0, u_max=np.inf)
     v, w1 = super_twisting(0.25, 0.1, g, 0.01)
     assert np.isclose(v, -2.0 * 0.5 + 0.1) and np.isclose(w1, 0.1 - 0.01 * 3.0)
-    sat = ChannelGains(lam=2.0, alpha=3.0, u_max=0.5)        # |v| = 0.9 > U_M: dw = -v
+    sat = ChannelGains(lam=2.0, alpha=3.0, u_max=0.5)  # |v| = 0.9 > U_M: dw = -v
     v, w1 = super_twisting(0.25, 0.1, sat, 0.01)
     assert np.isclose(w1, 0.1 - 0.01 * v)
 
@@ -76,17 +89,19 @@ def test_smooth_signed_sqrt_derivatives_match_finite_differences():
         return s / (s * s + eps * eps) ** 0.25
 
     for s, eps in ((0.0, 0.1), (-0.3, 0.05), (2.0, 0.5), (1e-3, 1e-2)):
-        h = 1e-4 * eps                      # the function varies on the scale eps
+        h = 1e-4 * eps  # the function varies on the scale eps
         assert np.isclose(smooth_signed_sqrt(s, eps), spec6(s, eps), rtol=1e-15)
         ds, de = jax.grad(smooth_signed_sqrt, argnums=(0, 1))(s, eps)
         # each argument alone (the other's tangent then is a symbolic zero)
         assert jax.grad(smooth_signed_sqrt, argnums=0)(s, eps) == ds
         assert jax.grad(smooth_signed_sqrt, argnums=1)(s, eps) == de
         assert np.isclose(ds, (spec6(s + h, eps) - spec6(s - h, eps)) / (2 * h), rtol=1e-7)
-        assert np.isclose(de, (spec6(s, eps + h) - spec6(s, eps - h)) / (2 * h), rtol=1e-7, atol=1e-9)
+        assert np.isclose(
+            de, (spec6(s, eps + h) - spec6(s, eps - h)) / (2 * h), rtol=1e-7, atol=1e-9
+        )
         d2 = jax.grad(jax.grad(smooth_signed_sqrt))(s, eps)
         h = 1e-2 * eps
-        want = (spec6(s + h, eps) - 2 * spec6(s, eps) + spec6(s - h, eps)) / h ** 2
+        want = (spec6(s + h, eps) - 2 * spec6(s, eps) + spec6(s - h, eps)) / h**2
         assert np.isclose(d2, want, rtol=1e-3, atol=1e-6 * abs(ds) / eps)
     # under vmap with eps unbatched and not differentiated (how the tuner calls it)
     s = jnp.linspace(-1.0, 1.0, 7)

@@ -5,11 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from jaxquad.dynamics import rk4_step, vector_field
-from jaxquad.params import Params, Plant
-from jaxquad.closed_loop import simulate
-from jaxquad.settings import Settings
-from jaxquad.state import Input, State, as_array
+from jaxquad.physics.dynamics import rk4_step, vector_field
+from jaxquad.physics.params import Params, Plant
+from jaxquad.physics.state import Input, State, as_array
+from jaxquad.sim.closed_loop import simulate
+from jaxquad.sim.settings import Settings
 
 PLANT = Plant()
 
@@ -53,12 +53,14 @@ def test_rk4_global_error_has_order_four():
     def integrate(dt, n):
         def body(_, s):
             return rk4_step(vector_field, 0.0, s, u, PLANT, dt)
+
         return jax.lax.fori_loop(0, n, body, s0)
 
     T = 2.0
     rhs = _rhs()
-    exact = solve_ivp(rhs, (0, T), np.array(s0), args=(np.array(u),), method="DOP853",
-                      rtol=1e-13, atol=1e-14).y[:, -1]
+    exact = solve_ivp(
+        rhs, (0, T), np.array(s0), args=(np.array(u),), method="DOP853", rtol=1e-13, atol=1e-14
+    ).y[:, -1]
     steps = np.array([0.1, 0.05, 0.025, 0.0125])
     errs = [np.max(np.abs(np.array(integrate(h, int(round(T / h)))) - exact)) for h in steps]
     slope = np.polyfit(np.log(steps), np.log(errs), 1)[0]

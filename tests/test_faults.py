@@ -14,10 +14,10 @@ import pandas as pd
 import pytest
 from test_sweep import SMALL
 
-from jaxquad.engine import run_sweep
 from jaxquad.errors import ConfigError
-from jaxquad.spec import load_spec, parse_spec
-from jaxquad.sweep_store import LOCK, Lock
+from jaxquad.studies.spec import load_spec, parse_spec
+from jaxquad.studies.store import LOCK, Lock
+from jaxquad.studies.sweep import run_sweep
 
 # the sweep tests' 12-variant study (3 parts of chunk 5), on a horizon of 50 steps
 SPEC = SMALL.replace("T = 0.3", "T = 0.05")
@@ -32,18 +32,26 @@ def spec(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def reference(spec, tmp_path_factory):
-    return run_sweep(spec, out=str(tmp_path_factory.mktemp("ref") / "o"), devices=1,
-                     progress=False, report=False)
+    return run_sweep(
+        spec, out=str(tmp_path_factory.mktemp("ref") / "o"), devices=1, progress=False, report=False
+    )
 
 
 def _run(spec, out, **kw):
-    return run_sweep(spec, out=str(out), devices=kw.pop("devices", 1), progress=False,
-                     report=kw.pop("report", False), **kw)
+    return run_sweep(
+        spec,
+        out=str(out),
+        devices=kw.pop("devices", 1),
+        progress=False,
+        report=kw.pop("report", False),
+        **kw,
+    )
 
 
 def _same(a, b):
-    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True),
-                                  check_exact=True)
+    pd.testing.assert_frame_equal(
+        a.reset_index(drop=True), b.reset_index(drop=True), check_exact=True
+    )
 
 
 def _digest(path):
@@ -79,7 +87,9 @@ def _unchanged(files):
         assert os.path.exists(path) and _digest(path) == digest, path
 
 
-def test_resume_after_stop_equals_an_uninterrupted_run_and_cleans_temporaries(spec, reference, tmp_path):
+def test_resume_after_stop_equals_an_uninterrupted_run_and_cleans_temporaries(
+    spec, reference, tmp_path
+):
     out = tmp_path / "o"
     parts = _stopped(spec, out)
     for name in ("part-00001.parquet.tmp-99999", "part-00002.json.tmp-12"):
@@ -113,7 +123,7 @@ def test_damaged_parts_are_run_again_on_resume(spec, reference, tmp_path, capsys
         a, b = p0.read_bytes(), p1.read_bytes()
         p0.write_bytes(b)
         p1.write_bytes(a)
-    else:                               # a part and its record copied over another
+    else:  # a part and its record copied over another
         shutil.copy(p1, p0)
         shutil.copy(p1.with_suffix(".json"), p0.with_suffix(".json"))
     _same(_run(spec, out, resume=True), reference)
@@ -132,7 +142,11 @@ def test_deleted_manifest_of_a_finished_run_is_refused_without_deleting(spec, tm
     out = tmp_path / "o"
     _run(spec, out)
     os.remove(os.path.join(out, "manifest.json"))
-    before = {n: _digest(os.path.join(out, n)) for n in os.listdir(out) if os.path.isfile(os.path.join(out, n))}
+    before = {
+        n: _digest(os.path.join(out, n))
+        for n in os.listdir(out)
+        if os.path.isfile(os.path.join(out, n))
+    }
     with pytest.raises(ConfigError) as exc:
         _run(spec, out, resume=True)
     assert "results.parquet exists and jaxquad cannot verify" in _one_line(exc)
@@ -158,22 +172,23 @@ def test_user_files_survive_force_runs_and_kills(spec, reference, tmp_path):
     out = tmp_path / "o"
     files = _user_files(out)
     with pytest.raises(ConfigError, match="is not a jaxquad sweep folder"):
-        _run(spec, out)                                  # without --force: refused
-    assert _run(spec, out, force=True, stop_after=0) is None    # killed before its first part
-    _same(_run(spec, out), reference)                    # rerun without flags
+        _run(spec, out)  # without --force: refused
+    assert _run(spec, out, force=True, stop_after=0) is None  # killed before its first part
+    _same(_run(spec, out), reference)  # rerun without flags
     _unchanged(files)
     other = parse_spec({**_raw(), "seed": 6}, "other.toml")
-    _run(other, out, force=True, report=True)            # --force onto another spec
+    _run(other, out, force=True, report=True)  # --force onto another spec
     _unchanged(files)
     manifest = json.loads(Path(out, "manifest.json").read_text())
     assert manifest["spec"] == "other" and "summary.md" in manifest["files"]
-    _same(_run(spec, out, force=True), reference)        # and back: old report files removed
+    _same(_run(spec, out, force=True), reference)  # and back: old report files removed
     assert not os.path.exists(os.path.join(out, "summary.md"))
     _unchanged(files)
 
 
 def _raw():
     import tomllib
+
     return tomllib.loads(textwrap.dedent(SPEC))
 
 
@@ -198,14 +213,14 @@ def test_a_changed_report_file_is_refused_not_deleted(spec, tmp_path):
         _run(parse_spec({**_raw(), "seed": 6}, "other.toml"), out, force=True)
     assert "was changed since jaxquad wrote it" in _one_line(exc)
     _unchanged({summary: _digest(summary)})
-    assert os.path.exists(os.path.join(out, "results.parquet"))   # nothing deleted
+    assert os.path.exists(os.path.join(out, "results.parquet"))  # nothing deleted
 
 
 def test_a_second_run_into_a_locked_out_is_refused(spec, tmp_path):
     out = tmp_path / "o"
     os.makedirs(out)
     holder = Lock(str(out))
-    holder.acquire()                       # another run holds OUT
+    holder.acquire()  # another run holds OUT
     try:
         with pytest.raises(ConfigError) as exc:
             _run(spec, out, force=True)
@@ -222,9 +237,10 @@ def test_file_system_errors_are_one_line_and_leave_no_temporaries(spec, tmp_path
 
     def failing(self, path, *a, **kw):
         if "part-00001" in str(path):
-            real(self, path, *a, **kw)     # half written, then the disk is full
+            real(self, path, *a, **kw)  # half written, then the disk is full
             raise OSError(err, os.strerror(err))
         return real(self, path, *a, **kw)
+
     monkeypatch.setattr(pd.DataFrame, "to_parquet", failing)
     with pytest.raises(ConfigError) as exc:
         _run(spec, out)
@@ -237,13 +253,14 @@ def test_file_system_errors_are_one_line_and_leave_no_temporaries(spec, tmp_path
 def test_spec_names_are_plain_file_names(name):
     raw = {**_raw(), "name": name}
     if name == "":
-        raw["name"] = 5                    # not a string at all
+        raw["name"] = 5  # not a string at all
     with pytest.raises(ConfigError, match="name: value .* is not a plain file name"):
         parse_spec(raw, "s.toml")
 
 
 def test_seeds_jax_would_truncate_are_refused():
     from jaxquad import Params, simulate
+
     with pytest.raises(ConfigError, match="seed: value 4294967296 is out of range"):
         parse_spec({**_raw(), "seed": 2**32}, "s.toml")
     with pytest.raises(ConfigError, match="seed"):

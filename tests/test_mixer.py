@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from jaxquad.mixer import forces_from_inputs, motor_lag, realised_input, rotor_commands
-from jaxquad.params import Model, Plant
-from jaxquad.state import Channels, Rotors
+from jaxquad.physics.mixer import forces_from_inputs, motor_lag, realised_input, rotor_commands
+from jaxquad.physics.params import Model, Plant
+from jaxquad.physics.state import Channels, Rotors
 
 
 def test_round_trip_inputs_to_speeds_to_inputs():
@@ -28,7 +28,7 @@ def test_speed_limit_and_negative_force_are_clipped():
     v = Model()
     w = rotor_commands(Channels(400.0, 30.0, 0.0, 0.0), v, 600.0)
     assert max(w) == 600.0
-    w = rotor_commands(Channels(1.0, 3.0, 0.0, 0.0), v, np.inf)   # F2 < 0 requested
+    w = rotor_commands(Channels(1.0, 3.0, 0.0, 0.0), v, np.inf)  # F2 < 0 requested
     assert w.w2 == 0.0
     Wr = realised_input(Rotors(1.0, 2.0, 3.0, 5.0), Plant()).Wr
     assert Wr == 1.0 - 2.0 + 3.0 - 5.0

@@ -4,40 +4,79 @@ import numpy as np
 import pytest
 
 from jaxquad.errors import ConfigError
-from jaxquad.params import (Params, canonical_key, gains_from_mapping, get, leaf_paths,
-                            parse_assignments, validate, with_values)
-from jaxquad.closed_loop import simulate, simulate_batch
-from jaxquad.settings import Settings
+from jaxquad.physics.params import (
+    Params,
+    canonical_key,
+    gains_from_mapping,
+    get,
+    leaf_paths,
+    parse_assignments,
+    validate,
+    with_values,
+)
+from jaxquad.sim.closed_loop import simulate, simulate_batch
+from jaxquad.sim.settings import Settings
 
 
 def test_defaults_are_table_ii_and_table_i():
     p = Params()
-    assert (p.plant.m, p.plant.Ixx, p.plant.Izz, p.plant.k1, p.plant.k4) == (0.5, 0.005, 0.01, 0.3729, 5.56e-4)
-    assert p.model == p.plant.__class__.__bases__[0](**{k: getattr(p.plant, k) for k in leaf_paths(p.model)})
-    assert (p.gains.z.lam, p.gains.z.alpha, p.gains.phi.lam, p.gains.psi.alpha) == (60.0, 1.0, 15.0, 1.0)
+    assert (p.plant.m, p.plant.Ixx, p.plant.Izz, p.plant.k1, p.plant.k4) == (
+        0.5,
+        0.005,
+        0.01,
+        0.3729,
+        5.56e-4,
+    )
+    assert p.model == p.plant.__class__.__bases__[0](
+        **{k: getattr(p.plant, k) for k in leaf_paths(p.model)}
+    )
+    assert (p.gains.z.lam, p.gains.z.alpha, p.gains.phi.lam, p.gains.psi.alpha) == (
+        60.0,
+        1.0,
+        15.0,
+        1.0,
+    )
     assert p.gains.theta.c == 3.0 and p.plant.w_max == np.inf and p.plant.tau_motor == 0.0
 
 
 def test_dotted_keys_and_the_lambda_alias():
-    p = with_values(Params(), parse_assignments(["plant.m=0.6", "model.k1=0.3", "gains.z.lambda=40",
-                                                 "gains.phi.alpha=3", "gains.psi.c=2",
-                                                 "gains.z.u_max=20", "plant.w_max=600"]))
+    p = with_values(
+        Params(),
+        parse_assignments(
+            [
+                "plant.m=0.6",
+                "model.k1=0.3",
+                "gains.z.lambda=40",
+                "gains.phi.alpha=3",
+                "gains.psi.c=2",
+                "gains.z.u_max=20",
+                "plant.w_max=600",
+            ]
+        ),
+    )
     assert get(p, "plant.m") == 0.6 and p.model.k1 == 0.3 and p.gains.z.lam == 40
     assert p.gains.phi.alpha == 3 and p.gains.psi.c == 2 and p.gains.z.u_max == 20
-    assert p.plant.w_max == 600 and p.model.m == 0.5       # plant and model are separate
+    assert p.plant.w_max == 600 and p.model.m == 0.5  # plant and model are separate
     assert canonical_key("gains.theta.lambda") == "gains.theta.lam"
 
 
-@pytest.mark.parametrize("key,value,message", [
-    ("plant.m", -0.5, "plant.m: value -0.5 is out of range; allowed: > 0"),
-    ("model.Ixx", 0.0, "model.Ixx: value 0.0 is out of range; allowed: > 0"),
-    ("plant.k1", float("nan"), "plant.k1: value nan is out of range; allowed: >= 0, finite"),
-    ("gains.z.lam", -1.0, "gains.z.lam: value -1.0 is out of range; allowed: >= 0"),
-    ("gains.phi.alpha", -2.0, "gains.phi.alpha: value -2.0 is out of range; allowed: >= 0"),
-    ("gains.psi.c", 0.0, "gains.psi.c: value 0.0 is out of range; allowed: > 0"),
-    ("plant.w_max", -3.0, "plant.w_max: value -3.0 is out of range; allowed: > 0 (inf = no limit)"),
-    ("init.phi", float("inf"), "init.phi: value inf is out of range; allowed: finite"),
-])
+@pytest.mark.parametrize(
+    "key,value,message",
+    [
+        ("plant.m", -0.5, "plant.m: value -0.5 is out of range; allowed: > 0"),
+        ("model.Ixx", 0.0, "model.Ixx: value 0.0 is out of range; allowed: > 0"),
+        ("plant.k1", float("nan"), "plant.k1: value nan is out of range; allowed: >= 0, finite"),
+        ("gains.z.lam", -1.0, "gains.z.lam: value -1.0 is out of range; allowed: >= 0"),
+        ("gains.phi.alpha", -2.0, "gains.phi.alpha: value -2.0 is out of range; allowed: >= 0"),
+        ("gains.psi.c", 0.0, "gains.psi.c: value 0.0 is out of range; allowed: > 0"),
+        (
+            "plant.w_max",
+            -3.0,
+            "plant.w_max: value -3.0 is out of range; allowed: > 0 (inf = no limit)",
+        ),
+        ("init.phi", float("inf"), "init.phi: value inf is out of range; allowed: finite"),
+    ],
+)
 def test_bad_values_name_field_value_and_range(key, value, message):
     with pytest.raises(ConfigError) as err:
         simulate(with_values(Params(), {key: value}), Settings(T=0.01))
@@ -49,15 +88,27 @@ def test_bad_value_in_a_batch_names_the_variant():
         simulate_batch({"plant.m": np.array([0.5, 0.4, -0.1])}, settings=Settings(T=0.01))
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    (dict(T=1.0, dt=0.3), "settings.dt: value 0.3 does not divide T = 1.0; allowed: T/dt a whole number"),
-    (dict(T=1.0, dt=1e-3, dt_ctrl=1.5e-3), "settings.dt_ctrl: value 0.0015 is not a whole multiple "
-     "of dt = 0.001; allowed: dt_ctrl = k*dt, k = 1, 2, ..."),
-    (dict(dt=-1e-3), "settings.dt: value -0.001 is out of range; allowed: finite and > 0"),
-    (dict(law="pid"), "settings.law: unknown value 'pid'; allowed: equivalent, paper"),
-    (dict(reference="circle"), "settings.reference: unknown value 'circle'; allowed: attitude, hover, step, "
-     "helix-literal, oblique-helix-literal, helix, oblique-helix, oblique-helix-v, waypoints"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (
+            dict(T=1.0, dt=0.3),
+            "settings.dt: value 0.3 does not divide T = 1.0; allowed: T/dt a whole number",
+        ),
+        (
+            dict(T=1.0, dt=1e-3, dt_ctrl=1.5e-3),
+            "settings.dt_ctrl: value 0.0015 is not a whole multiple "
+            "of dt = 0.001; allowed: dt_ctrl = k*dt, k = 1, 2, ...",
+        ),
+        (dict(dt=-1e-3), "settings.dt: value -0.001 is out of range; allowed: finite and > 0"),
+        (dict(law="pid"), "settings.law: unknown value 'pid'; allowed: equivalent, paper"),
+        (
+            dict(reference="circle"),
+            "settings.reference: unknown value 'circle'; allowed: attitude, hover, step, "
+            "helix-literal, oblique-helix-literal, helix, oblique-helix, oblique-helix-v, waypoints",
+        ),
+    ],
+)
 def test_bad_settings(kwargs, message):
     with pytest.raises(ConfigError) as err:
         Settings(**kwargs)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from jaxquad.params import Params, with_values
-from jaxquad.closed_loop import simulate, simulate_batch
-from jaxquad.settings import Settings
-from jaxquad.state import CHANNELS, as_array
+from jaxquad.physics.params import Params, with_values
+from jaxquad.physics.state import CHANNELS, as_array
+from jaxquad.sim.closed_loop import simulate, simulate_batch
+from jaxquad.sim.settings import Settings
 
 SHORT = Settings(T=1.0, dt=1e-3, x64=True)
 
@@ -17,9 +17,14 @@ def _flat(result):
 
 def _eight_variants():
     rng = np.random.default_rng(0)
-    return {"plant.m": rng.uniform(0.4, 0.6, 8), "plant.k1": rng.uniform(0.2, 0.5, 8),
-            "gains.z.lambda": rng.uniform(20, 80, 8), "gains.phi.alpha": rng.uniform(2, 8, 8),
-            "model.Izz": rng.uniform(0.008, 0.012, 8), "plant.w_max": rng.uniform(400, 900, 8)}
+    return {
+        "plant.m": rng.uniform(0.4, 0.6, 8),
+        "plant.k1": rng.uniform(0.2, 0.5, 8),
+        "gains.z.lambda": rng.uniform(20, 80, 8),
+        "gains.phi.alpha": rng.uniform(2, 8, 8),
+        "model.Izz": rng.uniform(0.008, 0.012, 8),
+        "plant.w_max": rng.uniform(400, 900, 8),
+    }
 
 
 def test_vmap_over_8_variants_equals_8_single_calls():
@@ -31,10 +36,11 @@ def test_vmap_over_8_variants_equals_8_single_calls():
     settings = Settings(T=1.0, dt=1e-3, x64=True, smooth=True)
     batch = _flat(simulate_batch(overrides, settings=settings))
     for i in range(8):
-        single = _flat(simulate(with_values(Params(), {k: v[i] for k, v in overrides.items()}),
-                                settings))
+        single = _flat(
+            simulate(with_values(Params(), {k: v[i] for k, v in overrides.items()}), settings)
+        )
         for key, value in single.items():
-            if key.endswith("final_error"):    # r - y ~ 1e-5: compare absolutely [m, rad]
+            if key.endswith("final_error"):  # r - y ~ 1e-5: compare absolutely [m, rad]
                 np.testing.assert_allclose(batch[key][i], value, rtol=0, atol=1e-12, err_msg=key)
             else:
                 np.testing.assert_allclose(batch[key][i], value, rtol=1e-12, atol=0, err_msg=key)
@@ -42,7 +48,7 @@ def test_vmap_over_8_variants_equals_8_single_calls():
 
 def test_a_variant_gives_bit_identical_results_wherever_it_sits_in_the_batch():
     overrides = _eight_variants()
-    settings = Settings(T=1.0, dt=1e-3, x64=True)          # the true, discontinuous law
+    settings = Settings(T=1.0, dt=1e-3, x64=True)  # the true, discontinuous law
     base = _flat(simulate_batch(overrides, settings=settings))
     perm = np.array([3, 0, 7, 1, 6, 2, 5, 4])
     permuted = _flat(simulate_batch({k: v[perm] for k, v in overrides.items()}, settings=settings))
@@ -52,9 +58,9 @@ def test_a_variant_gives_bit_identical_results_wherever_it_sits_in_the_batch():
 
 def test_a_batch_run_in_chunks_equals_the_batch_in_one_call():
     overrides = _eight_variants()
-    settings = Settings(T=0.3, dt=1e-3, x64=True)          # the true law: bit for bit
+    settings = Settings(T=0.3, dt=1e-3, x64=True)  # the true law: bit for bit
     whole = _flat(simulate_batch(overrides, settings=settings))
-    chunked = _flat(simulate_batch(overrides, settings=settings, chunk=3))   # 3 + 3 + 2 (padded)
+    chunked = _flat(simulate_batch(overrides, settings=settings, chunk=3))  # 3 + 3 + 2 (padded)
     assert set(chunked) == set(whole)
     for key in whole:
         np.testing.assert_array_equal(chunked[key], whole[key], err_msg=key)
@@ -70,7 +76,7 @@ def test_paper_law_altitude_row_of_table_iii():
 
 
 def test_diverging_variant_is_flagged_and_leaves_neighbours_untouched():
-    alphas = np.array([5.0, 1e6, 4.0])       # the middle one drives phi past pi/2
+    alphas = np.array([5.0, 1e6, 4.0])  # the middle one drives phi past pi/2
     settings = Settings(T=2.0, x64=True)
     batch = simulate_batch({"gains.phi.alpha": alphas}, settings=settings)
     assert list(np.asarray(batch.diverged)) == [False, True, False]
@@ -108,8 +114,9 @@ def test_online_indices_equal_the_same_sums_over_the_recorded_trajectory():
         np.testing.assert_allclose(float(m.MSE), np.sum(e**2) * dt / settings.T, rtol=1e-10)
         np.testing.assert_allclose(float(m.effort), np.sum(u**2) * dt, rtol=1e-10)
         np.testing.assert_allclose(float(m.peak_u), np.max(np.abs(u)), rtol=1e-12)
-        np.testing.assert_allclose(float(m.chattering), np.sum(np.abs(np.diff(u))) / settings.T,
-                                   rtol=1e-10)
+        np.testing.assert_allclose(
+            float(m.chattering), np.sum(np.abs(np.diff(u))) / settings.T, rtol=1e-10
+        )
     w = as_array(traj.w)
     np.testing.assert_allclose(float(result.peak_rpm), w.max() * 60 / (2 * np.pi), rtol=1e-12)
 
@@ -145,14 +152,16 @@ def test_simulate_batch_refuses_an_empty_batch_and_a_mismatched_variant_index():
     with pytest.raises(ValueError, match="N >= 1"):
         simulate_batch({"plant.m": np.array([])}, settings=Settings(T=0.01))
     with pytest.raises(ValueError, match="variant_index"):
-        simulate_batch({"plant.m": np.array([0.5, 0.6])}, settings=Settings(T=0.01),
-                       variant_index=np.arange(3))
+        simulate_batch(
+            {"plant.m": np.array([0.5, 0.6])}, settings=Settings(T=0.01), variant_index=np.arange(3)
+        )
 
 
 def test_nonfinite_variant_keeps_its_last_finite_sums_and_state():
     # float32, alpha = 1e30 on phi: the second plant step overflows to inf/NaN. The variant
     # is data: every value finite, the sums and state those of the last finite sample.
-    from jaxquad.failure import label
+    from jaxquad.sim.failure import label
+
     settings = Settings(T=0.5)
     alphas = np.array([5.0, 1e30, 4.0])
     batch = simulate_batch({"gains.phi.alpha": alphas}, settings=settings)
@@ -164,13 +173,16 @@ def test_nonfinite_variant_keeps_its_last_finite_sums_and_state():
     assert np.all(np.isfinite(as_array(batch.final_state)))
     # independent: the same vehicle flown only up to the last finite sample, no failure
     t_div = float(batch.t_diverged[1])
-    short = simulate(with_values(Params(), {"gains.phi.alpha": 1e30}),
-                     Settings(T=(round(t_div / settings.dt) - 1) * settings.dt))
+    short = simulate(
+        with_values(Params(), {"gains.phi.alpha": 1e30}),
+        Settings(T=(round(t_div / settings.dt) - 1) * settings.dt),
+    )
     assert not bool(short.diverged)
     for ch in CHANNELS:
         for name in ("ISE", "IAE", "ITSE", "ITAE", "effort", "peak_u"):
-            assert float(getattr(getattr(batch.metrics, ch), name)[1]) == \
-                float(getattr(getattr(short.metrics, ch), name)), (ch, name)
+            assert float(getattr(getattr(batch.metrics, ch), name)[1]) == float(
+                getattr(getattr(short.metrics, ch), name)
+            ), (ch, name)
     np.testing.assert_array_equal(as_array(batch.final_state)[1], as_array(short.final_state))
     tame = _flat(simulate_batch({"gains.phi.alpha": np.array([5.0, 5.5, 4.0])}, settings=settings))
     for key in cols:

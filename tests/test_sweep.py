@@ -13,11 +13,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from jaxquad.engine import run_sweep
 from jaxquad.errors import ConfigError
-from jaxquad.sampling import variant_table
-from jaxquad.spec import load_spec, parse_spec
-from jaxquad.sweep_report import wilson_interval
+from jaxquad.reports.sweep import wilson_interval
+from jaxquad.studies.sampling import variant_table
+from jaxquad.studies.spec import load_spec, parse_spec
+from jaxquad.studies.sweep import run_sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -47,27 +47,49 @@ def _parts(out) -> list[str]:
 
 
 def _same(a: pd.DataFrame, b: pd.DataFrame):
-    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True),
-                                  check_exact=True)
+    pd.testing.assert_frame_equal(
+        a.reset_index(drop=True), b.reset_index(drop=True), check_exact=True
+    )
 
 
-@pytest.mark.parametrize("text,message", [
-    ('T = 1.0\nsteps = 3\n[grid]\n"plant.m" = [0.5]', "spec.toml: steps: unknown key"),
-    ('[grid]\n"plant.mass" = [0.5]', "spec.toml: [grid] plant.mass: unknown key 'mass'"),
-    ('[grid]\n"plant.m" = { linspace = [0.4, 0.6, 0] }', "spec.toml: [grid] plant.m: empty range"),
-    ('[grid]\n"plant.m" = []', "spec.toml: [grid] plant.m: empty range"),
-    ('[grid]\n"plant.m" = [0.5, -0.1]', "spec.toml: [grid] plant.m: value -0.1 (variant 1) is out of range"),
-    ('[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.m" = { dist = "normal", mean = 0.5, std = 0.1 }',
-     "spec.toml: [montecarlo.fields] plant.m: normal can produce values in [-inf, inf], outside the allowed range (> 0)"),
-    ('[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.m" = { dist = "uniform", low = 1.3, high = 0.7, relative = true }',
-     "spec.toml: [montecarlo.fields] plant.m: empty range"),
-    ('[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.k1" = { dist = "uniform", low = -0.5, high = 1.0 }',
-     "spec.toml: [montecarlo.fields] plant.k1: uniform can produce values in [-0.5, 1]"),
-    ('law = "pid"\n[grid]\n"plant.m" = [0.5]', "spec.toml: law: unknown value 'pid'"),
-    ('[fixed]\n"gains.z.alpha" = -1\n[grid]\n"plant.m" = [0.5]', "spec.toml: [fixed] gains.z.alpha: value -1.0 is out of range"),
-    ('T = 1.0', "spec.toml: [grid]: nothing varies"),
-    ('stability_box = { tilt = 0.3 }\n[grid]\n"plant.m" = [0.5]', "spec.toml: stability_box tilt: unknown key"),
-])
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ('T = 1.0\nsteps = 3\n[grid]\n"plant.m" = [0.5]', "spec.toml: steps: unknown key"),
+        ('[grid]\n"plant.mass" = [0.5]', "spec.toml: [grid] plant.mass: unknown key 'mass'"),
+        (
+            '[grid]\n"plant.m" = { linspace = [0.4, 0.6, 0] }',
+            "spec.toml: [grid] plant.m: empty range",
+        ),
+        ('[grid]\n"plant.m" = []', "spec.toml: [grid] plant.m: empty range"),
+        (
+            '[grid]\n"plant.m" = [0.5, -0.1]',
+            "spec.toml: [grid] plant.m: value -0.1 (variant 1) is out of range",
+        ),
+        (
+            '[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.m" = { dist = "normal", mean = 0.5, std = 0.1 }',
+            "spec.toml: [montecarlo.fields] plant.m: normal can produce values in [-inf, inf], outside the allowed range (> 0)",
+        ),
+        (
+            '[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.m" = { dist = "uniform", low = 1.3, high = 0.7, relative = true }',
+            "spec.toml: [montecarlo.fields] plant.m: empty range",
+        ),
+        (
+            '[montecarlo]\nsamples = 4\n[montecarlo.fields]\n"plant.k1" = { dist = "uniform", low = -0.5, high = 1.0 }',
+            "spec.toml: [montecarlo.fields] plant.k1: uniform can produce values in [-0.5, 1]",
+        ),
+        ('law = "pid"\n[grid]\n"plant.m" = [0.5]', "spec.toml: law: unknown value 'pid'"),
+        (
+            '[fixed]\n"gains.z.alpha" = -1\n[grid]\n"plant.m" = [0.5]',
+            "spec.toml: [fixed] gains.z.alpha: value -1.0 is out of range",
+        ),
+        ("T = 1.0", "spec.toml: [grid]: nothing varies"),
+        (
+            'stability_box = { tilt = 0.3 }\n[grid]\n"plant.m" = [0.5]',
+            "spec.toml: stability_box tilt: unknown key",
+        ),
+    ],
+)
 def test_bad_specs_are_refused_naming_the_key(tmp_path, text, message):
     with pytest.raises(ConfigError) as err:
         load_spec(_write(tmp_path, text))
@@ -88,8 +110,15 @@ def test_variant_table_grid_times_monte_carlo(tmp_path):
 
 @pytest.mark.parametrize("sampler", ["random", "sobol", "lhs"])
 def test_samplers_cover_the_range(sampler):
-    spec = parse_spec({"montecarlo": {"samples": 256, "sampler": sampler, "fields": {
-        "plant.m": {"dist": "uniform", "low": 0.4, "high": 0.6}}}})
+    spec = parse_spec(
+        {
+            "montecarlo": {
+                "samples": 256,
+                "sampler": sampler,
+                "fields": {"plant.m": {"dist": "uniform", "low": 0.4, "high": 0.6}},
+            }
+        }
+    )
     m = variant_table(spec)["plant.m"].to_numpy()
     assert m.min() >= 0.4 and m.max() <= 0.6
     # a stratified sampler puts exactly 1/8 of the points in each eighth
@@ -100,10 +129,29 @@ def test_samplers_cover_the_range(sampler):
 
 
 def test_truncnormal_and_relative_lognormal_stay_in_support():
-    spec = parse_spec({"montecarlo": {"samples": 500, "fields": {
-        "plant.k1": {"dist": "truncnormal", "mean": 1.0, "std": 0.5, "low": 0.5, "high": 1.2,
-                     "relative": True},
-        "plant.Ixx": {"dist": "lognormal", "median": 1.0, "sigma": 0.2, "relative": True}}}})
+    spec = parse_spec(
+        {
+            "montecarlo": {
+                "samples": 500,
+                "fields": {
+                    "plant.k1": {
+                        "dist": "truncnormal",
+                        "mean": 1.0,
+                        "std": 0.5,
+                        "low": 0.5,
+                        "high": 1.2,
+                        "relative": True,
+                    },
+                    "plant.Ixx": {
+                        "dist": "lognormal",
+                        "median": 1.0,
+                        "sigma": 0.2,
+                        "relative": True,
+                    },
+                },
+            }
+        }
+    )
     t = variant_table(spec)
     assert t["plant.k1"].between(0.5 * 0.3729, 1.2 * 0.3729).all()
     assert (t["plant.Ixx"] > 0).all() and abs(np.median(t["plant.Ixx"]) / 0.005 - 1) < 0.05
@@ -113,17 +161,29 @@ def test_chunked_sweep_has_one_row_per_variant_and_is_reproducible(tmp_path):
     spec = load_spec(_write(tmp_path, SMALL))
     a = run_sweep(spec, out=str(tmp_path / "a"), devices=1, progress=False)
     assert len(a) == 12 and list(a["variant"]) == list(range(12))
-    assert {"plant.m", "gains.phi.lambda", "z.ISE", "phi.IAE", "peak_rpm", "diverged",
-            "t_diverged", "variant", "seed"} <= set(a.columns)
-    assert len(_parts(tmp_path / "a")) == 3          # 12 variants, chunk 5
+    assert {
+        "plant.m",
+        "gains.phi.lambda",
+        "z.ISE",
+        "phi.IAE",
+        "peak_rpm",
+        "diverged",
+        "t_diverged",
+        "variant",
+        "seed",
+    } <= set(a.columns)
+    assert len(_parts(tmp_path / "a")) == 3  # 12 variants, chunk 5
     b = run_sweep(spec, out=str(tmp_path / "b"), devices=1, progress=False, report=False)
     _same(a, b)
     _same(a, pd.read_parquet(tmp_path / "a" / "results.parquet"))
-    assert (tmp_path / "a" / "summary.md").exists() and (tmp_path / "a" / "heatmap_z_ISE.png").exists()
+    assert (tmp_path / "a" / "summary.md").exists() and (
+        tmp_path / "a" / "heatmap_z_ISE.png"
+    ).exists()
 
 
 def test_sharded_over_4_devices_equals_unsharded(tmp_path):
     import jax
+
     assert len(jax.devices()) == 4
     spec = load_spec(_write(tmp_path, SMALL.replace("chunk = 5", "chunk = 8")))
     one = run_sweep(spec, out=str(tmp_path / "one"), devices=1, progress=False, report=False)
@@ -156,35 +216,47 @@ def test_resume_after_stopping_equals_an_uninterrupted_run(tmp_path):
 
 def _cli(*args, **kw):
     env = dict(os.environ, PYTHONPATH=ROOT, XLA_FLAGS="")
-    return subprocess.Popen([sys.executable, "-m", "jaxquad.cli", "sweep", *args, "--no-progress"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "jaxquad.cli", "sweep", *args, "--no-progress"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(tmp_path):
-    spec = _write(tmp_path, """
+    spec = _write(
+        tmp_path,
+        """
         T = 10.0
         dt = 1e-3
         chunk = 4
         [grid]
         "gains.z.lambda" = { linspace = [20.0, 80.0, 10] }
         "gains.z.alpha" = [1.0, 4.0, 9.0, 16.0]
-        """)
+        """,
+    )
     out = str(tmp_path / "killed")
     proc = _cli(spec, "--out", out)
     parts = os.path.join(out, "parts")
     deadline = time.time() + 120
-    while time.time() < deadline and not (os.path.isdir(parts) and any(
-            p.endswith(".parquet") for p in os.listdir(parts))):
+    while time.time() < deadline and not (
+        os.path.isdir(parts) and any(p.endswith(".parquet") for p in os.listdir(parts))
+    ):
         time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = [p for p in os.listdir(parts) if p.endswith(".parquet")]
-    assert 1 <= len(done) < 10, done                 # killed in the middle
+    assert 1 <= len(done) < 10, done  # killed in the middle
     assert _cli(spec, "--out", out, "--resume").wait() == 0
     full = str(tmp_path / "full")
     assert _cli(spec, "--out", full).wait() == 0
-    _same(pd.read_parquet(os.path.join(out, "results.parquet")),
-          pd.read_parquet(os.path.join(full, "results.parquet")))
+    _same(
+        pd.read_parquet(os.path.join(out, "results.parquet")),
+        pd.read_parquet(os.path.join(full, "results.parquet")),
+    )
 
 
 def _free_port():
@@ -199,47 +271,72 @@ def test_two_processes_on_localhost_produce_the_same_table_as_one(tmp_path):
     assert _cli(spec, "--out", one).wait() == 0
     two = str(tmp_path / "two")
     coord = f"127.0.0.1:{_free_port()}"
-    procs = [_cli(spec, "--out", two, "--coordinator", coord, "--num-processes", "2",
-                  "--process-id", str(i)) for i in range(2)]
+    procs = [
+        _cli(
+            spec,
+            "--out",
+            two,
+            "--coordinator",
+            coord,
+            "--num-processes",
+            "2",
+            "--process-id",
+            str(i),
+        )
+        for i in range(2)
+    ]
     codes = [p.wait(timeout=300) for p in procs]
     assert codes == [0, 0], [p.stderr.read() for p in procs]
-    _same(pd.read_parquet(os.path.join(one, "results.parquet")),
-          pd.read_parquet(os.path.join(two, "results.parquet")))
+    _same(
+        pd.read_parquet(os.path.join(one, "results.parquet")),
+        pd.read_parquet(os.path.join(two, "results.parquet")),
+    )
 
 
 def test_wilson_interval_closed_form():
     lo, hi = wilson_interval(0, 100)
-    assert lo == 0.0 and abs(hi - 3.84 / 103.84) < 1e-3      # z^2/(n+z^2)
+    assert lo == 0.0 and abs(hi - 3.84 / 103.84) < 1e-3  # z^2/(n+z^2)
     lo, hi = wilson_interval(50, 100)
     assert abs((lo + hi) / 2 - 0.5) < 1e-12 and abs(hi - 0.5970) < 1e-3
 
 
 def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(tmp_path):
-    from jaxquad.params import Params, with_values
-    from jaxquad.closed_loop import simulate
-    from jaxquad.settings import Settings
-    spec = load_spec(_write(tmp_path, """
+    from jaxquad.physics.params import Params, with_values
+    from jaxquad.sim.closed_loop import simulate
+    from jaxquad.sim.settings import Settings
+
+    spec = load_spec(
+        _write(
+            tmp_path,
+            """
         T = 0.2
         dt = 1e-3
         chunk = 4
         [grid]
         "plant.m" = [0.45, 0.55]
         "settings.dt_ctrl" = [1e-3, 2e-3]
-        """))
+        """,
+        )
+    )
     df = run_sweep(spec, out=str(tmp_path / "dtc"), devices=1, progress=False, report=False)
     assert list(df["variant"]) == [0, 1, 2, 3]
     for _, row in df.iterrows():
-        single = simulate(with_values(Params(), {"plant.m": row["plant.m"]}),
-                          Settings(T=0.2, dt=1e-3, dt_ctrl=row["settings.dt_ctrl"]))
+        single = simulate(
+            with_values(Params(), {"plant.m": row["plant.m"]}),
+            Settings(T=0.2, dt=1e-3, dt_ctrl=row["settings.dt_ctrl"]),
+        )
         assert float(single.metrics.z.ISE) == pytest.approx(row["z.ISE"], rel=1e-5)
-    assert df.loc[0, "z.ISE"] != df.loc[1, "z.ISE"]     # same mass, other sample time
+    assert df.loc[0, "z.ISE"] != df.loc[1, "z.ISE"]  # same mass, other sample time
     with pytest.raises(ConfigError, match="not a whole multiple"):
         load_spec(_write(tmp_path, '[grid]\n"settings.dt_ctrl" = [1.5e-3]', "bad.toml"))
 
 
 def test_sobol_indices_find_the_only_parameter_that_matters(tmp_path):
     # Hover at 1 m, level: rotational drag k4 never acts (dphi = 0), the mass does.
-    spec = load_spec(_write(tmp_path, """
+    spec = load_spec(
+        _write(
+            tmp_path,
+            """
         reference = "hover"
         law = "equivalent"
         T = 1.0
@@ -255,23 +352,32 @@ def test_sobol_indices_find_the_only_parameter_that_matters(tmp_path):
         [report]
         index = "z.ISE"
         axes = ["plant.m", "plant.k4"]
-        """))
+        """,
+        )
+    )
     out = str(tmp_path / "sob")
     df = run_sweep(spec, out=out, devices=1, progress=False)
     assert len(df) == 64 * 4
-    from jaxquad.sweep_report import sobol_table
+    from jaxquad.reports.sweep import sobol_table
+
     sob = sobol_table(df, spec, ["z.ISE"]).set_index("field")
     assert sob.loc["plant.m", "total"] > 0.9
-    assert abs(sob.loc["plant.k4", "total"]) < 1e-6 and abs(sob.loc["plant.k4", "first_order"]) < 1e-6
+    assert (
+        abs(sob.loc["plant.k4", "total"]) < 1e-6 and abs(sob.loc["plant.k4", "first_order"]) < 1e-6
+    )
     assert "Sobol" in open(os.path.join(out, "summary.md")).read()
-    from jaxquad.sweep_report import first_order_given_data
+    from jaxquad.reports.sweep import first_order_given_data
+
     given = first_order_given_data(df, spec, ["z.ISE"]).set_index("field")
     assert given.loc["plant.m", "first_order"] > 0.8
-    assert given.loc["plant.k4", "first_order"] < 0.2        # bias ~ bins / n = 20 / 256
+    assert given.loc["plant.k4", "first_order"] < 0.2  # bias ~ bins / n = 20 / 256
 
 
 def test_stability_columns_in_a_sweep_table(tmp_path):
-    spec = load_spec(_write(tmp_path, """
+    spec = load_spec(
+        _write(
+            tmp_path,
+            """
         T = 0.5
         dt = 1e-3
         stability = true
@@ -280,14 +386,16 @@ def test_stability_columns_in_a_sweep_table(tmp_path):
         [grid]
         "plant.m" = [0.5, 0.6]
         "gains.phi.alpha" = [5.0, 50.0]
-        """))
+        """,
+        )
+    )
     df = run_sweep(spec, out=str(tmp_path / "st"), devices=1, progress=False, report=False)
     for ch in ("z", "phi", "theta", "psi"):
         for col in ("cond_holds", "C", "K_m", "K_M", "q", "U_M", "lambda_margin", "alpha_margin"):
-            assert f"{ch}.{col}" in df.columns                  # a posteriori
-            assert f"{ch}.apriori.{col}" in df.columns          # a priori (jaxquad.bounds)
+            assert f"{ch}.{col}" in df.columns  # a posteriori
+            assert f"{ch}.apriori.{col}" in df.columns  # a priori (jaxquad.stability.a_priori)
     nominal = df[df["plant.m"] == 0.5]
-    assert (nominal["z.C"] < 1e-4).all()                    # exact model: h_eff = 0 (float32)
+    assert (nominal["z.C"] < 1e-4).all()  # exact model: h_eff = 0 (float32)
     assert (df.loc[df["plant.m"] == 0.6, "z.K_m"] - 0.5 / 0.6).abs().max() < 1e-5
     # alpha enters the margin linearly: K_m alpha / C
     a = df[(df["plant.m"] == 0.6)].set_index("gains.phi.alpha")["phi.alpha_margin"]

@@ -1,17 +1,16 @@
 """Position references, the outer loop and the helices (issue 3)."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad.closed_loop import simulate, simulate_batch
-from jaxquad.outer_loop import forward, inversion
-from jaxquad.params import Params, with_values
-from jaxquad.settings import Settings
-from jaxquad.trajectory import with_derivatives
+from jaxquad.physics.params import Params, with_values
+from jaxquad.references.outer_loop import forward, inversion
+from jaxquad.references.paths import with_derivatives
+from jaxquad.sim.closed_loop import simulate, simulate_batch
+from jaxquad.sim.settings import Settings
 
-BOUND = 0.15   # [m]: stated bound on |p_ref - p| after the 3 s transient (measured 0.085)
+BOUND = 0.15  # [m]: stated bound on |p_ref - p| after the 3 s transient (measured 0.085)
 
 
 @pytest.mark.parametrize("kind", ["helix", "oblique-helix", "oblique-helix-v"])
@@ -19,8 +18,9 @@ def test_helices_are_tracked_within_the_stated_bound_after_the_transient(kind):
     r = simulate(Params(), Settings(reference=kind, T=8.0, x64=True, record_every=5))
     tr = r.trajectory
     t = np.asarray(tr.t)
-    err = np.sqrt(sum((np.asarray(a) - np.asarray(b)) ** 2
-                      for a, b in zip(tr.path, (tr.s.x, tr.s.y, tr.s.z))))
+    err = np.sqrt(
+        sum((np.asarray(a) - np.asarray(b)) ** 2 for a, b in zip(tr.path, (tr.s.x, tr.s.y, tr.s.z)))
+    )
     assert not bool(r.diverged) and not bool(r.tilt_limited)
     assert err[t > 3.0].max() < BOUND, err[t > 3.0].max()
 
@@ -37,17 +37,21 @@ def test_inversion_round_trip_returns_the_commanded_acceleration():
 
 def test_path_derivatives_come_from_autodiff():
     p, dp, ddp = with_derivatives("helix", jnp.asarray(0.7), Params().ref)
-    np.testing.assert_allclose([dp.x, dp.y, dp.z], [4 * np.cos(0.7), -5 * np.sin(0.7), 1.0], rtol=1e-12)
+    np.testing.assert_allclose(
+        [dp.x, dp.y, dp.z], [4 * np.cos(0.7), -5 * np.sin(0.7), 1.0], rtol=1e-12
+    )
     np.testing.assert_allclose([ddp.x, ddp.y], [-4 * np.sin(0.7), -5 * np.cos(0.7)], rtol=1e-12)
     ref = Params().ref
     for i, wp in enumerate((ref.wp0, ref.wp1, ref.wp2, ref.wp3)):
         p, dp, _ = with_derivatives("waypoints", jnp.asarray(i * ref.leg_T), ref)
-        np.testing.assert_allclose(list(p), list(wp), atol=1e-12)      # passes every waypoint
-        np.testing.assert_allclose(list(dp), [0, 0, 0], atol=1e-12)    # at rest there
+        np.testing.assert_allclose(list(p), list(wp), atol=1e-12)  # passes every waypoint
+        np.testing.assert_allclose(list(dp), [0, 0, 0], atol=1e-12)  # at rest there
 
 
 def test_a_path_that_needs_more_tilt_than_allowed_is_flagged():
-    steep = simulate(with_values(Params(), {"outer.tilt_max": 0.1}), Settings(reference="helix", T=3.0, x64=True))
+    steep = simulate(
+        with_values(Params(), {"outer.tilt_max": 0.1}), Settings(reference="helix", T=3.0, x64=True)
+    )
     assert bool(steep.tilt_limited) and float(steep.tilt_limited_time) > 1.0
     easy = simulate(Params(), Settings(reference="waypoints", T=3.0, x64=True))
     assert not bool(easy.tilt_limited) and float(easy.tilt_limited_time) == 0.0
@@ -70,26 +74,43 @@ def test_start_at_rest_and_json_has_position_metrics(capsys):
     import json
 
     from jaxquad.cli import main
-    assert main(["simulate", "--reference", "waypoints", "--start", "rest", "--T", "1", "--json"]) == 0
+
+    assert (
+        main(["simulate", "--reference", "waypoints", "--start", "rest", "--T", "1", "--json"]) == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert set(out["position_metrics"]) == {"x", "y"} and "tilt_limited" in out
 
 
 def test_yaw_along_the_path_follows_the_heading():
-    r = simulate(Params(), Settings(reference="waypoints", yaw="path", T=2.0, x64=True, record_every=10))
+    r = simulate(
+        Params(), Settings(reference="waypoints", yaw="path", T=2.0, x64=True, record_every=10)
+    )
     tr = r.trajectory
     t = np.asarray(tr.t)
-    i = np.argmin(np.abs(t - 1.5))                    # mid first leg: heading along +x
+    i = np.argmin(np.abs(t - 1.5))  # mid first leg: heading along +x
     assert abs(float(tr.r.psi[i])) < 1e-6 and abs(float(tr.s.psi[i])) < 0.05
 
 
 def test_tuning_objective_accepts_position_indices():
-    from jaxquad.tuning import parse_tune_spec
-    spec = parse_tune_spec({"reference": "helix", "T": 0.2, "tune": {"channels": ["phi"]},
-                            "objective": {"x": {"IAE": 1.0}, "phi": {"ITAE": 1.0}},
-                            "montecarlo": {"samples": 2, "fields": {"plant.m": {
-                                "dist": "uniform", "low": 0.9, "high": 1.1, "relative": True}}}})
-    from jaxquad.tuning import draw_plants, evaluate, initial_log_gains
+    from jaxquad.studies.tuning import parse_tune_spec
+
+    spec = parse_tune_spec(
+        {
+            "reference": "helix",
+            "T": 0.2,
+            "tune": {"channels": ["phi"]},
+            "objective": {"x": {"IAE": 1.0}, "phi": {"ITAE": 1.0}},
+            "montecarlo": {
+                "samples": 2,
+                "fields": {
+                    "plant.m": {"dist": "uniform", "low": 0.9, "high": 1.1, "relative": True}
+                },
+            },
+        }
+    )
+    from jaxquad.studies.tuning import draw_plants, evaluate, initial_log_gains
+
     v = evaluate(spec, np.exp(initial_log_gains(spec))[None], draw_plants(spec, 2, 0))
     assert np.isfinite(v).all() and v[0] > 0
 
@@ -99,22 +120,27 @@ def test_stability_columns_work_on_position_references():
     # enter dh through forward-mode AD of the outer loop
     r = simulate(Params(), Settings(reference="helix", T=2.0, x64=True, stability=True))
     cols = r.stability_columns(Params().gains)
-    assert cols["z.C"] < 1e-6                   # exact model: h_eff of z vanishes
+    assert cols["z.C"] < 1e-6  # exact model: h_eff of z vanishes
     assert np.isfinite(cols["phi.C"]) and cols["phi.C"] > 0
     assert set(cols) >= {"phi.cond_holds", "phi.lambda_margin", "psi.alpha_margin"}
 
 
 def test_path_yaw_never_jumps_by_two_pi_on_the_helix():
-    r = simulate(Params(), Settings(reference="helix", yaw="path", T=10.0, x64=True, record_every=10))
+    r = simulate(
+        Params(), Settings(reference="helix", yaw="path", T=10.0, x64=True, record_every=10)
+    )
     psi_ref = np.asarray(r.trajectory.r.psi)
-    assert np.max(np.abs(np.diff(psi_ref))) < 0.5           # 10 ms apart: no 2 pi wrap
+    assert np.max(np.abs(np.diff(psi_ref))) < 0.5  # 10 ms apart: no 2 pi wrap
     assert float(r.metrics.psi.ISE) < 0.05 and not bool(r.diverged)
 
 
 def test_a_sweep_on_a_position_reference_reports_position_error_failures(tmp_path):
-    from jaxquad.engine import run_sweep
-    from jaxquad.spec import parse_spec
-    spec = parse_spec({"reference": "helix", "T": 10.0, "chunk": 2,
-                       "grid": {"plant.w_max": [50.0, 1e4]}}, str(tmp_path / "s.toml"))
+    from jaxquad.studies.spec import parse_spec
+    from jaxquad.studies.sweep import run_sweep
+
+    spec = parse_spec(
+        {"reference": "helix", "T": 10.0, "chunk": 2, "grid": {"plant.w_max": [50.0, 1e4]}},
+        str(tmp_path / "s.toml"),
+    )
     df = run_sweep(spec, out=str(tmp_path / "o"), devices=1, progress=False, report=False)
     assert list(df["reason"]) == ["position-error", "none"]

@@ -10,20 +10,41 @@ import optax
 import pytest
 
 from jaxquad.errors import ConfigError
-from jaxquad.tuning import (draw_plants, evaluate, initial_log_gains, make_objective,
-                            parse_tune_spec, tune)
+from jaxquad.studies.tuning import (
+    draw_plants,
+    evaluate,
+    initial_log_gains,
+    make_objective,
+    parse_tune_spec,
+    tune,
+)
 
 
 def _spec(**over):
-    raw = {"law": "equivalent", "reference": "attitude", "T": 0.3, "dt": 1e-3, "x64": True,
-           "seed": 3,
-           "tune": {"channels": ["z", "phi"], "gains": ["lambda", "alpha"], "steps": 6,
-                    "learning_rate": 0.2, "statistic": "mean", "eps_start": 0.05, "eps_end": 0.01,
-                    "patience": 6},
-           "objective": {"z": {"ITAE": 1.0, "ISE": 1.0}, "phi": {"ITAE": 10.0}},
-           "montecarlo": {"samples": 3, "fields": {
-               "plant.m": {"dist": "uniform", "low": 0.8, "high": 1.2, "relative": True}}},
-           "heldout": {"samples": 4, "seed": 9}}
+    raw = {
+        "law": "equivalent",
+        "reference": "attitude",
+        "T": 0.3,
+        "dt": 1e-3,
+        "x64": True,
+        "seed": 3,
+        "tune": {
+            "channels": ["z", "phi"],
+            "gains": ["lambda", "alpha"],
+            "steps": 6,
+            "learning_rate": 0.2,
+            "statistic": "mean",
+            "eps_start": 0.05,
+            "eps_end": 0.01,
+            "patience": 6,
+        },
+        "objective": {"z": {"ITAE": 1.0, "ISE": 1.0}, "phi": {"ITAE": 10.0}},
+        "montecarlo": {
+            "samples": 3,
+            "fields": {"plant.m": {"dist": "uniform", "low": 0.8, "high": 1.2, "relative": True}},
+        },
+        "heldout": {"samples": 4, "seed": 9},
+    }
     for k, v in over.items():
         raw[k] = v
     return parse_tune_spec(raw)
@@ -58,7 +79,9 @@ def test_vmap_of_the_gradient_over_plants_equals_per_plant_gradients():
     def per_plant(th, m):
         return f(th, {"plant.m": m[None]}, eps)
 
-    batched = jax.vmap(jax.grad(per_plant), in_axes=(None, 0))(theta, jnp.asarray(plants["plant.m"]))
+    batched = jax.vmap(jax.grad(per_plant), in_axes=(None, 0))(
+        theta, jnp.asarray(plants["plant.m"])
+    )
     for i, m in enumerate(plants["plant.m"]):
         single = jax.grad(per_plant)(theta, jnp.asarray(m))
         np.testing.assert_allclose(batched[i], single, rtol=1e-10, atol=1e-14)
@@ -71,8 +94,14 @@ def test_objective_split_over_devices_equals_one_device(n_plants, statistic):
     # one-device computation
     if len(jax.local_devices()) < 4:
         pytest.skip("needs the suite's 4 forced CPU devices (XLA_FLAGS overridden)")
-    spec = _spec(tune={"channels": ["z", "phi"], "gains": ["lambda", "alpha"], "statistic": statistic,
-                       "cvar_level": 0.5})
+    spec = _spec(
+        tune={
+            "channels": ["z", "phi"],
+            "gains": ["lambda", "alpha"],
+            "statistic": statistic,
+            "cvar_level": 0.5,
+        }
+    )
     settings = dataclasses.replace(spec.sweep.settings, smooth=True)
     plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, n_plants, 2).items()}
     theta = jnp.asarray(initial_log_gains(spec))
@@ -82,8 +111,9 @@ def test_objective_split_over_devices_equals_one_device(n_plants, statistic):
     np.testing.assert_allclose(v4, v1, rtol=1e-12)
     np.testing.assert_allclose(g4, g1, rtol=1e-10, atol=1e-14)
     sets = np.exp(np.stack([initial_log_gains(spec), initial_log_gains(spec) + 0.3]))
-    np.testing.assert_allclose(evaluate(spec, sets, plants), evaluate(spec, sets, plants, devices=1),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        evaluate(spec, sets, plants), evaluate(spec, sets, plants, devices=1), rtol=1e-12
+    )
 
 
 @pytest.mark.parametrize("smooth", [True, False])
@@ -123,16 +153,27 @@ def test_straight_through_gradient_flies_the_true_law_and_stays_finite():
     plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
     theta = jnp.asarray(initial_log_gains(spec))
     eps = jnp.asarray(0.01)
-    assert float(ste(theta, plants, eps)) == float(true(theta, plants, eps))   # the true law
+    assert float(ste(theta, plants, eps)) == float(true(theta, plants, eps))  # the true law
     grad = jax.grad(ste)(theta, plants, eps)
     assert np.all(np.isfinite(np.asarray(grad))) and float(jnp.abs(grad).max()) > 0
 
 
 def test_backtracking_retries_a_rejected_step_shorter_from_the_best_iterate():
     # A learning rate this large overshoots, so some steps are rejected by the true law.
-    spec = _spec(tune={"channels": ["z", "phi"], "gains": ["lambda", "alpha"], "steps": 8,
-                       "learning_rate": 3.0, "statistic": "mean", "eps_start": 0.05,
-                       "eps_end": 0.01, "patience": 8, "backtrack": True, "resample": False})
+    spec = _spec(
+        tune={
+            "channels": ["z", "phi"],
+            "gains": ["lambda", "alpha"],
+            "steps": 8,
+            "learning_rate": 3.0,
+            "statistic": "mean",
+            "eps_start": 0.05,
+            "eps_end": 0.01,
+            "patience": 8,
+            "backtrack": True,
+            "resample": False,
+        }
+    )
     res = tune(spec, progress=None)
     logs = [np.log(np.asarray(h["gains"])) for h in res.history]
     trues = [h["true_objective"] for h in res.history]
@@ -144,9 +185,12 @@ def test_backtracking_retries_a_rejected_step_shorter_from_the_best_iterate():
             rejected += 1
             # the retry lies on the segment from the best iterate to the rejected one, at
             # backtrack_factor of its length
-            np.testing.assert_allclose(logs[k + 1] - best_log,
-                                       spec.options["backtrack_factor"] * (logs[k] - best_log),
-                                       rtol=1e-6, atol=1e-9)
+            np.testing.assert_allclose(
+                logs[k + 1] - best_log,
+                spec.options["backtrack_factor"] * (logs[k] - best_log),
+                rtol=1e-6,
+                atol=1e-9,
+            )
     assert rejected >= 1
     plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
     before, after = evaluate(spec, np.stack([np.exp(initial_log_gains(spec)), res.gains]), plants)
@@ -163,41 +207,63 @@ def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
     import os
     import sys
     import tomllib
+
     root = os.path.dirname(os.path.dirname(__file__))
     sys.path.insert(0, os.path.join(root, "benchmarks"))
     import baseline_numpy as bn
-    from jaxquad.tuning import load_tune_spec
+
+    from jaxquad.studies.tuning import load_tune_spec
+
     spec = load_tune_spec(os.path.join(root, "sweeps", f"{name}.toml"))
     with open(os.path.join(root, "reports", "tuning", name, "gains.toml"), "rb") as fh:
         tuned = tomllib.load(fh)
     n = 24
     rng = np.random.default_rng(31337)
     plant = dict(bn.TABLE_II)
-    for k in ("m", "k1", "k2", "k3"):                        # +/-30 %, as in the spec
+    for k in ("m", "k1", "k2", "k3"):  # +/-30 %, as in the spec
         plant[k] = np.tile(bn.TABLE_II[k] * rng.uniform(0.7, 1.3, n), 2)
+
     # the first n variants fly Table I gains (c = 3), the next n the tuned gains
-    two = lambda a, b: np.r_[np.full(n, a), np.full(n, b)]
-    gains = {ch: (two(bn.TABLE_I[ch][0], tuned[ch]["lambda"]), two(bn.TABLE_I[ch][1], tuned[ch]["alpha"]))
-             for ch in bn.CH}
+    def two(a, b):
+        return np.r_[np.full(n, a), np.full(n, b)]
+
+    gains = {
+        ch: (
+            two(bn.TABLE_I[ch][0], tuned[ch]["lambda"]),
+            two(bn.TABLE_I[ch][1], tuned[ch]["alpha"]),
+        )
+        for ch in bn.CH
+    }
     slope = {ch: two(3.0, tuned[ch]["c"]) for ch in bn.CH}
-    out = bn.simulate(plant, gains=gains, c=slope, T=spec.sweep.settings.T, dt=spec.sweep.settings.dt,
-                      law=spec.sweep.settings.law)
+    out = bn.simulate(
+        plant,
+        gains=gains,
+        c=slope,
+        T=spec.sweep.settings.T,
+        dt=spec.sweep.settings.dt,
+        law=spec.sweep.settings.law,
+    )
     J = sum(w * out[f"{ch}.{t}"] for ch, terms in spec.weights.items() for t, w in terms.items())
     J = np.where(out["diverged"], spec.options["diverged_penalty"], 0.0) + np.nan_to_num(J, nan=0.0)
     k = max(1, math.ceil((1 - spec.options["cvar_level"]) * n))
-    cvar = [np.mean(np.sort(J[i * n:(i + 1) * n])[n - k:]) for i in range(2)]
+    cvar = [np.mean(np.sort(J[i * n : (i + 1) * n])[n - k :]) for i in range(2)]
     assert cvar[1] <= (1 - target) * cvar[0], cvar
 
 
 def test_stability_deficit_is_zero_exactly_where_condition_3_4_holds():
-    from jaxquad.params import ChannelGains
-    from jaxquad.stability import StabilityAccumulator, condition
-    from jaxquad.tuning import stability_deficit
+    from jaxquad.physics.params import ChannelGains
+    from jaxquad.stability.a_posteriori import StabilityAccumulator, condition
+    from jaxquad.studies.tuning import stability_deficit
+
     rng = np.random.default_rng(5)
     n = 4000
-    acc = StabilityAccumulator(max_dh=rng.uniform(0, 5, n), max_dk=rng.uniform(0, 0.2, n),
-                               max_h_over_k=rng.uniform(0, 3, n), min_k=rng.uniform(0.2, 1.0, n),
-                               max_k=rng.uniform(1.0, 2.0, n))
+    acc = StabilityAccumulator(
+        max_dh=rng.uniform(0, 5, n),
+        max_dk=rng.uniform(0, 0.2, n),
+        max_h_over_k=rng.uniform(0, 3, n),
+        min_k=rng.uniform(0.2, 1.0, n),
+        max_k=rng.uniform(1.0, 2.0, n),
+    )
     u_max = np.where(rng.uniform(size=n) < 0.5, np.inf, rng.uniform(1, 20, n))
     lam, alpha = np.exp(rng.uniform(-1, 5, n)), np.exp(rng.uniform(-2, 4, n))
     gains = ChannelGains(lam=lam, alpha=alpha, c=np.ones(n), u_max=u_max)
@@ -217,14 +283,27 @@ def test_stability_penalty_moves_the_gains_towards_condition_3_4():
     # robust: one device and four (runs differing by 1e-9 after two steps, from different
     # compiled batch widths) ended at lambda = 469 and 1500, as Adam's normalised steps move
     # it by a whole log-unit whatever the gradient's size
-    spec = _spec(T=0.3, fixed={"gains.z.alpha": 0.01},
-                 tune={"channels": ["z"], "gains": ["alpha"], "steps": 5,
-                       "learning_rate": 1.0, "statistic": "mean", "eps_start": 0.05,
-                       "eps_end": 0.05, "patience": 5, "stability_weight": 100.0, "resample": False},
-                 objective={"z": {"ITAE": 1.0}})
-    from jaxquad.closed_loop import simulate_batch
-    from jaxquad.params import with_values
-    from jaxquad.tuning import stability_deficit
+    spec = _spec(
+        T=0.3,
+        fixed={"gains.z.alpha": 0.01},
+        tune={
+            "channels": ["z"],
+            "gains": ["alpha"],
+            "steps": 5,
+            "learning_rate": 1.0,
+            "statistic": "mean",
+            "eps_start": 0.05,
+            "eps_end": 0.05,
+            "patience": 5,
+            "stability_weight": 100.0,
+            "resample": False,
+        },
+        objective={"z": {"ITAE": 1.0}},
+    )
+    from jaxquad.physics.params import with_values
+    from jaxquad.sim.closed_loop import simulate_batch
+    from jaxquad.studies.tuning import stability_deficit
+
     res = tune(spec, progress=None)
     plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
 
@@ -232,24 +311,36 @@ def test_stability_penalty_moves_the_gains_towards_condition_3_4():
         ov = {k: np.full(spec.sweep.samples, g[i]) for i, k in enumerate(spec.keys)}
         ov.update(plants)
         r = simulate_batch(ov, spec.sweep.base, spec.settings)
-        return float(np.mean(stability_deficit(r.stability.z, with_values(spec.sweep.base, ov).gains.z,
-                                               spec.settings.stability_q)))
+        return float(
+            np.mean(
+                stability_deficit(
+                    r.stability.z,
+                    with_values(spec.sweep.base, ov).gains.z,
+                    spec.settings.stability_q,
+                )
+            )
+        )
+
     g0 = np.exp(initial_log_gains(spec))
     before, after = deficit(g0), deficit(res.gains)
-    assert res.gains[0] > 10 * g0[0]               # alpha went up
-    assert before > 2 and after < before - 1       # log units: C / (K_m alpha) fell by e or more
+    assert res.gains[0] > 10 * g0[0]  # alpha went up
+    assert before > 2 and after < before - 1  # log units: C / (K_m alpha) fell by e or more
 
 
 def test_any_optax_chain_is_configurable_and_bad_ones_name_the_transform():
-    from jaxquad.tuning import build_optimiser
-    chain = [{"transform": "clip_by_global_norm", "max_norm": 1.0},
-             {"transform": "add_decayed_weights", "weight_decay": 1e-4},
-             {"transform": "adam", "learning_rate": 0.05, "b1": 0.8}]
+    from jaxquad.studies.tuning import build_optimiser
+
+    chain = [
+        {"transform": "clip_by_global_norm", "max_norm": 1.0},
+        {"transform": "add_decayed_weights", "weight_decay": 1e-4},
+        {"transform": "adam", "learning_rate": 0.05, "b1": 0.8},
+    ]
     spec = _spec(tune={"chain": chain})
     opt = build_optimiser(spec.options)
     # the chain behaves as the same optax chain built by hand
-    ref = optax.chain(optax.clip_by_global_norm(1.0), optax.add_decayed_weights(1e-4),
-                      optax.adam(0.05, b1=0.8))
+    ref = optax.chain(
+        optax.clip_by_global_norm(1.0), optax.add_decayed_weights(1e-4), optax.adam(0.05, b1=0.8)
+    )
     g, p = jnp.asarray([3.0, -4.0]), jnp.asarray([0.5, 2.0])
     u1, _ = opt.update(g, opt.init(p), p)
     u2, _ = ref.update(g, ref.init(p), p)
@@ -261,12 +352,14 @@ def test_any_optax_chain_is_configurable_and_bad_ones_name_the_transform():
 
 
 def test_stability_deficit_of_a_run_that_never_updated_its_bounds_is_zero_not_nan():
-    from jaxquad.params import ChannelGains
-    from jaxquad.stability import init_accumulator
-    from jaxquad.tuning import stability_deficit
-    acc = init_accumulator(jnp.float64)            # as left by a run that failed at t = 0
-    g = ChannelGains(lam=jnp.asarray(10.0), alpha=jnp.asarray(2.0), c=jnp.asarray(3.0),
-                     u_max=jnp.asarray(np.inf))
+    from jaxquad.physics.params import ChannelGains
+    from jaxquad.stability.a_posteriori import init_accumulator
+    from jaxquad.studies.tuning import stability_deficit
+
+    acc = init_accumulator(jnp.float64)  # as left by a run that failed at t = 0
+    g = ChannelGains(
+        lam=jnp.asarray(10.0), alpha=jnp.asarray(2.0), c=jnp.asarray(3.0), u_max=jnp.asarray(np.inf)
+    )
     assert float(stability_deficit(acc, g, 0.5)) == 0.0
     grad = jax.grad(lambda a: stability_deficit(acc, dataclasses.replace(g, alpha=a), 0.5))(2.0)
     assert np.isfinite(float(grad))

@@ -1,0 +1,1 @@
+"""Compiler-facing helpers: the fusion hint ``once``, the own ``sincos``, the jit options."""

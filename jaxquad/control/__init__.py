@@ -1,0 +1,1 @@
+"""Controllers: the super-twisting laws (paper and equivalent) and their sliding variables."""

@@ -1,0 +1,202 @@
+"""Sliding variables and the super-twisting controller (SPEC 5-6, eq 3.3 corrected).
+
+Per channel, with output y, reference r: e = r - y, sigma = c e + de, and
+
+    dsigma = h(t, s) + gu(t, s) u            (SPEC 5; gu < 0 in every channel)
+
+The super-twisting output v (eq 3.3, Levant's form with saturation logic):
+
+    v  = -lambda |sigma|^(1/2) sign(sigma) + w
+    dw = -v                   if |v| > U_M
+    dw = -alpha sign(sigma)   otherwise
+
+and the two laws: ``paper`` (u = -v, so dsigma = h + |gu| v) and ``equivalent``
+(u = (v - h_model)/gu_model, so dsigma = h_eff + k_eff v).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax.custom_derivatives import SymbolicZero
+
+from jaxquad._xla.fusion import once
+from jaxquad._xla.trig import sincos
+from jaxquad.physics.dynamics import angular_drift
+from jaxquad.physics.params import ChannelGains, Gains, Model
+from jaxquad.physics.state import Channels, State, channel_outputs
+
+
+def signed_sqrt(s):
+    """|s|^(1/2) sign(s), with a zero (not NaN) derivative at s = 0."""
+    zero = s == 0
+    safe = jnp.where(zero, 1.0, s)
+    return jnp.where(zero, 0.0, jnp.sign(safe) * jnp.sqrt(jnp.abs(safe)))
+
+
+@jax.custom_jvp
+def smooth_signed_sqrt(s, eps):
+    """Smooth surrogate of |s|^(1/2) sign(s): s / (s^2 + eps^2)^(1/4) (SPEC 6)."""
+    return s * (1.0 / jnp.sqrt(jnp.sqrt(s * s + eps * eps)))
+
+
+def _smooth_signed_sqrt_jvp(primals, tangents):
+    # The closed form, with q = s^2 + eps^2 and g = q^(-1/4):
+    #   d/ds = g (s^2/2 + eps^2) / q,   d/deps = -g s eps / (2 q).
+    # Left to autodiff, the chain of two square roots and a division gave the backward pass
+    # of the tuner 30 kernels per step (XLA never duplicates a division or a root, so each
+    # intermediate cotangent became a buffer); this gives 12 (benchmarks/README.md).
+    # (symbolic zeros: the width eps is a constant of the tuning objective, and an
+    # instantiated zero tangent would cost a product and a residual per sample)
+    s, eps = primals
+    ds, deps = tangents
+    q = s * s + eps * eps
+    g = 1.0 / jnp.sqrt(jnp.sqrt(q))
+    h = g / q
+    y = s * g
+    terms = []
+    if not isinstance(ds, SymbolicZero):
+        terms.append(ds * (h * (0.5 * s * s + eps * eps)))
+    if not isinstance(deps, SymbolicZero):
+        terms.append(-deps * (0.5 * s * eps * h))
+    # (jax calls the rule only when some tangent is nonzero, so terms is never empty)
+    return y, sum(terms[1:], terms[0])
+
+
+smooth_signed_sqrt.defjvp(_smooth_signed_sqrt_jvp, symbolic_zeros=True)
+
+
+@jax.custom_jvp
+def straight_through_sign(s, eps):
+    """sign(s) forward; the derivative of tanh(s/eps) backward (straight-through surrogate)."""
+    return jnp.sign(s)
+
+
+@straight_through_sign.defjvp
+def _straight_through_sign_jvp(primals, tangents):
+    s, eps = primals
+    ds, _ = tangents
+    return jnp.sign(s), ds / eps * (1.0 - jnp.tanh(s / eps) ** 2)
+
+
+@jax.custom_jvp
+def straight_through_signed_sqrt(s, eps):
+    """|s|^(1/2) sign(s) forward; the derivative of s/(s^2 + eps^2)^(1/4) backward."""
+    return signed_sqrt(s)
+
+
+@straight_through_signed_sqrt.defjvp
+def _straight_through_signed_sqrt_jvp(primals, tangents):
+    s, eps = primals
+    ds, _ = tangents
+    r = s * s + eps * eps
+    return signed_sqrt(s), ds * (0.5 * s * s + eps * eps) / (r * jnp.sqrt(jnp.sqrt(r)))
+
+
+class Affine(NamedTuple):
+    """dsigma = h + gu * u for each channel (SPEC 5)."""
+
+    h: Channels
+    gu: Channels
+
+
+def sliding_variables(s: State, r: Channels, dr: Channels, c: Channels) -> Channels:
+    """sigma = c e + de per channel, e = r - y, de = dr - dy."""
+    y, dy = channel_outputs(s)
+    return Channels(
+        *(ci * (ri - yi) + (dri - dyi) for ci, ri, yi, dri, dyi in zip(c, r, y, dr, dy))
+    )
+
+
+def affine_terms(
+    s: State, Wr, dr: Channels, ddr: Channels, c: Channels, v: Model, aero_moment: str
+) -> Affine:
+    """h and gu of each channel (SPEC 5) for vehicle constants v.
+
+    Args:
+        s: (measured) state. Wr: residual rotor speed [rad/s] used for the gyroscopic term.
+        dr, ddr: reference rates and accelerations. c: sliding slopes [1/s].
+        v: vehicle constants (the model's for the controller, the plant's for analysis).
+        aero_moment: drag form (static).
+    """
+    drift_phi, drift_theta, drift_psi = angular_drift(s, Wr, v, aero_moment)
+    h = Channels(
+        z=c.z * (dr.z - s.dz) + ddr.z + v.k3 / v.m * s.dz + v.g,
+        phi=c.phi * (dr.phi - s.dphi) + ddr.phi - drift_phi,
+        theta=c.theta * (dr.theta - s.dtheta) + ddr.theta - drift_theta,
+        psi=c.psi * (dr.psi - s.dpsi) + ddr.psi - drift_psi,
+    )
+    cphi, cth = once(sincos(s.phi)[1]), once(sincos(s.theta)[1])
+    gu = Channels(
+        z=-cphi * cth / v.m,
+        phi=-1.0 / v.Ixx + 0 * s.phi,
+        theta=-1.0 / v.Iyy + 0 * s.phi,
+        psi=-1.0 / v.Izz + 0 * s.phi,
+    )
+    return Affine(h, gu)
+
+
+def super_twisting(sigma, w, g: ChannelGains, dt, smooth=False, eps=None):
+    """One sample of the super-twisting algorithm for one channel.
+
+    Args:
+        sigma: sliding variable. w: integral term at this sample. g: the channel's gains.
+        dt: controller sample time [s] (explicit Euler for w, SPEC 7).
+        smooth: False (the true law), True (the SPEC 6 surrogate of width ``eps``) or
+            ``"straight-through"`` (the true law forward, the surrogate's derivatives
+            backward: values are the true law's, gradients those of the surrogate).
+
+    Returns:
+        (v, w_next): the output at this sample and the integral term at the next one.
+    """
+    if smooth == "straight-through":
+        root, sgn = straight_through_signed_sqrt(sigma, eps), straight_through_sign(sigma, eps)
+    elif smooth:
+        root, sgn = smooth_signed_sqrt(sigma, eps), jnp.tanh(sigma * (1.0 / eps))
+    else:
+        root, sgn = signed_sqrt(sigma), jnp.sign(sigma)
+    v = -g.lam * root + w
+    dw = jnp.where(jnp.abs(v) > g.u_max, -v, -g.alpha * sgn)
+    return v, w + dt * dw
+
+
+def control(
+    law: str,
+    s: State,
+    Wr,
+    r: Channels,
+    dr: Channels,
+    ddr: Channels,
+    w: Channels,
+    gains: Gains,
+    model: Model,
+    dt,
+    aero_moment: str,
+    smooth: bool = False,
+    eps=None,
+):
+    """The controller at one sample: commanded inputs and the next integral terms.
+
+    Args:
+        law: ``"paper"`` or ``"equivalent"`` (static).
+        s: measured state. Wr: residual rotor speed of the previous control interval.
+        r, dr, ddr: reference and its derivatives. w: super-twisting integral terms.
+        gains, model: controller gains and the nominal vehicle. dt: sample time [s].
+
+    Returns:
+        (u, w_next, sigma): commanded (u1..u4) as Channels [N, N m], next w, sigma.
+    """
+    per = Channels(gains.z, gains.phi, gains.theta, gains.psi)
+    c = Channels(*(g.c for g in per))
+    sigma = sliding_variables(s, r, dr, c)
+    out = [super_twisting(si, wi, gi, dt, smooth, eps) for si, wi, gi in zip(sigma, w, per)]
+    v = Channels(*(o[0] for o in out))
+    w_next = Channels(*(o[1] for o in out))
+    if law == "paper":
+        u = Channels(*(-vi for vi in v))
+    else:
+        h, gu = affine_terms(s, Wr, dr, ddr, c, model, aero_moment)
+        u = Channels(*((vi - hi) / gi for vi, hi, gi in zip(v, h, gu)))
+    return u, w_next, sigma

@@ -1,0 +1,1 @@
+"""The vehicle: parameters, state, rigid-body dynamics, rotors and mixer."""

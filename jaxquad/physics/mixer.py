@@ -1,0 +1,74 @@
+"""Rotors and mixing (SPEC 3, eqs 2.11-2.13).
+
+Rotor i makes thrust F_i = b w_i^2 and drag torque d w_i^2; c = d/b. The forward map is
+
+    u1 = F1 + F2 + F3 + F4,   u2 = l (F4 - F2),   u3 = l (F3 - F1),   u4 = c (F1 - F2 + F3 - F4)
+
+The controller's mixer inverts it with the *model's* l, b, d (what the flight software
+knows), turns forces into speed commands sqrt(max(F_i, 0)/b) clipped to [0, w_max], and the
+rotors realise thrust and torques with the *plant's* constants. With model = plant and no
+clipping, the realised input equals the commanded one.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from jaxquad.physics.params import Model
+from jaxquad.physics.state import Channels, Input, Rotors
+
+
+def forces_from_inputs(u: Channels, v: Model):
+    """Invert the mixing map: rotor forces F1..F4 [N] that produce u = (u1..u4)."""
+    # (products with reciprocals of the constants: a vector division costs ~10 products)
+    total = u.z
+    roll = u.phi * (1.0 / v.l)  # F4 - F2
+    pitch = u.theta * (1.0 / v.l)  # F3 - F1
+    yaw = u.psi * (v.b / v.d)  # (F1 + F3) - (F2 + F4)
+    odd = 0.5 * (total + yaw)  # F1 + F3
+    even = 0.5 * (total - yaw)  # F2 + F4
+    return (0.5 * (odd - pitch), 0.5 * (even - roll), 0.5 * (odd + pitch), 0.5 * (even + roll))
+
+
+def _safe_sqrt(x):
+    """sqrt(x) for x >= 0 whose derivative at 0 is 0, not inf (so gradients stay finite
+    when a rotor is commanded to stop)."""
+    positive = x > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
+def rotor_commands(u: Channels, model: Model, w_max) -> Rotors:
+    """Rotor speed commands [rad/s] for the commanded inputs, clipped to [0, w_max]."""
+    inv_b = 1.0 / model.b
+    return Rotors(
+        *(
+            jnp.minimum(_safe_sqrt(jnp.maximum(f, 0.0) * inv_b), w_max)
+            for f in forces_from_inputs(u, model)
+        )
+    )
+
+
+def realised_input(w: Rotors, p: Model) -> Input:
+    """Thrust, torques and residual rotor speed that rotor speeds w realise on the plant."""
+    f1, f2, f3, f4 = (p.b * wi * wi for wi in w)
+    return Input(
+        u1=f1 + f2 + f3 + f4,
+        u2=p.l * (f4 - f2),
+        u3=p.l * (f3 - f1),
+        u4=(p.d / p.b) * (f1 - f2 + f3 - f4),
+        Wr=w.w1 - w.w2 + w.w3 - w.w4,
+    )
+
+
+def motor_lag(w: Rotors, w_cmd: Rotors, tau, dt) -> Rotors:
+    """Rotor speeds after dt of first-order lag towards w_cmd (exact for a held command).
+
+    ``tau = 0`` gives the command itself (exp(-dt/0) = 0), so the lag needs no static switch.
+    """
+    keep = jnp.exp(-dt / jnp.maximum(tau, 1e-30))
+    return Rotors(*(c + keep * (wi - c) for wi, c in zip(w, w_cmd)))
+
+
+def rpm(w):
+    """rad/s -> revolutions per minute."""
+    return w * (60.0 / (2.0 * jnp.pi))

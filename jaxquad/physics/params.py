@@ -1,0 +1,398 @@
+"""Parameters as pytrees: every physical quantity and gain is a leaf.
+
+Leaves can be swept by ``vmap`` (give a leaf shape ``(N,)``) and differentiated. The tree::
+
+    Params
+      plant  : Plant         the true vehicle (Table II) plus actuator knobs (w_max, tau_motor)
+      model  : Model         the nominal vehicle the controller was designed with (Table II)
+      gains  : Gains         per channel z, phi, theta, psi: ChannelGains(lam, alpha, c, u_max)
+      ref    : RefParams     set-points of the ``hover`` and ``step`` references
+      init   : State         initial state (zeros: level, at rest at z = 0)
+      disturbance: Disturbance  external forces/torques, constant + sinusoid (zero)
+      noise  : State         std of Gaussian noise on each measured state component (zero)
+      eps    : float         width of the smooth surrogate law (SPEC 6), used only when
+                             ``Settings.smooth`` is on (tuning), never for reported results
+
+Dotted keys address leaves the same way everywhere (CLI ``--set``, sweep specs):
+``plant.m``, ``model.k1``, ``gains.z.lambda`` (alias of ``gains.z.lam``), ``gains.psi.c``,
+``gains.z.u_max``, ``plant.w_max``, ``init.phi``, ``ref.z``, ``disturbance.fz.amp``,
+``disturbance.tx.freq``, ``noise.phi``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import jax
+import numpy as np
+
+from jaxquad.errors import ConfigError
+from jaxquad.physics.state import CHANNELS, State
+
+
+def _pytree(cls):
+    """Register a frozen dataclass as a pytree whose fields are all leaves (or subtrees)."""
+    names = [f.name for f in dataclasses.fields(cls)]
+    return jax.tree_util.register_dataclass(cls, data_fields=names, meta_fields=[])
+
+
+@_pytree
+@dataclass(frozen=True)
+class Model:
+    """Physical constants of a quadrotor (SPEC 4, Table II). SI units throughout.
+
+    Attributes:
+        m: mass [kg]. l: arm length [m]. Ixx, Iyy, Izz: principal inertias [kg m^2].
+        Jr: rotor inertia [kg m^2]. b: lift coefficient [N s^2]. d: rotor drag coefficient
+        [N m s^2]. k1, k2, k3: translational drag [N s/m] (eq 2.15). k4, k5, k6: rotational
+        aerodynamic friction [N m s^2] (eq 2.10). g: gravity [m/s^2].
+    """
+
+    m: Any = 0.5
+    l: Any = 0.5
+    Ixx: Any = 0.005
+    Iyy: Any = 0.005
+    Izz: Any = 0.01
+    Jr: Any = 2.8385e-5
+    b: Any = 2.9e-5
+    d: Any = 3e-7
+    k1: Any = 0.3729
+    k2: Any = 0.3729
+    k3: Any = 0.3729
+    k4: Any = 5.56e-4
+    k5: Any = 5.56e-4
+    k6: Any = 5.56e-4
+    g: Any = 9.81
+
+
+@_pytree
+@dataclass(frozen=True)
+class Plant(Model):
+    """The true vehicle: Table II plus actuator knobs (SPEC 3).
+
+    Attributes:
+        w_max: rotor speed limit [rad/s]; ``inf`` (default, the paper) means no limit.
+        tau_motor: first-order motor time constant [s]; 0 (default) means no lag.
+    """
+
+    w_max: Any = math.inf
+    tau_motor: Any = 0.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class ChannelGains:
+    """Super-twisting gains of one channel (SPEC 6, Table I).
+
+    Attributes:
+        lam: proportional gain lambda (on |sigma|^(1/2)). Key ``lambda`` is an alias.
+        alpha: integral gain. c: sliding-surface slope [1/s] (sigma = c e + de).
+        u_max: U_M of Levant's saturation logic; ``inf`` (default) disables it.
+    Units: under ``law="paper"`` lam, alpha act in the input's units (N or N m); under
+    ``law="equivalent"`` they act on the normalised loop (units of dsigma).
+    """
+
+    lam: Any
+    alpha: Any
+    c: Any = 3.0
+    u_max: Any = math.inf
+
+
+@_pytree
+@dataclass(frozen=True)
+class Gains:
+    """Per-channel gains; defaults are Table I: z (60, 1), phi, theta (15, 5), psi (5, 1)."""
+
+    z: ChannelGains = field(default_factory=lambda: ChannelGains(60.0, 1.0))
+    phi: ChannelGains = field(default_factory=lambda: ChannelGains(15.0, 5.0))
+    theta: ChannelGains = field(default_factory=lambda: ChannelGains(15.0, 5.0))
+    psi: ChannelGains = field(default_factory=lambda: ChannelGains(5.0, 1.0))
+
+
+class Point(NamedTuple):
+    """A waypoint [m]."""
+
+    x: Any = 0.0
+    y: Any = 0.0
+    z: Any = 0.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class RefParams:
+    """Reference leaves. ``step``: constant set-points z [m], phi, theta, psi [rad] (``hover``
+    uses z only). ``oblique-helix-v``: drift speed v [m/s]. ``waypoints``: wp0..wp3 [m] and
+    the duration of each leg leg_T [s]."""
+
+    z: Any = 1.0
+    phi: Any = 0.1
+    theta: Any = 0.1
+    psi: Any = 0.1
+    v: Any = 1.0
+    wp0: Point = field(default_factory=lambda: Point(0.0, 0.0, 1.0))
+    wp1: Point = field(default_factory=lambda: Point(3.0, 0.0, 2.0))
+    wp2: Point = field(default_factory=lambda: Point(3.0, 3.0, 3.0))
+    wp3: Point = field(default_factory=lambda: Point(0.0, 3.0, 2.0))
+    leg_T: Any = 3.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class OuterGains:
+    """Outer position loop (position references only; :mod:`jaxquad.references.outer_loop`).
+
+    Attributes:
+        kp_xy [1/s^2], kd_xy [1/s]: PD gains on horizontal position; kp_z, kd_z: on altitude
+        (for the commanded vertical acceleration of the inversion). tilt_max [rad]: limit of
+        the angle set-points. wn [rad/s], zeta: command filter of the set-points.
+    """
+
+    kp_xy: Any = 4.0
+    kd_xy: Any = 4.0
+    kp_z: Any = 4.0
+    kd_z: Any = 4.0
+    tilt_max: Any = 0.6
+    wn: Any = 30.0
+    zeta: Any = 1.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class Wave:
+    """A constant plus a sinusoid: const + amp * sin(2 pi freq t + phase).
+
+    Units of const and amp are those of the quantity (N or N m); freq in Hz, phase in rad.
+    """
+
+    const: Any = 0.0
+    amp: Any = 0.0
+    freq: Any = 0.0
+    phase: Any = 0.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class Disturbance:
+    """External disturbance on the plant: forces fx, fy, fz [N] in the world frame, torques
+    tx, ty, tz [N m] about the body axes, each a :class:`Wave`. Zero by default."""
+
+    fx: Wave = field(default_factory=Wave)
+    fy: Wave = field(default_factory=Wave)
+    fz: Wave = field(default_factory=Wave)
+    tx: Wave = field(default_factory=Wave)
+    ty: Wave = field(default_factory=Wave)
+    tz: Wave = field(default_factory=Wave)
+
+
+@_pytree
+@dataclass(frozen=True)
+class Params:
+    """Everything a rollout needs that may vary between variants (see module docstring)."""
+
+    plant: Plant = field(default_factory=Plant)
+    model: Model = field(default_factory=Model)
+    gains: Gains = field(default_factory=Gains)
+    ref: RefParams = field(default_factory=RefParams)
+    init: State = field(default_factory=State)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    noise: State = field(default_factory=State)
+    outer: OuterGains = field(default_factory=OuterGains)
+    eps: Any = 0.05
+
+
+def uses_disturbance(params: Params) -> bool:
+    """True when any disturbance amplitude or constant is non-zero (concrete values)."""
+    d = params.disturbance
+    return any(
+        np.any(np.asarray(getattr(w, k)) != 0)
+        for w in (d.fx, d.fy, d.fz, d.tx, d.ty, d.tz)
+        for k in ("const", "amp")
+    )
+
+
+def uses_noise(params: Params) -> bool:
+    """True when any measurement-noise standard deviation is non-zero (concrete values)."""
+    return any(np.any(np.asarray(v) != 0) for v in params.noise)
+
+
+# ----------------------------------------------------------------------------- ranges
+def _positive(v):
+    return v > 0
+
+
+def _non_negative(v):
+    return v >= 0
+
+
+#: Allowed range of each leaf, by its last name component: (predicate, text, inf allowed).
+_RANGES: dict[str, tuple[Callable, str, bool]] = {
+    **{k: (_positive, "> 0", False) for k in ("m", "l", "Ixx", "Iyy", "Izz", "b", "d")},
+    **{
+        k: (_non_negative, ">= 0", False)
+        for k in ("Jr", "k1", "k2", "k3", "k4", "k5", "k6", "g", "tau_motor", "lam", "alpha")
+    },
+    "c": (_positive, "> 0", False),
+    "w_max": (_positive, "> 0 (inf = no limit)", True),
+    "u_max": (_positive, "> 0 (inf = no saturation logic)", True),
+    "eps": (_positive, "> 0", False),
+    "freq": (_non_negative, ">= 0", False),
+    **{k: (_non_negative, ">= 0", False) for k in ("kp_xy", "kd_xy", "kp_z", "kd_z")},
+    "tilt_max": (lambda v: (v > 0) & (v < 1.5707963), "in (0, pi/2)", False),
+    "wn": (_positive, "> 0", False),
+    "zeta": (_positive, "> 0", False),
+    "leg_T": (_positive, "> 0", False),
+}
+#: Ranges that depend on the group, not only on the last name (noise std is not a state).
+_GROUP_RANGES = {"noise": (_non_negative, ">= 0", False)}
+
+_ALIASES = {"lambda": "lam"}
+
+
+def leaf_paths(params: Params) -> list[str]:
+    """All dotted leaf names of a parameter tree, e.g. ``['plant.m', ..., 'eps']``."""
+    out = []
+    for path, _ in jax.tree_util.tree_flatten_with_path(params)[0]:
+        out.append(".".join(_key_name(k) for k in path))
+    return out
+
+
+def _key_name(k) -> str:
+    return str(getattr(k, "name", getattr(k, "key", getattr(k, "idx", k))))
+
+
+def validate(params: Params) -> None:
+    """Check every leaf against its allowed range; raise :class:`ConfigError` on the first bad.
+
+    Works on concrete values only (scalars or batched ``(N,)`` arrays): call it before
+    ``jit``. Raises a message naming the dotted field, the value and the allowed range.
+    """
+    for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
+        name = ".".join(_key_name(k) for k in path)
+        last = name.rsplit(".", 1)[-1]
+        values = np.asarray(leaf, dtype=float).ravel()
+        pred, text, inf_ok = _GROUP_RANGES.get(name.split(".", 1)[0]) or _RANGES.get(
+            last, (lambda v: np.ones_like(v, bool), "finite", False)
+        )
+        finite = np.isfinite(values) | (inf_ok & (values == np.inf))
+        bad = ~finite | ~pred(np.where(np.isfinite(values), values, 1.0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            where = f" (variant {i})" if values.size > 1 else ""
+            raise ConfigError(
+                name,
+                f"value {float(values[i])!r}{where} is out of range; allowed: {text}"
+                + ("" if np.isfinite(values[i]) or inf_ok or text == "finite" else ", finite"),
+            )
+
+
+# ----------------------------------------------------------------------------- dotted keys
+def _resolve(obj, parts: list[str], full: str):
+    """Walk ``parts`` into ``obj``; return the list of (container, field name) visited."""
+    chain = []
+    for part in parts:
+        name = _ALIASES.get(part, part)
+        fields = _fields_of(obj)
+        if fields is None or name not in fields:
+            allowed = ", ".join(fields) if fields else "(a leaf has no sub-fields)"
+            raise ConfigError(full, f"unknown key {part!r}; allowed here: {allowed}")
+        chain.append((obj, name))
+        obj = getattr(obj, name)
+    return chain, obj
+
+
+def _fields_of(obj):
+    if dataclasses.is_dataclass(obj):
+        return [f.name for f in dataclasses.fields(obj)]
+    if hasattr(obj, "_fields"):
+        return list(obj._fields)
+    return None
+
+
+def _replace(obj, name, value):
+    if dataclasses.is_dataclass(obj):
+        return dataclasses.replace(obj, **{name: value})
+    return obj._replace(**{name: value})
+
+
+def canonical_key(key: str, params: Params | None = None) -> str:
+    """Validate a dotted key against the tree and return it with aliases resolved.
+
+    ``gains.z.lambda`` -> ``gains.z.lam``. Raises :class:`ConfigError` for unknown keys and
+    for keys that name a subtree rather than a leaf.
+    """
+    params = Params() if params is None else params
+    chain, leaf = _resolve(params, key.split("."), key)
+    if _fields_of(leaf) is not None:
+        raise ConfigError(
+            key, f"names a group, not a value; add one of: {', '.join(_fields_of(leaf))}"
+        )
+    return ".".join(name for _, name in chain)
+
+
+def get(params: Params, key: str):
+    """The leaf at a dotted key."""
+    return _resolve(params, key.split("."), key)[1]
+
+
+def with_values(params: Params, values: dict[str, Any]) -> Params:
+    """Return ``params`` with the leaves at the given dotted keys replaced.
+
+    Works with traced values too, so ``jax.vmap(lambda v: run(with_values(base, v)))`` sweeps
+    any leaf. Keys are checked (``ConfigError`` on an unknown one); ranges are not; call
+    :func:`validate` on the result for that.
+    """
+    for key, value in values.items():
+        chain, leaf = _resolve(params, key.split("."), key)
+        if _fields_of(leaf) is not None:
+            raise ConfigError(
+                key, f"names a group, not a value; add one of: {', '.join(_fields_of(leaf))}"
+            )
+        new = value
+        for obj, name in reversed(chain):
+            new = _replace(obj, name, new)
+        params = new
+    return params
+
+
+def parse_value(key: str, text: str) -> float:
+    """Parse the VALUE of a ``KEY=VALUE`` override: a float, or ``inf``."""
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigError(key, f"value {text!r} is not a number") from None
+
+
+def parse_assignments(items: list[str], params: Params | None = None) -> dict[str, float]:
+    """Parse ``["plant.m=0.6", "gains.z.lambda=40"]`` into ``{"plant.m": 0.6, ...}``."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(item, "expected KEY=VALUE, e.g. plant.m=0.6")
+        key, text = item.split("=", 1)
+        key = canonical_key(key.strip(), params)
+        out[key] = parse_value(key, text.strip())
+    return out
+
+
+def gains_from_mapping(table: dict, base: Gains | None = None) -> Gains:
+    """Build :class:`Gains` from a nested mapping ``{"z": {"lambda": 40, ...}, ...}``.
+
+    This is the layout of a ``gains.toml`` file (written by the tuner, read by
+    ``jaxquad simulate --gains FILE``). Unknown channels or gain names raise ConfigError.
+    """
+    params = Params(gains=base or Gains())
+    table = table.get("gains", table)
+    flat = {}
+    for channel, entries in table.items():
+        if channel not in CHANNELS or not isinstance(entries, dict):
+            raise ConfigError(
+                f"gains.{channel}", f"unknown channel; allowed: {', '.join(CHANNELS)}"
+            )
+        for name, value in entries.items():
+            key = canonical_key(f"gains.{channel}.{name}", params)
+            flat[key] = float(value)
+    return with_values(params, flat).gains

@@ -1,0 +1,196 @@
+"""Static simulation settings: everything that changes shapes or code paths.
+
+A :class:`Settings` is hashable and is passed to ``jit`` as a static argument; changing
+any field recompiles, changing a :class:`~jaxquad.physics.params.Params` leaf does not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from jaxquad.errors import ConfigError
+
+LAWS = ("equivalent", "paper")
+ANGLE_REFERENCES = ("attitude", "hover", "step", "helix-literal", "oblique-helix-literal")
+POSITION_REFERENCES = ("helix", "oblique-helix", "oblique-helix-v", "waypoints")
+REFERENCES = ANGLE_REFERENCES + POSITION_REFERENCES
+AERO_MOMENTS = ("signed", "paper")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How to simulate (SPEC 7).
+
+    Attributes:
+        T: horizon [s]. dt: plant (RK4) step [s]; must divide T.
+        dt_ctrl: controller sample time [s]; a whole multiple of dt (None: equal to dt).
+        law: ``"equivalent"`` (model-based equivalent control + super-twisting, default)
+            or ``"paper"`` (super-twisting drives the input directly, eq 3.3).
+        reference: angle references ``"attitude"`` (eq 3.17), ``"hover"``, ``"step"``, and the
+            paper's literal helix runs ``"helix-literal"``, ``"oblique-helix-literal"`` (metres
+            fed to angle references: they leave (2.1), a labelled reproduction); position
+            references ``"helix"``, ``"oblique-helix"``, ``"oblique-helix-v"``, ``"waypoints"``
+            flown with the outer loop of :mod:`jaxquad.references.outer_loop`.
+        yaw: position references: ``"constant"`` (psi_d = 0) or ``"path"`` (heading).
+        start: position references: ``"trajectory"`` (on the path at t = 0, with its
+            velocity) or ``"rest"`` (``Params.init``, at rest). ``Params.init`` offsets add to
+            the trajectory start.
+        max_position_error: failure when |p - p_ref| exceeds this [m] (SPEC 8).
+        aero_moment: ``"signed"`` (k w|w|, default) or ``"paper"`` (k w^2, eq 2.10 literally).
+        x64: float64 instead of float32 (turns on ``jax_enable_x64`` process-wide).
+        record_every: keep the trajectory every this many control samples (0: keep none,
+            only the indices in the scan carry); must divide the number of control samples.
+        smooth: use the smooth surrogate law of SPEC 6 (tanh of width ``Params.eps``); for
+            gradient-based tuning only, never for reported results. ``"straight-through"``:
+            the true law forward with the surrogate's derivatives backward (tuning).
+        unroll: ``lax.scan`` unroll factor of the control-sample loop (speed only).
+        checkpoint_every: for gradients: checkpoint the scan in blocks of this many control
+            samples (0: none), so reverse mode stores n/b + b carries instead of n.
+        truncate_gradient: with ``checkpoint_every``: stop gradients of the dynamic state at
+            each block boundary (truncated backpropagation, for chattering loops whose
+            sensitivities explode); the indices still accumulate over the whole run.
+        max_distance: failure when |position| exceeds this [m] (SPEC 8).
+        disturbance: evaluate the external disturbance (``Params.disturbance``) in the plant.
+        noise: add Gaussian measurement noise (``Params.noise``) to the state the controller
+            sees. Both are static so that the default loop pays nothing for them;
+            :func:`~jaxquad.sim.closed_loop.simulate` turns them on when the parameters need them.
+        stability: accumulate the a-posteriori bounds of condition (3.4) in the carry
+            (:mod:`jaxquad.stability.a_posteriori`); ``stability_q`` is the q used when U_M is infinite.
+        guard_nonfinite: a plant step that would make the state or an index sum non-finite
+            is not taken (the variant fails, keeping its last finite state and sums). It
+            slows every step (benchmarks/README.md, item 17), so
+            :func:`~jaxquad.sim.closed_loop.simulate` and
+            ``simulate_batch`` run without it and re-run only the variants that went
+            non-finite with it; a bare :func:`~jaxquad.sim.closed_loop.rollout` without it may
+            return NaN or inf for such a variant.
+    """
+
+    T: float = 10.0
+    dt: float = 1e-3
+    dt_ctrl: float | None = None
+    law: str = "equivalent"
+    reference: str = "attitude"
+    aero_moment: str = "signed"
+    x64: bool = False
+    record_every: int = 0
+    smooth: bool | str = False
+    unroll: int = 1
+    checkpoint_every: int = 0
+    truncate_gradient: bool = False
+    max_distance: float = 1000.0
+    disturbance: bool = False
+    noise: bool = False
+    stability: bool = False
+    stability_q: float = 0.5
+    yaw: str = "constant"
+    start: str = "trajectory"
+    max_position_error: float = 100.0
+    guard_nonfinite: bool = False
+
+    def __post_init__(self):
+        if self.dt_ctrl is None:
+            object.__setattr__(self, "dt_ctrl", self.dt)
+        self.validate()
+
+    # ------------------------------------------------------------------ derived sizes
+    @property
+    def position(self) -> bool:
+        """True for position references (outer loop on)."""
+        return self.reference in POSITION_REFERENCES
+
+    @property
+    def substeps(self) -> int:
+        """Plant RK4 steps per control sample."""
+        return int(round(self.dt_ctrl / self.dt))
+
+    @property
+    def n_ctrl(self) -> int:
+        """Number of control samples over [0, T)."""
+        return int(round(self.T / self.dt_ctrl))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of plant steps over [0, T)."""
+        return self.n_ctrl * self.substeps
+
+    # ------------------------------------------------------------------ checks
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the field, value and allowed range."""
+        for name in ("T", "dt", "dt_ctrl", "max_distance"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ConfigError(
+                    f"settings.{name}", f"value {v!r} is out of range; allowed: finite and > 0"
+                )
+        if not _is_multiple(self.T, self.dt):
+            raise ConfigError(
+                "settings.dt",
+                f"value {self.dt!r} does not divide T = {self.T!r}; allowed: T/dt a whole number",
+            )
+        if not _is_multiple(self.dt_ctrl, self.dt):
+            raise ConfigError(
+                "settings.dt_ctrl",
+                f"value {self.dt_ctrl!r} is not a whole multiple "
+                f"of dt = {self.dt!r}; allowed: dt_ctrl = k*dt, k = 1, 2, ...",
+            )
+        if not _is_multiple(self.T, self.dt_ctrl):
+            raise ConfigError(
+                "settings.dt_ctrl",
+                f"value {self.dt_ctrl!r} does not divide "
+                f"T = {self.T!r}; allowed: T/dt_ctrl a whole number",
+            )
+        for name, allowed in (
+            ("law", LAWS),
+            ("reference", REFERENCES),
+            ("aero_moment", AERO_MOMENTS),
+            ("yaw", ("constant", "path")),
+            ("start", ("trajectory", "rest")),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ConfigError(
+                    f"settings.{name}",
+                    f"unknown value {getattr(self, name)!r}; allowed: {', '.join(allowed)}",
+                )
+        for name in ("record_every", "unroll"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < (0 if name == "record_every" else 1):
+                raise ConfigError(
+                    f"settings.{name}",
+                    f"value {v!r} is out of range; allowed: "
+                    f"integer >= {0 if name == 'record_every' else 1}",
+                )
+        if (
+            not isinstance(self.checkpoint_every, int)
+            or self.checkpoint_every < 0
+            or (self.checkpoint_every and self.n_ctrl % self.checkpoint_every)
+        ):
+            raise ConfigError(
+                "settings.checkpoint_every",
+                f"value {self.checkpoint_every!r} must "
+                f"be 0 or an integer dividing the {self.n_ctrl} control samples",
+            )
+        if self.smooth not in (False, True, "straight-through"):
+            raise ConfigError(
+                "settings.smooth",
+                f'value {self.smooth!r} is out of range; allowed: false, true, "straight-through"',
+            )
+        if not 0 < self.stability_q < 1:
+            raise ConfigError(
+                "settings.stability_q",
+                f"value {self.stability_q!r} is out of range; allowed: 0 < q < 1",
+            )
+        if self.truncate_gradient and not self.checkpoint_every:
+            raise ConfigError(
+                "settings.truncate_gradient", "needs checkpoint_every > 0 (the truncation window)"
+            )
+        if self.record_every and self.n_ctrl % self.record_every:
+            raise ConfigError(
+                "settings.record_every",
+                f"value {self.record_every} does not divide the {self.n_ctrl} control samples",
+            )
+
+
+def _is_multiple(a: float, b: float) -> bool:
+    k = a / b
+    return round(k) >= 1 and abs(k - round(k)) <= 1e-9 * max(1.0, k)

@@ -1,0 +1,1 @@
+"""Studies from specs: spec parsing, sampling, the sweep runner and its output folder, tuning."""
