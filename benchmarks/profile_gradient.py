@@ -38,7 +38,13 @@ ROOT = os.path.dirname(HERE)
 sys.path.insert(0, HERE)
 
 from gradient_cost import objective_pair, time_alternately  # noqa: E402
-from profile_step import _computations, _machine, kernel_table, rerun_with_xla_flags, write_report  # noqa: E402
+from profile_step import (  # noqa: E402
+    _computations,
+    _machine,
+    kernel_table,
+    rerun_with_xla_flags,
+    write_report,
+)
 
 CHECKPOINT_EVERY = 100
 

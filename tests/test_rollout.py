@@ -1,7 +1,9 @@
 """The closed loop: batch equals loop, the paper's altitude row, failures as data, precision."""
 
+import jax
 import numpy as np
 import pytest
+from trees import assert_trees_equal
 
 from jaxquad.physics.params import Params, with_values
 from jaxquad.physics.state import CHANNELS, as_array
@@ -46,24 +48,23 @@ def test_vmap_over_8_variants_equals_8_single_calls():
                 np.testing.assert_allclose(batch[key][i], value, rtol=1e-12, atol=0, err_msg=key)
 
 
-def test_a_variant_gives_bit_identical_results_wherever_it_sits_in_the_batch():
+@pytest.mark.parametrize("x64", [True, False])
+def test_a_variant_gives_bit_identical_results_wherever_it_sits_in_the_batch(x64):
     overrides = _eight_variants()
-    settings = Settings(T=1.0, dt=1e-3, x64=True)  # the true, discontinuous law
-    base = _flat(simulate_batch(overrides, settings=settings))
+    settings = Settings(T=1.0, dt=1e-3, x64=x64)  # the true, discontinuous law
+    base = simulate_batch(overrides, settings=settings)
     perm = np.array([3, 0, 7, 1, 6, 2, 5, 4])
-    permuted = _flat(simulate_batch({k: v[perm] for k, v in overrides.items()}, settings=settings))
-    for key in base:
-        np.testing.assert_array_equal(permuted[key], base[key][perm], err_msg=key)
+    permuted = simulate_batch({k: v[perm] for k, v in overrides.items()}, settings=settings)
+    assert_trees_equal(permuted, base, rows=perm)
 
 
-def test_a_batch_run_in_chunks_equals_the_batch_in_one_call():
+@pytest.mark.parametrize("x64", [True, False])
+def test_a_batch_run_in_chunks_equals_the_batch_in_one_call(x64):
     overrides = _eight_variants()
-    settings = Settings(T=0.3, dt=1e-3, x64=True)  # the true law: bit for bit
-    whole = _flat(simulate_batch(overrides, settings=settings))
-    chunked = _flat(simulate_batch(overrides, settings=settings, chunk=3))  # 3 + 3 + 2 (padded)
-    assert set(chunked) == set(whole)
-    for key in whole:
-        np.testing.assert_array_equal(chunked[key], whole[key], err_msg=key)
+    settings = Settings(T=0.3, dt=1e-3, x64=x64)  # the true law: bit for bit
+    whole = simulate_batch(overrides, settings=settings)
+    chunked = simulate_batch(overrides, settings=settings, chunk=3)  # 3 + 3 + 2 (padded)
+    assert_trees_equal(chunked, whole)
 
 
 def test_paper_law_altitude_row_of_table_iii():
@@ -87,9 +88,8 @@ def test_diverging_variant_is_flagged_and_leaves_neighbours_untouched():
         if key != "t_diverged":
             assert np.all(np.isfinite(value.astype(float))), key
     # the same batch with a tame middle variant: the neighbours' numbers are bit-identical
-    tame = _flat(simulate_batch({"gains.phi.alpha": np.array([5.0, 5.5, 4.0])}, settings=settings))
-    for key in cols:
-        np.testing.assert_array_equal(cols[key][[0, 2]], tame[key][[0, 2]], err_msg=key)
+    tame = simulate_batch({"gains.phi.alpha": np.array([5.0, 5.5, 4.0])}, settings=settings)
+    assert_trees_equal(jax.tree.map(lambda a: np.asarray(a)[[0, 2]], batch), tame, rows=[0, 2])
     # the failed variant's state is frozen at the first sample outside the bounds
     assert np.pi / 2 <= abs(float(batch.final_state.phi[1])) < 2.0
     shorter = simulate_batch({"gains.phi.alpha": alphas}, settings=Settings(T=1.0, x64=True))

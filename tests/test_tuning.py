@@ -342,8 +342,9 @@ def test_any_optax_chain_is_configurable_and_bad_ones_name_the_transform():
         optax.clip_by_global_norm(1.0), optax.add_decayed_weights(1e-4), optax.adam(0.05, b1=0.8)
     )
     g, p = jnp.asarray([3.0, -4.0]), jnp.asarray([0.5, 2.0])
-    u1, _ = opt.update(g, opt.init(p), p)
-    u2, _ = ref.update(g, ref.init(p), p)
+    with jax.numpy_dtype_promotion("standard"):  # optax mixes its int32 count with floats
+        u1, _ = opt.update(g, opt.init(p), p)
+        u2, _ = ref.update(g, ref.init(p), p)
     np.testing.assert_allclose(u1, u2, rtol=1e-12)
     with pytest.raises(ConfigError, match=r"chain\[1\] transform: unknown optax transform 'adamm'"):
         _spec(tune={"chain": [chain[0], {"transform": "adamm"}]})

@@ -14,10 +14,8 @@ one(x) is 1 for every bit pattern of x, but XLA does not fold ``(i | 1) & 1``, s
 division stays and x becomes a buffer its consumers read; LLVM, compiling the fused loop,
 does fold it (its known-bits analysis sees the constant 1, and x / 1.0 is x in IEEE
 arithmetic), and the division disappears: the buffer costs one store, no arithmetic. x comes
-back bit for bit, inf, NaN and subnormals included.
-(The first version, ``x / (1 + 0 * x)``, paid a vector division per element for each of the
-~40 values it materialises per step; this one runs the standard workload ~8 % faster,
-benchmarks/README.md.) Off the CPU ``once`` is the identity.
+back bit for bit, inf, NaN and subnormals included (benchmarks/README.md, item 10, for the
+alternatives measured). Off the CPU ``once`` is the identity.
 
 The derivative is the identity, and the tangent carries the same hint (a custom JVP:
 ``d once(x) = dx / one(x)``, linear in dx), so forward and reverse mode materialise the
@@ -65,10 +63,9 @@ def once(x):
 @once.defjvp
 def _once_jvp(primals, tangents):
     # The tangent gets the same hint, as a division by the (primal) opaque 1: linear in dx,
-    # so reverse mode transposes it into the same hint on the cotangent. Without it the
-    # backward pass of the tuner recomputed shared cotangents in every consumer (measured:
-    # value_and_grad 3.64x -> 3.36x a forward on 2 devices; on one device, where each kernel
-    # is split over threads, the extra buffers cost instead, 3.64x -> 3.86x; benchmarks/README.md).
+    # so reverse mode transposes it into the same hint on the cotangent: the backward pass then
+    # reads shared cotangents instead of recomputing them in every consumer (benchmarks/README.md,
+    # item 11, with its cost on one device).
     (x,), (dx,) = primals, tangents
     x = jnp.asarray(x)
     return once(x), dx / _one_for(x)

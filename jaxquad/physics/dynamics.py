@@ -89,7 +89,7 @@ def vector_field(
     # a vector division costs about ten products on the CPU, and the step held 39 of them
     # (benchmarks/README.md, item 13). once() keeps each acceleration a buffer, so the RK4
     # stage that reads it does not recompute it (XLA's CPU fusion copies cheap producers
-    # into every consumer; the division used to do this, being rated expensive).
+    # into every consumer).
     fx = (cphi * sth * cpsi + sphi * spsi) * u.u1 - p.k1 * s.dx  # (2.17)
     fy = (cphi * sth * spsi - sphi * cpsi) * u.u1 - p.k2 * s.dy  # (2.18) corrected
     fz = cphi * cth * u.u1 - p.k3 * s.dz  # (2.19)

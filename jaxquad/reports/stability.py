@@ -44,7 +44,7 @@ def study(
     overrides: dict,
     settings: Settings,
     params: Params | None = None,
-    box: Box = Box(),  # noqa: B008 (frozen)
+    box: Box = Box(),
     q: float = 0.5,
     tol: float = 0.05,
     saturate: bool = True,

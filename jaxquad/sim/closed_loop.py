@@ -560,9 +560,9 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     if not record and cfg.checkpoint_every:
         # Reverse mode stores one carry per block and recomputes inside a block:
         # memory ~ (n/b + b) carries instead of n (b = checkpoint_every; sqrt(n) is best).
-        # and inside a block each step is rematerialised too: the backward pass then stores
-        # one carry per step instead of the step's hundreds of intermediates (writing those
-        # was a third of the gradient's time; value_and_grad 4.6x -> 3.4x a forward)
+        # Inside a block each step is rematerialised too, so the backward pass stores one
+        # carry per step instead of the step's hundreds of intermediates, whose writing
+        # dominated the gradient (benchmarks/README.md, item 5).
         remat_step = jax.checkpoint(step, prevent_cse=False)
 
         @jax.checkpoint

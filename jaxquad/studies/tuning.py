@@ -414,9 +414,9 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
         """(B,) objectives of the B plants of ``ov`` for one gain vector, on one device."""
         # The gains go in batched, one copy per plant: shared (unbatched) under vmap, every
         # use of a gain in the step is a broadcast whose transpose sums the cotangent over
-        # the plants, so the backward pass ran ~28 reductions per step (one per gain and use).
+        # the plants: ~28 reductions per step in the backward pass (one per gain and use).
         # Batched, each plant's gain cotangent accumulates elementwise along the scan and the
-        # broadcast below sums them once (value_and_grad ~6 % faster, benchmarks/README.md).
+        # broadcast below sums them once (benchmarks/README.md, item 15).
         log_gains = jnp.asarray(log_gains)
         per_plant_gains = jnp.broadcast_to(log_gains, (len(variant_keys),) + log_gains.shape)
         return jax.vmap(one, in_axes=(0, 0, 0, None))(ov, variant_keys, per_plant_gains, eps)
@@ -428,8 +428,8 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
         if sharding is None:
             return one_device
         # One block of plants per device, written out with shard_map: left to jit's sharding
-        # propagation, the backward pass through the scan ran replicated (value_and_grad 5x
-        # slower on 2 devices than on one). The gains are replicated, so their cotangents
+        # propagation, the backward pass through the scan runs replicated (benchmarks/README.md,
+        # item 8). The gains are replicated, so their cotangents
         # are summed over the devices. check_vma=False: the rollout's initial carry is a
         # constant (device-invariant), its later values vary per device.
         from jax.sharding import PartitionSpec as P
@@ -684,7 +684,10 @@ def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResu
         elif backtrack:
             best_state, best_grad = state, grad
             scale = min(1.0, scale / math.sqrt(opts["backtrack_factor"]))
-        updates, state = optimiser.update(grad, state, theta)
+        # optax multiplies its int32 step count into floats, which strict promotion (the
+        # test suite's) refuses; everything of jaxquad's own stays strict
+        with jax.numpy_dtype_promotion("standard"):
+            updates, state = optimiser.update(grad, state, theta)
         theta = optax.apply_updates(theta, jax.tree.map(lambda u, s=scale: s * u, updates))
     return TuneResult(
         keys=spec.keys,
