@@ -160,14 +160,16 @@ def profile(n: int, T: float) -> dict:
     import numpy as np
     from throughput import standard_overrides
 
-    from jaxquad import Settings, closed_loop, simulate_batch
+    from jaxquad import Settings, simulate_batch
+    from jaxquad.physics.params import Params
+    from jaxquad.sim import batch
     from jaxquad.studies.sweep import batch_sharding
 
     sharding, ndev = batch_sharding(None)
-    most = closed_loop.CHUNK_PER_DEVICE * ndev
+    most = batch.CHUNK_PER_DEVICE * ndev
     if n > most:
         raise SystemExit(f"--n: at most {most} variants (one chunk), got {n}")
-    n = closed_loop.chunk_size(n, ndev, most)  # the padded size simulate_batch runs
+    n = batch.chunk_size(n, ndev, most)  # the padded size simulate_batch runs
     overrides = standard_overrides(n)
     settings = Settings(T=T, dt=1e-3)
 
@@ -181,14 +183,10 @@ def profile(n: int, T: float) -> dict:
     run()
     wall = time.perf_counter() - t0
     # the optimised HLO of the executable just run (same arguments: same shapes, same sharding)
-    base = closed_loop.cast(closed_loop.Params(), settings)
-    ov = jax.device_put(closed_loop.cast(overrides, settings), sharding)
+    base = batch.cast(Params(), settings)
+    ov = jax.device_put(batch.cast(overrides, settings), sharding)
     index = jax.device_put(np.arange(n, dtype=np.uint32), sharding)
-    hlo = (
-        closed_loop._batched.lower(base, ov, settings, jax.random.PRNGKey(0), index)
-        .compile()
-        .as_text()
-    )
+    hlo = batch._batched.lower(base, ov, settings, jax.random.PRNGKey(0), index).compile().as_text()
     kernels = kernel_table(hlo)
 
     out = tempfile.mkdtemp(prefix="jaxquad-profile-")

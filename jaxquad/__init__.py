@@ -16,7 +16,9 @@ from jaxquad.physics.params import (
     with_values,
 )
 from jaxquad.physics.state import Channels, Input, Rotors, State
-from jaxquad.sim.closed_loop import Result, Trajectory, rollout, simulate, simulate_batch
+from jaxquad.sim.batch import simulate, simulate_batch
+from jaxquad.sim.closed_loop import rollout
+from jaxquad.sim.result import Result, Trajectory
 from jaxquad.sim.settings import Settings
 
 __all__ = [

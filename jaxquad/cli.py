@@ -135,7 +135,7 @@ def cmd_simulate(args) -> int:
     import dataclasses
 
     from jaxquad.physics.params import Params, parse_assignments, with_values
-    from jaxquad.sim.closed_loop import simulate
+    from jaxquad.sim.batch import simulate
 
     settings = Settings(
         T=args.T,

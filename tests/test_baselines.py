@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxquad.physics.params import Params, with_values
-from jaxquad.sim.closed_loop import simulate_batch
+from jaxquad.sim.batch import simulate_batch
 from jaxquad.sim.settings import Settings
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 from jaxquad.physics.dynamics import rk4_step, vector_field
 from jaxquad.physics.params import Params, Plant
 from jaxquad.physics.state import Input, State, as_array
-from jaxquad.sim.closed_loop import simulate
+from jaxquad.sim.batch import simulate
 from jaxquad.sim.settings import Settings
 
 PLANT = Plant()

@@ -6,7 +6,7 @@ import pytest
 from jaxquad.physics.dynamics import vector_field
 from jaxquad.physics.params import Params, Plant, with_values
 from jaxquad.physics.state import Input, State
-from jaxquad.sim.closed_loop import simulate, simulate_batch
+from jaxquad.sim.batch import simulate, simulate_batch
 from jaxquad.sim.settings import Settings
 
 S = Settings(T=1.0, dt=1e-3, x64=True)

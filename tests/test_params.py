@@ -14,7 +14,7 @@ from jaxquad.physics.params import (
     validate,
     with_values,
 )
-from jaxquad.sim.closed_loop import simulate, simulate_batch
+from jaxquad.sim.batch import simulate, simulate_batch
 from jaxquad.sim.settings import Settings
 
 

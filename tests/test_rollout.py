@@ -7,7 +7,7 @@ from trees import assert_trees_equal
 
 from jaxquad.physics.params import Params, with_values
 from jaxquad.physics.state import CHANNELS, as_array
-from jaxquad.sim.closed_loop import simulate, simulate_batch
+from jaxquad.sim.batch import simulate, simulate_batch
 from jaxquad.sim.settings import Settings
 
 SHORT = Settings(T=1.0, dt=1e-3, x64=True)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jaxquad.physics.params import Params, with_values
-from jaxquad.sim.closed_loop import simulate
+from jaxquad.sim.batch import simulate
 from jaxquad.sim.settings import Settings
 from jaxquad.stability.a_posteriori import condition
 

@@ -302,7 +302,7 @@ def test_wilson_interval_closed_form():
 
 def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(tmp_path):
     from jaxquad.physics.params import Params, with_values
-    from jaxquad.sim.closed_loop import simulate
+    from jaxquad.sim.batch import simulate
     from jaxquad.sim.settings import Settings
 
     spec = load_spec(

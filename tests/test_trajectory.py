@@ -7,7 +7,7 @@ import pytest
 from jaxquad.physics.params import Params, with_values
 from jaxquad.references.outer_loop import forward, inversion
 from jaxquad.references.paths import with_derivatives
-from jaxquad.sim.closed_loop import simulate, simulate_batch
+from jaxquad.sim.batch import simulate, simulate_batch
 from jaxquad.sim.settings import Settings
 
 BOUND = 0.15  # [m]: stated bound on |p_ref - p| after the 3 s transient (measured 0.085)

@@ -301,7 +301,7 @@ def test_stability_penalty_moves_the_gains_towards_condition_3_4():
         objective={"z": {"ITAE": 1.0}},
     )
     from jaxquad.physics.params import with_values
-    from jaxquad.sim.closed_loop import simulate_batch
+    from jaxquad.sim.batch import simulate_batch
     from jaxquad.studies.tuning import stability_deficit
 
     res = tune(spec, progress=None)

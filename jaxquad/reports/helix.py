@@ -16,7 +16,7 @@ import numpy as np
 
 from jaxquad.physics.params import Params
 from jaxquad.reports.plotting import plot_rollout
-from jaxquad.sim.closed_loop import simulate
+from jaxquad.sim.batch import simulate
 from jaxquad.sim.settings import Settings
 
 RUNS = {

@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from jaxquad.physics.params import Params  # noqa: E402
 from jaxquad.physics.state import CHANNELS  # noqa: E402
 from jaxquad.reports.plotting import plot_input, plot_tracking  # noqa: E402
-from jaxquad.sim.closed_loop import simulate  # noqa: E402
+from jaxquad.sim.batch import simulate  # noqa: E402
 from jaxquad.sim.settings import Settings  # noqa: E402
 
 TABLE_III = {  # SPEC 9: (ISE, IAE, ITSE, MSE) as printed

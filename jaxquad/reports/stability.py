@@ -32,7 +32,7 @@ import pandas as pd  # noqa: E402
 
 from jaxquad.physics.params import Params, with_values  # noqa: E402
 from jaxquad.physics.state import CHANNELS  # noqa: E402
-from jaxquad.sim.closed_loop import simulate_batch  # noqa: E402
+from jaxquad.sim.batch import simulate_batch  # noqa: E402
 from jaxquad.sim.settings import Settings  # noqa: E402
 from jaxquad.stability.a_priori import Box, a_priori  # noqa: E402
 from jaxquad.stability.criteria import lyapunov_holds, worst_case_holds  # noqa: E402

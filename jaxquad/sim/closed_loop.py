@@ -1,7 +1,7 @@
 """The closed loop in one ``lax.scan``: ZOH controller, mixer, RK4 plant, online indices.
 
-One vehicle per call (:func:`rollout`); :func:`simulate` validates and jits it,
-:func:`simulate_batch` vmaps it over any leaves given as ``(N,)`` arrays.
+One vehicle per call (:func:`rollout`); :mod:`jaxquad.sim.batch` validates, jits and vmaps it
+(``simulate``, ``simulate_batch``), :mod:`jaxquad.sim.result` holds what it returns.
 
 Timeline of one control sample k (t_k = k dt_ctrl, SPEC 7):
 
@@ -19,37 +19,32 @@ the state sampled at each plant step t_k (and at T): ``t_diverged`` is the first
 which the state is out of bounds, and the frozen ``final_state`` is that state. Under
 ``Settings.guard_nonfinite`` a plant step that would produce a non-finite state or index sum
 is not taken: the variant fails (``Reason.NON_FINITE`` at t_k + dt, the offending components
-in ``Result.nonfinite``) keeping its last finite state and sums. :func:`simulate` and
-:func:`simulate_batch` re-run with it exactly the variants that went non-finite, so what they
-return is never NaN or inf.
+in ``Result.nonfinite``) keeping its last finite state and sums.
+:func:`~jaxquad.sim.batch.simulate` and :func:`~jaxquad.sim.batch.simulate_batch` re-run with
+it exactly the variants that went non-finite, so what they return is never NaN or inf.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from jaxquad._xla import compiler
 from jaxquad._xla.fusion import once
 from jaxquad.control.super_twisting import control
-from jaxquad.errors import ConfigError
 from jaxquad.physics.dynamics import rk4_step, vector_field
 from jaxquad.physics.mixer import motor_lag, realised_input, rotor_commands, rpm
-from jaxquad.physics.params import Params, uses_disturbance, uses_noise, validate, with_values
-from jaxquad.physics.state import CHANNELS, Channels, Input, Rotors, State, channel_outputs
+from jaxquad.physics.params import Params
+from jaxquad.physics.state import Channels, Input, Rotors, State, channel_outputs
 from jaxquad.references import outer_loop
 from jaxquad.references import paths as trajectory
 from jaxquad.references.angles import REFERENCES, with_derivatives
 from jaxquad.references.outer_loop import FilterState
-from jaxquad.references.paths import Path
 from jaxquad.sim import indices as ix
 from jaxquad.sim.failure import INDEX_OVERFLOW_BIT, Reason
-from jaxquad.sim.failure import message as failure_message
+from jaxquad.sim.result import Result, Trajectory
 from jaxquad.sim.settings import Settings
 from jaxquad.stability import a_posteriori as stability
 
@@ -77,126 +72,6 @@ class Carry(NamedTuple):
     stab: Channels | None = None  # a-posteriori extrema of (3.4), if settings.stability
     outer: tuple | None = None  # position references: (FilterState, (x, y) accumulators,
     #   time with the tilt limit active [s])
-
-
-class Trajectory(NamedTuple):
-    """Samples at every ``record_every``-th control instant; leaves have shape (n_rec,).
-
-    t [s]; s: state; r: reference; u: input the plant received over the following plant
-    step; sigma: sliding variables; w: rotor speeds over that step [rad/s].
-    """
-
-    t: float
-    s: State
-    r: Channels
-    u: Channels
-    sigma: Channels
-    w: Rotors
-    path: Path | None = None  # position references: the path p_ref(t) [m]
-
-
-class Result(NamedTuple):
-    """What a rollout returns (leaves scalar for one vehicle, ``(N,)`` for a batch).
-
-    Attributes:
-        metrics: a :class:`~jaxquad.sim.indices.ChannelIndices` per channel (z, phi, theta, psi).
-        peak_rpm: peak rotor speed [rpm]. diverged: failure flag. t_diverged: time [s] of
-        failure (NaN if none). reason: failure code (:class:`~jaxquad.sim.failure.Reason`);
-        nonfinite: what went non-finite, for that reason (:mod:`jaxquad.sim.failure`).
-        final_error: r(T) - y(T) per channel [m, rad]. final_state: state at T (or frozen at
-        failure; the last finite state for a non-finite failure). trajectory:
-        :class:`Trajectory` or None.
-    """
-
-    metrics: Channels
-    peak_rpm: float
-    diverged: bool
-    t_diverged: float
-    reason: int
-    final_error: Channels
-    final_state: State
-    trajectory: Trajectory | None = None
-    nonfinite: int = 0  # mask of what went non-finite (jaxquad.sim.failure)
-    stability: Channels | None = None
-    position_metrics: tuple | None = None  # (x, y) ChannelIndices for position references
-    tilt_limited: bool | None = None  # the angle set-points hit the tilt limit
-    tilt_limited_time: float | None = None  # for this long [s]
-
-    def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
-        """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
-
-        Args:
-            gains: the :class:`~jaxquad.physics.params.Gains` the run used (leaves scalar or (N,)).
-            q: the q used where U_M is infinite.
-        """
-        from jaxquad.stability.a_posteriori import condition
-
-        out = {}
-        for ch in CHANNELS:
-            a = getattr(self.stability, ch)
-            g = getattr(gains, ch)
-            cond = condition(
-                a.max_dh, a.max_dk, a.max_h_over_k, a.min_k, a.max_k, g.lam, g.alpha, g.u_max, q
-            )
-            out[f"{ch}.cond_holds"] = cond.pop("holds")
-            for k, v in cond.items():
-                out[f"{ch}.{k}"] = v
-        return out
-
-    def to_dict(self) -> dict:
-        """The ``--json`` layout: plain Python numbers (one vehicle only)."""
-        metrics = {
-            ch: {name: float(getattr(getattr(self.metrics, ch), name)) for name in ix.INDEX_NAMES}
-            for ch in CHANNELS
-        }
-        t_div = float(self.t_diverged)
-        return {
-            "metrics": metrics,
-            "peak_rpm": float(self.peak_rpm),
-            "diverged": bool(self.diverged),
-            "t_diverged": None if math.isnan(t_div) else t_div,
-            "reason": failure_message(int(self.reason), int(self.nonfinite)),
-            "final_error": {ch: float(getattr(self.final_error, ch)) for ch in CHANNELS},
-            **self._position_dict(),
-        }
-
-    def _position_dict(self) -> dict:
-        if self.position_metrics is None:
-            return {}
-        return {
-            "position_metrics": {
-                ax: {
-                    name: float(getattr(m, name))
-                    for name in ix.INDEX_NAMES
-                    if name not in ("effort", "peak_u", "chattering", "chatter_hz")
-                }
-                for ax, m in zip(("x", "y"), self.position_metrics)
-            },
-            "tilt_limited": bool(self.tilt_limited),
-            "tilt_limited_time": float(self.tilt_limited_time),
-        }
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """Flat table columns: ``z.ISE``, ``phi.IAE``, ..., ``peak_rpm``, ``diverged``, ..."""
-        out = {}
-        for ch in CHANNELS:
-            m = getattr(self.metrics, ch)
-            for name in ix.INDEX_NAMES:
-                out[f"{ch}.{name}"] = np.asarray(getattr(m, name))
-        out["peak_rpm"] = np.asarray(self.peak_rpm)
-        out["diverged"] = np.asarray(self.diverged)
-        out["t_diverged"] = np.asarray(self.t_diverged)
-        out["reason"] = np.asarray(self.reason)
-        out["nonfinite"] = np.asarray(self.nonfinite)
-        for ch in CHANNELS:
-            out[f"{ch}.final_error"] = np.asarray(getattr(self.final_error, ch))
-        if self.position_metrics is not None:
-            for ax, m in zip(("x", "y"), self.position_metrics):
-                for name in ("ISE", "IAE", "ITSE", "ITAE", "MSE"):
-                    out[f"{ax}.{name}"] = np.asarray(getattr(m, name))
-            out["tilt_limited"] = np.asarray(self.tilt_limited)
-            out["tilt_limited_time"] = np.asarray(self.tilt_limited_time)
-        return out
 
 
 def _freeze(alive, new, old):
@@ -629,243 +504,3 @@ def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
         stability=carry.stab,
         **extra,
     )
-
-
-# ----------------------------------------------------------------------------- entry points
-def ensure_precision(settings: Settings) -> None:
-    """Turn on float64 support process-wide when a float64 run is asked for."""
-    if settings.x64 and not jax.config.jax_enable_x64:
-        jax.config.update("jax_enable_x64", True)
-
-
-def cast(tree, settings: Settings):
-    """Cast every leaf to the run's float dtype."""
-    dtype = jnp.float64 if settings.x64 else jnp.float32
-    return jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
-
-
-def with_features(params: Params, settings: Settings) -> Settings:
-    """Turn on the static disturbance/noise paths when the (concrete) parameters use them."""
-    import dataclasses
-
-    if uses_disturbance(params) and not settings.disturbance:
-        settings = dataclasses.replace(settings, disturbance=True)
-    if uses_noise(params) and not settings.noise:
-        settings = dataclasses.replace(settings, noise=True)
-    return settings
-
-
-def check_seed(seed) -> None:
-    """Refuse a seed JAX would truncate: keys keep 32 bits (2**32 repeats seed 0's noise)."""
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or not 0 <= seed < 2**32:
-        raise ConfigError(
-            "seed", f"value {seed!r} is out of range; allowed: integer 0..{2**32 - 1}"
-        )
-
-
-def variant_keys(seed: int, index) -> jax.Array:
-    """Per-variant PRNG keys: ``fold_in(PRNGKey(seed), variant index)``; index shape (N,)."""
-    return fold_in_each(jax.random.PRNGKey(seed), index)
-
-
-def fold_in_each(base_key, index) -> jax.Array:
-    """``fold_in(base_key, i)`` for every i of ``index`` (N,): the keys of :func:`variant_keys`
-    from an already made base key (traceable; used inside the compiled batch)."""
-    return jax.vmap(lambda i: jax.random.fold_in(base_key, i))(jnp.asarray(index, jnp.uint32))
-
-
-_rollout_jit = compiler.jit(rollout, static_argnums=1)
-
-
-def simulate(
-    params: Params | None = None, settings: Settings | None = None, seed: int = 0
-) -> Result:
-    """Validate, compile (once per settings) and run one vehicle.
-
-    Args:
-        params: parameter tree; defaults to the paper's vehicle and Table I gains.
-        settings: static settings; defaults to :class:`Settings()`.
-        seed: measurement-noise seed (the run is variant 0 of that seed).
-
-    Returns:
-        :class:`Result` with scalar leaves.
-
-    Raises:
-        ConfigError: a leaf is out of range (before anything is compiled).
-    """
-    params = Params() if params is None else params
-    settings = Settings() if settings is None else settings
-    check_seed(seed)
-    validate(params)
-    settings = with_features(params, settings)
-    ensure_precision(settings)
-    params, key = cast(params, settings), variant_keys(seed, [0])[0]
-    result = _rollout_jit(params, settings, key)
-    if _went_nonfinite(result).any():
-        result = _rollout_jit(params, _guarded(settings), key)
-    return result
-
-
-def _put_rows(rows: np.ndarray, a, b):
-    """``a`` with its rows ``rows`` replaced by the first ``len(rows)`` rows of ``b``."""
-    return a.at[rows].set(b[: len(rows)])
-
-
-def _guarded(settings: Settings) -> Settings:
-    import dataclasses
-
-    return dataclasses.replace(settings, guard_nonfinite=True)
-
-
-def _went_nonfinite(result: Result) -> np.ndarray:
-    """Variants to re-run with the guarded step: failed as non-finite, or holding a
-    non-finite index or final value (an index sum that overflowed); bool, shape of a leaf."""
-    bad = np.asarray(result.reason) == int(Reason.NON_FINITE)
-    for leaf in jax.tree.leaves(
-        (result.metrics, result.peak_rpm, result.final_error, result.position_metrics)
-    ):
-        bad = bad | ~np.isfinite(np.asarray(leaf))
-    return bad
-
-
-def _rerun_guarded(
-    result: Result, base: Params, overrides: dict, settings: Settings, seed_key, index: np.ndarray
-) -> Result:
-    """``result`` with the variants that went non-finite re-run under ``guard_nonfinite``
-    (in batches of ``ALIGN_PER_DEVICE`` rows: one more compiled shape, and only when needed)."""
-    rows = np.flatnonzero(_went_nonfinite(result))
-    if not len(rows):
-        return result
-    guarded = _guarded(settings)
-    for start in range(0, len(rows), ALIGN_PER_DEVICE):
-        take = rows[padded_rows(len(rows), ALIGN_PER_DEVICE, start)]
-        ov = {key: v[take] for key, v in overrides.items()}
-        fixed = _batched(base, ov, guarded, seed_key, index[take])
-        done = take[: min(ALIGN_PER_DEVICE, len(rows) - start)]
-        result = jax.tree.map(functools.partial(_put_rows, done), result, fixed)
-    return result
-
-
-@functools.partial(compiler.jit, static_argnums=2)
-def _batched(base: Params, overrides: dict, settings: Settings, seed_key, index) -> Result:
-    # the variants' noise keys are made here, inside the compiled call: made eagerly they
-    # cost ~0.3 s of dispatch before the first call (and are dead code without noise)
-    keys = fold_in_each(seed_key, index)
-    return jax.vmap(lambda ov, key: rollout(with_values(base, ov), settings, key))(overrides, keys)
-
-
-@functools.partial(jax.jit, static_argnums=1)
-def _head(tree, rows: int):
-    """The first ``rows`` rows of every leaf: one compiled call (~60 eager slices of the
-    result cost ~0.2 s of dispatch on a first call)."""
-    return jax.tree.map(lambda a: a[:rows], tree)
-
-
-@jax.jit
-def _join(parts):
-    """Leaf-wise concatenation of the chunks' results (one compiled call)."""
-    return jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
-
-
-def chunk_size(n: int, ndev: int, chunk: int) -> int:
-    """Rows per call of the compiled rollout when N = ``n`` variants run over ``ndev`` devices
-    in chunks of at most ``chunk``: near-equal chunks, each rounded up to a multiple of
-    ``ALIGN_PER_DEVICE`` rows per device (XLA's vector loops run 1.9x slower on odd
-    per-device lengths; measured: N = 10,002 against 10,000)."""
-    pieces = -(-n // chunk)
-    unit = ndev * ALIGN_PER_DEVICE
-    return -(-n // (pieces * unit)) * unit
-
-
-def padded_rows(n: int, size: int, start: int = 0) -> np.ndarray:
-    """Row positions start .. start + size - 1 of an n-row batch, those past the end repeating
-    row n - 1: how every fixed-shape call here pads its last, shorter batch."""
-    return np.minimum(np.arange(start, start + size), n - 1)
-
-
-#: Variants per CPU device in one call of the compiled rollout: past a few thousand the ~100
-#: arrays of a step no longer fit the cache (measured: 3.5e7 variant-steps/s at 5,000 per
-#: device, 2.1e7 at 50,000), so :func:`simulate_batch` runs larger batches in chunks.
-CHUNK_PER_DEVICE = 8192
-#: The same on an accelerator, which needs a wide batch to fill it and has no such cache
-#: edge; a few KB of carry and temporaries per variant, so a chunk takes a few GB.
-CHUNK_PER_ACCELERATOR = 1 << 20
-#: Rows per device a chunk is rounded up to (see :func:`simulate_batch`).
-ALIGN_PER_DEVICE = 16
-
-
-def simulate_batch(
-    overrides: dict,
-    params: Params | None = None,
-    settings: Settings | None = None,
-    seed: int = 0,
-    first_index: int = 0,
-    variant_index=None,
-    sharding=None,
-    chunk: int | None = None,
-) -> Result:
-    """Run N variants at once: ``overrides`` maps dotted keys to ``(N,)`` arrays.
-
-    Example: ``simulate_batch({"plant.m": np.linspace(0.4, 0.6, 8)})``. Leaves not named
-    keep their value from ``params``. Variant i gets the noise key of global index
-    ``first_index + i``, or ``variant_index[i]`` when given (so chunked and unchunked runs
-    agree).
-
-    Args:
-        sharding: optional ``jax.sharding.Sharding`` for the batch axis (see
-            :mod:`jaxquad.studies.sweep`); the computation follows the data.
-        chunk: variants per call of the compiled rollout (default ``CHUNK_PER_DEVICE``, on
-            an accelerator ``CHUNK_PER_ACCELERATOR``, times the number of devices the
-            sharding spans); larger batches run in near-equal
-            chunks with one compiled shape, padded to ``ALIGN_PER_DEVICE`` rows per device.
-
-    Returns:
-        A :class:`Result` whose leaves have shape (N,).
-    """
-    params = Params() if params is None else params
-    settings = Settings() if settings is None else settings
-    check_seed(seed)
-    if not overrides:
-        raise ValueError("simulate_batch needs at least one varied key")
-    sizes = {k: np.shape(v) for k, v in overrides.items()}
-    n = {s[0] if len(s) == 1 else None for s in sizes.values()}
-    if len(n) != 1 or None in n:
-        raise ValueError(f"overrides must be 1-D arrays of one common length; got shapes {sizes}")
-    full = with_values(params, {k: np.asarray(v, float) for k, v in overrides.items()})
-    validate(full)
-    settings = with_features(full, settings)
-    ensure_precision(settings)
-    # on the host: padding and chunking are numpy indexing (device gathers of each leaf
-    # cost ~0.3 s of dispatch and compilation on a first call)
-    host_dtype = np.float64 if settings.x64 else np.float32
-    overrides = {k: np.asarray(v, host_dtype) for k, v in overrides.items()}
-    n = n.pop()
-    index = first_index + np.arange(n) if variant_index is None else variant_index
-    if n == 0 or len(index) != n:
-        raise ValueError(
-            f"simulate_batch needs N >= 1 variants and one variant_index per variant; "
-            f"got N = {n}, {len(index)} indices"
-        )
-    index = np.asarray(index).astype(np.uint32)
-    seed_key = jax.random.PRNGKey(seed)
-    base = cast(params, settings)
-    ndev = len(sharding.device_set) if sharding is not None else 1
-    if chunk is None:
-        platform = (
-            next(iter(sharding.device_set)).platform
-            if sharding is not None
-            else jax.default_backend()
-        )
-        chunk = (CHUNK_PER_DEVICE if platform == "cpu" else CHUNK_PER_ACCELERATOR) * ndev
-    # the last variant is repeated as padding of the last chunk, dropped from the result
-    size = chunk_size(n, ndev, chunk)
-    parts = []
-    for start in range(0, n, size):
-        stop = min(start + size, n)
-        rows = padded_rows(n, size, start)
-        ov, ix = {k: v[rows] for k, v in overrides.items()}, index[rows]
-        ov, ix = jax.device_put((ov, ix), sharding) if sharding is not None else (ov, ix)
-        res = _batched(base, ov, settings, seed_key, ix)
-        parts.append(res if stop - start == size else _head(res, stop - start))
-    result = parts[0] if len(parts) == 1 else _join(parts)
-    return _rerun_guarded(result, base, overrides, settings, seed_key, index)

@@ -54,13 +54,13 @@ class Settings:
         disturbance: evaluate the external disturbance (``Params.disturbance``) in the plant.
         noise: add Gaussian measurement noise (``Params.noise``) to the state the controller
             sees. Both are static so that the default loop pays nothing for them;
-            :func:`~jaxquad.sim.closed_loop.simulate` turns them on when the parameters need them.
+            :func:`~jaxquad.sim.batch.simulate` turns them on when the parameters need them.
         stability: accumulate the a-posteriori bounds of condition (3.4) in the carry
             (:mod:`jaxquad.stability.a_posteriori`); ``stability_q`` is the q used when U_M is infinite.
         guard_nonfinite: a plant step that would make the state or an index sum non-finite
             is not taken (the variant fails, keeping its last finite state and sums). It
             slows every step (benchmarks/README.md, item 17), so
-            :func:`~jaxquad.sim.closed_loop.simulate` and
+            :func:`~jaxquad.sim.batch.simulate` and
             ``simulate_batch`` run without it and re-run only the variants that went
             non-finite with it; a bare :func:`~jaxquad.sim.closed_loop.rollout` without it may
             return NaN or inf for such a variant.

@@ -328,7 +328,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         raise _err(path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]")
     seed = raw.get("seed", 0)
     chunk = raw.get("chunk", 1024)
-    from jaxquad.sim.closed_loop import check_seed
+    from jaxquad.sim.batch import check_seed
 
     try:
         check_seed(seed)

@@ -26,7 +26,7 @@ import pandas as pd
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import validate, with_values
 from jaxquad.sim import failure
-from jaxquad.sim.closed_loop import padded_rows, simulate_batch
+from jaxquad.sim.batch import padded_rows, simulate_batch
 from jaxquad.sim.failure import REASONS
 from jaxquad.studies.sampling import variant_table
 from jaxquad.studies.spec import SweepSpec, public_key

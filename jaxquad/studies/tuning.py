@@ -74,15 +74,15 @@ from jaxquad._xla import compiler
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, get, with_values
 from jaxquad.physics.state import CHANNELS
-from jaxquad.sim.closed_loop import (
+from jaxquad.sim.batch import (
     cast,
     check_seed,
     ensure_precision,
     padded_rows,
-    rollout,
     simulate_batch,
     variant_keys,
 )
+from jaxquad.sim.closed_loop import rollout
 from jaxquad.sim.settings import POSITION_REFERENCES
 from jaxquad.studies.sampling import variant_table
 from jaxquad.studies.spec import SweepSpec, parse_spec, public_key, read_toml

@@ -1,0 +1,262 @@
+"""Entry points around the one-vehicle :func:`~jaxquad.sim.closed_loop.rollout`: validation,
+precision and casting, PRNG keys, jit, and the batch runner (vmap, chunks of one compiled
+shape, padding, sharding, the guarded re-run of variants that went non-finite).
+
+:func:`simulate` runs one vehicle; :func:`simulate_batch` runs N variants given as ``(N,)``
+arrays of any leaves.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxquad._xla import compiler
+from jaxquad.errors import ConfigError
+from jaxquad.physics.params import Params, uses_disturbance, uses_noise, validate, with_values
+from jaxquad.sim.closed_loop import rollout
+from jaxquad.sim.failure import Reason
+from jaxquad.sim.result import Result
+from jaxquad.sim.settings import Settings
+
+
+def ensure_precision(settings: Settings) -> None:
+    """Turn on float64 support process-wide when a float64 run is asked for."""
+    if settings.x64 and not jax.config.jax_enable_x64:
+        jax.config.update("jax_enable_x64", True)
+
+
+def cast(tree, settings: Settings):
+    """Cast every leaf to the run's float dtype."""
+    dtype = jnp.float64 if settings.x64 else jnp.float32
+    return jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
+
+
+def with_features(params: Params, settings: Settings) -> Settings:
+    """Turn on the static disturbance/noise paths when the (concrete) parameters use them."""
+    import dataclasses
+
+    if uses_disturbance(params) and not settings.disturbance:
+        settings = dataclasses.replace(settings, disturbance=True)
+    if uses_noise(params) and not settings.noise:
+        settings = dataclasses.replace(settings, noise=True)
+    return settings
+
+
+def check_seed(seed) -> None:
+    """Refuse a seed JAX would truncate: keys keep 32 bits (2**32 repeats seed 0's noise)."""
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or not 0 <= seed < 2**32:
+        raise ConfigError(
+            "seed", f"value {seed!r} is out of range; allowed: integer 0..{2**32 - 1}"
+        )
+
+
+def variant_keys(seed: int, index) -> jax.Array:
+    """Per-variant PRNG keys: ``fold_in(PRNGKey(seed), variant index)``; index shape (N,)."""
+    return fold_in_each(jax.random.PRNGKey(seed), index)
+
+
+def fold_in_each(base_key, index) -> jax.Array:
+    """``fold_in(base_key, i)`` for every i of ``index`` (N,): the keys of :func:`variant_keys`
+    from an already made base key (traceable; used inside the compiled batch)."""
+    return jax.vmap(lambda i: jax.random.fold_in(base_key, i))(jnp.asarray(index, jnp.uint32))
+
+
+_rollout_jit = compiler.jit(rollout, static_argnums=1)
+
+
+def simulate(
+    params: Params | None = None, settings: Settings | None = None, seed: int = 0
+) -> Result:
+    """Validate, compile (once per settings) and run one vehicle.
+
+    Args:
+        params: parameter tree; defaults to the paper's vehicle and Table I gains.
+        settings: static settings; defaults to :class:`Settings()`.
+        seed: measurement-noise seed (the run is variant 0 of that seed).
+
+    Returns:
+        :class:`Result` with scalar leaves.
+
+    Raises:
+        ConfigError: a leaf is out of range (before anything is compiled).
+    """
+    params = Params() if params is None else params
+    settings = Settings() if settings is None else settings
+    check_seed(seed)
+    validate(params)
+    settings = with_features(params, settings)
+    ensure_precision(settings)
+    params, key = cast(params, settings), variant_keys(seed, [0])[0]
+    result = _rollout_jit(params, settings, key)
+    if _went_nonfinite(result).any():
+        result = _rollout_jit(params, _guarded(settings), key)
+    return result
+
+
+def _put_rows(rows: np.ndarray, a, b):
+    """``a`` with its rows ``rows`` replaced by the first ``len(rows)`` rows of ``b``."""
+    return a.at[rows].set(b[: len(rows)])
+
+
+def _guarded(settings: Settings) -> Settings:
+    import dataclasses
+
+    return dataclasses.replace(settings, guard_nonfinite=True)
+
+
+def _went_nonfinite(result: Result) -> np.ndarray:
+    """Variants to re-run with the guarded step: failed as non-finite, or holding a
+    non-finite index or final value (an index sum that overflowed); bool, shape of a leaf."""
+    bad = np.asarray(result.reason) == int(Reason.NON_FINITE)
+    for leaf in jax.tree.leaves(
+        (result.metrics, result.peak_rpm, result.final_error, result.position_metrics)
+    ):
+        bad = bad | ~np.isfinite(np.asarray(leaf))
+    return bad
+
+
+def _rerun_guarded(
+    result: Result, base: Params, overrides: dict, settings: Settings, seed_key, index: np.ndarray
+) -> Result:
+    """``result`` with the variants that went non-finite re-run under ``guard_nonfinite``
+    (in batches of ``ALIGN_PER_DEVICE`` rows: one more compiled shape, and only when needed)."""
+    rows = np.flatnonzero(_went_nonfinite(result))
+    if not len(rows):
+        return result
+    guarded = _guarded(settings)
+    for start in range(0, len(rows), ALIGN_PER_DEVICE):
+        take = rows[padded_rows(len(rows), ALIGN_PER_DEVICE, start)]
+        ov = {key: v[take] for key, v in overrides.items()}
+        fixed = _batched(base, ov, guarded, seed_key, index[take])
+        done = take[: min(ALIGN_PER_DEVICE, len(rows) - start)]
+        result = jax.tree.map(functools.partial(_put_rows, done), result, fixed)
+    return result
+
+
+@functools.partial(compiler.jit, static_argnums=2)
+def _batched(base: Params, overrides: dict, settings: Settings, seed_key, index) -> Result:
+    # the variants' noise keys are made here, inside the compiled call: made eagerly they
+    # cost ~0.3 s of dispatch before the first call (and are dead code without noise)
+    keys = fold_in_each(seed_key, index)
+    return jax.vmap(lambda ov, key: rollout(with_values(base, ov), settings, key))(overrides, keys)
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _head(tree, rows: int):
+    """The first ``rows`` rows of every leaf: one compiled call (~60 eager slices of the
+    result cost ~0.2 s of dispatch on a first call)."""
+    return jax.tree.map(lambda a: a[:rows], tree)
+
+
+@jax.jit
+def _join(parts):
+    """Leaf-wise concatenation of the chunks' results (one compiled call)."""
+    return jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
+
+
+def chunk_size(n: int, ndev: int, chunk: int) -> int:
+    """Rows per call of the compiled rollout when N = ``n`` variants run over ``ndev`` devices
+    in chunks of at most ``chunk``: near-equal chunks, each rounded up to a multiple of
+    ``ALIGN_PER_DEVICE`` rows per device (XLA's vector loops run 1.9x slower on odd
+    per-device lengths; measured: N = 10,002 against 10,000)."""
+    pieces = -(-n // chunk)
+    unit = ndev * ALIGN_PER_DEVICE
+    return -(-n // (pieces * unit)) * unit
+
+
+def padded_rows(n: int, size: int, start: int = 0) -> np.ndarray:
+    """Row positions start .. start + size - 1 of an n-row batch, those past the end repeating
+    row n - 1: how every fixed-shape call here pads its last, shorter batch."""
+    return np.minimum(np.arange(start, start + size), n - 1)
+
+
+#: Variants per CPU device in one call of the compiled rollout: past a few thousand the ~100
+#: arrays of a step no longer fit the cache (measured: 3.5e7 variant-steps/s at 5,000 per
+#: device, 2.1e7 at 50,000), so :func:`simulate_batch` runs larger batches in chunks.
+CHUNK_PER_DEVICE = 8192
+#: The same on an accelerator, which needs a wide batch to fill it and has no such cache
+#: edge; a few KB of carry and temporaries per variant, so a chunk takes a few GB.
+CHUNK_PER_ACCELERATOR = 1 << 20
+#: Rows per device a chunk is rounded up to (see :func:`simulate_batch`).
+ALIGN_PER_DEVICE = 16
+
+
+def simulate_batch(
+    overrides: dict,
+    params: Params | None = None,
+    settings: Settings | None = None,
+    seed: int = 0,
+    first_index: int = 0,
+    variant_index=None,
+    sharding=None,
+    chunk: int | None = None,
+) -> Result:
+    """Run N variants at once: ``overrides`` maps dotted keys to ``(N,)`` arrays.
+
+    Example: ``simulate_batch({"plant.m": np.linspace(0.4, 0.6, 8)})``. Leaves not named
+    keep their value from ``params``. Variant i gets the noise key of global index
+    ``first_index + i``, or ``variant_index[i]`` when given (so chunked and unchunked runs
+    agree).
+
+    Args:
+        sharding: optional ``jax.sharding.Sharding`` for the batch axis (see
+            :mod:`jaxquad.studies.sweep`); the computation follows the data.
+        chunk: variants per call of the compiled rollout (default ``CHUNK_PER_DEVICE``, on
+            an accelerator ``CHUNK_PER_ACCELERATOR``, times the number of devices the
+            sharding spans); larger batches run in near-equal
+            chunks with one compiled shape, padded to ``ALIGN_PER_DEVICE`` rows per device.
+
+    Returns:
+        A :class:`Result` whose leaves have shape (N,).
+    """
+    params = Params() if params is None else params
+    settings = Settings() if settings is None else settings
+    check_seed(seed)
+    if not overrides:
+        raise ValueError("simulate_batch needs at least one varied key")
+    sizes = {k: np.shape(v) for k, v in overrides.items()}
+    n = {s[0] if len(s) == 1 else None for s in sizes.values()}
+    if len(n) != 1 or None in n:
+        raise ValueError(f"overrides must be 1-D arrays of one common length; got shapes {sizes}")
+    full = with_values(params, {k: np.asarray(v, float) for k, v in overrides.items()})
+    validate(full)
+    settings = with_features(full, settings)
+    ensure_precision(settings)
+    # on the host: padding and chunking are numpy indexing (device gathers of each leaf
+    # cost ~0.3 s of dispatch and compilation on a first call)
+    host_dtype = np.float64 if settings.x64 else np.float32
+    overrides = {k: np.asarray(v, host_dtype) for k, v in overrides.items()}
+    n = n.pop()
+    index = first_index + np.arange(n) if variant_index is None else variant_index
+    if n == 0 or len(index) != n:
+        raise ValueError(
+            f"simulate_batch needs N >= 1 variants and one variant_index per variant; "
+            f"got N = {n}, {len(index)} indices"
+        )
+    index = np.asarray(index).astype(np.uint32)
+    seed_key = jax.random.PRNGKey(seed)
+    base = cast(params, settings)
+    ndev = len(sharding.device_set) if sharding is not None else 1
+    if chunk is None:
+        platform = (
+            next(iter(sharding.device_set)).platform
+            if sharding is not None
+            else jax.default_backend()
+        )
+        chunk = (CHUNK_PER_DEVICE if platform == "cpu" else CHUNK_PER_ACCELERATOR) * ndev
+    # the last variant is repeated as padding of the last chunk, dropped from the result
+    size = chunk_size(n, ndev, chunk)
+    parts = []
+    for start in range(0, n, size):
+        stop = min(start + size, n)
+        rows = padded_rows(n, size, start)
+        ov, ix = {k: v[rows] for k, v in overrides.items()}, index[rows]
+        ov, ix = jax.device_put((ov, ix), sharding) if sharding is not None else (ov, ix)
+        res = _batched(base, ov, settings, seed_key, ix)
+        parts.append(res if stop - start == size else _head(res, stop - start))
+    result = parts[0] if len(parts) == 1 else _join(parts)
+    return _rerun_guarded(result, base, overrides, settings, seed_key, index)

@@ -1,0 +1,134 @@
+"""What a rollout returns: :class:`Result` (indices, failure, final state) and the optional
+:class:`Trajectory`, with the table and JSON layouts they are written in."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxquad.physics.state import CHANNELS, Channels, Rotors, State
+from jaxquad.references.paths import Path
+from jaxquad.sim import indices as ix
+from jaxquad.sim.failure import message as failure_message
+
+
+class Trajectory(NamedTuple):
+    """Samples at every ``record_every``-th control instant; leaves have shape (n_rec,).
+
+    t [s]; s: state; r: reference; u: input the plant received over the following plant
+    step; sigma: sliding variables; w: rotor speeds over that step [rad/s].
+    """
+
+    t: float
+    s: State
+    r: Channels
+    u: Channels
+    sigma: Channels
+    w: Rotors
+    path: Path | None = None  # position references: the path p_ref(t) [m]
+
+
+class Result(NamedTuple):
+    """What a rollout returns (leaves scalar for one vehicle, ``(N,)`` for a batch).
+
+    Attributes:
+        metrics: a :class:`~jaxquad.sim.indices.ChannelIndices` per channel (z, phi, theta, psi).
+        peak_rpm: peak rotor speed [rpm]. diverged: failure flag. t_diverged: time [s] of
+        failure (NaN if none). reason: failure code (:class:`~jaxquad.sim.failure.Reason`);
+        nonfinite: what went non-finite, for that reason (:mod:`jaxquad.sim.failure`).
+        final_error: r(T) - y(T) per channel [m, rad]. final_state: state at T (or frozen at
+        failure; the last finite state for a non-finite failure). trajectory:
+        :class:`Trajectory` or None.
+    """
+
+    metrics: Channels
+    peak_rpm: float
+    diverged: bool
+    t_diverged: float
+    reason: int
+    final_error: Channels
+    final_state: State
+    trajectory: Trajectory | None = None
+    nonfinite: int = 0  # mask of what went non-finite (jaxquad.sim.failure)
+    stability: Channels | None = None
+    position_metrics: tuple | None = None  # (x, y) ChannelIndices for position references
+    tilt_limited: bool | None = None  # the angle set-points hit the tilt limit
+    tilt_limited_time: float | None = None  # for this long [s]
+
+    def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
+        """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
+
+        Args:
+            gains: the :class:`~jaxquad.physics.params.Gains` the run used (leaves scalar or (N,)).
+            q: the q used where U_M is infinite.
+        """
+        from jaxquad.stability.a_posteriori import condition
+
+        out = {}
+        for ch in CHANNELS:
+            a = getattr(self.stability, ch)
+            g = getattr(gains, ch)
+            cond = condition(
+                a.max_dh, a.max_dk, a.max_h_over_k, a.min_k, a.max_k, g.lam, g.alpha, g.u_max, q
+            )
+            out[f"{ch}.cond_holds"] = cond.pop("holds")
+            for k, v in cond.items():
+                out[f"{ch}.{k}"] = v
+        return out
+
+    def to_dict(self) -> dict:
+        """The ``--json`` layout: plain Python numbers (one vehicle only)."""
+        metrics = {
+            ch: {name: float(getattr(getattr(self.metrics, ch), name)) for name in ix.INDEX_NAMES}
+            for ch in CHANNELS
+        }
+        t_div = float(self.t_diverged)
+        return {
+            "metrics": metrics,
+            "peak_rpm": float(self.peak_rpm),
+            "diverged": bool(self.diverged),
+            "t_diverged": None if math.isnan(t_div) else t_div,
+            "reason": failure_message(int(self.reason), int(self.nonfinite)),
+            "final_error": {ch: float(getattr(self.final_error, ch)) for ch in CHANNELS},
+            **self._position_dict(),
+        }
+
+    def _position_dict(self) -> dict:
+        if self.position_metrics is None:
+            return {}
+        return {
+            "position_metrics": {
+                ax: {
+                    name: float(getattr(m, name))
+                    for name in ix.INDEX_NAMES
+                    if name not in ("effort", "peak_u", "chattering", "chatter_hz")
+                }
+                for ax, m in zip(("x", "y"), self.position_metrics)
+            },
+            "tilt_limited": bool(self.tilt_limited),
+            "tilt_limited_time": float(self.tilt_limited_time),
+        }
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat table columns: ``z.ISE``, ``phi.IAE``, ..., ``peak_rpm``, ``diverged``, ..."""
+        out = {}
+        for ch in CHANNELS:
+            m = getattr(self.metrics, ch)
+            for name in ix.INDEX_NAMES:
+                out[f"{ch}.{name}"] = np.asarray(getattr(m, name))
+        out["peak_rpm"] = np.asarray(self.peak_rpm)
+        out["diverged"] = np.asarray(self.diverged)
+        out["t_diverged"] = np.asarray(self.t_diverged)
+        out["reason"] = np.asarray(self.reason)
+        out["nonfinite"] = np.asarray(self.nonfinite)
+        for ch in CHANNELS:
+            out[f"{ch}.final_error"] = np.asarray(getattr(self.final_error, ch))
+        if self.position_metrics is not None:
+            for ax, m in zip(("x", "y"), self.position_metrics):
+                for name in ("ISE", "IAE", "ITSE", "ITAE", "MSE"):
+                    out[f"{ax}.{name}"] = np.asarray(getattr(m, name))
+            out["tilt_limited"] = np.asarray(self.tilt_limited)
+            out["tilt_limited_time"] = np.asarray(self.tilt_limited_time)
+        return out
