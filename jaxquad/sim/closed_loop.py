@@ -51,12 +51,14 @@ from jaxquad.stability import a_posteriori as stability
 
 class Status(NamedTuple):
     """Failure flag, time [s] (NaN while alive), reason code (:class:`~jaxquad.sim.failure.Reason`)
-    and, for a non-finite failure, the mask of what went non-finite (:mod:`jaxquad.sim.failure`)."""
+    and, under ``Settings.guard_nonfinite``, the mask of what went non-finite
+    (:mod:`jaxquad.sim.failure`; None otherwise: the unguarded carry does not hold it, so its
+    compiled loop, and the tuner's gradient through it, are those of a carry without it)."""
 
     diverged: bool
     t_diverged: float
     reason: int
-    nonfinite: int
+    nonfinite: int | None = None
 
 
 class Carry(NamedTuple):
@@ -95,12 +97,14 @@ def _fail(status: Status, fails, t, reason, mask=None) -> Status:
     """Mark a variant failed at time t with ``reason`` (and non-finite ``mask``) where ``fails``
     holds and it has not failed before: the first failure is the one reported."""
     fails = fails & ~status.diverged
-    nonfinite = status.nonfinite if mask is None else jnp.where(fails, mask, status.nonfinite)
+    nonfinite = status.nonfinite
+    if mask is not None:
+        nonfinite = jnp.where(fails, mask, nonfinite).astype(jnp.int32)
     return Status(
         status.diverged | fails,
         jnp.where(fails, t, status.t_diverged),
         jnp.where(fails, reason, status.reason).astype(jnp.int32),
-        jnp.asarray(nonfinite).astype(jnp.int32),
+        nonfinite,
     )
 
 
@@ -190,7 +194,7 @@ def _init_carry(params: Params, dtype, cfg: Settings) -> Carry:
             jnp.asarray(False),
             jnp.asarray(jnp.nan, dtype),
             jnp.asarray(0, jnp.int32),
-            jnp.asarray(0, jnp.int32),
+            jnp.asarray(0, jnp.int32) if cfg.guard_nonfinite else None,
         ),
         stab=Channels(*([stability.init_accumulator(dtype)] * 4)) if cfg.stability else None,
     )
@@ -302,17 +306,19 @@ def _control_sample(carry: Carry, k, params: Params, cfg: Settings, record: bool
             rj = ref_fn(t, params.ref)
         y, _ = channel_outputs(c.s)
         u = Channels(inp.u1, inp.u2, inp.u3, inp.u4)
-        s_new = rk4_step(vector_field, t, c.s, inp, params.plant, dt, cfg.aero_moment, disturbance)
-        if cfg.guard_nonfinite:
-            s_new, acc, taken = _guarded_step(alive, s_new, c.acc, rj, y, u, t, dt)
-        else:
-            taken = alive
+        if not cfg.guard_nonfinite:
+            # traced before the RK4 step: the trace order steers XLA's fusion and so the
+            # rounding of the backward pass, and the committed tuning reports depend on it
             acc = Channels(
                 *(
                     ix.update_channel(a, ri - yi, ui, t, dt, alive)
                     for a, ri, yi, ui in zip(c.acc, rj, y, u)
                 )
             )
+            taken = alive
+        s_new = rk4_step(vector_field, t, c.s, inp, params.plant, dt, cfg.aero_moment, disturbance)
+        if cfg.guard_nonfinite:
+            s_new, acc, taken = _guarded_step(alive, s_new, c.acc, rj, y, u, t, dt)
         peak = jnp.maximum(jnp.maximum(rotors.w1, rotors.w2), jnp.maximum(rotors.w3, rotors.w4))
         outer = c.outer
         if cfg.position:
@@ -497,7 +503,9 @@ def _finish(carry: Carry, params: Params, cfg: Settings, traj) -> Result:
         diverged=carry.status.diverged,
         t_diverged=carry.status.t_diverged,
         reason=carry.status.reason,
-        nonfinite=carry.status.nonfinite,
+        nonfinite=carry.status.reason * 0
+        if carry.status.nonfinite is None
+        else carry.status.nonfinite,
         final_error=final_error,
         final_state=carry.s,
         trajectory=traj,
