@@ -4,16 +4,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad.control.base import Observation, Surrogate
+from jaxquad.control.registry import make_controller
 from jaxquad.control.super_twisting import (
     affine_terms,
-    control,
     signed_sqrt,
     smooth_signed_sqrt,
     super_twisting,
 )
 from jaxquad.physics.dynamics import vector_field
 from jaxquad.physics.mixer import realised_input, rotor_commands
-from jaxquad.physics.params import ChannelGains, Gains, Model, Plant
+from jaxquad.physics.params import ChannelGains, Gains, Model, Params, Plant
 from jaxquad.physics.state import Channels, State, channel_outputs
 from jaxquad.references.angles import with_derivatives
 
@@ -33,6 +34,13 @@ def _dsigma(s, u, Wr, dr, ddr, plant):
     return Channels(*(c * (a - b) + d - e for c, a, b, d, e in zip(C, dr, dy, ddr, ddy)))
 
 
+def _control(law, s, Wr, r, dr, ddr, w, gains, model, dt):
+    """One sample of the registered controller ``law``: (u, w_next, sigma)."""
+    params = Params(model=model, gains=gains)
+    out = make_controller(law).step(w, Observation(s, Wr, r, dr, ddr), params, dt, Surrogate())
+    return out.u, out.state, out.diagnostics
+
+
 def test_dsigma_is_affine_with_the_spec_h_and_gu():
     plant = Plant()
     r, dr, ddr = with_derivatives("attitude", jnp.asarray(0.7), None)
@@ -49,7 +57,7 @@ def test_equivalent_law_with_exact_model_makes_dsigma_equal_v():
     r, dr, ddr = with_derivatives("attitude", jnp.asarray(0.7), None)
     w = Channels(0.5, -0.2, 0.1, 0.3)
     gains = Gains()
-    u, _, sigma = control("equivalent", S, 12.0, r, dr, ddr, w, gains, plant, 1e-3, "signed")
+    u, _, sigma = _control("equivalent", S, 12.0, r, dr, ddr, w, gains, plant, 1e-3)
     v = Channels(
         *(
             -g.lam * signed_sqrt(s) + wi
@@ -63,7 +71,7 @@ def test_paper_law_input_is_minus_v():
     r, dr, ddr = with_derivatives("attitude", jnp.asarray(0.3), None)
     w = Channels(0.5, -0.2, 0.1, 0.3)
     gains = Gains()
-    u, _, sigma = control("paper", S, 0.0, r, dr, ddr, w, gains, Model(), 1e-3, "signed")
+    u, _, sigma = _control("paper", S, 0.0, r, dr, ddr, w, gains, Model(), 1e-3)
     assert np.isclose(u.z, gains.z.lam * signed_sqrt(sigma.z) - w.z)
 
 

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from jaxquad.environment.disturbance import wave_wrench
 from jaxquad.physics.dynamics import vector_field
 from jaxquad.physics.params import Params, Plant, with_values
 from jaxquad.physics.state import Input, State
@@ -26,7 +27,7 @@ def test_disturbance_enters_the_vector_field_as_force_over_mass_and_torque_over_
     u = Input(p.m * p.g, 0.0, 0.0, 0.0, 0.0)
     t = 0.37
     base = vector_field(t, State(), u, p)
-    dist = vector_field(t, State(), u, p, disturbance=d)
+    dist = vector_field(t, State(), u, p, external=lambda tt, s: wave_wrench(d, tt))
     assert dist.dz - base.dz == pytest.approx(0.3 / p.m, rel=1e-12)
     assert dist.dphi - base.dphi == pytest.approx(
         0.02 * np.sin(2 * np.pi * 2.0 * t + 0.5) / p.Ixx, rel=1e-12

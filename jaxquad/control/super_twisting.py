@@ -10,12 +10,14 @@ The super-twisting output v (eq 3.3, Levant's form with saturation logic):
     dw = -v                   if |v| > U_M
     dw = -alpha sign(sigma)   otherwise
 
-and the two laws: ``paper`` (u = -v, so dsigma = h + |gu| v) and ``equivalent``
-(u = (v - h_model)/gu_model, so dsigma = h_eff + k_eff v).
+:class:`SuperTwistingLaw` is what the two controllers built on it share; they differ in how
+v becomes the input: :mod:`jaxquad.control.paper` (u = -v, so dsigma = h + |gu| v) and
+:mod:`jaxquad.control.equivalent` (u = (v - h_model)/gu_model, so dsigma = h_eff + k_eff v).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
@@ -24,6 +26,7 @@ from jax.custom_derivatives import SymbolicZero
 
 from jaxquad._xla.fusion import once
 from jaxquad._xla.trig import sincos
+from jaxquad.control.base import ControlOutput
 from jaxquad.physics.dynamics import angular_drift
 from jaxquad.physics.params import ChannelGains, Gains, Model
 from jaxquad.physics.state import Channels, State, channel_outputs
@@ -162,41 +165,61 @@ def super_twisting(sigma, w, g: ChannelGains, dt, smooth=False, eps=None):
     return v, w + dt * dw
 
 
-def control(
-    law: str,
-    s: State,
-    Wr,
-    r: Channels,
-    dr: Channels,
-    ddr: Channels,
-    w: Channels,
-    gains: Gains,
-    model: Model,
-    dt,
-    aero_moment: str,
-    smooth: bool = False,
-    eps=None,
-):
-    """The controller at one sample: commanded inputs and the next integral terms.
+@dataclass(frozen=True)
+class SuperTwistingLaw:
+    """What the two super-twisting controllers share: gains ``Params.gains`` (per channel
+    lambda, alpha, c, u_max), state the integral terms w (one per channel, zero at t = 0), and
+    the super-twisting output v of every channel at a sample.
 
-    Args:
-        law: ``"paper"`` or ``"equivalent"`` (static).
-        s: measured state. Wr: residual rotor speed of the previous control interval.
-        r, dr, ddr: reference and its derivatives. w: super-twisting integral terms.
-        gains, model: controller gains and the nominal vehicle. dt: sample time [s].
-
-    Returns:
-        (u, w_next, sigma): commanded (u1..u4) as Channels [N, N m], next w, sigma.
+    Subclasses turn v into the commanded input (:meth:`input`) and say what the closed loop
+    ``dsigma = h + k v`` is (:meth:`closed_loop`). ``aero_moment`` is the drag form of the
+    model the law uses (static: ``Settings.aero_moment``).
     """
-    per = Channels(gains.z, gains.phi, gains.theta, gains.psi)
-    c = Channels(*(g.c for g in per))
-    sigma = sliding_variables(s, r, dr, c)
-    out = [super_twisting(si, wi, gi, dt, smooth, eps) for si, wi, gi in zip(sigma, w, per)]
-    v = Channels(*(o[0] for o in out))
-    w_next = Channels(*(o[1] for o in out))
-    if law == "paper":
-        u = Channels(*(-vi for vi in v))
-    else:
-        h, gu = affine_terms(s, Wr, dr, ddr, c, model, aero_moment)
-        u = Channels(*((vi - hi) / gi for vi, hi, gi in zip(v, h, gu)))
-    return u, w_next, sigma
+
+    aero_moment: str = "signed"
+
+    def gains(self, params) -> Gains:
+        """The gain leaves: ``params.gains``."""
+        return params.gains
+
+    def init(self, params, dtype) -> Channels:
+        """The integral terms w at t = 0: zero in every channel."""
+        zero = jnp.zeros((), dtype)
+        return Channels(zero, zero, zero, zero)
+
+    def slopes(self, gains: Gains) -> Channels:
+        """The sliding slopes c [1/s] of the four channels."""
+        return Channels(gains.z.c, gains.phi.c, gains.theta.c, gains.psi.c)
+
+    def step(self, w: Channels, obs, params, dt, surrogate) -> ControlOutput:
+        """One control sample (the :mod:`jaxquad.control.base` interface).
+
+        Args:
+            w: integral terms at this sample. obs: :class:`~jaxquad.control.base.Observation`.
+            params: parameter tree (gains and the nominal ``model``). dt: sample time [s].
+            surrogate: :class:`~jaxquad.control.base.Surrogate`.
+
+        Returns:
+            :class:`~jaxquad.control.base.ControlOutput`: u [N, N m], the next w, sigma.
+        """
+        gains = self.gains(params)
+        per = Channels(gains.z, gains.phi, gains.theta, gains.psi)
+        c = self.slopes(gains)
+        sigma = sliding_variables(obs.s, obs.r, obs.dr, c)
+        out = [
+            super_twisting(si, wi, gi, dt, surrogate.mode, surrogate.eps)
+            for si, wi, gi in zip(sigma, w, per)
+        ]
+        v = Channels(*(o[0] for o in out))
+        w_next = Channels(*(o[1] for o in out))
+        u = self.input(v, obs, c, params.model)
+        return ControlOutput(u, w_next, sigma)
+
+    def input(self, v: Channels, obs, c: Channels, model: Model) -> Channels:
+        """The commanded input for super-twisting outputs v."""
+        raise NotImplementedError
+
+    def closed_loop(self, plant: Affine, model_terms):
+        """(h, k) of ``dsigma = h + k v`` from the plant's affine terms and a function giving
+        the model's (called only where the law uses them)."""
+        raise NotImplementedError

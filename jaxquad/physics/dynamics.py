@@ -58,24 +58,20 @@ def angular_drift(s: State, Wr, v: Model, aero_moment: str):
     return tau_phi * (1.0 / v.Ixx), tau_theta * (1.0 / v.Iyy), tau_psi * (1.0 / v.Izz)
 
 
-def wave(w, t):
-    """Value of a :class:`~jaxquad.physics.params.Wave` at time t [s]."""
-    return w.const + w.amp * jnp.sin(2.0 * jnp.pi * w.freq * t + w.phase)
-
-
 def vector_field(
-    t, s: State, u: Input, p: Model, aero_moment: str = "signed", disturbance=None
+    t, s: State, u: Input, p: Model, aero_moment: str = "signed", external=None
 ) -> State:
     """ds/dt of the quadrotor (SPEC 2).
 
     Args:
-        t: time [s] (unused by the nominal plant; kept for the standard signature).
+        t: time [s] (read only by ``external``; kept for the standard signature).
         s: state (12 scalar leaves).
         u: plant input: thrust u1 [N], torques u2..u4 [N m], residual rotor speed Wr [rad/s].
         p: the true vehicle's constants.
         aero_moment: ``"signed"`` or ``"paper"`` (static).
-        disturbance: optional :class:`~jaxquad.physics.params.Disturbance`: world-frame forces [N]
-            and body torques [N m] added to the plant, evaluated at t.
+        external: optional function ``(t, s) -> Wrench`` of the environment
+            (:mod:`jaxquad.environment`): world-frame forces [N] and body torques [N m] added
+            to the plant, evaluated at t (static: None compiles the plant without them).
 
     Returns:
         The time derivative as a :class:`State` (d/dt of each component).
@@ -95,14 +91,10 @@ def vector_field(
     fz = cphi * cth * u.u1 - p.k3 * s.dz  # (2.19)
     tau_phi, tau_theta, tau_psi = drift_torques(s, u.Wr, p, aero_moment)
     tau_phi, tau_theta, tau_psi = u.u2 + tau_phi, u.u3 + tau_theta, u.u4 + tau_psi  # (2.20-22)
-    if disturbance is not None:
-        d = disturbance
-        fx, fy, fz = fx + wave(d.fx, t), fy + wave(d.fy, t), fz + wave(d.fz, t)
-        tau_phi, tau_theta, tau_psi = (
-            tau_phi + wave(d.tx, t),
-            tau_theta + wave(d.ty, t),
-            tau_psi + wave(d.tz, t),
-        )
+    if external is not None:
+        w = external(t, s)
+        fx, fy, fz = fx + w.fx, fy + w.fy, fz + w.fz
+        tau_phi, tau_theta, tau_psi = tau_phi + w.tx, tau_theta + w.ty, tau_psi + w.tz
     inv_m = 1.0 / p.m
     ddx, ddy, ddz = once(fx * inv_m), once(fy * inv_m), once(fz * inv_m - p.g)
     ddphi = once(tau_phi * (1.0 / p.Ixx))
@@ -116,22 +108,23 @@ def _axpy(a, x, y):
     return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
 
 
-def rk4_step(f, t, s, u, p, dt, aero_moment: str = "signed", disturbance=None):
+def rk4_step(f, t, s, u, p, dt, aero_moment: str = "signed", external=None):
     """One classic Runge-Kutta 4 step of ``ds/dt = f(t, s, u, p)`` with u held constant.
 
     Args:
         f: vector field with the signature of :func:`vector_field`.
         t: time at the start of the step [s]. s: state. u: input, held over the step.
-        p: plant constants. dt: step [s].
+        p: plant constants. dt: step [s]. external: the environment's wrench function
+            (see :func:`vector_field`) or None.
 
     Returns:
         The state at t + dt.
     """
     half = 0.5 * dt
-    k1 = f(t, s, u, p, aero_moment, disturbance)
-    k2 = f(t + half, _axpy(half, k1, s), u, p, aero_moment, disturbance)
-    k3 = f(t + half, _axpy(half, k2, s), u, p, aero_moment, disturbance)
-    k4 = f(t + dt, _axpy(dt, k3, s), u, p, aero_moment, disturbance)
+    k1 = f(t, s, u, p, aero_moment, external)
+    k2 = f(t + half, _axpy(half, k1, s), u, p, aero_moment, external)
+    k3 = f(t + half, _axpy(half, k2, s), u, p, aero_moment, external)
+    k4 = f(t + dt, _axpy(dt, k3, s), u, p, aero_moment, external)
     sixth = dt / 6.0
     return jax.tree.map(
         lambda si, a, b, c, d: si + sixth * (a + 2.0 * (b + c) + d), s, k1, k2, k3, k4

@@ -13,12 +13,14 @@ formulas, so a new reference needs only its values.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 
 from jaxquad.physics.params import RefParams
 from jaxquad.physics.state import Channels
+from jaxquad.references.base import Sampled
 
 
 def attitude(t, ref: RefParams) -> Channels:
@@ -80,3 +82,49 @@ def with_derivatives(kind: str, t, ref: RefParams):
 
     (r, dr), (_, ddr) = jax.jvp(value_and_rate, (t,), (jnp.ones_like(t),))
     return r, dr, ddr
+
+
+@dataclass(frozen=True)
+class AngleReferences:
+    """References given directly for the four channels (``Settings.reference`` in
+    :data:`REFERENCES`): the reference strategy of :mod:`jaxquad.references.base`
+    interface with nothing to carry, no failure of its own and no extra indices."""
+
+    kind: str
+
+    def init(self, params, dtype):
+        return ()
+
+    def initial_state(self, s0, params):
+        return s0
+
+    def sample(self, t, seen, carry, params, dt):
+        return Sampled(*with_derivatives(self.kind, t, params.ref))
+
+    def at_step(self, t, s, params):
+        return None
+
+    def between_samples(self, t, r, step_ref, params) -> Channels:
+        """The reference function itself, at the plant step's time."""
+        return REFERENCES[self.kind](t, params.ref)
+
+    def track(self, carry, step_ref, t, dt, taken):
+        return carry
+
+    def violation(self, s, t, params):
+        return None
+
+    def settle(self, out, before, sampled, keep, dt):
+        return out
+
+    def finish(self, carry, t_end, s, params, T):
+        return REFERENCES[self.kind](t_end, params.ref), {}
+
+    def flow(self, carry, sampled, params):
+        def refs(t, st, z):
+            return with_derivatives(self.kind, t, params.ref)
+
+        return refs, (), ()
+
+    def path(self, t, params):
+        return None

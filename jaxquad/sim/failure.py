@@ -1,4 +1,5 @@
-"""Why a variant failed: one enumeration of failure reasons, used by results, tables and JSON.
+"""Why a variant failed: one enumeration of failure reasons, used by results, tables and JSON,
+and the failure status the closed loop carries (:class:`Status`, :func:`fail`).
 
 A failed variant carries two integers: its reason code (:class:`Reason`) and, for
 ``Reason.NON_FINITE``, a bit mask of what went non-finite (bit i: state component i in the
@@ -10,6 +11,9 @@ stays the last finite one.
 from __future__ import annotations
 
 import enum
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
 
 from jaxquad.physics.state import State
 
@@ -77,3 +81,60 @@ def message(code: int, mask: int = 0) -> str:
 
 #: code -> message, for code that wants a mapping.
 REASONS = {int(r): r.message for r in Reason}
+
+
+# ----------------------------------------------------------------------------- in the loop
+class Status(NamedTuple):
+    """A variant's failure state in the scan carry: flag, time [s] (NaN while alive), reason
+    code (:class:`Reason`) and, under ``Settings.guard_nonfinite``, the non-finite mask (None
+    otherwise: the unguarded carry does not hold it, so its compiled loop, and the tuner's
+    gradient through it, are those of a carry without it)."""
+
+    diverged: Any
+    t_diverged: Any
+    reason: Any
+    nonfinite: Any = None
+
+
+def alive_status(dtype, guarded: bool) -> Status:
+    """The status of a variant that has not failed."""
+    return Status(
+        jnp.asarray(False),
+        jnp.asarray(jnp.nan, dtype),
+        jnp.asarray(0, jnp.int32),
+        jnp.asarray(0, jnp.int32) if guarded else None,
+    )
+
+
+def state_violation(s: State, max_distance):
+    """Reason code of SPEC 8 for state s (0: fine): non-finite, angle bound, distance."""
+    finite = jnp.isfinite(jnp.asarray(0.0, s.x.dtype) + sum(s))  # NaN/inf anywhere
+    angle = (jnp.abs(s.phi) >= jnp.pi / 2) | (jnp.abs(s.theta) >= jnp.pi / 2)
+    far = s.x * s.x + s.y * s.y + s.z * s.z > max_distance * max_distance
+    return jnp.where(
+        ~finite,
+        int(Reason.NON_FINITE),
+        jnp.where(angle, int(Reason.ANGLE_BOUND), jnp.where(far, int(Reason.DISTANCE), 0)),
+    )
+
+
+def fail(status: Status, fails, t, reason, mask=None) -> Status:
+    """Mark a variant failed at time t with ``reason`` (and non-finite ``mask``) where ``fails``
+    holds and it has not failed before: the first failure is the one reported."""
+    fails = fails & ~status.diverged
+    nonfinite = status.nonfinite
+    if mask is not None:
+        nonfinite = jnp.where(fails, mask, nonfinite).astype(jnp.int32)
+    return Status(
+        status.diverged | fails,
+        jnp.where(fails, t, status.t_diverged),
+        jnp.where(fails, reason, status.reason).astype(jnp.int32),
+        nonfinite,
+    )
+
+
+def nonfinite_mask(s: State):
+    """Bit i set where state component i is NaN or inf; only the index bit (12) when none is
+    (then an index sum overflowed)."""
+    mask = sum(jnp.where(jnp.isfinite(v), 0, 1 << i) for i, v in enumerate(s))
+    return jnp.where(mask == 0, 1 << INDEX_OVERFLOW_BIT, mask).astype(jnp.int32)

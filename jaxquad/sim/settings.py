@@ -9,12 +9,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from jaxquad.control.registry import CONTROLLERS
 from jaxquad.errors import ConfigError
+from jaxquad.references.registry import POSITION_REFERENCES, REFERENCES
 
-LAWS = ("equivalent", "paper")
-ANGLE_REFERENCES = ("attitude", "hover", "step", "helix-literal", "oblique-helix-literal")
-POSITION_REFERENCES = ("helix", "oblique-helix", "oblique-helix-v", "waypoints")
-REFERENCES = ANGLE_REFERENCES + POSITION_REFERENCES
+LAWS = tuple(CONTROLLERS)
 AERO_MOMENTS = ("signed", "paper")
 
 

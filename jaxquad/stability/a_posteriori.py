@@ -1,6 +1,7 @@
 """Stability condition (3.4), corrected (SPEC 10), evaluated per variant a posteriori.
 
-For each channel the closed loop is ``dsigma = h + k v`` (SPEC 6):
+For each channel the closed loop is ``dsigma = h + k v`` (SPEC 6); the controller's
+``closed_loop`` says what h and k are (:mod:`jaxquad.control.base`):
 
 * ``law = "paper"``: k = |gu| and h = h of the plant (SPEC 5);
 * ``law = "equivalent"``: k = k_eff = gu_plant / gu_model and h = h_eff = h_plant - k h_model,
@@ -34,8 +35,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.control.super_twisting import affine_terms
-from jaxquad.physics.dynamics import vector_field, wave
+from jaxquad.control.registry import make_controller
+from jaxquad.control.super_twisting import Affine, affine_terms
+from jaxquad.physics.dynamics import vector_field
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, Input, State
 from jaxquad.references.angles import with_derivatives
@@ -57,7 +59,7 @@ def init_accumulator(dtype) -> StabilityAccumulator:
 
 
 def loop_terms(
-    law: str,
+    controller,
     t,
     s: State,
     Wr_now,
@@ -66,40 +68,40 @@ def loop_terms(
     reference,
     aero_moment: str,
     z=(),
-    disturbance=None,
+    external=None,
 ) -> tuple[Channels, Channels]:
     """(h, k) of each channel at time t and state s (see the module docstring).
 
     Args:
+        controller: the controller (:mod:`jaxquad.control.base`; its ``closed_loop`` says
+            what h and k are for its law), or its registered name (``"equivalent"``).
         reference: a reference name, or a function ``(t, s, z) -> (r, dr, ddr)`` (position
             references: the inner references depend on the state and the command filter z).
+        external: the environment's wrench function ``(t, s) -> Wrench``, or None.
     """
+    if isinstance(controller, str):
+        controller = make_controller(controller, aero_moment)
     if isinstance(reference, str):
         r, dr, ddr = with_derivatives(reference, t, params.ref)
     else:
         r, dr, ddr = reference(t, s, z)
-    g = params.gains
-    c = Channels(g.z.c, g.phi.c, g.theta.c, g.psi.c)
+    c = controller.slopes(controller.gains(params))
     hp, gp = affine_terms(s, Wr_now, dr, ddr, c, params.plant, aero_moment)
-    if disturbance is not None:  # the plant's h carries the external accelerations too
-        p = params.plant
+    if external is not None:  # the plant's h carries the external accelerations too
+        p, w = params.plant, external(t, s)
         hp = Channels(
-            hp.z - wave(disturbance.fz, t) / p.m,
-            hp.phi - wave(disturbance.tx, t) / p.Ixx,
-            hp.theta - wave(disturbance.ty, t) / p.Iyy,
-            hp.psi - wave(disturbance.tz, t) / p.Izz,
+            hp.z - w.fz / p.m, hp.phi - w.tx / p.Ixx, hp.theta - w.ty / p.Iyy, hp.psi - w.tz / p.Izz
         )
-    if law == "paper":
-        return hp, Channels(*(jnp.abs(x) for x in gp))
-    hm, gm = affine_terms(s, Wr_prev, dr, ddr, c, params.model, aero_moment)
-    k = Channels(*(a / b for a, b in zip(gp, gm)))
-    h = Channels(*(a - ki * b for a, ki, b in zip(hp, k, hm)))
-    return h, k
+
+    def model_terms():
+        return affine_terms(s, Wr_prev, dr, ddr, c, params.model, aero_moment)
+
+    return controller.closed_loop(Affine(hp, gp), model_terms)
 
 
 def update(
     acc: Channels,
-    law: str,
+    controller,
     t,
     s: State,
     inp: Input,
@@ -110,7 +112,7 @@ def update(
     dz,
     aero_moment: str,
     alive,
-    disturbance=None,
+    external=None,
 ) -> Channels:
     """Fold one control sample's h, k, dh/dt, dk/dt into the accumulators.
 
@@ -118,11 +120,11 @@ def update(
         references: ``(t, s, z) -> (r, dr, ddr)``; z, dz: extra states the references depend
             on (the command filter of position references) and their time derivative.
     """
-    ds = vector_field(t, s, inp, params.plant, aero_moment, disturbance)
+    ds = vector_field(t, s, inp, params.plant, aero_moment, external)
 
     def terms(tt, ss, zz):
         return loop_terms(
-            law, tt, ss, inp.Wr, Wr_prev, params, references, aero_moment, zz, disturbance
+            controller, tt, ss, inp.Wr, Wr_prev, params, references, aero_moment, zz, external
         )
 
     (h, k), (dh, dk) = jax.jvp(terms, (t, s, z), (jnp.ones_like(t), ds, dz))

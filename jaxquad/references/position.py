@@ -1,0 +1,180 @@
+"""Position references flown through the outer loop: a reference strategy
+(:mod:`jaxquad.references.base`).
+
+The inner references come from
+:mod:`jaxquad.references.outer_loop` (PD on position, inversion, tilt limit, command filter);
+the carry holds the command filter, the x and y tracking indices and the time spent at the
+tilt limit; a run fails (``Reason.POSITION_ERROR``) when |p_ref - p| exceeds
+``max_position_error``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad.physics.params import Params
+from jaxquad.physics.state import Channels, State
+from jaxquad.references import outer_loop
+from jaxquad.references import paths as trajectory
+from jaxquad.references.base import Sampled
+from jaxquad.references.outer_loop import FilterState
+from jaxquad.sim import indices as ix
+
+
+class PositionCarry(NamedTuple):
+    """What a position reference carries from sample to sample (scalar leaves)."""
+
+    filter: FilterState  # command filter of the angle set-points
+    x: ix.ChannelAccumulator  # tracking indices of the x position error
+    y: ix.ChannelAccumulator  # ... and of y
+    tilt_time: Any  # time with the tilt limit active [s]
+
+
+class StepReference(NamedTuple):
+    """The path at a plant step's start time and the x, y errors of the state entering it."""
+
+    path: trajectory.Path
+    ex: Any
+    ey: Any
+
+
+def _freeze(keep, new, old):
+    return jax.tree.map(lambda a, b: jnp.where(keep, a, b), new, old)
+
+
+def inner_references(kind: str, yaw: str, t, s: State, f: FilterState, params: Params):
+    """Inner-loop references from a position reference (:mod:`jaxquad.references.outer_loop`).
+
+    A pure function of time, the (measured) state and the command-filter state, so the
+    stability module can differentiate it along the flow.
+
+    Returns:
+        (r, dr, ddr) for the channels z, phi, theta, psi; the filter's acceleration
+        (ddphi, ddtheta); and whether the tilt limit clipped the set-points.
+    """
+    o = params.outer
+    p, dp, ddp = trajectory.with_derivatives(kind, t, params.ref)
+    if yaw == "path":
+        psi_d, dpsi_d, ddpsi_d = _path_heading(kind, t, s, params)
+    else:
+        psi_d = dpsi_d = ddpsi_d = jnp.zeros_like(t)
+    ax, ay, az = outer_loop.commanded_acceleration(p, dp, ddp, s, o, params.model)
+    phi_raw, theta_raw, _ = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
+    limited = (jnp.abs(phi_raw) > o.tilt_max) | (jnp.abs(theta_raw) > o.tilt_max)
+    phi_d = jnp.clip(phi_raw, -o.tilt_max, o.tilt_max)
+    theta_d = jnp.clip(theta_raw, -o.tilt_max, o.tilt_max)
+    ddphi, ddtheta = outer_loop.filter_acceleration(f, phi_d, theta_d, o.wn, o.zeta)
+    r = Channels(p.z, f.phi, f.theta, psi_d)
+    dr = Channels(dp.z, f.dphi, f.dtheta, dpsi_d)
+    ddr = Channels(ddp.z, ddphi, ddtheta, ddpsi_d)
+    return r, dr, ddr, limited
+
+
+def _path_heading(kind: str, t, s: State, params: Params):
+    """The path's heading atan2(dy, dx) and its first two time derivatives at t."""
+
+    def heading(tt):
+        _, v, _ = trajectory.with_derivatives(kind, tt, params.ref)
+        return jnp.arctan2(v.y, v.x)
+
+    (psi_d, dpsi_d), (_, ddpsi_d) = jax.jvp(
+        lambda tt: jax.jvp(heading, (tt,), (jnp.ones_like(tt),)), (t,), (jnp.ones_like(t),)
+    )
+    # atan2 wraps at +/- pi: take the branch of the heading nearest the measured yaw, so the
+    # yaw loop never sees a 2 pi jump
+    psi_d = psi_d + 2.0 * jnp.pi * jnp.round(jax.lax.stop_gradient(s.psi - psi_d) / (2.0 * jnp.pi))
+    return psi_d, dpsi_d, ddpsi_d
+
+
+@dataclass(frozen=True)
+class PositionReferences:
+    """A position reference (``Settings.reference`` in ``paths.POSITION_REFERENCES``).
+
+    Attributes:
+        kind: the path's name. yaw: ``"constant"`` or ``"path"``. start: ``"trajectory"``
+        or ``"rest"``. max_position_error: failure bound on |p_ref - p| [m].
+    """
+
+    kind: str
+    yaw: str = "constant"
+    start: str = "trajectory"
+    max_position_error: float = 100.0
+
+    def init(self, params: Params, dtype) -> PositionCarry:
+        zero = jnp.zeros((), dtype)
+        acc = ix.init_channel(dtype)
+        return PositionCarry(FilterState(zero, zero, zero, zero), acc, acc, zero)
+
+    def initial_state(self, s0: State, params: Params) -> State:
+        """``Params.init``, plus the path's start and velocity unless ``start = "rest"``."""
+        if self.start == "rest":
+            return s0
+        p, dp, _ = trajectory.with_derivatives(self.kind, jnp.zeros_like(s0.x), params.ref)
+        return s0._replace(
+            x=s0.x + p.x, y=s0.y + p.y, z=s0.z + p.z, dx=s0.dx + dp.x, dy=s0.dy + dp.y,
+            dz=s0.dz + dp.z,
+        )  # fmt: skip
+
+    def sample(self, t, seen: State, carry: PositionCarry, params: Params, dt) -> Sampled:
+        """Inner references at sample time t from the measured state; ``pending`` holds the
+        command filter advanced by dt [s] and whether the tilt limit was active."""
+        r, dr, ddr, limited = inner_references(self.kind, self.yaw, t, seen, carry.filter, params)
+        filt = outer_loop.euler_step(carry.filter, ddr.phi, ddr.theta, dt)
+        return Sampled(r, dr, ddr, (filt, limited))
+
+    def at_step(self, t, s: State, params: Params) -> StepReference:
+        path = trajectory.POSITION_REFERENCES[self.kind](t, params.ref)
+        return StepReference(path, path.x - s.x, path.y - s.y)
+
+    def between_samples(self, t, r: Channels, step_ref: StepReference, params) -> Channels:
+        """z follows the path between samples; the angle references are held."""
+        return r._replace(z=step_ref.path.z)
+
+    def track(self, carry: PositionCarry, step_ref: StepReference, t, dt, taken):
+        zero = jnp.zeros_like(step_ref.ex)
+        x = ix.update_channel(carry.x, step_ref.ex, zero, t, dt, taken)
+        y = ix.update_channel(carry.y, step_ref.ey, zero, t, dt, taken)
+        return carry._replace(x=x, y=y)
+
+    def violation(self, s: State, t, params: Params):
+        """True where |p_ref(t) - p| exceeds the bound (``Reason.POSITION_ERROR``)."""
+        path = trajectory.POSITION_REFERENCES[self.kind](t, params.ref)
+        ex, ey, ez = path.x - s.x, path.y - s.y, path.z - s.z
+        return ex * ex + ey * ey + ez * ez > self.max_position_error**2
+
+    def settle(self, out: PositionCarry, before: PositionCarry, sampled: Sampled, keep, dt):
+        """The filter advances, and the tilt-limit time grows, only while ``keep`` (the
+        variant alive through the whole interval)."""
+        filt, limited = sampled.pending
+        return out._replace(
+            filter=_freeze(keep, filt, before.filter),
+            tilt_time=out.tilt_time + jnp.where(keep & limited, dt, 0.0),
+        )
+
+    def finish(self, carry: PositionCarry, t_end, s: State, params: Params, T):
+        """Channel references at t_end and the position fields of the Result."""
+        f = carry.filter
+        path = trajectory.POSITION_REFERENCES[self.kind](t_end, params.ref)
+        psi_end = inner_references(self.kind, self.yaw, t_end, s, f, params)[0].psi
+        extra = dict(
+            position_metrics=(ix.finalize_channel(carry.x, T), ix.finalize_channel(carry.y, T)),
+            tilt_limited=carry.tilt_time > 0,
+            tilt_limited_time=carry.tilt_time,
+        )
+        return Channels(path.z, f.phi, f.theta, psi_end), extra
+
+    def flow(self, carry: PositionCarry, sampled: Sampled, params: Params):
+        """The inner references as a function of (t, s, filter), the filter, and its rate."""
+
+        def refs(t, st, z):
+            return inner_references(self.kind, self.yaw, t, st, z, params)[:3]
+
+        f = carry.filter
+        return refs, f, FilterState(f.dphi, sampled.ddr.phi, f.dtheta, sampled.ddr.theta)
+
+    def path(self, t, params: Params):
+        return trajectory.POSITION_REFERENCES[self.kind](t, params.ref)

@@ -1,0 +1,163 @@
+"""The stages of one control sample, each a pure function for one vehicle.
+
+In the order :func:`jaxquad.sim.closed_loop.control_sample` composes them (SPEC 7):
+
+1. :func:`sense`: the state the controller sees (the sensor);
+2. references (the strategy's ``sample``) and the control law (the controller's ``step``);
+3. :func:`mix`: commanded inputs -> rotor-speed commands;
+4. per plant step (:func:`plant_step`): :func:`actuate` (motor lag, realised thrust and
+   torques), :func:`accumulate` (the indices add the step's terms), :func:`integrate` (one RK4
+   step with the environment's wrench), :func:`check_failure` (SPEC 8 and the reference's own
+   bound); under ``Settings.guard_nonfinite`` :func:`guarded_update` replaces accumulate.
+
+A variant that fails is frozen from then on (``jnp.where``), so it never turns a neighbour's
+numbers into NaN.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+
+from jaxquad._xla.fusion import once
+from jaxquad.physics.dynamics import rk4_step, vector_field
+from jaxquad.physics.mixer import motor_lag, realised_input, rotor_commands
+from jaxquad.physics.params import Params
+from jaxquad.physics.state import Channels, Input, Rotors, State, channel_outputs
+from jaxquad.sim import indices as ix
+from jaxquad.sim.failure import Reason, Status, fail, nonfinite_mask, state_violation
+from jaxquad.sim.loop import Carry, Loop, freeze
+
+
+class Interval(NamedTuple):
+    """What every plant step of one control interval shares.
+
+    Attributes:
+        t0: time of the control sample [s]. dt: plant step [s]. r: the channels' references
+        at t0. w_cmd: rotor-speed commands [rad/s] held over the interval.
+    """
+
+    t0: Any
+    dt: Any
+    r: Channels
+    w_cmd: Rotors
+
+
+def sense(loop: Loop, carry: Carry, k, params: Params, key):
+    """The measured state at control sample k and the sensor's next state."""
+    return loop.sensor.measure(carry.sensor, carry.s, k, params, key)
+
+
+def mix(u_cmd: Channels, params: Params) -> Rotors:
+    """Rotor-speed commands [rad/s] for commanded inputs (model l, b, d; clipped to
+    [0, w_max]). once: every plant step's motor lag reads them."""
+    return Rotors(*(once(v) for v in rotor_commands(u_cmd, params.model, params.plant.w_max)))
+
+
+def actuate(rotors: Rotors, w_cmd: Rotors, params: Params, dt):
+    """The rotors after one plant step of first-order lag towards their commands, and the
+    thrust, torques and residual speed they apply (:class:`Input`)."""
+    rotors = motor_lag(rotors, w_cmd, params.plant.tau_motor, dt)
+    # once: every RK4 stage reads these; recomputing the rotor chain (safe square root,
+    # clip, lag, squares) inside each of the stages' fusions cost 1.5x
+    inp = Input(*(once(v) for v in realised_input(rotors, params.plant)))
+    return rotors, inp
+
+
+def accumulate(acc: Channels, r: Channels, y: Channels, u: Channels, t, dt, alive) -> Channels:
+    """The four channels' indices with this plant step's terms (e = r - y, input u)."""
+    return Channels(
+        *(ix.update_channel(a, ri - yi, ui, t, dt, alive) for a, ri, yi, ui in zip(acc, r, y, u))
+    )
+
+
+def wrench_function(loop: Loop, env_state, params: Params):
+    """The environment's wrench as a function ``(t, s)`` for the plant, or None."""
+    env = loop.environment
+    if env is None:
+        return None
+    return lambda t, s: env.wrench(t, s, env_state, params)
+
+
+def integrate(loop: Loop, t, s: State, inp: Input, params: Params, env_state, dt) -> State:
+    """The plant state after one RK4 step of dt [s] with the input held."""
+    external = wrench_function(loop, env_state, params)
+    return rk4_step(vector_field, t, s, inp, params.plant, dt, loop.settings.aero_moment, external)
+
+
+def _step_check(s: State, acc: Channels):
+    """One number that is inf or NaN when anything of a step is: the sum of the new state
+    and of every growing index sum (inf or NaN anywhere makes the sum non-finite)."""
+    sums = sum(a.ISE + a.IAE + a.ITSE + a.ITAE + a.effort + a.variation + a.peak_u for a in acc)
+    return sum(s) + sums
+
+
+def guarded_update(alive, s_new: State, acc: Channels, r, y, u, t, dt):
+    """The plant step's update under ``Settings.guard_nonfinite``: a step that would make the
+    state or an index sum non-finite is not taken, so the variant keeps its last finite state
+    and sums (frozen by select, never by a zero weight: 0 * inf is NaN).
+
+    Returns:
+        (new state, with its leaves materialised), (new accumulators), taken (bool).
+    """
+    # once: the test and the carry's selects all read the new state and the test; XLA would
+    # otherwise recompute the RK4 combination and the ~40-term sum in each of ~60 outputs
+    s_new = State(*(once(v) for v in s_new))
+    acc_new = accumulate(acc, r, y, u, t, dt, True)
+    taken = alive & jnp.isfinite(once(_step_check(s_new, acc_new)))
+    return s_new, freeze(taken, acc_new, acc), taken
+
+
+def check_failure(loop: Loop, status: Status, s: State, t, params: Params) -> Status:
+    """Every failure check for the state s at time t: SPEC 8, then the reference's own bound
+    (position references: ``Reason.POSITION_ERROR``). The first failure is the one kept."""
+    reason = state_violation(s, loop.settings.max_distance)
+    status = fail(status, reason > 0, t, reason)
+    far = loop.references.violation(s, t, params)
+    if far is not None:
+        status = fail(status, far, t, int(Reason.POSITION_ERROR))
+    return status
+
+
+def plant_step(j, c: Carry, interval: Interval, params: Params, loop: Loop) -> Carry:
+    """Plant step j of a control interval: actuate, accumulate, integrate, check."""
+    cfg = loop.settings
+    dt = interval.dt
+    t = interval.t0 + j * dt
+    # The carry's status already holds the check of the state entering this step (made at
+    # the end of the previous one), so ``alive`` is a buffer every output reads; a check
+    # computed here would be recomputed inside each of the ~60 outputs' fusions.
+    alive = ~c.status.diverged
+    step_ref = loop.references.at_step(t, c.s, params)
+    rotors, inp = actuate(c.rotors, interval.w_cmd, params, dt)
+    if cfg.substeps == 1:
+        rj = interval.r
+    else:
+        rj = loop.references.between_samples(t, interval.r, step_ref, params)
+    y, _ = channel_outputs(c.s)
+    u = Channels(inp.u1, inp.u2, inp.u3, inp.u4)
+    if not cfg.guard_nonfinite:
+        # traced before the RK4 step: the trace order steers XLA's fusion and so the rounding
+        # of the backward pass, and the committed tuning reports depend on it
+        # (benchmarks/README.md, item 18)
+        acc = accumulate(c.acc, rj, y, u, t, dt, alive)
+        taken = alive
+    s_new = integrate(loop, t, c.s, inp, params, c.env, dt)
+    if cfg.guard_nonfinite:
+        s_new, acc, taken = guarded_update(alive, s_new, c.acc, rj, y, u, t, dt)
+    peak = jnp.maximum(jnp.maximum(rotors.w1, rotors.w2), jnp.maximum(rotors.w3, rotors.w4))
+    refs = loop.references.track(c.refs, step_ref, t, dt, taken)
+    s_next = freeze(taken, s_new, c.s)
+    status = check_failure(loop, c.status, s_next, t + dt, params)
+    if cfg.guard_nonfinite:
+        status = fail(status, alive & ~taken, t + dt, int(Reason.NON_FINITE), nonfinite_mask(s_new))
+    return c._replace(
+        s=s_next,
+        rotors=freeze(taken, rotors, c.rotors),
+        Wr=jnp.where(taken, inp.Wr, c.Wr),
+        acc=acc,
+        peak_w=jnp.where(taken, jnp.maximum(c.peak_w, peak), c.peak_w),
+        status=status,
+        refs=refs,
+    )
