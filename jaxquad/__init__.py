@@ -3,6 +3,7 @@
 The public API re-exported here; see the README for a tour.
 """
 
+from jaxquad._xla.precision import float64
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import (
     ChannelGains,
@@ -23,6 +24,7 @@ from jaxquad.sim.settings import Settings
 
 __all__ = [
     "ConfigError",
+    "float64",
     "ChannelGains",
     "Gains",
     "Model",

@@ -15,12 +15,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import jax
 import jax.numpy as jnp
 
 from jaxquad.physics.params import RefParams
 from jaxquad.physics.state import Channels
 from jaxquad.references.base import Sampled
+from jaxquad.references.derivatives import with_derivatives as time_derivatives
 
 
 def attitude(t, ref: RefParams) -> Channels:
@@ -76,12 +76,7 @@ def with_derivatives(kind: str, t, ref: RefParams):
         (r, dr, ddr): three :class:`Channels`.
     """
     fn = REFERENCES[kind]
-
-    def value_and_rate(tt):
-        return jax.jvp(lambda s: fn(s, ref), (tt,), (jnp.ones_like(tt),))
-
-    (r, dr), (_, ddr) = jax.jvp(value_and_rate, (t,), (jnp.ones_like(t),))
-    return r, dr, ddr
+    return time_derivatives(lambda tt: fn(tt, ref), t)
 
 
 @dataclass(frozen=True)

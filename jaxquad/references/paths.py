@@ -19,8 +19,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
+
+from jaxquad.references.derivatives import with_derivatives as time_derivatives
 
 
 class Path(NamedTuple):
@@ -68,9 +69,4 @@ POSITION_REFERENCES: dict[str, Callable] = {
 def with_derivatives(kind: str, t, ref):
     """(p, dp, ddp): position, velocity and acceleration of the path at time t."""
     fn = POSITION_REFERENCES[kind]
-
-    def value_and_rate(tt):
-        return jax.jvp(lambda s: fn(s, ref), (tt,), (jnp.ones_like(tt),))
-
-    (p, dp), (_, ddp) = jax.jvp(value_and_rate, (t,), (jnp.ones_like(t),))
-    return p, dp, ddp
+    return time_derivatives(lambda tt: fn(tt, ref), t)

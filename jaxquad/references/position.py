@@ -21,6 +21,7 @@ from jaxquad.physics.state import Channels, State
 from jaxquad.references import outer_loop
 from jaxquad.references import paths as trajectory
 from jaxquad.references.base import Sampled
+from jaxquad.references.derivatives import with_derivatives as time_derivatives
 from jaxquad.references.outer_loop import FilterState
 from jaxquad.sim import indices as ix
 
@@ -81,9 +82,7 @@ def _path_heading(kind: str, t, s: State, params: Params):
         _, v, _ = trajectory.with_derivatives(kind, tt, params.ref)
         return jnp.arctan2(v.y, v.x)
 
-    (psi_d, dpsi_d), (_, ddpsi_d) = jax.jvp(
-        lambda tt: jax.jvp(heading, (tt,), (jnp.ones_like(tt),)), (t,), (jnp.ones_like(t),)
-    )
+    psi_d, dpsi_d, ddpsi_d = time_derivatives(heading, t)
     # atan2 wraps at +/- pi: take the branch of the heading nearest the measured yaw, so the
     # yaw loop never sees a 2 pi jump
     psi_d = psi_d + 2.0 * jnp.pi * jnp.round(jax.lax.stop_gradient(s.psi - psi_d) / (2.0 * jnp.pi))

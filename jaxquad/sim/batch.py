@@ -15,18 +15,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad._xla import compiler
+from jaxquad._xla.precision import float64, to_host
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, uses_disturbance, uses_noise, validate, with_values
 from jaxquad.sim.closed_loop import rollout
 from jaxquad.sim.failure import Reason
 from jaxquad.sim.result import Result
 from jaxquad.sim.settings import Settings
-
-
-def ensure_precision(settings: Settings) -> None:
-    """Turn on float64 support process-wide when a float64 run is asked for."""
-    if settings.x64 and not jax.config.jax_enable_x64:
-        jax.config.update("jax_enable_x64", True)
 
 
 def cast(tree, settings: Settings):
@@ -89,12 +84,12 @@ def simulate(
     check_seed(seed)
     validate(params)
     settings = with_features(params, settings)
-    ensure_precision(settings)
-    params, key = cast(params, settings), variant_keys(seed, [0])[0]
-    result = _rollout_jit(params, settings, key)
-    if _went_nonfinite(result).any():
-        result = _rollout_jit(params, _guarded(settings), key)
-    return result
+    with float64(settings.x64):
+        params, key = cast(params, settings), variant_keys(seed, [0])[0]
+        result = _rollout_jit(params, settings, key)
+        if _went_nonfinite(result).any():
+            result = _rollout_jit(params, _guarded(settings), key)
+        return to_host(result) if settings.x64 else result
 
 
 def _put_rows(rows: np.ndarray, a, b):
@@ -216,6 +211,33 @@ def simulate_batch(
     params = Params() if params is None else params
     settings = Settings() if settings is None else settings
     check_seed(seed)
+    full, n = _checked_overrides(overrides, params)
+    settings = with_features(full, settings)
+    # on the host: padding and chunking are numpy indexing (device gathers of each leaf
+    # cost ~0.3 s of dispatch and compilation on a first call)
+    host_dtype = np.float64 if settings.x64 else np.float32
+    overrides = {k: np.asarray(v, host_dtype) for k, v in overrides.items()}
+    index = first_index + np.arange(n) if variant_index is None else variant_index
+    if n == 0 or len(index) != n:
+        raise ValueError(
+            f"simulate_batch needs N >= 1 variants and one variant_index per variant; "
+            f"got N = {n}, {len(index)} indices"
+        )
+    index = np.asarray(index).astype(np.uint32)
+    with float64(settings.x64):
+        base, seed_key = cast(params, settings), jax.random.PRNGKey(seed)
+        result = _run_chunks(base, overrides, settings, seed_key, index, sharding, chunk)
+        result = _rerun_guarded(result, base, overrides, settings, seed_key, index)
+        return to_host(result) if settings.x64 else result
+
+
+def _checked_overrides(overrides: dict, params: Params) -> tuple[Params, int]:
+    """Refuse overrides that are not 1-D arrays of one length or hold an out-of-range value.
+
+    Returns:
+        (the parameters with every override applied, for validation and feature detection;
+        the number of variants N).
+    """
     if not overrides:
         raise ValueError("simulate_batch needs at least one varied key")
     sizes = {k: np.shape(v) for k, v in overrides.items()}
@@ -224,32 +246,24 @@ def simulate_batch(
         raise ValueError(f"overrides must be 1-D arrays of one common length; got shapes {sizes}")
     full = with_values(params, {k: np.asarray(v, float) for k, v in overrides.items()})
     validate(full)
-    settings = with_features(full, settings)
-    ensure_precision(settings)
-    # on the host: padding and chunking are numpy indexing (device gathers of each leaf
-    # cost ~0.3 s of dispatch and compilation on a first call)
-    host_dtype = np.float64 if settings.x64 else np.float32
-    overrides = {k: np.asarray(v, host_dtype) for k, v in overrides.items()}
-    n = n.pop()
-    index = first_index + np.arange(n) if variant_index is None else variant_index
-    if n == 0 or len(index) != n:
-        raise ValueError(
-            f"simulate_batch needs N >= 1 variants and one variant_index per variant; "
-            f"got N = {n}, {len(index)} indices"
-        )
-    index = np.asarray(index).astype(np.uint32)
-    seed_key = jax.random.PRNGKey(seed)
-    base = cast(params, settings)
+    return full, n.pop()
+
+
+def _default_chunk(sharding) -> int:
+    """Variants per compiled call: per device, times the devices the sharding spans."""
     ndev = len(sharding.device_set) if sharding is not None else 1
-    if chunk is None:
-        platform = (
-            next(iter(sharding.device_set)).platform
-            if sharding is not None
-            else jax.default_backend()
-        )
-        chunk = (CHUNK_PER_DEVICE if platform == "cpu" else CHUNK_PER_ACCELERATOR) * ndev
-    # the last variant is repeated as padding of the last chunk, dropped from the result
-    size = chunk_size(n, ndev, chunk)
+    platform = (
+        next(iter(sharding.device_set)).platform if sharding is not None else jax.default_backend()
+    )
+    return (CHUNK_PER_DEVICE if platform == "cpu" else CHUNK_PER_ACCELERATOR) * ndev
+
+
+def _run_chunks(base, overrides: dict, settings, seed_key, index, sharding, chunk) -> Result:
+    """All variants in near-equal chunks of one compiled shape; the last variant is repeated
+    as padding of the last chunk and dropped from the result."""
+    n = len(index)
+    ndev = len(sharding.device_set) if sharding is not None else 1
+    size = chunk_size(n, ndev, _default_chunk(sharding) if chunk is None else chunk)
     parts = []
     for start in range(0, n, size):
         stop = min(start + size, n)
@@ -258,5 +272,4 @@ def simulate_batch(
         ov, ix = jax.device_put((ov, ix), sharding) if sharding is not None else (ov, ix)
         res = _batched(base, ov, settings, seed_key, ix)
         parts.append(res if stop - start == size else _head(res, stop - start))
-    result = parts[0] if len(parts) == 1 else _join(parts)
-    return _rerun_guarded(result, base, overrides, settings, seed_key, index)
+    return parts[0] if len(parts) == 1 else _join(parts)

@@ -173,6 +173,11 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     record = cfg.record_every > 0
     if cfg.noise and key is None:
         raise ValueError("settings.noise needs a PRNG key")
+    if cfg.x64 and not jax.config.jax_enable_x64:
+        raise ValueError(
+            "settings.x64 needs float64 enabled: call rollout inside `with jaxquad.float64():` "
+            "(simulate and simulate_batch do this themselves)"
+        )
     step = functools.partial(control_sample, params=params, loop=loop, record=record, key=key)
     if not record and cfg.checkpoint_every:
         # Reverse mode stores one carry per block and recomputes inside a block:

@@ -37,7 +37,8 @@ class Settings:
             the trajectory start.
         max_position_error: failure when |p - p_ref| exceeds this [m] (SPEC 8).
         aero_moment: ``"signed"`` (k w|w|, default) or ``"paper"`` (k w^2, eq 2.10 literally).
-        x64: float64 instead of float32 (turns on ``jax_enable_x64`` process-wide).
+        x64: float64 instead of float32 (enabled for the duration of each call,
+            :func:`jaxquad._xla.precision.float64`, never process-wide).
         record_every: keep the trajectory every this many control samples (0: keep none,
             only the indices in the scan carry); must divide the number of control samples.
         smooth: use the smooth surrogate law of SPEC 6 (tanh of width ``Params.eps``); for
@@ -116,6 +117,12 @@ class Settings:
     # ------------------------------------------------------------------ checks
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the field, value and allowed range."""
+        self._check_times()
+        self._check_choices()
+        self._check_counts()
+        self._check_gradient_options()
+
+    def _check_times(self) -> None:
         for name in ("T", "dt", "dt_ctrl", "max_distance"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -139,6 +146,8 @@ class Settings:
                 f"value {self.dt_ctrl!r} does not divide "
                 f"T = {self.T!r}; allowed: T/dt_ctrl a whole number",
             )
+
+    def _check_choices(self) -> None:
         for name, allowed in (
             ("law", LAWS),
             ("reference", REFERENCES),
@@ -151,6 +160,13 @@ class Settings:
                     f"settings.{name}",
                     f"unknown value {getattr(self, name)!r}; allowed: {', '.join(allowed)}",
                 )
+        if not 0 < self.stability_q < 1:
+            raise ConfigError(
+                "settings.stability_q",
+                f"value {self.stability_q!r} is out of range; allowed: 0 < q < 1",
+            )
+
+    def _check_counts(self) -> None:
         for name in ("record_every", "unroll"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < (0 if name == "record_every" else 1):
@@ -169,24 +185,21 @@ class Settings:
                 f"value {self.checkpoint_every!r} must "
                 f"be 0 or an integer dividing the {self.n_ctrl} control samples",
             )
+        if self.record_every and self.n_ctrl % self.record_every:
+            raise ConfigError(
+                "settings.record_every",
+                f"value {self.record_every} does not divide the {self.n_ctrl} control samples",
+            )
+
+    def _check_gradient_options(self) -> None:
         if self.smooth not in (False, True, "straight-through"):
             raise ConfigError(
                 "settings.smooth",
                 f'value {self.smooth!r} is out of range; allowed: false, true, "straight-through"',
             )
-        if not 0 < self.stability_q < 1:
-            raise ConfigError(
-                "settings.stability_q",
-                f"value {self.stability_q!r} is out of range; allowed: 0 < q < 1",
-            )
         if self.truncate_gradient and not self.checkpoint_every:
             raise ConfigError(
                 "settings.truncate_gradient", "needs checkpoint_every > 0 (the truncation window)"
-            )
-        if self.record_every and self.n_ctrl % self.record_every:
-            raise ConfigError(
-                "settings.record_every",
-                f"value {self.record_every} does not divide the {self.n_ctrl} control samples",
             )
 
 

@@ -29,6 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad._xla.precision import float64
+
 TABLE_PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "data", "worst_case_r.csv")
 
 
@@ -56,8 +58,11 @@ def contraction_ratio(a, b, dt: float = 2e-4, t_max: float = 200.0):
     Args:
         a, b: arrays of k1/sqrt(L) and k2/L (same shape).
     """
-    if not jax.config.jax_enable_x64:  # the half turn is ~1e6 steps: float64 sums
-        jax.config.update("jax_enable_x64", True)
+    with float64():  # the half turn is ~1e6 steps: float64 sums
+        return _contraction_ratio(np.asarray(a, float), np.asarray(b, float), dt, t_max)
+
+
+def _contraction_ratio(a, b, dt: float, t_max: float) -> np.ndarray:
     a = jnp.asarray(a, jnp.float64)
     b = jnp.asarray(b, jnp.float64)
     n = int(t_max / dt)

@@ -77,7 +77,6 @@ from jaxquad.physics.state import CHANNELS
 from jaxquad.sim.batch import (
     cast,
     check_seed,
-    ensure_precision,
     padded_rows,
     simulate_batch,
     variant_keys,
@@ -581,7 +580,6 @@ def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResu
         spec.settings, smooth=True if opts["gradient"] == "smooth" else "straight-through"
     )
     true = dataclasses.replace(spec.settings, smooth=False)
-    ensure_precision(smooth)
     dtype = jnp.float64 if smooth.x64 else jnp.float32
     value_and_grad = compiler.jit(jax.value_and_grad(make_objective(spec, smooth, devices)))
     true_objective = compiler.jit(make_objective(spec, true, devices))
