@@ -1,10 +1,9 @@
 """Sine and cosine of one angle, vectorisable: the plant's trigonometry.
 
-Why not ``jnp.sin``/``jnp.cos``: on XLA's CPU backend each costs about 7 cycles per element
-(measured: 14 us for 5,000 float32 values against 0.3 us for a multiply), and the RK4 step
-needs six per stage, so they took more than half of a step. What is here is a range
-reduction and one short polynomial per function, which the compiler vectorises: about ten
-times cheaper for the pair (benchmarks/README.md).
+Why not ``jnp.sin``/``jnp.cos``: on XLA's CPU backend each costs several cycles per element,
+and the RK4 step needs six per stage, so they took more than half of a step
+(benchmarks/README.md, item 2). What is here is a range reduction and one short polynomial
+per function, which the compiler vectorises (item 12).
 
 Method (Cody and Waite reduction, one minimax polynomial on a half period):
 

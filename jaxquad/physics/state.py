@@ -2,7 +2,7 @@
 
 Every field is one scalar for one vehicle. Under ``jax.vmap`` each field becomes one
 contiguous ``(N,)`` array, which is what lets XLA fuse the step into long vector loops
-(the stacked 12-vector layout was measured 3.7x slower). Never ``jnp.stack`` these inside
+(a stacked 12-vector layout is much slower: benchmarks/README.md, item 19). Never ``jnp.stack`` these inside
 the step; convert with :func:`as_array` only at the edges (plots, tests).
 """
 

@@ -156,8 +156,8 @@ def _join(parts):
 def chunk_size(n: int, ndev: int, chunk: int) -> int:
     """Rows per call of the compiled rollout when N = ``n`` variants run over ``ndev`` devices
     in chunks of at most ``chunk``: near-equal chunks, each rounded up to a multiple of
-    ``ALIGN_PER_DEVICE`` rows per device (XLA's vector loops run 1.9x slower on odd
-    per-device lengths; measured: N = 10,002 against 10,000)."""
+    ``ALIGN_PER_DEVICE`` rows per device (XLA's vector loops run much slower on odd
+    per-device lengths: benchmarks/README.md, item 4)."""
     pieces = -(-n // chunk)
     unit = ndev * ALIGN_PER_DEVICE
     return -(-n // (pieces * unit)) * unit
@@ -170,8 +170,8 @@ def padded_rows(n: int, size: int, start: int = 0) -> np.ndarray:
 
 
 #: Variants per CPU device in one call of the compiled rollout: past a few thousand the ~100
-#: arrays of a step no longer fit the cache (measured: 3.5e7 variant-steps/s at 5,000 per
-#: device, 2.1e7 at 50,000), so :func:`simulate_batch` runs larger batches in chunks.
+#: arrays of a step no longer fit the cache (benchmarks/README.md, item 4), so
+#: :func:`simulate_batch` runs larger batches in chunks.
 CHUNK_PER_DEVICE = 8192
 #: The same on an accelerator, which needs a wide batch to fill it and has no such cache
 #: edge; a few KB of carry and temporaries per variant, so a chunk takes a few GB.

@@ -59,8 +59,9 @@ def actuate(rotors: Rotors, w_cmd: Rotors, params: Params, dt):
     """The rotors after one plant step of first-order lag towards their commands, and the
     thrust, torques and residual speed they apply (:class:`Input`)."""
     rotors = motor_lag(rotors, w_cmd, params.plant.tau_motor, dt)
-    # once: every RK4 stage reads these; recomputing the rotor chain (safe square root,
-    # clip, lag, squares) inside each of the stages' fusions cost 1.5x
+    # once: every RK4 stage reads these; XLA would otherwise recompute the rotor chain (safe
+    # square root, clip, lag, squares) inside each of the stages' fusions
+    # (benchmarks/README.md, item 1)
     inp = Input(*(once(v) for v in realised_input(rotors, params.plant)))
     return rotors, inp
 
