@@ -155,14 +155,26 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     Args:
         params: parameter tree (scalar leaves). Leaves must already have the dtype wanted.
         settings: static settings.
-        key: PRNG key (``jax.random.PRNGKey``) of this variant's measurement noise; needed
-            only when ``settings.noise`` is on.
+        key: PRNG key (``jax.random.PRNGKey``) of this variant's random parts (measurement
+            noise); needed only when ``settings.noise`` is on.
 
     Returns:
         :class:`Result` with scalar leaves (and a trajectory if ``record_every > 0``).
     """
-    cfg = settings
-    loop = make_loop(cfg)
+    return run_loop(params, make_loop(settings), key)
+
+
+def run_loop(params: Params, loop: Loop, key=None) -> Result:
+    """:func:`rollout` for a loop given part by part (:class:`~jaxquad.sim.loop.Loop`): how
+    a controller, sensor or environment that is not registered runs, unchanged loop."""
+    cfg = loop.settings
+    if cfg.noise and key is None:
+        raise ValueError("settings.noise needs a PRNG key")
+    if cfg.x64 and not jax.config.jax_enable_x64:
+        raise ValueError(
+            "settings.x64 needs float64 enabled: call rollout inside `with jaxquad.float64():` "
+            "(simulate and simulate_batch do this themselves)"
+        )
     dtype = jnp.float64 if cfg.x64 else jnp.float32
     carry = init_carry(params, dtype, loop, key)
     # the initial state is checked here, every later one at the end of the step making it
@@ -171,50 +183,52 @@ def rollout(params: Params, settings: Settings, key=None) -> Result:
     )
     ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
     record = cfg.record_every > 0
-    if cfg.noise and key is None:
-        raise ValueError("settings.noise needs a PRNG key")
-    if cfg.x64 and not jax.config.jax_enable_x64:
-        raise ValueError(
-            "settings.x64 needs float64 enabled: call rollout inside `with jaxquad.float64():` "
-            "(simulate and simulate_batch do this themselves)"
-        )
     step = functools.partial(control_sample, params=params, loop=loop, record=record, key=key)
-    if not record and cfg.checkpoint_every:
-        # Reverse mode stores one carry per block and recomputes inside a block:
-        # memory ~ (n/b + b) carries instead of n (b = checkpoint_every; sqrt(n) is best).
-        # Inside a block each step is rematerialised too, so the backward pass stores one
-        # carry per step instead of the step's hundreds of intermediates, whose writing
-        # dominated the gradient (benchmarks/README.md, item 5).
-        remat_step = jax.checkpoint(step, prevent_cse=False)
-
-        @jax.checkpoint
-        def block(c, kb):
-            if cfg.truncate_gradient:
-                # Truncated backpropagation: a chattering loop's sensitivities grow without
-                # bound over many samples (measured 1e107 after 1 s under the paper law), so
-                # the gradient follows the gains through each block only, not across blocks.
-                c = c._replace(
-                    s=jax.lax.stop_gradient(c.s),
-                    controller=jax.lax.stop_gradient(c.controller),
-                    rotors=jax.lax.stop_gradient(c.rotors),
-                    Wr=jax.lax.stop_gradient(c.Wr),
-                )
-            return jax.lax.scan(remat_step, c, kb, unroll=cfg.unroll)[0], None
-
-        carry, _ = jax.lax.scan(block, carry, ks.reshape(-1, cfg.checkpoint_every))
-        traj = None
-    elif not record:
-        carry, _ = jax.lax.scan(step, carry, ks, unroll=cfg.unroll)
-        traj = None
+    if record:
+        carry, traj = _scan_recorded(step, carry, ks, cfg)
+    elif cfg.checkpoint_every:
+        carry, traj = _scan_checkpointed(step, carry, ks, cfg), None
     else:
-        blocks = ks.reshape(-1, cfg.record_every)
-
-        def block(c, kb):
-            c, recs = jax.lax.scan(step, c, kb, unroll=cfg.unroll)
-            return c, jax.tree.map(lambda a: a[0], recs)
-
-        carry, traj = jax.lax.scan(block, carry, blocks)
+        carry, traj = jax.lax.scan(step, carry, ks, unroll=cfg.unroll)[0], None
     return _finish(carry, params, loop, traj)
+
+
+def _scan_checkpointed(step, carry: Carry, ks, cfg: Settings) -> Carry:
+    """The scan for gradients, in checkpointed blocks of ``checkpoint_every`` samples.
+
+    Reverse mode stores one carry per block and recomputes inside a block: memory ~ (n/b + b)
+    carries instead of n (b = checkpoint_every; sqrt(n) is best). Inside a block each step is
+    rematerialised too, so the backward pass stores one carry per step instead of the step's
+    hundreds of intermediates, whose writing dominated the gradient (benchmarks/README.md,
+    item 5).
+    """
+    remat_step = jax.checkpoint(step, prevent_cse=False)
+
+    @jax.checkpoint
+    def block(c, kb):
+        if cfg.truncate_gradient:
+            # Truncated backpropagation: a chattering loop's sensitivities grow without bound
+            # over many samples (measured 1e107 after 1 s under the paper law), so the
+            # gradient follows the gains through each block only, not across blocks.
+            c = c._replace(
+                s=jax.lax.stop_gradient(c.s),
+                controller=jax.lax.stop_gradient(c.controller),
+                rotors=jax.lax.stop_gradient(c.rotors),
+                Wr=jax.lax.stop_gradient(c.Wr),
+            )
+        return jax.lax.scan(remat_step, c, kb, unroll=cfg.unroll)[0], None
+
+    return jax.lax.scan(block, carry, ks.reshape(-1, cfg.checkpoint_every))[0]
+
+
+def _scan_recorded(step, carry: Carry, ks, cfg: Settings):
+    """The scan that keeps one :class:`Trajectory` record every ``record_every`` samples."""
+
+    def block(c, kb):
+        c, recs = jax.lax.scan(step, c, kb, unroll=cfg.unroll)
+        return c, jax.tree.map(lambda a: a[0], recs)
+
+    return jax.lax.scan(block, carry, ks.reshape(-1, cfg.record_every))
 
 
 def _finish(carry: Carry, params: Params, loop: Loop, traj) -> Result:

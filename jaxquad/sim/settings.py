@@ -149,7 +149,7 @@ class Settings:
 
     def _check_choices(self) -> None:
         for name, allowed in (
-            ("law", LAWS),
+            ("law", tuple(CONTROLLERS)),  # read now: a controller may be registered later
             ("reference", REFERENCES),
             ("aero_moment", AERO_MOMENTS),
             ("yaw", ("constant", "path")),
