@@ -302,18 +302,15 @@ def use_all_cores() -> None:
 
 
 def cmd_tune(args) -> int:
-    import os
-
-    from jaxquad.studies.tuning import load_tune_spec, run_tuning
+    from jaxquad.studies.tune_spec import load_tune_spec
+    from jaxquad.studies.tuning import default_out, run_tuning
 
     spec = load_tune_spec(args.spec)
-    out = args.out or os.path.join("reports", "tuning", spec.sweep.name)
-    summary = run_tuning(
+    out = args.out or default_out(spec)
+    _, held = run_tuning(
         spec, out, progress=lambda line: print(line, flush=True), devices=args.devices
     )
-    for lab, v, r in zip(
-        summary["labels"], summary["heldout_objective"], summary["reduction_vs_initial"]
-    ):
+    for lab, v, r in zip(held.labels, held.heldout_objective, held.reduction_vs_initial):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
     print(f"wrote {out}/gains.toml, {out}/summary.md, {out}/convergence.png")
     return 0

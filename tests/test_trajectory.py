@@ -93,7 +93,7 @@ def test_yaw_along_the_path_follows_the_heading():
 
 
 def test_tuning_objective_accepts_position_indices():
-    from jaxquad.studies.tuning import parse_tune_spec
+    from jaxquad.studies.tune_spec import parse_tune_spec
 
     spec = parse_tune_spec(
         {
@@ -109,7 +109,7 @@ def test_tuning_objective_accepts_position_indices():
             },
         }
     )
-    from jaxquad.studies.tuning import draw_plants, evaluate, initial_log_gains
+    from jaxquad.studies.tune_objective import draw_plants, evaluate, initial_log_gains
 
     v = evaluate(spec, np.exp(initial_log_gains(spec))[None], draw_plants(spec, 2, 0))
     assert np.isfinite(v).all() and v[0] > 0

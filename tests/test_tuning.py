@@ -10,14 +10,15 @@ import optax
 import pytest
 
 from jaxquad.errors import ConfigError
-from jaxquad.studies.tuning import (
+from jaxquad.studies.tune_objective import (
     draw_plants,
     evaluate,
     initial_log_gains,
     make_objective,
-    parse_tune_spec,
-    tune,
+    stability_deficit,
 )
+from jaxquad.studies.tune_spec import build_optimiser, parse_tune_spec
+from jaxquad.studies.tuning import tune
 
 
 def _spec(**over):
@@ -187,7 +188,7 @@ def test_backtracking_retries_a_rejected_step_shorter_from_the_best_iterate():
             # backtrack_factor of its length
             np.testing.assert_allclose(
                 logs[k + 1] - best_log,
-                spec.options["backtrack_factor"] * (logs[k] - best_log),
+                spec.options.backtrack_factor * (logs[k] - best_log),
                 rtol=1e-6,
                 atol=1e-9,
             )
@@ -212,7 +213,7 @@ def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
     sys.path.insert(0, os.path.join(root, "benchmarks"))
     import baseline_numpy as bn
 
-    from jaxquad.studies.tuning import load_tune_spec
+    from jaxquad.studies.tune_spec import load_tune_spec
 
     spec = load_tune_spec(os.path.join(root, "sweeps", f"{name}.toml"))
     with open(os.path.join(root, "reports", "tuning", name, "gains.toml"), "rb") as fh:
@@ -244,8 +245,8 @@ def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
         law=spec.sweep.settings.law,
     )
     J = sum(w * out[f"{ch}.{t}"] for ch, terms in spec.weights.items() for t, w in terms.items())
-    J = np.where(out["diverged"], spec.options["diverged_penalty"], 0.0) + np.nan_to_num(J, nan=0.0)
-    k = max(1, math.ceil((1 - spec.options["cvar_level"]) * n))
+    J = np.where(out["diverged"], spec.options.diverged_penalty, 0.0) + np.nan_to_num(J, nan=0.0)
+    k = max(1, math.ceil((1 - spec.options.cvar_level) * n))
     cvar = [np.mean(np.sort(J[i * n : (i + 1) * n])[n - k :]) for i in range(2)]
     assert cvar[1] <= (1 - target) * cvar[0], cvar
 
@@ -253,7 +254,6 @@ def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
 def test_stability_deficit_is_zero_exactly_where_condition_3_4_holds():
     from jaxquad.physics.params import ChannelGains
     from jaxquad.stability.a_posteriori import StabilityAccumulator, condition
-    from jaxquad.studies.tuning import stability_deficit
 
     rng = np.random.default_rng(5)
     n = 4000
@@ -302,7 +302,6 @@ def test_stability_penalty_moves_the_gains_towards_condition_3_4():
     )
     from jaxquad.physics.params import with_values
     from jaxquad.sim.batch import simulate_batch
-    from jaxquad.studies.tuning import stability_deficit
 
     res = tune(spec, progress=None)
     plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
@@ -328,8 +327,6 @@ def test_stability_penalty_moves_the_gains_towards_condition_3_4():
 
 
 def test_any_optax_chain_is_configurable_and_bad_ones_name_the_transform():
-    from jaxquad.studies.tuning import build_optimiser
-
     chain = [
         {"transform": "clip_by_global_norm", "max_norm": 1.0},
         {"transform": "add_decayed_weights", "weight_decay": 1e-4},
@@ -355,7 +352,6 @@ def test_any_optax_chain_is_configurable_and_bad_ones_name_the_transform():
 def test_stability_deficit_of_a_run_that_never_updated_its_bounds_is_zero_not_nan():
     from jaxquad.physics.params import ChannelGains
     from jaxquad.stability.a_posteriori import init_accumulator
-    from jaxquad.studies.tuning import stability_deficit
 
     acc = init_accumulator(jnp.float64)  # as left by a run that failed at t = 0
     g = ChannelGains(
@@ -364,3 +360,95 @@ def test_stability_deficit_of_a_run_that_never_updated_its_bounds_is_zero_not_na
     assert float(stability_deficit(acc, g, 0.5)) == 0.0
     grad = jax.grad(lambda a: stability_deficit(acc, dataclasses.replace(g, alpha=a), 0.5))(2.0)
     assert np.isfinite(float(grad))
+
+
+def test_condition_table_and_stability_penalty_agree_on_random_accumulators():
+    # the table columns (numpy, float64) and the tuning penalty (jax.numpy) share the formulas
+    # of jaxquad.stability.condition: where (3.4)'s alpha part holds, the penalty is the log
+    # shortfall of lambda against the table's lambda_min; where it fails, the log of
+    # C / (K_m alpha) with the table's C (plus q - 1 when q > 1)
+    from jaxquad.physics.params import ChannelGains
+    from jaxquad.stability.a_posteriori import StabilityAccumulator, condition
+
+    rng = np.random.default_rng(17)
+    n = 64
+    acc = StabilityAccumulator(
+        max_dh=rng.uniform(0, 5, n),
+        max_dk=np.where(rng.uniform(size=n) < 0.25, 0.0, rng.uniform(0, 0.2, n)),
+        max_h_over_k=rng.uniform(0, 3, n),
+        min_k=rng.uniform(0.2, 1.0, n),
+        max_k=rng.uniform(1.0, 2.0, n),
+    )
+    u_max = np.where(rng.uniform(size=n) < 0.5, np.inf, rng.uniform(1, 20, n))
+    lam, alpha = np.exp(rng.uniform(-1, 5, n)), np.exp(rng.uniform(-2, 4, n))
+    table = condition(*acc[:3], acc.min_k, acc.max_k, lam, alpha, u_max, 0.5)
+    gains = ChannelGains(lam=lam, alpha=alpha, c=np.ones(n), u_max=u_max)
+    deficit = np.asarray(
+        stability_deficit(StabilityAccumulator(*map(jnp.asarray, acc)), gains, 0.5)
+    )
+    q, C = table["q"], table["C"]
+    drive = acc.min_k * alpha
+    alpha_ok = drive > C
+    assert alpha_ok.any() and (~alpha_ok).any() and (q > 1).any()
+    with np.errstate(invalid="ignore"):  # lambda_min < 0 where q > 1
+        lam_part = np.maximum(np.log(table["lambda_min"]) - np.log(lam), 0.0)
+    where = alpha_ok & (q < 0.999)  # the penalty caps q at 0.999 in lambda_min
+    np.testing.assert_allclose(deficit[where], lam_part[where], rtol=1e-12, atol=1e-15)
+    expected = np.log(C) - np.log(drive) + np.maximum(q - 1, 0.0)
+    np.testing.assert_allclose(deficit[~alpha_ok], expected[~alpha_ok], rtol=1e-12)
+
+
+def test_tune_options_are_typed_and_keep_the_toml_defaults():
+    from jaxquad.studies.tune_spec import TUNE_DEFAULTS, Gradient, Statistic, TuneOptions
+
+    spec = _spec(tune={"gradient": "straight-through", "statistic": "mean"})
+    assert spec.options.gradient is Gradient.STRAIGHT_THROUGH
+    assert spec.options.gradient.settings_smooth == "straight-through"
+    assert spec.options.statistic is Statistic.MEAN
+    assert list(TUNE_DEFAULTS) == [
+        "channels", "gains", "steps", "optimizer", "learning_rate", "clip", "resample",
+        "statistic", "cvar_level", "eps_start", "eps_end", "patience", "min_improvement",
+        "diverged_penalty", "random_search_box", "init_candidates", "stability_weight",
+        "gradient", "backtrack", "backtrack_factor", "chain",
+    ]  # fmt: skip
+    default = TuneOptions.from_table({})
+    assert default == TuneOptions() and default.gradient is Gradient.SMOOTH
+    assert default.channels == ("z", "phi", "theta", "psi") and default.cvar_level == 0.8
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        default.steps = 3
+    with pytest.raises(
+        ConfigError,
+        match=r"\[tune\] gradient: unknown value 'exact'; allowed: smooth, straight-through",
+    ):
+        _spec(tune={"gradient": "exact"})
+    with pytest.raises(
+        ConfigError, match=r"\[tune\] steps: value 0 out of range; allowed: integer >= 1"
+    ):
+        _spec(tune={"steps": 0})
+    with pytest.raises(ConfigError, match=r"\[tune\] resample: value 'yes' out of range"):
+        _spec(tune={"resample": "yes"})
+    with pytest.raises(ConfigError, match=r"\[tune\] diverged_penalty: value -1 out of range"):
+        _spec(tune={"diverged_penalty": -1})
+
+
+def test_run_tuning_writes_the_folder_and_the_engine_does_not_import_matplotlib(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from jaxquad.studies.tuning import run_tuning
+
+    code = (
+        "import sys, jaxquad.studies.tuning, jaxquad.studies.tune_objective, "
+        "jaxquad.studies.tune_spec; print('matplotlib' in sys.modules)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.stdout.strip() == "False", proc.stderr
+    spec = _spec(T=0.05, tune={"channels": ["z"], "gains": ["lambda"], "steps": 2})
+    lines = []
+    result, held = run_tuning(spec, str(tmp_path), progress=lines.append)
+    assert sorted(os.listdir(tmp_path)) == ["convergence.png", "gains.toml", "summary.md"]
+    assert len(result.history) == 2 and lines[0].startswith("step   0  smooth ")
+    assert held.labels[1] == "tuned gains" and held.rollouts[1] == result.rollouts
+    summary = (tmp_path / "summary.md").read_text()
+    assert "| tuned gains |" in summary and "gradient `smooth` of width eps 0.5 -> 0.01" in summary

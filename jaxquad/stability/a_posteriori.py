@@ -39,6 +39,7 @@ from jaxquad.physics.dynamics import vector_field, wave
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, Input, State
 from jaxquad.references.angles import with_derivatives
+from jaxquad.stability import condition as formulas
 
 
 class StabilityAccumulator(NamedTuple):
@@ -140,7 +141,11 @@ def update(
 
 
 def condition(max_dh, max_dk, max_h_over_k, K_m, K_M, lam, alpha, u_max, q: float = 0.5) -> dict:
-    """Evaluate (3.4) from the run's extrema (numpy, elementwise).
+    """Evaluate (3.4) from the run's extrema (numpy, float64, elementwise).
+
+    The formulas are :mod:`jaxquad.stability.condition`'s; here U_M is the channel's u_max
+    wherever it is finite (a u_max <= 0 gives q = NaN, so the condition fails), and the table
+    reports lambda_min = inf where K_m alpha <= C.
 
     Returns a dict of arrays: C, K_m, K_M, q, U_M, lambda_min, holds, lambda_margin
     (lambda / lambda_min) and alpha_margin (K_m alpha / C).
@@ -149,19 +154,13 @@ def condition(max_dh, max_dk, max_h_over_k, K_m, K_M, lam, alpha, u_max, q: floa
         lambda v: np.asarray(v, float), (max_dh, max_dk, max_h_over_k, K_m, K_M, lam, alpha, u_max)
     )
     finite = np.isfinite(u_max)
-    U_M = np.where(finite, u_max, hk / q)
-    q_used = np.where(finite, hk / np.where(u_max > 0, u_max, np.nan), q)
+    U_M, q_used = formulas.input_bound(hk, u_max, np.where(u_max > 0, u_max, np.nan), finite, q, np)
     with np.errstate(invalid="ignore", divide="ignore"):
-        C = max_dh + np.where(max_dk > 0, U_M * max_dk, 0.0)
-        gap = K_m * alpha - C
+        C = formulas.perturbation_bound(max_dh, max_dk, U_M, np)
+        drive = K_m * alpha
+        gap = drive - C
         lam_min = np.where(
-            gap > 0,
-            np.sqrt(2.0 / np.where(gap > 0, gap, 1.0))
-            * (K_m * alpha + C)
-            * K_M
-            * (1 + q_used)
-            / (K_m**2 * (1 - q_used)),
-            np.inf,
+            gap > 0, formulas.lambda_min(drive, C, gap, K_M, K_m, q_used, np), np.inf
         )
         holds = (K_m > 0) & (q_used < 1) & (gap > 0) & (lam > lam_min)
         return {
@@ -173,5 +172,5 @@ def condition(max_dh, max_dk, max_h_over_k, K_m, K_M, lam, alpha, u_max, q: floa
             "lambda_min": lam_min,
             "holds": holds,
             "lambda_margin": lam / lam_min,
-            "alpha_margin": np.where(C > 0, K_m * alpha / C, np.inf),
+            "alpha_margin": np.where(C > 0, drive / C, np.inf),
         }

@@ -1,0 +1,396 @@
+"""Tuning specs: the ``[tune]`` options, the ``[objective]`` weights, ``[heldout]``.
+
+A tuning spec is a sweep spec (law, reference, T, dt, seed, ``[fixed]``, ``[montecarlo]`` for
+the training plants) plus::
+
+    [tune]
+    channels = ["z", "phi", "theta", "psi"]     # which channels' gains move
+    gains = ["lambda", "alpha"]                 # which gains ("c" too, if wanted)
+    steps = 60                                  # optimiser iterations (early stop on plateau)
+    optimizer = "adam"                          # any optax optimiser by name: adam, sgd, adamw, ...
+    learning_rate = 0.1                         # in log-gain units
+    clip = 1.0                                  # global-norm gradient clipping
+    # or any optax chain, which then replaces clip + optimizer (learning rates inside):
+    # chain = [{ transform = "clip_by_global_norm", max_norm = 1.0 },
+    #          { transform = "add_decayed_weights", weight_decay = 1e-4 },
+    #          { transform = "adam", learning_rate = 0.05, b1 = 0.8 }]
+    resample = true                             # new training plants every step (else fixed)
+    statistic = "cvar"                          # or "mean"
+    cvar_level = 0.8
+    eps_start = 0.5                             # smooth-law width, annealed to eps_end
+    eps_end = 0.01
+    patience = 15                               # early stop after this many steps without
+    min_improvement = 1e-3                      #   a relative improvement of this much
+    diverged_penalty = 100.0
+    random_search_box = 30.0                    # candidates log-uniform in [g/box, g*box]
+    gradient = "smooth"                         # or "straight-through": the true law forward,
+                                                #   the surrogate's derivatives backward
+    init_candidates = 0                         # multi-start: begin from the best of this many
+                                                #   random candidates (true law; counted in rollouts)
+    backtrack = false                           # true-law acceptance: a step whose true
+    backtrack_factor = 0.5                      #   objective is worse than the best so far is
+                                                #   undone and the step length shrinks by this
+                                                #   factor (grows back by 1/sqrt(factor) on success)
+    stability_weight = 0.0                      # > 0: add this weight times the (3.4)
+                                                #   deficit of every tuned channel (see
+                                                #   jaxquad.studies.tune_objective.stability_deficit)
+                                                #   to J; runs then carry the a-posteriori bounds
+                                                #   (Settings.stability)
+
+    [objective.z]                               # weights per channel and index
+    ITAE = 1.0
+    chattering = 1e-4
+
+    [heldout]                                   # plants nobody tunes on
+    samples = 256
+    seed = 99
+
+Everything is validated here, once, before anything runs: :class:`TuneOptions` holds the
+``[tune]`` table as typed fields, and the tuner reads only those.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import optax
+
+from jaxquad.errors import ConfigError
+from jaxquad.physics.state import CHANNELS
+from jaxquad.sim.batch import check_seed
+from jaxquad.sim.settings import POSITION_REFERENCES, Settings
+from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml
+
+#: The indices an objective may weight (SPEC 9), per channel.
+TERMS = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "effort", "peak_u", "chattering")
+#: Public gain names of ``[tune] gains`` -> leaf names of ChannelGains.
+GAIN_NAMES = {"lambda": "lam", "alpha": "alpha", "c": "c"}
+
+
+class Gradient(enum.StrEnum):
+    """Where the tuner's gradient comes from (``[tune] gradient``)."""
+
+    #: the smooth surrogate law of SPEC 6, forward and backward
+    SMOOTH = "smooth"
+    #: the true law forward, the surrogate's derivatives backward
+    STRAIGHT_THROUGH = "straight-through"
+
+    @property
+    def settings_smooth(self) -> bool | str:
+        """The value of :attr:`Settings.smooth` for the gradient rollouts."""
+        return True if self is Gradient.SMOOTH else "straight-through"
+
+
+class Statistic(enum.StrEnum):
+    """How the per-plant objectives are combined (``[tune] statistic``)."""
+
+    MEAN = "mean"  #: the mean over the plants
+    CVAR = "cvar"  #: the mean of the worst (1 - cvar_level) share of the plants
+
+
+@dataclass(frozen=True)
+class TuneOptions:
+    """The ``[tune]`` table, validated (:meth:`from_table`). Field order is the key order of
+    the error messages; numbers keep the type the TOML gave them (int or float).
+
+    Attributes:
+        channels: channels whose gains move, a subset of z, phi, theta, psi.
+        gains: public names of the gains that move in every tuned channel: lambda, alpha, c.
+        steps: optimiser iterations, integer >= 1 (fewer after an early stop).
+        optimizer: name of an optax optimiser (``optax.<name>(learning_rate)``); unused when
+            ``chain`` is given.
+        learning_rate: step size of ``optimizer`` in log-gain units, > 0.
+        clip: global-norm clipping of the gradient in log-gain units, > 0.
+        resample: draw new training plants at every step (else the spec's plants throughout).
+        statistic: mean, or CVaR at ``cvar_level``, of the per-plant objectives.
+        cvar_level: CVaR level a in [0, 1): the mean of the worst ceil((1 - a) B) plants.
+        eps_start, eps_end: width of the smooth law's boundary layer (in units of the sliding
+            variable), > 0, annealed geometrically from the first to the last iteration.
+        patience: early stop after this many iterations without an improvement of the true
+            objective by ``min_improvement`` (relative), integer >= 1.
+        min_improvement: relative improvement that resets ``patience`` (a fraction, >= 0).
+        diverged_penalty: added to a plant's J when it diverged (objective units, >= 0).
+        random_search_box: random candidates are log-uniform in [g/box, g*box] around the
+            initial gains g, > 0 (the box is a factor, not a log).
+        init_candidates: multi-start: begin from the best of this many random candidates on
+            the training plants (true law), integer >= 0; 0: start from the initial gains.
+        stability_weight: weight of the (3.4) deficit (log units) of every tuned channel in
+            J, >= 0; 0: no penalty (and no a-posteriori bounds in the runs).
+        gradient: :class:`Gradient`, the rollouts the gradient is taken through.
+        backtrack: true-law acceptance: a step that does not improve the best true objective
+            (on the fixed training plants) is undone and retried shorter.
+        backtrack_factor: the step-length factor of a retry, in (0, 1); an accepted step
+            grows it back by 1/sqrt(factor), up to 1.
+        chain: optax transforms ``({"transform": name, <arguments>}, ...)`` that replace
+            ``clip`` + ``optimizer``, or None.
+    """
+
+    channels: tuple[str, ...] = tuple(CHANNELS)
+    gains: tuple[str, ...] = ("lambda", "alpha")
+    steps: int = 60
+    optimizer: str = "adam"
+    learning_rate: float = 0.1
+    clip: float = 1.0
+    resample: bool = True
+    statistic: Statistic = Statistic.CVAR
+    cvar_level: float = 0.8
+    eps_start: float = 0.5
+    eps_end: float = 0.01
+    patience: int = 15
+    min_improvement: float = 1e-3
+    diverged_penalty: float = 100.0
+    random_search_box: float = 30.0
+    init_candidates: int = 0
+    stability_weight: float = 0.0
+    gradient: Gradient = Gradient.SMOOTH
+    backtrack: bool = False
+    backtrack_factor: float = 0.5
+    chain: tuple[dict[str, Any], ...] | None = None
+
+    @classmethod
+    def from_table(cls, table: dict, name: str = "tune.toml") -> TuneOptions:
+        """Validate a ``[tune]`` table (missing keys take the defaults); errors name the key,
+        prefixed with ``name`` (the spec file's base name)."""
+        unknown = set(table) - set(TUNE_DEFAULTS)
+        if unknown:
+            raise ConfigError(
+                f"{name}: [tune] {sorted(unknown)[0]}",
+                f"unknown key; allowed: {', '.join(TUNE_DEFAULTS)}",
+            )
+        raw = {**TUNE_DEFAULTS, **table}
+        _check_names(raw, name)
+        _check_choices(raw, name)
+        _check_numbers(raw, name)
+        chain = raw["chain"]
+        return cls(
+            **{
+                **raw,
+                "channels": tuple(raw["channels"]),
+                "gains": tuple(raw["gains"]),
+                "statistic": Statistic(raw["statistic"]),
+                "gradient": Gradient(raw["gradient"]),
+                "chain": None if chain is None else tuple(dict(c) for c in chain),
+            }
+        )
+
+    @property
+    def cvar(self) -> bool:
+        """Whether the statistic is CVaR (else the mean)."""
+        return self.statistic is Statistic.CVAR
+
+
+#: The ``[tune]`` keys and their defaults, in the order the error messages list them.
+TUNE_DEFAULTS = {f.name: f.default for f in dataclasses.fields(TuneOptions)}
+
+
+def _fail(name: str, key: str, message: str) -> ConfigError:
+    return ConfigError(f"{name}: [tune] {key}", message)
+
+
+def _check_names(raw: dict, name: str) -> None:
+    """Channels and gains."""
+    for ch in raw["channels"]:
+        if ch not in CHANNELS:
+            raise _fail(name, "channels", f"unknown channel {ch!r}; allowed: {', '.join(CHANNELS)}")
+    for g in raw["gains"]:
+        if g not in GAIN_NAMES:
+            raise _fail(name, "gains", f"unknown gain {g!r}; allowed: {', '.join(GAIN_NAMES)}")
+
+
+def _check_choices(raw: dict, name: str) -> None:
+    """Gradient mode, statistic, the multi-start count, the CVaR level, the optimiser."""
+    if raw["gradient"] not in tuple(Gradient):
+        raise _fail(
+            name,
+            "gradient",
+            f"unknown value {raw['gradient']!r}; allowed: {', '.join(g.value for g in Gradient)}",
+        )
+    if raw["statistic"] not in tuple(Statistic):
+        raise _fail(
+            name,
+            "statistic",
+            f"unknown value {raw['statistic']!r}; allowed: {', '.join(s.value for s in Statistic)}",
+        )
+    if not isinstance(raw["init_candidates"], int) or raw["init_candidates"] < 0:
+        raise _fail(
+            name,
+            "init_candidates",
+            f"value {raw['init_candidates']!r} out of range; allowed: integer >= 0",
+        )
+    if not 0 <= raw["cvar_level"] < 1:
+        raise _fail(name, "cvar_level", f"value {raw['cvar_level']} out of range; allowed: [0, 1)")
+    if raw["chain"] is not None:
+        _optax_chain(raw["chain"], name)  # errors name the transform and its arguments
+    if not isinstance(raw["optimizer"], str) or not hasattr(optax, raw["optimizer"]):
+        raise _fail(name, "optimizer", f"unknown optax optimiser {raw['optimizer']!r}")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float))
+
+
+def _check_numbers(raw: dict, name: str) -> None:
+    """Counts, factors, weights and positive reals; flags."""
+    for k in ("steps", "patience"):
+        if not isinstance(raw[k], int) or raw[k] < 1:
+            raise _fail(name, k, f"value {raw[k]!r} out of range; allowed: integer >= 1")
+    if not (_is_number(raw["backtrack_factor"]) and 0 < raw["backtrack_factor"] < 1):
+        raise _fail(
+            name,
+            "backtrack_factor",
+            f"value {raw['backtrack_factor']!r} out of range; allowed: (0, 1)",
+        )
+    for k in ("stability_weight", "min_improvement", "diverged_penalty"):
+        if not (_is_number(raw[k]) and raw[k] >= 0):
+            raise _fail(name, k, f"value {raw[k]!r} out of range; allowed: >= 0")
+    for k in ("learning_rate", "clip", "eps_start", "eps_end", "random_search_box"):
+        if not (_is_number(raw[k]) and raw[k] > 0):
+            raise _fail(name, k, f"value {raw[k]!r} out of range; allowed: > 0")
+    for k in ("resample", "backtrack"):
+        if not isinstance(raw[k], bool):
+            raise _fail(name, k, f"value {raw[k]!r} out of range; allowed: true, false")
+
+
+def build_optimiser(options: TuneOptions) -> optax.GradientTransformation:
+    """``[tune] chain`` as an optax chain, or clip_by_global_norm(clip) + optimizer(lr)."""
+    if options.chain is None:
+        return optax.chain(
+            optax.clip_by_global_norm(options.clip),
+            getattr(optax, options.optimizer)(options.learning_rate),
+        )
+    return _optax_chain(options.chain)
+
+
+def _optax_chain(chain, name: str = "tune.toml") -> optax.GradientTransformation:
+    """The optax chain of a ``[tune] chain`` list; errors name the item and its arguments."""
+    if not isinstance(chain, (list, tuple)) or not chain:
+        raise _fail(
+            name,
+            "chain",
+            'must be a non-empty list of tables { transform = "<optax name>", <arguments> }',
+        )
+    parts = []
+    for i, item in enumerate(chain):
+        where = f"{name}: [tune] chain[{i}]"
+        if not isinstance(item, dict) or "transform" not in item:
+            raise ConfigError(where, 'needs transform = "<optax name>" (e.g. "adam")')
+        kwargs = {k: v for k, v in item.items() if k != "transform"}
+        fn = getattr(optax, str(item["transform"]), None)
+        if not callable(fn):
+            raise ConfigError(
+                f"{where} transform", f"unknown optax transform {item['transform']!r}"
+            )
+        try:
+            parts.append(fn(**kwargs))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"{where} {item['transform']}", f"bad arguments {kwargs}: {exc}"
+            ) from None
+    return optax.chain(*parts)
+
+
+# ----------------------------------------------------------------------------- the spec
+@dataclass(frozen=True)
+class TuneSpec:
+    """A parsed tuning spec: the training-plant sweep, the tuner's options, the weights.
+
+    Attributes:
+        sweep: the sweep spec of the training plants (settings, base parameters, Monte Carlo
+            fields; ``sweep.samples`` plants per step, ``sweep.seed`` their seed).
+        options: the validated ``[tune]`` table.
+        weights: ``{channel: {index name: weight}}`` of the per-plant objective (x, y too
+            for position references); weights >= 0.
+        heldout_samples, heldout_seed: size and seed of the held-out plants.
+    """
+
+    sweep: SweepSpec
+    options: TuneOptions
+    weights: dict  # channel -> {term: weight}
+    heldout_samples: int
+    heldout_seed: int
+
+    @property
+    def settings(self) -> Settings:
+        """The runs' settings: the sweep's, with the (3.4) bounds on when they are penalised."""
+        st = self.sweep.settings
+        if self.options.stability_weight > 0 and not st.stability:
+            st = dataclasses.replace(st, stability=True)
+        return st
+
+    @property
+    def keys(self) -> list[str]:
+        """Canonical dotted keys of the tuned gains, e.g. ``gains.z.lam``: channel major."""
+        return [
+            f"gains.{ch}.{GAIN_NAMES[g]}"
+            for ch in self.options.channels
+            for g in self.options.gains
+        ]
+
+
+def load_tune_spec(path: str) -> TuneSpec:
+    """Read and validate a tuning spec; errors name the offending key."""
+    return parse_tune_spec(read_toml(path), path)
+
+
+def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
+    """Validate a tuning spec given as a mapping (the parsed TOML); ``path`` names it in
+    errors. The ``[tune]`` table is checked first, then ``[objective]``, ``[heldout]``'s keys,
+    the sweep part, and the held-out seed."""
+    raw = dict(raw)
+    tune = dict(raw.pop("tune", {}))
+    objective = raw.pop("objective", {})
+    heldout = raw.pop("heldout", {})
+    name = os.path.basename(path)
+    options = TuneOptions.from_table(tune, name)
+    weights = _parse_weights(objective, raw.get("reference"), name)
+    for k in set(heldout) - {"samples", "seed"}:
+        raise ConfigError(f"{name}: [heldout] {k}", "unknown key; allowed: samples, seed")
+    sweep = parse_spec(raw, path)
+    if not sweep.mc:
+        raise ConfigError(
+            f"{name}: [montecarlo]", "a tuning spec needs training plants ([montecarlo.fields])"
+        )
+    heldout_seed = heldout.get("seed", (sweep.seed + 1) % 2**32)
+    try:
+        check_seed(heldout_seed)
+    except ConfigError as exc:
+        raise ConfigError(f"{name}: [heldout] seed", str(exc).split(": ", 1)[1]) from None
+    return TuneSpec(
+        sweep=sweep,
+        options=options,
+        weights=weights,
+        heldout_samples=int(heldout.get("samples", 256)),
+        heldout_seed=heldout_seed,
+    )
+
+
+def _parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, float]]:
+    """``[objective.<ch>]`` tables as ``{ch: {term: float weight}}``; x and y are allowed
+    channels for position references."""
+    weights = {}
+    allowed = list(CHANNELS) + (["x", "y"] if reference in POSITION_REFERENCES else [])
+    for ch, terms in objective.items():
+        if ch not in allowed or not isinstance(terms, dict):
+            raise ConfigError(
+                f"{name}: [objective.{ch}]", f"unknown channel; allowed: {', '.join(allowed)}"
+            )
+        for term, w in terms.items():
+            if term not in TERMS:
+                raise ConfigError(
+                    f"{name}: [objective.{ch}] {term}",
+                    f"unknown index; allowed: {', '.join(TERMS)}",
+                )
+            if not isinstance(w, (int, float)) or w < 0:
+                raise ConfigError(
+                    f"{name}: [objective.{ch}] {term}", f"weight {w!r} out of range; allowed: >= 0"
+                )
+        weights[ch] = {t: float(w) for t, w in terms.items()}
+    if not weights:
+        raise ConfigError(
+            f"{name}: [objective]", "empty: give at least one weight, e.g. [objective.z] ITAE = 1"
+        )
+    return weights
