@@ -129,12 +129,7 @@ def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResu
         if progress:
             progress(_step_line(spec, entry))
         improved = _judge(search, true_value, finite, opts)
-        if search.stale >= opts.patience:
-            if progress:
-                progress(
-                    f"early stop: no true-law improvement of {opts.min_improvement:.0e} "
-                    f"in {search.stale} steps"
-                )
+        if _out_of_patience(search, opts, progress):
             break
         _advance(search, grad, finite, improved, optimiser, opts, progress, k)
     return TuneResult(
@@ -217,6 +212,18 @@ def _judge(search: _Search, true_value: float, finite: bool, opts: TuneOptions) 
             # no usable step from here yet: the next finite gradient anchors the retries
             search.best_state, search.best_grad = search.state, None
     return improved
+
+
+def _out_of_patience(search: _Search, opts: TuneOptions, progress) -> bool:
+    """Whether to stop early: ``patience`` iterations without a significant improvement."""
+    if search.stale < opts.patience:
+        return False
+    if progress:
+        progress(
+            f"early stop: no true-law improvement of {opts.min_improvement:.0e} "
+            f"in {search.stale} steps"
+        )
+    return True
 
 
 def _advance(search: _Search, grad, finite, improved, optimiser, opts, progress, k) -> None:
