@@ -1,1 +1,2 @@
-"""Every matplotlib and markdown writer: sweep reports, paper and helix figures, stability maps."""
+"""Every matplotlib and markdown writer: sweep and tuning reports, paper and helix figures,
+stability maps."""
