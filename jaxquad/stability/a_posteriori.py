@@ -39,7 +39,6 @@ from jaxquad.physics.dynamics import vector_field, wave
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, Input, State
 from jaxquad.references.angles import with_derivatives
-from jaxquad.stability import condition as formulas
 
 
 class StabilityAccumulator(NamedTuple):
@@ -150,6 +149,8 @@ def condition(max_dh, max_dk, max_h_over_k, K_m, K_M, lam, alpha, u_max, q: floa
     Returns a dict of arrays: C, K_m, K_M, q, U_M, lambda_min, holds, lambda_margin
     (lambda / lambda_min) and alpha_margin (K_m alpha / C).
     """
+    from jaxquad.stability import condition as formulas
+
     max_dh, max_dk, hk, K_m, K_M, lam, alpha, u_max = map(
         lambda v: np.asarray(v, float), (max_dh, max_dk, max_h_over_k, K_m, K_M, lam, alpha, u_max)
     )
