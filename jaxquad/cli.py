@@ -114,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
 def load_gains_file(path: str):
     """Read a gains TOML file into :class:`~jaxquad.physics.params.Gains`."""
     from jaxquad.physics.params import gains_from_mapping
-    from jaxquad.studies.spec import read_toml
+    from jaxquad.studies.spec_values import read_toml
 
     return gains_from_mapping(read_toml(path))
 

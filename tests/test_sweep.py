@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from jaxquad.errors import ConfigError
-from jaxquad.reports.sweep import wilson_interval
+from jaxquad.reports.sweep_stats import wilson_interval
 from jaxquad.studies.sampling import variant_table
 from jaxquad.studies.spec import load_spec, parse_spec
 from jaxquad.studies.sweep import run_sweep
@@ -358,7 +358,7 @@ def test_sobol_indices_find_the_only_parameter_that_matters(tmp_path):
     out = str(tmp_path / "sob")
     df = run_sweep(spec, out=out, devices=1, progress=False)
     assert len(df) == 64 * 4
-    from jaxquad.reports.sweep import sobol_table
+    from jaxquad.reports.sweep_stats import sobol_table
 
     sob = sobol_table(df, spec, ["z.ISE"]).set_index("field")
     assert sob.loc["plant.m", "total"] > 0.9
@@ -366,7 +366,7 @@ def test_sobol_indices_find_the_only_parameter_that_matters(tmp_path):
         abs(sob.loc["plant.k4", "total"]) < 1e-6 and abs(sob.loc["plant.k4", "first_order"]) < 1e-6
     )
     assert "Sobol" in open(os.path.join(out, "summary.md")).read()
-    from jaxquad.reports.sweep import first_order_given_data
+    from jaxquad.reports.sweep_stats import first_order_given_data
 
     given = first_order_given_data(df, spec, ["z.ISE"]).set_index("field")
     assert given.loc["plant.m", "first_order"] > 0.8

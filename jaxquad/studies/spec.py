@@ -56,18 +56,30 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 import os
-import re
-import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, canonical_key, gains_from_mapping, validate, with_values
+from jaxquad.physics.params import Params, gains_from_mapping, validate, with_values
 from jaxquad.sim.settings import Settings
+from jaxquad.studies.distributions import Distribution, parse_distribution
+from jaxquad.studies.report_options import ReportOptions, parse_report
+from jaxquad.studies.spec_values import (  # noqa: F401 (read_toml: tuning.py imports it here)
+    STATIC_AXES,
+    axis_values,
+    check_leaf_values,
+    check_name,
+    jsonable,
+    leaf_key,
+    public_key,
+    read_toml,
+    reason,
+    section,
+    spec_error,
+)
 
 SETTINGS_KEYS = (
     "law",
@@ -96,50 +108,7 @@ TOP_KEYS = {
     *SETTINGS_KEYS,
 }
 MC_KEYS = {"samples", "sampler", "sensitivity", "fields"}
-REPORT_KEYS = {"index", "heatmaps", "axes", "statistic", "tolerance"}
 SAMPLERS = ("random", "sobol", "lhs")
-#: Static settings that a grid axis may vary; each value compiles its own function.
-STATIC_AXES = ("settings.dt_ctrl",)
-STATISTICS = ("mean", "median", "p95", "max")
-DISTRIBUTIONS = {  # name -> required parameters
-    "uniform": ("low", "high"),
-    "normal": ("mean", "std"),
-    "lognormal": ("median", "sigma"),
-    "truncnormal": ("mean", "std", "low", "high"),
-}
-
-
-@dataclass(frozen=True)
-class Distribution:
-    """One Monte Carlo field: a distribution, its parameters, and whether it is relative."""
-
-    key: str
-    dist: str
-    args: dict
-    relative: bool = False
-
-    def support(self) -> tuple[float, float]:
-        """Smallest interval holding every value the distribution can produce (in factors)."""
-        a = self.args
-        if self.dist in ("uniform", "truncnormal"):
-            return float(a["low"]), float(a["high"])
-        if self.dist == "lognormal":
-            return 0.0, math.inf  # exclusive at 0
-        return -math.inf, math.inf
-
-    def ppf(self, u: np.ndarray) -> np.ndarray:
-        """Map uniform samples u in (0, 1) to this distribution (inverse CDF)."""
-        from scipy import stats
-
-        a = self.args
-        if self.dist == "uniform":
-            return a["low"] + u * (a["high"] - a["low"])
-        if self.dist == "normal":
-            return stats.norm.ppf(u, loc=a["mean"], scale=a["std"])
-        if self.dist == "lognormal":
-            return a["median"] * np.exp(a["sigma"] * stats.norm.ppf(u))
-        lo, hi = (a["low"] - a["mean"]) / a["std"], (a["high"] - a["mean"]) / a["std"]
-        return stats.truncnorm.ppf(u, lo, hi, loc=a["mean"], scale=a["std"])
 
 
 @dataclass(frozen=True)
@@ -149,7 +118,7 @@ class SweepSpec:
     name: str
     settings: Settings
     base: Params
-    fixed: dict = field(default_factory=dict)
+    fixed: dict = field(default_factory=dict)  # canonical key -> float
     grid: dict = field(default_factory=dict)  # key -> np.ndarray of values
     mc: tuple = ()  # Distribution, ...
     samples: int = 0
@@ -157,7 +126,7 @@ class SweepSpec:
     sensitivity: bool = False
     seed: int = 0
     chunk: int = 1024
-    report: dict = field(default_factory=dict)
+    report: ReportOptions = field(default_factory=ReportOptions)
     box: Any = None  # bounds.Box of the a-priori columns
     description: str = ""
     source: str = ""  # canonical JSON of the spec
@@ -199,168 +168,35 @@ class SweepSpec:
         return hashlib.sha256((self.source + repr(self.base)).encode()).hexdigest()
 
 
-_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
-
-
-def check_name(name: Any, path: str = "spec.toml") -> None:
-    """A spec name is a plain file name (it names the default OUT): letters, digits, ``-``,
-    ``_`` and ``.``, at most 100 characters, not ``.`` or ``..``."""
-    if not isinstance(name, str) or not _NAME.match(name) or name in (".", ".."):
-        shown = repr(name) if len(repr(name)) < 60 else repr(name)[:57] + "..."
-        raise _err(
-            path,
-            "name",
-            f"value {shown} is not a plain file name; allowed: 1-100 "
-            "letters, digits, '-', '_', '.' (not '.' or '..')",
-        )
-
-
-def public_key(key: str) -> str:
-    """Column name of a canonical key (``gains.z.lam`` -> ``gains.z.lambda``)."""
-    parts = key.split(".")
-    return ".".join("lambda" if p == "lam" else p for p in parts)
-
-
-def _err(path: str, where: str, message: str) -> ConfigError:
-    return ConfigError(f"{os.path.basename(path) or 'spec'}: {where}", message)
-
-
-def read_toml(path: str) -> dict:
-    """Parse a TOML file; unreadable or invalid files raise :class:`ConfigError`."""
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except OSError as exc:
-        raise ConfigError(path, f"cannot read: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, f"not valid TOML: {exc}") from None
-
-
 def load_spec(path: str) -> SweepSpec:
     """Read and validate a spec file; raise :class:`ConfigError` naming the offending key."""
     return parse_spec(read_toml(path), path)
 
 
 def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
-    """Validate a spec given as a mapping (the parsed TOML)."""
+    """Validate a spec given as a mapping (the parsed TOML).
+
+    The sections are checked in a fixed order (top-level keys, settings, ``gains_file``,
+    ``[fixed]``, ``[grid]``, ``[montecarlo]``, seed and chunk, ``[report]``,
+    ``stability_box``, name), so a spec with several mistakes always names the same one.
+    """
     unknown = set(raw) - TOP_KEYS
     if unknown:
         k = sorted(unknown)[0]
-        raise _err(path, k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
-    # settings
-    kwargs = {k: raw[k] for k in SETTINGS_KEYS if k in raw}
-    try:
-        settings = Settings(**kwargs)
-    except ConfigError as exc:
-        raise _err(path, exc.field.replace("settings.", ""), str(exc).split(": ", 1)[1]) from None
-    except TypeError as exc:
-        raise _err(path, "settings", str(exc)) from None
-    base = Params()
-    if "gains_file" in raw:
-        gpath = os.path.join(os.path.dirname(path), raw["gains_file"])
-        try:
-            base = dataclasses.replace(base, gains=gains_from_mapping(read_toml(gpath)))
-        except ConfigError as exc:
-            raise _err(path, "gains_file", str(exc)) from None
-    fixed = {}
-    for key, value in _table(raw, "fixed", path).items():
-        ckey = _key(key, path, "[fixed]")
-        if not isinstance(value, (int, float)) or isinstance(value, bool):
-            raise _err(path, f"[fixed] {key}", f"value {value!r} is not a number")
-        fixed[ckey] = float(value)
-    base = with_values(base, fixed)
-    try:
-        validate(base)
-    except ConfigError as exc:
-        raise _err(path, f"[fixed] {public_key(exc.field)}", str(exc).split(": ", 1)[1]) from None
-    grid = {}
-    for key, axis in _table(raw, "grid", path).items():
-        if key.startswith("settings."):
-            if key not in STATIC_AXES:
-                raise _err(
-                    path,
-                    f"[grid] {key}",
-                    f"not a sweepable setting; allowed: {', '.join(STATIC_AXES)}",
-                )
-            grid[key] = _axis(axis, f"[grid] {key}", path)
-            for v in grid[key]:
-                try:
-                    dataclasses.replace(settings, **{key.split(".", 1)[1]: float(v)})
-                except ConfigError as exc:
-                    raise _err(path, f"[grid] {key}", str(exc).split(": ", 1)[1]) from None
-            continue
-        ckey = _key(key, path, "[grid]")
-        grid[ckey] = _axis(axis, f"[grid] {key}", path)
-        _check_values(base, ckey, grid[ckey], f"[grid] {key}", path)
-    mc_raw = _table(raw, "montecarlo", path)
-    for k in set(mc_raw) - MC_KEYS:
-        raise _err(path, f"[montecarlo] {k}", f"unknown key; allowed: {', '.join(sorted(MC_KEYS))}")
-    mc = []
-    for key, entry in _table(mc_raw, "fields", path, "[montecarlo.fields]").items():
-        ckey = _key(key, path, "[montecarlo.fields]")
-        if ckey in grid:
-            raise _err(path, f"[montecarlo.fields] {key}", "is also a grid axis")
-        mc.append(_distribution(ckey, entry, f"[montecarlo.fields] {key}", path, base))
-    samples = mc_raw.get("samples", 0)
-    if mc and (not isinstance(samples, int) or samples < 1):
-        raise _err(
-            path,
-            "[montecarlo] samples",
-            f"value {samples!r} is out of range; allowed: integer >= 1",
-        )
-    if mc_raw and not mc:
-        raise _err(path, "[montecarlo] fields", "empty: name at least one field to sample")
-    sampler = mc_raw.get("sampler", "random")
-    if sampler not in SAMPLERS:
-        raise _err(
-            path,
-            "[montecarlo] sampler",
-            f"unknown value {sampler!r}; allowed: {', '.join(SAMPLERS)}",
-        )
-    sensitivity = bool(mc_raw.get("sensitivity", False))
-    if sensitivity and (samples & (samples - 1)):
-        raise _err(
-            path,
-            "[montecarlo] samples",
-            f"value {samples} must be a power of 2 with sensitivity = true",
-        )
+        raise spec_error(path, k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
+    settings = _parse_settings(raw, path)
+    fixed, base = _parse_fixed(raw, _parse_gains_file(raw, path), path)
+    grid = _parse_grid(section(raw, "grid", path), settings, base, path)
+    mc, samples, sampler, sensitivity = _parse_montecarlo(raw, grid, base, path)
     if not grid and not mc:
-        raise _err(path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]")
-    seed = raw.get("seed", 0)
-    chunk = raw.get("chunk", 1024)
-    from jaxquad.sim.batch import check_seed
-
-    try:
-        check_seed(seed)
-    except ConfigError as exc:
-        raise _err(path, "seed", str(exc).split(": ", 1)[1]) from None
-    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
-        raise _err(path, "chunk", f"value {chunk!r} is out of range; allowed: integer >= 1")
-    report = _report(_table(raw, "report", path), grid, mc, path)
-    from jaxquad.stability.a_priori import Box
-
-    box_raw = _table(raw, "stability_box", path)
-    allowed_box = [f.name for f in dataclasses.fields(Box)]
-    for k, v in box_raw.items():
-        if k not in allowed_box:
-            raise _err(
-                path, f"stability_box {k}", f"unknown key; allowed: {', '.join(allowed_box)}"
-            )
-        if (
-            not isinstance(v, (int, float))
-            or isinstance(v, bool)
-            or not (v > 0 or (k == "param_spread" and 0 <= v < 1))
-        ):
-            raise _err(
-                path,
-                f"stability_box {k}",
-                f"value {v!r} is out of range; allowed: > 0"
-                + (" and < 1" if k == "param_spread" else ""),
-            )
-    box = Box(**{k: float(v) for k, v in box_raw.items()})
+        raise spec_error(
+            path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]"
+        )
+    seed, chunk = _parse_seed_and_chunk(raw, path)
+    report = parse_report(section(raw, "report", path), list(grid) + [d.key for d in mc], path)
+    box = _parse_box(section(raw, "stability_box", path), path)
     name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
     check_name(name, path)
-    source = json.dumps(_jsonable(raw), sort_keys=True)
     return SweepSpec(
         name=name,
         settings=settings,
@@ -376,165 +212,149 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         report=report,
         box=box,
         description=raw.get("description", ""),
-        source=source,
+        source=json.dumps(jsonable(raw), sort_keys=True),
         path=path,
     )
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return repr(x)
-    return x
-
-
-def _table(raw: dict, name: str, path: str, label: str | None = None) -> dict:
-    value = raw.get(name, {})
-    if not isinstance(value, dict):
-        raise _err(path, label or f"[{name}]", "must be a table")
-    return value
-
-
-def _key(key: str, path: str, where: str) -> str:
+def _parse_settings(raw: dict, path: str) -> Settings:
+    """The top-level :data:`SETTINGS_KEYS` as :class:`Settings` (validated there)."""
+    kwargs = {k: raw[k] for k in SETTINGS_KEYS if k in raw}
     try:
-        return canonical_key(key)
+        return Settings(**kwargs)
     except ConfigError as exc:
-        raise _err(path, f"{where} {key}", str(exc).split(": ", 1)[1]) from None
+        raise spec_error(path, exc.field.replace("settings.", ""), reason(exc)) from None
+    except TypeError as exc:
+        raise spec_error(path, "settings", str(exc)) from None
 
 
-def _axis(axis: Any, where: str, path: str) -> np.ndarray:
-    if isinstance(axis, list):
-        values = axis
-    elif isinstance(axis, dict) and len(axis) == 1:
-        ((kind, args),) = axis.items()
-        if kind == "values":
-            values = args
-        elif kind in ("linspace", "logspace"):
-            if not (isinstance(args, list) and len(args) == 3 and isinstance(args[2], int)):
-                raise _err(path, where, f"{kind} needs [start, stop, num] with an integer num")
-            if args[2] < 1:
-                raise _err(path, where, f"empty range: num = {args[2]}; allowed: num >= 1")
-            fn = np.linspace if kind == "linspace" else np.logspace
-            values = list(fn(float(args[0]), float(args[1]), args[2]))
-        else:
-            raise _err(
-                path, where, f"unknown axis kind {kind!r}; allowed: linspace, logspace, values"
-            )
-    else:
-        raise _err(
-            path,
-            where,
-            "an axis is a list of values or one of {linspace = [a, b, n]}, "
-            "{logspace = [a, b, n]}, {values = [...]}",
+def _parse_gains_file(raw: dict, path: str) -> Params:
+    """Default parameters, with the gains of ``gains_file`` (relative to the spec) if given."""
+    base = Params()
+    if "gains_file" in raw:
+        gpath = os.path.join(os.path.dirname(path), raw["gains_file"])
+        try:
+            base = dataclasses.replace(base, gains=gains_from_mapping(read_toml(gpath)))
+        except ConfigError as exc:
+            raise spec_error(path, "gains_file", str(exc)) from None
+    return base
+
+
+def _parse_fixed(raw: dict, base: Params, path: str) -> tuple[dict, Params]:
+    """``[fixed]`` as {canonical key: float}, and ``base`` with those values (validated)."""
+    fixed = {}
+    for key, value in section(raw, "fixed", path).items():
+        ckey = leaf_key(key, path, "[fixed]")
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise spec_error(path, f"[fixed] {key}", f"value {value!r} is not a number")
+        fixed[ckey] = float(value)
+    base = with_values(base, fixed)
+    try:
+        validate(base)
+    except ConfigError as exc:
+        raise spec_error(path, f"[fixed] {public_key(exc.field)}", reason(exc)) from None
+    return fixed, base
+
+
+def _parse_grid(axes: dict, settings: Settings, base: Params, path: str) -> dict:
+    """``[grid]`` as {canonical key: (num,) values}; a static setting (:data:`STATIC_AXES`)
+    keeps its ``settings.`` key and each of its values must make valid settings."""
+    grid = {}
+    for key, axis in axes.items():
+        where = f"[grid] {key}"
+        if key.startswith("settings."):
+            if key not in STATIC_AXES:
+                raise spec_error(
+                    path, where, f"not a sweepable setting; allowed: {', '.join(STATIC_AXES)}"
+                )
+            grid[key] = axis_values(axis, where, path)
+            for v in grid[key]:
+                try:
+                    dataclasses.replace(settings, **{key.split(".", 1)[1]: float(v)})
+                except ConfigError as exc:
+                    raise spec_error(path, where, reason(exc)) from None
+            continue
+        ckey = leaf_key(key, path, "[grid]")
+        grid[ckey] = axis_values(axis, where, path)
+        check_leaf_values(base, ckey, grid[ckey], where, path)
+    return grid
+
+
+def _parse_montecarlo(
+    raw: dict, grid: dict, base: Params, path: str
+) -> tuple[list[Distribution], Any, str, bool]:
+    """``[montecarlo]``: (the fields' distributions, samples, sampler, sensitivity)."""
+    mc_raw = section(raw, "montecarlo", path)
+    for k in set(mc_raw) - MC_KEYS:
+        raise spec_error(
+            path, f"[montecarlo] {k}", f"unknown key; allowed: {', '.join(sorted(MC_KEYS))}"
         )
-    if not values:
-        raise _err(path, where, "empty range: no values")
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-        raise _err(path, where, "values must be numbers")
-    return np.asarray(values, dtype=float)
-
-
-def _check_values(base: Params, key: str, values: np.ndarray, where: str, path: str) -> None:
-    try:
-        validate(with_values(base, {key: values}))
-    except ConfigError as exc:
-        raise _err(path, where, str(exc).split(": ", 1)[1]) from None
-
-
-def _distribution(key: str, entry: Any, where: str, path: str, base: Params) -> Distribution:
-    if not isinstance(entry, dict) or "dist" not in entry:
-        raise _err(path, where, "must be a table with dist = " + " | ".join(DISTRIBUTIONS))
-    dist = entry["dist"]
-    if dist not in DISTRIBUTIONS:
-        raise _err(path, where, f"unknown dist {dist!r}; allowed: {', '.join(DISTRIBUTIONS)}")
-    need = DISTRIBUTIONS[dist]
-    extra = set(entry) - {"dist", "relative", *need}
-    if extra:
-        raise _err(
+    mc = []
+    for key, entry in section(mc_raw, "fields", path, "[montecarlo.fields]").items():
+        ckey = leaf_key(key, path, "[montecarlo.fields]")
+        if ckey in grid:
+            raise spec_error(path, f"[montecarlo.fields] {key}", "is also a grid axis")
+        mc.append(parse_distribution(ckey, entry, f"[montecarlo.fields] {key}", path, base))
+    samples = mc_raw.get("samples", 0)
+    if mc and (not isinstance(samples, int) or samples < 1):
+        raise spec_error(
             path,
-            where,
-            f"unknown parameter {sorted(extra)[0]!r} for {dist}; "
-            f"allowed: {', '.join(need)}, relative",
+            "[montecarlo] samples",
+            f"value {samples!r} is out of range; allowed: integer >= 1",
         )
-    missing = [k for k in need if k not in entry]
-    if missing:
-        raise _err(path, where, f"{dist} needs {', '.join(need)}; missing {missing[0]}")
-    args = {k: float(entry[k]) for k in need}
-    if any(not math.isfinite(v) for v in args.values()):
-        raise _err(path, where, "distribution parameters must be finite")
-    if dist in ("uniform", "truncnormal") and not args["low"] < args["high"]:
-        raise _err(path, where, f"empty range: low = {args['low']} must be < high = {args['high']}")
-    for k in ("std", "sigma"):
-        if k in args and args[k] <= 0:
-            raise _err(path, where, f"{k} = {args[k]} must be > 0")
-    if dist == "lognormal" and args["median"] <= 0:
-        raise _err(path, where, f"median = {args['median']} must be > 0")
-    d = Distribution(key, dist, args, bool(entry.get("relative", False)))
-    # Can the distribution produce an invalid value? Check its support's ends (and, for
-    # unbounded supports, a value far out): a normal on a positive field is refused.
-    from jaxquad.physics.params import get
-
-    scale = float(get(base, key)) if d.relative else 1.0
-    lo, hi = d.support()
-    probes = [v if math.isfinite(v) else math.copysign(1e30, v) for v in (lo, hi)]
-    if dist == "lognormal":
-        probes = [1e-300, 1e30]
-    try:
-        validate(with_values(base, {key: np.asarray(probes) * scale}))
-    except ConfigError as exc:
-        reason = str(exc).split("allowed: ", 1)[-1]
-        raise _err(
+    if mc_raw and not mc:
+        raise spec_error(path, "[montecarlo] fields", "empty: name at least one field to sample")
+    sampler = mc_raw.get("sampler", "random")
+    if sampler not in SAMPLERS:
+        raise spec_error(
             path,
-            where,
-            f"{dist} can produce values in [{lo * scale:g}, {hi * scale:g}], "
-            f"outside the allowed range ({reason}); use a bounded "
-            "distribution (uniform, truncnormal) or lognormal",
-        ) from None
-    return d
+            "[montecarlo] sampler",
+            f"unknown value {sampler!r}; allowed: {', '.join(SAMPLERS)}",
+        )
+    sensitivity = bool(mc_raw.get("sensitivity", False))
+    if sensitivity and (samples & (samples - 1)):
+        raise spec_error(
+            path,
+            "[montecarlo] samples",
+            f"value {samples} must be a power of 2 with sensitivity = true",
+        )
+    return mc, samples, sampler, sensitivity
 
 
-def _report(rep: dict, grid: dict, mc: list, path: str) -> dict:
-    for k in set(rep) - REPORT_KEYS:
-        raise _err(path, f"[report] {k}", f"unknown key; allowed: {', '.join(sorted(REPORT_KEYS))}")
-    from jaxquad.physics.state import CHANNELS
-    from jaxquad.sim.indices import INDEX_NAMES
+def _parse_seed_and_chunk(raw: dict, path: str) -> tuple[int, int]:
+    """``seed`` (uint32) and ``chunk`` (variants per compiled call, >= 1)."""
+    from jaxquad.sim.batch import check_seed
 
-    index_cols = {f"{c}.{n}" for c in CHANNELS for n in INDEX_NAMES} | {"peak_rpm"}
-    out = {
-        "index": rep.get("index", "z.ISE"),
-        "heatmaps": rep.get("heatmaps", None),
-        "statistic": rep.get("statistic", "mean"),
-        "tolerance": float(rep.get("tolerance", 0.05)),
-    }
-    for name in [out["index"], *(out["heatmaps"] or [])]:
-        if name not in index_cols:
-            raise _err(
+    seed = raw.get("seed", 0)
+    chunk = raw.get("chunk", 1024)
+    try:
+        check_seed(seed)
+    except ConfigError as exc:
+        raise spec_error(path, "seed", reason(exc)) from None
+    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
+        raise spec_error(path, "chunk", f"value {chunk!r} is out of range; allowed: integer >= 1")
+    return seed, chunk
+
+
+def _parse_box(box_raw: dict, path: str):
+    """``stability_box`` as a :class:`~jaxquad.stability.a_priori.Box` (fields > 0;
+    ``param_spread`` in [0, 1))."""
+    from jaxquad.stability.a_priori import Box
+
+    allowed_box = [f.name for f in dataclasses.fields(Box)]
+    for k, v in box_raw.items():
+        where = f"stability_box {k}"
+        if k not in allowed_box:
+            raise spec_error(path, where, f"unknown key; allowed: {', '.join(allowed_box)}")
+        if (
+            not isinstance(v, (int, float))
+            or isinstance(v, bool)
+            or not (v > 0 or (k == "param_spread" and 0 <= v < 1))
+        ):
+            raise spec_error(
                 path,
-                "[report] index",
-                f"unknown index {name!r}; allowed: <channel>.<index>, "
-                "e.g. z.ISE, phi.ITAE, peak_rpm",
+                where,
+                f"value {v!r} is out of range; allowed: > 0"
+                + (" and < 1" if k == "param_spread" else ""),
             )
-    if out["statistic"] not in STATISTICS:
-        raise _err(
-            path,
-            "[report] statistic",
-            f"unknown value {out['statistic']!r}; allowed: {', '.join(STATISTICS)}",
-        )
-    varied = list(grid) + [d.key for d in mc]
-    axes = [
-        a if a in STATIC_AXES else _key(a, path, "[report] axes")
-        for a in rep.get("axes", varied[:2])
-    ]
-    for a in axes:
-        if a not in varied:
-            raise _err(
-                path,
-                "[report] axes",
-                f"{public_key(a)!r} is not varied; varied: "
-                f"{', '.join(public_key(v) for v in varied)}",
-            )
-    out["axes"] = axes
-    return out
+    return Box(**{k: float(v) for k, v in box_raw.items()})

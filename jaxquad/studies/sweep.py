@@ -29,7 +29,8 @@ from jaxquad.sim import failure
 from jaxquad.sim.batch import padded_rows, simulate_batch
 from jaxquad.sim.failure import REASONS
 from jaxquad.studies.sampling import variant_table
-from jaxquad.studies.spec import SweepSpec, public_key
+from jaxquad.studies.spec import SweepSpec
+from jaxquad.studies.spec_values import public_key
 from jaxquad.studies.store import Store, part_name
 
 #: Short labels of the failure codes for the table's ``reason`` column.

@@ -1,0 +1,179 @@
+"""A sweep's figures: heatmaps of an index over the report's two axes, the failure map and
+the ECDFs of the Monte Carlo indices (PNG, from the results table)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from jaxquad.reports.labels import axis_label, index_label  # noqa: E402
+from jaxquad.reports.sweep_stats import cell_statistic  # noqa: E402
+from jaxquad.studies.spec import SweepSpec  # noqa: E402
+from jaxquad.studies.spec_values import public_key  # noqa: E402
+
+
+def heatmap(df: pd.DataFrame, spec: SweepSpec, index: str, path: str) -> None:
+    """Per-cell statistic of ``index`` over the report's two axes; failed cells hatched.
+
+    Grid axes are used as they are; Monte Carlo fields are binned (12 bins each). A cell's
+    statistic is over its non-diverged variants; a cell with any failure is marked with its
+    failure rate, and a cell where every variant failed is grey and crossed out, never
+    coloured as if it had a value.
+    """
+    ax_x, ax_y = [public_key(a) for a in spec.report.axes[:2]]
+    xs, ys, stat, fail, count = _cells(df, spec, index, ax_x, ax_y)
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    positive = np.nanmin(stat) > 0 if np.isfinite(stat).any() else False
+    norm = (
+        matplotlib.colors.LogNorm()
+        if positive and np.nanmax(stat) / np.nanmin(stat) > 100
+        else None
+    )
+    ax.set_facecolor("0.75")
+    mesh = ax.pcolormesh(
+        np.arange(len(xs) + 1),
+        np.arange(len(ys) + 1),
+        np.ma.masked_invalid(stat),
+        cmap="viridis",
+        norm=norm,
+        shading="flat",
+    )
+    fig.colorbar(mesh, ax=ax, label=f"{spec.report.statistic} of {index_label(index)}")
+    _mark_failures(ax, fail, count)
+    _ticks(ax, xs, ys)
+    ax.set_xlabel(axis_label(ax_x, spec.settings.law))
+    ax.set_ylabel(axis_label(ax_y, spec.settings.law))
+    ax.set_title(
+        f"{spec.name}: {index} ({spec.settings.law} law)\n"
+        "grey ×: every variant diverged; red hatch: share that diverged",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def _cells(df: pd.DataFrame, spec: SweepSpec, index: str, ax_x: str, ax_y: str):
+    """The heatmap's cells over the columns ``ax_x``, ``ax_y`` (Monte Carlo fields binned):
+    (xs (nx,), ys (ny,), statistic, failure rate, variant count); the last three (ny, nx)."""
+    d = df.copy()
+    for a in (ax_x, ax_y):
+        if spec.grid and a in [public_key(k) for k in spec.grid]:
+            d[a + "#"] = d[a]
+        else:
+            d[a + "#"] = pd.cut(d[a], 12).apply(lambda iv: iv.mid).astype(float)
+    xs = np.sort(d[ax_x + "#"].unique())
+    ys = np.sort(d[ax_y + "#"].unique())
+    stat = np.full((len(ys), len(xs)), np.nan)
+    fail = np.zeros_like(stat)
+    count = np.zeros_like(stat)
+    for (x, y), g in d.groupby([ax_x + "#", ax_y + "#"]):
+        i, j = np.searchsorted(ys, y), np.searchsorted(xs, x)
+        alive = g.loc[~g["diverged"].astype(bool), index]
+        stat[i, j] = cell_statistic(alive, spec.report.statistic)
+        fail[i, j] = g["diverged"].mean()
+        count[i, j] = len(g)
+    return xs, ys, stat, fail, count
+
+
+def _mark_failures(ax, fail: np.ndarray, count: np.ndarray) -> None:
+    """Cross out the cells where every variant failed; hatch and label (share) the cells
+    where some did. ``fail`` and ``count``: (ny, nx) failure rates and variant counts."""
+    ny, nx = fail.shape
+    for i in range(ny):
+        for j in range(nx):
+            if count[i, j] == 0:
+                continue
+            if fail[i, j] >= 1:
+                ax.plot([j, j + 1], [i, i + 1], "k-", lw=0.8)
+                ax.plot([j, j + 1], [i + 1, i], "k-", lw=0.8)
+            elif fail[i, j] > 0:
+                ax.add_patch(
+                    matplotlib.patches.Rectangle(
+                        (j, i), 1, 1, fill=False, hatch="//", edgecolor="red", lw=0
+                    )
+                )
+                ax.text(
+                    j + 0.5,
+                    i + 0.5,
+                    f"{fail[i, j]:.0%}",
+                    ha="center",
+                    va="center",
+                    fontsize=6,
+                    color="red",
+                )
+
+
+def _ticks(ax, xs, ys):
+    """At most ~10 tick labels per axis at the cell centres (xs, ys: the cells' values)."""
+
+    def fmt(v):
+        return f"{v:.3g}"
+
+    step_x = max(1, len(xs) // 10)
+    step_y = max(1, len(ys) // 10)
+    ax.set_xticks(
+        np.arange(len(xs))[::step_x] + 0.5, [fmt(v) for v in xs[::step_x]], rotation=45, fontsize=7
+    )
+    ax.set_yticks(np.arange(len(ys))[::step_y] + 0.5, [fmt(v) for v in ys[::step_y]], fontsize=7)
+
+
+def failure_map(df: pd.DataFrame, spec: SweepSpec, path: str) -> None:
+    """Failure rate over the two report axes (grid) or diverged variants in a scatter (MC)."""
+    ax_x, ax_y = [public_key(a) for a in spec.report.axes[:2]]
+    fig, ax = plt.subplots(figsize=(7, 5.2))
+    grid_axes = [public_key(k) for k in spec.grid]
+    if ax_x in grid_axes and ax_y in grid_axes:
+        rate = df.groupby([ax_y, ax_x])["diverged"].mean().unstack()
+        mesh = ax.pcolormesh(
+            np.arange(rate.shape[1] + 1),
+            np.arange(rate.shape[0] + 1),
+            rate.to_numpy(float),
+            cmap="Reds",
+            vmin=0,
+            vmax=1,
+        )
+        fig.colorbar(mesh, ax=ax, label="failure rate")
+        _ticks(ax, rate.columns.to_numpy(float), rate.index.to_numpy(float))
+    else:
+        bad = df["diverged"].astype(bool)
+        ax.scatter(df.loc[~bad, ax_x], df.loc[~bad, ax_y], s=3, c="tab:blue", label="tracked")
+        ax.scatter(
+            df.loc[bad, ax_x],
+            df.loc[bad, ax_y],
+            s=8,
+            c="tab:red",
+            marker="x",
+            label=f"diverged ({int(bad.sum())})",
+        )
+        ax.legend(fontsize=8)
+    ax.set_xlabel(axis_label(ax_x, spec.settings.law))
+    ax.set_ylabel(axis_label(ax_y, spec.settings.law))
+    ax.set_title(f"{spec.name}: where it fails", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def ecdf(df: pd.DataFrame, spec: SweepSpec, indices: list[str], path: str) -> None:
+    """Empirical CDFs of Monte Carlo indices (non-diverged variants; log x)."""
+    fig, axes = plt.subplots(1, len(indices), figsize=(4.2 * len(indices), 3.4), squeeze=False)
+    alive = df.loc[~df["diverged"].astype(bool)]
+    for ax, col in zip(axes[0], indices):
+        v = np.sort(alive[col].to_numpy(float))
+        if len(v):
+            ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post")
+            if v[0] > 0 and v[-1] / v[0] > 100:
+                ax.set_xscale("log")
+        ax.set_xlabel(index_label(col))
+        ax.set_ylabel("share of variants")
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{len(v)} tracked, {len(df) - len(v)} diverged", fontsize=8)
+    fig.suptitle(f"{spec.name}: distribution of indices", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

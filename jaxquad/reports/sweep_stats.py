@@ -1,0 +1,126 @@
+"""Statistics of a sweep's results table: failure-rate intervals, convergence, per-cell
+statistics and Sobol sensitivity indices (pandas in, pandas or floats out)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from jaxquad.physics.state import CHANNELS
+from jaxquad.studies.spec import SweepSpec
+from jaxquad.studies.spec_values import public_key
+
+
+def wilson_interval(failures: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = failures / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def converged(df: pd.DataFrame, tolerance: float) -> pd.Series:
+    """Not diverged and every channel's |final error| below ``tolerance``."""
+    ok = ~df["diverged"].astype(bool)
+    for ch in CHANNELS:
+        ok &= df[f"{ch}.final_error"].abs() < tolerance
+    return ok
+
+
+def cell_statistic(values: pd.Series, statistic: str) -> float:
+    """``statistic`` (mean | median | p95 | max) of one cell's values; NaN if there are none."""
+    if values.empty:
+        return float("nan")
+    return {
+        "mean": values.mean,
+        "median": values.median,
+        "max": values.max,
+        "p95": lambda: values.quantile(0.95),
+    }[statistic]()
+
+
+def cell_table(df: pd.DataFrame, spec: SweepSpec, index: str) -> pd.DataFrame:
+    """Per grid cell: the grid values and mean, p95, worst and failure rate of ``index``."""
+    axes = [public_key(k) for k in spec.grid]
+    rows = []
+    for cell, g in df.groupby("cell", sort=True):
+        alive = g.loc[~g["diverged"].astype(bool), index]
+        row = {a: g[a].iloc[0] for a in axes}
+        row.update(
+            cell=cell,
+            n=len(g),
+            failure_rate=float(g["diverged"].mean()),
+            mean=alive.mean(),
+            p95=alive.quantile(0.95) if len(alive) else np.nan,
+            worst=alive.max() if len(alive) else np.nan,
+        )
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def sobol_table(df: pd.DataFrame, spec: SweepSpec, indices: list[str]) -> pd.DataFrame:
+    """First-order and total Sobol indices of each index to each sampled field.
+
+    Uses ``scipy.stats.sobol_indices`` (Saltelli 2010 estimators) on the A, B, AB_i rows of a
+    ``sensitivity = true`` design; computed over the first grid cell when there is a grid.
+    Diverged variants make the index infinite for this purpose, so they are excluded from a
+    study by replacing the index with the worst finite value (documented, conservative).
+    """
+    from scipy.stats import sobol_indices
+
+    d0 = df[df["cell"] == df["cell"].min()]
+    n = spec.samples
+    rows = []
+    for col in indices:
+        v = d0[col].to_numpy(float).copy()
+        bad = d0["diverged"].to_numpy(bool) | ~np.isfinite(v)
+        if bad.all():
+            continue
+        v[bad] = np.nanmax(v[~bad])
+        by = {lab: v[(d0["design"] == lab).to_numpy()] for lab in d0["design"].unique()}
+        f_ab = np.stack([by[f"AB{i}"] for i in range(len(spec.mc))])[:, None, :]
+        res = sobol_indices(func={"f_A": by["A"][None], "f_B": by["B"][None], "f_AB": f_ab}, n=n)
+        first = np.reshape(res.first_order, (-1, len(spec.mc)))[0]  # scipy drops s = 1
+        total = np.reshape(res.total_order, (-1, len(spec.mc)))[0]
+        for i, dist in enumerate(spec.mc):
+            rows.append(
+                {
+                    "index": col,
+                    "field": public_key(dist.key),
+                    "first_order": float(first[i]),
+                    "total": float(total[i]),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def first_order_given_data(
+    df: pd.DataFrame, spec: SweepSpec, indices: list[str], bins: int = 20
+) -> pd.DataFrame:
+    """First-order Sobol indices estimated from any Monte Carlo sample (no special design).
+
+    S_i = Var(E[Y | X_i]) / Var(Y), with E[Y | X_i] the mean of Y in ``bins`` equal-count
+    bins of X_i (the correlation-ratio estimator; biased upwards by about bins/n). Total
+    indices need the Saltelli design (``sensitivity = true``). Computed over the first grid
+    cell when there is a grid; diverged variants are left out.
+    """
+    d0 = df[(df["cell"] == df["cell"].min()) & ~df["diverged"].astype(bool)]
+    rows = []
+    for col in indices:
+        y = d0[col].to_numpy(float)
+        var = y.var()
+        for dist in spec.mc:
+            x = d0[public_key(dist.key)].to_numpy(float)
+            if len(y) < 2 * bins or var == 0:
+                continue
+            order = np.argsort(x, kind="stable")
+            groups = np.array_split(y[order], bins)
+            means = np.array([g.mean() for g in groups])
+            sizes = np.array([len(g) for g in groups])
+            s1 = float(np.sum(sizes * (means - y.mean()) ** 2) / len(y) / var)
+            rows.append({"index": col, "field": public_key(dist.key), "first_order": s1})
+    return pd.DataFrame(rows)

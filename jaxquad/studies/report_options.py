@@ -1,0 +1,91 @@
+"""The ``[report]`` section of a spec: which index ranks the variants, which ones get a
+heatmap, over which two axes, with which per-cell statistic and convergence tolerance."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from jaxquad.studies.spec_values import STATIC_AXES, leaf_key, public_key, spec_error
+
+REPORT_KEYS = {"index", "heatmaps", "axes", "statistic", "tolerance"}
+STATISTICS = ("mean", "median", "p95", "max")
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """Validated ``[report]`` options (:func:`parse_report`).
+
+    Attributes:
+        index: result column that ranks best and worst variants (``z.ISE``, ``peak_rpm``).
+        heatmaps: index columns to draw a heatmap of; empty: only ``index``.
+        axes: canonical keys of the varied quantities on the figures' x and y axes.
+        statistic: per-cell statistic of a heatmap, one of :data:`STATISTICS`.
+        tolerance: "converged" means not diverged and every |final error| below this (in the
+            channel's unit: m or rad).
+    """
+
+    index: str = "z.ISE"
+    heatmaps: tuple[str, ...] = ()
+    axes: tuple[str, ...] = ()
+    statistic: str = "mean"
+    tolerance: float = 0.05
+
+    @property
+    def heatmap_indices(self) -> tuple[str, ...]:
+        """The index columns that get a heatmap: ``heatmaps``, or ``(index,)`` if empty."""
+        return self.heatmaps or (self.index,)
+
+
+def parse_report(rep: dict, varied: list[str], path: str) -> ReportOptions:
+    """Validate the ``[report]`` table ``rep`` of the spec ``path`` whose varied keys
+    (canonical, grid axes first) are ``varied``."""
+    for k in set(rep) - REPORT_KEYS:
+        raise spec_error(
+            path, f"[report] {k}", f"unknown key; allowed: {', '.join(sorted(REPORT_KEYS))}"
+        )
+    index = rep.get("index", "z.ISE")
+    heatmaps = rep.get("heatmaps", None)
+    statistic = rep.get("statistic", "mean")
+    tolerance = float(rep.get("tolerance", 0.05))
+    _check_indices([index, *(heatmaps or [])], path)
+    if statistic not in STATISTICS:
+        raise spec_error(
+            path,
+            "[report] statistic",
+            f"unknown value {statistic!r}; allowed: {', '.join(STATISTICS)}",
+        )
+    axes = [
+        a if a in STATIC_AXES else leaf_key(a, path, "[report] axes")
+        for a in rep.get("axes", varied[:2])
+    ]
+    for a in axes:
+        if a not in varied:
+            raise spec_error(
+                path,
+                "[report] axes",
+                f"{public_key(a)!r} is not varied; varied: "
+                f"{', '.join(public_key(v) for v in varied)}",
+            )
+    return ReportOptions(
+        index=index,
+        heatmaps=tuple(heatmaps or ()),
+        axes=tuple(axes),
+        statistic=statistic,
+        tolerance=tolerance,
+    )
+
+
+def _check_indices(names: list[str], path: str) -> None:
+    """Every name must be a result column of an index: ``<channel>.<index>`` or ``peak_rpm``."""
+    from jaxquad.physics.state import CHANNELS
+    from jaxquad.sim.indices import INDEX_NAMES
+
+    index_cols = {f"{c}.{n}" for c in CHANNELS for n in INDEX_NAMES} | {"peak_rpm"}
+    for name in names:
+        if name not in index_cols:
+            raise spec_error(
+                path,
+                "[report] index",
+                f"unknown index {name!r}; allowed: <channel>.<index>, "
+                "e.g. z.ISE, phi.ITAE, peak_rpm",
+            )
