@@ -21,45 +21,32 @@ exactly one row per variant before it replaces ``results.parquet``.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
 import re
-import socket
-import sys
-import time
 
 import numpy as np
 import pandas as pd
 
-from jaxquad.errors import ConfigError
+from jaxquad.studies.lock import LOCK, Lock
+from jaxquad.studies.store_io import (
+    StoreError,
+    atomic_write,
+    io_error,
+    remove_quietly,
+    sha256_file,
+    write_json,
+    write_parquet,
+)
 
 FORMAT = "jaxquad-sweep/2"
 PART_FORMAT = "jaxquad-part/1"
 MANIFEST = "manifest.json"
-LOCK = ".jaxquad.lock"
 RESULTS = "results.parquet"
 #: What a resume must match (the spec's name and path may differ: same content, same run).
 IDENTITY = ("spec_sha256", "variants", "chunk", "chunks", "plan_sha256")
 _TMP = re.compile(r"^(manifest\.json|results\.parquet|part-\d{5,}\.(parquet|json))\.tmp-\d+$")
-
-
-class StoreError(ConfigError):
-    """The output folder cannot be used safely (foreign files, a lock, a file system error)."""
-
-
-def io_error(path: str, exc: OSError) -> StoreError:
-    """One-line error naming the path and the cause (``Read-only file system``, ...)."""
-    return StoreError(path, f"cannot write: {exc.strerror or exc}")
-
-
-def sha256_file(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def variants_digest(variants: np.ndarray) -> str:
@@ -68,136 +55,8 @@ def variants_digest(variants: np.ndarray) -> str:
 
 
 def part_name(i: int) -> str:
+    """File name of part ``i`` of the plan (``part-00003.parquet``)."""
     return f"part-{i:05d}.parquet"
-
-
-def _atomic(path: str, write):
-    """``write(tmp)`` to a temporary name beside ``path``, then rename it into place; the
-    temporary file is removed on any failure. Returns what ``write`` returns."""
-    tmp = f"{path}.tmp-{os.getpid()}"
-    try:
-        value = write(tmp)
-        os.replace(tmp, path)
-        return value
-    except OSError as exc:
-        _remove_quietly(tmp)
-        raise io_error(path, exc) from None
-    except BaseException:
-        _remove_quietly(tmp)
-        raise
-
-
-def _remove_quietly(path: str) -> None:
-    with contextlib.suppress(OSError):
-        os.remove(path)
-
-
-def _write_bytes(path: str, data: bytes) -> None:
-    with open(path, "wb") as fh:
-        fh.write(data)
-
-
-def write_json(path: str, obj: dict) -> None:
-    """Write JSON atomically (temporary name, then rename)."""
-    _atomic(path, lambda tmp: _write_bytes(tmp, json.dumps(obj, indent=1).encode()))
-
-
-def write_parquet(df: pd.DataFrame, path: str) -> str:
-    """Write a table atomically and return the sha256 of the file written."""
-
-    def write(tmp):
-        df.to_parquet(tmp, index=False)
-        return sha256_file(tmp)
-
-    return _atomic(path, write)
-
-
-class Lock:
-    """Exclusive advisory lock on OUT (``fcntl.flock`` on ``OUT/.jaxquad.lock``).
-
-    The kernel releases it on any exit, SIGKILL included, so a killed run never blocks the
-    next one. Where the file system does not support ``flock``, the pid and host written in
-    the file decide: a live holder refuses, a dead one on this host is reported as stale.
-    """
-
-    def __init__(self, out: str):
-        self.path = os.path.join(out, LOCK)
-        self.fh = None
-
-    def _holder(self) -> dict:
-        try:
-            with open(self.path) as fh:
-                return json.load(fh)
-        except (OSError, ValueError):
-            return {}
-
-    def acquire(self) -> None:
-        import fcntl
-
-        try:
-            fh = open(self.path, "a+")  # noqa: SIM115 (held open: the flock lives with it)
-        except OSError as exc:
-            raise io_error(self.path, exc) from None
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.close()
-            h = self._holder()
-            raise StoreError(
-                "--out",
-                f"{os.path.dirname(self.path)} is in use by another jaxquad "
-                f"run (pid {h.get('pid', '?')} on {h.get('host', '?')} since "
-                f"{h.get('started', '?')}); wait for it to finish or stop it, "
-                "or use another --out",
-            ) from None
-        except OSError:  # no flock here: fall back on the recorded pid
-            self._check_recorded_holder()
-        self.fh = fh
-        fh.seek(0)
-        fh.truncate()
-        fh.write(
-            json.dumps(
-                {
-                    "pid": os.getpid(),
-                    "host": socket.gethostname(),
-                    "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                    "command": " ".join(sys.argv),
-                }
-            )
-        )
-        fh.flush()
-
-    def _check_recorded_holder(self) -> None:
-        h = self._holder()
-        if not h or h.get("pid") == os.getpid():
-            return
-        if h.get("host") != socket.gethostname():
-            raise StoreError(
-                "--out",
-                f"{self.path} names a run on host {h.get('host')} (pid "
-                f"{h.get('pid')}); if it has ended, delete that file",
-            )
-        try:
-            os.kill(int(h["pid"]), 0)
-        except (ProcessLookupError, ValueError, KeyError):
-            raise StoreError(
-                "--out",
-                f"stale lock {self.path} left by pid {h.get('pid')} (no longer "
-                "running); if no jaxquad run uses this folder, delete that "
-                "file",
-            ) from None
-        except PermissionError:
-            pass
-        raise StoreError(
-            "--out",
-            f"{os.path.dirname(self.path)} is in use by pid {h['pid']}; wait "
-            "for it to finish or use another --out",
-        )
-
-    def release(self) -> None:
-        if self.fh is not None:
-            self.fh.close()  # closing the descriptor releases the flock
-            self.fh = None
 
 
 class Store:
@@ -316,7 +175,7 @@ class Store:
                 },
             )
 
-        _atomic(self.part(i), write)
+        atomic_write(self.part(i), write)
 
     def read_part(self, i: int) -> pd.DataFrame:
         """Part i as a table, refused unless its variant column is exactly the plan's."""
@@ -329,7 +188,10 @@ class Store:
     def prepare(self, resume: bool, force: bool, outputs: list[str]) -> None:
         """Create or check OUT for this run (under the lock, before any simulation).
 
+        Every check runs before anything is deleted: a refusal leaves OUT as it was.
+
         Args:
+            resume: keep the parts of the same run. force: replace another spec's run.
             outputs: names (relative to OUT) of the files the run will write besides parts.
         """
         if os.path.exists(self.out) and not os.path.isdir(self.out):
@@ -341,6 +203,34 @@ class Store:
         self.lock.acquire()
         old = self.read_manifest()
         same = old is not None and all(old.get(k) == self.identity.get(k) for k in IDENTITY)
+        self._check_manifest(old, same, resume, force)
+        try:
+            os.makedirs(self.parts, exist_ok=True)
+        except OSError as exc:
+            raise io_error(self.parts, exc) from None
+        self.remove_temporaries()
+        ours_parts = [i for i in self._part_indices() if self.read_record(i) is not None]
+        if same and not resume and not force and ours_parts:
+            raise StoreError(
+                "--out",
+                f"{self.out} already holds parts of this spec; use --resume to "
+                "continue it or --force to start over",
+            )
+        listed = self._verified_files(old)
+        self._check_outputs([RESULTS, *outputs], listed)
+        self._check_part_records()
+        if not resume:  # start over: remove what this folder's runs wrote
+            for name in listed:
+                remove_quietly(os.path.join(self.out, name))
+            for i in ours_parts:
+                remove_quietly(self.part(i))
+                remove_quietly(self.record(i))
+        self.write_manifest(files=old.get("files", {}) if (old and same and resume) else {})
+
+    def _check_manifest(self, old: dict | None, same: bool, resume: bool, force: bool) -> None:
+        """Refuse an OUT whose contents this run may not take over: foreign files (no
+        manifest) unless forced or resumed, another run on resume, another spec unless
+        forced. ``same``: the manifest ``old`` matches this run's :data:`IDENTITY`."""
         if old is None:
             foreign = [e for e in self._entries() if e not in (LOCK, "parts")]
             if foreign and not force and not resume:
@@ -363,22 +253,10 @@ class Store:
                 f"{self.out} holds results of another spec ({old.get('spec')!r}); "
                 "use --force to replace them or --out to choose another folder",
             )
-        try:
-            os.makedirs(self.parts, exist_ok=True)
-        except OSError as exc:
-            raise io_error(self.parts, exc) from None
-        self.remove_temporaries()
-        ours_parts = [i for i in self._part_indices() if self.read_record(i) is not None]
-        if same and not resume and not force and ours_parts:
-            raise StoreError(
-                "--out",
-                f"{self.out} already holds parts of this spec; use --resume to "
-                "continue it or --force to start over",
-            )
-        # every check before anything is deleted
-        listed = self._verified_files(old)
-        self._check_outputs([RESULTS, *outputs], listed)
-        for i in range(len(self.plan)):  # a part file without a record is not ours: refuse
+
+    def _check_part_records(self) -> None:
+        """Refuse a part file of the plan without a record: jaxquad did not write it."""
+        for i in range(len(self.plan)):
             if os.path.exists(self.part(i)) and self.read_record(i) is None:
                 raise StoreError(
                     "--out",
@@ -386,13 +264,6 @@ class Store:
                     f"{os.path.basename(self.record(i))}); move it away or "
                     "use another --out",
                 )
-        if not resume:  # start over: remove what this folder's runs wrote
-            for name in listed:
-                _remove_quietly(os.path.join(self.out, name))
-            for i in ours_parts:
-                _remove_quietly(self.part(i))
-                _remove_quietly(self.record(i))
-        self.write_manifest(files=old.get("files", {}) if (old and same and resume) else {})
 
     def _entries(self) -> list[str]:
         return sorted(os.listdir(self.out))
@@ -441,7 +312,7 @@ class Store:
         for folder in (self.out, self.parts):
             for name in os.listdir(folder):
                 if _TMP.match(name):
-                    _remove_quietly(os.path.join(folder, name))
+                    remove_quietly(os.path.join(folder, name))
 
     # ------------------------------------------------------------------ merging
     def merge(self) -> tuple[pd.DataFrame, dict]:

@@ -19,6 +19,8 @@ from __future__ import annotations
 import os
 import sys
 import time
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -175,7 +177,77 @@ def run_sweep(
     """
     import jax
 
-    out = out or default_out(spec)
+    run, ndev = _plan(spec, out or default_out(spec), devices)
+    outputs = _report_files(spec) if report else []
+    rank, size = jax.process_index(), jax.process_count()
+    try:
+        if rank == 0:  # the coordinator's lock covers every process's share
+            run.store.prepare(resume, force, outputs)
+        _barrier("jaxquad-prepared")
+        elapsed = _run_share(run, rank, size, resume, progress, stop_after)
+        if elapsed is None:
+            return None
+        rss_chunks = _peak_rss_mb()
+        _barrier("jaxquad-parts-written")
+        if rank != 0:
+            return None
+        for i in range(len(run.plan)):  # parts of other processes, or changed meanwhile
+            if _needs_run(run.store, i, resume=True):
+                run.write_part(i)
+        results, parts_sha = run.store.merge()
+        if report:
+            _write_report(run, results, elapsed, ndev * size, rss_chunks)
+        run.store.finish(parts_sha, outputs)
+        return results
+    finally:
+        run.store.lock.release()
+
+
+def _report_files(spec: SweepSpec) -> list[str]:
+    """The report's file names in OUT (:func:`jaxquad.reports.sweep.report_files`)."""
+    from jaxquad.reports.sweep import report_files
+
+    return report_files(spec)
+
+
+def _write_report(
+    run: _Run, results: pd.DataFrame, elapsed: float, devices: int, rss_chunks_mb: float
+) -> None:
+    """summary.md and the figures of the merged table, into the run's OUT."""
+    from jaxquad.reports.sweep import write_report
+
+    write_report(
+        run.spec,
+        results,
+        run.store.out,
+        elapsed=elapsed,
+        chunk=run.chunk,
+        devices=devices,
+        rss_chunks_mb=rss_chunks_mb,
+    )
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One sweep's work: the variant table, its chunk plan (row positions per part), the
+    chunk size every compiled call is padded to, the batch sharding, and the output store."""
+
+    spec: SweepSpec
+    table: pd.DataFrame
+    plan: list[np.ndarray]
+    chunk: int
+    sharding: Any
+    store: Store
+
+    def write_part(self, i: int) -> None:
+        """Simulate part ``i`` of the plan and write it (atomically, with its record)."""
+        rows = self.table.iloc[self.plan[i]]
+        self.store.write_part(i, run_chunk(self.spec, rows, self.chunk, self.sharding))
+
+
+def _plan(spec: SweepSpec, out: str, devices: int | None) -> tuple[_Run, int]:
+    """The variant table (validated), its chunk plan, the sharding over ``devices`` and the
+    store of OUT with the run's manifest identity; returns (the run, the device count)."""
     table = variant_table(spec)
     validate(with_values(spec.base, {k: table[k].to_numpy(float) for k in spec.varied_leaves}))
     sharding, ndev = batch_sharding(devices)
@@ -191,51 +263,30 @@ def run_sweep(
         "seed": spec.seed,
         "spec_path": spec.path,
     }
-    store = Store(out, identity, variants)
-    if report:
-        from jaxquad.reports.sweep import report_files, write_report
-    outputs = report_files(spec) if report else []
-    rank, size = jax.process_index(), jax.process_count()
-    try:
-        if rank == 0:  # the coordinator's lock covers every process's share
-            store.prepare(resume, force, outputs)
-        _barrier("jaxquad-prepared")
-        mine = [i for i in range(len(plan)) if i % size == rank]
-        todo = [i for i in mine if _needs_run(store, i, resume)]
-        bar = Progress(
-            len(table),
-            done=len(table) - sum(len(plan[i]) for i in todo) if size == 1 else 0,
-            enabled=progress,
-        )
-        t0 = time.time()
-        for n_done, i in enumerate(todo):
-            if stop_after is not None and n_done >= stop_after:
-                return None
-            store.write_part(i, run_chunk(spec, table.iloc[plan[i]], chunk, sharding))
-            bar.advance(len(plan[i]))
-        elapsed = time.time() - t0
-        rss_chunks = _peak_rss_mb()
-        _barrier("jaxquad-parts-written")
-        if rank != 0:
+    return _Run(spec, table, plan, chunk, sharding, Store(out, identity, variants)), ndev
+
+
+def _run_share(
+    run: _Run, rank: int, size: int, resume: bool, progress: bool, stop_after: int | None
+) -> float | None:
+    """Write this process's parts (``i % size == rank``) that need it; returns the wall time
+    [s] they took, or None when ``stop_after`` parts were written first."""
+    plan = run.plan
+    mine = [i for i in range(len(plan)) if i % size == rank]
+    todo = [i for i in mine if _needs_run(run.store, i, resume)]
+    total = len(run.table)
+    bar = Progress(
+        total,
+        done=total - sum(len(plan[i]) for i in todo) if size == 1 else 0,
+        enabled=progress,
+    )
+    t0 = time.time()
+    for n_done, i in enumerate(todo):
+        if stop_after is not None and n_done >= stop_after:
             return None
-        for i in range(len(plan)):  # parts of other processes, or changed meanwhile
-            if _needs_run(store, i, resume=True):
-                store.write_part(i, run_chunk(spec, table.iloc[plan[i]], chunk, sharding))
-        results, parts_sha = store.merge()
-        if report:
-            write_report(
-                spec,
-                results,
-                out,
-                elapsed=elapsed,
-                chunk=chunk,
-                devices=ndev * size,
-                rss_chunks_mb=rss_chunks,
-            )
-        store.finish(parts_sha, outputs)
-        return results
-    finally:
-        store.lock.release()
+        run.write_part(i)
+        bar.advance(len(plan[i]))
+    return time.time() - t0
 
 
 def _needs_run(store: Store, i: int, resume: bool) -> bool:
