@@ -31,9 +31,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``jaxquad`` parser: one ``_add_<command>`` function per sub-command."""
     p = _Parser(prog="jaxquad", description="Quadrotor super-twisting SMC batch simulator.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add in (_add_simulate, _add_sweep, _add_tune, _add_stability_table, _add_report):
+        add(sub)
+    return p
 
+
+def _add_simulate(sub) -> None:
+    """``jaxquad simulate``: one vehicle, its indices as a table or JSON, optional plots."""
     s = sub.add_parser("simulate", help="simulate one vehicle and print its indices")
     s.add_argument("--law", choices=LAWS, default="equivalent")
     s.add_argument("--reference", choices=REFERENCES, default="attitude")
@@ -72,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="position references: start on the path or at rest",
     )
 
+
+def _add_sweep(sub) -> None:
+    """``jaxquad sweep FILE``: a sweep spec into OUT (resume, force, devices, processes)."""
     w = sub.add_parser("sweep", help="run a sweep spec: results.parquet, summary.md, heatmaps")
     w.add_argument("spec", metavar="FILE", help="sweep spec (TOML), e.g. sweeps/quick.toml")
     w.add_argument("--out", help="output folder (default reports/sweeps/<spec name>)")
@@ -88,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--num-processes", type=int, default=1)
     w.add_argument("--process-id", type=int, default=0)
 
+
+def _add_tune(sub) -> None:
+    """``jaxquad tune FILE``: gains tuned with optax through the rollout."""
     t = sub.add_parser("tune", help="tune gains with optax through the rollout")
     t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
     t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
@@ -98,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="local devices to split each batch of plants over (default: all)",
     )
 
+
+def _add_stability_table(sub) -> None:
+    """``jaxquad stability-table``: the worst-case contraction table (CSV)."""
     c = sub.add_parser(
         "stability-table",
         help="regenerate the worst-case contraction table (jaxquad/data/worst_case_r.csv)",
@@ -105,10 +121,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default=None, help="CSV path (default: the shipped table)")
     c.add_argument("--dt", type=float, default=2e-4, help="integration step of the normalised loop")
 
+
+def _add_report(sub) -> None:
+    """``jaxquad report paper|stability|helix``: regenerate a report folder."""
     r = sub.add_parser("report", help="regenerate a report under reports/")
     r.add_argument("which", choices=["paper", "stability", "helix"])
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
-    return p
 
 
 def load_gains_file(path: str):
