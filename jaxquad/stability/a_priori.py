@@ -84,116 +84,138 @@ def reference_bounds(reference: str, ref=None) -> dict:
 
 
 def _f(x):
+    """``x`` as a float64 numpy array (any shape)."""
     return np.asarray(x, float)
+
+
+#: Plant and model constants the bounds use.
+_CONSTANTS = ("m", "Ixx", "Iyy", "Izz", "Jr", "k3", "k4", "k5", "k6", "g")
+#: The inertia of each angular channel, and the two other angular channels.
+_INERTIA = {"phi": "Ixx", "theta": "Iyy", "psi": "Izz"}
+_OTHER = {"phi": ("theta", "psi"), "theta": ("phi", "psi"), "psi": ("theta", "phi")}
 
 
 def _raw_bounds(params: Params, law: str, reference: str, box: Box, q: float) -> dict:
     """The bounds of the module docstring, per channel: dH (max |dh|), dK (max |dk|),
     HK (max |h/k|), K_m, K_M; elementwise over any array shape of the leaves."""
     p, m, g = params.plant, params.model, params.gains
-    P = {
-        k: _f(getattr(p, k)) for k in ("m", "Ixx", "Iyy", "Izz", "Jr", "k3", "k4", "k5", "k6", "g")
-    }
-    M = {
-        k: _f(getattr(m, k)) for k in ("m", "Ixx", "Iyy", "Izz", "Jr", "k3", "k4", "k5", "k6", "g")
-    }
+    P = {k: _f(getattr(p, k)) for k in _CONSTANTS}
+    M = {k: _f(getattr(m, k)) for k in _CONSTANTS}
     R = reference_bounds(reference)
-    rate, ang, dzb, Wr = box.rate, box.angle, box.dz, box.Wr
     gains = {ch: getattr(g, ch) for ch in CHANNELS}
     c = {ch: _f(gains[ch].c) for ch in CHANNELS}
-    inertia = {"phi": "Ixx", "theta": "Iyy", "psi": "Izz"}
-
-    def drift_bound(V):
-        """|D_ch| and the coefficients of the angular drifts for constants V."""
-        a2, a3 = V["Jr"] / V["Ixx"], (V["Izz"] - V["Iyy"]) / V["Ixx"]
-        a5, a6 = V["Jr"] / V["Iyy"], (V["Ixx"] - V["Izz"]) / V["Iyy"]
-        a8 = (V["Iyy"] - V["Ixx"]) / V["Izz"]
-        return (
-            {
-                "phi": a2 * Wr * rate + abs(a3) * rate**2 + V["k4"] / V["Ixx"] * rate**2,
-                "theta": a5 * Wr * rate + abs(a6) * rate**2 + V["k5"] / V["Iyy"] * rate**2,
-                "psi": abs(a8) * rate**2 + V["k6"] / V["Izz"] * rate**2,
-            },
-            {
-                "phi": (a2, a3, V["k4"] / V["Ixx"]),
-                "theta": (a5, a6, V["k5"] / V["Iyy"]),
-                "psi": (0.0 * a8, a8, V["k6"] / V["Izz"]),
-            },
-        )
-
-    Dp, coef_p = drift_bound(P)
-    Dm, coef_m = drift_bound(M)
-    H, K_m, K_M, dK = {}, {}, {}, {}
-    H_model = {}
+    Dp, coef_p = _drift_bound(P, box.rate, box.Wr)
+    Dm, coef_m = _drift_bound(M, box.rate, box.Wr)
     if law == "paper":
-        H["z"] = c["z"] * (R["z"][0] + dzb) + R["z"][1] + P["k3"] / P["m"] * dzb + P["g"]
-        K_m["z"], K_M["z"] = np.cos(ang) ** 2 / P["m"], 1.0 / P["m"]
-        dK["z"] = 2 * np.sin(ang) * rate / P["m"]
-        for ch, I in inertia.items():
-            H[ch] = c[ch] * (R[ch][0] + rate) + R[ch][1] + Dp[ch]
-            K_m[ch] = K_M[ch] = 1.0 / P[I]
-            dK[ch] = 0.0 * P[I]
-    else:
-        H_model["z"] = c["z"] * (R["z"][0] + dzb) + R["z"][1] + M["k3"] / M["m"] * dzb + M["g"]
-        k = M["m"] / P["m"]
-        K_m["z"] = K_M["z"] = k
-        dK["z"] = 0.0 * k
-        H["z"] = (
-            abs(1 - k) * (c["z"] * (R["z"][0] + dzb) + R["z"][1] + P["g"])
-            + abs(P["k3"] / P["m"] - k * M["k3"] / M["m"]) * dzb
-        )
-        for ch, I in inertia.items():
-            H_model[ch] = c[ch] * (R[ch][0] + rate) + R[ch][1] + Dm[ch]
-            k = M[I] / P[I]
-            K_m[ch] = K_M[ch] = k
-            dK[ch] = 0.0 * k
-            H[ch] = abs(1 - k) * (c[ch] * (R[ch][0] + rate) + R[ch][1]) + _drift_mismatch(
-                ch, coef_p, coef_m, k, P, M, I, rate, Wr
+        return _paper_bounds(P, c, R, Dp, coef_p, gains, box, q)
+    return _equivalent_bounds(P, M, c, R, Dp, Dm, coef_p, coef_m, gains, box, q)
+
+
+def _drift_bound(V: dict, rate: float, Wr: float) -> tuple[dict, dict]:
+    """|D_ch| over the box and the coefficients (gyroscopic, Coriolis, aerodynamic) of the
+    angular drifts, per angular channel, for the constants V (plant or model)."""
+    a2, a3 = V["Jr"] / V["Ixx"], (V["Izz"] - V["Iyy"]) / V["Ixx"]
+    a5, a6 = V["Jr"] / V["Iyy"], (V["Ixx"] - V["Izz"]) / V["Iyy"]
+    a8 = (V["Iyy"] - V["Ixx"]) / V["Izz"]
+    return (
+        {
+            "phi": a2 * Wr * rate + abs(a3) * rate**2 + V["k4"] / V["Ixx"] * rate**2,
+            "theta": a5 * Wr * rate + abs(a6) * rate**2 + V["k5"] / V["Iyy"] * rate**2,
+            "psi": abs(a8) * rate**2 + V["k6"] / V["Izz"] * rate**2,
+        },
+        {
+            "phi": (a2, a3, V["k4"] / V["Ixx"]),
+            "theta": (a5, a6, V["k5"] / V["Iyy"]),
+            "psi": (0.0 * a8, a8, V["k6"] / V["Izz"]),
+        },
+    )
+
+
+def _paper_bounds(P, c, R, Dp, coef_p, gains, box: Box, q: float) -> dict:
+    """``law = "paper"``: k = |gu| and h of the plant (module docstring, first list)."""
+    rate, ang, dzb, Wr = box.rate, box.angle, box.dz, box.Wr
+    H, K_m, K_M, dK = {}, {}, {}, {}
+    H["z"] = c["z"] * (R["z"][0] + dzb) + R["z"][1] + P["k3"] / P["m"] * dzb + P["g"]
+    K_m["z"], K_M["z"] = np.cos(ang) ** 2 / P["m"], 1.0 / P["m"]
+    dK["z"] = 2 * np.sin(ang) * rate / P["m"]
+    for ch, I in _INERTIA.items():
+        H[ch] = c[ch] * (R[ch][0] + rate) + R[ch][1] + Dp[ch]
+        K_m[ch] = K_M[ch] = 1.0 / P[I]
+        dK[ch] = 0.0 * P[I]
+    U = _input_bounds(gains, H, K_m, q)
+    # acceleration bounds (rad/s^2) given |v| <= U_M
+    A = {ch: U[ch] / P[I] + Dp[ch] for ch, I in _INERTIA.items()}
+    ddz = U["z"] / P["m"] + P["k3"] / P["m"] * dzb + P["g"]
+    dH = {"z": c["z"] * R["z"][1] + R["z"][2] + abs(c["z"] - P["k3"] / P["m"]) * ddz}
+    for ch in _INERTIA:
+        o1, o2 = _OTHER[ch]
+        gyro_p, cor_p, aero_p = coef_p[ch]
+        if ch == "psi":  # D_psi = -a8 dth dphi - k6/Izz q(dpsi)
+            d_drift = abs(cor_p) * rate * (A["theta"] + A["phi"]) + 2 * aero_p * rate * A["psi"]
+        else:
+            d_drift = (
+                gyro_p * Wr * A[o1]
+                + abs(cor_p) * rate * (A[o1] + A[o2])
+                + 2 * aero_p * rate * A[ch]
             )
-    # U_M per channel: given, or the smallest admissible |h/k| / q
+        dH[ch] = c[ch] * (R[ch][1] + A[ch]) + R[ch][2] + d_drift
+    return _per_channel(H, K_m, K_M, dK, dH)
+
+
+def _equivalent_bounds(P, M, c, R, Dp, Dm, coef_p, coef_m, gains, box: Box, q: float) -> dict:
+    """``law = "equivalent"``: k = k_eff = gu_plant/gu_model, h = h_eff = h_plant - k h_model
+    (module docstring, second list)."""
+    rate, dzb, Wr = box.rate, box.dz, box.Wr
+    H, K_m, K_M, dK, H_model = {}, {}, {}, {}, {}
+    H_model["z"] = c["z"] * (R["z"][0] + dzb) + R["z"][1] + M["k3"] / M["m"] * dzb + M["g"]
+    k = M["m"] / P["m"]
+    K_m["z"] = K_M["z"] = k
+    dK["z"] = 0.0 * k
+    H["z"] = (
+        abs(1 - k) * (c["z"] * (R["z"][0] + dzb) + R["z"][1] + P["g"])
+        + abs(P["k3"] / P["m"] - k * M["k3"] / M["m"]) * dzb
+    )
+    for ch, I in _INERTIA.items():
+        H_model[ch] = c[ch] * (R[ch][0] + rate) + R[ch][1] + Dm[ch]
+        k = M[I] / P[I]
+        K_m[ch] = K_M[ch] = k
+        dK[ch] = 0.0 * k
+        H[ch] = abs(1 - k) * (c[ch] * (R[ch][0] + rate) + R[ch][1]) + _drift_mismatch(
+            ch, coef_p, coef_m, k, P, M, I, rate, Wr
+        )
+    U = _input_bounds(gains, H, K_m, q)
+    # acceleration bounds (rad/s^2) given |v| <= U_M
+    A = {ch: K_M[ch] * (U[ch] + H_model[ch]) + Dp[ch] for ch in _INERTIA}
+    k = K_M["z"]
+    ddz = k * (U["z"] + H_model["z"]) + P["k3"] / P["m"] * dzb + P["g"]
+    dH = {
+        "z": abs(1 - k) * (c["z"] * (R["z"][1] + ddz) + R["z"][2])
+        + abs(P["k3"] / P["m"] - k * M["k3"] / M["m"]) * ddz
+    }
+    for ch in _INERTIA:
+        o1, o2 = _OTHER[ch]
+        gyro_p, cor_p, aero_p = coef_p[ch]
+        gyro_m, cor_m, aero_m = coef_m[ch]
+        k = K_M[ch]
+        gyro = (gyro_p + k * gyro_m) * Wr * A[o1] if ch != "psi" else 0.0
+        cor = abs(cor_p - k * cor_m) * rate * (A[o1] + A[o2])
+        aero = 2 * abs(aero_p - k * aero_m) * rate * A[ch]
+        dH[ch] = abs(1 - k) * (c[ch] * (R[ch][1] + A[ch]) + R[ch][2]) + gyro + cor + aero
+    return _per_channel(H, K_m, K_M, dK, dH)
+
+
+def _input_bounds(gains: dict, H: dict, K_m: dict, q: float) -> dict:
+    """U_M per channel: the channel's ``u_max`` where finite, else the smallest admissible,
+    |h/k|_max / q."""
     U = {}
     for ch in CHANNELS:
         u_max = _f(gains[ch].u_max)
         U[ch] = np.where(np.isfinite(u_max), u_max, H[ch] / K_m[ch] / q)
-    # acceleration bounds (rad/s^2, m/s^2) given |v| <= U_M
-    A = {}
-    for ch, I in inertia.items():
-        if law == "paper":
-            A[ch] = U[ch] / P[I] + Dp[ch]
-        else:
-            A[ch] = K_M[ch] * (U[ch] + H_model[ch]) + Dp[ch]
-    dH = {}
-    if law == "paper":
-        ddz = U["z"] / P["m"] + P["k3"] / P["m"] * dzb + P["g"]
-        dH["z"] = c["z"] * R["z"][1] + R["z"][2] + abs(c["z"] - P["k3"] / P["m"]) * ddz
-    else:
-        k = K_M["z"]
-        ddz = k * (U["z"] + H_model["z"]) + P["k3"] / P["m"] * dzb + P["g"]
-        dH["z"] = (
-            abs(1 - k) * (c["z"] * (R["z"][1] + ddz) + R["z"][2])
-            + abs(P["k3"] / P["m"] - k * M["k3"] / M["m"]) * ddz
-        )
-    other = {"phi": ("theta", "psi"), "theta": ("phi", "psi"), "psi": ("theta", "phi")}
-    for ch in inertia:
-        o1, o2 = other[ch]
-        gyro_p, cor_p, aero_p = coef_p[ch]
-        gyro_m, cor_m, aero_m = coef_m[ch]
-        if law == "paper":
-            if ch == "psi":  # D_psi = -a8 dth dphi - k6/Izz q(dpsi)
-                d_drift = abs(cor_p) * rate * (A["theta"] + A["phi"]) + 2 * aero_p * rate * A["psi"]
-            else:
-                d_drift = (
-                    gyro_p * Wr * A[o1]
-                    + abs(cor_p) * rate * (A[o1] + A[o2])
-                    + 2 * aero_p * rate * A[ch]
-                )
-            dH[ch] = c[ch] * (R[ch][1] + A[ch]) + R[ch][2] + d_drift
-        else:
-            k = K_M[ch]
-            gyro = (gyro_p + k * gyro_m) * Wr * A[o1] if ch != "psi" else 0.0
-            cor = abs(cor_p - k * cor_m) * rate * (A[o1] + A[o2])
-            aero = 2 * abs(aero_p - k * aero_m) * rate * A[ch]
-            dH[ch] = abs(1 - k) * (c[ch] * (R[ch][1] + A[ch]) + R[ch][2]) + gyro + cor + aero
+    return U
+
+
+def _per_channel(H: dict, K_m: dict, K_M: dict, dK: dict, dH: dict) -> dict:
+    """``{ch: {dH, dK, HK, K_m, K_M}}``, each broadcast to the common shape of the leaves."""
     return {
         ch: {
             "dH": dH[ch] + 0 * K_m[ch],
