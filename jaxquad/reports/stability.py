@@ -141,7 +141,12 @@ def plot_map(
     ylabel: str,
 ) -> None:
     """Empirical outcome coloured by ISE (grey: did not converge), a-priori region hatched,
-    a-posteriori certified cells dotted, Lyapunov and worst-case boundaries as contours."""
+    a-posteriori certified cells dotted, Lyapunov and worst-case boundaries as contours.
+
+    Args:
+        df: a :func:`study` table over the grid of columns ``xkey`` x ``ykey``.
+        prefix: the channel's column prefix (``"phi."``). path: the PNG written.
+    """
     xs, ys = np.sort(df[xkey].unique()), np.sort(df[ykey].unique())
 
     def grid(col):
@@ -159,15 +164,7 @@ def plot_map(
     with np.errstate(divide="ignore"):
         m = ax.pcolormesh(X, Y, np.ma.masked_where(~conv, np.log10(ise)), cmap="viridis")
     fig.colorbar(m, ax=ax, label=f"log10 {prefix}ISE (converged cells; grey: not converged)")
-    prior = grid(f"{prefix}a_priori") > 0.5
-    for i in range(len(ys)):
-        for j in range(len(xs)):
-            if prior[i, j]:
-                ax.add_patch(
-                    matplotlib.patches.Rectangle(
-                        (j, i), 1, 1, fill=False, hatch="///", edgecolor="white", lw=0
-                    )
-                )
+    _hatch(ax, grid(f"{prefix}a_priori") > 0.5)
     post = grid(f"{prefix}a_posteriori") > 0.5
     pi, pj = np.nonzero(post)
     ax.plot(pj + 0.5, pi + 0.5, "o", ms=3, color="red", label="(3.4) a posteriori holds")
@@ -184,7 +181,32 @@ def plot_map(
                 linestyles=style,
                 linewidths=1.5,
             )
-    handles = [
+    ax.legend(handles=_legend_handles(), fontsize=7, loc="upper left")
+    _ticks(ax, xs, ys)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def _hatch(ax, cells: np.ndarray) -> None:
+    """Hatch (white ///) every cell where ``cells`` (ny, nx) is true."""
+    ny, nx = cells.shape
+    for i in range(ny):
+        for j in range(nx):
+            if cells[i, j]:
+                ax.add_patch(
+                    matplotlib.patches.Rectangle(
+                        (j, i), 1, 1, fill=False, hatch="///", edgecolor="white", lw=0
+                    )
+                )
+
+
+def _legend_handles() -> list:
+    """Legend entries of :func:`plot_map`'s marks (a priori, a posteriori, boundaries)."""
+    return [
         matplotlib.patches.Patch(
             facecolor="none", hatch="///", edgecolor="k", label="(3.4) a priori holds"
         ),
@@ -194,7 +216,10 @@ def plot_map(
         matplotlib.lines.Line2D([], [], ls="--", color="orange", label="Lyapunov boundary"),
         matplotlib.lines.Line2D([], [], ls="-", color="cyan", label="worst-case boundary"),
     ]
-    ax.legend(handles=handles, fontsize=7, loc="upper left")
+
+
+def _ticks(ax, xs: np.ndarray, ys: np.ndarray) -> None:
+    """At most ~8 tick labels per axis at the cell centres (xs, ys: the cells' values)."""
     step_x, step_y = max(1, len(xs) // 8), max(1, len(ys) // 8)
     ax.set_xticks(
         np.arange(len(xs))[::step_x] + 0.5, [f"{v:.3g}" for v in xs[::step_x]], fontsize=7
@@ -202,21 +227,34 @@ def plot_map(
     ax.set_yticks(
         np.arange(len(ys))[::step_y] + 0.5, [f"{v:.3g}" for v in ys[::step_y]], fontsize=7
     )
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
 
 
 def write_report(
     out: str = "reports/stability", n: int = 16, T: float = 2.0, tol: float = 0.05, dt: float = 1e-5
 ) -> str:
     """Regenerate ``reports/stability/``: four gain maps and a parameter map for the paper's
-    case (paper law, attitude reference, Table II, Table I gains), and README.md."""
+    case (paper law, attitude reference, Table II, Table I gains), and README.md.
+
+    Args:
+        out: the folder. n: grid points per axis. T: horizon [s]. tol: convergence
+            tolerance of |final error| (m or rad). dt: plant and controller step [s].
+    """
     os.makedirs(out, exist_ok=True)
     settings = Settings(law="paper", reference="attitude", T=T, dt=dt)
+    rows = _gain_maps(out, settings, n, tol)
+    dfp = _param_maps(out, settings, n, tol)
+    rows += [("params m x k3, channel z", "z.", dfp), ("params m x k3, channel phi", "phi.", dfp)]
+    lines = _summary_lines(rows, T, dt, tol) + _sampling_lines(rows, dt)
+    lines += [f"![{f}]({f})" for f in sorted(os.listdir(out)) if f.endswith(".png")]
+    path = os.path.join(out, "README.md")
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return path
+
+
+def _gain_maps(out: str, settings: Settings, n: int, tol: float) -> list[tuple]:
+    """lambda x alpha study of every channel (n x n, log-spaced): CSV and map into ``out``;
+    returns (label, column prefix, table) per channel."""
     units = {"z": "N", "phi": "N m", "theta": "N m", "psi": "N m"}
     ranges = {
         "z": (np.logspace(0, 3, n), np.logspace(-1, 3, n)),
@@ -240,9 +278,15 @@ def write_report(
             f"alpha_{ch} [{units[ch]}/s]",
         )
         rows.append((f"gains {ch} (lambda x alpha)", f"{ch}.", df))
+    return rows
+
+
+def _param_maps(out: str, settings: Settings, n: int, tol: float) -> pd.DataFrame:
+    """Mass x vertical drag study at the Table I gains (n x n): CSV and the phi and z maps
+    into ``out``; returns the table."""
     dfp = param_grid(np.linspace(0.3, 0.8, n), np.linspace(0.1, 1.0, n), settings, tol=tol)
     dfp.to_csv(os.path.join(out, "params_m_k3.csv"), index=False)
-    for ch in ("phi",):
+    for ch in ("phi", "z"):
         plot_map(
             dfp,
             "plant.m",
@@ -253,17 +297,11 @@ def write_report(
             "plant.m [kg]",
             "plant.k3 [N s/m]",
         )
-    plot_map(
-        dfp,
-        "plant.m",
-        "plant.k3",
-        "z.",
-        "mass x drag at Table I gains: z channel",
-        os.path.join(out, "map_params_z.png"),
-        "plant.m [kg]",
-        "plant.k3 [N s/m]",
-    )
-    rows += [("params m x k3, channel z", "z.", dfp), ("params m x k3, channel phi", "phi.", dfp)]
+    return dfp
+
+
+def _summary_lines(rows: list[tuple], T: float, dt: float, tol: float) -> list[str]:
+    """The README's head, the conservatism table of every study and how to read the maps."""
     lines = [
         "# Stability: sufficient conditions against what actually happens",
         "",
@@ -288,7 +326,7 @@ def write_report(
                 f"| {label} | {v['convergent']} of {len(df)} | {cert} | {v['certified']} | "
                 f"{v['share']:.1%} | {v['contradicted']} |"
             )
-    lines += [
+    return lines + [
         "",
         "## Reading the maps",
         "",
@@ -303,11 +341,15 @@ def write_report(
         "that does not converge would be a bug.",
         "",
     ]
+
+
+def _sampling_lines(rows: list[tuple], dt: float) -> list[str]:
+    """Why the runs use a fine step, and the certificates contradicted in this run."""
     bad = {
         cert: sum(conservatism(df, prefix)[cert]["contradicted"] for _, prefix, df in rows)
         for cert in CERTIFICATES
     }
-    lines += [
+    return [
         "## Sampling",
         "",
         "All four certificates are continuous-time statements, so the runs here use a "
@@ -329,8 +371,3 @@ def write_report(
         + ".",
         "",
     ]
-    lines += [f"![{f}]({f})" for f in sorted(os.listdir(out)) if f.endswith(".png")]
-    path = os.path.join(out, "README.md")
-    with open(path, "w") as fh:
-        fh.write("\n".join(lines) + "\n")
-    return path
