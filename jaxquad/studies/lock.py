@@ -26,6 +26,8 @@ class Lock:
         self.fh = None
 
     def _holder(self) -> dict:
+        """What the lock file says about its holder (pid, host, started, command); {} if
+        unreadable."""
         try:
             with open(self.path) as fh:
                 return json.load(fh)
@@ -33,6 +35,7 @@ class Lock:
             return {}
 
     def acquire(self) -> None:
+        """Take the lock and record this process in it; refuse if another run holds it."""
         import fcntl
 
         try:
@@ -69,6 +72,8 @@ class Lock:
         fh.flush()
 
     def _check_recorded_holder(self) -> None:
+        """Without ``flock``: refuse if the recorded holder is another live process, on another
+        host, or a dead process (a stale lock)."""
         h = self._holder()
         if not h or h.get("pid") == os.getpid():
             return
@@ -96,6 +101,7 @@ class Lock:
         )
 
     def release(self) -> None:
+        """Release the lock (if held)."""
         if self.fh is not None:
             self.fh.close()  # closing the descriptor releases the flock
             self.fh = None

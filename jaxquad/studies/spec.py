@@ -155,10 +155,13 @@ class SweepSpec:
 
     @property
     def n_cells(self) -> int:
+        """Grid cells: the product of the axes' lengths (1 without a grid)."""
         return int(np.prod([len(v) for v in self.grid.values()])) if self.grid else 1
 
     @property
     def n_variants(self) -> int:
+        """Variants: cells x Monte Carlo plants per cell (samples, or samples x (fields + 2)
+        for a Saltelli design)."""
         per_cell = self.samples * (len(self.mc) + 2 if self.sensitivity else 1) if self.mc else 1
         return self.n_cells * per_cell
 

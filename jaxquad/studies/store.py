@@ -79,9 +79,11 @@ class Store:
 
     # ------------------------------------------------------------------ paths
     def part(self, i: int) -> str:
+        """Path of part i's table."""
         return os.path.join(self.parts, part_name(i))
 
     def record(self, i: int) -> str:
+        """Path of part i's record (``part-NNNNN.json``)."""
         return os.path.join(self.parts, f"part-{i:05d}.json")
 
     # ------------------------------------------------------------------ manifest
@@ -109,6 +111,8 @@ class Store:
         return old
 
     def write_manifest(self, files: dict | None = None, parts_sha: dict | None = None) -> None:
+        """Write the manifest atomically: format, identity, the plan of every part (with its
+        sha256 where ``parts_sha`` has it) and ``files`` (name -> sha256 of what the run wrote)."""
         parts_sha = parts_sha or {}
         parts = [
             {
@@ -266,9 +270,11 @@ class Store:
                 )
 
     def _entries(self) -> list[str]:
+        """Names in OUT, sorted."""
         return sorted(os.listdir(self.out))
 
     def _part_indices(self) -> list[int]:
+        """Indices of the part tables present in OUT/parts, sorted."""
         out = []
         for name in os.listdir(self.parts):
             m = re.match(r"^part-(\d{5,})\.parquet$", name)
@@ -297,6 +303,7 @@ class Store:
         return names
 
     def _check_outputs(self, outputs: list[str], listed: list[str]) -> None:
+        """Refuse to overwrite an output that exists and that no manifest lists (``listed``)."""
         for name in outputs:
             path = os.path.join(self.out, name)
             if os.path.exists(path) and name not in listed:

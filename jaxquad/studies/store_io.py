@@ -49,11 +49,13 @@ def atomic_write(path: str, write):
 
 
 def remove_quietly(path: str) -> None:
+    """Remove a file; one that is already gone or cannot be removed is left as it is."""
     with contextlib.suppress(OSError):
         os.remove(path)
 
 
 def _write_bytes(path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` (not atomic: :func:`write_json` wraps it)."""
     with open(path, "wb") as fh:
         fh.write(data)
 

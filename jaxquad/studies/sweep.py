@@ -70,6 +70,8 @@ class Progress:
         self.tty = sys.stderr.isatty()
 
     def advance(self, n: int) -> None:
+        """Count ``n`` more variants done; redraw the line on a tty, elsewhere print it at most
+        every 5 s and at the end."""
         self.done += n
         now = time.time()
         if not self.enabled or (not self.tty and now - self.last < 5 and self.done < self.total):
@@ -303,12 +305,14 @@ def _needs_run(store: Store, i: int, resume: bool) -> bool:
 
 
 def _peak_rss_mb() -> float:
+    """Peak resident memory of this process so far [MB]."""
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def _barrier(name: str) -> None:
+    """Wait for every process under ``jax.distributed`` (a no-op in a single process)."""
     import jax
 
     if jax.process_count() > 1:
