@@ -308,8 +308,8 @@ def _interrupt(signum, frame):
 
 def use_all_cores() -> None:
     """Expose one CPU device per core (before the backend starts), so that a sweep can shard
-    its batch over all of them: one thread per device ran 1.8x faster on 2 cores than XLA's
-    own threading of a single device (benchmarks/README.md). Respects a user's XLA_FLAGS."""
+    its batch over all of them: one thread per device runs faster than XLA's own threading of
+    a single device (benchmarks/README.md, item 6). Respects a user's XLA_FLAGS."""
     import os
 
     flags = os.environ.get("XLA_FLAGS", "")
