@@ -66,7 +66,8 @@ def test_dotted_keys_and_the_lambda_alias():
         ("plant.m", -0.5, "plant.m: value -0.5 is out of range; allowed: > 0"),
         ("model.Ixx", 0.0, "model.Ixx: value 0.0 is out of range; allowed: > 0"),
         ("plant.k1", float("nan"), "plant.k1: value nan is out of range; allowed: >= 0, finite"),
-        ("gains.z.lam", -1.0, "gains.z.lam: value -1.0 is out of range; allowed: >= 0"),
+        # the name users write (lambda), not the Python field (lam)
+        ("gains.z.lambda", -1.0, "gains.z.lambda: value -1.0 is out of range; allowed: >= 0"),
         ("gains.phi.alpha", -2.0, "gains.phi.alpha: value -2.0 is out of range; allowed: >= 0"),
         ("gains.psi.c", 0.0, "gains.psi.c: value 0.0 is out of range; allowed: > 0"),
         (
@@ -81,6 +82,18 @@ def test_bad_values_name_field_value_and_range(key, value, message):
     with pytest.raises(ConfigError) as err:
         simulate(with_values(Params(), {key: value}), Settings(T=0.01))
     assert str(err.value) == message
+
+
+def test_a_misspelled_gain_lists_the_names_users_write():
+    with pytest.raises(ConfigError, match=r"allowed here: lambda, alpha, c, u_max"):
+        parse_assignments(["gains.z.lamda=3"])
+
+
+def test_a_gains_file_value_that_is_not_a_number_is_refused():
+    with pytest.raises(ConfigError, match=r"gains.z.lambda: value '40' is not a number"):
+        gains_from_mapping({"z": {"lambda": "40"}})
+    with pytest.raises(ConfigError, match=r"gains.phi.alpha: value \{'a': 1\} is not a number"):
+        gains_from_mapping({"phi": {"alpha": {"a": 1}}})
 
 
 def test_bad_value_in_a_batch_names_the_variant():
@@ -100,7 +113,10 @@ def test_bad_value_in_a_batch_names_the_variant():
             "settings.dt_ctrl: value 0.0015 is not a whole multiple "
             "of dt = 0.001; allowed: dt_ctrl = k*dt, k = 1, 2, ...",
         ),
-        (dict(dt=-1e-3), "settings.dt: value -0.001 is out of range; allowed: finite and > 0"),
+        (
+            dict(dt=-1e-3),
+            "settings.dt: value -0.001 is out of range; allowed: finite, > 0 and <= 1e+09",
+        ),
         (dict(law="pid"), "settings.law: unknown value 'pid'; allowed: equivalent, paper"),
         (
             dict(reference="circle"),

@@ -250,6 +250,13 @@ _RANGES: dict[str, tuple[Callable, str, bool]] = {
 _GROUP_RANGES = {"noise": (_non_negative, ">= 0", False)}
 
 _ALIASES = {"lambda": "lam"}
+#: The names users write for fields whose Python name differs (``lambda`` is a keyword).
+_PUBLIC = {v: k for k, v in _ALIASES.items()}
+
+
+def public_name(key: str) -> str:
+    """The dotted key as users write it (``gains.z.lam`` -> ``gains.z.lambda``)."""
+    return ".".join(_PUBLIC.get(p, p) for p in key.split("."))
 
 
 def leaf_paths(params: Params) -> list[str]:
@@ -264,27 +271,39 @@ def _key_name(k) -> str:
     return str(getattr(k, "name", getattr(k, "key", getattr(k, "idx", k))))
 
 
-def validate(params: Params) -> None:
+def _out_of_range(values: np.ndarray, pred, inf_ok: bool) -> np.ndarray:
+    """True where a value is non-finite (inf allowed if ``inf_ok``) or fails ``pred``."""
+    finite = np.isfinite(values) | (inf_ok & (values == np.inf))
+    return ~finite | ~pred(np.where(np.isfinite(values), values, 1.0))
+
+
+def validate(params: Params, dtype=np.float64) -> None:
     """Check every leaf against its allowed range; raise :class:`ConfigError` on the first bad.
 
     Works on concrete values only (scalars or batched ``(N,)`` arrays): call it before
     ``jit``. Raises a message naming the dotted field, the value and the allowed range.
+    The ranges hold for the values as the run will see them, cast to ``dtype`` (in float32
+    ``plant.m = 1e-50`` is a zero mass and 1e39 is inf).
     """
     for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
         name = ".".join(_key_name(k) for k in path)
         last = name.rsplit(".", 1)[-1]
-        values = np.asarray(leaf, dtype=float).ravel()
+        given = np.asarray(leaf, dtype=float).ravel()
+        with np.errstate(over="ignore", under="ignore"):
+            values = given.astype(dtype).astype(float)
         pred, text, inf_ok = _GROUP_RANGES.get(name.split(".", 1)[0]) or _RANGES.get(
             last, (lambda v: np.ones_like(v, bool), "finite", False)
         )
-        finite = np.isfinite(values) | (inf_ok & (values == np.inf))
-        bad = ~finite | ~pred(np.where(np.isfinite(values), values, 1.0))
+        bad = _out_of_range(values, pred, inf_ok)
         if bad.any():
             i = int(np.argmax(bad))
             where = f" (variant {i})" if values.size > 1 else ""
+            # a value that is fine as given, and out of range only in the run's dtype
+            cast = not _out_of_range(given[i : i + 1], pred, inf_ok)[0]
+            seen = f" ({np.dtype(dtype).name}: {float(values[i])!r})" if cast else ""
             raise ConfigError(
-                name,
-                f"value {float(values[i])!r}{where} is out of range; allowed: {text}"
+                public_name(name),
+                f"value {float(given[i])!r}{where}{seen} is out of range; allowed: {text}"
                 + ("" if np.isfinite(values[i]) or inf_ok or text == "finite" else ", finite"),
             )
 
@@ -297,7 +316,11 @@ def _resolve(obj, parts: list[str], full: str):
         name = _ALIASES.get(part, part)
         fields = _fields_of(obj)
         if fields is None or name not in fields:
-            allowed = ", ".join(fields) if fields else "(a leaf has no sub-fields)"
+            allowed = (
+                ", ".join(_PUBLIC.get(f, f) for f in fields)
+                if fields
+                else "(a leaf has no sub-fields)"
+            )
             raise ConfigError(full, f"unknown key {part!r}; allowed here: {allowed}")
         chain.append((obj, name))
         obj = getattr(obj, name)
@@ -394,5 +417,7 @@ def gains_from_mapping(table: dict, base: Gains | None = None) -> Gains:
             )
         for name, value in entries.items():
             key = canonical_key(f"gains.{channel}.{name}", params)
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise ConfigError(public_name(key), f"value {value!r} is not a number")
             flat[key] = float(value)
     return with_values(params, flat).gains

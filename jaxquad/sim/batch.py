@@ -82,7 +82,7 @@ def simulate(
     params = Params() if params is None else params
     settings = Settings() if settings is None else settings
     check_seed(seed)
-    validate(params)
+    validate(params, np.float64 if settings.x64 else np.float32)
     settings = with_features(params, settings)
     with float64(settings.x64):
         params, key = cast(params, settings), variant_keys(seed, [0])[0]
@@ -211,7 +211,7 @@ def simulate_batch(
     params = Params() if params is None else params
     settings = Settings() if settings is None else settings
     check_seed(seed)
-    full, n = _checked_overrides(overrides, params)
+    full, n = _checked_overrides(overrides, params, np.float64 if settings.x64 else np.float32)
     settings = with_features(full, settings)
     # on the host: padding and chunking are numpy indexing (device gathers of each leaf
     # cost ~0.3 s of dispatch and compilation on a first call)
@@ -231,7 +231,7 @@ def simulate_batch(
         return to_host(result) if settings.x64 else result
 
 
-def _checked_overrides(overrides: dict, params: Params) -> tuple[Params, int]:
+def _checked_overrides(overrides: dict, params: Params, dtype) -> tuple[Params, int]:
     """Refuse overrides that are not 1-D arrays of one length or hold an out-of-range value.
 
     Returns:
@@ -245,7 +245,7 @@ def _checked_overrides(overrides: dict, params: Params) -> tuple[Params, int]:
     if len(n) != 1 or None in n:
         raise ValueError(f"overrides must be 1-D arrays of one common length; got shapes {sizes}")
     full = with_values(params, {k: np.asarray(v, float) for k, v in overrides.items()})
-    validate(full)
+    validate(full, dtype)
     return full, n.pop()
 
 

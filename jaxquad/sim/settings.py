@@ -7,7 +7,10 @@ any field recompiles, changing a :class:`~jaxquad.physics.params.Params` leaf do
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
+
+import numpy as np
 
 from jaxquad.control.registry import CONTROLLERS
 from jaxquad.errors import ConfigError
@@ -117,17 +120,41 @@ class Settings:
     # ------------------------------------------------------------------ checks
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the field, value and allowed range."""
+        self._check_types()
         self._check_times()
         self._check_choices()
         self._check_counts()
         self._check_gradient_options()
 
-    def _check_times(self) -> None:
-        for name in ("T", "dt", "dt_ctrl", "max_distance"):
+    def _check_types(self) -> None:
+        """Strict types: a bool is not a number and a string is not a bool (``x64 = "no"``
+        must not run float64)."""
+        for name in _NUMBERS:
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if not _is_number(v):
+                raise ConfigError(f"settings.{name}", f"value {v!r} is not a number")
+        for name in _FLAGS:
+            v = getattr(self, name)
+            if not isinstance(v, (bool, np.bool_)):
+                raise ConfigError(f"settings.{name}", f"value {v!r} is not a boolean (true/false)")
+        for name in _CHOICES:
+            v = getattr(self, name)
+            if not isinstance(v, str):
+                raise ConfigError(f"settings.{name}", f"value {v!r} is not a string")
+        for name in ("record_every", "unroll", "checkpoint_every"):
+            v = getattr(self, name)
+            if not isinstance(v, numbers.Integral) or isinstance(v, (bool, np.bool_)):
+                raise ConfigError(f"settings.{name}", f"value {v!r} is not an integer")
+
+    def _check_times(self) -> None:
+        # in float32 (the default dtype) anything above ~3.4e38 is inf; a bound far below
+        # that keeps T/dt and every time a finite, exact-enough float32 number
+        for name in ("T", "dt", "dt_ctrl", "max_distance", "max_position_error"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or not 0 < v <= MAX_TIME:
                 raise ConfigError(
-                    f"settings.{name}", f"value {v!r} is out of range; allowed: finite and > 0"
+                    f"settings.{name}",
+                    f"value {v!r} is out of range; allowed: finite, > 0 and <= {MAX_TIME:g}",
                 )
         if not _is_multiple(self.T, self.dt):
             raise ConfigError(
@@ -145,6 +172,12 @@ class Settings:
                 "settings.dt_ctrl",
                 f"value {self.dt_ctrl!r} does not divide "
                 f"T = {self.T!r}; allowed: T/dt_ctrl a whole number",
+            )
+        if self.T / self.dt > MAX_STEPS:
+            raise ConfigError(
+                "settings.T",
+                f"T/dt = {self.T / self.dt:.3g} plant steps is out of range; allowed: at most "
+                f"{MAX_STEPS:.0e} per run (each takes time; split the horizon or raise dt)",
             )
 
     def _check_choices(self) -> None:
@@ -169,16 +202,14 @@ class Settings:
     def _check_counts(self) -> None:
         for name in ("record_every", "unroll"):
             v = getattr(self, name)
-            if not isinstance(v, int) or v < (0 if name == "record_every" else 1):
+            if v < (0 if name == "record_every" else 1):
                 raise ConfigError(
                     f"settings.{name}",
                     f"value {v!r} is out of range; allowed: "
                     f"integer >= {0 if name == 'record_every' else 1}",
                 )
-        if (
-            not isinstance(self.checkpoint_every, int)
-            or self.checkpoint_every < 0
-            or (self.checkpoint_every and self.n_ctrl % self.checkpoint_every)
+        if self.checkpoint_every < 0 or (
+            self.checkpoint_every and self.n_ctrl % self.checkpoint_every
         ):
             raise ConfigError(
                 "settings.checkpoint_every",
@@ -192,7 +223,7 @@ class Settings:
             )
 
     def _check_gradient_options(self) -> None:
-        if self.smooth not in (False, True, "straight-through"):
+        if not (isinstance(self.smooth, bool) or self.smooth == "straight-through"):
             raise ConfigError(
                 "settings.smooth",
                 f'value {self.smooth!r} is out of range; allowed: false, true, "straight-through"',
@@ -201,6 +232,21 @@ class Settings:
             raise ConfigError(
                 "settings.truncate_gradient", "needs checkpoint_every > 0 (the truncation window)"
             )
+
+
+#: Fields that are numbers (int or float, never bool), flags (bool) and names (str).
+_NUMBERS = ("T", "dt", "dt_ctrl", "max_distance", "stability_q", "max_position_error")
+_FLAGS = ("x64", "truncate_gradient", "disturbance", "noise", "stability", "guard_nonfinite")
+_CHOICES = ("law", "reference", "aero_moment", "yaw", "start")
+#: Largest time [s] (horizon, step) or distance [m] a setting may take: far inside float32.
+MAX_TIME = 1e9
+#: Most plant steps (T/dt) one run may take: 1e8 steps of one vehicle take minutes, and the
+#: scan's sample counter alone is 4 bytes per control sample.
+MAX_STEPS = 10**8
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
 def _is_multiple(a: float, b: float) -> bool:

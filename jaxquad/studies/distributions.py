@@ -11,7 +11,7 @@ import numpy as np
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, get, validate, with_values
-from jaxquad.studies.spec_values import spec_error
+from jaxquad.studies.spec_values import is_number, spec_error
 
 DISTRIBUTIONS = {  # name -> required parameters
     "uniform": ("low", "high"),
@@ -70,7 +70,7 @@ def _distribution_args(entry: Any, where: str, path: str) -> dict:
     if not isinstance(entry, dict) or "dist" not in entry:
         raise spec_error(path, where, "must be a table with dist = " + " | ".join(DISTRIBUTIONS))
     dist = entry["dist"]
-    if dist not in DISTRIBUTIONS:
+    if not isinstance(dist, str) or dist not in DISTRIBUTIONS:
         raise spec_error(path, where, f"unknown dist {dist!r}; allowed: {', '.join(DISTRIBUTIONS)}")
     need = DISTRIBUTIONS[dist]
     extra = set(entry) - {"dist", "relative", *need}
@@ -84,6 +84,11 @@ def _distribution_args(entry: Any, where: str, path: str) -> dict:
     missing = [k for k in need if k not in entry]
     if missing:
         raise spec_error(path, where, f"{dist} needs {', '.join(need)}; missing {missing[0]}")
+    for k in need:
+        if not is_number(entry[k]):
+            raise spec_error(path, where, f"{k} = {entry[k]!r} is not a number")
+    if not isinstance(entry.get("relative", False), bool):
+        raise spec_error(path, where, f"relative = {entry['relative']!r} is not a boolean")
     args = {k: float(entry[k]) for k in need}
     if any(not math.isfinite(v) for v in args.values()):
         raise spec_error(path, where, "distribution parameters must be finite")

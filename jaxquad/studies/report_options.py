@@ -3,9 +3,10 @@ heatmap, over which two axes, with which per-cell statistic and convergence tole
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from jaxquad.studies.spec_values import STATIC_AXES, leaf_key, public_key, spec_error
+from jaxquad.studies.spec_values import STATIC_AXES, is_number, leaf_key, public_key, spec_error
 
 REPORT_KEYS = {"index", "heatmaps", "axes", "statistic", "tolerance"}
 STATISTICS = ("mean", "median", "p95", "max")
@@ -44,11 +45,20 @@ def parse_report(rep: dict, varied: list[str], path: str) -> ReportOptions:
             path, f"[report] {k}", f"unknown key; allowed: {', '.join(sorted(REPORT_KEYS))}"
         )
     index = rep.get("index", "z.ISE")
-    heatmaps = rep.get("heatmaps", None)
+    heatmaps = _string_list(rep.get("heatmaps", []), "heatmaps", path)
     statistic = rep.get("statistic", "mean")
-    tolerance = float(rep.get("tolerance", 0.05))
-    _check_indices([index, *(heatmaps or [])], path)
-    if statistic not in STATISTICS:
+    tolerance = rep.get("tolerance", 0.05)
+    if not isinstance(index, str):
+        raise spec_error(path, "[report] index", f"value {index!r} is not a string")
+    _check_indices([index], "index", path)
+    _check_indices(heatmaps, "heatmaps", path)
+    if not (is_number(tolerance) and math.isfinite(tolerance) and tolerance > 0):
+        raise spec_error(
+            path,
+            "[report] tolerance",
+            f"value {tolerance!r} is out of range; allowed: a finite number > 0 (m or rad)",
+        )
+    if not isinstance(statistic, str) or statistic not in STATISTICS:
         raise spec_error(
             path,
             "[report] statistic",
@@ -56,7 +66,7 @@ def parse_report(rep: dict, varied: list[str], path: str) -> ReportOptions:
         )
     axes = [
         a if a in STATIC_AXES else leaf_key(a, path, "[report] axes")
-        for a in rep.get("axes", varied[:2])
+        for a in _string_list(rep.get("axes", varied[:2]), "axes", path)
     ]
     for a in axes:
         if a not in varied:
@@ -71,11 +81,18 @@ def parse_report(rep: dict, varied: list[str], path: str) -> ReportOptions:
         heatmaps=tuple(heatmaps or ()),
         axes=tuple(axes),
         statistic=statistic,
-        tolerance=tolerance,
+        tolerance=float(tolerance),
     )
 
 
-def _check_indices(names: list[str], path: str) -> None:
+def _string_list(value, name: str, path: str) -> list[str]:
+    """``value`` if it is a list of strings; else a one-line error naming ``[report] name``."""
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise spec_error(path, f"[report] {name}", f"value {value!r} is not a list of strings")
+    return value
+
+
+def _check_indices(names: list[str], key: str, path: str) -> None:
     """Every name must be a result column of an index: ``<channel>.<index>`` or ``peak_rpm``."""
     from jaxquad.physics.state import CHANNELS
     from jaxquad.sim.indices import INDEX_NAMES
@@ -85,7 +102,7 @@ def _check_indices(names: list[str], path: str) -> None:
         if name not in index_cols:
             raise spec_error(
                 path,
-                "[report] index",
+                f"[report] {key}",
                 f"unknown index {name!r}; allowed: <channel>.<index>, "
                 "e.g. z.ISE, phi.ITAE, peak_rpm",
             )

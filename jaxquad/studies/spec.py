@@ -56,6 +56,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -107,6 +108,9 @@ TOP_KEYS = {
     "stability_box",
     *SETTINGS_KEYS,
 }
+#: Most Monte Carlo samples (per grid cell) a spec may ask for: the variant table alone
+#: holds 8 bytes per sample and field, and 10^7 plants are beyond any study on one host.
+MAX_SAMPLES = 10**7
 MC_KEYS = {"samples", "sampler", "sensitivity", "fields"}
 SAMPLERS = ("random", "sobol", "lhs")
 
@@ -200,6 +204,9 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     box = _parse_box(section(raw, "stability_box", path), path)
     name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
     check_name(name, path)
+    description = raw.get("description", "")
+    if not isinstance(description, str) or len(description) > 2000:
+        raise spec_error(path, "description", "must be a string of at most 2000 characters")
     return SweepSpec(
         name=name,
         settings=settings,
@@ -214,7 +221,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         chunk=chunk,
         report=report,
         box=box,
-        description=raw.get("description", ""),
+        description=description,
         source=json.dumps(jsonable(raw), sort_keys=True),
         path=path,
     )
@@ -299,22 +306,28 @@ def _parse_montecarlo(
             raise spec_error(path, f"[montecarlo.fields] {key}", "is also a grid axis")
         mc.append(parse_distribution(ckey, entry, f"[montecarlo.fields] {key}", path, base))
     samples = mc_raw.get("samples", 0)
-    if mc and (not isinstance(samples, int) or samples < 1):
+    if mc and (
+        not isinstance(samples, int) or isinstance(samples, bool) or not 1 <= samples <= MAX_SAMPLES
+    ):
         raise spec_error(
             path,
             "[montecarlo] samples",
-            f"value {samples!r} is out of range; allowed: integer >= 1",
+            f"value {samples!r} is out of range; allowed: integer 1 .. {MAX_SAMPLES:_}",
         )
     if mc_raw and not mc:
         raise spec_error(path, "[montecarlo] fields", "empty: name at least one field to sample")
     sampler = mc_raw.get("sampler", "random")
-    if sampler not in SAMPLERS:
+    if not isinstance(sampler, str) or sampler not in SAMPLERS:
         raise spec_error(
             path,
             "[montecarlo] sampler",
             f"unknown value {sampler!r}; allowed: {', '.join(SAMPLERS)}",
         )
-    sensitivity = bool(mc_raw.get("sensitivity", False))
+    sensitivity = mc_raw.get("sensitivity", False)
+    if not isinstance(sensitivity, bool):
+        raise spec_error(
+            path, "[montecarlo] sensitivity", f"value {sensitivity!r} is not a boolean"
+        )
     if sensitivity and (samples & (samples - 1)):
         raise spec_error(
             path,
@@ -349,15 +362,12 @@ def _parse_box(box_raw: dict, path: str):
         where = f"stability_box {k}"
         if k not in allowed_box:
             raise spec_error(path, where, f"unknown key; allowed: {', '.join(allowed_box)}")
-        if (
-            not isinstance(v, (int, float))
-            or isinstance(v, bool)
-            or not (v > 0 or (k == "param_spread" and 0 <= v < 1))
-        ):
+        number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if not number or not ((0 <= v < 1) if k == "param_spread" else (0 < v < math.inf)):
             raise spec_error(
                 path,
                 where,
-                f"value {v!r} is out of range; allowed: > 0"
-                + (" and < 1" if k == "param_spread" else ""),
+                f"value {v!r} is out of range; allowed: "
+                + ("0 <= value < 1" if k == "param_spread" else "finite and > 0"),
             )
     return Box(**{k: float(v) for k, v in box_raw.items()})

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, canonical_key, validate, with_values
+from jaxquad.physics.params import Params, canonical_key, public_name, validate, with_values
 
 #: Static settings that a grid axis may vary; each value compiles its own function.
 STATIC_AXES = ("settings.dt_ctrl",)
@@ -48,8 +48,7 @@ def read_toml(path: str) -> dict:
 
 def public_key(key: str) -> str:
     """Column name of a canonical key (``gains.z.lam`` -> ``gains.z.lambda``)."""
-    parts = key.split(".")
-    return ".".join("lambda" if p == "lam" else p for p in parts)
+    return public_name(key)
 
 
 def check_name(name: Any, path: str = "spec.toml") -> None:
@@ -82,6 +81,16 @@ def leaf_key(key: str, path: str, where: str) -> str:
         raise spec_error(path, f"{where} {key}", reason(exc)) from None
 
 
+#: Most values one grid axis may take (the grid is their product: sizes beyond this are a
+#: typo, not a study).
+MAX_AXIS = 100_000
+
+
+def is_number(v) -> bool:
+    """True for an int or float that is not a bool (TOML's true is not 1)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def axis_values(axis: Any, where: str, path: str) -> np.ndarray:
     """The values of a grid axis: a list, ``{values = [...]}``, ``{linspace = [a, b, n]}`` or
     ``{logspace = [a, b, n]}`` (10^a .. 10^b); (num,) float64, never empty."""
@@ -90,14 +99,27 @@ def axis_values(axis: Any, where: str, path: str) -> np.ndarray:
     elif isinstance(axis, dict) and len(axis) == 1:
         ((kind, args),) = axis.items()
         if kind == "values":
+            if not isinstance(args, list):
+                raise spec_error(path, where, f"values = {args!r} is not a list of numbers")
             values = args
         elif kind in ("linspace", "logspace"):
-            if not (isinstance(args, list) and len(args) == 3 and isinstance(args[2], int)):
+            if not (
+                isinstance(args, list)
+                and len(args) == 3
+                and is_number(args[0])
+                and is_number(args[1])
+                and isinstance(args[2], int)
+                and not isinstance(args[2], bool)
+            ):
                 raise spec_error(
-                    path, where, f"{kind} needs [start, stop, num] with an integer num"
+                    path, where, f"{kind} needs [start, stop, num]: two numbers, an integer num"
                 )
-            if args[2] < 1:
-                raise spec_error(path, where, f"empty range: num = {args[2]}; allowed: num >= 1")
+            if not (math.isfinite(args[0]) and math.isfinite(args[1])):
+                raise spec_error(path, where, f"{kind} start and stop must be finite")
+            if not 1 <= args[2] <= MAX_AXIS:
+                raise spec_error(
+                    path, where, f"num = {args[2]} is out of range; allowed: 1 <= num <= {MAX_AXIS}"
+                )
             fn = np.linspace if kind == "linspace" else np.logspace
             values = list(fn(float(args[0]), float(args[1]), args[2]))
         else:
@@ -113,9 +135,13 @@ def axis_values(axis: Any, where: str, path: str) -> np.ndarray:
         )
     if not values:
         raise spec_error(path, where, "empty range: no values")
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+    if not all(is_number(v) for v in values):
         raise spec_error(path, where, "values must be numbers")
-    return np.asarray(values, dtype=float)
+    if len(values) > MAX_AXIS:
+        raise spec_error(path, where, f"{len(values)} values; allowed: at most {MAX_AXIS}")
+    with np.errstate(over="ignore"):
+        values = np.asarray(values, dtype=float)
+    return values
 
 
 def check_leaf_values(base: Params, key: str, values: np.ndarray, where: str, path: str) -> None:
