@@ -8,7 +8,8 @@
     jaxquad stability-table [--out CSV] [--dt 2e-4]
     jaxquad report paper|stability|helix [--out reports/<which>]
 
-Bad input exits with status 2 and one line on stderr, no traceback.
+Exit status: 0 done; 2 bad input (one line on stderr, no traceback, nothing written);
+3 ``simulate``: the vehicle diverged (the indices are still printed); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import sys
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.state import CHANNELS
+from jaxquad.references.registry import check_reference_keys
 from jaxquad.sim.indices import INDEX_NAMES
 from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
 
@@ -149,6 +151,26 @@ def _record_every(n_ctrl: int, target: int = 100_000) -> int:
     return n_ctrl
 
 
+#: Exit status of ``jaxquad simulate`` when the vehicle diverged (scripts can tell).
+EXIT_DIVERGED = 3
+
+
+def check_output_file(path: str, flag: str) -> None:
+    """Refuse an output file that cannot be written, before anything runs: an empty name, a
+    folder, a missing or read-only parent folder."""
+    import os
+
+    if not path:
+        raise ConfigError(flag, "empty file name")
+    parent = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise ConfigError(flag, f"{path} is a folder, not a file")
+    if not os.path.isdir(parent):
+        raise ConfigError(flag, f"{path}: the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise ConfigError(flag, f"{path}: not writable")
+
+
 def cmd_simulate(args) -> int:
     import dataclasses
 
@@ -166,10 +188,16 @@ def cmd_simulate(args) -> int:
         yaw=args.yaw,
         start=args.start,
     )
+    if args.plot is not None:
+        check_output_file(args.plot, "--plot")
+    if args.gains == "":
+        raise ConfigError("--gains", "empty file name")
     params = Params()
     if args.gains:
         params = dataclasses.replace(params, gains=load_gains_file(args.gains))
-    params = with_values(params, parse_assignments(args.set, params))
+    overrides = parse_assignments(args.set, params)
+    check_reference_keys(overrides, settings)
+    params = with_values(params, overrides)
     if args.plot:
         settings = dataclasses.replace(settings, record_every=_record_every(settings.n_ctrl))
     result = simulate(params, settings)
@@ -186,7 +214,7 @@ def cmd_simulate(args) -> int:
         print(strict_json(out))
     else:
         print(format_table(out, settings))
-    return 0
+    return EXIT_DIVERGED if out["diverged"] else 0
 
 
 def strict_json(obj) -> str:

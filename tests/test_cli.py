@@ -87,7 +87,8 @@ def test_gains_file_written_by_the_tuner_is_read_by_simulate_and_sweeps(tmp_path
 
 
 def test_json_of_a_nonfinite_run_is_strict_json(capsys):
-    assert main(["simulate", "--json", "--T", "0.5", "--set", "gains.phi.alpha=1e30"]) == 0
+    # a diverged vehicle is a result (printed) with its own exit status, so scripts can tell
+    assert main(["simulate", "--json", "--T", "0.5", "--set", "gains.phi.alpha=1e30"]) == 3
     text = capsys.readouterr().out
 
     def refuse(name):
@@ -96,3 +97,32 @@ def test_json_of_a_nonfinite_run_is_strict_json(capsys):
     out = json.loads(text, parse_constant=refuse)
     assert out["diverged"] is True and out["reason"].startswith("non-finite state (")
     assert all(v is not None for m in out["metrics"].values() for v in m.values())
+
+
+def _one_line_error(capsys, *needles):
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("jaxquad: error: "), err
+    for needle in needles:
+        assert needle in err, err
+
+
+def test_empty_or_unwritable_output_files_are_refused_before_the_run(tmp_path, capsys):
+    assert main(["simulate", *FAST, "--plot="]) == 2
+    _one_line_error(capsys, "--plot: empty file name")
+    assert main(["simulate", *FAST, "--gains="]) == 2
+    _one_line_error(capsys, "--gains: empty file name")
+    missing = tmp_path / "no-such-folder" / "plot.png"
+    assert main(["simulate", *FAST, "--plot", str(missing)]) == 2
+    _one_line_error(capsys, "does not exist")
+    assert main(["simulate", *FAST, "--plot", str(tmp_path)]) == 2
+    _one_line_error(capsys, "is a folder")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_key_the_reference_does_not_read_is_refused(capsys):
+    assert main(["simulate", *FAST, "--set", "ref.v=1"]) == 2
+    _one_line_error(capsys, "ref.v: not read by reference 'attitude'")
+    assert main(["simulate", *FAST, "--reference", "hover", "--set", "ref.phi=0.1"]) == 2
+    _one_line_error(capsys, "(it reads: ref.z)")
+    assert main(["simulate", *FAST, "--set", "outer.kp_xy=2"]) == 2
+    _one_line_error(capsys, "the outer loop flies only position references")

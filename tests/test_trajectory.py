@@ -144,3 +144,28 @@ def test_a_sweep_on_a_position_reference_reports_position_error_failures(tmp_pat
     )
     df = run_sweep(spec, out=str(tmp_path / "o"), devices=1, progress=False, report=False)
     assert list(df["reason"]) == ["position-error", "none"]
+
+
+def test_the_reference_leaves_table_is_what_each_reference_reads():
+    """REFERENCE_LEAVES against the references themselves: a ref.* leaf is listed for a
+    reference exactly when changing it changes the reference's output."""
+    import dataclasses
+
+    import jax
+
+    from jaxquad.references import angles, paths
+    from jaxquad.references.registry import REFERENCE_LEAVES
+
+    base = Params().ref
+    times = [np.float64(t) for t in (0.4, 1.3, 4.1, 7.7)]  # every leg of the waypoints
+    tables = {**angles.REFERENCES, **paths.POSITION_REFERENCES}
+    for kind, fn in tables.items():
+        reads = set()
+        for f in dataclasses.fields(base):
+            value = getattr(base, f.name)
+            bumped = jax.tree.map(lambda v: v + 0.37, value)
+            moved = dataclasses.replace(base, **{f.name: bumped})
+            for t in times:
+                if any(not np.allclose(x, y) for x, y in zip(fn(t, base), fn(t, moved))):
+                    reads.add(f.name)
+        assert reads == set(REFERENCE_LEAVES.get(kind, ())), kind

@@ -24,3 +24,37 @@ def make_references(settings):
             settings.reference, settings.yaw, settings.start, settings.max_position_error
         )
     return AngleReferences(settings.reference)
+
+
+#: The ``ref.*`` leaves each reference reads (the others are not read by any reference).
+REFERENCE_LEAVES = {
+    "hover": ("z",),
+    "step": ("z", "phi", "theta", "psi"),
+    "oblique-helix-v": ("v",),
+    "waypoints": ("wp0", "wp1", "wp2", "wp3", "leg_T"),
+}
+
+
+def check_reference_keys(keys, settings) -> None:
+    """Refuse keys the run's reference would silently ignore: a ``ref.*`` leaf the reference
+    does not read, an ``outer.*`` gain without a position reference (no outer loop).
+
+    Raises:
+        ConfigError naming the key and what the reference reads.
+    """
+    from jaxquad.errors import ConfigError
+
+    reads = REFERENCE_LEAVES.get(settings.reference, ())
+    for key in keys:
+        group, _, rest = key.partition(".")
+        if group == "ref" and rest.split(".")[0] not in reads:
+            allowed = ", ".join(f"ref.{r}" for r in reads) or "no ref.* keys"
+            raise ConfigError(
+                key, f"not read by reference {settings.reference!r} (it reads: {allowed})"
+            )
+        if group == "outer" and settings.reference not in POSITION_REFERENCES:
+            raise ConfigError(
+                key,
+                f"not read by reference {settings.reference!r}: the outer loop flies only "
+                f"position references ({', '.join(POSITION_REFERENCES)})",
+            )

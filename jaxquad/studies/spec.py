@@ -65,6 +65,7 @@ import numpy as np
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, gains_from_mapping, validate, with_values
+from jaxquad.references.registry import check_reference_keys
 from jaxquad.sim.settings import Settings
 from jaxquad.studies.distributions import Distribution, parse_distribution
 from jaxquad.studies.report_options import ReportOptions, parse_report
@@ -199,6 +200,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         raise spec_error(
             path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]"
         )
+    _check_keys_read(fixed, grid, mc, settings, path)
     seed, chunk = _parse_seed_and_chunk(raw, path)
     report = parse_report(section(raw, "report", path), list(grid) + [d.key for d in mc], path)
     box = _parse_box(section(raw, "stability_box", path), path)
@@ -335,6 +337,19 @@ def _parse_montecarlo(
             f"value {samples} must be a power of 2 with sensitivity = true",
         )
     return mc, samples, sampler, sensitivity
+
+
+def _check_keys_read(fixed: dict, grid: dict, mc: list, settings: Settings, path: str) -> None:
+    """Refuse a key set twice ([fixed] and [grid]) or one the reference would ignore."""
+    for key in fixed:
+        if key in grid:
+            raise spec_error(path, f"[fixed] {public_key(key)}", "is also a [grid] axis")
+    named = [("[fixed]", k) for k in fixed] + [("[grid]", k) for k in grid]
+    for where, key in named + [("[montecarlo.fields]", d.key) for d in mc]:
+        try:
+            check_reference_keys([key], settings)
+        except ConfigError as exc:
+            raise spec_error(path, f"{where} {public_key(key)}", reason(exc)) from None
 
 
 def _parse_seed_and_chunk(raw: dict, path: str) -> tuple[int, int]:

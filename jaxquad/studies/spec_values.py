@@ -117,8 +117,9 @@ def axis_values(axis: Any, where: str, path: str) -> np.ndarray:
             if not (math.isfinite(args[0]) and math.isfinite(args[1])):
                 raise spec_error(path, where, f"{kind} start and stop must be finite")
             if not 1 <= args[2] <= MAX_AXIS:
+                what = "empty range: " if args[2] < 1 else ""
                 raise spec_error(
-                    path, where, f"num = {args[2]} is out of range; allowed: 1 <= num <= {MAX_AXIS}"
+                    path, where, f"{what}num = {args[2]}; allowed: 1 <= num <= {MAX_AXIS}"
                 )
             fn = np.linspace if kind == "linspace" else np.logspace
             values = list(fn(float(args[0]), float(args[1]), args[2]))
