@@ -5,6 +5,7 @@
                      [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
     jaxquad tune FILE [--out OUT] [--devices N]
+    jaxquad keys [PREFIX] [--csv]
     jaxquad stability-table [--out CSV] [--dt 2e-4]
     jaxquad report paper|stability|helix [--out reports/<which>]
 
@@ -28,6 +29,11 @@ from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        # every --help shows each option's default
+        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, status 2, no usage dump
         self.exit(2, f"jaxquad: error: {message}\n")
 
@@ -36,7 +42,14 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``jaxquad`` parser: one ``_add_<command>`` function per sub-command."""
     p = _Parser(prog="jaxquad", description="Quadrotor super-twisting SMC batch simulator.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for add in (_add_simulate, _add_sweep, _add_tune, _add_stability_table, _add_report):
+    for add in (
+        _add_simulate,
+        _add_sweep,
+        _add_tune,
+        _add_keys,
+        _add_stability_table,
+        _add_report,
+    ):
         add(sub)
     return p
 
@@ -44,14 +57,16 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_simulate(sub) -> None:
     """``jaxquad simulate``: one vehicle, its indices as a table or JSON, optional plots."""
     s = sub.add_parser("simulate", help="simulate one vehicle and print its indices")
-    s.add_argument("--law", choices=LAWS, default="equivalent")
-    s.add_argument("--reference", choices=REFERENCES, default="attitude")
+    s.add_argument("--law", choices=LAWS, default="equivalent", help="control law")
+    s.add_argument("--reference", choices=REFERENCES, default="attitude", help="reference to track")
     s.add_argument("--T", type=float, default=10.0, help="horizon [s]")
     s.add_argument("--dt", type=float, default=1e-3, help="plant RK4 step [s]")
     s.add_argument(
-        "--dt-ctrl", type=float, default=None, help="controller sample time [s] (default dt)"
+        "--dt-ctrl", type=float, default=None, help="controller sample time [s]; None: equal to dt"
     )
-    s.add_argument("--aero-moment", choices=AERO_MOMENTS, default="signed")
+    s.add_argument(
+        "--aero-moment", choices=AERO_MOMENTS, default="signed", help="form of the drag moment"
+    )
     s.add_argument("--x64", action="store_true", help="float64 (default float32)")
     s.add_argument(
         "--set",
@@ -97,8 +112,8 @@ def _add_sweep(sub) -> None:
     )
     w.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     w.add_argument("--coordinator", help="jax.distributed coordinator HOST:PORT (multi-process)")
-    w.add_argument("--num-processes", type=int, default=1)
-    w.add_argument("--process-id", type=int, default=0)
+    w.add_argument("--num-processes", type=int, default=1, help="processes (multi-process)")
+    w.add_argument("--process-id", type=int, default=0, help="this process (multi-process)")
 
 
 def _add_tune(sub) -> None:
@@ -112,6 +127,23 @@ def _add_tune(sub) -> None:
         default=None,
         help="local devices to split each batch of plants over (default: all)",
     )
+
+
+def _add_keys(sub) -> None:
+    """``jaxquad keys [PREFIX]``: every settable key, its unit, default, range and meaning."""
+    k = sub.add_parser("keys", help="list the settable keys (--set, specs) with units and ranges")
+    k.add_argument("prefix", nargs="?", default="", help="only keys starting with this")
+    k.add_argument("--csv", action="store_true", help="print CSV instead of a table")
+
+
+def cmd_keys(args) -> int:
+    from jaxquad.physics.keys import describe_keys
+
+    table = describe_keys(args.prefix)
+    if table.empty:
+        raise ConfigError("keys", f"no key starts with {args.prefix!r}; try plant, gains, ref")
+    print(table.to_csv(index=False) if args.csv else table.to_string(index=False))
+    return 0
 
 
 def _add_stability_table(sub) -> None:
@@ -373,6 +405,8 @@ def main(argv=None) -> int:
             return cmd_sweep(args)
         if args.command == "tune":
             return cmd_tune(args)
+        if args.command == "keys":
+            return cmd_keys(args)
         if args.command == "stability-table":
             from jaxquad.stability.criteria import TABLE_PATH, write_table
 

@@ -126,3 +126,11 @@ def test_a_key_the_reference_does_not_read_is_refused(capsys):
     _one_line_error(capsys, "(it reads: ref.z)")
     assert main(["simulate", *FAST, "--set", "outer.kp_xy=2"]) == 2
     _one_line_error(capsys, "the outer loop flies only position references")
+
+
+def test_keys_prints_the_settable_keys_and_refuses_an_unknown_prefix(capsys):
+    assert main(["keys", "plant.m"]) == 0
+    out = capsys.readouterr().out
+    assert "plant.m" in out and "kg" in out and "> 0" in out
+    assert main(["keys", "nope"]) == 2
+    _one_line_error(capsys, "no key starts with 'nope'")

@@ -152,3 +152,24 @@ def test_gains_file_layout():
 
 def test_validate_accepts_defaults():
     validate(Params())
+
+
+def test_keys_lists_every_leaf_with_its_default_unit_and_a_range_validate_enforces():
+    from jaxquad.physics.keys import describe_keys
+
+    table = describe_keys()
+    assert len(table) == len(leaf_paths(Params())) and table["unit"].str.len().min() > 0
+    for row in table.itertuples():
+        key = canonical_key(row.key)
+        assert row.default == float(np.asarray(get(Params(), key)))
+        # each documented range is the one validate() enforces at its edge
+        edge = {"> 0": 0.0, ">= 0": -1e-3}.get(row.allowed.split(" (")[0])
+        if edge is not None:
+            with pytest.raises(ConfigError, match=row.key.replace(".", r"\.")):
+                validate(with_values(Params(), {key: edge}))
+    assert set(describe_keys("gains.z.")["key"]) == {
+        "gains.z.lambda",
+        "gains.z.alpha",
+        "gains.z.c",
+        "gains.z.u_max",
+    }

@@ -400,3 +400,57 @@ def test_stability_columns_in_a_sweep_table(tmp_path):
     # alpha enters the margin linearly: K_m alpha / C
     a = df[(df["plant.m"] == 0.6)].set_index("gains.phi.alpha")["phi.alpha_margin"]
     assert a.loc[50.0] / a.loc[5.0] == pytest.approx(10.0, rel=1e-5)
+
+
+ONE_AXIS = """
+T = 0.3
+chunk = 5
+[grid]
+"gains.phi.lambda" = [5.0, 15.0, 40.0]
+[report]
+heatmaps = []
+"""
+ONE_FIELD = """
+T = 0.3
+chunk = 5
+[montecarlo]
+samples = 5
+[montecarlo.fields]
+"plant.m" = { dist = "uniform", low = 0.7, high = 1.3, relative = true }
+"""
+THREE_AXES = """
+T = 0.3
+chunk = 5
+[grid]
+"gains.phi.lambda" = [5.0, 15.0]
+"gains.phi.alpha" = [1.0, 5.0]
+"plant.m" = [0.5, 0.6]
+"""
+
+
+@pytest.mark.parametrize("text", [ONE_AXIS, ONE_FIELD], ids=["one-grid-axis", "one-mc-field"])
+def test_a_study_that_varies_one_key_gets_line_plots_not_a_crash(tmp_path, text):
+    out = str(tmp_path / "out")
+    df = run_sweep(load_spec(_write(tmp_path, text)), out=out, devices=1, progress=False)
+    assert len(df) in (3, 5)
+    files = set(os.listdir(out))
+    assert {"line_z_ISE.png", "failure_map.png", "summary.md"} <= files
+    assert not any(f.startswith("heatmap_") for f in files)
+    summary = open(os.path.join(out, "summary.md")).read()
+    assert "Figures over `" in summary and "pools" not in summary
+
+
+def test_a_heatmap_over_two_of_three_axes_says_what_it_pools(tmp_path):
+    out = str(tmp_path / "out")
+    run_sweep(load_spec(_write(tmp_path, THREE_AXES)), out=out, devices=1, progress=False)
+    summary = open(os.path.join(out, "summary.md")).read()
+    assert (
+        "Figures over `gains.phi.lambda`, `gains.phi.alpha`; each cell pools the variants of "
+        "every value of `plant.m`." in summary
+    )
+
+
+def test_sensitivity_with_a_single_field_is_refused_before_the_run(tmp_path):
+    text = ONE_FIELD.replace("samples = 5", "samples = 8\nsensitivity = true")
+    with pytest.raises(ConfigError, match="sensitivity: needs at least two"):
+        load_spec(_write(tmp_path, text))

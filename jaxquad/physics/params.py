@@ -271,6 +271,18 @@ def _key_name(k) -> str:
     return str(getattr(k, "name", getattr(k, "key", getattr(k, "idx", k))))
 
 
+def _range_of(name: str):
+    """(predicate, text, inf allowed) of the leaf at the canonical dotted key ``name``."""
+    return _GROUP_RANGES.get(name.split(".", 1)[0]) or _RANGES.get(
+        name.rsplit(".", 1)[-1], (lambda v: np.ones_like(v, bool), "finite", False)
+    )
+
+
+def allowed_range(name: str) -> str:
+    """The allowed range of a leaf as text (``"> 0"``, ``">= 0"``, ``"finite"``)."""
+    return _range_of(name)[1]
+
+
 def _out_of_range(values: np.ndarray, pred, inf_ok: bool) -> np.ndarray:
     """True where a value is non-finite (inf allowed if ``inf_ok``) or fails ``pred``."""
     finite = np.isfinite(values) | (inf_ok & (values == np.inf))
@@ -287,13 +299,10 @@ def validate(params: Params, dtype=np.float64) -> None:
     """
     for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
         name = ".".join(_key_name(k) for k in path)
-        last = name.rsplit(".", 1)[-1]
         given = np.asarray(leaf, dtype=float).ravel()
         with np.errstate(over="ignore", under="ignore"):
             values = given.astype(dtype).astype(float)
-        pred, text, inf_ok = _GROUP_RANGES.get(name.split(".", 1)[0]) or _RANGES.get(
-            last, (lambda v: np.ones_like(v, bool), "finite", False)
-        )
+        pred, text, inf_ok = _range_of(name)
         bad = _out_of_range(values, pred, inf_ok)
         if bad.any():
             i = int(np.argmax(bad))

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.physics.state import CHANNELS
-from jaxquad.reports.sweep_figures import ecdf, failure_map, heatmap
+from jaxquad.reports.sweep_figures import ecdf, failure_map, heatmap, line_plot, pooled_axes
 from jaxquad.reports.sweep_stats import (
     cell_table,
     converged,
@@ -54,11 +54,22 @@ def heatmap_name(col: str) -> str:
     return f"heatmap_{col.replace('.', '_')}.png"
 
 
+def line_name(col: str) -> str:
+    """File name of the one-axis plot of index ``col`` (``z.ISE`` -> ``line_z_ISE.png``)."""
+    return f"line_{col.replace('.', '_')}.png"
+
+
+def index_figure_names(spec: SweepSpec) -> list[str]:
+    """The per-index figures: heatmaps over two report axes, line plots over one."""
+    name = heatmap_name if len(spec.report.axes) >= 2 else line_name
+    return [name(c) for c in spec.report.heatmap_indices]
+
+
 def report_files(spec: SweepSpec) -> list[str]:
     """Names of every file :func:`write_report` writes into OUT for this spec."""
     names = [
         "summary.md",
-        *(heatmap_name(c) for c in spec.report.heatmap_indices),
+        *index_figure_names(spec),
         "failure_map.png",
     ]
     if spec.mc:
@@ -103,7 +114,8 @@ def write_report(
         ]
     figures = _write_figures(df, spec, heat, out)
     lines += _sensitivity_lines(df, spec, heat)
-    lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
+    lines += ["## Figures", "", _figure_axes_line(spec), ""]
+    lines += [f"![{f}]({f})" for f in figures] + [""]
     path = os.path.join(out, "summary.md")
     with open(path, "w") as fh:
         fh.write("\n".join(lines))
@@ -215,13 +227,25 @@ def _variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
     return lines
 
 
+def _figure_axes_line(spec: SweepSpec) -> str:
+    """Which axes the figures show and which varied quantities they pool over."""
+    shown = ", ".join(f"`{public_key(a)}`" for a in spec.report.axes[:2])
+    pooled = pooled_axes(spec)
+    pool = (
+        f"; each cell pools the variants of every value of {', '.join(f'`{p}`' for p in pooled)}"
+        if pooled
+        else ""
+    )
+    return f"Figures over {shown}{pool}."
+
+
 def _write_figures(df: pd.DataFrame, spec: SweepSpec, heat: list[str], out: str) -> list[str]:
     """Draw the heatmaps of ``heat``, the failure map and (Monte Carlo) the ECDFs into
     ``out``; returns their file names in order."""
     figures = []
-    for col in heat:
-        name = heatmap_name(col)
-        heatmap(df, spec, col, os.path.join(out, name))
+    draw = heatmap if len(spec.report.axes) >= 2 else line_plot
+    for col, name in zip(heat, index_figure_names(spec)):
+        draw(df, spec, col, os.path.join(out, name))
         figures.append(name)
     failure_map(df, spec, os.path.join(out, "failure_map.png"))
     figures.append("failure_map.png")

@@ -47,9 +47,11 @@ def heatmap(df: pd.DataFrame, spec: SweepSpec, index: str, path: str) -> None:
     _ticks(ax, xs, ys)
     ax.set_xlabel(axis_label(ax_x, spec.settings.law))
     ax.set_ylabel(axis_label(ax_y, spec.settings.law))
+    note = _pooled_note(spec)
     ax.set_title(
         f"{spec.name}: {index} ({spec.settings.law} law)\n"
-        "grey ×: every variant diverged; red hatch: share that diverged",
+        "grey ×: every variant diverged; red hatch: share that diverged"
+        + (f"\n{note}" if note else ""),
         fontsize=9,
     )
     fig.tight_layout()
@@ -123,7 +125,10 @@ def _ticks(ax, xs, ys):
 
 
 def failure_map(df: pd.DataFrame, spec: SweepSpec, path: str) -> None:
-    """Failure rate over the two report axes (grid) or diverged variants in a scatter (MC)."""
+    """Failure rate over the two report axes (grid) or diverged variants in a scatter (MC);
+    over one report axis, the failure share against the varied value."""
+    if len(spec.report.axes) < 2:
+        return _failure_line(df, spec, path)
     ax_x, ax_y = [public_key(a) for a in spec.report.axes[:2]]
     fig, ax = plt.subplots(figsize=(7, 5.2))
     grid_axes = [public_key(k) for k in spec.grid]
@@ -174,6 +179,84 @@ def ecdf(df: pd.DataFrame, spec: SweepSpec, indices: list[str], path: str) -> No
         ax.grid(alpha=0.3)
         ax.set_title(f"{len(v)} tracked, {len(df) - len(v)} diverged", fontsize=8)
     fig.suptitle(f"{spec.name}: distribution of indices", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def pooled_axes(spec: SweepSpec) -> list[str]:
+    """Varied quantities (public keys) a figure over the report axes pools over: every grid
+    axis and Monte Carlo field that is not one of the figure's axes."""
+    shown = set(spec.report.axes[:2])
+    varied = list(spec.grid) + [d.key for d in spec.mc]
+    return [public_key(k) for k in varied if k not in shown]
+
+
+def _pooled_note(spec: SweepSpec) -> str:
+    pooled = pooled_axes(spec)
+    return f"pooled over: {', '.join(pooled)}" if pooled else ""
+
+
+def _line_cells(df: pd.DataFrame, spec: SweepSpec, index: str, axis: str):
+    """(values (n,), per-cell statistic (n,), failure share (n,)) of ``index`` over one
+    axis: its grid values, or 12 equal-width bins of a Monte Carlo field."""
+    d = df.copy()
+    if spec.grid and axis in [public_key(k) for k in spec.grid]:
+        d["#"] = d[axis]
+    else:
+        d["#"] = pd.cut(d[axis], 12).apply(lambda iv: iv.mid).astype(float)
+    xs, stat, fail = [], [], []
+    for x, g in d.groupby("#", observed=True):
+        alive = g.loc[~g["diverged"].astype(bool), index]
+        xs.append(float(x))
+        stat.append(cell_statistic(alive, spec.report.statistic))
+        fail.append(float(g["diverged"].mean()))
+    return np.asarray(xs), np.asarray(stat), np.asarray(fail)
+
+
+def line_plot(df: pd.DataFrame, spec: SweepSpec, index: str, path: str) -> None:
+    """One report axis: the per-cell statistic of ``index`` against the varied value (over
+    the non-diverged variants), and the share of variants that diverged on a second axis."""
+    axis = public_key(spec.report.axes[0])
+    xs, stat, fail = _line_cells(df, spec, index, axis)
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    ax.plot(xs, stat, "o-", color="tab:blue", ms=3)
+    finite = stat[np.isfinite(stat)]
+    if len(finite) and finite.min() > 0 and finite.max() / finite.min() > 100:
+        ax.set_yscale("log")
+    if len(xs) > 2 and xs.min() > 0 and xs.max() / xs.min() > 20:
+        ax.set_xscale("log")
+    ax.set_xlabel(axis_label(axis, spec.settings.law))
+    ax.set_ylabel(f"{spec.report.statistic} of {index_label(index)}", color="tab:blue")
+    share = ax.twinx()
+    share.plot(xs, fail, "x--", color="tab:red", ms=4)
+    share.set_ylim(-0.02, 1.02)
+    share.set_ylabel("share diverged", color="tab:red")
+    ax.grid(alpha=0.3)
+    note = _pooled_note(spec)
+    ax.set_title(
+        f"{spec.name}: {index} ({spec.settings.law} law)" + (f"\n{note}" if note else ""),
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def _failure_line(df: pd.DataFrame, spec: SweepSpec, path: str) -> None:
+    """The share of variants that diverged against the one report axis."""
+    axis = public_key(spec.report.axes[0])
+    xs, _, fail = _line_cells(df, spec, spec.report.index, axis)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(xs, fail, "x-", color="tab:red")
+    ax.set_ylim(-0.02, 1.02)
+    if len(xs) > 2 and xs.min() > 0 and xs.max() / xs.min() > 20:
+        ax.set_xscale("log")
+    ax.set_xlabel(axis_label(axis, spec.settings.law))
+    ax.set_ylabel("failure rate")
+    ax.grid(alpha=0.3)
+    note = _pooled_note(spec)
+    ax.set_title(f"{spec.name}: where it fails" + (f"\n{note}" if note else ""), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)

@@ -330,6 +330,13 @@ def _parse_montecarlo(
         raise spec_error(
             path, "[montecarlo] sensitivity", f"value {sensitivity!r} is not a boolean"
         )
+    if sensitivity and len(mc) < 2:
+        raise spec_error(
+            path,
+            "[montecarlo] sensitivity",
+            "needs at least two [montecarlo.fields]: with one field its Sobol indices are 1 "
+            "by definition (first-order = total)",
+        )
     if sensitivity and (samples & (samples - 1)):
         raise spec_error(
             path,

@@ -1,0 +1,116 @@
+"""Every settable key of the parameter tree, with its unit, default, allowed range and meaning.
+
+What ``jaxquad keys [PREFIX]`` prints and :func:`describe_keys` returns: the same dotted keys
+``--set``, sweep specs and tuning specs accept (``gains.z.lambda``, ``plant.m``, ...).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from jaxquad.physics.params import Params, allowed_range, get, leaf_paths, public_name
+
+_STATE_UNITS = {
+    **dict.fromkeys(("x", "y", "z"), "m"),
+    **dict.fromkeys(("phi", "theta", "psi"), "rad"),
+    **dict.fromkeys(("dx", "dy", "dz"), "m/s"),
+    **dict.fromkeys(("dphi", "dtheta", "dpsi"), "rad/s"),
+}
+_VEHICLE = {
+    "m": ("kg", "mass"),
+    "l": ("m", "arm length"),
+    "Ixx": ("kg m^2", "inertia about body x"),
+    "Iyy": ("kg m^2", "inertia about body y"),
+    "Izz": ("kg m^2", "inertia about body z"),
+    "Jr": ("kg m^2", "rotor inertia (gyroscopic term)"),
+    "b": ("N s^2", "lift coefficient (thrust = b w^2)"),
+    "d": ("N m s^2", "rotor drag coefficient (yaw torque = d w^2)"),
+    **{f"k{i}": ("N s/m", f"translational drag along {a}") for i, a in zip((1, 2, 3), "xyz")},
+    **{f"k{i}": ("N m s^2", f"aerodynamic friction about {a}") for i, a in zip((4, 5, 6), "xyz")},
+    "g": ("m/s^2", "gravity"),
+    "w_max": ("rad/s", "rotor speed limit (inf: none)"),
+    "tau_motor": ("s", "first-order motor time constant (0: no lag)"),
+}
+_GAINS = {
+    "lambda": ("law units", "super-twisting proportional gain (on |sigma|^(1/2))"),
+    "alpha": ("law units", "super-twisting integral gain"),
+    "c": ("1/s", "sliding-surface slope (sigma = c e + de)"),
+    "u_max": ("law units", "U_M of the saturation logic (inf: off)"),
+}
+_REF = {
+    "z": ("m", "altitude set-point (hover, step)"),
+    "phi": ("rad", "roll set-point (step)"),
+    "theta": ("rad", "pitch set-point (step)"),
+    "psi": ("rad", "yaw set-point (step)"),
+    "v": ("m/s", "drift speed of oblique-helix-v"),
+    "leg_T": ("s", "duration of each waypoint leg"),
+}
+_OUTER = {
+    "kp_xy": ("1/s^2", "outer loop: horizontal position gain"),
+    "kd_xy": ("1/s", "outer loop: horizontal velocity gain"),
+    "kp_z": ("1/s^2", "outer loop: altitude gain (commanded acceleration)"),
+    "kd_z": ("1/s", "outer loop: vertical velocity gain"),
+    "tilt_max": ("rad", "outer loop: limit of the angle set-points"),
+    "wn": ("rad/s", "command filter natural frequency"),
+    "zeta": ("-", "command filter damping ratio"),
+}
+_WAVE = {
+    "const": "constant part",
+    "amp": "sinusoid amplitude",
+    "freq": "sinusoid frequency",
+    "phase": "sinusoid phase",
+}
+
+
+def _describe(key: str) -> tuple[str, str]:
+    """(unit, meaning) of a public dotted key."""
+    parts = key.split(".")
+    group, last = parts[0], parts[-1]
+    if group in ("plant", "model"):
+        unit, meaning = _VEHICLE[last]
+        who = "true vehicle" if group == "plant" else "controller's nominal model"
+        return unit, f"{meaning} ({who})"
+    if group == "gains":
+        unit, meaning = _GAINS[last]
+        return unit, f"{parts[1]} channel: {meaning}"
+    if group == "ref":
+        if parts[1].startswith("wp"):
+            return "m", f"waypoint {parts[1][2:]}, {last} coordinate"
+        return _REF[last]
+    if group in ("init", "noise"):
+        what = "initial" if group == "init" else "std of the measurement noise on"
+        return _STATE_UNITS[last], f"{what} {last}"
+    if group == "disturbance":
+        force = parts[1].startswith("f")
+        unit = {"freq": "Hz", "phase": "rad"}.get(last, "N" if force else "N m")
+        frame = "world-frame force" if force else "body torque"
+        return unit, f"{_WAVE[last]} of the {frame} {parts[1]}"
+    if group == "outer":
+        return _OUTER[last]
+    if key == "eps":
+        return "sigma units", "width of the smooth surrogate law (tuning only)"
+    raise KeyError(key)
+
+
+def describe_keys(prefix: str = "") -> pd.DataFrame:
+    """Every settable key starting with ``prefix``: columns key, default, unit, allowed,
+    meaning (one row per leaf, in the tree's order). ``law units``: N or N m under the paper
+    law, the normalised channel's units (those of dsigma/dt) under the equivalent law."""
+    params = Params()
+    rows = []
+    for path in leaf_paths(params):
+        key = public_name(path)
+        if not key.startswith(prefix):
+            continue
+        unit, meaning = _describe(key)
+        rows.append(
+            {
+                "key": key,
+                "default": float(np.asarray(get(params, path))),
+                "unit": unit,
+                "allowed": allowed_range(path),
+                "meaning": meaning,
+            }
+        )
+    return pd.DataFrame(rows, columns=["key", "default", "unit", "allowed", "meaning"])
