@@ -203,6 +203,22 @@ def check_output_file(path: str, flag: str) -> None:
         raise ConfigError(flag, f"{path}: not writable")
 
 
+def check_output_folder(path: str, flag: str = "--out") -> None:
+    """Refuse an output folder that is a file, or whose nearest existing parent is not a
+    writable folder, before anything runs."""
+    import os
+
+    if not path:
+        raise ConfigError(flag, "empty folder name")
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise ConfigError(flag, f"{path} exists and is not a folder")
+    parent = os.path.abspath(path)
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+        raise ConfigError(flag, f"{path}: cannot create it under {parent} (not a writable folder)")
+
+
 def cmd_simulate(args) -> int:
     import dataclasses
 
@@ -301,6 +317,7 @@ def format_table(out: dict, settings: Settings) -> str:
 
 
 def cmd_report(args) -> int:
+    check_output_folder(args.out or f"reports/{args.which}")
     if args.which == "helix":
         from jaxquad.reports.helix import write_helix_report
 
@@ -385,11 +402,14 @@ def cmd_tune(args) -> int:
 
     spec = load_tune_spec(args.spec)
     out = args.out or default_out(spec)
+    check_output_folder(out)
     _, held = run_tuning(
         spec, out, progress=lambda line: print(line, flush=True), devices=args.devices
     )
-    for lab, v, r in zip(held.labels, held.heldout_objective, held.reduction_vs_initial):
+    for lab, v, r in zip(held.labels, held.heldout_objective, held.change_vs_initial):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
+    for warning in held.warnings:
+        print(f"WARNING: {warning}")
     print(f"wrote {out}/gains.toml, {out}/summary.md, {out}/convergence.png")
     return 0
 

@@ -452,3 +452,26 @@ def test_run_tuning_writes_the_folder_and_the_engine_does_not_import_matplotlib(
     assert held.labels[1] == "tuned gains" and held.rollouts[1] == result.rollouts
     summary = (tmp_path / "summary.md").read_text()
     assert "| tuned gains |" in summary and "gradient `smooth` of width eps 0.5 -> 0.01" in summary
+
+
+def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
+    import os
+
+    import numpy as np
+
+    from jaxquad.studies.tune_spec import load_tune_spec
+    from jaxquad.studies.tuning import verdict
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = load_tune_spec(os.path.join(root, "sweeps", "tune_equivalent.toml"))
+    assert verdict(spec, np.array([1.0, 0.2, 0.5, 0.1])) == []
+    worse = verdict(spec, np.array([1.0, 1.1, 0.5, 0.1]))
+    assert len(worse) == 2
+    assert (
+        worse[0].startswith("The tuner did not improve on the initial gains")
+        and "+10.0%" in worse[0]
+    )
+    assert 'try gradient = "straight-through"' in worse[0]
+    assert worse[1].startswith("Random search with the same rollout budget did better")
+    beaten = verdict(spec, np.array([1.0, 0.6, 0.5, 0.1]))
+    assert len(beaten) == 1 and "backtrack = true" in beaten[0]

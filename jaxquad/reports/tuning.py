@@ -63,6 +63,7 @@ def write_summary(spec: TuneSpec, result: TuneResult, comparison: Comparison, pa
         "",
         *_heldout_table(comparison),
         "",
+        *_verdict_lines(comparison),
         "## Gains",
         "",
         *_gains_table(spec, comparison),
@@ -126,23 +127,35 @@ def _training_line(spec: TuneSpec, result: TuneResult) -> str:
     )
 
 
+def _verdict_lines(comparison: Comparison) -> list[str]:
+    """The plain statement of whether the tuning paid off (and what to change if not)."""
+    if not comparison.warnings:
+        return [
+            "Verdict: the tuned gains beat the initial gains and random search with the same "
+            "rollout budget on the held-out plants (true law).",
+            "",
+        ]
+    return [f"**Warning**: {w}" for w in comparison.warnings] + [""]
+
+
 def _heldout_table(comparison: Comparison) -> list[str]:
-    """Held-out objective, reduction and rollouts per gain set (and the (3.4) share)."""
+    """Held-out objective, change against the initial gains (negative: better) and rollouts
+    per gain set (and the (3.4) share)."""
     holds = comparison.stability_holds
     lines = [
-        "| gains | held-out robust objective | reduction vs initial | rollouts |"
+        "| gains | held-out robust objective | change vs initial | rollouts |"
         + (" (3.4) holds |" if holds is not None else ""),
         "|---|---|---|---|" + ("---|" if holds is not None else ""),
     ]
     rows = zip(
         comparison.labels,
         comparison.heldout_objective,
-        comparison.reduction_vs_initial,
+        comparison.change_vs_initial,
         comparison.rollouts,
     )
     for i, (lab, v, r, n) in enumerate(rows):
         lines.append(
-            f"| {lab} | {v:.5g} | {r:.1%} | {n} |"
+            f"| {lab} | {v:.5g} | {r:+.1%} | {n} |"
             + (f" {holds[i]:.0%} |" if holds is not None else "")
         )
     return lines

@@ -268,7 +268,8 @@ class Comparison:
         labels: initial gains, tuned gains, random search (same budget), random search (10x).
         gains: ``{label: {public gain key: value}}``.
         heldout_objective: robust objective on the held-out plants (objective units).
-        reduction_vs_initial: 1 - objective / objective of the initial gains (a fraction).
+        change_vs_initial: objective / objective of the initial gains - 1 (a fraction;
+            negative: lower, i.e. better, than the initial gains: -0.814 is "-81.4 %").
         rollouts: rollouts each set cost (0 for the initial gains).
         stability_holds: share of held-out plants on which (3.4) holds in every tuned channel,
             or None (computed only when ``stability_weight`` > 0).
@@ -278,10 +279,11 @@ class Comparison:
     labels: list[str]
     gains: dict[str, dict[str, float]]
     heldout_objective: list[float]
-    reduction_vs_initial: list[float]
+    change_vs_initial: list[float]
     rollouts: list[int]
     stability_holds: list[float] | None
     random_search_wall_s: float
+    warnings: list[str]
 
 
 def compare(spec: TuneSpec, result: TuneResult, devices: int | None = None) -> Comparison:
@@ -320,11 +322,41 @@ def _compare(spec: TuneSpec, result: TuneResult, devices: int | None) -> Compari
             for lab, g in zip(labels, sets)
         },
         heldout_objective=values.tolist(),
-        reduction_vs_initial=(1 - values / values[0]).tolist(),
+        change_vs_initial=(values / values[0] - 1).tolist(),
         rollouts=[0, result.rollouts, n_same * b, 10 * n_same * b],
         stability_holds=holds,
         random_search_wall_s=rs_wall,
+        warnings=verdict(spec, values),
     )
+
+
+def verdict(spec: TuneSpec, values: np.ndarray) -> list[str]:
+    """What a user must be told about a tuning that did not pay off, with what to change:
+    empty when the tuned gains beat both the initial gains and random search at the same
+    budget. ``values``: held-out objectives of initial, tuned, random search (same budget)."""
+    initial, tuned, random_same = (float(v) for v in values[:3])
+    o = spec.options
+    hints = []
+    if o.gradient.value != "straight-through":
+        hints.append('gradient = "straight-through"')
+    if not o.backtrack:
+        hints.append("backtrack = true")
+    if not o.init_candidates:
+        hints.append("init_candidates = 32 (multi-start)")
+    hints.append("a smaller learning_rate or eps_end")
+    advice = "; try " + ", ".join(hints) if hints else ""
+    out = []
+    if not tuned < initial:
+        out.append(
+            f"The tuner did not improve on the initial gains on the held-out plants "
+            f"({tuned:.5g} vs {initial:.5g}, {tuned / initial - 1:+.1%}){advice}."
+        )
+    if random_same < tuned:
+        out.append(
+            f"Random search with the same rollout budget did better than the tuner "
+            f"({random_same:.5g} vs {tuned:.5g}){advice if not out else ''}."
+        )
+    return out
 
 
 # ----------------------------------------------------------------------------- the folder
