@@ -111,6 +111,11 @@ def _add_sweep(sub) -> None:
         help="local devices to shard each chunk over (default: all)",
     )
     w.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    w.add_argument(
+        "--allow-large",
+        action="store_true",
+        help="run a study whose tables need more than half of this machine's memory",
+    )
     w.add_argument("--coordinator", help="jax.distributed coordinator HOST:PORT (multi-process)")
     w.add_argument("--num-processes", type=int, default=1, help="processes (multi-process)")
     w.add_argument("--process-id", type=int, default=0, help="this process (multi-process)")
@@ -363,6 +368,7 @@ def cmd_sweep(args) -> int:
             force=args.force,
             devices=args.devices,
             progress=not args.no_progress,
+            allow_large=args.allow_large,
         )
     except KeyboardInterrupt:
         print(

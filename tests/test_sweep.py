@@ -454,3 +454,24 @@ def test_sensitivity_with_a_single_field_is_refused_before_the_run(tmp_path):
     text = ONE_FIELD.replace("samples = 5", "samples = 8\nsensitivity = true")
     with pytest.raises(ConfigError, match="sensitivity: needs at least two"):
         load_spec(_write(tmp_path, text))
+
+
+def test_a_study_too_large_for_this_machine_is_refused_before_anything_runs(tmp_path):
+    text = """
+    [grid]
+    "gains.z.lambda" = { linspace = [1.0, 100.0, 100000] }
+    "gains.z.alpha" = { linspace = [1.0, 100.0, 100000] }
+    """
+    spec = load_spec(_write(tmp_path, text))
+    out = tmp_path / "out"
+    with pytest.raises(ConfigError, match=r"study: 10_000_000_000 variants need ~.* GiB"):
+        run_sweep(spec, out=str(out), devices=1, progress=False)
+    assert not out.exists()
+
+
+def test_recorded_trajectories_that_cannot_fit_are_refused_before_compiling():
+    from jaxquad import Settings, simulate_batch
+
+    settings = Settings(T=100.0, record_every=1)
+    with pytest.raises(ConfigError, match="settings.record_every: value 1 keeps 100_000 samples"):
+        simulate_batch({"plant.m": np.full(1000, 0.5)}, settings=settings)

@@ -83,6 +83,7 @@ def simulate(
     settings = Settings() if settings is None else settings
     check_seed(seed)
     validate(params, np.float64 if settings.x64 else np.float32)
+    check_trajectory_memory(1, settings)
     settings = with_features(params, settings)
     with float64(settings.x64):
         params, key = cast(params, settings), variant_keys(seed, [0])[0]
@@ -224,11 +225,32 @@ def simulate_batch(
             f"got N = {n}, {len(index)} indices"
         )
     index = np.asarray(index).astype(np.uint32)
+    check_trajectory_memory(n, settings)
     with float64(settings.x64):
         base, seed_key = cast(params, settings), jax.random.PRNGKey(seed)
         result = _run_chunks(base, overrides, settings, seed_key, index, sharding, chunk)
         result = _rerun_guarded(result, base, overrides, settings, seed_key, index)
         return to_host(result) if settings.x64 else result
+
+
+#: Most bytes the recorded trajectories of one call may take (Settings.record_every).
+MAX_TRAJECTORY_BYTES = 4 * 2**30
+
+
+def check_trajectory_memory(n: int, settings: Settings) -> None:
+    """Refuse recorded trajectories that would not fit: N variants x n_ctrl / record_every
+    samples x ~60 values, before anything is compiled."""
+    if not settings.record_every:
+        return
+    samples = settings.n_ctrl // settings.record_every
+    need = n * samples * 60 * (8 if settings.x64 else 4)
+    if need > MAX_TRAJECTORY_BYTES:
+        raise ConfigError(
+            "settings.record_every",
+            f"value {settings.record_every} keeps {samples:_} samples x {n:_} variants, "
+            f"~{need / 2**30:.1f} GiB; allowed: at most {MAX_TRAJECTORY_BYTES / 2**30:.0f} GiB "
+            "(record less often, or fewer variants)",
+        )
 
 
 def _checked_overrides(overrides: dict, params: Params, dtype) -> tuple[Params, int]:

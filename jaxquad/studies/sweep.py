@@ -154,6 +154,7 @@ def run_sweep(
     progress: bool = True,
     report: bool = True,
     stop_after: int | None = None,
+    allow_large: bool = False,
 ) -> pd.DataFrame | None:
     """Run (or resume) a sweep and return its results table.
 
@@ -168,6 +169,8 @@ def run_sweep(
             depend on it, so a run may be resumed with another device count.
         progress: draw the progress line on stderr. report: write summary.md and figures.
         stop_after: stop after this many chunks (tests of resume); returns None then.
+        allow_large: run a study whose tables would take more than half of this machine's
+            memory (:func:`check_fits`; refused otherwise, before anything runs).
 
     Returns:
         The merged table (one row per variant; varied values under their dotted names,
@@ -179,6 +182,7 @@ def run_sweep(
     """
     import jax
 
+    check_fits(spec, allow_large)
     run, ndev = _plan(spec, out or default_out(spec), devices)
     outputs = _report_files(spec) if report else []
     rank, size = jax.process_index(), jax.process_count()
@@ -203,6 +207,33 @@ def run_sweep(
         return results
     finally:
         run.store.lock.release()
+
+
+#: Bytes per variant and column of the tables a sweep holds at once (the variant table, the
+#: merged results and pandas' copy while merging): float64 columns, three copies.
+_BYTES_PER_CELL = 8 * 3
+#: Result columns of a variant besides the varied ones (indices, status, final errors, ...).
+_RESULT_COLUMNS = 120
+
+
+def study_memory(spec: SweepSpec) -> int:
+    """Estimated peak bytes of the study's tables (they grow with N; the chunks do not)."""
+    columns = len(spec.varied) + _RESULT_COLUMNS
+    return spec.n_variants * columns * _BYTES_PER_CELL
+
+
+def check_fits(spec: SweepSpec, allow_large: bool = False) -> None:
+    """Refuse a study whose tables would not fit in half of this machine's memory, before
+    anything runs (``allow_large`` overrides it)."""
+    need = study_memory(spec)
+    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if need > total / 2 and not allow_large:
+        raise ConfigError(
+            "study",
+            f"{spec.n_variants:_} variants need ~{need / 2**30:.1f} GiB for their tables, more "
+            f"than half of this machine's {total / 2**30:.0f} GiB; allowed: fewer variants, "
+            "or --allow-large",
+        )
 
 
 def _report_files(spec: SweepSpec) -> list[str]:
