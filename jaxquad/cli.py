@@ -321,6 +321,23 @@ def format_table(out: dict, settings: Settings) -> str:
     return "\n".join(lines)
 
 
+def cmd_stability_table(args) -> int:
+    import os
+
+    from jaxquad.stability.criteria import TABLE_HEADER, TABLE_PATH, write_table
+
+    if not (math.isfinite(args.dt) and 0 < args.dt <= 1e-2):
+        raise ConfigError("--dt", f"value {args.dt!r} is out of range; allowed: 0 < dt <= 0.01")
+    path = args.out or TABLE_PATH
+    check_output_file(path, "--out")
+    if os.path.exists(path):  # overwrite only a table this command wrote
+        with open(path, errors="replace") as fh:
+            if not fh.readline().startswith(TABLE_HEADER):
+                raise ConfigError("--out", f"{path} exists and is not a jaxquad table; not touched")
+    print(f"wrote {write_table(path, dt=args.dt)}")
+    return 0
+
+
 def cmd_report(args) -> int:
     check_output_folder(args.out or f"reports/{args.which}")
     if args.which == "helix":
@@ -434,10 +451,7 @@ def main(argv=None) -> int:
         if args.command == "keys":
             return cmd_keys(args)
         if args.command == "stability-table":
-            from jaxquad.stability.criteria import TABLE_PATH, write_table
-
-            print(f"wrote {write_table(args.out or TABLE_PATH, dt=args.dt)}")
-            return 0
+            return cmd_stability_table(args)
         return cmd_report(args)
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)

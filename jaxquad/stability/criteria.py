@@ -113,14 +113,16 @@ def build_table(
     return a_values, b_values, contraction_ratio(A, B, dt=dt, t_max=t_max)
 
 
+#: First words of the table file (how ``jaxquad stability-table`` knows a file is its own).
+TABLE_HEADER = "# worst-case contraction ratio"
+
+
 def write_table(path: str = TABLE_PATH, **kwargs) -> str:
     """Compute the table and write it as CSV: header row of b values, first column a."""
     a, b, r = build_table(**kwargs)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     with open(path, "w") as fh:
-        fh.write(
-            "# worst-case contraction ratio r(a = k1/sqrt(L), b = k2/L) of the super-twisting\n"
-        )
+        fh.write(TABLE_HEADER + " r(a = k1/sqrt(L), b = k2/L) of the super-twisting\n")
         fh.write(
             "# loop (SPEC 10); rows a, columns b; inf = no return. `jaxquad stability-table`.\n"
         )
