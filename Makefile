@@ -1,4 +1,5 @@
-# `make demo`: set up .venv and run the default sweep (table + heatmap under reports/sweeps/quick).
+# `make demo`: set up .venv and run the default sweep (table + heatmap under demo/quick, an
+# ignored folder: the committed reports/sweeps/quick stays as it is).
 # `make test`: set up .venv and run the test suite.
 PYTHON ?= python3
 VENV   := .venv
@@ -14,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/jaxquad sweep sweeps/quick.toml --force
+	$(VENV)/bin/jaxquad sweep sweeps/quick.toml --out demo/quick --force
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -1,5 +1,11 @@
-"""Strict numerics for every test: float64 on, strict dtype and rank promotion, four forced CPU devices (for sharding tests),
-and a persistent compilation cache so repeated runs of the suite compile less."""
+"""Strict numerics for every test: float64 on, strict dtype and rank promotion, and four
+forced CPU devices (for sharding tests).
+
+No persistent compilation cache: on jax 0.10.1's CPU backend every cached executable is
+rejected on reload (benchmarks/README.md, item 21), so it only costs the writes. The
+in-memory caches are cleared after each test module: compiled programs of one module are
+rarely reused by the next, and keeping all of them held the suite's peak memory at ~5.7 GB.
+"""
 
 import os
 
@@ -7,13 +13,16 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
 
 import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 # strict numerics, as diffrax's suite runs: no implicit dtype promotion between arrays, no
 # implicit rank broadcasting (a silent float64 upcast or a (N,) + (N, 1) is a bug here)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
-jax.config.update(
-    "jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", ".jax_cache")
-)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    yield
+    jax.clear_caches()
