@@ -475,3 +475,28 @@ def test_recorded_trajectories_that_cannot_fit_are_refused_before_compiling():
     settings = Settings(T=100.0, record_every=1)
     with pytest.raises(ConfigError, match="settings.record_every: value 1 keeps 100_000 samples"):
         simulate_batch({"plant.m": np.full(1000, 0.5)}, settings=settings)
+
+
+def test_the_summary_maps_condition_3_4_against_the_outcome(tmp_path):
+    text = """
+    T = 0.3
+    chunk = 5
+    stability = true
+    [grid]
+    "gains.phi.lambda" = [0.5, 15.0, 40.0]
+    "gains.phi.alpha" = [0.1, 5.0]
+    [report]
+    heatmaps = ["phi.ISE", "phi.cond_holds"]
+    """
+    out = str(tmp_path / "out")
+    df = run_sweep(load_spec(_write(tmp_path, text)), out=out, devices=1, progress=False)
+    summary = open(os.path.join(out, "summary.md")).read()
+    assert "## Condition (3.4) against the outcome" in summary
+    holds = df["phi.cond_holds"].astype(bool)
+    assert (
+        f"| phi | {df['phi.apriori.cond_holds'].astype(bool).mean():.1%} | {holds.mean():.1%} |"
+        in summary
+    )
+    assert os.path.exists(os.path.join(out, "heatmap_phi_cond_holds.png"))
+    with pytest.raises(ConfigError, match="unknown index 'phi.cond_holds'"):
+        load_spec(_write(tmp_path, text.replace("stability = true", ""), "no_stab.toml"))

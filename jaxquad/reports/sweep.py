@@ -112,6 +112,7 @@ def write_report(
             _md_table(cells.head(40)),
             "",
         ]
+    lines += _stability_lines(df)
     figures = _write_figures(df, spec, heat, out)
     lines += _sensitivity_lines(df, spec, heat)
     lines += ["## Figures", "", _figure_axes_line(spec), ""]
@@ -225,6 +226,45 @@ def _variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
     stats = stats[["mean", "std", "min", "5%", "50%", "95%", "max"]].reset_index(names="index")
     lines += ["## Index statistics (non-diverged variants)", "", _md_table(stats), ""]
     return lines
+
+
+def _stability_lines(df: pd.DataFrame) -> list[str]:
+    """Condition (3.4) against the outcome, per channel: where it holds a priori and a
+    posteriori, and how many variants diverged where it holds and where it does not."""
+    from jaxquad.physics.state import CHANNELS
+
+    rows = []
+    diverged = df["diverged"].astype(bool)
+    for ch in CHANNELS:
+        if f"{ch}.cond_holds" not in df:
+            continue
+        post = df[f"{ch}.cond_holds"].astype(bool)
+        prior = df.get(f"{ch}.apriori.cond_holds")
+        rows.append(
+            {
+                "channel": ch,
+                "holds a priori": "-" if prior is None else f"{prior.astype(bool).mean():.1%}",
+                "holds a posteriori": f"{post.mean():.1%}",
+                "diverged where it holds": _share(diverged[post]),
+                "diverged where it does not": _share(diverged[~post]),
+            }
+        )
+    if not rows:
+        return []
+    return [
+        "## Condition (3.4) against the outcome",
+        "",
+        "A sufficient condition: where it holds (a posteriori, on the run's own bounds) no "
+        "variant should diverge; where it does not, it says nothing.",
+        "",
+        _md_table(pd.DataFrame(rows)),
+        "",
+    ]
+
+
+def _share(flags: pd.Series) -> str:
+    """``"3 of 40 (7.5%)"``, or ``"-"`` for no variants."""
+    return f"{int(flags.sum())} of {len(flags)} ({flags.mean():.1%})" if len(flags) else "-"
 
 
 def _figure_axes_line(spec: SweepSpec) -> str:

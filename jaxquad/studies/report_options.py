@@ -37,9 +37,21 @@ class ReportOptions:
         return self.heatmaps or (self.index,)
 
 
-def parse_report(rep: dict, varied: list[str], path: str) -> ReportOptions:
+#: Condition (3.4) columns that can be drawn like an index when ``stability = true``.
+STABILITY_COLUMNS = (
+    "cond_holds",
+    "lambda_margin",
+    "alpha_margin",
+    "apriori.cond_holds",
+    "apriori.lambda_margin",
+    "apriori.alpha_margin",
+)
+
+
+def parse_report(rep: dict, varied: list[str], path: str, stability: bool = False) -> ReportOptions:
     """Validate the ``[report]`` table ``rep`` of the spec ``path`` whose varied keys
-    (canonical, grid axes first) are ``varied``."""
+    (canonical, grid axes first) are ``varied``; with ``stability`` the (3.4) columns
+    (:data:`STABILITY_COLUMNS`, per channel) may be drawn too."""
     for k in set(rep) - REPORT_KEYS:
         raise spec_error(
             path, f"[report] {k}", f"unknown key; allowed: {', '.join(sorted(REPORT_KEYS))}"
@@ -51,7 +63,7 @@ def parse_report(rep: dict, varied: list[str], path: str) -> ReportOptions:
     if not isinstance(index, str):
         raise spec_error(path, "[report] index", f"value {index!r} is not a string")
     _check_indices([index], "index", path)
-    _check_indices(heatmaps, "heatmaps", path)
+    _check_indices(heatmaps, "heatmaps", path, stability)
     if not (is_number(tolerance) and math.isfinite(tolerance) and tolerance > 0):
         raise spec_error(
             path,
@@ -92,17 +104,21 @@ def _string_list(value, name: str, path: str) -> list[str]:
     return value
 
 
-def _check_indices(names: list[str], key: str, path: str) -> None:
-    """Every name must be a result column of an index: ``<channel>.<index>`` or ``peak_rpm``."""
+def _check_indices(names: list[str], key: str, path: str, stability: bool = False) -> None:
+    """Every name must be a result column of an index: ``<channel>.<index>`` or ``peak_rpm``
+    (or, with ``stability``, a (3.4) column such as ``z.cond_holds``)."""
     from jaxquad.physics.state import CHANNELS
     from jaxquad.sim.indices import INDEX_NAMES
 
     index_cols = {f"{c}.{n}" for c in CHANNELS for n in INDEX_NAMES} | {"peak_rpm"}
+    if stability:
+        index_cols |= {f"{c}.{n}" for c in CHANNELS for n in STABILITY_COLUMNS}
     for name in names:
         if name not in index_cols:
             raise spec_error(
                 path,
                 f"[report] {key}",
                 f"unknown index {name!r}; allowed: <channel>.<index>, "
-                "e.g. z.ISE, phi.ITAE, peak_rpm",
+                "e.g. z.ISE, phi.ITAE, peak_rpm"
+                + (", z.cond_holds, z.lambda_margin" if stability else ""),
             )

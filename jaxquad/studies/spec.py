@@ -202,7 +202,9 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         )
     _check_keys_read(fixed, grid, mc, settings, path)
     seed, chunk = _parse_seed_and_chunk(raw, path)
-    report = parse_report(section(raw, "report", path), list(grid) + [d.key for d in mc], path)
+    report = parse_report(
+        section(raw, "report", path), list(grid) + [d.key for d in mc], path, settings.stability
+    )
     box = _parse_box(section(raw, "stability_box", path), path)
     name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
     check_name(name, path)
