@@ -168,12 +168,22 @@ def _add_report(sub) -> None:
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
 
 
-def load_gains_file(path: str):
-    """Read a gains TOML file into :class:`~jaxquad.physics.params.Gains`."""
+def load_gains_file(path: str, law: str | None = None):
+    """Read a gains TOML file into :class:`~jaxquad.physics.params.Gains`; warn on stderr when
+    its ``[tuned_for]`` law is not ``law`` (gains of one law mean little under another)."""
     from jaxquad.physics.params import gains_from_mapping
     from jaxquad.studies.spec_values import read_toml
 
-    return gains_from_mapping(read_toml(path))
+    table = read_toml(path)
+    tuned = (
+        table.get("tuned_for", {}).get("law") if isinstance(table.get("tuned_for"), dict) else None
+    )
+    if law is not None and tuned is not None and tuned != law:
+        print(
+            f"jaxquad: warning: {path} was tuned for the {tuned!r} law; running {law!r}",
+            file=sys.stderr,
+        )
+    return gains_from_mapping(table)
 
 
 def _record_every(n_ctrl: int, target: int = 100_000) -> int:
@@ -227,7 +237,7 @@ def check_output_folder(path: str, flag: str = "--out") -> None:
 def cmd_simulate(args) -> int:
     import dataclasses
 
-    from jaxquad.physics.params import Params, parse_assignments, with_values
+    from jaxquad.physics.params import Params, parse_assignments, public_name, with_values
     from jaxquad.sim.batch import simulate
 
     settings = Settings(
@@ -247,7 +257,7 @@ def cmd_simulate(args) -> int:
         raise ConfigError("--gains", "empty file name")
     params = Params()
     if args.gains:
-        params = dataclasses.replace(params, gains=load_gains_file(args.gains))
+        params = dataclasses.replace(params, gains=load_gains_file(args.gains, settings.law))
     overrides = parse_assignments(args.set, params)
     check_reference_keys(overrides, settings)
     params = with_values(params, overrides)
@@ -255,6 +265,10 @@ def cmd_simulate(args) -> int:
         settings = dataclasses.replace(settings, record_every=_record_every(settings.n_ctrl))
     result = simulate(params, settings)
     out = result.to_dict()
+    out["settings"] = dataclasses.asdict(settings)
+    out["overrides"] = {public_name(k): v for k, v in overrides.items()}
+    if args.gains:
+        out["gains_file"] = args.gains
     if args.plot:
         from jaxquad.reports.plotting import plot_rollout
 

@@ -28,6 +28,9 @@ def test_json_has_the_contract_keys(capsys):
             "chattering",
         }
     assert out["diverged"] is False and out["t_diverged"] is None
+    # provenance: the resolved settings and what --set changed, under the names users write
+    assert out["settings"]["T"] == 0.5 and out["settings"]["x64"] is True
+    assert out["overrides"] == {"plant.m": 0.55, "gains.z.lambda": 40.0}
 
 
 def test_set_changes_the_result(capsys):
@@ -134,3 +137,22 @@ def test_keys_prints_the_settable_keys_and_refuses_an_unknown_prefix(capsys):
     assert "plant.m" in out and "kg" in out and "> 0" in out
     assert main(["keys", "nope"]) == 2
     _one_line_error(capsys, "no key starts with 'nope'")
+
+
+def test_gains_file_records_what_it_was_tuned_for_and_simulate_warns_on_another_law(
+    tmp_path, capsys
+):
+    import numpy as np
+
+    from jaxquad.studies.tuning import write_gains_toml
+
+    path = tmp_path / "gains.toml"
+    tuned_for = {"law": "paper", "reference": "attitude", "spec": "x.toml"}
+    write_gains_toml(["gains.z.lam"], np.array([22.5]), str(path), tuned_for=tuned_for)
+    assert '[tuned_for]\nlaw = "paper"' in path.read_text()
+    assert main(["simulate", "--json", *FAST, "--gains", str(path)]) == 0
+    captured = capsys.readouterr()
+    assert "was tuned for the 'paper' law; running 'equivalent'" in captured.err
+    assert json.loads(captured.out)["gains_file"] == str(path)
+    assert main(["simulate", "--json", *FAST, "--law", "paper", "--gains", str(path)]) == 0
+    assert "warning" not in capsys.readouterr().err

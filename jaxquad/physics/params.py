@@ -420,6 +420,8 @@ def gains_from_mapping(table: dict, base: Gains | None = None) -> Gains:
     table = table.get("gains", table)
     flat = {}
     for channel, entries in table.items():
+        if channel == "tuned_for":  # provenance written by the tuner, not a gain
+            continue
         if channel not in CHANNELS or not isinstance(entries, dict):
             raise ConfigError(
                 f"gains.{channel}", f"unknown channel; allowed: {', '.join(CHANNELS)}"

@@ -177,7 +177,28 @@ def _run_lines(
         )
     for k, v in spec.fixed.items():
         lines.append(f"* fixed `{public_key(k)}` = {v:g}")
+    lines += _provenance_lines(spec)
     return lines
+
+
+def _provenance_lines(spec: SweepSpec) -> list[str]:
+    """Versions, gains file and the base gains (what a varied gain overrides)."""
+    from jaxquad.studies.provenance import provenance
+
+    p = provenance(spec)
+    per_channel = {}
+    for key, value in p["gains"].items():
+        _, ch, name = key.split(".")
+        per_channel.setdefault(ch, []).append(
+            f"{name} {value:g}" if isinstance(value, float) else f"{name} {value}"
+        )
+    gains = "; ".join(f"{ch}: {', '.join(v)}" for ch, v in per_channel.items())
+    source = f"`{p['gains_file']}`" if p["gains_file"] else "Table I (no gains_file)"
+    return [
+        f"* base gains from {source}: {gains}",
+        f"* jaxquad {p['jaxquad']}, jax {p['jax']}; resolved settings and gains also in "
+        "`results.parquet`'s metadata (`pd.read_parquet(...).attrs['jaxquad']`)",
+    ]
 
 
 def _outcome_lines(df: pd.DataFrame, tolerance: float) -> list[str]:

@@ -322,8 +322,9 @@ class Store:
                     remove_quietly(os.path.join(folder, name))
 
     # ------------------------------------------------------------------ merging
-    def merge(self) -> tuple[pd.DataFrame, dict]:
-        """Verify every part, concatenate them in variant order into ``results.parquet``.
+    def merge(self, provenance: dict | None = None) -> tuple[pd.DataFrame, dict]:
+        """Verify every part, concatenate them in variant order into ``results.parquet``
+        (with ``provenance`` as the JSON string ``attrs["jaxquad"]`` of its metadata).
 
         Returns:
             (the table, {part index: sha256}).
@@ -346,6 +347,8 @@ class Store:
                 f"the parts hold {len(df)} rows, not exactly one row per "
                 f"variant 0..{n - 1}; not merged",
             )
+        if provenance is not None:
+            df.attrs["jaxquad"] = json.dumps(provenance, sort_keys=True)
         write_parquet(df, os.path.join(self.out, RESULTS))
         return df, {i: self.read_record(i)["sha256"] for i in range(len(self.plan))}
 

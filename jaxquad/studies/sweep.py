@@ -30,6 +30,7 @@ from jaxquad.physics.params import validate, with_values
 from jaxquad.sim import failure
 from jaxquad.sim.batch import padded_rows, simulate_batch
 from jaxquad.sim.failure import REASONS
+from jaxquad.studies.provenance import provenance
 from jaxquad.studies.sampling import variant_table
 from jaxquad.studies.spec import SweepSpec
 from jaxquad.studies.spec_values import public_key
@@ -200,7 +201,7 @@ def run_sweep(
         for i in range(len(run.plan)):  # parts of other processes, or changed meanwhile
             if _needs_run(run.store, i, resume=True):
                 run.write_part(i)
-        results, parts_sha = run.store.merge()
+        results, parts_sha = run.store.merge(provenance(spec))
         if report:
             _write_report(run, results, elapsed, ndev * size, rss_chunks)
         run.store.finish(parts_sha, outputs)

@@ -18,6 +18,7 @@ search) comes from the true discontinuous law.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import time
@@ -33,6 +34,7 @@ from jaxquad._xla import compiler
 from jaxquad._xla.precision import float64
 from jaxquad.physics.params import Params, get
 from jaxquad.physics.state import CHANNELS
+from jaxquad.studies.provenance import package_version
 from jaxquad.studies.spec import public_key
 from jaxquad.studies.tune_objective import (
     draw_plants,
@@ -365,9 +367,16 @@ def default_out(spec: TuneSpec) -> str:
     return os.path.join("reports", "tuning", spec.sweep.name)
 
 
-def write_gains_toml(keys: list, gains: np.ndarray, path: str, base: Params | None = None) -> None:
+def write_gains_toml(
+    keys: list,
+    gains: np.ndarray,
+    path: str,
+    base: Params | None = None,
+    tuned_for: dict | None = None,
+) -> None:
     """``[z] lambda = ...`` for every channel (tuned values, the rest from ``base``): the file
-    ``jaxquad simulate --gains`` and sweep specs' ``gains_file`` read."""
+    ``jaxquad simulate --gains`` and sweep specs' ``gains_file`` read. ``tuned_for``: what
+    they were tuned for (law, reference, spec), written as a ``[tuned_for]`` table."""
     base = Params() if base is None else base
     values = dict(zip(keys, gains))
     lines = [
@@ -375,6 +384,10 @@ def write_gains_toml(keys: list, gains: np.ndarray, path: str, base: Params | No
         "# by sweep specs (gains_file = ...).",
         "",
     ]
+    if tuned_for:
+        lines.append("[tuned_for]")
+        lines += [f"{k} = {json.dumps(str(v))}" for k, v in tuned_for.items()]
+        lines.append("")
     for ch in CHANNELS:
         lines.append(f"[{ch}]")
         for name, leaf in (("lambda", "lam"), ("alpha", "alpha"), ("c", "c"), ("u_max", "u_max")):
@@ -409,7 +422,15 @@ def run_tuning(
     out = out or default_out(spec)
     os.makedirs(out, exist_ok=True)
     result = tune(spec, progress=progress, devices=devices)
-    write_gains_toml(result.keys, result.gains, os.path.join(out, "gains.toml"), spec.sweep.base)
+    tuned_for = {
+        "law": spec.settings.law,
+        "reference": spec.settings.reference,
+        "spec": spec.sweep.path,
+        "jaxquad": package_version("jaxquad"),
+    }
+    write_gains_toml(
+        result.keys, result.gains, os.path.join(out, "gains.toml"), spec.sweep.base, tuned_for
+    )
     comparison = compare(spec, result, devices=devices)
     if report:
         from jaxquad.reports.tuning import write_report
