@@ -78,6 +78,11 @@ def _add_simulate(sub) -> None:
     s.add_argument("--gains", metavar="FILE", help="gains TOML file ([z] lambda=..., alpha=...)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument(
+        "--trajectory",
+        metavar="FILE",
+        help="write the time series (every control sample) to FILE.csv or FILE.parquet",
+    )
+    s.add_argument(
         "--plot",
         metavar="FILE.png",
         help="save tracking and input plots (and, for "
@@ -111,6 +116,7 @@ def _add_sweep(sub) -> None:
         help="local devices to shard each chunk over (default: all)",
     )
     w.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    w.add_argument("--csv", action="store_true", help="also write OUT/results.csv")
     w.add_argument(
         "--allow-large",
         action="store_true",
@@ -253,6 +259,10 @@ def cmd_simulate(args) -> int:
     )
     if args.plot is not None:
         check_output_file(args.plot, "--plot")
+    if args.trajectory is not None:
+        check_output_file(args.trajectory, "--trajectory")
+        if not args.trajectory.endswith((".csv", ".parquet")):
+            raise ConfigError("--trajectory", f"{args.trajectory}: allowed: FILE.csv, FILE.parquet")
     if args.gains == "":
         raise ConfigError("--gains", "empty file name")
     params = Params()
@@ -261,7 +271,9 @@ def cmd_simulate(args) -> int:
     overrides = parse_assignments(args.set, params)
     check_reference_keys(overrides, settings)
     params = with_values(params, overrides)
-    if args.plot:
+    if args.trajectory:
+        settings = dataclasses.replace(settings, record_every=1)
+    elif args.plot:
         settings = dataclasses.replace(settings, record_every=_record_every(settings.n_ctrl))
     result = simulate(params, settings)
     out = result.to_dict()
@@ -277,6 +289,12 @@ def cmd_simulate(args) -> int:
             args.plot,
             title=f"law={settings.law}, reference={settings.reference}, dt={settings.dt:g} s",
         )
+    if args.trajectory:
+        frame = result.trajectory.to_frame()
+        if args.trajectory.endswith(".csv"):
+            frame.to_csv(args.trajectory, index=False)
+        else:
+            frame.to_parquet(args.trajectory, index=False)
     if args.json:
         print(strict_json(out))
     else:
@@ -400,6 +418,7 @@ def cmd_sweep(args) -> int:
             devices=args.devices,
             progress=not args.no_progress,
             allow_large=args.allow_large,
+            csv=args.csv,
         )
     except KeyboardInterrupt:
         print(

@@ -156,3 +156,19 @@ def test_gains_file_records_what_it_was_tuned_for_and_simulate_warns_on_another_
     assert json.loads(captured.out)["gains_file"] == str(path)
     assert main(["simulate", "--json", *FAST, "--law", "paper", "--gains", str(path)]) == 0
     assert "warning" not in capsys.readouterr().err
+
+
+def test_trajectory_file_holds_every_control_sample(tmp_path, capsys):
+    import numpy as np
+    import pandas as pd
+
+    for name in ("tr.csv", "tr.parquet"):
+        path = tmp_path / name
+        assert main(["simulate", "--T", "0.05", "--x64", "--trajectory", str(path)]) == 0
+        frame = pd.read_csv(path) if name.endswith(".csv") else pd.read_parquet(path)
+        assert len(frame) == 50 and {"t", "z", "u.z", "sigma.phi", "w4"} <= set(frame)
+        # the attitude reference (eq 3.17) recorded at each sample time
+        np.testing.assert_allclose(frame["r.z"], 0.5 + frame["t"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(frame["r.phi"], 0.174 * np.sin(frame["t"]), atol=1e-12)
+    assert main(["simulate", "--T", "0.05", "--trajectory", str(tmp_path / "t.txt")]) == 2
+    _one_line_error(capsys, "allowed: FILE.csv, FILE.parquet")

@@ -505,3 +505,16 @@ def test_the_summary_maps_condition_3_4_against_the_outcome(tmp_path):
     assert meta["gains"]["gains.theta.lambda"] == 15.0 and meta["jax"] != "unknown"
     with pytest.raises(ConfigError, match="unknown index 'phi.cond_holds'"):
         load_spec(_write(tmp_path, text.replace("stability = true", ""), "no_stab.toml"))
+
+
+def test_csv_beside_parquet_holds_the_same_table_and_is_in_the_manifest(tmp_path):
+    out = str(tmp_path / "out")
+    df = run_sweep(
+        load_spec(_write(tmp_path, ONE_AXIS)), out=out, devices=1, progress=False, csv=True
+    )
+    csv = pd.read_csv(os.path.join(out, "results.csv"))
+    # float32 columns round-trip exactly through their shortest decimal form
+    assert (csv["z.ISE"].to_numpy().astype(df["z.ISE"].dtype) == df["z.ISE"].to_numpy()).all()
+    assert list(csv["variant"]) == list(df["variant"])
+    with open(os.path.join(out, "manifest.json")) as fh:
+        assert "results.csv" in json.load(fh)["files"]

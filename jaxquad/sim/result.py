@@ -29,6 +29,23 @@ class Trajectory(NamedTuple):
     w: Rotors
     path: Path | None = None  # position references: the path p_ref(t) [m]
 
+    def to_frame(self):
+        """The time series as a pandas DataFrame, one row per recorded sample: ``t``, the
+        state (``x`` .. ``dpsi``), ``r.<ch>``, ``u.<ch>``, ``sigma.<ch>``, rotor speeds
+        ``w1`` .. ``w4`` and, for position references, ``path.x`` .. ``path.z``."""
+        import pandas as pd
+
+        cols = {"t": np.asarray(self.t)}
+        cols |= {k: np.asarray(v) for k, v in self.s._asdict().items()}
+        for group in ("r", "u", "sigma"):
+            cols |= {
+                f"{group}.{k}": np.asarray(v) for k, v in getattr(self, group)._asdict().items()
+            }
+        cols |= {k: np.asarray(v) for k, v in self.w._asdict().items()}
+        if self.path is not None:
+            cols |= {f"path.{k}": np.asarray(v) for k, v in self.path._asdict().items()}
+        return pd.DataFrame(cols)
+
 
 class Result(NamedTuple):
     """What a rollout returns (leaves scalar for one vehicle, ``(N,)`` for a batch).

@@ -35,6 +35,7 @@ from jaxquad.studies.sampling import variant_table
 from jaxquad.studies.spec import SweepSpec
 from jaxquad.studies.spec_values import public_key
 from jaxquad.studies.store import Store, part_name
+from jaxquad.studies.store_io import atomic_write
 
 #: Short labels of the failure codes for the table's ``reason`` column.
 REASON_LABELS = {int(r): r.label for r in failure.Reason}
@@ -156,6 +157,7 @@ def run_sweep(
     report: bool = True,
     stop_after: int | None = None,
     allow_large: bool = False,
+    csv: bool = False,
 ) -> pd.DataFrame | None:
     """Run (or resume) a sweep and return its results table.
 
@@ -172,6 +174,7 @@ def run_sweep(
         stop_after: stop after this many chunks (tests of resume); returns None then.
         allow_large: run a study whose tables would take more than half of this machine's
             memory (:func:`check_fits`; refused otherwise, before anything runs).
+        csv: also write the table as ``OUT/results.csv`` (for tools without parquet).
 
     Returns:
         The merged table (one row per variant; varied values under their dotted names,
@@ -185,7 +188,7 @@ def run_sweep(
 
     check_fits(spec, allow_large)
     run, ndev = _plan(spec, out or default_out(spec), devices)
-    outputs = _report_files(spec) if report else []
+    outputs = (_report_files(spec) if report else []) + (["results.csv"] if csv else [])
     rank, size = jax.process_index(), jax.process_count()
     try:
         if rank == 0:  # the coordinator's lock covers every process's share
@@ -202,6 +205,11 @@ def run_sweep(
             if _needs_run(run.store, i, resume=True):
                 run.write_part(i)
         results, parts_sha = run.store.merge(provenance(spec))
+        if csv:
+            atomic_write(
+                os.path.join(run.store.out, "results.csv"),
+                lambda tmp: results.to_csv(tmp, index=False),
+            )
         if report:
             _write_report(run, results, elapsed, ndev * size, rss_chunks)
         run.store.finish(parts_sha, outputs)
