@@ -17,8 +17,9 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/jaxquad sweep sweeps/quick.toml --out demo/quick --force
 
+# two worker processes, one test file each at a time (module fixtures stay together)
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 --dist loadfile
 
 # ruff (configured in pyproject.toml): lint and formatting check
 lint: $(STAMP)

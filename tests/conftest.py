@@ -3,8 +3,9 @@ forced CPU devices (for sharding tests).
 
 No persistent compilation cache: on jax 0.10.1's CPU backend every cached executable is
 rejected on reload (benchmarks/README.md, item 21), so it only costs the writes. The
-in-memory caches are cleared after each test module: compiled programs of one module are
-rarely reused by the next, and keeping all of them held the suite's peak memory at ~5.7 GB.
+in-memory caches are cleared after a test module when the process has grown past
+``_CLEAR_ABOVE_MB``: keeping every compiled program held the suite's peak memory at ~5.7 GB,
+and clearing after every module recompiles what later modules share.
 """
 
 import os
@@ -22,7 +23,20 @@ jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 
+_CLEAR_ABOVE_MB = 1000
+
+
+def _resident_mb() -> float:
+    """Current resident memory of this process [MB] (Linux /proc; 0 elsewhere)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except OSError:
+        return 0.0
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
     yield
-    jax.clear_caches()
+    if _resident_mb() > _CLEAR_ABOVE_MB:
+        jax.clear_caches()

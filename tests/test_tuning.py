@@ -127,15 +127,28 @@ def test_gradient_is_finite_when_sigma_starts_at_zero(smooth):
     assert np.all(np.isfinite(np.asarray(g)))
 
 
-def test_small_tuning_run_lowers_the_true_objective_and_is_reproducible():
+def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_the_folder(
+    tmp_path,
+):
+    import os
+
+    from jaxquad.studies.tuning import run_tuning
+
     spec = _spec()
-    a = tune(spec, progress=None)
+    lines = []
+    a, held = run_tuning(spec, str(tmp_path), progress=lines.append)
     b = tune(spec, progress=None)
     np.testing.assert_array_equal(a.gains, b.gains)
     plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
     before, after = evaluate(spec, np.stack([np.exp(initial_log_gains(spec)), a.gains]), plants)
     assert after < before
     assert a.rollouts == 2 * spec.sweep.samples * len(a.history)
+    # the folder jaxquad tune writes, from the Python API
+    assert sorted(os.listdir(tmp_path)) == ["convergence.png", "gains.toml", "summary.md"]
+    assert lines[0].startswith("step   0  smooth ")
+    assert held.labels[1] == "tuned gains" and held.rollouts[1] == a.rollouts
+    summary = (tmp_path / "summary.md").read_text()
+    assert "| tuned gains |" in summary and "gradient `smooth` of width eps 0.05 -> 0.01" in summary
 
 
 def test_bad_tuning_specs_name_the_key():
@@ -431,12 +444,9 @@ def test_tune_options_are_typed_and_keep_the_toml_defaults():
         _spec(tune={"diverged_penalty": -1})
 
 
-def test_run_tuning_writes_the_folder_and_the_engine_does_not_import_matplotlib(tmp_path):
-    import os
+def test_the_engine_does_not_import_matplotlib():
     import subprocess
     import sys
-
-    from jaxquad.studies.tuning import run_tuning
 
     code = (
         "import sys, jaxquad.studies.tuning, jaxquad.studies.tune_objective, "
@@ -444,14 +454,6 @@ def test_run_tuning_writes_the_folder_and_the_engine_does_not_import_matplotlib(
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.stdout.strip() == "False", proc.stderr
-    spec = _spec(T=0.05, tune={"channels": ["z"], "gains": ["lambda"], "steps": 2})
-    lines = []
-    result, held = run_tuning(spec, str(tmp_path), progress=lines.append)
-    assert sorted(os.listdir(tmp_path)) == ["convergence.png", "gains.toml", "summary.md"]
-    assert len(result.history) == 2 and lines[0].startswith("step   0  smooth ")
-    assert held.labels[1] == "tuned gains" and held.rollouts[1] == result.rollouts
-    summary = (tmp_path / "summary.md").read_text()
-    assert "| tuned gains |" in summary and "gradient `smooth` of width eps 0.5 -> 0.01" in summary
 
 
 def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
