@@ -140,6 +140,8 @@ REFUSED = [
     ("report/axes", 5, "axes: value 5 is not a list of strings"),
     ("report/index", ["z.ISE"], "index: value ['z.ISE'] is not a string"),
     ("stability_box/param_spread", 1.5, "param_spread: value 1.5 is out of range"),
+    ("report/replay", 11, "replay: value 11 is out of range; allowed: integer 0 .. 10"),
+    ("report/replay", True, "replay: value True is out of range"),
 ]
 
 

@@ -518,3 +518,26 @@ def test_csv_beside_parquet_holds_the_same_table_and_is_in_the_manifest(tmp_path
     assert list(csv["variant"]) == list(df["variant"])
     with open(os.path.join(out, "manifest.json")) as fh:
         assert "results.csv" in json.load(fh)["files"]
+
+
+def test_replays_reproduce_the_table_and_their_command_lines_rerun_the_variant(tmp_path, capsys):
+    import shlex
+
+    from jaxquad.cli import main
+    from jaxquad.reports.replay import command_line, picked_variants, replay
+
+    text = ONE_FIELD.replace("samples = 5", "samples = 4") + "[report]\nreplay = 1\n"
+    spec = load_spec(_write(tmp_path, text))
+    out = str(tmp_path / "out")
+    df = run_sweep(spec, out=out, devices=1, progress=False)
+    assert {"replay_best_1.png", "replay_worst_1.png"} <= set(os.listdir(out))
+    best = picked_variants(df, "z.ISE", 1)["best"].iloc[0]
+    assert best["z.ISE"] == df.loc[~df["diverged"].astype(bool), "z.ISE"].min()
+    again = replay(spec, best)
+    np.testing.assert_allclose(float(again.metrics.z.ISE[0]), best["z.ISE"], rtol=1e-6)
+    line = command_line(spec, best)
+    assert line in open(os.path.join(out, "summary.md")).read()
+    capsys.readouterr()
+    assert main([*shlex.split(line)[1:], "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)["metrics"]["z"]["ISE"]
+    np.testing.assert_allclose(got, best["z.ISE"], rtol=1e-5)

@@ -76,7 +76,9 @@ def report_files(spec: SweepSpec) -> list[str]:
         names.append("ecdf.png")
     if spec.grid and spec.mc:
         names.append("cells.csv")
-    return names
+    from jaxquad.reports.replay import replay_names
+
+    return names + replay_names(spec.report.replay, spec.settings.position)
 
 
 def write_report(
@@ -115,6 +117,9 @@ def write_report(
     lines += _stability_lines(df)
     figures = _write_figures(df, spec, heat, out)
     lines += _sensitivity_lines(df, spec, heat)
+    from jaxquad.reports.replay import write_replays
+
+    lines += write_replays(df, spec, out)
     lines += ["## Figures", "", _figure_axes_line(spec), ""]
     lines += [f"![{f}]({f})" for f in figures] + [""]
     path = os.path.join(out, "summary.md")

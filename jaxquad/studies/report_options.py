@@ -8,7 +8,9 @@ from dataclasses import dataclass
 
 from jaxquad.studies.spec_values import STATIC_AXES, is_number, leaf_key, public_key, spec_error
 
-REPORT_KEYS = {"index", "heatmaps", "axes", "statistic", "tolerance"}
+REPORT_KEYS = {"index", "heatmaps", "axes", "statistic", "tolerance", "replay"}
+#: Most variants of each end (best, worst) ``replay`` may draw.
+MAX_REPLAY = 10
 STATISTICS = ("mean", "median", "p95", "max")
 
 
@@ -23,6 +25,8 @@ class ReportOptions:
         statistic: per-cell statistic of a heatmap, one of :data:`STATISTICS`.
         tolerance: "converged" means not diverged and every |final error| below this (in the
             channel's unit: m or rad).
+        replay: simulate again and draw the trajectories of this many best and worst variants
+            by ``index`` (0: none; :mod:`jaxquad.reports.replay`).
     """
 
     index: str = "z.ISE"
@@ -30,6 +34,7 @@ class ReportOptions:
     axes: tuple[str, ...] = ()
     statistic: str = "mean"
     tolerance: float = 0.05
+    replay: int = 0
 
     @property
     def heatmap_indices(self) -> tuple[str, ...]:
@@ -70,6 +75,13 @@ def parse_report(rep: dict, varied: list[str], path: str, stability: bool = Fals
             "[report] tolerance",
             f"value {tolerance!r} is out of range; allowed: a finite number > 0 (m or rad)",
         )
+    replay = rep.get("replay", 0)
+    if not isinstance(replay, int) or isinstance(replay, bool) or not 0 <= replay <= MAX_REPLAY:
+        raise spec_error(
+            path,
+            "[report] replay",
+            f"value {replay!r} is out of range; allowed: integer 0 .. {MAX_REPLAY}",
+        )
     if not isinstance(statistic, str) or statistic not in STATISTICS:
         raise spec_error(
             path,
@@ -94,6 +106,7 @@ def parse_report(rep: dict, varied: list[str], path: str, stability: bool = Fals
         axes=tuple(axes),
         statistic=statistic,
         tolerance=float(tolerance),
+        replay=replay,
     )
 
 
