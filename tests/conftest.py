@@ -3,9 +3,9 @@ forced CPU devices (for sharding tests).
 
 No persistent compilation cache: on jax 0.10.1's CPU backend every cached executable is
 rejected on reload (benchmarks/README.md, item 21), so it only costs the writes. The
-in-memory caches are cleared after a test module when the process has grown past
+in-memory caches are cleared after a test when the process has grown past
 ``_CLEAR_ABOVE_MB``: keeping every compiled program held the suite's peak memory at ~5.7 GB,
-and clearing after every module recompiles what later modules share.
+and clearing after every test would recompile what later tests share.
 """
 
 import os
@@ -23,7 +23,7 @@ jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 
-_CLEAR_ABOVE_MB = 1000
+_CLEAR_ABOVE_MB = 1200
 
 
 def _resident_mb() -> float:
@@ -35,7 +35,7 @@ def _resident_mb() -> float:
         return 0.0
 
 
-@pytest.fixture(autouse=True, scope="module")
+@pytest.fixture(autouse=True)
 def _release_compiled_programs():
     yield
     if _resident_mb() > _CLEAR_ABOVE_MB:
