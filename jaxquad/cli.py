@@ -181,27 +181,14 @@ def load_gains_file(path: str, law: str | None = None):
     from jaxquad.studies.spec_values import read_toml
 
     table = read_toml(path)
-    tuned = (
-        table.get("tuned_for", {}).get("law") if isinstance(table.get("tuned_for"), dict) else None
-    )
+    tuned_for = table.get("tuned_for")
+    tuned = tuned_for.get("law") if isinstance(tuned_for, dict) else None
     if law is not None and tuned is not None and tuned != law:
         print(
             f"jaxquad: warning: {path} was tuned for the {tuned!r} law; running {law!r}",
             file=sys.stderr,
         )
     return gains_from_mapping(table)
-
-
-def _record_every(n_ctrl: int, target: int = 100_000) -> int:
-    """Smallest divisor of n_ctrl that keeps at most ~target samples.
-
-    Decimating a signal that chatters at the sampling rate aliases it (every k-th sample of a
-    period-2 oscillation is one side of it), so plots keep every sample up to 1e5 of them.
-    """
-    for k in range(max(1, n_ctrl // target), n_ctrl + 1):
-        if n_ctrl % k == 0:
-            return k
-    return n_ctrl
 
 
 #: Exit status of ``jaxquad simulate`` when the vehicle diverged (scripts can tell).
@@ -274,7 +261,9 @@ def cmd_simulate(args) -> int:
     if args.trajectory:
         settings = dataclasses.replace(settings, record_every=1)
     elif args.plot:
-        settings = dataclasses.replace(settings, record_every=_record_every(settings.n_ctrl))
+        from jaxquad.reports.plotting import record_every_for
+
+        settings = dataclasses.replace(settings, record_every=record_every_for(settings.n_ctrl))
     result = simulate(params, settings)
     out = result.to_dict()
     out["settings"] = dataclasses.asdict(settings)

@@ -70,6 +70,18 @@ def plot_path(traj, path: str, title: str = "") -> None:
     plt.close(fig)
 
 
+def record_every_for(n_ctrl: int, target: int = 100_000) -> int:
+    """Smallest divisor of n_ctrl that keeps at most ~target samples for a plot.
+
+    Decimating a signal that chatters at the sampling rate aliases it (every k-th sample of a
+    period-2 oscillation is one side of it), so plots keep every sample up to ``target``.
+    """
+    for k in range(max(1, n_ctrl // target), n_ctrl + 1):
+        if n_ctrl % k == 0:
+            return k
+    return n_ctrl
+
+
 def plot_rollout(traj, path: str, title: str = "") -> None:
     """Save a 2x4 figure: tracking of z, phi, theta, psi (top) and u1..u4 (bottom); for a
     position reference also ``<path>_path.png`` (3D path and per-axis errors)."""

@@ -12,16 +12,17 @@ from __future__ import annotations
 import dataclasses
 import os
 
+import jax
 import numpy as np
 import pandas as pd
 
 from jaxquad.physics.params import canonical_key
-from jaxquad.reports.plotting import plot_rollout
+from jaxquad.reports.plotting import plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate_batch
 from jaxquad.studies.spec import SweepSpec
 from jaxquad.studies.spec_values import STATIC_AXES, public_key
 
-#: Most control samples a replay keeps (decimated beyond; see cli._record_every).
+#: Most control samples a replay keeps (decimated beyond: plotting.record_every_for).
 _MAX_SAMPLES = 20_000
 
 
@@ -41,19 +42,14 @@ def picked_variants(df: pd.DataFrame, index: str, n: int) -> dict[str, pd.DataFr
     return {"best": alive.nsmallest(n, index), "worst": worst.head(n)}
 
 
-def _record_every(n_ctrl: int) -> int:
-    for k in range(max(1, n_ctrl // _MAX_SAMPLES), n_ctrl + 1):
-        if n_ctrl % k == 0:
-            return k
-    return n_ctrl
-
-
 def replay(spec: SweepSpec, row: pd.Series):
     """Simulate the variant of table row ``row`` again (its values, its noise key) with its
     trajectory recorded; returns the one-variant :class:`~jaxquad.sim.result.Result`."""
     static = {k: row[k] for k in spec.varied if k in STATIC_AXES}
     settings = spec.settings_for(static)
-    settings = dataclasses.replace(settings, record_every=_record_every(settings.n_ctrl))
+    settings = dataclasses.replace(
+        settings, record_every=record_every_for(settings.n_ctrl, _MAX_SAMPLES)
+    )
     leaves = {k: np.array([float(row[public_key(k)])]) for k in spec.varied if k not in STATIC_AXES}
     if not leaves:  # only static axes vary: override a leaf with its own value
         leaves = {"plant.m": np.array([float(spec.base.plant.m)])}
@@ -98,6 +94,4 @@ def write_replays(df: pd.DataFrame, spec: SweepSpec, out: str) -> list[str]:
 
 def _first(tree):
     """Variant 0 of a batched (1, n) trajectory leaf tree, as (n,) arrays."""
-    import jax
-
     return None if tree is None else jax.tree.map(lambda a: np.asarray(a)[0], tree)

@@ -188,15 +188,13 @@ def _run_lines(
 
 def _provenance_lines(spec: SweepSpec) -> list[str]:
     """Versions, gains file and the base gains (what a varied gain overrides)."""
-    from jaxquad.studies.provenance import provenance
+    from jaxquad.studies.provenance import gains_of, provenance
 
     p = provenance(spec)
     per_channel = {}
-    for key, value in p["gains"].items():
+    for key, value in gains_of(spec.base).items():
         _, ch, name = key.split(".")
-        per_channel.setdefault(ch, []).append(
-            f"{name} {value:g}" if isinstance(value, float) else f"{name} {value}"
-        )
+        per_channel.setdefault(ch, []).append(f"{name} {value:g}")
     gains = "; ".join(f"{ch}: {', '.join(v)}" for ch, v in per_channel.items())
     source = f"`{p['gains_file']}`" if p["gains_file"] else "Table I (no gains_file)"
     return [
