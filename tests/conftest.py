@@ -4,8 +4,9 @@ forced CPU devices (for sharding tests).
 No persistent compilation cache: on jax 0.10.1's CPU backend every cached executable is
 rejected on reload (benchmarks/README.md, item 21), so it only costs the writes. The
 in-memory caches are cleared after a test when the process has grown past
-``_CLEAR_ABOVE_MB``: keeping every compiled program held the suite's peak memory at ~5.7 GB,
-and clearing after every test would recompile what later tests share.
+``_CLEAR_ABOVE_MB``: kept, every compiled program of the suite adds up to several GB, and
+clearing after every test would recompile what later tests share (benchmarks/README.md,
+item 22).
 """
 
 import os
