@@ -30,7 +30,38 @@ _VEHICLE = {
     **{f"k{i}": ("N m s^2", f"aerodynamic friction about {a}") for i, a in zip((4, 5, 6), "xyz")},
     "g": ("m/s^2", "gravity"),
     "w_max": ("rad/s", "rotor speed limit (inf: none)"),
-    "tau_motor": ("s", "first-order motor time constant (0: no lag)"),
+    "tau_motor": ("s", "first-order motor time constant (0: no lag); of a rising speed"),
+    "tau_fall": ("s", "motor time constant of a falling speed (-1: = tau_motor)"),
+    **{f"eta{i}": ("-", f"thrust efficiency of rotor {i} (1: nominal)") for i in range(1, 5)},
+}
+_WIND = {
+    "w20": ("m/s", "Dryden turbulence: wind speed at 20 ft (0: none); sets the intensities"),
+    "altitude": ("m", "Dryden turbulence: altitude of the length scales and intensities"),
+    "v_min": ("m/s", "Dryden turbulence: least speed the frozen field passes the vehicle at"),
+    "start": ("s", "start of the 1-cosine gust"),
+    "duration": ("s", "duration of the 1-cosine gust"),
+    "amp": ("m/s", "peak speed of the 1-cosine gust (0: none)"),
+}
+_SENSOR = {
+    "latency": ("samples", "transport delay of the measurement [control samples]"),
+    "period": ("samples", "sensor sample period (new reading every n control samples)"),
+    "bias": ("channel units", "constant offset of the measured output"),
+    "rate_bias": ("channel units/s", "constant offset of the measured rate"),
+    "quant": ("channel units", "quantisation step of the measured output (0: none)"),
+    "rate_quant": ("channel units/s", "quantisation step of the measured rate (0: none)"),
+    "tau_diff": ("s", "time constant of the rate differentiator (rates = differentiator)"),
+}
+_FAULT = {
+    "rotor": ("-", "the rotor that fails (1..4)"),
+    "t": ("s", "time of the rotor fault"),
+    "fraction": ("-", "thrust fraction the rotor keeps from then on (1: no fault, 0: none)"),
+}
+_PAYLOAD = {
+    "t": ("s", "time of the payload step"),
+    "m": ("kg", "mass added (negative: dropped) at the payload step"),
+    "Ixx": ("kg m^2", "inertia about body x added at the payload step"),
+    "Iyy": ("kg m^2", "inertia about body y added at the payload step"),
+    "Izz": ("kg m^2", "inertia about body z added at the payload step"),
 }
 _GAINS = {
     "lambda": ("law units", "super-twisting proportional gain (on |sigma|^(1/2)) [st-*]"),
@@ -107,6 +138,18 @@ def _describe(key: str) -> tuple[str, str]:
         return unit, f"{_WAVE[last]} of the {frame} {parts[1]}"
     if group == "outer":
         return _OUTER[last]
+    if group == "wind":
+        if parts[1] == "mean":
+            return "m/s", f"mean wind, world {last} component"
+        what = _WIND[last]
+        return what if parts[1] == "turbulence" else (what[0], f"{what[1]} along world {parts[2]}")
+    if group == "sensor":
+        unit, meaning = _SENSOR[last]
+        return unit, f"{parts[1]} channel: {meaning}"
+    if group == "fault":
+        return _FAULT[last]
+    if group == "payload":
+        return _PAYLOAD[last]
     if key == "eps":
         return "sigma units", "width of the smooth surrogate law (tuning only)"
     raise KeyError(key)

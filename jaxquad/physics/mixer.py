@@ -48,9 +48,15 @@ def rotor_commands(u: Channels, model: Model, w_max) -> Rotors:
     )
 
 
-def realised_input(w: Rotors, p: Model) -> Input:
-    """Thrust, torques and residual rotor speed that rotor speeds w realise on the plant."""
+def realised_input(w: Rotors, p: Model, efficiency: Rotors | None = None) -> Input:
+    """Thrust, torques and residual rotor speed that rotor speeds w realise on the plant.
+
+    ``efficiency``: each rotor's thrust and drag-torque factor
+    (:func:`jaxquad.physics.actuation.efficiencies`; None: nominal rotors). The residual
+    speed Wr is of the speeds: a weak propeller still spins."""
     f1, f2, f3, f4 = (p.b * wi * wi for wi in w)
+    if efficiency is not None:
+        f1, f2, f3, f4 = (f * e for f, e in zip((f1, f2, f3, f4), efficiency))
     return Input(
         u1=f1 + f2 + f3 + f4,
         u2=p.l * (f4 - f2),

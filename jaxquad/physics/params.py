@@ -10,6 +10,10 @@ Leaves can be swept by ``vmap`` (give a leaf shape ``(N,)``) and differentiated.
       init   : State         initial state (zeros: level, at rest at z = 0)
       disturbance: Disturbance  external forces/torques, constant + sinusoid (zero)
       noise  : State         std of Gaussian noise on each measured state component (zero)
+      wind   : Wind          mean wind, Dryden turbulence and 1-cosine gusts (still air)
+      sensor : Sensors       per channel: latency, sample period, bias, quantisation (ideal)
+      fault  : RotorFault    one rotor's thrust to a fraction from a time on (none)
+      payload: Payload       a mass and inertia step at a time, unknown to the model (none)
       eps    : float         width of the smooth surrogate law (SPEC 6), used only when
                              ``Settings.smooth`` is on (tuning), never for reported results
 
@@ -76,11 +80,22 @@ class Plant(Model):
 
     Attributes:
         w_max: rotor speed limit [rad/s]; ``inf`` (default, the paper) means no limit.
-        tau_motor: first-order motor time constant [s]; 0 (default) means no lag.
+        tau_motor: first-order motor time constant [s] (of a rising speed, and of a falling
+            one unless ``tau_fall`` says otherwise); 0 (default) means no lag.
+        tau_fall: time constant of a falling rotor speed [s] (a motor brakes slower or
+            faster than it spins up); -1 (default): the same as ``tau_motor``.
+        eta1..eta4: thrust efficiency of each rotor, in (0, 1] (manufacturing spread, a worn
+            propeller): rotor i makes eta_i b w_i^2 of thrust and eta_i d w_i^2 of drag
+            torque. 1 (default) is the nominal rotor. The mixer does not know them.
     """
 
     w_max: Any = math.inf
     tau_motor: Any = 0.0
+    tau_fall: Any = -1.0
+    eta1: Any = 1.0
+    eta2: Any = 1.0
+    eta3: Any = 1.0
+    eta4: Any = 1.0
 
 
 @_pytree
@@ -218,6 +233,135 @@ class Disturbance:
 
 @_pytree
 @dataclass(frozen=True)
+class Vec3:
+    """A world-frame vector: x, y, z components (z up)."""
+
+    x: Any = 0.0
+    y: Any = 0.0
+    z: Any = 0.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class Turbulence:
+    """Dryden turbulence, MIL-F-8785C low-altitude form (:mod:`jaxquad.environment.dryden`).
+
+    Attributes:
+        w20: wind speed at 20 ft (6.1 m) [m/s], which sets the intensities (sigma_w = 0.1 w20,
+            sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4, h in ft); 0 (default) is
+            no turbulence.
+        altitude: the altitude the length scales and intensities are taken at [m], in
+            [3.048, 304.8] (10 to 1000 ft, where the low-altitude form holds).
+        v_min: the least speed [m/s] at which the frozen field is carried past the vehicle
+            (Taylor's hypothesis with V = max(|wind.mean|, v_min): a hovering vehicle sees the
+            field blown past it by the mean wind).
+    """
+
+    w20: Any = 0.0
+    altitude: Any = 10.0
+    v_min: Any = 1.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class Gust:
+    """A discrete 1-cosine gust on one world axis: amp/2 (1 - cos(2 pi (t - start) /
+    duration)) for start <= t <= start + duration, zero otherwise (peak ``amp`` [m/s] at
+    mid-duration). ``start`` [s], ``duration`` [s] > 0."""
+
+    start: Any = 0.0
+    duration: Any = 1.0
+    amp: Any = 0.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class Gusts:
+    """One :class:`Gust` per world axis."""
+
+    x: Gust = field(default_factory=Gust)
+    y: Gust = field(default_factory=Gust)
+    z: Gust = field(default_factory=Gust)
+
+
+@_pytree
+@dataclass(frozen=True)
+class Wind:
+    """The air's velocity [m/s] in the world frame: mean + Dryden turbulence + gusts
+    (:mod:`jaxquad.environment.wind`). Translational drag acts on the airspeed (v - v_wind).
+    Still air by default."""
+
+    mean: Vec3 = field(default_factory=Vec3)
+    turbulence: Turbulence = field(default_factory=Turbulence)
+    gust: Gusts = field(default_factory=Gusts)
+
+
+@_pytree
+@dataclass(frozen=True)
+class SensorChannel:
+    """How one channel's output y and its rate dy are measured (:mod:`jaxquad.sensing.realistic`).
+
+    Units: those of the channel (z: m and m/s; angles: rad and rad/s).
+
+    Attributes:
+        latency: transport delay in whole control samples, in [0, Settings.latency_buffer].
+        period: the sensor's sample period in whole control samples (>= 1): a new reading
+            every ``period`` samples, held in between.
+        bias, rate_bias: constant offsets of y and dy.
+        quant, rate_quant: quantisation steps of y and dy (0: none).
+        tau_diff: time constant [s] of the filtered-difference differentiator that estimates
+            dy from the measured y when ``Settings.rates = "differentiator"``.
+    Gaussian noise is ``noise.<state>`` (added before quantisation).
+    """
+
+    latency: Any = 0.0
+    period: Any = 1.0
+    bias: Any = 0.0
+    rate_bias: Any = 0.0
+    quant: Any = 0.0
+    rate_quant: Any = 0.0
+    tau_diff: Any = 0.01
+
+
+@_pytree
+@dataclass(frozen=True)
+class Sensors:
+    """One :class:`SensorChannel` per controlled channel z, phi, theta, psi."""
+
+    z: SensorChannel = field(default_factory=SensorChannel)
+    phi: SensorChannel = field(default_factory=SensorChannel)
+    theta: SensorChannel = field(default_factory=SensorChannel)
+    psi: SensorChannel = field(default_factory=SensorChannel)
+
+
+@_pytree
+@dataclass(frozen=True)
+class RotorFault:
+    """A rotor fault: from time ``t`` [s] on, rotor ``rotor`` (1..4) makes ``fraction`` (in
+    [0, 1]; 0: no thrust at all) of its thrust and drag torque. ``fraction = 1`` (default):
+    no fault."""
+
+    rotor: Any = 1.0
+    t: Any = 0.0
+    fraction: Any = 1.0
+
+
+@_pytree
+@dataclass(frozen=True)
+class Payload:
+    """A payload picked up (positive) or dropped (negative) at time ``t`` [s]: the true mass
+    changes by ``m`` [kg] and the inertias by ``Ixx``, ``Iyy``, ``Izz`` [kg m^2]. The model
+    (the controller) does not know. Zero (default): no change."""
+
+    t: Any = 0.0
+    m: Any = 0.0
+    Ixx: Any = 0.0
+    Iyy: Any = 0.0
+    Izz: Any = 0.0
+
+
+@_pytree
+@dataclass(frozen=True)
 class Params:
     """Everything a rollout needs that may vary between variants (see module docstring)."""
 
@@ -229,6 +373,10 @@ class Params:
     disturbance: Disturbance = field(default_factory=Disturbance)
     noise: State = field(default_factory=State)
     outer: OuterGains = field(default_factory=OuterGains)
+    wind: Wind = field(default_factory=Wind)
+    sensor: Sensors = field(default_factory=Sensors)
+    fault: RotorFault = field(default_factory=RotorFault)
+    payload: Payload = field(default_factory=Payload)
     eps: Any = 0.05
 
 
@@ -245,6 +393,45 @@ def uses_disturbance(params: Params) -> bool:
 def uses_noise(params: Params) -> bool:
     """True when any measurement-noise standard deviation is non-zero (concrete values)."""
     return any(np.any(np.asarray(v) != 0) for v in params.noise)
+
+
+def _differs(tree, default) -> bool:
+    """True when any leaf of ``tree`` differs from the same leaf of ``default`` (concrete)."""
+    return any(
+        np.any(np.asarray(a) != np.asarray(b))
+        for a, b in zip(jax.tree.leaves(tree), jax.tree.leaves(default))
+    )
+
+
+def uses_wind(params: Params) -> bool:
+    """True when the air moves: a mean wind, turbulence or a gust amplitude (concrete)."""
+    w = params.wind
+    moving = (w.mean, w.turbulence.w20, w.gust.x.amp, w.gust.y.amp, w.gust.z.amp)
+    return any(np.any(np.asarray(v) != 0) for v in jax.tree.leaves(moving))
+
+
+def uses_sensing(params: Params) -> bool:
+    """True when any ``sensor.*`` leaf differs from the ideal sensor (concrete values)."""
+    return _differs(params.sensor, Sensors())
+
+
+def max_latency(params: Params) -> int:
+    """The largest ``sensor.<ch>.latency`` of any channel and variant [control samples]."""
+    return int(max(np.max(np.asarray(c.latency)) for c in params.sensor.__dict__.values()))
+
+
+def uses_actuation(params: Params) -> bool:
+    """True when a rotor is not nominal: an efficiency below 1, a fault, or a fall time
+    constant of its own (concrete values)."""
+    p = params.plant
+    effs = (p.eta1, p.eta2, p.eta3, p.eta4, params.fault.fraction)
+    return any(np.any(np.asarray(v) != 1) for v in effs) or np.any(np.asarray(p.tau_fall) != -1)
+
+
+def uses_payload(params: Params) -> bool:
+    """True when the payload changes the mass or an inertia (concrete values)."""
+    q = params.payload
+    return any(np.any(np.asarray(v) != 0) for v in (q.m, q.Ixx, q.Iyy, q.Izz))
 
 
 # ----------------------------------------------------------------------------- ranges
@@ -282,6 +469,56 @@ _RANGES: dict[str, tuple[Callable, str, bool]] = {
 #: Ranges that depend on the group, not only on the last name (noise std is not a state).
 _GROUP_RANGES = {"noise": (_non_negative, ">= 0", False)}
 
+
+def _whole(v):
+    return v == np.round(v)
+
+
+def _finite(v):
+    return np.ones_like(v, bool)
+
+
+#: Ranges of leaves whose last name means something else elsewhere (``payload.m`` is a
+#: change of mass, ``wind.mean.z`` a speed). Checks against the horizon (a fault time in
+#: [0, T], a latency shorter than the run) are in :func:`jaxquad.sim.features.check_horizon`.
+_PATH_RANGES: dict[str, tuple[Callable, str, bool]] = {
+    **{f"plant.eta{i}": (lambda v: (v > 0) & (v <= 1), "in (0, 1]", False) for i in range(1, 5)},
+    "plant.tau_fall": (lambda v: (v >= 0) | (v == -1), ">= 0, or -1 (= tau_motor)", False),
+    **{f"wind.mean.{a}": (_finite, "finite", False) for a in "xyz"},
+    "wind.turbulence.w20": (_non_negative, ">= 0", False),
+    "wind.turbulence.altitude": (
+        lambda v: (v >= 3.048) & (v <= 304.8),
+        "in [3.048, 304.8] (10 to 1000 ft, the low-altitude form)",
+        False,
+    ),
+    "wind.turbulence.v_min": (_positive, "> 0", False),
+    **{f"wind.gust.{a}.start": (_non_negative, ">= 0", False) for a in "xyz"},
+    **{f"wind.gust.{a}.duration": (_positive, "> 0", False) for a in "xyz"},
+    **{f"wind.gust.{a}.amp": (_finite, "finite", False) for a in "xyz"},
+    **{
+        f"sensor.{ch}.{name}": rng
+        for ch in CHANNELS
+        for name, rng in {
+            "latency": (lambda v: (v >= 0) & _whole(v), "a whole number of samples >= 0", False),
+            "period": (lambda v: (v >= 1) & _whole(v), "a whole number of samples >= 1", False),
+            "bias": (_finite, "finite", False),
+            "rate_bias": (_finite, "finite", False),
+            "quant": (_non_negative, ">= 0 (0: none)", False),
+            "rate_quant": (_non_negative, ">= 0 (0: none)", False),
+            "tau_diff": (_positive, "> 0", False),
+        }.items()
+    },
+    "fault.rotor": (
+        lambda v: (v >= 1) & (v <= 4) & _whole(v),
+        "one of 1, 2, 3, 4",
+        False,
+    ),
+    "fault.t": (_non_negative, ">= 0", False),
+    "fault.fraction": (lambda v: (v >= 0) & (v <= 1), "in [0, 1]", False),
+    "payload.t": (_non_negative, ">= 0", False),
+    **{f"payload.{k}": (_finite, "finite", False) for k in ("m", "Ixx", "Iyy", "Izz")},
+}
+
 _ALIASES = {"lambda": "lam"}
 #: The names users write for fields whose Python name differs (``lambda`` is a keyword).
 _PUBLIC = {v: k for k, v in _ALIASES.items()}
@@ -306,8 +543,10 @@ def _key_name(k) -> str:
 
 def _range_of(name: str):
     """(predicate, text, inf allowed) of the leaf at the canonical dotted key ``name``."""
-    return _GROUP_RANGES.get(name.split(".", 1)[0]) or _RANGES.get(
-        name.rsplit(".", 1)[-1], (lambda v: np.ones_like(v, bool), "finite", False)
+    return (
+        _PATH_RANGES.get(name)
+        or _GROUP_RANGES.get(name.split(".", 1)[0])
+        or _RANGES.get(name.rsplit(".", 1)[-1], (_finite, "finite", False))
     )
 
 

@@ -17,9 +17,10 @@ import numpy as np
 from jaxquad._xla import compiler
 from jaxquad._xla.precision import float64, to_host
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, uses_disturbance, uses_noise, validate, with_values
+from jaxquad.physics.params import Params, validate, with_values
 from jaxquad.sim.closed_loop import rollout
 from jaxquad.sim.failure import Reason
+from jaxquad.sim.features import check_horizon, with_features
 from jaxquad.sim.result import Result
 from jaxquad.sim.settings import Settings
 
@@ -28,17 +29,6 @@ def cast(tree, settings: Settings):
     """Cast every leaf to the run's float dtype."""
     dtype = jnp.float64 if settings.x64 else jnp.float32
     return jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
-
-
-def with_features(params: Params, settings: Settings) -> Settings:
-    """Turn on the static disturbance/noise paths when the (concrete) parameters use them."""
-    import dataclasses
-
-    if uses_disturbance(params) and not settings.disturbance:
-        settings = dataclasses.replace(settings, disturbance=True)
-    if uses_noise(params) and not settings.noise:
-        settings = dataclasses.replace(settings, noise=True)
-    return settings
 
 
 def check_seed(seed) -> None:
@@ -84,6 +74,7 @@ def simulate(
     check_seed(seed)
     validate(params, np.float64 if settings.x64 else np.float32)
     check_trajectory_memory(1, settings)
+    check_horizon(params, settings)
     settings = with_features(params, settings)
     with float64(settings.x64):
         params, key = cast(params, settings), variant_keys(seed, [0])[0]
@@ -213,6 +204,7 @@ def simulate_batch(
     settings = Settings() if settings is None else settings
     check_seed(seed)
     full, n = _checked_overrides(overrides, params, np.float64 if settings.x64 else np.float32)
+    check_horizon(full, settings)
     settings = with_features(full, settings)
     # on the host: padding and chunking are numpy indexing (device gathers of each leaf
     # cost ~0.3 s of dispatch and compilation on a first call)

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 
 from jaxquad._xla.fusion import once
 from jaxquad.control.base import Observation, Surrogate
-from jaxquad.physics.mixer import motor_lag, realised_input, rpm
+from jaxquad.physics.mixer import rpm
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, channel_outputs
 from jaxquad.sim import indices as ix
@@ -45,7 +45,16 @@ from jaxquad.sim.failure import Reason
 from jaxquad.sim.loop import Carry, Loop, freeze, init_carry, make_loop
 from jaxquad.sim.result import Result, Trajectory
 from jaxquad.sim.settings import Settings
-from jaxquad.sim.stages import Interval, check_failure, mix, plant_step, sense, wrench_function
+from jaxquad.sim.stages import (
+    Interval,
+    actuate,
+    check_failure,
+    mix,
+    plant_params,
+    plant_step,
+    sense,
+    wrench_function,
+)
 from jaxquad.stability import a_posteriori as stability
 
 
@@ -131,8 +140,15 @@ def control_sample(carry: Carry, k, params: Params, loop: Loop, record: bool, ke
     out = step(0, carry) if cfg.substeps == 1 else jax.lax.fori_loop(0, cfg.substeps, step, carry)
     out, advance = _advance(out, carry, sampled, ctrl, sensor_state, interval, k, params, loop, key)
     if cfg.stability or record:  # the input of the interval's first plant step
-        rotors0 = motor_lag(carry.rotors, interval.w_cmd, params.plant.tau_motor, interval.dt)
-        inp0 = realised_input(rotors0, params.plant)
+        rotors0, inp0 = actuate(
+            loop,
+            carry.rotors,
+            interval.w_cmd,
+            interval.t0,
+            plant_params(loop, interval.t0, params),
+            interval.dt,
+            once=lambda v: v,  # read once: by the record or the (3.4) update
+        )
     if cfg.stability:
         out = _stability_update(out, carry, interval.t0, sampled, inp0, advance, params, loop)
     if not record:
@@ -168,8 +184,8 @@ def run_loop(params: Params, loop: Loop, key=None) -> Result:
     """:func:`rollout` for a loop given part by part (:class:`~jaxquad.sim.loop.Loop`): how
     a controller, sensor or environment that is not registered runs, unchanged loop."""
     cfg = loop.settings
-    if cfg.noise and key is None:
-        raise ValueError("settings.noise needs a PRNG key")
+    if (cfg.noise or cfg.wind) and key is None:
+        raise ValueError("settings.noise and settings.wind need a PRNG key")
     if cfg.x64 and not jax.config.jax_enable_x64:
         raise ValueError(
             "settings.x64 needs float64 enabled: call rollout inside `with jaxquad.float64():` "

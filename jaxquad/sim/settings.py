@@ -17,6 +17,7 @@ from jaxquad.errors import ConfigError
 from jaxquad.references.registry import POSITION_REFERENCES, REFERENCES
 
 LAWS = tuple(LAW_ALIASES)
+RATES = ("measured", "differentiator")
 AERO_MOMENTS = ("signed", "paper")
 
 
@@ -64,6 +65,19 @@ class Settings:
         noise: add Gaussian measurement noise (``Params.noise``) to the state the controller
             sees. Both are static so that the default loop pays nothing for them;
             :func:`~jaxquad.sim.batch.simulate` turns them on when the parameters need them.
+        wind: the wind environment (``Params.wind``: mean, Dryden turbulence, gusts; drag
+            on the airspeed). sensing: the realistic sensor (``Params.sensor``: latency,
+            sample period, bias, quantisation; with ``noise`` its Gaussian noise).
+        latency_buffer: measurements the sensor's delay line holds [control samples]: the
+            largest ``sensor.<ch>.latency`` a run may use (static: it sets the carry's size).
+        rates: ``"measured"`` (default) or ``"differentiator"``: the channel rates the
+            controller sees are estimated from the measured outputs by a filtered difference
+            (``sensor.<ch>.tau_diff``) instead of measured (needs ``sensing``).
+        actuation: per-rotor efficiency (``plant.eta1..4``), the rotor fault (``Params.fault``)
+            and a separate fall time constant (``plant.tau_fall``). payload: the mass and
+            inertia step (``Params.payload``). Like ``disturbance`` and ``noise`` these four
+            are static, off by default, and turned on by :func:`~jaxquad.sim.batch.simulate`
+            when the parameters use them (:func:`jaxquad.sim.features.with_features`).
         stability: accumulate the a-posteriori bounds of condition (3.4) in the carry
             (:mod:`jaxquad.stability.a_posteriori`); ``stability_q`` is the q used when U_M is infinite.
         guard_nonfinite: a plant step that would make the state or an index sum non-finite
@@ -97,6 +111,12 @@ class Settings:
     start: str = "trajectory"
     max_position_error: float = 100.0
     guard_nonfinite: bool = False
+    wind: bool = False
+    sensing: bool = False
+    latency_buffer: int = 0
+    rates: str = "measured"
+    actuation: bool = False
+    payload: bool = False
 
     def __post_init__(self):
         if self.dt_ctrl is None:
@@ -160,7 +180,7 @@ class Settings:
             v = getattr(self, name)
             if not isinstance(v, str):
                 raise ConfigError(f"settings.{name}", f"value {v!r} is not a string")
-        for name in ("record_every", "unroll", "checkpoint_every"):
+        for name in ("record_every", "unroll", "checkpoint_every", "latency_buffer"):
             v = getattr(self, name)
             if not isinstance(v, numbers.Integral) or isinstance(v, (bool, np.bool_)):
                 raise ConfigError(f"settings.{name}", f"value {v!r} is not an integer")
@@ -206,6 +226,7 @@ class Settings:
             ("aero_moment", AERO_MOMENTS),
             ("yaw", ("constant", "path")),
             ("start", ("trajectory", "rest")),
+            ("rates", RATES),
         ):
             if getattr(self, name) not in allowed:
                 raise ConfigError(
@@ -226,6 +247,16 @@ class Settings:
             )
 
     def _check_counts(self) -> None:
+        if not 0 <= self.latency_buffer < self.n_ctrl:
+            raise ConfigError(
+                "settings.latency_buffer",
+                f"value {self.latency_buffer!r} is out of range; allowed: 0 <= latency_buffer "
+                f"< the {self.n_ctrl} control samples of the run",
+            )
+        if self.rates == "differentiator" and not self.sensing:
+            raise ConfigError(
+                "settings.rates", 'value "differentiator" needs settings.sensing = true'
+            )
         for name in ("record_every", "unroll"):
             v = getattr(self, name)
             if v < (0 if name == "record_every" else 1):
@@ -262,8 +293,19 @@ class Settings:
 
 #: Fields that are numbers (int or float, never bool), flags (bool) and names (str).
 _NUMBERS = ("T", "dt", "dt_ctrl", "max_distance", "stability_q", "max_position_error")
-_FLAGS = ("x64", "truncate_gradient", "disturbance", "noise", "stability", "guard_nonfinite")
-_CHOICES = ("controller", "reference", "aero_moment", "yaw", "start")
+_FLAGS = (
+    "x64",
+    "truncate_gradient",
+    "disturbance",
+    "noise",
+    "stability",
+    "guard_nonfinite",
+    "wind",
+    "sensing",
+    "actuation",
+    "payload",
+)
+_CHOICES = ("controller", "reference", "aero_moment", "yaw", "start", "rates")
 #: Largest time [s] (horizon, step) or distance [m] a setting may take: far inside float32.
 MAX_TIME = 1e9
 #: Most plant steps (T/dt) one run may take: 1e8 steps of one vehicle take minutes, and the

@@ -16,11 +16,14 @@ numbers into NaN.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
 from jaxquad._xla.fusion import once
+from jaxquad.physics import actuation
+from jaxquad.physics.actuation import plant_at
 from jaxquad.physics.dynamics import rk4_step, vector_field
 from jaxquad.physics.mixer import motor_lag, realised_input, rotor_commands
 from jaxquad.physics.params import Params
@@ -55,14 +58,30 @@ def mix(u_cmd: Channels, params: Params) -> Rotors:
     return Rotors(*(once(v) for v in rotor_commands(u_cmd, params.model, params.plant.w_max)))
 
 
-def actuate(rotors: Rotors, w_cmd: Rotors, params: Params, dt):
+def plant_params(loop: Loop, t, params: Params) -> Params:
+    """The parameters the plant sees at time t: with ``Settings.payload``, the true mass
+    and inertias after the payload step (the model keeps the nominal ones)."""
+    if not loop.settings.payload:
+        return params
+    return dataclasses.replace(params, plant=plant_at(t, params.plant, params.payload))
+
+
+def actuate(loop: Loop, rotors: Rotors, w_cmd: Rotors, t, params: Params, dt, once=once):
     """The rotors after one plant step of first-order lag towards their commands, and the
-    thrust, torques and residual speed they apply (:class:`Input`)."""
-    rotors = motor_lag(rotors, w_cmd, params.plant.tau_motor, dt)
+    thrust, torques and residual speed they apply (:class:`Input`) at time t [s]. With
+    ``Settings.actuation``: separate rise and fall time constants, and the rotors'
+    efficiencies and fault (:mod:`jaxquad.physics.actuation`). ``once``: how the input's
+    leaves are materialised (the identity where only one consumer reads them)."""
+    p = params.plant
+    if loop.settings.actuation:
+        rotors = actuation.motor_lag(rotors, w_cmd, p.tau_motor, p.tau_fall, dt)
+        efficiency = actuation.efficiencies(t, p, params.fault)
+    else:
+        rotors, efficiency = motor_lag(rotors, w_cmd, p.tau_motor, dt), None
     # once: every RK4 stage reads these; XLA would otherwise recompute the rotor chain (safe
     # square root, clip, lag, squares) inside each of the stages' fusions
     # (benchmarks/README.md, item 1)
-    inp = Input(*(once(v) for v in realised_input(rotors, params.plant)))
+    inp = Input(*(once(v) for v in realised_input(rotors, p, efficiency)))
     return rotors, inp
 
 
@@ -131,7 +150,8 @@ def plant_step(j, c: Carry, interval: Interval, params: Params, loop: Loop) -> C
     # computed here would be recomputed inside each of the ~60 outputs' fusions.
     alive = ~c.status.diverged
     step_ref = loop.references.at_step(t, c.s, params)
-    rotors, inp = actuate(c.rotors, interval.w_cmd, params, dt)
+    params = plant_params(loop, t, params)
+    rotors, inp = actuate(loop, c.rotors, interval.w_cmd, t, params, dt)
     if cfg.substeps == 1:
         rj = interval.r
     else:

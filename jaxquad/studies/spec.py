@@ -68,6 +68,7 @@ from jaxquad.control.registry import check_gain_keys
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, gains_from_mapping, validate, with_values
 from jaxquad.references.registry import check_reference_keys
+from jaxquad.sim.features import check_horizon, features_for_keys, with_features
 from jaxquad.sim.settings import Settings
 from jaxquad.studies.distributions import Distribution, parse_distribution
 from jaxquad.studies.report_options import ReportOptions, parse_report
@@ -101,7 +102,11 @@ SETTINGS_KEYS = (
     "truncate_gradient",
     "stability",
     "stability_q",
+    "rates",
+    "latency_buffer",
 )
+#: Leaves that take whole numbers only: a grid axis or [fixed], never a Monte Carlo field.
+WHOLE_NUMBER_KEYS = ("latency", "period", "rotor")
 TOP_KEYS = {
     "name",
     "description",
@@ -208,6 +213,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
             path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]"
         )
     _check_keys_read(fixed, grid, mc, settings, path)
+    settings = _with_realism(settings, base, fixed, grid, mc, path)
     seed, chunk = _parse_seed_and_chunk(raw, path)
     report = parse_report(
         section(raw, "report", path), list(grid) + [d.key for d in mc], path, settings.stability
@@ -356,6 +362,37 @@ def _parse_montecarlo(
             f"value {samples} must be a power of 2 with sensitivity = true",
         )
     return mc, samples, sampler, sensitivity
+
+
+def _with_realism(
+    settings: Settings, base: Params, fixed: dict, grid: dict, mc: list, path: str
+) -> Settings:
+    """The settings with every optional part of the loop on that the study's keys touch
+    (wind, sensing, faults, payload, ...: one compiled loop for every chunk), the delay line
+    as long as the largest latency of any value, and the horizon checks of
+    :func:`jaxquad.sim.features.check_horizon` made on the fixed and grid values now."""
+    for d in mc:
+        if d.key.rsplit(".", 1)[-1] in WHOLE_NUMBER_KEYS:
+            raise spec_error(
+                path,
+                f"[montecarlo.fields] {public_key(d.key)}",
+                "takes whole numbers only; allowed: a [grid] axis or a [fixed] value",
+            )
+    keys = list(fixed) + list(grid) + [d.key for d in mc]
+    latencies = [fixed[k] for k in fixed if k.endswith(".latency")]
+    latencies += [max(v) for k, v in grid.items() if k.endswith(".latency")]
+    settings = with_features(base, settings)
+    settings = features_for_keys(keys, settings, int(max(latencies, default=0)))
+    for key, values in [(None, None), *grid.items()]:
+        if key is not None and key.startswith("settings."):
+            continue
+        try:
+            check = base if key is None else with_values(base, {key: np.asarray(values)})
+            check_horizon(check, settings)
+        except ConfigError as exc:
+            where = "[fixed]" if key is None else "[grid]"
+            raise spec_error(path, f"{where} {public_key(exc.field)}", reason(exc)) from None
+    return settings
 
 
 def _check_keys_read(fixed: dict, grid: dict, mc: list, settings: Settings, path: str) -> None:

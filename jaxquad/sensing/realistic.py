@@ -1,0 +1,143 @@
+"""A realistic sensor for the four controlled channels (``Params.sensor``, ``Settings.sensing``).
+
+For each channel's output y (z, phi, theta, psi) and its rate dy, at control sample k:
+
+1. reading: r = Q(y + bias + noise), Q the quantiser of step ``quant`` (none at 0), the
+   noise ``noise.<state>`` (Gaussian, when ``Settings.noise``; the draws of
+   :class:`~jaxquad.sensing.noise.GaussianNoise`); the same for dy with ``rate_bias``,
+   ``rate_quant``;
+2. sample and hold: a new reading every ``period`` control samples (k = 0, period, ...),
+   the last one held in between;
+3. latency: the controller sees the held reading of ``latency`` samples ago (a delay line
+   of ``Settings.latency_buffer`` readings in the carry). Before the first delayed reading
+   arrives it sees the first one, as if the sensor had read the initial state before t = 0;
+4. rates: measured (as above), or, with ``Settings.rates = "differentiator"``, estimated from
+   the delayed output by a filtered difference s/(tau_diff s + 1), discretised by backward
+   Euler: d_k = (tau d_{k-1} + y_k - y_{k-1}) / (tau + dt), d_0 = 0.
+
+The horizontal position and velocity (x, y, dx, dy), which only position references read,
+get the Gaussian noise only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad.physics.state import CHANNEL_OUTPUT, CHANNELS, STATE_FIELDS, Channels, State
+
+
+class Reading(NamedTuple):
+    """A channel's measured output y and rate dy."""
+
+    y: Any
+    dy: Any
+
+
+class SensorState(NamedTuple):
+    """The sensor's carry.
+
+    Attributes:
+        held: the last reading of each channel (sample and hold), :class:`Channels` of
+            :class:`Reading`.
+        line: the delay line, ``Settings.latency_buffer`` entries like ``held``; entry j is
+            the held reading of j + 1 samples ago.
+        diff: the differentiator's previous output y and estimate, per channel (``()``
+            when the rates are measured).
+    """
+
+    held: Channels
+    line: tuple
+    diff: Any
+
+
+def quantise(v, step):
+    """v rounded to a multiple of ``step`` (``step = 0``: v unchanged)."""
+    on = step > 0
+    q = jnp.where(on, step, 1.0)
+    return jnp.where(on, q * jnp.round(v / q), v)
+
+
+def delayed(now, line: tuple, n):
+    """The entry of ``[now, *line]`` at position n (a traced whole number; 0: now)."""
+    out = now
+    for j, past in enumerate(line, start=1):
+        out = jax.tree.map(lambda a, b, j=j: jnp.where(n == j, a, b), past, out)
+    return out
+
+
+def _noisy(s: State, k, params, key, noise: bool) -> State:
+    if not noise:
+        return s
+    z = jax.random.normal(jax.random.fold_in(key, k), (len(s),), s.x.dtype)
+    return State(*(si + std * z[i] for i, (si, std) in enumerate(zip(s, params.noise))))
+
+
+@dataclass(frozen=True)
+class RealisticSensor:
+    """Latency, sample and hold, bias, quantisation, noise and optionally differentiated
+    rates (see the module docstring). Static: ``latency_buffer`` (the delay line's length),
+    ``noise``, ``differentiator`` and ``dt_ctrl`` [s]."""
+
+    latency_buffer: int
+    noise: bool
+    differentiator: bool
+    dt_ctrl: float
+
+    def init(self, params, dtype) -> SensorState:
+        zero = jnp.zeros((), dtype)
+        reading = Channels(*([Reading(zero, zero)] * 4))
+        return SensorState(
+            held=reading,
+            line=(reading,) * self.latency_buffer,
+            diff=reading if self.differentiator else (),
+        )
+
+    def measure(self, state: SensorState, s: State, k, params, key):
+        noisy = _noisy(s, k, params, key, self.noise)
+        dtype = s.x.dtype
+        kf = k.astype(dtype)
+        held, seen = [], []
+        for ch in CHANNELS:
+            cfg = getattr(params.sensor, ch)
+            y_name, dy_name = getattr(CHANNEL_OUTPUT, ch)
+            reading = Reading(
+                quantise(getattr(noisy, y_name) + cfg.bias, cfg.quant),
+                quantise(getattr(noisy, dy_name) + cfg.rate_bias, cfg.rate_quant),
+            )
+            fresh = jnp.mod(kf, cfg.period) == 0
+            hold = jax.tree.map(
+                lambda new, old, fresh=fresh: jnp.where(fresh, new, old),
+                reading,
+                getattr(state.held, ch),
+            )
+            held.append(hold)
+            past = tuple(getattr(entry, ch) for entry in state.line)
+            seen.append(delayed(hold, past, jnp.minimum(cfg.latency, kf)))
+        held = Channels(*held)
+        line = (held, *state.line[:-1]) if self.latency_buffer else ()
+        seen, diff = self._rates(Channels(*seen), state.diff, k, params)
+        values = dict(zip(STATE_FIELDS, noisy))
+        for ch in CHANNELS:
+            y_name, dy_name = getattr(CHANNEL_OUTPUT, ch)
+            values[y_name], values[dy_name] = getattr(seen, ch)
+        return State(**values), SensorState(held, line, diff)
+
+    def _rates(self, seen: Channels, diff, k, params):
+        """The seen readings with their rates replaced by the differentiator's estimate (when
+        on), and the differentiator's next state."""
+        if not self.differentiator:
+            return seen, diff
+        first = k == 0
+        out = []
+        for ch in CHANNELS:
+            tau = getattr(params.sensor, ch).tau_diff
+            now, prev = getattr(seen, ch), getattr(diff, ch)
+            step = jnp.where(first, 0.0, now.y - prev.y)
+            rate = (tau * jnp.where(first, 0.0, prev.dy) + step) / (tau + self.dt_ctrl)
+            out.append(Reading(now.y, rate))
+        out = Channels(*out)
+        return out, out

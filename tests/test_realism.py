@@ -1,0 +1,314 @@
+"""Wind, sensing, actuation and payload (issue 19) against independent facts: the Dryden
+spectra and intensities, exact sample delays, closed-form drift in a steady wind, the
+three-rotor forces of a dead rotor, the hover thrust of a heavier vehicle."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import signal
+
+from jaxquad.environment import dryden
+from jaxquad.errors import ConfigError
+from jaxquad.physics import actuation
+from jaxquad.physics.mixer import realised_input
+from jaxquad.physics.params import Params, Plant, RotorFault, Turbulence, Vec3, with_values
+from jaxquad.physics.state import Rotors, State
+from jaxquad.sensing.realistic import RealisticSensor
+from jaxquad.sim.batch import simulate, simulate_batch
+from jaxquad.sim.settings import Settings
+
+HOVER = Settings(T=1.0, reference="hover", x64=True)
+
+
+# ----------------------------------------------------------------------------- turbulence
+def _turbulence(altitude, w20, V, h, n_steps, n_var, seed=0):
+    """(n_var, n_steps) samples of u, v, w [m/s] from the shaping filters, mean wind V
+    along x (so u is x, v is y, w is z)."""
+    f = dryden.make_filter(
+        Turbulence(w20=w20, altitude=altitude, v_min=1.0), Vec3(V, 0.0, 0.0), jnp.float64(h)
+    )
+    keys = jax.random.split(jax.random.PRNGKey(seed), n_var)
+
+    def one(key):
+        g0 = dryden.stationary_state(f, jax.random.normal(jax.random.fold_in(key, 2**31), (5,)))
+
+        def step(g, k):
+            g = dryden.advance(g, f, jax.random.normal(jax.random.fold_in(key, k), (5,)))
+            return g, dryden.velocity(g, f)
+
+        return jax.lax.scan(step, g0, jnp.arange(n_steps))[1]
+
+    return [np.asarray(a) for a in jax.jit(jax.vmap(one))(keys)]
+
+
+def test_turbulence_spectra_and_variances_match_the_dryden_model():
+    altitude, w20, V, h = 10.0, 8.0, 10.0, 0.01
+    u, v, w = _turbulence(altitude, w20, V, h, n_steps=8192, n_var=256)
+    L_u, L_v, L_w, s_u, s_v, s_w = (float(x) for x in dryden.scales(altitude, w20))
+    # the low-altitude form, by hand: h = 32.8 ft, L_u = h / (0.177 + 0.000823 h)^1.2
+    h_ft = altitude / 0.3048
+    assert L_w == pytest.approx(altitude)
+    assert L_u == pytest.approx(h_ft / (0.177 + 0.000823 * h_ft) ** 1.2 * 0.3048)
+    assert s_w == pytest.approx(0.8) and s_u == pytest.approx(
+        0.8 / (0.177 + 0.000823 * h_ft) ** 0.4
+    )
+    for x, sigma in ((u, s_u), (v, s_v), (w, s_w)):
+        assert np.var(x) == pytest.approx(sigma**2, rel=0.06)
+    # Welch over every variant, against the spectra over one decade, 0.3 to 3 Hz
+    f, p_u = signal.welch(u, fs=1 / h, nperseg=1024, axis=-1)
+    _, p_v = signal.welch(v, fs=1 / h, nperseg=1024, axis=-1)
+    _, p_w = signal.welch(w, fs=1 / h, nperseg=1024, axis=-1)
+    band = (f >= 0.3) & (f <= 3.0)
+    omega = 2 * np.pi * f[band]
+    # the spectra are one-sided per rad/s; Welch's per Hz: times 2 pi
+    expect_u = 2 * np.pi * np.asarray(dryden.psd_longitudinal(omega, s_u, L_u, V))
+    expect_v = 2 * np.pi * np.asarray(dryden.psd_transverse(omega, s_v, L_v, V))
+    expect_w = 2 * np.pi * np.asarray(dryden.psd_transverse(omega, s_w, L_w, V))
+    for got, expect in ((p_u, expect_u), (p_v, expect_v), (p_w, expect_w)):
+        ratio = got.mean(axis=0)[band] / expect
+        assert np.all(np.abs(ratio - 1) < 0.10), ratio
+
+
+def test_the_exact_discretisation_holds_for_coarse_and_fine_sample_times():
+    # the stationary variance is kept whatever h / tau is (an Euler filter would drift)
+    for h in (1e-4, 0.5):
+        u, v, w = _turbulence(50.0, 10.0, 5.0, h, n_steps=512, n_var=512, seed=3)
+        _, _, _, s_u, s_v, s_w = (float(x) for x in dryden.scales(50.0, 10.0))
+        for x, sigma in ((u, s_u), (v, s_v), (w, s_w)):
+            # ensemble variance at the last sample: 512 independent draws
+            assert np.var(x[:, -1]) == pytest.approx(sigma**2, rel=0.2)
+
+
+# ----------------------------------------------------------------------------- wind in the loop
+def test_still_air_with_the_wind_model_on_equals_the_plain_model():
+    params = Params()
+    plain = simulate(params, HOVER)
+    windy = simulate(params, dataclasses.replace(HOVER, wind=True))
+    for a, b in zip(jax.tree.leaves(plain.metrics), jax.tree.leaves(windy.metrics)):
+        assert float(a) == pytest.approx(float(b), rel=1e-12, abs=1e-15)
+    assert np.allclose(np.asarray(plain.final_state), np.asarray(windy.final_state), 0, 1e-14)
+
+
+def test_a_steady_wind_drifts_the_level_vehicle_as_the_closed_form():
+    # The wind enters only m ddx = ... - k1 (dx - W), which is linear in dx, and nothing the
+    # controller sees (z and the angles) depends on x: so the windy run minus the still one
+    # is exactly the response of m d/dt D = -k1 (D - W), D = W (1 - exp(-k1 t / m)).
+    W, T = 3.0, 2.0
+    s = dataclasses.replace(HOVER, T=T, wind=True)
+    windy = simulate(with_values(Params(), {"wind.mean.x": W}), s)
+    still = simulate(Params(), s)
+    for a, b in ((windy.final_state.z, still.final_state.z), (windy.metrics, still.metrics)):
+        assert all(np.array_equal(u, v) for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+    a = Params().plant.k1 / Params().plant.m
+    d_dx = float(windy.final_state.dx - still.final_state.dx)
+    d_x = float(windy.final_state.x - still.final_state.x)
+    assert d_dx == pytest.approx(W * (1 - np.exp(-a * T)), rel=1e-9)
+    assert d_x == pytest.approx(W * (T - (1 - np.exp(-a * T)) / a), rel=1e-9)
+    assert float(windy.final_state.y - still.final_state.y) == 0.0
+
+
+def test_a_one_cosine_gust_is_zero_outside_its_window_and_peaks_at_mid_duration():
+    from jaxquad.environment.wind import gust
+    from jaxquad.physics.params import Gust
+
+    g = Gust(start=1.0, duration=0.4, amp=2.5)
+    t = np.array([0.0, 0.99, 1.0, 1.1, 1.2, 1.4, 1.41, 5.0])
+    got = np.asarray(gust(g, jnp.asarray(t)))
+    expect = np.where((t >= 1.0) & (t <= 1.4), 1.25 * (1 - np.cos(2 * np.pi * (t - 1.0) / 0.4)), 0)
+    assert np.allclose(got, expect, atol=1e-12) and got[4] == pytest.approx(2.5)
+
+
+def test_turbulence_is_reproducible_per_variant_wherever_it_sits_in_the_batch():
+    values = np.array([2.0, 4.0, 6.0, 8.0, 3.0])
+    s = dataclasses.replace(HOVER, T=0.5, x64=False)
+    a = simulate_batch({"wind.turbulence.w20": values}, settings=s, seed=7)
+    order = np.array([3, 0, 4, 1, 2])
+    b = simulate_batch(
+        {"wind.turbulence.w20": values[order]}, settings=s, seed=7, variant_index=order
+    )
+    for leaf_a, leaf_b in zip(jax.tree.leaves(a.final_state), jax.tree.leaves(b.final_state)):
+        assert np.array_equal(np.asarray(leaf_a)[order], np.asarray(leaf_b))
+    assert np.unique(np.asarray(a.final_state.x)).size == len(values)
+
+
+def test_gradients_through_the_wind_match_finite_differences():
+    # the smooth surrogate (SPEC 6): the true law's chattering is not differentiable
+    s = dataclasses.replace(HOVER, T=0.3, wind=True, smooth=True)
+    from jaxquad.sim.closed_loop import rollout
+
+    def f(x):
+        p = with_values(Params(), {"wind.mean.z": x, "wind.turbulence.w20": 4.0})
+        return rollout(jax.tree.map(jnp.float64, p), s, jax.random.PRNGKey(1)).metrics.z.ISE
+
+    g = float(jax.jit(jax.grad(f))(1.0))
+    step = 1e-5
+    fd = (float(f(1.0 + step)) - float(f(1.0 - step))) / (2 * step)
+    assert np.isfinite(g) and g == pytest.approx(fd, rel=1e-5)
+
+
+# ----------------------------------------------------------------------------- sensing
+def _state(**values) -> State:
+    """A float64 state, zero but for ``values``."""
+    return State(*([jnp.float64(0.0)] * 12))._replace(
+        **{k: jnp.float64(v) for k, v in values.items()}
+    )
+
+
+def _sensor_outputs(latency, period, n_steps=20, k_step=7, buffer=4):
+    sensor = RealisticSensor(latency_buffer=buffer, noise=False, differentiator=False, dt_ctrl=1e-3)
+    params = with_values(Params(), {"sensor.phi.latency": latency, "sensor.phi.period": period})
+    params = jax.tree.map(jnp.float64, params)
+    state = sensor.init(params, jnp.float64)
+    seen = []
+    for k in range(n_steps):
+        s = _state(phi=1.0 if k >= k_step else 0.0, z=k)
+        out, state = sensor.measure(state, s, jnp.int32(k), params, None)
+        seen.append((float(out.phi), float(out.z)))
+    return np.array(seen)
+
+
+@pytest.mark.parametrize("latency", [0, 1, 3, 4])
+def test_a_latency_of_n_samples_delays_the_measured_step_by_exactly_n(latency):
+    out = _sensor_outputs(latency, 1)
+    assert int(np.argmax(out[:, 0] > 0.5)) == 7 + latency
+    assert np.array_equal(out[:, 1], np.arange(20))  # the other channels are not delayed
+
+
+def test_a_slow_sensor_holds_each_reading_for_its_period():
+    out = _sensor_outputs(0, 3)
+    # readings at k = 0, 3, 6, 9, ...: the step at k = 7 is read at k = 9
+    assert int(np.argmax(out[:, 0] > 0.5)) == 9
+
+
+def test_latency_delays_the_controllers_response_by_exactly_n_samples():
+    """In the closed loop: a payload step at t_p changes the inputs first at the sample the
+    controller sees its effect; with latency n that sample is n later (the inputs of the
+    runs with and without the payload are identical before, bit for bit)."""
+    T = 0.2
+    first = {}
+    for n in (0, 3):
+        s = Settings(T=T, reference="hover", x64=True, record_every=1, latency_buffer=4)
+        # start in hover at the set-point: no climb whose thrust would clip at zero
+        base = {f"sensor.{ch}.latency": float(n) for ch in ("z", "phi", "theta", "psi")}
+        base["init.z"] = 1.0
+        with_payload = {**base, "payload.m": 0.1, "payload.t": 0.05}
+        u_a = simulate(with_values(Params(), base), dataclasses.replace(s, payload=True))
+        u_b = simulate(with_values(Params(), with_payload), s)
+        d = np.asarray(u_b.trajectory.u.z) - np.asarray(u_a.trajectory.u.z)
+        first[n] = int(np.argmax(d != 0))
+        assert np.all(d[: first[n]] == 0) and first[n] > 0
+    assert first[3] - first[0] == 3
+
+
+def test_quantisation_and_bias_are_applied_before_the_controller_sees_the_state():
+    sensor = RealisticSensor(latency_buffer=0, noise=False, differentiator=False, dt_ctrl=1e-3)
+    params = jax.tree.map(
+        jnp.float64,
+        with_values(
+            Params(), {"sensor.z.quant": 0.25, "sensor.z.bias": 0.1, "sensor.z.rate_quant": 0.5}
+        ),
+    )
+    out, _ = sensor.measure(
+        sensor.init(params, jnp.float64), _state(z=0.3, dz=0.74), jnp.int32(0), params, None
+    )
+    assert float(out.z) == 0.5 and float(out.dz) == 0.5
+
+
+def test_the_differentiator_estimates_the_rate_of_a_ramp():
+    # a ramp y = a k dt seen through s / (tau s + 1): the estimate tends to a, as the
+    # backward-Euler recursion d_k = (tau d_{k-1} + a dt) / (tau + dt) says, exactly
+    dt, tau, a = 1e-3, 0.01, 2.0
+    sensor = RealisticSensor(latency_buffer=0, noise=False, differentiator=True, dt_ctrl=dt)
+    params = jax.tree.map(jnp.float64, with_values(Params(), {"sensor.theta.tau_diff": tau}))
+    state, d = sensor.init(params, jnp.float64), 0.0
+    for k in range(200):
+        out, state = sensor.measure(
+            state,
+            _state(theta=a * k * dt, dtheta=99.0),
+            jnp.int32(k),
+            params,
+            None,
+        )
+        d = 0.0 if k == 0 else (tau * d + a * dt) / (tau + dt)
+        assert float(out.dtheta) == pytest.approx(d, rel=1e-12, abs=1e-15)
+    assert d == pytest.approx(a, rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- actuation
+def test_a_rotor_at_zero_thrust_leaves_exactly_the_three_rotor_forces_and_torques():
+    p = Plant()
+    w = Rotors(400.0, 410.0, 420.0, 430.0)
+    fault = RotorFault(rotor=2.0, t=0.5, fraction=0.0)
+    before = realised_input(w, p, actuation.efficiencies(0.4, p, fault))
+    after = realised_input(w, p, actuation.efficiencies(0.5, p, fault))
+    F1, F2, F3, F4 = (p.b * wi**2 for wi in w)
+    c = p.d / p.b
+    assert float(before.u1) == pytest.approx(F1 + F2 + F3 + F4, rel=1e-14)
+    # rotor 2 gone: its thrust, its roll lever and its yaw drag vanish
+    assert float(after.u1) == pytest.approx(F1 + F3 + F4, rel=1e-14)
+    assert float(after.u2) == pytest.approx(p.l * F4, rel=1e-14)
+    assert float(after.u3) == pytest.approx(p.l * (F3 - F1), rel=1e-14)
+    assert float(after.u4) == pytest.approx(c * (F1 + F3 - F4), rel=1e-14)
+
+
+def test_efficiencies_scale_each_rotors_thrust():
+    p = dataclasses.replace(Plant(), eta1=0.9, eta3=0.5)
+    w = Rotors(400.0, 400.0, 400.0, 400.0)
+    got = realised_input(w, p, actuation.efficiencies(0.0, p, RotorFault()))
+    F = p.b * 400.0**2
+    assert float(got.u1) == pytest.approx(F * (0.9 + 1 + 0.5 + 1), rel=1e-14)
+    assert float(got.u3) == pytest.approx(p.l * F * (0.5 - 0.9), rel=1e-14)
+
+
+def test_motors_rise_and_fall_with_their_own_time_constants():
+    w = Rotors(100.0, 500.0, 300.0, 300.0)
+    cmd = Rotors(300.0, 300.0, 300.0, 400.0)
+    dt, rise, fall = 0.01, 0.02, 0.05
+    out = actuation.motor_lag(w, cmd, rise, fall, dt)
+    assert float(out.w1) == pytest.approx(300 - 200 * np.exp(-dt / rise), rel=1e-14)
+    assert float(out.w2) == pytest.approx(300 + 200 * np.exp(-dt / fall), rel=1e-14)
+    assert float(out.w3) == 300.0
+    same = actuation.motor_lag(w, cmd, rise, -1.0, dt)
+    assert float(same.w2) == pytest.approx(300 + 200 * np.exp(-dt / rise), rel=1e-14)
+
+
+def test_a_payload_step_raises_the_hover_thrust_by_its_weight():
+    dm, T, t_p = 0.1, 8.0, 4.0
+    s = Settings(T=T, reference="hover", x64=True, record_every=1)
+    r = simulate(with_values(Params(), {"payload.m": dm, "payload.t": t_p}), s)
+    t, u1 = np.asarray(r.trajectory.t), np.asarray(r.trajectory.u.z)
+    before = u1[(t >= t_p - 0.5) & (t < t_p)].mean()
+    after = u1[t >= T - 0.5].mean()
+    g = Params().plant.g
+    assert before == pytest.approx(Params().plant.m * g, rel=1e-4)
+    assert after - before == pytest.approx(dm * g, rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize(
+    "values, key, allowed",
+    [
+        ({"wind.turbulence.w20": -1.0}, "wind.turbulence.w20", ">= 0"),
+        ({"wind.turbulence.altitude": 1000.0}, "wind.turbulence.altitude", "[3.048, 304.8]"),
+        ({"sensor.phi.latency": 1000.0}, "sensor.phi.latency", "0 .. 999"),
+        ({"sensor.phi.latency": 1.5}, "sensor.phi.latency", "whole number"),
+        ({"fault.fraction": 0.5, "fault.t": 2.0}, "fault.t", "[0, T = 1]"),
+        ({"fault.rotor": 5.0}, "fault.rotor", "1, 2, 3, 4"),
+        ({"plant.eta2": 0.0}, "plant.eta2", "(0, 1]"),
+        ({"plant.eta2": 1.2}, "plant.eta2", "(0, 1]"),
+        ({"payload.m": 0.1, "payload.t": -1.0}, "payload.t", ">= 0"),
+        ({"wind.gust.y.amp": 1.0, "wind.gust.y.start": 3.0}, "wind.gust.y.start", "[0, T = 1]"),
+    ],
+)
+def test_bad_realism_values_are_refused_naming_the_key_and_range(values, key, allowed):
+    with pytest.raises(ConfigError) as exc:
+        simulate(with_values(Params(), values), Settings(T=1.0))
+    assert exc.value.field == key and allowed in str(exc.value)
+
+
+def test_a_delay_line_longer_than_the_run_is_refused():
+    with pytest.raises(ConfigError, match="settings.latency_buffer"):
+        Settings(T=0.01, latency_buffer=10)
