@@ -63,6 +63,23 @@ def standard_overrides(n: int, plant: dict | None = None) -> dict:
     return {f"plant.{k}": plant[k] for k in KEYS}
 
 
+#: The realism workload (``jax32@<controller>#realism``): wind (mean, Dryden turbulence, a
+#: gust) and the realistic sensor (a 5-sample delay line, noise, bias, quantisation) on top
+#: of the standard plants, every value a per-variant leaf as in a sweep.
+REALISM = {
+    "wind.mean.x": 5.0,
+    "wind.turbulence.w20": 8.0,
+    "wind.gust.z.amp": 2.0,
+    "wind.gust.z.start": 1.0,
+    "sensor.latency": 5.0,
+    "sensor.phi.bias": 1e-3,
+    "sensor.z.quant": 1e-3,
+    "noise.phi": 1e-4,
+    "noise.theta": 1e-4,
+    "noise.z": 1e-3,
+}
+
+
 def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
@@ -77,6 +94,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
     rss0 = rss_mb()
     name = impl
     impl, _, controller = impl.partition("@")  # jax32@smc: the workload under another law
+    controller, _, extra = controller.partition("#")  # jax32@st-equivalent#realism
     if impl.startswith("jax") and impl != "jax-naive":
         import jax
 
@@ -93,6 +111,10 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         if ndev > 1 and n % ndev:
             sharding, ndev = None, 1
         ov = standard_overrides(n, plant)
+        if extra == "realism":
+            import numpy as np
+
+            ov.update({k: np.full(n, v) for k, v in REALISM.items()})
 
         def run():
             jax.block_until_ready(simulate_batch(ov, settings=settings, sharding=sharding))

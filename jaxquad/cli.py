@@ -10,7 +10,7 @@
     jaxquad plan --risk 0.01 [--confidence 0.99] [--failures 3]
     jaxquad keys [PREFIX] [--csv]
     jaxquad stability-table [--out CSV] [--dt 2e-4]
-    jaxquad report paper|stability|helix [--out reports/<which>]
+    jaxquad report paper|stability|helix|realism [--out reports/<which>]
 
 Short runs (``simulate``, ``report``, sweeps under ~2e8 variant-steps) keep their compiled
 programs in a persistent cache (``~/.cache/jaxquad/xla``; ``JAXQUAD_CACHE_DIR`` moves it,
@@ -205,9 +205,9 @@ def _add_stability_table(sub) -> None:
 
 
 def _add_report(sub) -> None:
-    """``jaxquad report paper|stability|helix``: regenerate a report folder."""
+    """``jaxquad report paper|stability|helix|realism``: regenerate a report folder."""
     r = sub.add_parser("report", help="regenerate a report under reports/")
-    r.add_argument("which", choices=["paper", "stability", "helix"])
+    r.add_argument("which", choices=["paper", "stability", "helix", "realism"])
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
 
 
@@ -425,6 +425,11 @@ def cmd_report(args) -> int:
         from jaxquad.reports.helix import write_helix_report
 
         print(f"wrote {write_helix_report(args.out or 'reports/helix')}")
+        return 0
+    if args.which == "realism":
+        from jaxquad.reports.realism import write_realism_report
+
+        print(f"wrote {write_realism_report(args.out or 'reports/realism')}")
         return 0
     if args.which == "stability":
         from jaxquad.reports.stability import write_report

@@ -157,9 +157,12 @@ def _state(**values) -> State:
     )
 
 
-def _sensor_outputs(latency, period, n_steps=20, k_step=7, buffer=4):
+def _sensor_outputs(latency, period, n_steps=20, k_step=7, buffer=4, common=0.0):
     sensor = RealisticSensor(latency_buffer=buffer, noise=False, differentiator=False, dt_ctrl=1e-3)
-    params = with_values(Params(), {"sensor.phi.latency": latency, "sensor.phi.period": period})
+    params = with_values(
+        Params(),
+        {"sensor.phi.latency": latency, "sensor.phi.period": period, "sensor.latency": common},
+    )
     params = jax.tree.map(jnp.float64, params)
     state = sensor.init(params, jnp.float64)
     seen = []
@@ -170,11 +173,19 @@ def _sensor_outputs(latency, period, n_steps=20, k_step=7, buffer=4):
     return np.array(seen)
 
 
+@pytest.mark.parametrize("buffer", [4, 12])  # both layouts of the delay line
 @pytest.mark.parametrize("latency", [0, 1, 3, 4])
-def test_a_latency_of_n_samples_delays_the_measured_step_by_exactly_n(latency):
-    out = _sensor_outputs(latency, 1)
+def test_a_latency_of_n_samples_delays_the_measured_step_by_exactly_n(latency, buffer):
+    out = _sensor_outputs(latency, 1, buffer=buffer)
     assert int(np.argmax(out[:, 0] > 0.5)) == 7 + latency
     assert np.array_equal(out[:, 1], np.arange(20))  # the other channels are not delayed
+
+
+@pytest.mark.parametrize("buffer", [4, 12])
+def test_the_common_latency_adds_to_each_channels_own(buffer):
+    out = _sensor_outputs(1, 1, common=2.0, buffer=buffer)
+    assert int(np.argmax(out[:, 0] > 0.5)) == 7 + 3
+    assert np.array_equal(out[2:, 1], np.arange(18))  # z: the common two samples only
 
 
 def test_a_slow_sensor_holds_each_reading_for_its_period():
@@ -183,14 +194,15 @@ def test_a_slow_sensor_holds_each_reading_for_its_period():
     assert int(np.argmax(out[:, 0] > 0.5)) == 9
 
 
-def test_latency_delays_the_controllers_response_by_exactly_n_samples():
+@pytest.mark.parametrize("buffer", [4, 12])
+def test_latency_delays_the_controllers_response_by_exactly_n_samples(buffer):
     """In the closed loop: a payload step at t_p changes the inputs first at the sample the
     controller sees its effect; with latency n that sample is n later (the inputs of the
     runs with and without the payload are identical before, bit for bit)."""
     T = 0.2
     first = {}
     for n in (0, 3):
-        s = Settings(T=T, reference="hover", x64=True, record_every=1, latency_buffer=4)
+        s = Settings(T=T, reference="hover", x64=True, record_every=1, latency_buffer=buffer)
         # start in hover at the set-point: no climb whose thrust would clip at zero
         base = {f"sensor.{ch}.latency": float(n) for ch in ("z", "phi", "theta", "psi")}
         base["init.z"] = 1.0
@@ -312,3 +324,63 @@ def test_bad_realism_values_are_refused_naming_the_key_and_range(values, key, al
 def test_a_delay_line_longer_than_the_run_is_refused():
     with pytest.raises(ConfigError, match="settings.latency_buffer"):
         Settings(T=0.01, latency_buffer=10)
+
+
+# ----------------------------------------------------------------------------- studies, CLI
+def test_the_shipped_study_turns_on_wind_and_sensing_with_one_delay_line():
+    from jaxquad.studies.spec import load_spec
+
+    spec = load_spec("sweeps/wind_delay.toml")
+    s = spec.settings
+    assert s.wind and s.sensing and s.noise
+    assert s.latency_buffer == max(spec.grid["sensor.latency"])
+
+
+def test_the_failure_boundary_is_the_first_latency_with_half_the_plants_lost():
+    import pandas as pd
+
+    from jaxquad.studies.realism import failure_boundary, lost
+
+    df = pd.DataFrame(
+        {
+            "wind.turbulence.w20": [0.0] * 6 + [5.0] * 6,
+            "sensor.latency": [0, 0, 4, 4, 8, 8] * 2,
+            "diverged": [False, False, False, True, True, True] + [False] * 6,
+            "z.ITAE": 1.0,
+            "phi.ITAE": 1.0,
+            "phi.chattering": 1.0,
+            **{f"{ch}.final_error": 0.0 for ch in ("z", "phi", "theta", "psi")},
+        }
+    )
+    df.loc[11, "phi.final_error"] = 0.2  # lost by tracking, not by divergence
+    df["lost"] = lost(df, 0.05)
+    boundary, overall = failure_boundary({"x": df})
+    first = dict(zip(boundary["wind.turbulence.w20"], boundary["first sensor.latency lost"]))
+    assert first[0.0] == 4.0 and first[5.0] == 8.0
+    assert overall["lost"].iloc[0] == pytest.approx(4 / 12)
+    assert overall["diverged"].iloc[0] == pytest.approx(3 / 12)
+
+
+def test_a_dead_rotor_loses_a_channel_and_a_healthy_one_loses_none():
+    from jaxquad.studies.realism import rotor_faults
+
+    table, _ = rotor_faults(
+        fractions=(1.0, 0.0), controllers=("st-equivalent",), T=2.0, t_fault=1.0
+    )
+    healthy, dead = table.iloc[0], table.iloc[1]
+    assert healthy["channel lost first"] == "none" and not healthy["diverged"]
+    assert dead["channel lost first"] in ("z", "phi", "theta", "psi")
+    assert 1.0 <= dead["t lost [s]"] <= 2.0
+
+
+def test_bad_realism_values_on_the_command_line_are_one_line_errors(capsys):
+    from jaxquad.cli import main
+
+    assert main(["simulate", "--T", "0.5", "--set", "wind.turbulence.w20=-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "wind.turbulence.w20" in err[0] and ">= 0" in err[0]
+    assert (
+        main(["simulate", "--T", "0.5", "--set", "fault.fraction=0.5", "--set", "fault.t=9"]) == 2
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "fault.t" in err[0] and "[0, T = 0.5]" in err[0]

@@ -143,6 +143,8 @@ def _describe(key: str) -> tuple[str, str]:
             return "m/s", f"mean wind, world {last} component"
         what = _WIND[last]
         return what if parts[1] == "turbulence" else (what[0], f"{what[1]} along world {parts[2]}")
+    if key == "sensor.latency":
+        return "samples", "transport delay common to every channel, added to each one's own"
     if group == "sensor":
         unit, meaning = _SENSOR[last]
         return unit, f"{parts[1]} channel: {meaning}"
@@ -153,6 +155,11 @@ def _describe(key: str) -> tuple[str, str]:
     if key == "eps":
         return "sigma units", "width of the smooth surrogate law (tuning only)"
     raise KeyError(key)
+
+
+def describe_unit(key: str) -> str:
+    """The unit of a public dotted key (``"m/s"`` for ``wind.mean.x``); ``"-"`` if none."""
+    return _describe(key)[0]
 
 
 def describe_keys(prefix: str = "") -> pd.DataFrame:

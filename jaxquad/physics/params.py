@@ -326,8 +326,11 @@ class SensorChannel:
 @_pytree
 @dataclass(frozen=True)
 class Sensors:
-    """One :class:`SensorChannel` per controlled channel z, phi, theta, psi."""
+    """One :class:`SensorChannel` per controlled channel z, phi, theta, psi, and ``latency``
+    [whole control samples]: a transport delay common to every channel, added to each
+    channel's own (one leaf to sweep "the sensor delay")."""
 
+    latency: Any = 0.0
     z: SensorChannel = field(default_factory=SensorChannel)
     phi: SensorChannel = field(default_factory=SensorChannel)
     theta: SensorChannel = field(default_factory=SensorChannel)
@@ -415,9 +418,15 @@ def uses_sensing(params: Params) -> bool:
     return _differs(params.sensor, Sensors())
 
 
+def channel_latencies(sensor: Sensors) -> list:
+    """Each channel's total latency [control samples]: the common plus its own."""
+    return [sensor.latency + getattr(sensor, ch).latency for ch in CHANNELS]
+
+
 def max_latency(params: Params) -> int:
-    """The largest ``sensor.<ch>.latency`` of any channel and variant [control samples]."""
-    return int(max(np.max(np.asarray(c.latency)) for c in params.sensor.__dict__.values()))
+    """The largest total latency of any channel and variant [control samples] (concrete)."""
+    lat = [np.asarray(v, float) for v in channel_latencies(params.sensor)]
+    return int(max(np.max(v) for v in lat))
 
 
 def uses_actuation(params: Params) -> bool:
@@ -495,6 +504,11 @@ _PATH_RANGES: dict[str, tuple[Callable, str, bool]] = {
     **{f"wind.gust.{a}.start": (_non_negative, ">= 0", False) for a in "xyz"},
     **{f"wind.gust.{a}.duration": (_positive, "> 0", False) for a in "xyz"},
     **{f"wind.gust.{a}.amp": (_finite, "finite", False) for a in "xyz"},
+    "sensor.latency": (
+        lambda v: (v >= 0) & _whole(v),
+        "a whole number of samples >= 0",
+        False,
+    ),
     **{
         f"sensor.{ch}.{name}": rng
         for ch in CHANNELS

@@ -70,6 +70,10 @@ def axis_label(key: str, law: str = "st-equivalent") -> str:
         unit = ("N" if ch == "z" else "N m") if paper else "normalised"
     elif parts[0] in ("init", "noise", "ref"):
         unit = _STATE_UNITS.get(last, "")
+    elif parts[0] in ("wind", "sensor", "fault", "payload"):
+        from jaxquad.physics.keys import describe_unit
+
+        unit = describe_unit(key)
     else:
         unit = _UNITS.get(last, "")
     return f"{key} [{unit}]" if unit else key

@@ -8,7 +8,8 @@ For each channel's output y (z, phi, theta, psi) and its rate dy, at control sam
    ``rate_quant``;
 2. sample and hold: a new reading every ``period`` control samples (k = 0, period, ...),
    the last one held in between;
-3. latency: the controller sees the held reading of ``latency`` samples ago (a delay line
+3. latency: the controller sees the held reading of ``sensor.latency + sensor.<ch>.latency``
+   samples ago (a delay line
    of ``Settings.latency_buffer`` readings in the carry). Before the first delayed reading
    arrives it sees the first one, as if the sensor had read the initial state before t = 0;
 4. rates: measured (as above), or, with ``Settings.rates = "differentiator"``, estimated from
@@ -43,14 +44,14 @@ class SensorState(NamedTuple):
     Attributes:
         held: the last reading of each channel (sample and hold), :class:`Channels` of
             :class:`Reading`.
-        line: the delay line, ``Settings.latency_buffer`` entries like ``held``; entry j is
-            the held reading of j + 1 samples ago.
+        line: the delay line of ``Settings.latency_buffer`` = L readings like ``held``
+            (``()`` when L = 0): see :class:`DelayLine`.
         diff: the differentiator's previous output y and estimate, per channel (``()``
             when the rates are measured).
     """
 
     held: Channels
-    line: tuple
+    line: Any
     diff: Any
 
 
@@ -61,12 +62,56 @@ def quantise(v, step):
     return jnp.where(on, q * jnp.round(v / q), v)
 
 
-def delayed(now, line: tuple, n):
-    """The entry of ``[now, *line]`` at position n (a traced whole number; 0: now)."""
-    out = now
-    for j, past in enumerate(line, start=1):
-        out = jax.tree.map(lambda a, b, j=j: jnp.where(n == j, a, b), past, out)
-    return out
+@dataclass(frozen=True)
+class DelayLine:
+    """The last L held readings, in one of two layouts (static, by L).
+
+    Short lines (L <= :data:`SHIFT_MAX`) are a tuple of L scalar pytrees shifted by one each
+    sample, read by a chain of selects; long ones are rings (each leaf an (L,) array, sample k
+    writing slot k mod L), read by one gather whatever L is. The chain is ~15 % faster at
+    L = 5, the ring ~7x at L = 60 (benchmarks/README.md, item 25).
+    """
+
+    size: int
+
+    @property
+    def ring(self) -> bool:
+        return self.size > SHIFT_MAX
+
+    def init(self, reading):
+        if self.ring:
+            return jax.tree.map(lambda v: jnp.zeros((self.size,), v.dtype), reading)
+        return (reading,) * self.size
+
+    def read(self, line, now, k, n):
+        """The reading of n samples ago at sample k (a traced whole number, 0 <= n <= L and
+        n <= k; 0: ``now``)."""
+        if self.ring:
+            slot = jnp.mod(k - n.astype(k.dtype), self.size)
+            return jax.tree.map(lambda a, b: jnp.where(n == 0, a, b[slot]), now, line)
+        out = now
+        for j, past in enumerate(line, start=1):
+            out = jax.tree.map(lambda a, b, j=j: jnp.where(n == j, a, b), past, out)
+        return out
+
+    def write(self, line, value, k):
+        """The line after sample k's held reading ``value``."""
+        if self.ring:
+            slot = jnp.mod(k, self.size)
+            return jax.tree.map(
+                lambda r, v: jax.lax.dynamic_update_index_in_dim(r, v, slot, 0), line, value
+            )
+        return (value, *line[:-1])
+
+    def channel(self, line, ch: str):
+        """One channel's part of the line."""
+        if self.ring:
+            return getattr(line, ch)
+        return tuple(getattr(entry, ch) for entry in line)
+
+
+#: The longest delay line kept as shifted scalars (see :class:`DelayLine`).
+SHIFT_MAX = 8
 
 
 def _noisy(s: State, k, params, key, noise: bool) -> State:
@@ -90,9 +135,10 @@ class RealisticSensor:
     def init(self, params, dtype) -> SensorState:
         zero = jnp.zeros((), dtype)
         reading = Channels(*([Reading(zero, zero)] * 4))
+        line = DelayLine(self.latency_buffer)
         return SensorState(
             held=reading,
-            line=(reading,) * self.latency_buffer,
+            line=line.init(reading) if self.latency_buffer else (),
             diff=reading if self.differentiator else (),
         )
 
@@ -100,6 +146,7 @@ class RealisticSensor:
         noisy = _noisy(s, k, params, key, self.noise)
         dtype = s.x.dtype
         kf = k.astype(dtype)
+        line = DelayLine(self.latency_buffer)
         held, seen = [], []
         for ch in CHANNELS:
             cfg = getattr(params.sensor, ch)
@@ -115,16 +162,18 @@ class RealisticSensor:
                 getattr(state.held, ch),
             )
             held.append(hold)
-            past = tuple(getattr(entry, ch) for entry in state.line)
-            seen.append(delayed(hold, past, jnp.minimum(cfg.latency, kf)))
+            if self.latency_buffer:
+                latency = jnp.minimum(params.sensor.latency + cfg.latency, kf)
+                hold = line.read(line.channel(state.line, ch), hold, k, latency)
+            seen.append(hold)
         held = Channels(*held)
-        line = (held, *state.line[:-1]) if self.latency_buffer else ()
+        next_line = line.write(state.line, held, k) if self.latency_buffer else ()
         seen, diff = self._rates(Channels(*seen), state.diff, k, params)
         values = dict(zip(STATE_FIELDS, noisy))
         for ch in CHANNELS:
             y_name, dy_name = getattr(CHANNEL_OUTPUT, ch)
             values[y_name], values[dy_name] = getattr(seen, ch)
-        return State(**values), SensorState(held, line, diff)
+        return State(**values), SensorState(held, next_line, diff)
 
     def _rates(self, seen: Channels, diff, k, params):
         """The seen readings with their rates replaced by the differentiator's estimate (when

@@ -17,6 +17,7 @@ import numpy as np
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import (
     Params,
+    channel_latencies,
     max_latency,
     public_name,
     uses_actuation,
@@ -26,6 +27,7 @@ from jaxquad.physics.params import (
     uses_sensing,
     uses_wind,
 )
+from jaxquad.physics.state import CHANNELS
 from jaxquad.sim.settings import Settings
 
 #: Settings flag -> (does a parameter tree use it, the key prefixes that belong to it).
@@ -93,12 +95,14 @@ def check_horizon(params: Params, settings: Settings) -> None:
                 key,
                 f"value {float(values[i])!r}{where} is out of range; allowed: in [0, T = {T:g}] s",
             )
-    for ch in ("z", "phi", "theta", "psi"):
-        lat = np.asarray(getattr(params.sensor, ch).latency, float).ravel()
+    for ch, total in zip(CHANNELS, channel_latencies(params.sensor)):
+        lat = np.ravel(np.asarray(total, float))
         if (lat >= settings.n_ctrl).any():
             i = int(np.argmax(lat >= settings.n_ctrl))
+            own = np.any(np.asarray(getattr(params.sensor, ch).latency) != 0)
             raise ConfigError(
-                public_name(f"sensor.{ch}.latency"),
-                f"value {float(lat[i])!r} is out of range; allowed: 0 .. {settings.n_ctrl - 1} "
-                f"control samples (shorter than the horizon T/dt_ctrl = {settings.n_ctrl})",
+                public_name(f"sensor.{ch}.latency" if own else "sensor.latency"),
+                f"value {float(lat[i])!r} (the channel's total latency) is out of range; "
+                f"allowed: 0 .. {settings.n_ctrl - 1} control samples (shorter than the "
+                f"horizon T/dt_ctrl = {settings.n_ctrl})",
             )

@@ -379,8 +379,11 @@ def _with_realism(
                 "takes whole numbers only; allowed: a [grid] axis or a [fixed] value",
             )
     keys = list(fixed) + list(grid) + [d.key for d in mc]
-    latencies = [fixed[k] for k in fixed if k.endswith(".latency")]
-    latencies += [max(v) for k, v in grid.items() if k.endswith(".latency")]
+    # the longest total delay: the common latency plus a channel's own, each at its largest
+    common = max([fixed.get("sensor.latency", 0.0), *grid.get("sensor.latency", [])])
+    own = [fixed[k] for k in fixed if k.endswith(".latency") and k != "sensor.latency"]
+    own += [max(v) for k, v in grid.items() if k.endswith(".latency") and k != "sensor.latency"]
+    latencies = [common + max(own, default=0.0)]
     settings = with_features(base, settings)
     settings = features_for_keys(keys, settings, int(max(latencies, default=0)))
     for key, values in [(None, None), *grid.items()]:

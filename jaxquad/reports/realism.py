@@ -1,0 +1,157 @@
+"""``jaxquad report realism``: wind x sensor delay for every controller, rotor faults, payload.
+
+Writes to the output folder (default ``reports/realism/``):
+
+* one sweep folder per configuration (``wind_delay_<name>/``: results, summary.md, the
+  ITAE and chattering heatmaps over turbulence x latency, the failure map);
+* ``boundary.png`` and ``boundary.csv``: per turbulence intensity, the smallest latency at
+  which half of the plants are lost, one line per configuration;
+* ``faults.png``, ``faults.csv``: one rotor's thrust cut at t_f, channel lost first and time
+  to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients;
+* ``README.md``: what ran and the tables.
+"""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxquad.studies import realism  # noqa: E402
+
+
+def _boundary_figure(boundary, path: str) -> None:
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    col = "first sensor.latency lost"
+    for label, g in boundary.groupby("configuration", sort=False):
+        y = g[col].to_numpy(float)
+        ax.plot(g["wind.turbulence.w20"], np.where(np.isnan(y), np.nan, y), "o-", label=label)
+        held = np.isnan(y)
+        if held.any():  # no loss within the grid: marked at the top, open symbol
+            ax.plot(g["wind.turbulence.w20"][held], np.full(held.sum(), 62.0), "^", mfc="none")
+    ax.set_xlabel("turbulence: wind speed at 20 ft, w20 [m/s]")
+    ax.set_ylabel("first latency with half the plants lost [control samples]")
+    ax.set_title("failure boundary (triangles at the top: none lost up to 60)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _trajectory_figure(trajs, keys, channel: str, title: str, path: str, t_mark: float) -> None:
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    for key in keys:
+        tr = trajs[key]
+        t = np.asarray(tr.t)
+        e = np.asarray(getattr(tr.r, channel)) - np.asarray(getattr(tr.s, channel))
+        axes[0].plot(t, e, lw=0.8, label=f"{key[0]}, {key[1]:+g}")
+        axes[1].plot(t, np.asarray(getattr(tr.u, channel)), lw=0.6)
+    for ax in axes:
+        ax.axvline(t_mark, color="k", lw=0.5, ls=":")
+    axes[0].set_ylabel(f"{channel} error")
+    axes[1].set_ylabel(f"input of {channel}")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(title, fontsize=9)
+    axes[0].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_realism_report(out: str = "reports/realism", progress=print) -> str:
+    """Run the studies of :mod:`jaxquad.studies.realism` and write the report; returns the
+    README's path."""
+    os.makedirs(out, exist_ok=True)
+    tables = realism.wind_delay(out, progress=progress)
+    boundary, overall = realism.failure_boundary(tables)
+    boundary.to_csv(os.path.join(out, "boundary.csv"), index=False)
+    _boundary_figure(boundary, os.path.join(out, "boundary.png"))
+    progress("rotor faults")
+    faults, fault_trajs = realism.rotor_faults()
+    faults.to_csv(os.path.join(out, "faults.csv"), index=False)
+    keys = [(c, fr) for c in ("st-equivalent", "pid") for fr in (1.0, 0.7, 0.0)]
+    _trajectory_figure(
+        fault_trajs,
+        keys,
+        "psi",
+        "rotor 1 to a fraction of its thrust at t = 2 s",
+        os.path.join(out, "faults.png"),
+        2.0,
+    )
+    progress("payload steps")
+    payload, payload_trajs = realism.payload_steps()
+    payload.to_csv(os.path.join(out, "payload.csv"), index=False)
+    _trajectory_figure(
+        payload_trajs,
+        list(payload_trajs),
+        "z",
+        "payload of +-0.2 kg at t = 3 s in hover (model: nominal 0.5 kg)",
+        os.path.join(out, "payload.png"),
+        3.0,
+    )
+    path = os.path.join(out, "README.md")
+    with open(path, "w") as fh:
+        fh.write(_readme(tables, boundary, overall, faults, payload))
+    return path
+
+
+def _readme(tables, boundary, overall, faults, payload) -> str:
+    pivot = boundary.pivot(
+        index="wind.turbulence.w20", columns="configuration", values="first sensor.latency lost"
+    )[list(tables)]
+    tol = next(iter(tables.values()))["tolerance"].iloc[0]
+    folders = ", ".join(f"`{df['folder'].iloc[0]}/`" for df in tables.values())
+    lines = [
+        "# Flight realism: wind x sensor delay, rotor faults, payload",
+        "",
+        "Regenerate with `jaxquad report realism` (about 10 minutes on 2 CPU cores).",
+        "",
+        "## Wind x sensor delay (`sweeps/wind_delay.toml`)",
+        "",
+        "Dryden turbulence (MIL-F-8785C low altitude, 10 m; w20 on the x axis) in a 5 m/s mean "
+        "wind, a transport delay common to every channel (`sensor.latency`, control samples "
+        "of 1 ms), angle noise 1e-4 rad and altitude noise 1 mm, 8 Monte Carlo plants per "
+        "cell (mass, inertias +-20 %, vertical drag +-50 %), attitude reference, 4 s. Each "
+        f"configuration is an ordinary sweep folder with its summary and heatmaps: {folders}.",
+        "",
+        f"A plant is *lost* when it diverged or a channel's |final error| exceeds {tol:g} "
+        "(the spec's tolerance). Smallest latency at which half of a cell's plants are lost "
+        "(blank: none lost up to 60 samples):",
+        "",
+        pivot.to_markdown(floatfmt="g"),
+        "",
+        "![boundary](boundary.png)",
+        "",
+        "Over the whole grid:",
+        "",
+        overall.to_markdown(index=False, floatfmt=".4g"),
+        "",
+        "In this model the wind acts through translational drag only (no aerodynamic moments), "
+        "so turbulence reaches the attitude channels only through the altitude loop: latency, "
+        "not turbulence, sets the boundary, and turbulence shows in z.ITAE (see each folder's "
+        "`heatmap_z_ITAE.png`).",
+        "",
+        "## Rotor fault (rotor 1 to a fraction of its thrust at t = 2 s)",
+        "",
+        "Attitude reference, nominal plant, float64. A channel is lost when its error exceeds "
+        f"{realism.LOST['z']:g} (m or rad); `t lost` is when the first one does.",
+        "",
+        faults.to_markdown(index=False, floatfmt=".4g"),
+        "",
+        "![faults](faults.png)",
+        "",
+        "## Payload step (hover at 1 m, +-0.2 kg at t = 3 s, unknown to the model)",
+        "",
+        "`change / (dm g)`: the hover thrust's change over the payload's weight (1: the new "
+        "hover thrust carries exactly the new mass).",
+        "",
+        payload.to_markdown(index=False, floatfmt=".4g"),
+        "",
+        "![payload](payload.png)",
+        "",
+    ]
+    return "\n".join(lines)
