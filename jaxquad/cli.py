@@ -556,6 +556,8 @@ def cmd_tune(args) -> int:
     )
     for lab, v, r in zip(held.labels, held.heldout_objective, held.change_vs_initial):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
+    if held.target:
+        print(held.target)
     for warning in held.warnings:
         print(f"WARNING: {warning}")
     print(f"wrote {out}/gains.toml, {out}/summary.md, {out}/convergence.png")

@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from jaxquad.studies.spec import public_key  # noqa: E402
+from jaxquad.studies.tune_baselines import population_size  # noqa: E402
 from jaxquad.studies.tune_spec import TuneSpec  # noqa: E402
 from jaxquad.studies.tuning import Comparison, TuneResult  # noqa: E402
 
@@ -63,6 +64,7 @@ def write_summary(spec: TuneSpec, result: TuneResult, comparison: Comparison, pa
         "",
         *_heldout_table(comparison),
         "",
+        *_target_lines(comparison),
         *_verdict_lines(comparison),
         "## Gains",
         "",
@@ -94,6 +96,20 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
         f"around the initial gains, best on the training plants, "
         f"{comparison.random_search_wall_s:.0f} s",
     ]
+    if any(lab.startswith("CMA-ES") for lab in comparison.labels):
+        lam = population_size(len(spec.keys))
+        lines.append(
+            f"* baselines in the same box and log-gain offsets, best candidate on the training "
+            f"plants, true law: CMA-ES (`cmaes`, mean at the initial gains, sigma0 = "
+            f"ln({o.random_search_box:g})/2, population {lam}) and TPE (`optuna`, multivariate, "
+            f"constant liar, {lam} trials asked per batch); one batched evaluation per "
+            "population"
+        )
+    lines.append(
+        "* wall time: of finding each gain set (the tuner's optimisation; each search on the "
+        "training plants, compilation included where a batch shape was compiled first; "
+        "held-out scoring excluded)"
+    )
     if comparison.stability_holds is not None:
         lines.append(
             f"* objective includes {o.stability_weight:g} x the (3.4) deficit of each "
@@ -138,24 +154,31 @@ def _verdict_lines(comparison: Comparison) -> list[str]:
     return [f"**Warning**: {w}" for w in comparison.warnings] + [""]
 
 
+def _target_lines(comparison: Comparison) -> list[str]:
+    """The answer to the target against CMA-ES (:func:`~jaxquad.studies.tuning.cmaes_target`)."""
+    return [comparison.target, ""] if comparison.target else []
+
+
 def _heldout_table(comparison: Comparison) -> list[str]:
-    """Held-out objective, change against the initial gains (negative: better) and rollouts
-    per gain set (and the (3.4) share)."""
+    """Held-out objective, change against the initial gains (negative: better), rollouts and
+    wall time per gain set (and the (3.4) share)."""
     holds = comparison.stability_holds
+    wall = comparison.wall_s or [float("nan")] * len(comparison.labels)
     lines = [
-        "| gains | held-out robust objective | change vs initial | rollouts |"
+        "| gains | held-out robust objective | change vs initial | rollouts | wall time [s] |"
         + (" (3.4) holds |" if holds is not None else ""),
-        "|---|---|---|---|" + ("---|" if holds is not None else ""),
+        "|---|---|---|---|---|" + ("---|" if holds is not None else ""),
     ]
     rows = zip(
         comparison.labels,
         comparison.heldout_objective,
         comparison.change_vs_initial,
         comparison.rollouts,
+        wall,
     )
-    for i, (lab, v, r, n) in enumerate(rows):
+    for i, (lab, v, r, n, w) in enumerate(rows):
         lines.append(
-            f"| {lab} | {v:.5g} | {r:+.1%} | {n} |"
+            f"| {lab} | {v:.5g} | {r:+.1%} | {n} | {'-' if i == 0 else f'{w:.1f}'} |"
             + (f" {holds[i]:.0%} |" if holds is not None else "")
         )
     return lines

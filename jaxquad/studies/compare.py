@@ -165,7 +165,10 @@ def _tuned_gains(spec: CompareSpec, controller: str, out: str, progress) -> str:
             progress(f"{controller}: tuned gains of a finished run reused ({path})")
             return path
     progress(f"{controller}: tuning ({spec.tune_path})")
-    run_tuning(tuning_spec(spec.tune_path, controller), out=folder, progress=progress)
+    # no CMA-ES/TPE baselines here: the controllers are compared, not the tuner
+    run_tuning(
+        tuning_spec(spec.tune_path, controller), out=folder, progress=progress, baselines=False
+    )
     return path
 
 

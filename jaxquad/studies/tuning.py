@@ -8,8 +8,11 @@ law is the smooth surrogate of SPEC 6 with a width eps annealed geometrically fr
 search) comes from the true discontinuous law.
 
 * :func:`tune` runs the optimiser and returns a :class:`TuneResult` (data only).
-* :func:`compare` scores the initial gains, the tuned gains and random search with the same
-  and with 10x the tuner's rollouts on held-out plants: a :class:`Comparison`.
+* :func:`compare` scores the initial gains, the tuned gains, and random search, CMA-ES and
+  TPE (:mod:`jaxquad.studies.tune_baselines`) each with the same and with 10x the tuner's
+  rollouts on held-out plants: a :class:`Comparison`, whose ``target`` says whether the tuner
+  reaches CMA-ES's held-out objective with at most a third of its rollouts
+  (:func:`cmaes_target`).
 * :func:`run_tuning` (and :func:`tuning`, from a spec file) does both and writes the output
   folder of ``jaxquad tune``: ``gains.toml`` (:func:`write_gains_toml`) here, ``summary.md``
   and ``convergence.png`` by :func:`jaxquad.reports.tuning.write_report`.
@@ -34,6 +37,7 @@ from jaxquad._xla import compiler
 from jaxquad._xla.precision import float64
 from jaxquad.physics.params import Params, get
 from jaxquad.physics.state import CHANNELS
+from jaxquad.studies import tune_baselines
 from jaxquad.studies.provenance import package_version
 from jaxquad.studies.spec import public_key
 from jaxquad.studies.tune_objective import (
@@ -262,12 +266,18 @@ def _advance(search: _Search, grad, finite, improved, optimiser, opts, progress,
 
 
 # ----------------------------------------------------------------------------- held out
+#: The baselines beside random search (:mod:`jaxquad.studies.tune_baselines`): label prefix,
+#: search function name, seed offsets (same budget, 10x).
+BASELINES = (("CMA-ES", "cmaes_search", (9, 10)), ("TPE (optuna)", "tpe_search", (11, 12)))
+
+
 @dataclass(frozen=True)
 class Comparison:
     """Gain sets scored on the held-out plants with the TRUE law (:func:`compare`).
 
     Attributes (one entry per gain set, in ``labels`` order):
-        labels: initial gains, tuned gains, random search (same budget), random search (10x).
+        labels: initial gains, tuned gains, random search (same budget), random search (10x),
+            then (with baselines) CMA-ES and TPE, each at the same budget and at 10x.
         gains: ``{label: {public gain key: value}}``.
         heldout_objective: robust objective on the held-out plants (objective units).
         change_vs_initial: objective / objective of the initial gains - 1 (a fraction;
@@ -276,6 +286,11 @@ class Comparison:
         stability_holds: share of held-out plants on which (3.4) holds in every tuned channel,
             or None (computed only when ``stability_weight`` > 0).
         random_search_wall_s: wall time of both random searches [s].
+        warnings: :func:`verdict`'s statements.
+        wall_s: wall time of finding each set [s] (0 for the initial gains; the tuner's
+            ``wall_s``; each search's on the training plants, compilation included where it
+            compiled a batch shape first; the held-out scoring excluded).
+        target: :func:`cmaes_target`'s sentence (empty without the baselines).
     """
 
     labels: list[str]
@@ -286,37 +301,77 @@ class Comparison:
     stability_holds: list[float] | None
     random_search_wall_s: float
     warnings: list[str]
+    wall_s: list[float] = dataclasses.field(default_factory=list)
+    target: str = ""
 
 
-def compare(spec: TuneSpec, result: TuneResult, devices: int | None = None) -> Comparison:
+def compare(
+    spec: TuneSpec,
+    result: TuneResult,
+    devices: int | None = None,
+    baselines: bool = True,
+    progress=None,
+) -> Comparison:
     """Score the initial gains, ``result``'s gains and random search with the same and with
-    10x its rollouts (best on the training plants) on the held-out plants, true law; every
-    batch split over ``devices`` local devices (None: all)."""
+    10x its rollouts (best on the training plants) on the held-out plants, true law; with
+    ``baselines``, also CMA-ES and TPE at both budgets
+    (:mod:`jaxquad.studies.tune_baselines`); every batch split over ``devices`` local devices
+    (None: all). ``progress``: called with one line per baseline search (None: silent)."""
     with float64(spec.settings.x64):
-        return _compare(spec, result, devices)
+        return _compare(spec, result, devices, baselines, progress)
 
 
-def _compare(spec: TuneSpec, result: TuneResult, devices: int | None) -> Comparison:
+def _timed(f, *args, **kwargs):
+    t0 = time.time()
+    out = f(*args, **kwargs)
+    return out, time.time() - t0
+
+
+def _compare(
+    spec: TuneSpec, result: TuneResult, devices: int | None, baselines: bool = True, progress=None
+) -> Comparison:
     b = spec.sweep.samples
     train = draw_plants(spec, b, spec.sweep.seed)
     heldout = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
     n_same = max(1, result.rollouts // b)  # candidates for the same rollout budget
-    t0 = time.time()
-    rs1, _ = random_search(spec, n_same, train, seed=spec.sweep.seed + 7, devices=devices)
-    rs10, _ = random_search(spec, 10 * n_same, train, seed=spec.sweep.seed + 8, devices=devices)
-    rs_wall = time.time() - t0
+    budgets = (n_same * b, 10 * n_same * b)
+    (rs1, _), rs1_wall = _timed(
+        random_search, spec, n_same, train, seed=spec.sweep.seed + 7, devices=devices
+    )
+    (rs10, _), rs10_wall = _timed(
+        random_search, spec, 10 * n_same, train, seed=spec.sweep.seed + 8, devices=devices
+    )
     table_i = np.exp(initial_log_gains(spec))
-    sets = np.stack([table_i, result.gains, rs1, rs10])
-    values = evaluate(spec, sets, heldout, devices=devices)
     labels = [
         "initial (spec/Table I) gains",
         "tuned gains",
-        f"random search, {n_same * b} rollouts",
-        f"random search, {10 * n_same * b} rollouts",
+        f"random search, {budgets[0]} rollouts",
+        f"random search, {budgets[1]} rollouts",
     ]
+    sets = [table_i, result.gains, rs1, rs10]
+    rollouts = [0, result.rollouts, *budgets]
+    wall = [0.0, result.wall_s, rs1_wall, rs10_wall]
+    if baselines:
+        for name, function, offsets in BASELINES:
+            search = getattr(tune_baselines, function)
+            for budget, offset in zip(budgets, offsets):
+                found, seconds = _timed(
+                    search, spec, budget, train, seed=spec.sweep.seed + offset, devices=devices
+                )
+                labels.append(f"{name}, {budget} rollouts")
+                if progress:
+                    progress(
+                        f"{labels[-1]}: training objective {found.objective:.5g}, {seconds:.0f} s"
+                    )
+                sets.append(found.gains)
+                rollouts.append(found.rollouts)
+                wall.append(seconds)
+    sets = np.stack(sets)
+    values = evaluate(spec, sets, heldout, devices=devices)
     holds = None
     if spec.options.stability_weight > 0:
         holds = stability_share(spec, sets, heldout, devices).tolist()
+    cma = [(float(v), r) for lab, v, r in zip(labels, values, rollouts) if lab.startswith("CMA")]
     return Comparison(
         labels=labels,
         gains={
@@ -325,11 +380,65 @@ def _compare(spec: TuneSpec, result: TuneResult, devices: int | None) -> Compari
         },
         heldout_objective=values.tolist(),
         change_vs_initial=(values / values[0] - 1).tolist(),
-        rollouts=[0, result.rollouts, n_same * b, 10 * n_same * b],
+        rollouts=rollouts,
         stability_holds=holds,
-        random_search_wall_s=rs_wall,
+        random_search_wall_s=rs1_wall + rs10_wall,
         warnings=verdict(spec, values),
+        wall_s=wall,
+        target=cmaes_target(float(values[1]), result.rollouts, cma) if cma else "",
     )
+
+
+def cmaes_target(tuned: float, tuned_rollouts: int, cmaes: list[tuple[float, int]]) -> str:
+    """The sentence answering issue 20's target: does the tuner reach CMA-ES's held-out
+    objective with at most a third of CMA-ES's rollouts?
+
+    Args:
+        tuned: the tuned gains' held-out objective (lower is better).
+        tuned_rollouts: the rollouts the tuner spent.
+        cmaes: (held-out objective, rollouts) of each CMA-ES run.
+
+    The target is judged against the best CMA-ES run that had at least three times the
+    tuner's rollouts; the relative gap is tuned / CMA-ES - 1. A CMA-ES run with fewer
+    rollouts (the same budget) gets a second sentence, for information.
+    """
+    eligible = [(v, r) for v, r in cmaes if r >= 3 * tuned_rollouts and math.isfinite(v)]
+    if not eligible:
+        out = (
+            f"No CMA-ES run had at least three times the tuner's {tuned_rollouts} rollouts: "
+            "the target (the tuner reaches CMA-ES's held-out objective with at most a third "
+            "of its rollouts) is not assessed."
+        )
+    else:
+        v, r = min(eligible)
+        share = f"{tuned_rollouts / r:.3g} of CMA-ES's {r}"
+        if tuned <= v:
+            out = (
+                f"Target met: with {tuned_rollouts} rollouts ({share}) the tuned gains reach "
+                f"CMA-ES's held-out objective: {tuned:.5g} vs {v:.5g} "
+                f"({_relative(tuned, v)} relative to CMA-ES)."
+            )
+        else:
+            out = (
+                f"Target not met: with {tuned_rollouts} rollouts ({share}) the tuned gains "
+                f"fall short of CMA-ES's held-out objective: {tuned:.5g} vs {v:.5g}, "
+                f"{_relative(tuned, v)} relative to CMA-ES."
+            )
+    for v_, r_ in sorted(set(cmaes) - set(eligible), key=lambda e: e[1]):
+        if math.isfinite(v_):
+            word = "better" if tuned < v_ else "worse" if tuned > v_ else "equal"
+            out += (
+                f" With {r_} rollouts CMA-ES reached {v_:.5g}; the tuned gains "
+                f"({tuned_rollouts} rollouts) are {word} ({_relative(tuned, v_)})."
+            )
+    return out
+
+
+def _relative(value: float, reference: float) -> str:
+    """value / reference - 1 as a signed percentage (lower objectives are better)."""
+    if reference == 0:
+        return "+inf%" if value > 0 else "+0.0%"
+    return f"{(value - reference) / abs(reference):+.1%}"
 
 
 def verdict(spec: TuneSpec, values: np.ndarray) -> list[str]:
@@ -405,6 +514,7 @@ def run_tuning(
     progress=print,
     devices: int | None = None,
     report: bool = True,
+    baselines: bool = True,
 ) -> tuple[TuneResult, Comparison]:
     """Tune, compare on held-out plants with the true law, and write OUT as ``jaxquad tune``
     does: ``gains.toml`` and (``report``) ``summary.md`` and ``convergence.png``.
@@ -415,6 +525,8 @@ def run_tuning(
         progress: called with one line per event (None: silent).
         devices: local devices every batch of rollouts is split over (None: all).
         report: also write the summary and the figure (:mod:`jaxquad.reports.tuning`).
+        baselines: also run CMA-ES and TPE at the tuner's budget and at 10x
+            (:func:`compare`).
 
     Returns:
         The optimiser's :class:`TuneResult` and the held-out :class:`Comparison`.
@@ -431,7 +543,7 @@ def run_tuning(
     write_gains_toml(
         result.keys, result.gains, os.path.join(out, "gains.toml"), spec.sweep.base, tuned_for
     )
-    comparison = compare(spec, result, devices=devices)
+    comparison = compare(spec, result, devices=devices, baselines=baselines, progress=progress)
     if report:
         from jaxquad.reports.tuning import write_report
 
@@ -447,6 +559,7 @@ def tuning(path: str, **kwargs) -> tuple[TuneResult, Comparison]:
 __all__ = [
     "Comparison",
     "TuneResult",
+    "cmaes_target",
     "compare",
     "default_out",
     "run_tuning",

@@ -1,0 +1,186 @@
+"""Derivative-free baselines for the tuner: CMA-ES and TPE at a rollout budget.
+
+Both search the parameterisation random search samples from
+(:func:`~jaxquad.studies.tune_objective.random_search`): the offset x of the log-gains from
+the spec's initial gains, in the box ``|x_i| <= ln(random_search_box)``, so gains lie in
+``[g0/box, g0*box]``. Every candidate is scored as random search scores it: the robust
+objective on the training plants with the TRUE law
+(:func:`~jaxquad.studies.tune_objective.evaluate`); the result is the best candidate seen.
+
+* :func:`cmaes_search`: CMA-ES (the ``cmaes`` package), mean at the initial gains (x = 0),
+  step size sigma0 = ln(box) / 2 (a quarter of the box's width), the box as bounds, its
+  default population 4 + floor(3 ln G) for G gains;
+* :func:`tpe_search`: optuna's Tree-structured Parzen Estimator (multivariate, with the
+  constant liar for the trials asked together), driven by ask and tell.
+
+Both evaluate a whole population (TPE: the same number of trials) in one batched call, so a
+search compiles one batch shape and dispatches once per generation, never per candidate. A
+candidate costs one rollout per training plant; a budget of R rollouts buys
+``R // plants`` candidates, all of them spent: a last, shorter batch is padded to the
+population's shape by repeating its last candidate (the padding is not counted, as
+:func:`~jaxquad.sim.batch.simulate_batch` does not count its own padding rows).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxquad.sim.batch import padded_rows
+from jaxquad.studies.tune_objective import evaluate, initial_log_gains
+from jaxquad.studies.tune_spec import TuneSpec
+
+
+class SearchResult(NamedTuple):
+    """A baseline's outcome.
+
+    Attributes:
+        gains: (G,) the best candidate's gains (``spec.keys`` order), as random search's.
+        objective: its robust objective on the training plants (true law).
+        rollouts: rollouts spent (candidates x training plants).
+        best_so_far: the best training objective after each batch of candidates.
+    """
+
+    gains: np.ndarray
+    objective: float
+    rollouts: int
+    best_so_far: list[float]
+
+
+def population_size(n_gains: int) -> int:
+    """CMA-ES's default population for ``n_gains`` dimensions, 4 + floor(3 ln G): the batch of
+    candidates both baselines evaluate per call."""
+    return 4 + int(math.floor(3 * math.log(n_gains)))
+
+
+class _Scorer:
+    """True-law training objectives of batches of log-gain offsets, in one fixed batch shape,
+    keeping the best candidate seen."""
+
+    def __init__(self, spec: TuneSpec, plants: dict, size: int, devices):
+        self.spec, self.plants, self.size, self.devices = spec, plants, size, devices
+        self.log_g0 = initial_log_gains(spec)
+        self.plants_n = len(next(iter(plants.values())))
+        self.candidates = 0
+        self.best_x, self.best = None, math.inf
+        self.best_so_far: list[float] = []
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """(k,) objectives of the (k, G) offsets (k <= size; non-finite ones as +inf)."""
+        k = len(x)
+        rows = padded_rows(k, max(self.size, k))
+        sets = np.exp(self.log_g0 + x[rows])
+        values = evaluate(self.spec, sets, self.plants, devices=self.devices)[:k]
+        values = np.where(np.isfinite(values), values, np.inf)
+        self.candidates += k
+        i = int(np.argmin(values))
+        if values[i] < self.best:
+            self.best, self.best_x = float(values[i]), x[i].copy()
+        self.best_so_far.append(self.best)
+        return values
+
+    def result(self) -> SearchResult:
+        x = np.zeros_like(self.log_g0) if self.best_x is None else self.best_x
+        return SearchResult(
+            gains=np.exp(self.log_g0 + x),
+            objective=self.best,
+            rollouts=self.candidates * self.plants_n,
+            best_so_far=self.best_so_far,
+        )
+
+
+def _ranked(values: np.ndarray, penalty: float) -> np.ndarray:
+    """Finite values an optimiser can rank: a non-finite objective (a run that produced NaN)
+    ranks behind every finite one of its batch."""
+    finite = values[np.isfinite(values)]
+    worst = max(2.0 * penalty, 2.0 * float(finite.max())) if len(finite) else 2.0 * penalty
+    return np.where(np.isfinite(values), values, worst)
+
+
+def _candidates(rollouts_budget: int, plants: dict) -> int:
+    n = len(next(iter(plants.values())))
+    if rollouts_budget < n:
+        raise ValueError(
+            f"a rollout budget of {rollouts_budget} buys no candidate on {n} training plants"
+        )
+    return rollouts_budget // n
+
+
+def cmaes_search(
+    spec: TuneSpec,
+    rollouts_budget: int,
+    plants: dict,
+    seed: int,
+    devices: int | None = None,
+) -> SearchResult:
+    """CMA-ES over the log-gain offsets (module docstring) with at most ``rollouts_budget``
+    rollouts on the training ``plants`` (true law; batches sharded over ``devices``, None:
+    all). Deterministic for a given seed."""
+    from cmaes import CMA
+
+    candidates = _candidates(rollouts_budget, plants)
+    G = len(spec.keys)
+    box = math.log(spec.options.random_search_box)
+    cma = CMA(
+        mean=np.zeros(G),
+        sigma=box / 2,
+        bounds=np.tile([-box, box], (G, 1)),
+        population_size=population_size(G),
+        seed=seed,
+    )
+    lam = cma.population_size
+    score = _Scorer(spec, plants, lam, devices)
+    while candidates - score.candidates >= lam:
+        x = np.array([cma.ask() for _ in range(lam)])
+        values = _ranked(score(x), spec.options.diverged_penalty)
+        cma.tell(list(zip(x, values)))
+    left = candidates - score.candidates
+    if left:  # the rest of the budget: sampled from the last distribution, not told
+        score(np.array([cma.ask() for _ in range(left)]))
+    return score.result()
+
+
+def tpe_search(
+    spec: TuneSpec,
+    rollouts_budget: int,
+    plants: dict,
+    seed: int,
+    devices: int | None = None,
+) -> SearchResult:
+    """optuna's TPE over the log-gain offsets (module docstring) with at most
+    ``rollouts_budget`` rollouts on the training ``plants`` (true law; batches sharded over
+    ``devices``, None: all), in batches of :func:`population_size` trials asked together.
+    Deterministic for a given seed."""
+    import optuna
+
+    candidates = _candidates(rollouts_budget, plants)
+    G = len(spec.keys)
+    box = math.log(spec.options.random_search_box)
+    batch = population_size(G)
+    names = [f"x{i}" for i in range(G)]
+    space = {n: optuna.distributions.FloatDistribution(-box, box) for n in names}
+    score = _Scorer(spec, plants, batch, devices)
+    verbosity = optuna.logging.get_verbosity()
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        with warnings.catch_warnings():
+            # multivariate and constant_liar are flagged experimental by some optuna versions
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            sampler = optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True)
+            study = optuna.create_study(direction="minimize", sampler=sampler)
+            while score.candidates < candidates:
+                k = min(batch, candidates - score.candidates)
+                trials = [study.ask(space) for _ in range(k)]
+                x = np.array([[t.params[n] for n in names] for t in trials])
+                values = _ranked(score(x), spec.options.diverged_penalty)
+                for t, v in zip(trials, values):
+                    study.tell(t, float(v))
+    finally:
+        optuna.logging.set_verbosity(verbosity)
+    return score.result()
+
+
+__all__ = ["SearchResult", "cmaes_search", "population_size", "tpe_search"]
