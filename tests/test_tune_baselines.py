@@ -110,21 +110,32 @@ def test_a_budget_below_one_candidate_is_refused(calls):
 
 
 def test_the_target_sentence_on_hand_made_numbers():
-    cma = [(0.05, 1280), (0.02, 12800)]  # same budget, 10x
-    met = cmaes_target(0.018, 1280, cma)
-    assert met.startswith("Target met: with 1280 rollouts (0.1 of CMA-ES's 12800)")
-    assert "0.018 vs 0.02 (-10.0% relative to CMA-ES)" in met
+    cma = [(0.05, 1280), (0.03, 3840), (0.02, 12800)]  # same budget, 3x, 10x
+    met = cmaes_target(0.025, 1280, cma)
+    # judged at 3x, the fewest rollouts that are at least three times the tuner's
+    assert met.startswith("Target met: with 1280 rollouts (1/3 of CMA-ES's 3840) the tuned gains")
+    assert "0.025 vs 0.03 (-16.7% relative to CMA-ES)" in met
     assert "With 1280 rollouts CMA-ES reached 0.05; the tuned gains (1280 rollouts) are better" in (
         met
     )
-    short = cmaes_target(0.025, 1280, cma)
-    assert short.startswith("Target not met: with 1280 rollouts (0.1 of CMA-ES's 12800)")
-    assert "0.025 vs 0.02, +25.0% relative to CMA-ES" in short
+    assert (
+        "With 12800 rollouts CMA-ES reached 0.02; the tuned gains (1280 rollouts) are worse (+25.0%)"
+        in (met)
+    )
+    short = cmaes_target(0.036, 1280, cma)
+    assert short.startswith("Target not met: with 1280 rollouts (1/3 of CMA-ES's 3840)")
+    assert "0.036 vs 0.03, +20.0% relative to CMA-ES" in short
     # equal counts as reached
-    assert cmaes_target(0.02, 1280, cma).startswith("Target met")
-    # only runs with at least 3x the tuner's rollouts are judged, the best of them
-    assert cmaes_target(0.03, 1280, [(0.02, 3839), (0.04, 3840)]).startswith("Target met")
-    assert "vs 0.04" in cmaes_target(0.03, 1280, [(0.02, 3839), (0.04, 3840), (0.05, 9000)])
-    none = cmaes_target(0.01, 1280, [(0.02, 1280)])
+    assert cmaes_target(0.03, 1280, cma).startswith("Target met")
+    # without a 3x run, the next larger one judges; 3839 is not three times 1280
+    only = [(0.02, 3839), (0.04, 12800)]
+    assert cmaes_target(0.03, 1280, only).startswith(
+        "Target met: with 1280 rollouts (1/10 of CMA-ES's 12800)"
+    )
+    # a run that produced no finite objective judges nothing
+    assert cmaes_target(0.03, 1280, [(math.inf, 3840), (0.04, 12800)]).startswith(
+        "Target met: with 1280 rollouts (1/10"
+    )
+    none = cmaes_target(0.04, 1280, [(0.02, 1280)])
     assert none.startswith("No CMA-ES run had at least three times the tuner's 1280 rollouts")
-    assert "are worse (+100.0%)" in cmaes_target(0.04, 1280, [(0.02, 1280)])
+    assert "are worse (+100.0%)" in none

@@ -156,17 +156,19 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     assert held.labels[1] == "tuned gains" and held.rollouts[1] == a.rollouts
     summary = (tmp_path / "summary.md").read_text()
     assert "| tuned gains |" in summary and "gradient `smooth` of width eps 0.05 -> 0.01" in summary
-    # the baselines beside random search: CMA-ES and TPE at the tuner's budget and at 10x
+    # the baselines beside random search: CMA-ES at the tuner's budget, 3x and 10x, TPE at
+    # the tuner's budget and 10x
     same, ten = held.rollouts[2], held.rollouts[3]
     assert (same, ten) == (a.rollouts, 10 * a.rollouts)  # a.rollouts is a multiple of 3 plants
     assert held.labels[4:] == [
         f"CMA-ES, {same} rollouts",
+        f"CMA-ES, {3 * same} rollouts",
         f"CMA-ES, {ten} rollouts",
         f"TPE (optuna), {same} rollouts",
         f"TPE (optuna), {ten} rollouts",
     ]
-    assert held.rollouts[4:] == [same, ten, same, ten]
-    assert len(held.wall_s) == 8 and held.wall_s[1] == a.wall_s and min(held.wall_s[2:]) > 0
+    assert held.rollouts[4:] == [same, 3 * same, ten, same, ten]
+    assert len(held.wall_s) == 9 and held.wall_s[1] == a.wall_s and min(held.wall_s[2:]) > 0
     assert held.random_search_wall_s == pytest.approx(held.wall_s[2] + held.wall_s[3])
     # every row scored on the same held-out plants with the true law
     sets = np.array(
@@ -178,6 +180,7 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     train = evaluate(spec, sets, plants)
     assert np.all(train[4:] <= train[0]), train
     assert held.target.startswith("Target") and held.target in summary
+    assert f"(1/3 of CMA-ES's {3 * same})" in held.target  # judged at 3x
     assert "| rollouts | wall time [s] |" in summary and "| CMA-ES, " in summary
 
 

@@ -103,7 +103,7 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
             f"plants, true law: CMA-ES (`cmaes`, mean at the initial gains, sigma0 = "
             f"ln({o.random_search_box:g})/2, population {lam}) and TPE (`optuna`, multivariate, "
             f"constant liar, {lam} trials asked per batch); one batched evaluation per "
-            "population"
+            "population; one run (one seed) per row"
         )
     lines.append(
         "* wall time: of finding each gain set (the tuner's optimisation; each search on the "

@@ -23,6 +23,7 @@ the training plants) plus::
     min_improvement = 1e-3                      #   a relative improvement of this much
     diverged_penalty = 100.0
     random_search_box = 30.0                    # candidates log-uniform in [g/box, g*box]
+                                                #   (CMA-ES and TPE baselines: same box)
     gradient = "smooth"                         # or "straight-through": the true law forward,
                                                 #   the surrogate's derivatives backward
     init_candidates = 0                         # multi-start: begin from the best of this many

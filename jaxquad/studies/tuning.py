@@ -267,8 +267,12 @@ def _advance(search: _Search, grad, finite, improved, optimiser, opts, progress,
 
 # ----------------------------------------------------------------------------- held out
 #: The baselines beside random search (:mod:`jaxquad.studies.tune_baselines`): label prefix,
-#: search function name, seed offsets (same budget, 10x).
-BASELINES = (("CMA-ES", "cmaes_search", (9, 10)), ("TPE (optuna)", "tpe_search", (11, 12)))
+#: search function name, (budget as a multiple of the tuner's, seed offset) per run. CMA-ES
+#: also runs at 3x: the budget at which the target (:func:`cmaes_target`) is judged.
+BASELINES = (
+    ("CMA-ES", "cmaes_search", ((1, 9), (3, 13), (10, 10))),
+    ("TPE (optuna)", "tpe_search", ((1, 11), (10, 12))),
+)
 
 
 @dataclass(frozen=True)
@@ -277,7 +281,8 @@ class Comparison:
 
     Attributes (one entry per gain set, in ``labels`` order):
         labels: initial gains, tuned gains, random search (same budget), random search (10x),
-            then (with baselines) CMA-ES and TPE, each at the same budget and at 10x.
+            then (with baselines) CMA-ES at the same budget, 3x and 10x, and TPE at the same
+            budget and 10x.
         gains: ``{label: {public gain key: value}}``.
         heldout_objective: robust objective on the held-out plants (objective units).
         change_vs_initial: objective / objective of the initial gains - 1 (a fraction;
@@ -314,7 +319,7 @@ def compare(
 ) -> Comparison:
     """Score the initial gains, ``result``'s gains and random search with the same and with
     10x its rollouts (best on the training plants) on the held-out plants, true law; with
-    ``baselines``, also CMA-ES and TPE at both budgets
+    ``baselines``, also CMA-ES (at 1x, 3x and 10x) and TPE (1x and 10x)
     (:mod:`jaxquad.studies.tune_baselines`); every batch split over ``devices`` local devices
     (None: all). ``progress``: called with one line per baseline search (None: silent)."""
     with float64(spec.settings.x64):
@@ -352,9 +357,10 @@ def _compare(
     rollouts = [0, result.rollouts, *budgets]
     wall = [0.0, result.wall_s, rs1_wall, rs10_wall]
     if baselines:
-        for name, function, offsets in BASELINES:
+        for name, function, runs in BASELINES:
             search = getattr(tune_baselines, function)
-            for budget, offset in zip(budgets, offsets):
+            for times, offset in runs:
+                budget = times * budgets[0]
                 found, seconds = _timed(
                     search, spec, budget, train, seed=spec.sweep.seed + offset, devices=devices
                 )
@@ -398,11 +404,13 @@ def cmaes_target(tuned: float, tuned_rollouts: int, cmaes: list[tuple[float, int
         tuned_rollouts: the rollouts the tuner spent.
         cmaes: (held-out objective, rollouts) of each CMA-ES run.
 
-    The target is judged against the best CMA-ES run that had at least three times the
-    tuner's rollouts; the relative gap is tuned / CMA-ES - 1. A CMA-ES run with fewer
-    rollouts (the same budget) gets a second sentence, for information.
+    The target is judged against the CMA-ES run with the fewest rollouts that are still at
+    least three times the tuner's (3x when that run exists): met when the tuned gains'
+    objective is at most that run's. Shortfalls are relative gaps, tuned / CMA-ES - 1. Every
+    other CMA-ES run (e.g. the same budget, 10x) gets a sentence for information.
     """
-    eligible = [(v, r) for v, r in cmaes if r >= 3 * tuned_rollouts and math.isfinite(v)]
+    finite = [(r, v) for v, r in cmaes if math.isfinite(v)]
+    eligible = sorted(e for e in finite if e[0] >= 3 * tuned_rollouts)
     if not eligible:
         out = (
             f"No CMA-ES run had at least three times the tuner's {tuned_rollouts} rollouts: "
@@ -410,27 +418,29 @@ def cmaes_target(tuned: float, tuned_rollouts: int, cmaes: list[tuple[float, int
             "of its rollouts) is not assessed."
         )
     else:
-        v, r = min(eligible)
-        share = f"{tuned_rollouts / r:.3g} of CMA-ES's {r}"
+        r, v = eligible[0]
+        head = (
+            f"with {tuned_rollouts} rollouts (1/{r / tuned_rollouts:.3g} of CMA-ES's {r}) the "
+            "tuned gains"
+        )
         if tuned <= v:
             out = (
-                f"Target met: with {tuned_rollouts} rollouts ({share}) the tuned gains reach "
-                f"CMA-ES's held-out objective: {tuned:.5g} vs {v:.5g} "
-                f"({_relative(tuned, v)} relative to CMA-ES)."
+                f"Target met: {head} reach CMA-ES's held-out objective: {tuned:.5g} vs "
+                f"{v:.5g} ({_relative(tuned, v)} relative to CMA-ES)."
             )
         else:
             out = (
-                f"Target not met: with {tuned_rollouts} rollouts ({share}) the tuned gains "
-                f"fall short of CMA-ES's held-out objective: {tuned:.5g} vs {v:.5g}, "
-                f"{_relative(tuned, v)} relative to CMA-ES."
+                f"Target not met: {head} fall short of CMA-ES's held-out objective: "
+                f"{tuned:.5g} vs {v:.5g}, {_relative(tuned, v)} relative to CMA-ES."
             )
-    for v_, r_ in sorted(set(cmaes) - set(eligible), key=lambda e: e[1]):
-        if math.isfinite(v_):
-            word = "better" if tuned < v_ else "worse" if tuned > v_ else "equal"
-            out += (
-                f" With {r_} rollouts CMA-ES reached {v_:.5g}; the tuned gains "
-                f"({tuned_rollouts} rollouts) are {word} ({_relative(tuned, v_)})."
-            )
+    for r_, v_ in sorted(finite):
+        if eligible and (r_, v_) == eligible[0]:
+            continue
+        word = "better" if tuned < v_ else "worse" if tuned > v_ else "equal"
+        out += (
+            f" With {r_} rollouts CMA-ES reached {v_:.5g}; the tuned gains "
+            f"({tuned_rollouts} rollouts) are {word} ({_relative(tuned, v_)})."
+        )
     return out
 
 
