@@ -384,3 +384,71 @@ def test_bad_realism_values_on_the_command_line_are_one_line_errors(capsys):
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fault.t" in err[0] and "[0, T = 0.5]" in err[0]
+
+
+# ----------------------------------------------------------------------------- noise source
+def test_the_counter_hash_draws_are_standard_normal_and_independent():
+    from scipy import stats
+
+    from jaxquad._xla import hash_rng
+
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(5), i))(
+        jnp.arange(512, dtype=jnp.uint32)
+    )
+
+    @jax.jit
+    def draws(keys):
+        def per_sample(k):
+            return jnp.stack(
+                jax.vmap(lambda key: jnp.stack(hash_rng.normals(key, k, 2, 3, jnp.float32)))(keys)
+            )
+
+        return jax.vmap(per_sample)(jnp.arange(64))  # (samples, variants, draws)
+
+    z = np.asarray(draws(keys), float)
+    flat = z.ravel()
+    assert abs(flat.mean()) < 0.01 and abs(flat.var() - 1) < 0.01  # 98,304 draws
+    assert stats.kstest(flat, "norm").pvalue > 1e-3
+    # independent across draws of a sample, consecutive samples, and neighbouring variants
+    pairs = [
+        (z[:, :, 0], z[:, :, 1]),
+        (z[:-1, :, 0], z[1:, :, 0]),
+        (z[:, :-1, 0], z[:, 1:, 0]),
+    ]
+    for a, b in pairs:
+        assert abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) < 0.02
+    # another stream of the same key and sample is another sequence
+    other = np.asarray(
+        jax.vmap(lambda key: jnp.stack(hash_rng.normals(key, 0, 1, 3, jnp.float32)))(keys)
+    )
+    assert abs(np.corrcoef(other[:, 0], z[0, :, 0])[0, 1]) < 0.2
+
+
+def test_the_wind_in_the_loop_keeps_the_dryden_intensity():
+    # the environment as the loop runs it (100 Hz updates, held): the vertical turbulence's
+    # variance over many variants and samples is sigma_w^2
+    from jaxquad.environment.wind import Wind
+
+    wind = Wind(dt_ctrl=1e-3)
+    params = jax.tree.map(
+        jnp.float64, with_values(Params(), {"wind.mean.x": 5.0, "wind.turbulence.w20": 10.0})
+    )
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(2), i))(
+        jnp.arange(256, dtype=jnp.uint32)
+    )
+
+    def one(key):
+        state = wind.init(params, key, jnp.float64)
+
+        def step(st, k):
+            st = wind.update(st, k, k.astype(jnp.float64) * 1e-3, 1e-3, params, key)
+            return st, st.velocity[2]
+
+        return jax.lax.scan(step, state, jnp.arange(20_000))[1]
+
+    vz = np.asarray(jax.jit(jax.vmap(one))(keys))
+    sigma_w = float(dryden.scales(10.0, 10.0)[5])
+    assert np.var(vz) == pytest.approx(sigma_w**2, rel=0.06)
+    # held between updates: 10 equal control samples per 100 Hz update (entry k is the wind
+    # of sample k + 1; samples 10..19 share one update)
+    assert np.all(vz[:, 9:19] == vz[:, 9:10]) and np.all(vz[:, 8] != vz[:, 9])

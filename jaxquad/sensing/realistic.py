@@ -3,8 +3,8 @@
 For each channel's output y (z, phi, theta, psi) and its rate dy, at control sample k:
 
 1. reading: r = Q(y + bias + noise), Q the quantiser of step ``quant`` (none at 0), the
-   noise ``noise.<state>`` (Gaussian, when ``Settings.noise``; the draws of
-   :class:`~jaxquad.sensing.noise.GaussianNoise`); the same for dy with ``rate_bias``,
+   noise ``noise.<state>`` (Gaussian, when ``Settings.noise``, from the counter hash of
+   :mod:`jaxquad._xla.hash_rng`); the same for dy with ``rate_bias``,
    ``rate_quant``;
 2. sample and hold: a new reading every ``period`` control samples (k = 0, period, ...),
    the last one held in between;
@@ -17,7 +17,7 @@ For each channel's output y (z, phi, theta, psi) and its rate dy, at control sam
    Euler: d_k = (tau d_{k-1} + y_k - y_{k-1}) / (tau + dt), d_0 = 0.
 
 The horizontal position and velocity (x, y, dx, dy), which only position references read,
-get the Gaussian noise only.
+get the Gaussian noise only (and, with angle references, none).
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad._xla import hash_rng
+from jaxquad._xla.fusion import once
 from jaxquad.physics.state import CHANNEL_OUTPUT, CHANNELS, STATE_FIELDS, Channels, State
 
 
@@ -48,18 +50,21 @@ class SensorState(NamedTuple):
             (``()`` when L = 0): see :class:`DelayLine`.
         diff: the differentiator's previous output y and estimate, per channel (``()``
             when the rates are measured).
+        phase: per channel, control samples since its last reading (0: read now).
+        inv_quant: per channel, the reciprocals of the quantisation steps (0: none).
     """
 
     held: Channels
     line: Any
     diff: Any
+    phase: Channels
+    inv_quant: Channels
 
 
-def quantise(v, step):
-    """v rounded to a multiple of ``step`` (``step = 0``: v unchanged)."""
-    on = step > 0
-    q = jnp.where(on, step, 1.0)
-    return jnp.where(on, q * jnp.round(v / q), v)
+def quantise(v, step, inverse):
+    """v rounded to a multiple of ``step`` (``step = 0``: v unchanged); ``inverse`` = 1/step
+    (0 when step is 0)."""
+    return jnp.where(step > 0, step * jnp.round(v * inverse), v)
 
 
 @dataclass(frozen=True)
@@ -114,48 +119,74 @@ class DelayLine:
 SHIFT_MAX = 8
 
 
-def _noisy(s: State, k, params, key, noise: bool) -> State:
+#: The sensor's stream tag in :func:`jaxquad._xla.hash_rng.normals`.
+SENSOR_STREAM = 2
+
+
+def _noisy(s: State, k, params, key, noise: bool, position: bool) -> State:
+    """s with the Gaussian noise ``noise.<state>``: the draws of the cheap counter hash
+    (:mod:`jaxquad._xla.hash_rng`), not those of
+    :class:`~jaxquad.sensing.noise.GaussianNoise` (Threefry), so the same seed gives other
+    (equally distributed) noise with the realistic sensor on."""
     if not noise:
         return s
-    z = jax.random.normal(jax.random.fold_in(key, k), (len(s),), s.x.dtype)
-    return State(*(si + std * z[i] for i, (si, std) in enumerate(zip(s, params.noise))))
+    names = STATE_FIELDS if position else _CHANNEL_STATES
+    z = hash_rng.normals(key, k, SENSOR_STREAM, len(names), s.x.dtype)
+    std = params.noise._asdict()
+    return s._replace(**{n: getattr(s, n) + std[n] * zi for n, zi in zip(names, z)})
+
+
+#: The states the controlled channels read (their outputs and rates).
+_CHANNEL_STATES = tuple(name for ch in CHANNELS for name in getattr(CHANNEL_OUTPUT, ch))
 
 
 @dataclass(frozen=True)
 class RealisticSensor:
     """Latency, sample and hold, bias, quantisation, noise and optionally differentiated
     rates (see the module docstring). Static: ``latency_buffer`` (the delay line's length),
-    ``noise``, ``differentiator`` and ``dt_ctrl`` [s]."""
+    ``noise``, ``differentiator``, ``dt_ctrl`` [s] and ``position`` (whether x, y and their
+    rates are read: position references; else they get no noise draws)."""
 
     latency_buffer: int
     noise: bool
     differentiator: bool
     dt_ctrl: float
+    position: bool = True
 
     def init(self, params, dtype) -> SensorState:
         zero = jnp.zeros((), dtype)
         reading = Channels(*([Reading(zero, zero)] * 4))
         line = DelayLine(self.latency_buffer)
+
+        def inverse(q):  # constant over the run: a division once, not every sample
+            return jnp.where(q > 0, 1.0 / jnp.where(q > 0, q, 1.0), 0.0).astype(dtype)
+
+        cfgs = [getattr(params.sensor, ch) for ch in CHANNELS]
         return SensorState(
             held=reading,
             line=line.init(reading) if self.latency_buffer else (),
             diff=reading if self.differentiator else (),
+            phase=Channels(*([zero] * 4)),
+            inv_quant=Channels(*(Reading(inverse(c.quant), inverse(c.rate_quant)) for c in cfgs)),
         )
 
     def measure(self, state: SensorState, s: State, k, params, key):
-        noisy = _noisy(s, k, params, key, self.noise)
+        noisy = _noisy(s, k, params, key, self.noise, self.position)
         dtype = s.x.dtype
-        kf = k.astype(dtype)
         line = DelayLine(self.latency_buffer)
-        held, seen = [], []
+        held, seen, phase = [], [], []
         for ch in CHANNELS:
             cfg = getattr(params.sensor, ch)
             y_name, dy_name = getattr(CHANNEL_OUTPUT, ch)
+            inv = getattr(state.inv_quant, ch)
             reading = Reading(
-                quantise(getattr(noisy, y_name) + cfg.bias, cfg.quant),
-                quantise(getattr(noisy, dy_name) + cfg.rate_bias, cfg.rate_quant),
+                quantise(getattr(noisy, y_name) + cfg.bias, cfg.quant, inv.y),
+                quantise(getattr(noisy, dy_name) + cfg.rate_bias, cfg.rate_quant, inv.dy),
             )
-            fresh = jnp.mod(kf, cfg.period) == 0
+            # a counter, not k mod period: no division per sample
+            count = getattr(state.phase, ch)
+            fresh = count == 0
+            phase.append(jnp.where(count + 1.0 >= cfg.period, 0.0, count + 1.0))
             hold = jax.tree.map(
                 lambda new, old, fresh=fresh: jnp.where(fresh, new, old),
                 reading,
@@ -163,7 +194,7 @@ class RealisticSensor:
             )
             held.append(hold)
             if self.latency_buffer:
-                latency = jnp.minimum(params.sensor.latency + cfg.latency, kf)
+                latency = jnp.minimum(params.sensor.latency + cfg.latency, k.astype(dtype))
                 hold = line.read(line.channel(state.line, ch), hold, k, latency)
             seen.append(hold)
         held = Channels(*held)
@@ -173,7 +204,10 @@ class RealisticSensor:
         for ch in CHANNELS:
             y_name, dy_name = getattr(CHANNEL_OUTPUT, ch)
             values[y_name], values[dy_name] = getattr(seen, ch)
-        return State(**values), SensorState(held, next_line, diff)
+        nxt = SensorState(held, next_line, diff, Channels(*phase), state.inv_quant)
+        # once: the controller reads each seen value in many places; XLA would otherwise
+        # recompute the quantiser, hold and delay line in each of them
+        return State(**{n: once(v) for n, v in values.items()}), nxt
 
     def _rates(self, seen: Channels, diff, k, params):
         """The seen readings with their rates replaced by the differentiator's estimate (when

@@ -18,5 +18,6 @@ def make_sensor(settings):
             noise=settings.noise,
             differentiator=settings.rates == "differentiator",
             dt_ctrl=settings.dt_ctrl,
+            position=settings.position,
         )
     return GaussianNoise() if settings.noise else PerfectSensor()

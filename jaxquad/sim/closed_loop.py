@@ -98,9 +98,11 @@ def _advance(out: Carry, carry: Carry, sampled, ctrl, sensor_state, interval, k,
     out = out._replace(refs=loop.references.settle(out.refs, carry.refs, sampled, keep, dt_c))
     env = loop.environment
     env_next = () if env is None else env.update(carry.env, k, interval.t0, dt_c, params, key)
-    return out._replace(
-        sensor=freeze(advance, sensor_state, carry.sensor), env=freeze(advance, env_next, carry.env)
-    ), advance
+    # The sensor and the environment advance unfrozen: nothing of a failed variant reads
+    # them again (its state, inputs and indices are frozen), a non-finite value in them stays
+    # in that variant, and a select per leaf of a delay line or shaping filter cost ~10 % of
+    # the realistic step (benchmarks/README.md, item 26).
+    return out._replace(sensor=sensor_state, env=env_next), advance
 
 
 def _stability_update(out: Carry, carry: Carry, t0, sampled, inp0, advance, params, loop: Loop):
