@@ -21,35 +21,49 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from jaxquad.reports.sweep import md_table  # noqa: E402
 from jaxquad.studies import realism  # noqa: E402
 
 
 def _boundary_figure(boundary, path: str) -> None:
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    """The boundary as an annotated grid: configurations x turbulence intensity, each cell
+    the first latency at which half of the plants are lost ("none": not within the grid)."""
     col = "first sensor.latency lost"
-    for label, g in boundary.groupby("configuration", sort=False):
-        y = g[col].to_numpy(float)
-        ax.plot(g["wind.turbulence.w20"], np.where(np.isnan(y), np.nan, y), "o-", label=label)
-        held = np.isnan(y)
-        if held.any():  # no loss within the grid: marked at the top, open symbol
-            ax.plot(g["wind.turbulence.w20"][held], np.full(held.sum(), 62.0), "^", mfc="none")
+    grid = boundary.pivot(index="configuration", columns="wind.turbulence.w20", values=col)
+    grid = grid.loc[list(dict.fromkeys(boundary["configuration"]))]
+    values = grid.to_numpy(float)
+    fig, ax = plt.subplots(figsize=(8, 0.45 * len(grid) + 1.6))
+    top = np.nanmax(values) if np.isfinite(values).any() else 1.0
+    image = ax.imshow(np.where(np.isnan(values), top, values), cmap="RdYlGn", vmin=0, vmax=top)
+    for (i, j), v in np.ndenumerate(values):
+        ax.text(j, i, "none" if np.isnan(v) else f"{v:g}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(grid.shape[1]), [f"{w:g}" for w in grid.columns])
+    ax.set_yticks(range(grid.shape[0]), list(grid.index), fontsize=8)
     ax.set_xlabel("turbulence: wind speed at 20 ft, w20 [m/s]")
-    ax.set_ylabel("first latency with half the plants lost [control samples]")
-    ax.set_title("failure boundary (triangles at the top: none lost up to 60)", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.set_title(
+        "failure boundary: first sensor latency [control samples] with half the plants lost",
+        fontsize=9,
+    )
+    fig.colorbar(image, ax=ax, shrink=0.8, label="latency [samples]")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def _trajectory_figure(trajs, keys, channel: str, title: str, path: str, t_mark: float) -> None:
+def _trajectory_figure(
+    trajs, keys, channel: str, title: str, path: str, t_mark: float, ends=None
+) -> None:
+    """Error and input of ``channel`` for the runs ``keys``; ``ends``: key -> the time a run
+    failed (its state is frozen from then on, so it is drawn only up to it)."""
     fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
     for key in keys:
         tr = trajs[key]
         t = np.asarray(tr.t)
+        end = (ends or {}).get(key, np.nan)
+        shown = t <= end if np.isfinite(end) else np.ones_like(t, bool)
         e = np.asarray(getattr(tr.r, channel)) - np.asarray(getattr(tr.s, channel))
-        axes[0].plot(t, e, lw=0.8, label=f"{key[0]}, {key[1]:+g}")
-        axes[1].plot(t, np.asarray(getattr(tr.u, channel)), lw=0.6)
+        axes[0].plot(t[shown], e[shown], lw=0.8, label=f"{key[0]}, {key[1]:+g}")
+        axes[1].plot(t[shown], np.asarray(getattr(tr.u, channel))[shown], lw=0.6)
     for ax in axes:
         ax.axvline(t_mark, color="k", lw=0.5, ls=":")
     axes[0].set_ylabel(f"{channel} error")
@@ -74,13 +88,15 @@ def write_realism_report(out: str = "reports/realism", progress=print) -> str:
     faults, fault_trajs = realism.rotor_faults()
     faults.to_csv(os.path.join(out, "faults.csv"), index=False)
     keys = [(c, fr) for c in ("st-equivalent", "pid") for fr in (1.0, 0.7, 0.0)]
+    ends = {(r.controller, r.fraction): r["t_diverged [s]"] for _, r in faults.iterrows()}
     _trajectory_figure(
         fault_trajs,
         keys,
-        "psi",
-        "rotor 1 to a fraction of its thrust at t = 2 s",
+        "theta",
+        "rotor 1 to a fraction of its thrust at t = 2 s (drawn up to the failure)",
         os.path.join(out, "faults.png"),
         2.0,
+        ends,
     )
     progress("payload steps")
     payload, payload_trajs = realism.payload_steps()
@@ -120,15 +136,15 @@ def _readme(tables, boundary, overall, faults, payload) -> str:
         "",
         f"A plant is *lost* when it diverged or a channel's |final error| exceeds {tol:g} "
         "(the spec's tolerance). Smallest latency at which half of a cell's plants are lost "
-        "(blank: none lost up to 60 samples):",
+        "(nan: none lost up to 60 samples):",
         "",
-        pivot.to_markdown(floatfmt="g"),
+        md_table(pivot.reset_index()),
         "",
         "![boundary](boundary.png)",
         "",
         "Over the whole grid:",
         "",
-        overall.to_markdown(index=False, floatfmt=".4g"),
+        md_table(overall),
         "",
         "In this model the wind acts through translational drag only (no aerodynamic moments), "
         "so turbulence reaches the attitude channels only through the altitude loop: latency, "
@@ -140,7 +156,7 @@ def _readme(tables, boundary, overall, faults, payload) -> str:
         "Attitude reference, nominal plant, float64. A channel is lost when its error exceeds "
         f"{realism.LOST['z']:g} (m or rad); `t lost` is when the first one does.",
         "",
-        faults.to_markdown(index=False, floatfmt=".4g"),
+        md_table(faults),
         "",
         "![faults](faults.png)",
         "",
@@ -149,7 +165,7 @@ def _readme(tables, boundary, overall, faults, payload) -> str:
         "`change / (dm g)`: the hover thrust's change over the payload's weight (1: the new "
         "hover thrust carries exactly the new mass).",
         "",
-        payload.to_markdown(index=False, floatfmt=".4g"),
+        md_table(payload),
         "",
         "![payload](payload.png)",
         "",

@@ -41,7 +41,7 @@ def _fmt(x) -> str:
         return str(x)
 
 
-def _md_table(df: pd.DataFrame) -> str:
+def md_table(df: pd.DataFrame) -> str:
     """``df`` as a Markdown table (every column, every row)."""
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -112,7 +112,7 @@ def write_report(
             "",
             "(all cells in `cells.csv`)",
             "",
-            _md_table(cells.head(40)),
+            md_table(cells.head(40)),
             "",
         ]
     lines += _stability_lines(df)
@@ -242,7 +242,7 @@ def _variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
         lines += [
             f"### Best variants by `{index}`",
             "",
-            _md_table(alive.nsmallest(5, index)[show]),
+            md_table(alive.nsmallest(5, index)[show]),
             "",
         ]
     worst = pd.concat(
@@ -251,7 +251,7 @@ def _variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
     lines += [
         f"### Worst variants (diverged first, earliest first; then largest `{index}`)",
         "",
-        _md_table(worst[show]),
+        md_table(worst[show]),
         "",
     ]
     stat_cols = [
@@ -259,7 +259,7 @@ def _variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
     ]
     stats = alive[stat_cols + ["peak_rpm"]].describe(percentiles=[0.05, 0.5, 0.95]).T
     stats = stats[["mean", "std", "min", "5%", "50%", "95%", "max"]].reset_index(names="index")
-    lines += ["## Index statistics (non-diverged variants)", "", _md_table(stats), ""]
+    lines += ["## Index statistics (non-diverged variants)", "", md_table(stats), ""]
     return lines
 
 
@@ -292,7 +292,7 @@ def _stability_lines(df: pd.DataFrame) -> list[str]:
         "A sufficient condition: where it holds (a posteriori, on the run's own bounds) no "
         "variant should diverge; where it does not, it says nothing.",
         "",
-        _md_table(pd.DataFrame(rows)),
+        md_table(pd.DataFrame(rows)),
         "",
     ]
 
@@ -337,7 +337,7 @@ def _sensitivity_lines(df: pd.DataFrame, spec: SweepSpec, heat: list[str]) -> li
         return [
             "## Global sensitivity (Sobol indices, Saltelli design, scipy.stats.sobol_indices)",
             "",
-            _md_table(sobol_table(df, spec, heat)),
+            md_table(sobol_table(df, spec, heat)),
             "",
         ]
     if spec.mc:
@@ -349,7 +349,7 @@ def _sensitivity_lines(df: pd.DataFrame, spec: SweepSpec, heat: list[str]) -> li
                 "Correlation-ratio estimator on 20 equal-count bins (bias ~ 20/n); for total "
                 "indices run the study with `sensitivity = true` (Saltelli design).",
                 "",
-                _md_table(sob),
+                md_table(sob),
                 "",
             ]
     return []

@@ -205,7 +205,7 @@ def payload_steps(
                 {
                     "controller": name,
                     "dm [kg]": dm,
-                    "peak |z error| [m]": float(e[after].max()),
+                    "peak z error [m]": float(e[after].max()),
                     "settling to 1 cm [s]": settle if not r.diverged else np.nan,
                     "thrust before [N]": before_u,
                     "thrust after [N]": after_u,
