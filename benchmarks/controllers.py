@@ -10,7 +10,6 @@ Writes the ``controllers`` section of ``reports/benchmarks.md``::
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -22,18 +21,13 @@ sys.path.insert(0, HERE)
 sys.path.insert(0, ROOT)
 
 from sections import write_section  # noqa: E402
-from throughput import machine, run_config  # noqa: E402
+from throughput import machine, run_config, workload_parser  # noqa: E402
 
 from jaxquad.control.registry import CONTROLLERS  # noqa: E402
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--n", type=int, default=10_000)
-    p.add_argument("--T", type=float, default=10.0)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--out", default=os.path.join(ROOT, "reports", "benchmarks.md"))
-    args = p.parse_args()
+    args = workload_parser(__doc__).parse_args()
     # each controller between two st-equivalent runs, its ratio to their mean: on a shared
     # machine the load drifts between runs minutes apart (0.79x measured for st-adaptive
     # that way, 0.96-0.98x in alternated pairs: benchmarks/README.md, item 27)

@@ -11,7 +11,6 @@ section of ``reports/benchmarks.md``::
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -23,16 +22,11 @@ sys.path.insert(0, HERE)
 sys.path.insert(0, ROOT)
 
 from sections import write_section  # noqa: E402
-from throughput import machine, run_config  # noqa: E402
+from throughput import machine, run_config, workload_parser  # noqa: E402
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--n", type=int, default=10_000)
-    p.add_argument("--T", type=float, default=10.0)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--out", default=os.path.join(ROOT, "reports", "benchmarks.md"))
-    args = p.parse_args()
+    args = workload_parser(__doc__).parse_args()
     configs = {"standard": "jax32@st-equivalent", "wind + sensing": "jax32@st-equivalent#realism"}
     rows = {}
     for label, impl in list(configs.items()) * 2:  # alternating: drift of the machine shows

@@ -80,6 +80,17 @@ REALISM = {
 }
 
 
+def workload_parser(doc: str):
+    """The arguments of the scripts that time the standard workload against a variant of it
+    (``controllers.py``, ``realism.py``): --n, --T, --repeats, --out."""
+    p = argparse.ArgumentParser(description=doc.split("\n")[0])
+    p.add_argument("--n", type=int, default=10_000)
+    p.add_argument("--T", type=float, default=10.0)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--out", default=os.path.join(ROOT, "reports", "benchmarks.md"))
+    return p
+
+
 def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
