@@ -59,8 +59,9 @@ def q(w, form):
     return w * np.abs(w) if form == "signed" else w * w
 
 
-def derivatives(S, u1, u2, u3, u4, Wr, P, form):
-    """SPEC 2 for arrays. S: list of 12 arrays. Returns a list of 12 arrays."""
+def derivatives(S, u1, u2, u3, u4, Wr, P, form, air=(0.0, 0.0, 0.0)):
+    """SPEC 2 for arrays. S: list of 12 arrays. Returns a list of 12 arrays. ``air``: the
+    wind's velocity (x, y, z) [m/s]; translational drag acts on the airspeed."""
     x, y, z, ph, th, ps, dx, dy, dz, dph, dth, dps = S
     cph, sph, cth, sth, cps, sps = (
         np.cos(ph),
@@ -71,9 +72,9 @@ def derivatives(S, u1, u2, u3, u4, Wr, P, form):
         np.sin(ps),
     )
     m = P["m"]
-    ddx = (cph * sth * cps + sph * sps) * u1 / m - P["k1"] / m * dx
-    ddy = (cph * sth * sps - sph * cps) * u1 / m - P["k2"] / m * dy
-    ddz = cph * cth * u1 / m - P["k3"] / m * dz - P["g"]
+    ddx = (cph * sth * cps + sph * sps) * u1 / m - P["k1"] / m * (dx - air[0])
+    ddy = (cph * sth * sps - sph * cps) * u1 / m - P["k2"] / m * (dy - air[1])
+    ddz = cph * cth * u1 / m - P["k3"] / m * (dz - air[2]) - P["g"]
     Ixx, Iyy, Izz = P["Ixx"], P["Iyy"], P["Izz"]
     ddph = (
         u2 / Ixx
@@ -89,6 +90,31 @@ def derivatives(S, u1, u2, u3, u4, Wr, P, form):
     )
     ddps = u4 / Izz - (Iyy - Ixx) / Izz * dth * dph - P["k6"] / Izz * q(dps, form)
     return [dx, dy, dz, dph, dth, dps, ddx, ddy, ddz, ddph, ddth, ddps]
+
+
+def _air(wind, t):
+    """The wind's velocity (x, y, z) at time t: mean + 1-cosine gusts."""
+    if wind is None:
+        return (0.0, 0.0, 0.0)
+    out = []
+    for i, axis in enumerate("xyz"):
+        v = np.asarray(wind.get("mean", (0.0, 0.0, 0.0))[i], float)
+        start, duration, amp = wind.get("gust", {}).get(axis, (0.0, 1.0, 0.0))
+        phase = (t - start) / duration
+        inside = (phase >= 0) & (phase <= 1)
+        out.append(v + np.where(inside, amp / 2 * (1 - np.cos(2 * np.pi * phase)), 0.0))
+    return tuple(out)
+
+
+def _with_payload(P, payload, t):
+    """The plant's constants at time t, with the payload's mass and inertias from its t on."""
+    if payload is None:
+        return P
+    on = t >= payload["t"]
+    out = dict(P)
+    for k in ("m", "Ixx", "Iyy", "Izz"):
+        out[k] = P[k] + np.where(on, payload.get(k, 0.0), 0.0)
+    return out
 
 
 def _implicit_st(x, w, k1, k2, T):
@@ -120,8 +146,19 @@ def simulate(
     tau_motor=0.0,
     K=None,
     dtype=np.float64,
+    wind=None,
+    eta=None,
+    payload=None,
+    latency=0,
 ):
     """Simulate N variants; plant/model values are floats or (N,) arrays.
+
+    Flight realism (docs/realism.md), each optional: ``wind`` = {"mean": (vx, vy, vz),
+    "gust": {axis: (start, duration, amp)}} [m/s, s], the air's velocity evaluated at each
+    control sample and held; ``eta``: the four rotors' thrust efficiencies; ``payload`` =
+    {"t", "m", "Ixx", "Iyy", "Izz"}: the plant's mass and inertias change from t on;
+    ``latency``: the controller sees the state of that many control samples ago (the first
+    one before then).
 
     Returns a dict of (N,) arrays: ``<ch>.<index>`` for ISE, IAE, ITSE, ITAE, MSE, effort,
     peak_u, chattering; ``peak_rpm``, ``diverged``, ``t_diverged``.
@@ -154,15 +191,20 @@ def simulate(
     idx = {"z": (2, 8), "phi": (3, 9), "theta": (4, 10), "psi": (5, 11)}
     keep = np.exp(-dt / np.maximum(tau_motor, 1e-30))
     step = 0
+    history = []  # the state at each control sample (for the latency)
+    eta = [1.0] * 4 if eta is None else eta
     for k in range(n_ctrl):
         t0 = k * dt_ctrl
         r, dr, ddr = reference(reference_kind, t0)
-        x, y, z, ph, th, ps, dx, dy, dz, dph, dth, dps = S
+        history.append([s.copy() for s in S])
+        seen = history[max(k - latency, 0)]
+        x, y, z, ph, th, ps, dx, dy, dz, dph, dth, dps = seen
+        air = _air(wind, t0)
         sigma, v = {}, {}
         for ch in CH:
             i, j = idx[ch]
             lam, alpha = gains[ch]
-            sigma[ch] = slope[ch] * (r[ch] - S[i]) + (dr[ch] - S[j])
+            sigma[ch] = slope[ch] * (r[ch] - seen[i]) + (dr[ch] - seen[j])
             if law == "smc":  # first-order sliding mode, v = -K sign(sigma)
                 v[ch] = -K[ch] * np.sign(sigma[ch])
                 continue
@@ -224,7 +266,7 @@ def simulate(
             t_div[newly] = step * dt
             alive &= ~bad
             rot_new = [cm + keep * (w - cm) for w, cm in zip(rot, cmd)]
-            f = [P["b"] * w * w for w in rot_new]
+            f = [e * P["b"] * w * w for e, w in zip(eta, rot_new)]
             ur = {
                 "z": f[0] + f[1] + f[2] + f[3],
                 "phi": P["l"] * (f[3] - f[1]),
@@ -248,7 +290,8 @@ def simulate(
                     acc[f"{ch}.tv"] += np.where(alive, np.abs(ur[ch] - last_u[ch]), 0.0)
                 last_u[ch] = np.where(alive, ur[ch], last_u[ch])
             peak_w = np.where(alive, np.maximum(peak_w, np.maximum.reduce(rot_new)), peak_w)
-            k1 = derivatives(S, ur["z"], ur["phi"], ur["theta"], ur["psi"], Wr_now, P, aero)
+            Pt = _with_payload(P, payload, t)
+            k1 = derivatives(S, ur["z"], ur["phi"], ur["theta"], ur["psi"], Wr_now, Pt, aero, air)
             k2 = derivatives(
                 [s + dt / 2 * a for s, a in zip(S, k1)],
                 ur["z"],
@@ -256,8 +299,9 @@ def simulate(
                 ur["theta"],
                 ur["psi"],
                 Wr_now,
-                P,
+                Pt,
                 aero,
+                air,
             )
             k3 = derivatives(
                 [s + dt / 2 * a for s, a in zip(S, k2)],
@@ -266,8 +310,9 @@ def simulate(
                 ur["theta"],
                 ur["psi"],
                 Wr_now,
-                P,
+                Pt,
                 aero,
+                air,
             )
             k4 = derivatives(
                 [s + dt * a for s, a in zip(S, k3)],
@@ -276,8 +321,9 @@ def simulate(
                 ur["theta"],
                 ur["psi"],
                 Wr_now,
-                P,
+                Pt,
                 aero,
+                air,
             )
             S = [
                 np.where(alive, s + dt / 6 * (a + 2 * b + 2 * cc + d), s)

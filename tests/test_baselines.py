@@ -93,3 +93,39 @@ def test_both_laws_match_the_numba_loop():
         theirs = bb.run(plant, T=T, dt=dt, law=law)
         ours = _ours(plant, Settings(T=T, dt=dt, law=law, x64=True))
         _compare(theirs, ours, ("ISE", "IAE", "ITSE", "ITAE", "effort", "peak_u"), 1e-6)
+
+
+def test_realism_matches_numpy_baseline():
+    """Mean wind and a gust (drag on the airspeed), rotor efficiencies, a payload step and a
+    sensor latency, per variant, against the numpy loop written from docs/realism.md."""
+    plant = _plants(4, seed=3)
+    n = 4
+    wind_x = np.array([0.0, 3.0, -2.0, 5.0])
+    eta1 = np.array([1.0, 0.9, 0.95, 0.85])
+    dm = np.array([0.0, 0.05, -0.05, 0.1])
+    gust = (0.3, 0.4, 1.5)  # start, duration, amp on z
+    latency = 3
+    theirs = bn.simulate(
+        plant,
+        T=1.0,
+        dt=1e-3,
+        wind={"mean": (wind_x, 0.0, 0.0), "gust": {"z": gust}},
+        eta=[eta1, 1.0, 1.0, 1.0],
+        payload={"t": 0.5, "m": dm},
+        latency=latency,
+    )
+    ov = {f"plant.{k}": np.asarray(plant[k]) for k in KEYS}
+    ov.update({"wind.mean.x": wind_x, "plant.eta1": eta1, "payload.m": dm})
+    base = with_values(
+        Params(),
+        {
+            "wind.gust.z.start": gust[0],
+            "wind.gust.z.duration": gust[1],
+            "wind.gust.z.amp": gust[2],
+            "payload.t": 0.5,
+            "sensor.latency": float(latency),
+        },
+    )
+    ours = simulate_batch(ov, base, Settings(T=1.0, dt=1e-3, x64=True)).columns()
+    assert len(ours["z.ISE"]) == n
+    _compare(theirs, ours, INTEGRALS, 1e-6)

@@ -452,3 +452,14 @@ def test_the_wind_in_the_loop_keeps_the_dryden_intensity():
     # held between updates: 10 equal control samples per 100 Hz update (entry k is the wind
     # of sample k + 1; samples 10..19 share one update)
     assert np.all(vz[:, 9:19] == vz[:, 9:10]) and np.all(vz[:, 8] != vz[:, 9])
+
+
+def test_horizon_checks_take_batched_values_and_name_the_variant():
+    base = with_values(Params(), {"fault.t": 5.0})
+    with pytest.raises(ConfigError) as exc:
+        simulate_batch({"fault.fraction": np.array([1.0, 0.5])}, base, Settings(T=1.0))
+    assert exc.value.field == "fault.t" and "(variant 1)" in str(exc.value)
+    # a batched payload mass with scalar inertias: active where the mass changes
+    base = with_values(Params(), {"payload.t": 2.0})
+    with pytest.raises(ConfigError, match="payload.t"):
+        simulate_batch({"payload.m": np.array([0.0, 0.1])}, base, Settings(T=1.0))

@@ -11,6 +11,7 @@ refuses times and latencies that do not fit the run, before anything is compiled
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -77,7 +78,9 @@ def check_horizon(params: Params, settings: Settings) -> None:
     active_fault = np.asarray(params.fault.fraction) != 1
     checks.append(("fault.t", params.fault.t, active_fault))
     q = params.payload
-    active_payload = np.any([np.asarray(v) != 0 for v in (q.m, q.Ixx, q.Iyy, q.Izz)], axis=0)
+    active_payload = functools.reduce(
+        np.logical_or, [np.asarray(v) != 0 for v in (q.m, q.Ixx, q.Iyy, q.Izz)]
+    )
     checks.append(("payload.t", q.t, active_payload))
     for axis in "xyz":
         g = getattr(params.wind.gust, axis)
