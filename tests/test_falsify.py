@@ -38,6 +38,7 @@ def _raw(**falsify):
         ({"box": {"plant.m": {"low": 0.5, "hi": 2}}}, r"\[box\] plant.m: a table"),
         ({"objective": {}}, r"\[objective\]: empty"),
         ({"fixed": {"noise.phi": 0.01}}, "noise"),
+        ({"fixed": {"wind.turbulence.w20": 5.0}}, "turbulence"),
     ],
 )
 def test_bad_falsification_specs_are_one_line_errors(change, message):
@@ -77,3 +78,18 @@ def test_methods_spend_equal_budgets_and_the_worst_replays_alone(tmp_path):
     text = open(path).read()
     assert "jaxquad simulate --controller st-equivalent" in text
     assert {"worst.parquet", "worst.png", "summary.md"} <= set(os.listdir(tmp_path / "out"))
+
+
+def test_a_gust_box_runs_with_the_wind_on_and_its_gradient_is_finite():
+    # deterministic wind in the box: the wind's part of the loop needs the variant's key
+    raw = _raw()
+    raw["box"] = {
+        "wind.gust.z.amp": {"low": -3.0, "high": 3.0},
+        "wind.mean.x": {"low": 0, "high": 5},
+    }
+    raw["fixed"] = {"wind.gust.z.start": 0.1, "wind.gust.z.duration": 0.1}
+    spec = parse_falsify_spec(raw)
+    assert spec.sweep.settings.wind
+    grad_fn, dtype = _gradient_function(spec)
+    J, g = grad_fn(jnp.asarray([[0.2, 0.5], [0.9, 0.1]], dtype))
+    assert np.all(np.isfinite(np.asarray(g))) and np.any(np.asarray(g) != 0)

@@ -47,7 +47,7 @@ import pandas as pd
 from jaxquad._xla.precision import float64
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import get, with_values
-from jaxquad.sim.batch import cast, simulate_batch
+from jaxquad.sim.batch import cast, fold_in_each, simulate_batch
 from jaxquad.sim.closed_loop import rollout
 from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml
 from jaxquad.studies.spec_values import is_number, public_key
@@ -128,9 +128,16 @@ def parse_falsify_spec(raw: dict, path: str = "falsify.toml") -> FalsifySpec:
         if not isinstance(entry, dict) or set(entry) - {"low", "high", "relative"}:
             raise ConfigError(f"{name}: [box] {key}", "a table { low, high, relative }")
         fields[key] = {"dist": "uniform", **entry}
-    if any(k.startswith("noise.") for k in list(fields) + list(raw.get("fixed", {}))):
+    named = list(fields) + list(raw.get("fixed", {}))
+    if any(k.startswith("noise.") for k in named):
         raise ConfigError(
             f"{name}: noise", "measurement noise makes the worst case a property of one noise draw"
+        )
+    if any(k.startswith("wind.turbulence.") for k in named):
+        raise ConfigError(
+            f"{name}: wind.turbulence",
+            "turbulence makes the worst case a property of one random draw; allowed: the mean "
+            "wind and gusts (wind.mean.*, wind.gust.*)",
         )
     sweep = parse_spec({**raw, "montecarlo": {"samples": 1, "fields": fields}}, path)
     weights = parse_weights(objective, raw.get("reference"), name)
@@ -212,12 +219,20 @@ def _gradient_function(spec: FalsifySpec):
     dtype = jnp.float64 if s.x64 else jnp.float32
     low, high = jnp.asarray(spec.low, dtype), jnp.asarray(spec.high, dtype)
 
-    def one(u):
+    def one(u, key):
         values = {k: low[i] + u[i] * (high[i] - low[i]) for i, k in enumerate(spec.keys)}
-        r = rollout(with_values(base, values), smooth)
+        r = rollout(with_values(base, values), smooth, key)
         return score(r, spec.weights, spec.diverged_penalty, s.T)
 
-    return jax.jit(jax.vmap(jax.value_and_grad(one))), dtype
+    seed_key = jax.random.PRNGKey(spec.sweep.seed)
+
+    @jax.jit
+    def batch(u):
+        # row i gets the noise and wind key the scorer's simulate_batch gives row i
+        keys = fold_in_each(seed_key, jnp.arange(u.shape[0]))
+        return jax.vmap(jax.value_and_grad(one))(u, keys)
+
+    return batch, dtype
 
 
 def _block(n: int) -> int:
