@@ -455,7 +455,7 @@ def test_tune_options_are_typed_and_keep_the_toml_defaults():
         "channels", "gains", "steps", "optimizer", "learning_rate", "clip", "resample",
         "statistic", "cvar_level", "eps_start", "eps_end", "patience", "min_improvement",
         "diverged_penalty", "random_search_box", "init_candidates", "stability_weight",
-        "gradient", "backtrack", "backtrack_factor", "chain",
+        "gradient", "backtrack", "backtrack_factor", "chain", "adversary",
     ]  # fmt: skip
     default = TuneOptions.from_table({})
     assert default == TuneOptions() and default.gradient is Gradient.SMOOTH

@@ -31,12 +31,16 @@ def write_report(spec: TuneSpec, result: TuneResult, comparison: Comparison, out
 
 def convergence_figure(spec: TuneSpec, result: TuneResult, path: str) -> None:
     """Robust objective (smooth law and true law) and gradient norm per iteration, log
-    scales, as a PNG at ``path``."""
+    scales, as a PNG at ``path``; min-max's adversary rounds as dotted lines."""
     h = result.history
     steps = [e["step"] for e in h]
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
     ax[0].semilogy(steps, [e["objective"] for e in h], label="smooth law (gradient)")
     ax[0].semilogy(steps, [e["true_objective"] for e in h], label="true law")
+    for i, r in enumerate(result.rounds):  # min-max: the training set changes after these
+        ax[0].axvline(
+            r.step + 0.5, color="grey", ls=":", lw=0.8, label="adversary round" if not i else None
+        )
     ax[0].set_xlabel("iteration")
     ax[0].set_ylabel(f"robust objective ({spec.options.statistic.value}), training plants")
     ax[0].legend(fontsize=8)
@@ -66,6 +70,7 @@ def write_summary(spec: TuneSpec, result: TuneResult, comparison: Comparison, pa
         "",
         *_target_lines(comparison),
         *_verdict_lines(comparison),
+        *_minmax_lines(spec, comparison),
         "## Gains",
         "",
         *_gains_table(spec, comparison),
@@ -134,6 +139,14 @@ def _training_line(spec: TuneSpec, result: TuneResult) -> str:
         extras += f", multi-start from the best of {o.init_candidates} random gain sets"
     if o.backtrack:
         extras += f", true-law backtracking (factor {o.backtrack_factor:g})"
+    if o.adversary is not None:
+        a = o.adversary
+        extras += (
+            f", min-max: after every {a.every} iterations {a.steps} ascent steps (lr "
+            f"{a.learning_rate:g}) from the {a.starts} worst training plants, the {a.keep} "
+            f"worst found join a pool of at most {a.pool} ({len(result.rounds)} rounds, "
+            f"{sum(r.rollouts for r in result.rounds)} rollouts)"
+        )
     return (
         f"* training: {spec.sweep.samples} plants per step "
         f"({'resampled' if o.resample else 'fixed'}), {optimiser}, gradient "
@@ -152,6 +165,32 @@ def _verdict_lines(comparison: Comparison) -> list[str]:
             "",
         ]
     return [f"**Warning**: {w}" for w in comparison.warnings] + [""]
+
+
+def _minmax_lines(spec: TuneSpec, comparison: Comparison) -> list[str]:
+    """Min-max against plain tuning (mean, CVaR) at the same budget: the held-out mean, CVaR
+    and worst plant of the initial, tuned (min-max) and plain gains, and the verdict."""
+    if not comparison.minmax:
+        return []
+    rows = [0, 1, len(comparison.labels) - 2, len(comparison.labels) - 1]
+    level = spec.options.cvar_level
+    lines = [
+        "## Min-max against plain robust tuning",
+        "",
+        "The tuned gains above are min-max's (`[tune] adversary`); plain tuning ran without "
+        "the adversary, with the mean and with CVaR, for as many iterations as fit the same "
+        "rollouts. Held-out plants, true law; worst plant: the largest per-plant J.",
+        "",
+        f"| gains | held-out mean | held-out CVaR {level:g} | worst held-out plant | rollouts |",
+        "|---|---|---|---|---|",
+    ]
+    for i in rows:
+        lines.append(
+            f"| {comparison.labels[i]} | {comparison.heldout_mean[i]:.5g} | "
+            f"{comparison.heldout_cvar[i]:.5g} | {comparison.heldout_worst[i]:.5g} | "
+            f"{comparison.rollouts[i]} |"
+        )
+    return [*lines, "", comparison.minmax, ""]
 
 
 def _target_lines(comparison: Comparison) -> list[str]:

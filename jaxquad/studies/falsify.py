@@ -229,6 +229,49 @@ def _block(n: int) -> int:
     return best if best > 1 else 0
 
 
+@dataclass(frozen=True)
+class AscentStep:
+    """One step of :func:`projected_ascent`: its number (from 1), the new iterate u (S, d)
+    in [0, 1], its true score J (S,), the surrogate's J (S,) at the iterate before the step,
+    and how many starts had no finite gradient (they held still)."""
+
+    step: int
+    u: np.ndarray
+    J: np.ndarray
+    surrogate: np.ndarray
+    nonfinite: int
+
+
+def projected_ascent(value_and_grad, score, u, steps: int, learning_rate: float, dtype):
+    """Projected gradient ascent of S starts at once (Adam on box coordinates, clipped to
+    [0, 1]), yielding an :class:`AscentStep` per step.
+
+    Args:
+        value_and_grad: ``u (S, d) -> (surrogate J (S,), dJ/du (S, d))`` (jitted).
+        score: ``u (S, d) -> true J (S,)`` (counts its own rollouts).
+        u: (S, d) starting box coordinates.
+        steps: ascent steps; learning_rate: Adam's, in box units; dtype: of the gradient's
+            arguments.
+
+    Used by the ``gradient`` method here and by min-max tuning
+    (:mod:`jaxquad.studies.minmax`); the caller counts the gradient's rollouts (S a step).
+    """
+    u = np.asarray(u, float)
+    opt = optax.adam(learning_rate)
+    state = opt.init(jnp.asarray(u, dtype))
+    for k in range(steps):
+        smooth, g = value_and_grad(jnp.asarray(u, dtype))
+        g = np.asarray(g, float)
+        bad = int((~np.isfinite(g).all(axis=1)).sum())
+        g = np.where(np.isfinite(g), g, 0.0)  # a start with no finite gradient holds still
+        # (optax's step count is an int32 in its float arithmetic: standard promotion)
+        with jax.numpy_dtype_promotion("standard"):
+            updates, state = opt.update(jnp.asarray(-g, dtype), state)  # ascent
+        u = np.clip(u + np.asarray(updates, float), 0.0, 1.0)
+        J = np.asarray(score(u))
+        yield AscentStep(k + 1, u, J, np.asarray(smooth), bad)
+
+
 # ----------------------------------------------------------------------------- methods
 def _montecarlo(spec: FalsifySpec, rng, scorer: _Scorer) -> tuple[np.ndarray, np.ndarray]:
     u = rng.uniform(size=(spec.budget, len(spec.keys)))
@@ -253,35 +296,27 @@ def _gradient(spec: FalsifySpec, rng, scorer: _Scorer, progress, trace: list):
     seeds = np.argsort(-J0)[: spec.starts]
     u = u0[seeds]
     seen_u, seen_J = [u0], [J0]
-    opt = optax.adam(spec.learning_rate)
     steps = (spec.budget - spec.screen) // (2 * spec.starts)
     with float64() if spec.sweep.settings.x64 else contextlib.nullcontext():
         grad_fn, dtype = _gradient_function(spec)
-        state = opt.init(jnp.asarray(u, dtype))
-        for k in range(steps):
-            smooth, g = grad_fn(jnp.asarray(u, dtype))
-            g = np.asarray(g, float)
-            bad = int((~np.isfinite(g).all(axis=1)).sum())
-            g = np.where(np.isfinite(g), g, 0.0)  # a start with no finite gradient holds still
-            scorer.rollouts += len(u)  # the gradient's rollouts
-            # (optax's step count is an int32 in its float arithmetic: standard promotion)
-            with jax.numpy_dtype_promotion("standard"):
-                updates, state = opt.update(jnp.asarray(-g, dtype), state)  # ascent
-            u = np.clip(u + np.asarray(updates, float), 0.0, 1.0)
-            J, _ = scorer(u)
-            seen_u.append(u.copy())
-            seen_J.append(J)
+        ascent = projected_ascent(
+            grad_fn, lambda v: scorer(v)[0], u, steps, spec.learning_rate, dtype
+        )
+        for step in ascent:
+            scorer.rollouts += len(step.u)  # the gradient's rollouts
+            seen_u.append(step.u.copy())
+            seen_J.append(step.J)
             worst = max(a.max() for a in seen_J)
             trace.append(
                 {
-                    "step": k + 1,
-                    "surrogate": float(np.mean(smooth)),
-                    "true": float(J.mean()),
+                    "step": step.step,
+                    "surrogate": float(np.mean(step.surrogate)),
+                    "true": float(step.J.mean()),
                     "worst": float(worst),
-                    "nonfinite": bad,
+                    "nonfinite": step.nonfinite,
                 }
             )
-            progress(f"gradient step {k + 1}/{steps}: worst J {worst:.6g}")
+            progress(f"gradient step {step.step}/{steps}: worst J {worst:.6g}")
     return np.concatenate(seen_u), np.concatenate(seen_J)
 
 

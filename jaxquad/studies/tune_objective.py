@@ -137,12 +137,26 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
             and the padding is dropped before the statistic.
     """
     opts = spec.options
+    per_plant = make_per_plant(spec, settings, devices)
+
+    def objective(log_gains, plant_overrides, eps):
+        per = per_plant(log_gains, plant_overrides, eps)
+        return robust_statistic(per, opts.statistic, opts.cvar_level)
+
+    return objective
+
+
+def make_per_plant(spec: TuneSpec, settings, devices: int | None = None):
+    """``f(log_gains, plant_overrides, eps, index=None) -> (B,)`` per-plant J, before the
+    statistic of :func:`make_objective` (same arguments; pure, differentiable). ``index``:
+    the plants' variant indices (their noise and wind keys), a (B,) integer array; None:
+    0 .. B - 1, the training batch's rows."""
     most = batch_sharding(devices)[1]  # validates ``devices``
     per_plant = functools.cache(
         functools.partial(_split_over_devices, _one_device_objectives(spec, settings))
     )
 
-    def objective(log_gains, plant_overrides, eps):
+    def objective(log_gains, plant_overrides, eps, index=None):
         n = len(next(iter(plant_overrides.values())))
         ndev = min(most, n)  # e.g. one plant per call under vmap: no padding
         rows = padded_rows(n, -(-n // ndev) * ndev)  # padded to the devices
@@ -151,8 +165,8 @@ def make_objective(spec: TuneSpec, settings, devices: int | None = None):
             if len(rows) == n
             else {k: jnp.asarray(v)[rows] for k, v in plant_overrides.items()}
         )
-        per = per_plant(ndev)(ov, variant_keys(spec.sweep.seed, rows), log_gains, eps)[:n]
-        return robust_statistic(per, opts.statistic, opts.cvar_level)
+        index = rows if index is None else jnp.asarray(index)[rows]
+        return per_plant(ndev)(ov, variant_keys(spec.sweep.seed, index), log_gains, eps)[:n]
 
     return objective
 
@@ -247,6 +261,22 @@ def evaluate(
     (``chunk``: its default when None), sharded over ``devices`` local devices (None: all).
     Returns (S,) objective values.
     """
+    per = evaluate_per_plant(spec, gain_sets, plants, chunk, devices)
+    opts = spec.options
+    return np.array(
+        [float(robust_statistic(jnp.asarray(row), opts.statistic, opts.cvar_level)) for row in per]
+    )
+
+
+def evaluate_per_plant(
+    spec: TuneSpec,
+    gain_sets: np.ndarray,
+    plants: dict,
+    chunk: int | None = None,
+    devices: int | None = None,
+) -> np.ndarray:
+    """J of every (gain set, plant) pair with the TRUE law (as :func:`evaluate`, before the
+    statistic): an (S, n) array, row s for gain set s."""
     ov, index = _pairs(spec, gain_sets, plants)
     res = simulate_batch(
         ov,
@@ -258,13 +288,7 @@ def evaluate(
         sharding=batch_sharding(devices)[0],
     )
     per = np.asarray(penalised_objective(res, with_values(spec.sweep.base, ov), spec))
-    opts = spec.options
-    return np.array(
-        [
-            float(robust_statistic(jnp.asarray(row), opts.statistic, opts.cvar_level))
-            for row in per.reshape(gain_sets.shape[0], -1)
-        ]
-    )
+    return per.reshape(gain_sets.shape[0], -1)
 
 
 def stability_share(

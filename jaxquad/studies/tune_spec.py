@@ -37,6 +37,12 @@ the training plants) plus::
                                                 #   jaxquad.studies.tune_objective.stability_deficit)
                                                 #   to J; runs then carry the a-posteriori bounds
                                                 #   (Settings.stability)
+    # min-max tuning (jaxquad.studies.minmax): every `every` iterations, projected gradient
+    # ascent of the per-plant objective under the current gains, from the `starts` worst
+    # training plants, `steps` steps of Adam at `learning_rate` (box units: [0, 1] per
+    # Monte Carlo field, the box being the fields' supports); the `keep` worst plants found
+    # join a pool of at most `pool` adversarial plants that replace as many training plants
+    adversary = { every = 5, starts = 4, steps = 3, learning_rate = 0.1, keep = 2, pool = 4 }
 
     [objective.z]                               # weights per channel and index
     ITAE = 1.0
@@ -54,6 +60,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -66,7 +73,7 @@ from jaxquad.physics.params import ChannelGains
 from jaxquad.physics.state import CHANNELS
 from jaxquad.sim.batch import check_seed
 from jaxquad.sim.settings import POSITION_REFERENCES, Settings
-from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml
+from jaxquad.studies.spec import SweepSpec, parse_spec, public_key, read_toml
 
 #: The indices an objective may weight (SPEC 9), per channel.
 TERMS = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "effort", "peak_u", "chattering")
@@ -100,6 +107,103 @@ class Statistic(enum.StrEnum):
 
     MEAN = "mean"  #: the mean over the plants
     CVAR = "cvar"  #: the mean of the worst (1 - cvar_level) share of the plants
+
+
+@dataclass(frozen=True)
+class Adversary:
+    """``[tune] adversary``, validated (:meth:`from_table`): the falsification steps of
+    min-max tuning (:mod:`jaxquad.studies.minmax`). Names follow ``[falsify]``'s.
+
+    Attributes:
+        every: a falsification round after every this many tuning iterations, integer >= 1.
+        starts: the ascent starts from this many of the worst current training plants
+            (under the current gains, true law), integer >= 1 (<= the training plants).
+        steps: ascent steps per round, integer >= 1; each costs 2 ``starts`` rollouts (the
+            surrogate's gradient and the true law's score).
+        learning_rate: Adam's step in box units (each Monte Carlo field's support mapped to
+            [0, 1]), > 0.
+        keep: the worst this many plants found in a round join the pool, integer >= 1
+            (<= ``starts``).
+        pool: at most this many adversarial plants in the training batch, integer >=
+            ``keep`` (< the training plants); they replace as many drawn plants.
+    """
+
+    every: int = 5
+    starts: int = 4
+    steps: int = 3
+    learning_rate: float = 0.1
+    keep: int = 2
+    pool: int = 4
+
+    @classmethod
+    def from_table(cls, table, name: str = "tune.toml") -> Adversary | None:
+        """Validate an ``adversary = { ... }`` table (missing keys take the defaults; None:
+        no adversary); errors name ``[tune] adversary.<key>`` and the allowed range."""
+        if table is None:
+            return None
+        if not isinstance(table, dict):
+            raise _fail(
+                name,
+                "adversary",
+                f"must be a table {{ {', '.join(ADVERSARY_DEFAULTS)} }}, got {table!r}",
+            )
+        unknown = set(table) - set(ADVERSARY_DEFAULTS)
+        if unknown:
+            raise _fail(
+                name,
+                f"adversary.{sorted(unknown)[0]}",
+                f"unknown key; allowed: {', '.join(ADVERSARY_DEFAULTS)}",
+            )
+        raw = {**ADVERSARY_DEFAULTS, **table}
+        for k in ("every", "starts", "steps", "keep", "pool"):
+            v = raw[k]
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise _fail(
+                    name, f"adversary.{k}", f"value {v!r} out of range; allowed: integer >= 1"
+                )
+        v = raw["learning_rate"]
+        if not (_is_number(v) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+            raise _fail(
+                name, "adversary.learning_rate", f"value {v!r} out of range; allowed: finite, > 0"
+            )
+        if raw["keep"] > raw["starts"]:
+            raise _fail(
+                name,
+                "adversary.keep",
+                f"value {raw['keep']} out of range; allowed: integer in [1, starts = "
+                f"{raw['starts']}]",
+            )
+        if raw["pool"] < raw["keep"]:
+            raise _fail(
+                name,
+                "adversary.pool",
+                f"value {raw['pool']} out of range; allowed: integer >= keep = {raw['keep']}",
+            )
+        return cls(**raw)
+
+    def check_plants(self, samples: int, name: str) -> None:
+        """``starts`` and ``pool`` against the ``samples`` training plants of a step."""
+        if self.starts > samples:
+            raise _fail(
+                name,
+                "adversary.starts",
+                f"value {self.starts} out of range; allowed: integer in [1, samples = {samples}]",
+            )
+        if self.pool >= samples:
+            raise _fail(
+                name,
+                "adversary.pool",
+                f"value {self.pool} out of range; allowed: integer in [keep = {self.keep}, "
+                f"samples - 1 = {samples - 1}] (some drawn plants must stay)",
+            )
+
+    def rollouts(self) -> int:
+        """Rollouts of one round: each ascent step's gradient and true score, every start."""
+        return 2 * self.starts * self.steps
+
+
+#: The ``adversary`` keys and their defaults, in the order the error messages list them.
+ADVERSARY_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Adversary)}
 
 
 @dataclass(frozen=True)
@@ -137,6 +241,8 @@ class TuneOptions:
             grows it back by 1/sqrt(factor), up to 1.
         chain: optax transforms ``({"transform": name, <arguments>}, ...)`` that replace
             ``clip`` + ``optimizer``, or None.
+        adversary: :class:`Adversary`, the min-max tuning's falsification steps, or None
+            (plain robust tuning).
     """
 
     channels: tuple[str, ...] = tuple(CHANNELS)
@@ -160,6 +266,7 @@ class TuneOptions:
     backtrack: bool = False
     backtrack_factor: float = 0.5
     chain: tuple[dict[str, Any], ...] | None = None
+    adversary: Adversary | None = None
 
     @classmethod
     def from_table(cls, table: dict, name: str = "tune.toml") -> TuneOptions:
@@ -175,6 +282,13 @@ class TuneOptions:
         _check_names(raw, name)
         _check_choices(raw, name)
         _check_numbers(raw, name)
+        if raw["backtrack"] and raw["adversary"] is not None:
+            raise _fail(
+                name,
+                "adversary",
+                "not combined with backtrack = true (backtracking judges every iterate on "
+                "fixed plants; the adversary changes them)",
+            )
         chain = raw["chain"]
         return cls(
             **{
@@ -184,6 +298,7 @@ class TuneOptions:
                 "statistic": Statistic(raw["statistic"]),
                 "gradient": Gradient(raw["gradient"]),
                 "chain": None if chain is None else tuple(dict(c) for c in chain),
+                "adversary": Adversary.from_table(raw["adversary"], name),
             }
         )
 
@@ -370,6 +485,9 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
         raise ConfigError(
             f"{name}: [montecarlo]", "a tuning spec needs training plants ([montecarlo.fields])"
         )
+    if options.adversary is not None:
+        options.adversary.check_plants(sweep.samples, name)
+        _check_box(sweep, name)
     heldout_seed = heldout.get("seed", (sweep.seed + 1) % 2**32)
     try:
         check_seed(heldout_seed)
@@ -382,6 +500,25 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
         heldout_samples=int(heldout.get("samples", 256)),
         heldout_seed=heldout_seed,
     )
+
+
+def _check_box(sweep: SweepSpec, name: str) -> None:
+    """The adversary searches the Monte Carlo fields' supports: each must be bounded, and
+    no measurement noise (the worst case would be a property of one noise draw)."""
+    for d in sweep.mc:
+        lo, hi = d.support()
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ConfigError(
+                f"{name}: [montecarlo.fields] {public_key(d.key)}",
+                f"{d.dist} is unbounded; [tune] adversary searches the fields' supports: use "
+                "uniform or truncnormal",
+            )
+    if sweep.settings.noise:
+        raise _fail(
+            name,
+            "adversary",
+            "not with measurement noise (the worst case would be a property of one noise draw)",
+        )
 
 
 def _gains_for_controller(

@@ -43,12 +43,21 @@ from jaxquad.studies.spec import public_key
 from jaxquad.studies.tune_objective import (
     draw_plants,
     evaluate,
+    evaluate_per_plant,
     initial_log_gains,
     make_objective,
+    make_per_plant,
     random_search,
+    robust_statistic,
     stability_share,
 )
-from jaxquad.studies.tune_spec import TuneOptions, TuneSpec, build_optimiser, load_tune_spec
+from jaxquad.studies.tune_spec import (
+    Statistic,
+    TuneOptions,
+    TuneSpec,
+    build_optimiser,
+    load_tune_spec,
+)
 
 
 # ----------------------------------------------------------------------------- the tuner
@@ -61,8 +70,11 @@ class TuneResult:
         gains: (G,) the gains of the iterate with the best true-law objective.
         history: one dict per iteration: step, objective (smooth law), true_objective,
             grad_norm (log-gain units), eps, gains (list of G), step_scale.
-        rollouts: rollouts used (gradient and true-law ones, multi-start included).
+        rollouts: rollouts used (gradient and true-law ones, multi-start and adversary
+            rounds included).
         wall_s: wall time of the optimisation [s] (compilation included).
+        rounds: the adversary's :class:`~jaxquad.studies.minmax.Round` s (min-max tuning;
+            empty without ``[tune] adversary``).
     """
 
     keys: list
@@ -70,6 +82,7 @@ class TuneResult:
     history: list
     rollouts: int
     wall_s: float
+    rounds: list = dataclasses.field(default_factory=list)
 
 
 @dataclass
@@ -98,7 +111,9 @@ def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResu
     Each iteration takes one gradient step on the smooth-law objective and evaluates the
     current gains with the TRUE law on the same plants; the result is the iterate with the
     best true-law objective (the smooth law steers, the true law decides). Both rollouts of
-    an iteration count towards ``rollouts`` (the random-search budget).
+    an iteration count towards ``rollouts`` (the random-search budget). With ``[tune]
+    adversary``, falsification rounds feed the worst plants found back into the training
+    batch (:mod:`jaxquad.studies.minmax`; their rollouts count too).
     """
     with float64(spec.settings.x64):
         return _tune(spec, progress, devices)
@@ -110,7 +125,12 @@ def _tune(spec: TuneSpec, progress, devices: int | None) -> TuneResult:
     true = dataclasses.replace(spec.settings, smooth=False)
     dtype = jnp.float64 if smooth.x64 else jnp.float32
     value_and_grad = compiler.jit(jax.value_and_grad(make_objective(spec, smooth, devices)))
-    true_objective = compiler.jit(make_objective(spec, true, devices))
+    true_per_plant = compiler.jit(make_per_plant(spec, true, devices))
+    game = None
+    if opts.adversary is not None:
+        from jaxquad.studies.minmax import Game
+
+        game = Game(spec, smooth, true_per_plant, devices, dtype)
     optimiser = build_optimiser(opts)
     t0 = time.time()
     b = spec.sweep.samples
@@ -123,22 +143,42 @@ def _tune(spec: TuneSpec, progress, devices: int | None) -> TuneResult:
     # With backtracking the true law judges every iterate on the same (fixed) plants, so
     # that accepting or rejecting a step is not decided by the draw of the plants.
     judge = {key: jnp.asarray(v, dtype) for key, v in fixed.items()}
+    rows = jnp.arange(b)
     for k in range(opts.steps):
         eps = _eps(opts, k)
         plants = draw_plants(spec, b, spec.sweep.seed + 1000 + k) if opts.resample else fixed
+        if game is not None:
+            plants = game.batch(plants)
         plants = {key: jnp.asarray(v, dtype) for key, v in plants.items()}
-        value, grad = value_and_grad(search.theta, plants, jnp.asarray(eps, dtype))
-        true_value = float(
-            true_objective(
-                search.theta, judge if opts.backtrack else plants, jnp.asarray(eps, dtype)
-            )
+        # (an uncommitted copy: the optimiser's step leaves the iterate on the devices of
+        # the batch's split, a sharding the first call did not see, which would compile
+        # both functions a second time)
+        theta = jnp.asarray(np.asarray(search.theta), dtype)
+        value, grad = value_and_grad(theta, plants, jnp.asarray(eps, dtype))
+        # (the variant indices given: the adversary's scores of as many starts then reuse
+        # this compiled function)
+        per = true_per_plant(
+            theta, judge if opts.backtrack else plants, jnp.asarray(eps, dtype), rows
         )
+        true_value = float(robust_statistic(per, opts.statistic, opts.cvar_level))
         rollouts += 2 * b
         entry, finite = _entry(k, value, true_value, grad, eps, search)
         history.append(entry)
         if progress:
             progress(_step_line(spec, entry))
         improved = _judge(search, true_value, finite, opts)
+        if game is not None and game.due(k):
+            played = game.round(k, theta, jnp.asarray(eps, dtype), plants, np.asarray(per))
+            rollouts += played.rollouts
+            entry["adversary"] = {
+                "worst_seed": float(played.seed_J.max()),
+                "worst_found": float(played.found_J.max()),
+                "pool": played.pool,
+            }
+            if progress:
+                progress(game.line(played))
+            # the training set changed: the best iterate and patience restart on it
+            search.best, search.reference, search.stale = math.inf, math.inf, 0
         if _out_of_patience(search, opts, progress):
             break
         _advance(search, grad, finite, improved, optimiser, opts, progress, k)
@@ -148,6 +188,7 @@ def _tune(spec: TuneSpec, progress, devices: int | None) -> TuneResult:
         history=history,
         rollouts=rollouts,
         wall_s=time.time() - t0,
+        rounds=[] if game is None else game.rounds,
     )
 
 
@@ -296,6 +337,10 @@ class Comparison:
             ``wall_s``; each search's on the training plants, compilation included where it
             compiled a batch shape first; the held-out scoring excluded).
         target: :func:`cmaes_target`'s sentence (empty without the baselines).
+        heldout_mean, heldout_cvar, heldout_worst: the mean, the CVaR at ``cvar_level`` and
+            the largest per-plant J over the held-out plants (true law), per gain set.
+        minmax: with ``[tune] adversary``, :func:`minmax_verdict`'s sentence (the rows
+            "plain tuning (mean)" and "plain tuning (CVaR)" then close ``labels``).
     """
 
     labels: list[str]
@@ -308,6 +353,10 @@ class Comparison:
     warnings: list[str]
     wall_s: list[float] = dataclasses.field(default_factory=list)
     target: str = ""
+    heldout_mean: list[float] = dataclasses.field(default_factory=list)
+    heldout_cvar: list[float] = dataclasses.field(default_factory=list)
+    heldout_worst: list[float] = dataclasses.field(default_factory=list)
+    minmax: str = ""
 
 
 def compare(
@@ -349,7 +398,7 @@ def _compare(
     table_i = np.exp(initial_log_gains(spec))
     labels = [
         "initial (spec/Table I) gains",
-        "tuned gains",
+        "tuned gains" + (" (min-max)" if spec.options.adversary is not None else ""),
         f"random search, {budgets[0]} rollouts",
         f"random search, {budgets[1]} rollouts",
     ]
@@ -372,8 +421,22 @@ def _compare(
                 sets.append(found.gains)
                 rollouts.append(found.rollouts)
                 wall.append(seconds)
+    if spec.options.adversary is not None:
+        for statistic in ("mean", "cvar"):
+            plain, plain_wall = _timed(plain_tuning, spec, result.rollouts, statistic, devices)
+            labels.append(f"{_plain_label(spec, statistic)}, {plain.rollouts} rollouts")
+            if progress:
+                progress(f"{labels[-1]}: {len(plain.history)} iterations, {plain_wall:.0f} s")
+            sets.append(plain.gains)
+            rollouts.append(plain.rollouts)
+            wall.append(plain.wall_s)
     sets = np.stack(sets)
-    values = evaluate(spec, sets, heldout, devices=devices)
+    per = evaluate_per_plant(spec, sets, heldout, devices=devices)
+    o = spec.options
+    values = np.array(
+        [float(robust_statistic(jnp.asarray(row), o.statistic, o.cvar_level)) for row in per]
+    )
+    cvar = [float(robust_statistic(jnp.asarray(row), "cvar", o.cvar_level)) for row in per]
     holds = None
     if spec.options.stability_weight > 0:
         holds = stability_share(spec, sets, heldout, devices).tolist()
@@ -392,7 +455,62 @@ def _compare(
         warnings=verdict(spec, values),
         wall_s=wall,
         target=cmaes_target(float(values[1]), result.rollouts, cma) if cma else "",
+        heldout_mean=per.mean(axis=1).tolist(),
+        heldout_cvar=cvar,
+        heldout_worst=per.max(axis=1).tolist(),
+        minmax="" if o.adversary is None else minmax_verdict(spec, labels, per, rollouts),
     )
+
+
+def plain_tuning(spec: TuneSpec, budget: int, statistic: str, devices=None) -> TuneResult:
+    """Plain robust tuning (no adversary) of ``spec`` with ``statistic`` (mean or cvar) and as
+    many iterations as fit ``budget`` rollouts (2 B an iteration, after the multi-start's);
+    it may stop earlier on patience, as any run of the tuner."""
+    o = spec.options
+    b = spec.sweep.samples
+    start = (o.init_candidates + 1) * b if o.init_candidates else 0
+    steps = max(1, round((budget - start) / (2 * b)))
+    options = dataclasses.replace(o, adversary=None, statistic=Statistic(statistic), steps=steps)
+    return _tune(dataclasses.replace(spec, options=options), None, devices)
+
+
+def _plain_label(spec: TuneSpec, statistic: str) -> str:
+    if statistic == "mean":
+        return "plain tuning (mean)"
+    return f"plain tuning (CVaR {spec.options.cvar_level:g})"
+
+
+def minmax_verdict(spec: TuneSpec, labels: list, per: np.ndarray, rollouts: list) -> str:
+    """The plain statement of whether min-max tuning helped: the tuned (min-max) gains
+    against plain tuning with the mean and with CVaR at the same budget, on the held-out
+    plants' mean, CVaR and worst plant (``per``: (sets, plants) true-law J in ``labels``
+    order, the tuned gains second, the two plain runs last)."""
+    level = spec.options.cvar_level
+    stats = {
+        "mean": lambda row: float(np.mean(row)),
+        f"CVaR {level:g}": lambda row: float(robust_statistic(jnp.asarray(row), "cvar", level)),
+        "worst plant": lambda row: float(np.max(row)),
+    }
+    mm, plain = per[1], per[-2:]
+    head = (
+        f"Min-max ({rollouts[1]} rollouts) against plain tuning with the mean "
+        f"({rollouts[-2]}) and with CVaR ({rollouts[-1]}), held-out plants, true law: "
+    )
+    parts, helped, not_helped = [], [], []
+    for name, f in stats.items():
+        v, a, c = f(mm), f(plain[0]), f(plain[1])
+        best = min(a, c)
+        parts.append(
+            f"{name} {v:.5g} vs {a:.5g} (mean) and {c:.5g} (CVaR), "
+            f"{_relative(v, best)} against the better plain run"
+        )
+        (helped if v < best else not_helped).append(f"{name} ({_relative(v, best)})")
+    out = head + "; ".join(parts) + ". "
+    if helped:
+        out += f"Min-max helped on: {', '.join(helped)}. "
+    if not_helped:
+        out += f"Min-max did not help on: {', '.join(not_helped)}."
+    return out.strip()
 
 
 def cmaes_target(tuned: float, tuned_rollouts: int, cmaes: list[tuple[float, int]]) -> str:
@@ -572,6 +690,8 @@ __all__ = [
     "cmaes_target",
     "compare",
     "default_out",
+    "minmax_verdict",
+    "plain_tuning",
     "run_tuning",
     "tune",
     "tuning",
