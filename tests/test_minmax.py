@@ -167,4 +167,4 @@ def test_a_tiny_min_max_run_is_reproducible_counts_every_rollout_and_is_compared
     write_report(spec, a, held, str(tmp_path))
     summary = (tmp_path / "summary.md").read_text()
     assert "## Min-max against plain robust tuning" in summary and held.minmax in summary
-    assert held.minmax.count("Min-max helped on") + held.minmax.count("did not help on") >= 1
+    assert held.minmax.count("min-max helped on") + held.minmax.count("did not help on") >= 1

@@ -72,7 +72,8 @@ class Round:
         seeds: (S,) batch rows of the seeds; seed_J: their true J.
         found: {dotted key: (S,) values} of each start's worst point; found_J: their true J
             (>= seed_J elementwise).
-        added: how many of them joined the pool; pool: the pool's size after the round.
+        added: how many of them are in the pool after the round (new, distinct, and among
+            its ``pool`` worst); pool: the pool's size after the round.
         rollouts: rollouts the round spent.
     """
 
@@ -182,17 +183,16 @@ class Game:
         p = len(self.pool_u)
         members_u = list(self.pool_u)
         members_J = list(per[n - p :]) if p else []
-        added = 0
         for i in np.argsort(-best_J, kind="stable"):
-            if added == o.keep:
+            if len(members_u) - p == o.keep:
                 break
             if any(np.max(np.abs(best_u[i] - m)) < SAME_PLANT for m in members_u):
                 continue
             members_u.append(best_u[i])
             members_J.append(best_J[i])
-            added += 1
         order = np.argsort(-np.asarray(members_J), kind="stable")[: o.pool]
         self.pool_u = np.asarray(members_u)[order].reshape(-1, len(self.keys))
+        added = int(np.sum(order >= p))  # new plants that stayed in the pool
         r = Round(
             step=k,
             seeds=seeds,

@@ -421,6 +421,7 @@ def _compare(
                 sets.append(found.gains)
                 rollouts.append(found.rollouts)
                 wall.append(seconds)
+    iterations = [len(result.history)]  # min-max's, then the plain runs'
     if spec.options.adversary is not None:
         for statistic in ("mean", "cvar"):
             plain, plain_wall = _timed(plain_tuning, spec, result.rollouts, statistic, devices)
@@ -430,6 +431,7 @@ def _compare(
             sets.append(plain.gains)
             rollouts.append(plain.rollouts)
             wall.append(plain.wall_s)
+            iterations.append(len(plain.history))
     sets = np.stack(sets)
     per = evaluate_per_plant(spec, sets, heldout, devices=devices)
     o = spec.options
@@ -458,7 +460,7 @@ def _compare(
         heldout_mean=per.mean(axis=1).tolist(),
         heldout_cvar=cvar,
         heldout_worst=per.max(axis=1).tolist(),
-        minmax="" if o.adversary is None else minmax_verdict(spec, labels, per, rollouts),
+        minmax="" if o.adversary is None else minmax_verdict(spec, per, rollouts, iterations),
     )
 
 
@@ -480,11 +482,19 @@ def _plain_label(spec: TuneSpec, statistic: str) -> str:
     return f"plain tuning (CVaR {spec.options.cvar_level:g})"
 
 
-def minmax_verdict(spec: TuneSpec, labels: list, per: np.ndarray, rollouts: list) -> str:
+def minmax_verdict(
+    spec: TuneSpec, per: np.ndarray, rollouts: list, iterations: tuple[int, int, int]
+) -> str:
     """The plain statement of whether min-max tuning helped: the tuned (min-max) gains
     against plain tuning with the mean and with CVaR at the same budget, on the held-out
-    plants' mean, CVaR and worst plant (``per``: (sets, plants) true-law J in ``labels``
-    order, the tuned gains second, the two plain runs last)."""
+    plants' mean, CVaR and worst plant.
+
+    Args:
+        per: (sets, plants) true-law J of the compared gain sets, the tuned (min-max) gains
+            second, the plain runs (mean, CVaR) last; ``rollouts`` in the same order.
+        iterations: the tuning iterations of min-max and of the two plain runs (theirs
+            include the ones the adversary's rollouts would have paid for).
+    """
     level = spec.options.cvar_level
     stats = {
         "mean": lambda row: float(np.mean(row)),
@@ -492,24 +502,27 @@ def minmax_verdict(spec: TuneSpec, labels: list, per: np.ndarray, rollouts: list
         "worst plant": lambda row: float(np.max(row)),
     }
     mm, plain = per[1], per[-2:]
+    own = "mean" if spec.options.statistic == "mean" else "CVaR"  # min-max's own statistic
     head = (
-        f"Min-max ({rollouts[1]} rollouts) against plain tuning with the mean "
-        f"({rollouts[-2]}) and with CVaR ({rollouts[-1]}), held-out plants, true law: "
+        f"Min-max ({rollouts[1]} rollouts, {iterations[0]} iterations) against plain tuning "
+        f"with the mean ({rollouts[-2]}, {iterations[1]} iterations) and with CVaR "
+        f"({rollouts[-1]}, {iterations[2]} iterations), held-out plants, true law: "
     )
     parts, helped, not_helped = [], [], []
     for name, f in stats.items():
         v, a, c = f(mm), f(plain[0]), f(plain[1])
-        best = min(a, c)
+        best, same = min(a, c), a if own == "mean" else c
         parts.append(
-            f"{name} {v:.5g} vs {a:.5g} (mean) and {c:.5g} (CVaR), "
-            f"{_relative(v, best)} against the better plain run"
+            f"{name} {v:.5g} vs {a:.5g} (mean) and {c:.5g} (CVaR): "
+            f"{_relative(v, best)} against the better plain run, {_relative(v, same)} "
+            f"against plain {own} (min-max's own statistic)"
         )
         (helped if v < best else not_helped).append(f"{name} ({_relative(v, best)})")
     out = head + "; ".join(parts) + ". "
     if helped:
-        out += f"Min-max helped on: {', '.join(helped)}. "
+        out += f"Against the better plain run, min-max helped on: {', '.join(helped)}. "
     if not_helped:
-        out += f"Min-max did not help on: {', '.join(not_helped)}."
+        out += f"Against the better plain run, min-max did not help on: {', '.join(not_helped)}."
     return out.strip()
 
 
