@@ -87,6 +87,10 @@ def test_the_adversary_needs_a_table_a_bounded_box_and_no_backtracking():
     raw["montecarlo"]["fields"]["plant.m"] = {"dist": "lognormal", "median": 1.0, "sigma": 0.1}
     with pytest.raises(ConfigError, match=r"plant.m: lognormal is unbounded"):
         parse_tune_spec(raw)
+    raw = _raw()
+    raw["fixed"] = {"wind.turbulence.w20": 5.0}
+    with pytest.raises(ConfigError, match=r"\[tune\] adversary: not with turbulence"):
+        parse_tune_spec(raw)
     with pytest.raises(ConfigError, match=r"adversary.starts: value 4"):  # the defaults'
         parse_tune_spec(_raw({}))
     assert parse_tune_spec(_raw(None, steps=2)).options.adversary.keep == 1

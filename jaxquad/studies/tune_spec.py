@@ -503,8 +503,9 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
 
 
 def _check_box(sweep: SweepSpec, name: str) -> None:
-    """The adversary searches the Monte Carlo fields' supports: each must be bounded, and
-    no measurement noise (the worst case would be a property of one noise draw)."""
+    """The adversary searches the Monte Carlo fields' supports: each must be bounded; no
+    measurement noise or turbulence (the worst case would be a property of one random draw,
+    as ``jaxquad falsify`` refuses them)."""
     for d in sweep.mc:
         lo, hi = d.support()
         if not (math.isfinite(lo) and math.isfinite(hi)):
@@ -518,6 +519,14 @@ def _check_box(sweep: SweepSpec, name: str) -> None:
             name,
             "adversary",
             "not with measurement noise (the worst case would be a property of one noise draw)",
+        )
+    named = list(sweep.fixed) + [d.key for d in sweep.mc]
+    if any(k.startswith("wind.turbulence.") for k in named):
+        raise _fail(
+            name,
+            "adversary",
+            "not with turbulence (the worst case would be a property of one random draw); "
+            "allowed: the mean wind and gusts (wind.mean.*, wind.gust.*)",
         )
 
 
