@@ -29,7 +29,7 @@ jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 
-_CLEAR_ABOVE_MB = 1200
+_CLEAR_ABOVE_MB = 1000
 
 
 def _resident_mb() -> float:
