@@ -8,6 +8,7 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import get
@@ -28,32 +29,8 @@ ADVERSARY = {"every": 2, "starts": 3, "steps": 2, "learning_rate": 0.3, "keep": 
 
 def _raw(adversary=None, **tune):
     # the shapes of tests/test_tuning.py's tiny spec: 0.3 s, 3 plants, z and phi
-    return {
-        "law": "equivalent",
-        "reference": "attitude",
-        "T": 0.3,
-        "dt": 1e-3,
-        "x64": True,
-        "seed": 3,
-        "tune": {
-            "channels": ["z", "phi"],
-            "gains": ["lambda", "alpha"],
-            "steps": 4,
-            "learning_rate": 0.2,
-            "statistic": "mean",
-            "eps_start": 0.05,
-            "eps_end": 0.01,
-            "patience": 6,
-            "adversary": dict(ADVERSARY) if adversary is None else adversary,
-            **tune,
-        },
-        "objective": {"z": {"ITAE": 1.0, "ISE": 1.0}, "phi": {"ITAE": 10.0}},
-        "montecarlo": {
-            "samples": 3,
-            "fields": {"plant.m": {"dist": "uniform", "low": 0.8, "high": 1.2, "relative": True}},
-        },
-        "heldout": {"samples": 4, "seed": 9},
-    }
+    adversary = dict(ADVERSARY) if adversary is None else adversary
+    return tiny_tune_raw(steps=4, adversary=adversary, **tune)
 
 
 @pytest.mark.parametrize(

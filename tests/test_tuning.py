@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
 from jaxquad.studies.tune_objective import (
@@ -22,30 +23,7 @@ from jaxquad.studies.tuning import tune
 
 
 def _spec(**over):
-    raw = {
-        "law": "equivalent",
-        "reference": "attitude",
-        "T": 0.3,
-        "dt": 1e-3,
-        "x64": True,
-        "seed": 3,
-        "tune": {
-            "channels": ["z", "phi"],
-            "gains": ["lambda", "alpha"],
-            "steps": 6,
-            "learning_rate": 0.2,
-            "statistic": "mean",
-            "eps_start": 0.05,
-            "eps_end": 0.01,
-            "patience": 6,
-        },
-        "objective": {"z": {"ITAE": 1.0, "ISE": 1.0}, "phi": {"ITAE": 10.0}},
-        "montecarlo": {
-            "samples": 3,
-            "fields": {"plant.m": {"dist": "uniform", "low": 0.8, "high": 1.2, "relative": True}},
-        },
-        "heldout": {"samples": 4, "seed": 9},
-    }
+    raw = tiny_tune_raw()
     for k, v in over.items():
         raw[k] = v
     return parse_tune_spec(raw)

@@ -1,0 +1,31 @@
+"""The tiny tuning spec the tuning tests share (0.3 s, 3 plants, z and phi gains): one set
+of shapes, so the tests compile the tuner's functions for it once per process."""
+
+
+def tiny_tune_raw(steps: int = 6, **tune) -> dict:
+    """The spec as its TOML mapping; ``tune``: extra or changed ``[tune]`` entries."""
+    return {
+        "law": "equivalent",
+        "reference": "attitude",
+        "T": 0.3,
+        "dt": 1e-3,
+        "x64": True,
+        "seed": 3,
+        "tune": {
+            "channels": ["z", "phi"],
+            "gains": ["lambda", "alpha"],
+            "steps": steps,
+            "learning_rate": 0.2,
+            "statistic": "mean",
+            "eps_start": 0.05,
+            "eps_end": 0.01,
+            "patience": 6,
+            **tune,
+        },
+        "objective": {"z": {"ITAE": 1.0, "ISE": 1.0}, "phi": {"ITAE": 10.0}},
+        "montecarlo": {
+            "samples": 3,
+            "fields": {"plant.m": {"dist": "uniform", "low": 0.8, "high": 1.2, "relative": True}},
+        },
+        "heldout": {"samples": 4, "seed": 9},
+    }
