@@ -30,7 +30,8 @@ ADVERSARY = {"every": 2, "starts": 3, "steps": 2, "learning_rate": 0.3, "keep": 
 def _raw(adversary=None, **tune):
     # the shapes of tests/test_tuning.py's tiny spec: 0.3 s, 3 plants, z and phi
     adversary = dict(ADVERSARY) if adversary is None else adversary
-    return tiny_tune_raw(steps=4, adversary=adversary, **tune)
+    steps = tune.pop("steps", 4)
+    return tiny_tune_raw(steps=steps, adversary=adversary, **tune)
 
 
 @pytest.mark.parametrize(
