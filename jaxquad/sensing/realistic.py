@@ -50,21 +50,18 @@ class SensorState(NamedTuple):
             (``()`` when L = 0): see :class:`DelayLine`.
         diff: the differentiator's previous output y and estimate, per channel (``()``
             when the rates are measured).
-        phase: per channel, control samples since its last reading (0: read now).
-        inv_quant: per channel, the reciprocals of the quantisation steps (0: none).
     """
 
     held: Channels
     line: Any
     diff: Any
-    phase: Channels
-    inv_quant: Channels
 
 
-def quantise(v, step, inverse):
-    """v rounded to a multiple of ``step`` (``step = 0``: v unchanged); ``inverse`` = 1/step
-    (0 when step is 0)."""
-    return jnp.where(step > 0, step * jnp.round(v * inverse), v)
+def quantise(v, step):
+    """v rounded to a multiple of ``step`` (``step = 0``: v unchanged)."""
+    on = step > 0
+    q = jnp.where(on, step, 1.0)
+    return jnp.where(on, q * jnp.round(v / q), v)
 
 
 @dataclass(frozen=True)
@@ -157,36 +154,26 @@ class RealisticSensor:
         zero = jnp.zeros((), dtype)
         reading = Channels(*([Reading(zero, zero)] * 4))
         line = DelayLine(self.latency_buffer)
-
-        def inverse(q):  # constant over the run: a division once, not every sample
-            return jnp.where(q > 0, 1.0 / jnp.where(q > 0, q, 1.0), 0.0).astype(dtype)
-
-        cfgs = [getattr(params.sensor, ch) for ch in CHANNELS]
         return SensorState(
             held=reading,
             line=line.init(reading) if self.latency_buffer else (),
             diff=reading if self.differentiator else (),
-            phase=Channels(*([zero] * 4)),
-            inv_quant=Channels(*(Reading(inverse(c.quant), inverse(c.rate_quant)) for c in cfgs)),
         )
 
     def measure(self, state: SensorState, s: State, k, params, key):
         noisy = _noisy(s, k, params, key, self.noise, self.position)
         dtype = s.x.dtype
         line = DelayLine(self.latency_buffer)
-        held, seen, phase = [], [], []
+        kf = k.astype(dtype)
+        held, seen = [], []
         for ch in CHANNELS:
             cfg = getattr(params.sensor, ch)
             y_name, dy_name = getattr(CHANNEL_OUTPUT, ch)
-            inv = getattr(state.inv_quant, ch)
             reading = Reading(
-                quantise(getattr(noisy, y_name) + cfg.bias, cfg.quant, inv.y),
-                quantise(getattr(noisy, dy_name) + cfg.rate_bias, cfg.rate_quant, inv.dy),
+                quantise(getattr(noisy, y_name) + cfg.bias, cfg.quant),
+                quantise(getattr(noisy, dy_name) + cfg.rate_bias, cfg.rate_quant),
             )
-            # a counter, not k mod period: no division per sample
-            count = getattr(state.phase, ch)
-            fresh = count == 0
-            phase.append(jnp.where(count + 1.0 >= cfg.period, 0.0, count + 1.0))
+            fresh = jnp.mod(kf, cfg.period) == 0
             hold = jax.tree.map(
                 lambda new, old, fresh=fresh: jnp.where(fresh, new, old),
                 reading,
@@ -194,7 +181,7 @@ class RealisticSensor:
             )
             held.append(hold)
             if self.latency_buffer:
-                latency = jnp.minimum(params.sensor.latency + cfg.latency, k.astype(dtype))
+                latency = jnp.minimum(params.sensor.latency + cfg.latency, kf)
                 hold = line.read(line.channel(state.line, ch), hold, k, latency)
             seen.append(hold)
         held = Channels(*held)
@@ -204,7 +191,7 @@ class RealisticSensor:
         for ch in CHANNELS:
             y_name, dy_name = getattr(CHANNEL_OUTPUT, ch)
             values[y_name], values[dy_name] = getattr(seen, ch)
-        nxt = SensorState(held, next_line, diff, Channels(*phase), state.inv_quant)
+        nxt = SensorState(held, next_line, diff)
         # once: the controller reads each seen value in many places; XLA would otherwise
         # recompute the quantiser, hold and delay line in each of them
         return State(**{n: once(v) for n, v in values.items()}), nxt

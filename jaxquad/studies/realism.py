@@ -24,6 +24,7 @@ import pandas as pd
 from jaxquad.control.registry import CONTROLLERS
 from jaxquad.physics.params import Params, with_values
 from jaxquad.physics.state import CHANNELS
+from jaxquad.reports.sweep_stats import converged
 from jaxquad.sim.batch import simulate
 from jaxquad.sim.failure import Reason
 from jaxquad.sim.settings import Settings
@@ -75,11 +76,9 @@ def wind_delay(
 
 
 def lost(df: pd.DataFrame, tolerance: float) -> pd.Series:
-    """Diverged, or any channel's |final error| above ``tolerance``."""
-    far = np.zeros(len(df), bool)
-    for ch in CHANNELS:
-        far |= ~(np.abs(df[f"{ch}.final_error"].to_numpy()) <= tolerance)
-    return pd.Series(df["diverged"].to_numpy() | far, index=df.index)
+    """Diverged, or a channel's |final error| not below ``tolerance``: the plants a sweep's
+    summary does not count as converged."""
+    return ~converged(df, tolerance)
 
 
 def failure_boundary(tables: dict, x: str = "wind.turbulence.w20", y: str = "sensor.latency"):
