@@ -66,7 +66,7 @@ import numpy as np
 
 from jaxquad.control.registry import check_gain_keys
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, gains_from_mapping, validate, with_values
+from jaxquad.physics.params import Params, canonical_key, gains_from_mapping, validate, with_values
 from jaxquad.references.registry import check_reference_keys
 from jaxquad.sim.features import check_horizon, features_for_keys, with_features
 from jaxquad.sim.settings import Settings
@@ -205,14 +205,15 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         k = sorted(unknown)[0]
         raise spec_error(path, k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
     settings = _parse_settings(raw, path)
-    fixed, base = _parse_fixed(raw, _parse_gains_file(raw, path), path)
+    base, file_gains = _parse_gains_file(raw, path)
+    fixed, base = _parse_fixed(raw, base, path)
     grid = _parse_grid(section(raw, "grid", path), settings, base, path)
     mc, samples, sampler, sensitivity = _parse_montecarlo(raw, grid, base, path)
     if not grid and not mc:
         raise spec_error(
             path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]"
         )
-    _check_keys_read(fixed, grid, mc, settings, path)
+    _check_keys_read(fixed, grid, mc, settings, path, file_gains)
     settings = _with_realism(settings, base, fixed, grid, mc, path)
     seed, chunk = _parse_seed_and_chunk(raw, path)
     report = parse_report(
@@ -257,16 +258,25 @@ def _parse_settings(raw: dict, path: str) -> Settings:
         raise spec_error(path, "settings", str(exc)) from None
 
 
-def _parse_gains_file(raw: dict, path: str) -> Params:
-    """Default parameters, with the gains of ``gains_file`` (relative to the spec) if given."""
+def _parse_gains_file(raw: dict, path: str) -> tuple[Params, list[str]]:
+    """Default parameters, with the gains of ``gains_file`` (relative to the spec) if given,
+    and the canonical keys that file sets (each must be read by a controller of the study)."""
     base = Params()
-    if "gains_file" in raw:
-        gpath = os.path.join(os.path.dirname(path), raw["gains_file"])
-        try:
-            base = dataclasses.replace(base, gains=gains_from_mapping(read_toml(gpath)))
-        except ConfigError as exc:
-            raise spec_error(path, "gains_file", str(exc)) from None
-    return base
+    if "gains_file" not in raw:
+        return base, []
+    gpath = os.path.join(os.path.dirname(path), raw["gains_file"])
+    try:
+        table = read_toml(gpath)
+        gains = gains_from_mapping(table)
+    except ConfigError as exc:
+        raise spec_error(path, "gains_file", str(exc)) from None
+    keys = [
+        canonical_key(f"gains.{ch}.{name}", base)
+        for ch, names in table.get("gains", table).items()
+        if ch != "tuned_for" and isinstance(names, dict)
+        for name in names
+    ]
+    return dataclasses.replace(base, gains=gains), keys
 
 
 def _parse_fixed(raw: dict, base: Params, path: str) -> tuple[dict, Params]:
@@ -398,14 +408,22 @@ def _with_realism(
     return settings
 
 
-def _check_keys_read(fixed: dict, grid: dict, mc: list, settings: Settings, path: str) -> None:
-    """Refuse a key set twice ([fixed] and [grid]) or one the reference would ignore."""
+def _check_keys_read(
+    fixed: dict, grid: dict, mc: list, settings: Settings, path: str, file_gains: list[str]
+) -> None:
+    """Refuse a key set twice ([fixed] and [grid]) or one the reference would ignore, and a
+    gain (set anywhere, the ``gains_file`` included) that no controller of the study reads."""
     for key in fixed:
         if key in grid:
             raise spec_error(path, f"[fixed] {public_key(key)}", "is also a [grid] axis")
     named = [("[fixed]", k) for k in fixed] + [("[grid]", k) for k in grid]
     # a gain is refused only when no controller of the study reads it
     controllers = list(grid.get("settings.controller", [settings.controller]))
+    for key in file_gains:
+        try:
+            _check_gain_read(key, controllers)
+        except ConfigError as exc:
+            raise spec_error(path, "gains_file", f"{public_key(key)}: {reason(exc)}") from None
     for where, key in named + [("[montecarlo.fields]", d.key) for d in mc]:
         try:
             check_reference_keys([key], settings)

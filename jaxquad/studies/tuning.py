@@ -35,6 +35,7 @@ import optax
 
 from jaxquad._xla import compiler
 from jaxquad._xla.precision import float64
+from jaxquad.control.registry import gain_names
 from jaxquad.physics.params import Params, get
 from jaxquad.physics.state import CHANNELS
 from jaxquad.studies import tune_baselines
@@ -623,12 +624,29 @@ def write_gains_toml(
     path: str,
     base: Params | None = None,
     tuned_for: dict | None = None,
+    controller: str | None = None,
 ) -> None:
-    """``[z] lambda = ...`` for every channel (tuned values, the rest from ``base``): the file
-    ``jaxquad simulate --gains`` and sweep specs' ``gains_file`` read. ``tuned_for``: what
-    they were tuned for (law, reference, spec), written as a ``[tuned_for]`` table."""
+    """Every gain the controller reads, per channel (tuned values, the rest from ``base``):
+    the file ``jaxquad simulate --gains`` and sweep specs' ``gains_file`` read.
+
+    Args:
+        keys: canonical dotted keys of the tuned gains (``gains.z.lam``, ...); gains: their
+            values, in the same order. path: the file written. base: parameters holding
+            every gain not tuned (default :class:`Params`).
+        tuned_for: what they were tuned for (controller, reference, spec), written as a
+            ``[tuned_for]`` table.
+        controller: the controller whose gains are written (its registry ``GAINS``, and
+            nothing else: a file that sets gains its controller does not read is refused
+            where it is used); default ``tuned_for["controller"]``, else st-equivalent.
+    """
     base = Params() if base is None else base
+    if controller is None:
+        controller = (tuned_for or {}).get("controller", "st-equivalent")
+    names = gain_names(controller)
     values = dict(zip(keys, gains))
+    stray = sorted(k for k in values if k.split(".")[-1] not in {_leaf(n) for n in names})
+    if stray:
+        raise ValueError(f"{controller!r} does not read the tuned gains {stray}")
     lines = [
         "# Gains written by `jaxquad tune`; read by `jaxquad simulate --gains FILE` and",
         "# by sweep specs (gains_file = ...).",
@@ -640,13 +658,18 @@ def write_gains_toml(
         lines.append("")
     for ch in CHANNELS:
         lines.append(f"[{ch}]")
-        for name, leaf in (("lambda", "lam"), ("alpha", "alpha"), ("c", "c"), ("u_max", "u_max")):
-            key = f"gains.{ch}.{leaf}"
+        for name in names:
+            key = f"gains.{ch}.{_leaf(name)}"
             v = float(values.get(key, get(base, key)))
             lines.append(f"{name} = {'inf' if math.isinf(v) else repr(v)}")
         lines.append("")
     with open(path, "w") as fh:
         fh.write("\n".join(lines))
+
+
+def _leaf(name: str) -> str:
+    """The :class:`~jaxquad.physics.params.ChannelGains` field of a public gain name."""
+    return "lam" if name == "lambda" else name
 
 
 def run_tuning(
@@ -682,7 +705,12 @@ def run_tuning(
         "jaxquad": package_version("jaxquad"),
     }
     write_gains_toml(
-        result.keys, result.gains, os.path.join(out, "gains.toml"), spec.sweep.base, tuned_for
+        result.keys,
+        result.gains,
+        os.path.join(out, "gains.toml"),
+        spec.sweep.base,
+        tuned_for,
+        controller=spec.settings.controller,
     )
     comparison = compare(spec, result, devices=devices, baselines=baselines, progress=progress)
     if report:
