@@ -187,7 +187,32 @@ def noise_free_lines(dt_ctrl, T: float) -> list[str]:
         lines.append(
             f"  * nominal vehicle, no noise or disturbance, Table I gains, dt = {1e3 * dt:g} ms: "
             f"chattering implicit/explicit = {tv:.3g}; phi chatter frequency {hz[0]:.3g} Hz vs "
-            f"{hz[1]:.3g} Hz"
+            f"{hz[1]:.3g} Hz (half the sampling rate: {0.5 / dt:g} Hz)"
+        )
+    return lines
+
+
+#: A chatter frequency counts as "at about half the sampling rate" within this share of it.
+NEAR_NYQUIST = 0.2
+
+
+def chatter_frequency_lines(t: pd.DataFrame) -> list[str]:
+    """Where the input of every flight oscillates, against half the sampling rate, per
+    sample time: the range of the flights' median phi chatter frequencies and how many of
+    the flights lie within :data:`NEAR_NYQUIST` of half the rate (read from the table)."""
+    lines = []
+    for dt in sorted(t["dt_ctrl_ms"].unique()):
+        hz = t.loc[np.isclose(t["dt_ctrl_ms"], dt), "phi.chatter_hz.median"].to_numpy(float)
+        hz = hz[np.isfinite(hz)]
+        if not len(hz):
+            continue
+        nyquist = 500.0 / dt
+        near = int(np.sum(np.abs(hz - nyquist) <= NEAR_NYQUIST * nyquist))
+        lines.append(
+            f"  * with the population's noise and disturbances, dt = {dt:g} ms: the flights' "
+            f"median phi chatter frequencies lie between {hz.min():.3g} and {hz.max():.3g} Hz; "
+            f"{near} of {len(hz)} within {NEAR_NYQUIST:.0%} of half the sampling rate "
+            f"({nyquist:g} Hz)"
         )
     return lines
 
@@ -270,6 +295,54 @@ def _ecdfs(df: pd.DataFrame, path: str) -> None:
     plt.close(fig)
 
 
+#: Each claim, the flights its verdict needs (all flown at every sample time) and the
+#: function that judges it.
+CLAIMS = (
+    (
+        "(a) *Super-twisting reduces chattering and control effort against first-order SMC "
+        "at equal tracking* (st-equivalent vs smc, both tuned)",
+        ("st-equivalent-tuned", "smc-tuned"),
+        verdict_a,
+    ),
+    (
+        "(b) *Sliding mode is more robust than PID under parameter uncertainty*",
+        ("pid-tuned",),
+        verdict_b,
+    ),
+    (
+        "(c) *The implicit law removes the sampling-rate chattering of the explicit one*",
+        ("st-implicit-tuned", "st-equivalent-tuned"),
+        verdict_c,
+    ),
+)
+
+
+def _verdicts(spec, t: pd.DataFrame) -> list[str]:
+    """Each claim whose flights were run, judged; the others named with what they need.
+    (b) also needs a sliding-mode flight besides pid; (c) is judged on the tuned pair and,
+    where both were flown with Table I gains, on that pair too."""
+    flown = set(t["flight"])
+    sliding = {f for f in flown if f.endswith("-tuned") and f != "pid-tuned"}
+    lines, skipped = [], []
+    for claim, needs, judge in CLAIMS:
+        missing = [f for f in needs if f not in flown]
+        if claim.startswith("(b)") and not sliding:
+            missing.append("a tuned sliding-mode flight")
+        body = judge(t) if not missing else []
+        if not body:
+            skipped.append(f"{claim.split(' ', 1)[0]} needs {', '.join(missing or needs)}")
+            continue
+        lines += [f"* {claim}:", *body]
+        if claim.startswith("(c)"):
+            named = set(spec.controllers) | set(spec.table_one)
+            if {"st-implicit", "st-equivalent"} <= named:
+                lines += noise_free_lines(spec.dt_ctrl, spec.population.settings.T)
+            lines += chatter_frequency_lines(t)
+    if skipped:
+        lines.append("* not judged (the spec does not fly what they need): " + "; ".join(skipped))
+    return lines
+
+
 def write_report(spec, df: pd.DataFrame, out: str) -> str:
     """``summary.md``, ``pareto_chattering.png``, ``pareto_effort.png``, ``ecdf.png`` and
     ``table.csv`` (the per-flight statistics) in ``out``; returns the summary's path."""
@@ -299,17 +372,7 @@ def write_report(spec, df: pd.DataFrame, out: str) -> str:
         "",
         "## Verdicts (computed from the tables below)",
         "",
-        "* (a) *Super-twisting reduces chattering and control effort against first-order SMC "
-        "at equal tracking* (st-equivalent vs smc, both tuned):",
-        *verdict_a(t),
-        "* (b) *Sliding mode is more robust than PID under parameter uncertainty*:",
-        *verdict_b(t),
-        "* (c) *The implicit law removes the sampling-rate chattering of the explicit one*:",
-        *verdict_c(t),
-        *noise_free_lines(spec.dt_ctrl, pop.settings.T),
-        "  * with the population's measurement noise the input of every law oscillates at "
-        "about half the sampling rate (the chatter frequencies above): the noise, passed "
-        "through the sliding variable, dominates what the discretisation leaves.",
+        *_verdicts(spec, t),
         "",
         "## Tables",
         "",
