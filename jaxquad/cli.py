@@ -32,6 +32,7 @@ from jaxquad.control.registry import CONTROLLERS, check_gain_keys
 from jaxquad.errors import ConfigError
 from jaxquad.physics.state import CHANNELS
 from jaxquad.references.registry import check_reference_keys
+from jaxquad.sim.convergence import TOLERANCE, judge
 from jaxquad.sim.indices import INDEX_NAMES
 from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
 
@@ -119,6 +120,19 @@ def _add_simulate(sub) -> None:
         choices=["trajectory", "rest"],
         default="trajectory",
         help="position references: start on the path or at rest",
+    )
+    s.add_argument(
+        "--tolerance",
+        type=float,
+        default=TOLERANCE,
+        help="converged: every channel's |final error| below this [m, rad]",
+    )
+    s.add_argument(
+        "--position-tolerance",
+        type=float,
+        default=0.5,
+        help="position references: converged also needs every final |p_ref - p| below this "
+        "[m]; a flight that ends outside it is lost",
     )
 
 
@@ -248,6 +262,9 @@ def load_gains_file(path: str, controller: str | None = None):
 
 #: Exit status of ``jaxquad simulate`` when the vehicle diverged (scripts can tell).
 EXIT_DIVERGED = 3
+#: ... when it flew to the end but did not converge (a final error above the tolerance, or
+#: a position flight lost: off its path by more than the position tolerance).
+EXIT_NOT_CONVERGED = 4
 
 
 def check_output_file(path: str, flag: str) -> None:
@@ -301,7 +318,9 @@ def cmd_simulate(args) -> int:
         x64=args.x64,
         yaw=args.yaw,
         start=args.start,
+        position_tolerance=args.position_tolerance,
     )
+    check_tolerance(args.tolerance, "--tolerance")
     cache_short_run(settings.n_steps)
     if args.plot is not None:
         check_output_file(args.plot, "--plot")
@@ -326,6 +345,11 @@ def cmd_simulate(args) -> int:
         settings = dataclasses.replace(settings, record_every=record_every_for(settings.n_ctrl))
     result = simulate(params, settings)
     out = result.to_dict()
+    verdict = judge(result.columns(), args.tolerance, settings.position_tolerance)
+    out["converged"] = bool(verdict["converged"])
+    out["lost"] = str(verdict["lost"]) or None
+    out["t_lost"] = None if out["lost"] is None else float(verdict["t_lost"])
+    out["tolerance"] = args.tolerance
     out["settings"] = dataclasses.asdict(settings)
     out["overrides"] = {public_name(k): v for k, v in overrides.items()}
     if args.gains:
@@ -348,7 +372,15 @@ def cmd_simulate(args) -> int:
         print(strict_json(out))
     else:
         print(format_table(out, settings))
-    return EXIT_DIVERGED if out["diverged"] else 0
+    if out["diverged"]:
+        return EXIT_DIVERGED
+    return 0 if out["converged"] else EXIT_NOT_CONVERGED
+
+
+def check_tolerance(value: float, flag: str) -> None:
+    """Refuse a convergence tolerance that is not a finite number > 0."""
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(flag, f"value {value!r} is out of range; allowed: a finite number > 0")
 
 
 def strict_json(obj) -> str:
@@ -384,11 +416,21 @@ def format_table(out: dict, settings: Settings) -> str:
             + "".join(f"{m[n]:>13.5g}" for n in names)
             + f"{out['final_error'][ch]:>13.4g}"
         )
-    status = (
-        f"DIVERGED at t = {out['t_diverged']:.4g} s ({out['reason']})"
-        if out["diverged"]
-        else "did not diverge"
-    )
+    if out["diverged"]:
+        status = f"DIVERGED at t = {out['t_diverged']:.4g} s ({out['reason']})"
+    elif out["lost"]:
+        status = (
+            f"did not diverge but LOST: {out['lost']} left the position tolerance of "
+            f"{settings.position_tolerance:g} m for good at t = {out['t_lost']:.4g} s "
+            f"(final error {out['position_error'][out['lost']]:.3g} m)"
+        )
+    elif not out["converged"]:
+        status = (
+            f"did not diverge but did NOT CONVERGE: a final error at or above the tolerance "
+            f"{out['tolerance']:g}"
+        )
+    else:
+        status = f"converged (every final error below {out['tolerance']:g})"
     for ax, m in out.get("position_metrics", {}).items():
         lines.append(
             f"{ax:<8}" + "".join(f"{m[n]:>13.5g}" if n in m else f"{'-':>13}" for n in names)

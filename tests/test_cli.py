@@ -6,7 +6,9 @@ import sys
 
 from jaxquad.cli import main
 
-FAST = ["--T", "0.5", "--x64"]
+# half-second flights have not settled: judged with a loose tolerance, so that exit 0 means
+# "flew and converged" (the tests here check other things; test_convergence.py judges)
+FAST = ["--T", "0.5", "--x64", "--tolerance", "1"]
 
 
 def test_json_has_the_contract_keys(capsys):
@@ -164,7 +166,12 @@ def test_trajectory_file_holds_every_control_sample(tmp_path, capsys):
 
     for name in ("tr.csv", "tr.parquet"):
         path = tmp_path / name
-        assert main(["simulate", "--T", "0.05", "--x64", "--trajectory", str(path)]) == 0
+        assert (
+            main(
+                ["simulate", "--T", "0.05", "--x64", "--tolerance", "1", "--trajectory", str(path)]
+            )
+            == 0
+        )
         frame = pd.read_csv(path) if name.endswith(".csv") else pd.read_parquet(path)
         assert len(frame) == 50 and {"t", "z", "u.z", "sigma.phi", "w4"} <= set(frame)
         # the attitude reference (eq 3.17) recorded at each sample time

@@ -38,7 +38,8 @@ def _simulate(env_extra: dict) -> tuple[dict, str]:
 def test_second_simulate_loads_every_program_from_the_cache(tmp_path):
     cache = tmp_path / "xla"
     first, _ = _simulate({"JAXQUAD_CACHE_DIR": str(cache)})
-    assert first["code"] == 0 and first["requests"] > 0 and first["hits"] == 0
+    # exit 4: the 0.05 s flight ran to the end and (so short) did not converge
+    assert first["code"] == 4 and first["requests"] > 0 and first["hits"] == 0
     written = sorted(os.listdir(cache))
     assert written and all(name.endswith("-cache") for name in written)
 
@@ -53,7 +54,7 @@ def test_second_simulate_loads_every_program_from_the_cache(tmp_path):
 def test_opt_out_writes_nothing(tmp_path):
     cache = tmp_path / "xla"
     result, _ = _simulate({"JAXQUAD_CACHE_DIR": str(cache), "JAXQUAD_NO_CACHE": "1"})
-    assert result["code"] == 0 and result["hits"] == 0
+    assert result["code"] == 4 and result["hits"] == 0
     assert not cache.exists()
 
 

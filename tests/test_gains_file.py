@@ -16,7 +16,8 @@ from jaxquad.physics.params import Params, get
 from jaxquad.studies.spec import parse_spec
 from jaxquad.studies.tuning import write_gains_toml
 
-FAST = ["--T", "0.3", "--x64"]
+# short flights judged loosely: exit 0 means it flew and converged within 1 m / 1 rad
+FAST = ["--T", "0.3", "--x64", "--tolerance", "1"]
 
 
 def _leaf(name):

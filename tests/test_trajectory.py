@@ -75,9 +75,8 @@ def test_start_at_rest_and_json_has_position_metrics(capsys):
 
     from jaxquad.cli import main
 
-    assert (
-        main(["simulate", "--reference", "waypoints", "--start", "rest", "--T", "1", "--json"]) == 0
-    )
+    args = ["--reference", "waypoints", "--start", "rest", "--T", "1", "--tolerance", "0.1"]
+    assert main(["simulate", *args, "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out["position_metrics"]) == {"x", "y"} and "tilt_limited" in out
 

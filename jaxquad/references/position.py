@@ -26,6 +26,14 @@ from jaxquad.references.outer_loop import FilterState
 from jaxquad.sim import indices as ix
 
 
+class Axes(NamedTuple):
+    """One scalar per position axis."""
+
+    x: Any
+    y: Any
+    z: Any
+
+
 class PositionCarry(NamedTuple):
     """What a position reference carries from sample to sample (scalar leaves)."""
 
@@ -33,6 +41,7 @@ class PositionCarry(NamedTuple):
     x: ix.ChannelAccumulator  # tracking indices of the x position error
     y: ix.ChannelAccumulator  # ... and of y
     tilt_time: Any  # time with the tilt limit active [s]
+    within: Axes  # per axis, the last time [s] its error was within the position tolerance
 
 
 class StepReference(NamedTuple):
@@ -41,6 +50,7 @@ class StepReference(NamedTuple):
     path: trajectory.Path
     ex: Any
     ey: Any
+    ez: Any
 
 
 def _freeze(keep, new, old):
@@ -96,17 +106,21 @@ class PositionReferences:
     Attributes:
         kind: the path's name. yaw: ``"constant"`` or ``"path"``. start: ``"trajectory"``
         or ``"rest"``. max_position_error: failure bound on |p_ref - p| [m].
+        position_tolerance: the error [m] within which an axis counts as on its path.
     """
 
     kind: str
     yaw: str = "constant"
     start: str = "trajectory"
     max_position_error: float = 100.0
+    position_tolerance: float = 0.5
 
     def init(self, params: Params, dtype) -> PositionCarry:
         zero = jnp.zeros((), dtype)
         acc = ix.init_channel(dtype)
-        return PositionCarry(FilterState(zero, zero, zero, zero), acc, acc, zero)
+        return PositionCarry(
+            FilterState(zero, zero, zero, zero), acc, acc, zero, Axes(zero, zero, zero)
+        )
 
     def initial_state(self, s0: State, params: Params) -> State:
         """``Params.init``, plus the path's start and velocity unless ``start = "rest"``."""
@@ -127,7 +141,7 @@ class PositionReferences:
 
     def at_step(self, t, s: State, params: Params) -> StepReference:
         path = trajectory.POSITION_REFERENCES[self.kind](t, params.ref)
-        return StepReference(path, path.x - s.x, path.y - s.y)
+        return StepReference(path, path.x - s.x, path.y - s.y, path.z - s.z)
 
     def between_samples(self, t, r: Channels, step_ref: StepReference, params) -> Channels:
         """z follows the path between samples; the angle references are held."""
@@ -137,7 +151,14 @@ class PositionReferences:
         zero = jnp.zeros_like(step_ref.ex)
         x = ix.update_channel(carry.x, step_ref.ex, zero, t, dt, taken)
         y = ix.update_channel(carry.y, step_ref.ey, zero, t, dt, taken)
-        return carry._replace(x=x, y=y)
+        tol = self.position_tolerance
+        within = Axes(
+            *(
+                jnp.where(taken & (jnp.abs(e) <= tol), t, last)
+                for e, last in zip((step_ref.ex, step_ref.ey, step_ref.ez), carry.within)
+            )
+        )
+        return carry._replace(x=x, y=y, within=within)
 
     def violation(self, s: State, t, params: Params):
         """True where |p_ref(t) - p| exceeds the bound (``Reason.POSITION_ERROR``)."""
@@ -163,6 +184,8 @@ class PositionReferences:
             position_metrics=(ix.finalize_channel(carry.x, T), ix.finalize_channel(carry.y, T)),
             tilt_limited=carry.tilt_time > 0,
             tilt_limited_time=carry.tilt_time,
+            position_error=Axes(path.x - s.x, path.y - s.y, path.z - s.z),
+            within=carry.within,
         )
         return Channels(path.z, f.phi, f.theta, psi_end), extra
 

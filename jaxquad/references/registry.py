@@ -21,7 +21,11 @@ def make_references(settings):
     """The reference strategy of a run (static: built from its settings)."""
     if settings.reference in POSITION_REFERENCES:
         return PositionReferences(
-            settings.reference, settings.yaw, settings.start, settings.max_position_error
+            settings.reference,
+            settings.yaw,
+            settings.start,
+            settings.max_position_error,
+            settings.position_tolerance,
         )
     return AngleReferences(settings.reference)
 

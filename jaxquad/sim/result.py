@@ -57,7 +57,10 @@ class Result(NamedTuple):
         nonfinite: what went non-finite, for that reason (:mod:`jaxquad.sim.failure`).
         final_error: r(T) - y(T) per channel [m, rad]. final_state: state at T (or frozen at
         failure; the last finite state for a non-finite failure). trajectory:
-        :class:`Trajectory` or None.
+        :class:`Trajectory` or None. Position references also: position_metrics (x, y
+        indices), tilt_limited and its time, position_error (x, y, z) p_ref - p at the end
+        [m], within (x, y, z): the last time [s] each axis's error was within
+        ``Settings.position_tolerance`` (0 if it never was).
     """
 
     metrics: Channels
@@ -73,6 +76,8 @@ class Result(NamedTuple):
     position_metrics: tuple | None = None  # (x, y) ChannelIndices for position references
     tilt_limited: bool | None = None  # the angle set-points hit the tilt limit
     tilt_limited_time: float | None = None  # for this long [s]
+    position_error: tuple | None = None  # (x, y, z) p_ref - p at the end [m]
+    within: tuple | None = None  # (x, y, z) last time [s] each was within the tolerance
 
     def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
         """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
@@ -126,6 +131,8 @@ class Result(NamedTuple):
             },
             "tilt_limited": bool(self.tilt_limited),
             "tilt_limited_time": float(self.tilt_limited_time),
+            "position_error": {ax: float(v) for ax, v in zip(("x", "y", "z"), self.position_error)},
+            "within": {ax: float(v) for ax, v in zip(("x", "y", "z"), self.within)},
         }
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -148,4 +155,8 @@ class Result(NamedTuple):
                     out[f"{ax}.{name}"] = np.asarray(getattr(m, name))
             out["tilt_limited"] = np.asarray(self.tilt_limited)
             out["tilt_limited_time"] = np.asarray(self.tilt_limited_time)
+            for ax, e, t in zip(("x", "y", "z"), self.position_error, self.within):
+                if ax != "z":  # z.final_error is the altitude channel's, the same error
+                    out[f"{ax}.final_error"] = np.asarray(e)
+                out[f"{ax}.t_within"] = np.asarray(t)
         return out

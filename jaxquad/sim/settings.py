@@ -46,6 +46,9 @@ class Settings:
             velocity) or ``"rest"`` (``Params.init``, at rest). ``Params.init`` offsets add to
             the trajectory start.
         max_position_error: failure when |p - p_ref| exceeds this [m] (SPEC 8).
+        position_tolerance: position references: a flight converged only if its final x, y
+            and z errors are below this [m]; the loop records, per axis, the last time the
+            error was within it (when a lost flight left its path for good).
         aero_moment: ``"signed"`` (k w|w|, default) or ``"paper"`` (k w^2, eq 2.10 literally).
         x64: float64 instead of float32 (enabled for the duration of each call,
             :func:`jaxquad._xla.precision.float64`, never process-wide).
@@ -110,6 +113,7 @@ class Settings:
     yaw: str = "constant"
     start: str = "trajectory"
     max_position_error: float = 100.0
+    position_tolerance: float = 0.5
     guard_nonfinite: bool = False
     wind: bool = False
     sensing: bool = False
@@ -188,7 +192,14 @@ class Settings:
     def _check_times(self) -> None:
         # in float32 (the default dtype) anything above ~3.4e38 is inf; a bound far below
         # that keeps T/dt and every time a finite, exact-enough float32 number
-        for name in ("T", "dt", "dt_ctrl", "max_distance", "max_position_error"):
+        for name in (
+            "T",
+            "dt",
+            "dt_ctrl",
+            "max_distance",
+            "max_position_error",
+            "position_tolerance",
+        ):
             v = getattr(self, name)
             if not math.isfinite(v) or not 0 < v <= MAX_TIME:
                 raise ConfigError(
@@ -292,7 +303,15 @@ class Settings:
 
 
 #: Fields that are numbers (int or float, never bool), flags (bool) and names (str).
-_NUMBERS = ("T", "dt", "dt_ctrl", "max_distance", "stability_q", "max_position_error")
+_NUMBERS = (
+    "T",
+    "dt",
+    "dt_ctrl",
+    "max_distance",
+    "stability_q",
+    "max_position_error",
+    "position_tolerance",
+)
 _FLAGS = (
     "x64",
     "truncate_gradient",

@@ -1,0 +1,61 @@
+"""Did a flight converge? The one judgement every command and report uses.
+
+A flight is *diverged* when it failed (:mod:`jaxquad.sim.failure`); otherwise it *converged*
+when every channel's |final error| is below ``tolerance`` [m, rad] and, for position
+references, every axis's final position error |p_ref - p| is below ``position_tolerance``
+[m]. A position flight that ends outside the position tolerance is *lost*: the axis that
+left it for good first (the earliest of the axes' last times within it) and that time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from jaxquad.physics.state import CHANNELS
+
+AXES = ("x", "y", "z")
+#: ``[report] tolerance`` / ``--tolerance``: final channel error [m, rad] of a converged flight.
+TOLERANCE = 0.05
+
+
+def position_columns(columns: Mapping) -> bool:
+    """Whether the table (or one flight's columns) is of a position reference."""
+    return "x.t_within" in columns
+
+
+def position_error(columns: Mapping, axis: str) -> np.ndarray:
+    """Final p_ref - p of ``axis`` [m] (z's is the altitude channel's final error)."""
+    return np.asarray(columns[f"{axis}.final_error"], float)
+
+
+def judge(columns: Mapping, tolerance: float = TOLERANCE, position_tolerance: float = 0.5):
+    """Converged, lost axis and time lost of every flight.
+
+    Args:
+        columns: table columns (a DataFrame, or :meth:`Result.columns` of one flight):
+            ``diverged``, ``<ch>.final_error`` and, for position references,
+            ``x.final_error``, ``y.final_error`` and ``<axis>.t_within``.
+        tolerance: final channel error [m, rad]. position_tolerance: final position error [m].
+
+    Returns:
+        dict of arrays, one entry per flight: ``converged`` (bool), ``lost`` (``"x"``,
+        ``"y"``, ``"z"`` or ``""``: not lost or not a position reference) and ``t_lost``
+        [s] (NaN when not lost).
+    """
+    diverged = np.asarray(columns["diverged"], bool)
+    ok = ~diverged
+    for ch in CHANNELS:
+        ok &= np.abs(np.asarray(columns[f"{ch}.final_error"], float)) < tolerance
+    lost = np.full(diverged.shape, "", dtype=object)
+    t_lost = np.full(diverged.shape, np.nan)
+    if position_columns(columns):
+        outside = np.stack([np.abs(position_error(columns, a)) >= position_tolerance for a in AXES])
+        within = np.stack([np.asarray(columns[f"{a}.t_within"], float) for a in AXES])
+        first = np.argmin(np.where(outside, within, np.inf), axis=0)
+        is_lost = outside.any(axis=0) & ~diverged
+        lost[is_lost] = np.asarray(AXES, dtype=object)[first[is_lost]]
+        t_lost[is_lost] = np.take_along_axis(within, first[None], axis=0)[0][is_lost]
+        ok &= ~outside.any(axis=0)
+    return {"converged": ok, "lost": lost, "t_lost": t_lost}

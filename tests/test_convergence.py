@@ -1,0 +1,84 @@
+"""Position flights are judged on position: a flight blown off its path is lost (exit 4),
+with the axis and the time it left the position tolerance for good, checked against the
+recorded trajectory; the judgement on synthetic columns that flip it."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from jaxquad.cli import EXIT_NOT_CONVERGED, main
+from jaxquad.sim.convergence import judge
+
+HELIX = ["simulate", "--json", "--reference", "helix", "--T", "5"]
+
+
+def test_the_windy_helix_is_lost_in_x_and_the_calm_one_converges(capsys):
+    assert main([*HELIX, "--set", "wind.mean.x=15"]) == EXIT_NOT_CONVERGED == 4
+    windy = json.loads(capsys.readouterr().out)
+    assert windy["diverged"] is False and windy["converged"] is False
+    assert windy["lost"] == "x" and 0 < windy["t_lost"] < 5
+    assert abs(windy["position_error"]["x"]) > 10
+    assert main(HELIX) == 0
+    calm = json.loads(capsys.readouterr().out)
+    assert calm["converged"] is True and calm["lost"] is None and calm["t_lost"] is None
+
+
+def test_the_time_within_tolerance_matches_the_recorded_trajectory(tmp_path, capsys):
+    """``within`` is accumulated in the carry; here it is recomputed from the time series
+    (every control sample = every plant step) with the path the trajectory records."""
+    path = tmp_path / "tr.parquet"
+    args = [*HELIX[:-1], "3", "--set", "wind.mean.x=12", "--position-tolerance", "0.3"]
+    assert main([*args, "--trajectory", str(path)]) == 4
+    out = json.loads(capsys.readouterr().out)
+    tr = pd.read_parquet(path)
+    for ax in ("x", "y", "z"):
+        inside = np.abs(tr[f"path.{ax}"] - tr[ax]).to_numpy() <= 0.3
+        expect = float(tr["t"].to_numpy()[inside][-1]) if inside.any() else 0.0
+        assert out["within"][ax] == pytest.approx(expect, abs=1.5e-3), ax
+    assert out["lost"] == min(
+        (ax for ax in "xyz" if abs(out["position_error"][ax]) >= 0.3),
+        key=lambda ax: out["within"][ax],
+    )
+
+
+def _cols(ex, ey, ez, tx, ty, tz, diverged=False, angle_error=0.0):
+    n = len(ex)
+    cols = {"diverged": np.full(n, diverged)}
+    cols |= {f"{ch}.final_error": np.full(n, angle_error) for ch in ("phi", "theta", "psi")}
+    cols |= {"x.final_error": np.asarray(ex), "y.final_error": np.asarray(ey)}
+    cols |= {"z.final_error": np.asarray(ez)}
+    cols |= {"x.t_within": np.asarray(tx), "y.t_within": np.asarray(ty)}
+    cols |= {"z.t_within": np.asarray(tz)}
+    return cols
+
+
+def test_the_axis_that_left_first_is_the_lost_one():
+    v = judge(_cols([2.0, 0.1, 0.0], [-3.0, 0.0, 0.0], [0.0, 0.0, 0.01],
+                    [4.0, 5.0, 5.0], [1.5, 5.0, 5.0], [5.0, 5.0, 5.0]))  # fmt: skip
+    assert list(v["lost"]) == ["y", "", ""]
+    assert v["t_lost"][0] == 1.5 and np.isnan(v["t_lost"][1:]).all()
+    assert list(v["converged"]) == [False, True, True]
+    # the tolerances flip it: 0.005 m on the channels makes the third flight not converged
+    # (without being lost), 5 m on position makes the first one converge in position
+    v = judge(_cols([2.0], [-3.0], [0.01], [4.0], [1.5], [5.0]), position_tolerance=5.0)
+    assert list(v["lost"]) == [""]
+    v = judge(_cols([0.0], [0.0], [0.01], [5.0], [5.0], [5.0]), tolerance=0.005)
+    assert list(v["converged"]) == [False] and list(v["lost"]) == [""]
+
+
+def test_a_diverged_flight_is_not_lost_and_angle_references_are_never_lost():
+    v = judge(_cols([50.0], [0.0], [0.0], [0.2], [5.0], [5.0], diverged=True))
+    assert list(v["lost"]) == [""] and not v["converged"][0]
+    angle = {"diverged": np.array([False, False])}
+    angle |= {f"{ch}.final_error": np.array([0.0, 0.2]) for ch in ("z", "phi", "theta", "psi")}
+    v = judge(angle)
+    assert list(v["converged"]) == [True, False] and list(v["lost"]) == ["", ""]
+
+
+def test_a_tolerance_that_is_not_a_positive_number_is_refused(capsys):
+    assert main(["simulate", "--T", "0.1", "--tolerance", "0"]) == 2
+    assert "--tolerance" in capsys.readouterr().err
+    assert main(["simulate", "--T", "0.1", "--position-tolerance", "-1"]) == 2
+    assert "position_tolerance" in capsys.readouterr().err
