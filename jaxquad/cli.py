@@ -4,13 +4,17 @@
                      [--dt 1e-3] [--dt-ctrl DT] [--aero-moment signed|paper] [--x64]
                      [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
-    jaxquad tune FILE [--out OUT] [--devices N]
-    jaxquad compare FILE [--out OUT]
-    jaxquad falsify FILE [--out OUT] [--methods montecarlo,gradient,cmaes]
+    jaxquad tune FILE [--out OUT] [--resume] [--force] [--devices N]
+    jaxquad compare FILE [--out OUT] [--resume] [--force]
+    jaxquad falsify FILE [--out OUT] [--resume] [--force] [--methods montecarlo,gradient,cmaes]
     jaxquad plan --risk 0.01 [--confidence 0.99] [--failures 3]
     jaxquad keys [PREFIX] [--csv]
     jaxquad stability-table [--out CSV] [--dt 2e-4]
-    jaxquad report paper|stability|helix|realism [--out reports/<which>]
+    jaxquad report paper|stability|helix|realism [--out reports/<which>] [--resume] [--force]
+
+Every command that writes a study folder (sweep, tune, compare, falsify, report realism)
+follows :mod:`jaxquad.studies.folder`: a lock, a manifest of what jaxquad wrote, no file of
+yours touched; ``--resume`` continues a killed run of the same inputs, ``--force`` starts over.
 
 Short runs (``simulate``, ``report``, sweeps under ~2e8 variant-steps) keep their compiled
 programs in a persistent cache (``~/.cache/jaxquad/xla``; ``JAXQUAD_CACHE_DIR`` moves it,
@@ -152,6 +156,7 @@ def _add_tune(sub) -> None:
     t = sub.add_parser("tune", help="tune gains with optax through the rollout")
     t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
     t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
+    _add_folder_flags(t)
     t.add_argument(
         "--devices",
         type=int,
@@ -167,9 +172,11 @@ def _add_keys(sub) -> None:
     )
     cmp.add_argument("spec", help="comparison spec (sweeps/compare_controllers.toml)")
     cmp.add_argument("--out", default=None, help="output folder (default reports/compare)")
+    _add_folder_flags(cmp)
     fz = sub.add_parser("falsify", help="search a box of leaves for the worst variant")
     fz.add_argument("spec", help="falsification spec (sweeps/falsify_*.toml)")
     fz.add_argument("--out", default=None, help="output folder (default reports/falsify/<name>)")
+    _add_folder_flags(fz)
     fz.add_argument(
         "--methods", default="montecarlo,gradient,cmaes", help="comma-separated methods to run"
     )
@@ -209,6 +216,22 @@ def _add_report(sub) -> None:
     r = sub.add_parser("report", help="regenerate a report under reports/")
     r.add_argument("which", choices=["paper", "stability", "helix", "realism"])
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
+    _add_folder_flags(r, "(realism only)")
+
+
+def _add_folder_flags(p, only: str = "") -> None:
+    """``--resume`` and ``--force``: the same meaning for every study folder."""
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help=f"continue a killed run of the same inputs (verified files kept) {only}".strip(),
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="start over in an OUT holding another run (only jaxquad's own files removed) "
+        f"{only}".strip(),
+    )
 
 
 def load_gains_file(path: str, controller: str | None = None):
@@ -447,6 +470,7 @@ def cmd_report(args) -> int:
 def cmd_sweep(args) -> int:
     import time
 
+    from jaxquad.studies.folder import CLI
     from jaxquad.studies.spec import load_spec
     from jaxquad.studies.sweep import default_out, run_sweep
 
@@ -474,6 +498,7 @@ def cmd_sweep(args) -> int:
             progress=not args.no_progress,
             allow_large=args.allow_large,
             csv=args.csv,
+            naming=CLI,
         )
     except KeyboardInterrupt:
         print(
@@ -492,6 +517,21 @@ def cmd_sweep(args) -> int:
 
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
+
+
+class _Interrupted(Exception):
+    """Ctrl-C or SIGTERM during a study: its folder stays resumable."""
+
+
+def _resumable(resume_line: str, run):
+    """``run()`` with SIGTERM ending it like Ctrl-C (temporary files removed, the lock
+    released); an interruption prints the line that resumes it and exits 130."""
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return run()
+    except KeyboardInterrupt:
+        print(f"\njaxquad: interrupted; resume with: {resume_line}", file=sys.stderr)
+        raise _Interrupted from None
 
 
 def use_all_cores() -> None:
@@ -540,24 +580,45 @@ def cmd_plan(args) -> int:
 
 def cmd_compare(args) -> int:
     from jaxquad.studies.compare import load_compare_spec, run_compare
+    from jaxquad.studies.folder import CLI
 
     spec = load_compare_spec(args.spec)
     out = args.out or "reports/compare"
     check_output_folder(out)
-    df = run_compare(spec, out, progress=lambda line: print(line, flush=True))
+    df = _resumable(
+        f"jaxquad compare {args.spec} --out {out} --resume",
+        lambda: run_compare(
+            spec,
+            out,
+            progress=lambda line: print(line, flush=True),
+            resume=args.resume,
+            force=args.force,
+            naming=CLI,
+        ),
+    )
     print(f"{len(df)} flights of plants; wrote {out}/results.parquet and {out}/summary.md")
     return 0
 
 
 def cmd_tune(args) -> int:
+    from jaxquad.studies.folder import CLI
     from jaxquad.studies.tune_spec import load_tune_spec
     from jaxquad.studies.tuning import default_out, run_tuning
 
     spec = load_tune_spec(args.spec)
     out = args.out or default_out(spec)
     check_output_folder(out)
-    _, held = run_tuning(
-        spec, out, progress=lambda line: print(line, flush=True), devices=args.devices
+    _, held = _resumable(
+        f"jaxquad tune {args.spec} --out {out} --resume",
+        lambda: run_tuning(
+            spec,
+            out,
+            progress=lambda line: print(line, flush=True),
+            devices=args.devices,
+            resume=args.resume,
+            force=args.force,
+            naming=CLI,
+        ),
     )
     for lab, v, r in zip(held.labels, held.heldout_objective, held.change_vs_initial):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
@@ -602,6 +663,8 @@ def main(argv=None) -> int:
         if args.command == "stability-table":
             return cmd_stability_table(args)
         return cmd_report(args)
+    except _Interrupted:
+        return 130
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)
         return 2

@@ -80,7 +80,9 @@ def test_a_tiny_comparison_tunes_flies_and_resumes(tmp_path):
         np.testing.assert_array_equal(g["plant.m"].to_numpy(), df["plant.m"].to_numpy()[:4])
     assert {"summary.md", "table.csv", "pareto_chattering.png", "ecdf.png"} <= set(os.listdir(out))
     assert os.path.exists(os.path.join(out, "tuned", "smc-sat", "gains.toml"))
-    again = run_compare(spec, out, progress=lines.append)  # nothing left to do: reused
+    with pytest.raises(ConfigError, match="already holds files of this spec; use resume=True"):
+        run_compare(spec, out, progress=lines.append)  # the same flags as every study
+    again = run_compare(spec, out, progress=lines.append, resume=True)  # nothing left: reused
     assert any("reused" in line for line in lines)
     pd.testing.assert_frame_equal(again, df)
 

@@ -138,19 +138,41 @@ def test_deleted_manifest_resume_reuses_verified_parts(spec, reference, tmp_path
     _same(_run(spec, out, resume=True), reference)
 
 
-def test_deleted_manifest_of_a_finished_run_is_refused_without_deleting(spec, tmp_path):
+def test_deleted_manifest_of_a_finished_run_resumes_its_results_proven_by_content(
+    spec, reference, tmp_path
+):
     out = tmp_path / "o"
     _run(spec, out)
+    os.remove(os.path.join(out, "manifest.json"))
+    # results.parquet equals the merge of the verified parts: jaxquad's, proven by content
+    _same(_run(spec, out, resume=True), reference)
+
+
+def test_deleted_manifest_names_every_unprovable_file_in_one_error_with_one_mv_line(
+    spec, reference, tmp_path
+):
+    import subprocess
+
+    out = tmp_path / "o"
+    _run(spec, out, report=True)
     os.remove(os.path.join(out, "manifest.json"))
     before = {
         n: _digest(os.path.join(out, n))
         for n in os.listdir(out)
-        if os.path.isfile(os.path.join(out, n))
+        if os.path.isfile(os.path.join(out, n)) and n != LOCK
     }
     with pytest.raises(ConfigError) as exc:
-        _run(spec, out, resume=True)
-    assert "results.parquet exists and jaxquad cannot verify" in _one_line(exc)
-    _unchanged({os.path.join(out, n): d for n, d in before.items() if n != LOCK})
+        _run(spec, out, resume=True, report=True)
+    text = _one_line(exc)
+    report = [n for n in before if n.endswith((".png", ".md", ".csv"))]
+    assert len(report) >= 3 and all(os.path.join(out, n) in text for n in report), text
+    assert "results.parquet (" not in text  # recognised, not a blocker
+    _unchanged({os.path.join(out, n): d for n, d in before.items()})
+    mv = text.split("move them away (")[1].split(") or use")[0]
+    subprocess.run(mv, shell=True, check=True)
+    _same(_run(spec, out, resume=True, report=True), reference)
+    aside = f"{out}.moved-aside"
+    _unchanged({os.path.join(aside, n): before[n] for n in report})
 
 
 @pytest.mark.parametrize("flags", [{}, {"force": True}, {"resume": True}])
@@ -199,7 +221,10 @@ def test_a_part_file_jaxquad_did_not_write_is_refused(spec, tmp_path):
     Path(mine).write_text("not a parquet file of jaxquad's")
     with pytest.raises(ConfigError) as exc:
         _run(spec, out, force=True)
-    assert "was not written by jaxquad" in _one_line(exc)
+    assert (
+        "part-00001.parquet exists and jaxquad cannot verify that it wrote it (not written by jaxquad: no record part-00001.json)"
+        in _one_line(exc)
+    )
     _unchanged({mine: _digest(mine)})
 
 

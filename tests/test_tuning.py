@@ -129,7 +129,14 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     assert after < before
     assert a.rollouts == 2 * spec.sweep.samples * len(a.history)
     # the folder jaxquad tune writes, from the Python API
-    assert sorted(os.listdir(tmp_path)) == ["convergence.png", "gains.toml", "summary.md"]
+    assert sorted(os.listdir(tmp_path)) == [
+        ".jaxquad.lock",
+        "convergence.png",
+        "gains.toml",
+        "manifest.json",
+        "summary.md",
+        "tuning.json",
+    ]
     assert lines[0].startswith("step   0  smooth ")
     assert held.labels[1] == "tuned gains" and held.rollouts[1] == a.rollouts
     summary = (tmp_path / "summary.md").read_text()

@@ -15,8 +15,16 @@ writing ``OUT/tuned/<controller>/`` as ``jaxquad tune`` does; then flies every t
 controller (and the ``table_one`` ones with Table I gains) on the population at every sample
 time, each flight a sweep in ``OUT/flights/<label>/`` (resumable chunk by chunk), and merges
 the flights into ``OUT/results.parquet`` with the columns ``flight``, ``controller``,
-``gains`` (``tuned`` or ``Table I``) and ``settings.dt_ctrl`` beside every index. A killed
-run resumes: finished tunings are reused and the flights continue from their parts.
+``gains`` (``tuned`` or ``Table I``) and ``settings.dt_ctrl`` beside every index.
+
+``OUT`` is a study folder (:mod:`jaxquad.studies.folder`): locked, its ``results.parquet``
+and report recorded in its manifest, whose identity is the comparison spec's content, the
+tuning spec's content per controller (and every file they read) and jaxquad's version.
+``tuned/<controller>/`` are tuning folders and ``flights/<label>/`` sweep folders under the
+same rules: a ``gains.toml`` there that no manifest lists is refused, never flown. With
+``resume`` a killed run continues (finished tunings reused, flights from their parts, the
+table merged and the report redrawn); an edited spec or tuning spec is refused on resume
+(its tunings would not be the ones in OUT): ``force`` tunes and flies again.
 """
 
 from __future__ import annotations
@@ -29,11 +37,20 @@ import pandas as pd
 
 from jaxquad.control.registry import CONTROLLERS
 from jaxquad.errors import ConfigError
+from jaxquad.studies.folder import PYTHON, StudyFolder, digest
 from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml
 from jaxquad.studies.spec_values import is_number
-from jaxquad.studies.store_io import write_parquet
 
 COMPARE_KEYS = ("controllers", "dt_ctrl", "tune", "table_one")
+#: What :func:`run_compare` writes in OUT besides ``tuned/`` and ``flights/``.
+COMPARE_FILES = (
+    "results.parquet",
+    "summary.md",
+    "table.csv",
+    "pareto_chattering.png",
+    "pareto_effort.png",
+    "ecdf.png",
+)
 
 
 @dataclass(frozen=True)
@@ -152,27 +169,51 @@ def tuning_spec(tune_path: str, controller: str):
     return parse_tune_spec({**raw, "controller": controller}, tune_path)
 
 
-def _tuned_gains(spec: CompareSpec, controller: str, out: str, progress) -> str:
-    """``OUT/tuned/<controller>/gains.toml``: tuned now, or reused from a finished run of the
-    same tuning spec and controller."""
+def compare_identity(spec: CompareSpec) -> dict:
+    """What a comparison folder's run is: the population, flights and sample times, every
+    controller's tuning (:func:`~jaxquad.studies.tuning.tune_identity`: the tuning spec's
+    content and every file it reads) and jaxquad's version."""
+    from jaxquad.studies.provenance import package_version
+    from jaxquad.studies.tuning import tune_identity
+
+    tunings = {
+        c: tune_identity(tuning_spec(spec.tune_path, c), baselines=False)["spec_sha256"]
+        for c in spec.controllers
+    }
+    return {
+        "spec": spec.name,
+        "spec_path": spec.path,
+        "tune_path": spec.tune_path,
+        "spec_sha256": digest(
+            spec.population.digest(),
+            list(spec.controllers),
+            list(spec.dt_ctrl),
+            list(spec.table_one),
+            tunings,
+        ),
+        "jaxquad": package_version("jaxquad"),
+    }
+
+
+def _tuned_gains(spec: CompareSpec, controller: str, out: str, progress, flags: dict) -> str:
+    """``OUT/tuned/<controller>/gains.toml``: a tuning folder, tuned now or (resume) reused
+    from a finished run of the same tuning spec, controller and inputs."""
     from jaxquad.studies.tuning import run_tuning
 
     folder = os.path.join(out, "tuned", controller)
-    path = os.path.join(folder, "gains.toml")
-    if os.path.exists(path):
-        done = read_toml(path).get("tuned_for", {})
-        if done.get("controller") == controller and done.get("spec") == spec.tune_path:
-            progress(f"{controller}: tuned gains of a finished run reused ({path})")
-            return path
-    progress(f"{controller}: tuning ({spec.tune_path})")
+    progress(f"{controller}: {spec.tune_path} -> {folder}")
     # no CMA-ES/TPE baselines here: the controllers are compared, not the tuner
     run_tuning(
-        tuning_spec(spec.tune_path, controller), out=folder, progress=progress, baselines=False
+        tuning_spec(spec.tune_path, controller),
+        out=folder,
+        progress=progress,
+        baselines=False,
+        **flags,
     )
-    return path
+    return os.path.join(folder, "gains.toml")
 
 
-def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, progress):
+def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, progress, flags):
     """One flight: the population at every sample time under one gain set (a sweep)."""
     from jaxquad.studies.sweep import run_sweep
 
@@ -187,31 +228,47 @@ def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, pr
     sweep = parse_spec(raw, spec.path)
     folder = os.path.join(out, "flights", flight.label)
     progress(f"{flight.label}: flying {sweep.n_variants:_} variants")
-    df = run_sweep(
-        sweep,
-        out=folder,
-        resume=os.path.exists(os.path.join(folder, "manifest.json")),
-        devices=None,
-        progress=False,
-        report=False,
-    )
+    df = run_sweep(sweep, out=folder, devices=None, progress=False, report=False, **flags)
     df.insert(0, "gains", "tuned" if flight.tuned else "Table I")
     df.insert(0, "controller", flight.controller)
     df.insert(0, "flight", flight.label)
     return df
 
 
-def run_compare(spec: CompareSpec, out: str | None = None, progress=print) -> pd.DataFrame:
-    """Tune, fly and report (module docstring); returns the merged table."""
+def run_compare(
+    spec: CompareSpec,
+    out: str | None = None,
+    progress=print,
+    resume: bool = False,
+    force: bool = False,
+    naming=None,
+) -> pd.DataFrame:
+    """Tune, fly and report (module docstring); returns the merged table.
+
+    Args:
+        out: output folder (default ``reports/compare``). resume: continue a killed run of
+            the same identity (:func:`compare_identity`). force: start over in an OUT holding
+            another comparison (only jaxquad's files removed). naming: how errors name the
+            folder and flags (:data:`jaxquad.studies.folder.CLI` from the command line).
+    """
     from jaxquad.reports.compare import write_report
 
+    naming = naming or PYTHON
     out = out or os.path.join("reports", "compare")
-    os.makedirs(out, exist_ok=True)
-    gains = {c: _tuned_gains(spec, c, out, progress) for c in spec.controllers}
-    tables = [
-        _fly(spec, f, gains[f.controller] if f.tuned else None, out, progress) for f in spec.flights
-    ]
-    df = pd.concat(tables, ignore_index=True)
-    write_parquet(df, os.path.join(out, "results.parquet"))
-    write_report(spec, df, out)
+    folder = StudyFolder(out, "compare", compare_identity(spec), naming, ("tuned", "flights"))
+    flags = {"resume": resume, "force": force, "naming": naming}
+    try:
+        folder.prepare(resume, force, list(COMPARE_FILES))
+        gains = {c: _tuned_gains(spec, c, out, progress, flags) for c in spec.controllers}
+        tables = [
+            _fly(spec, f, gains[f.controller] if f.tuned else None, out, progress, flags)
+            for f in spec.flights
+        ]
+        df = pd.concat(tables, ignore_index=True)
+        folder.commit("results.parquet", lambda tmp: df.to_parquet(tmp, index=False))
+        with folder.staged() as stage:
+            write_report(spec, df, stage)
+        folder.finish()
+    finally:
+        folder.release()
     return df

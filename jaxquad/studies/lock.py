@@ -1,4 +1,4 @@
-"""The advisory lock on a sweep's output folder: one jaxquad run at a time per OUT."""
+"""The advisory lock on a study's output folder: one jaxquad run at a time per OUT."""
 
 from __future__ import annotations
 
@@ -21,8 +21,9 @@ class Lock:
     the file decide: a live holder refuses, a dead one on this host is reported as stale.
     """
 
-    def __init__(self, out: str):
+    def __init__(self, out: str, field: str = "--out"):
         self.path = os.path.join(out, LOCK)
+        self.field = field  # how errors name the folder (``--out``, ``out``)
         self.fh = None
 
     def _holder(self) -> dict:
@@ -48,11 +49,11 @@ class Lock:
             fh.close()
             h = self._holder()
             raise StoreError(
-                "--out",
+                self.field,
                 f"{os.path.dirname(self.path)} is in use by another jaxquad "
                 f"run (pid {h.get('pid', '?')} on {h.get('host', '?')} since "
                 f"{h.get('started', '?')}); wait for it to finish or stop it, "
-                "or use another --out",
+                f"or use another {self.field}",
             ) from None
         except OSError:  # no flock here: fall back on the recorded pid
             self._check_recorded_holder()
@@ -79,7 +80,7 @@ class Lock:
             return
         if h.get("host") != socket.gethostname():
             raise StoreError(
-                "--out",
+                self.field,
                 f"{self.path} names a run on host {h.get('host')} (pid "
                 f"{h.get('pid')}); if it has ended, delete that file",
             )
@@ -87,7 +88,7 @@ class Lock:
             os.kill(int(h["pid"]), 0)
         except (ProcessLookupError, ValueError, KeyError):
             raise StoreError(
-                "--out",
+                self.field,
                 f"stale lock {self.path} left by pid {h.get('pid')} (no longer "
                 "running); if no jaxquad run uses this folder, delete that "
                 "file",
@@ -95,9 +96,9 @@ class Lock:
         except PermissionError:
             pass
         raise StoreError(
-            "--out",
+            self.field,
             f"{os.path.dirname(self.path)} is in use by pid {h['pid']}; wait "
-            "for it to finish or use another --out",
+            f"for it to finish or use another {self.field}",
         )
 
     def release(self) -> None:

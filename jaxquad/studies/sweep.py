@@ -30,12 +30,12 @@ from jaxquad.physics.params import validate, with_values
 from jaxquad.sim import failure
 from jaxquad.sim.batch import padded_rows, simulate_batch
 from jaxquad.sim.failure import REASONS
+from jaxquad.studies.folder import PYTHON, Naming
 from jaxquad.studies.provenance import provenance
 from jaxquad.studies.sampling import variant_table
 from jaxquad.studies.spec import SweepSpec
 from jaxquad.studies.spec_values import public_key
 from jaxquad.studies.store import Store, part_name
-from jaxquad.studies.store_io import atomic_write
 
 #: Short labels of the failure codes for the table's ``reason`` column.
 REASON_LABELS = {int(r): r.label for r in failure.Reason}
@@ -160,6 +160,7 @@ def run_sweep(
     stop_after: int | None = None,
     allow_large: bool = False,
     csv: bool = False,
+    naming: Naming = PYTHON,
 ) -> pd.DataFrame | None:
     """Run (or resume) a sweep and return its results table.
 
@@ -177,6 +178,7 @@ def run_sweep(
         allow_large: run a study whose tables would take more than half of this machine's
             memory (:func:`check_fits`; refused otherwise, before anything runs).
         csv: also write the table as ``OUT/results.csv`` (for tools without parquet).
+        naming: how errors name the folder and flags (the CLI passes its flags).
 
     Returns:
         The merged table (one row per variant; varied values under their dotted names,
@@ -189,7 +191,7 @@ def run_sweep(
     import jax
 
     check_fits(spec, allow_large)
-    run, ndev = _plan(spec, out or default_out(spec), devices)
+    run, ndev = _plan(spec, out or default_out(spec), devices, naming)
     outputs = (_report_files(spec) if report else []) + (["results.csv"] if csv else [])
     rank, size = jax.process_index(), jax.process_count()
     try:
@@ -206,15 +208,13 @@ def run_sweep(
         for i in range(len(run.plan)):  # parts of other processes, or changed meanwhile
             if _needs_run(run.store, i, resume=True):
                 run.write_part(i)
-        results, parts_sha = run.store.merge(provenance(spec))
+        results, _ = run.store.merge(provenance(spec))
         if csv:
-            atomic_write(
-                os.path.join(run.store.out, "results.csv"),
-                lambda tmp: results.to_csv(tmp, index=False),
-            )
-        if report:
-            _write_report(run, results, elapsed, ndev * size, rss_chunks)
-        run.store.finish(parts_sha, outputs)
+            run.store.commit("results.csv", lambda tmp: results.to_csv(tmp, index=False))
+        if report:  # drawn in a staging folder, each file recorded before it appears
+            with run.store.staged() as stage:
+                _write_report(run, results, stage, elapsed, ndev * size, rss_chunks)
+        run.store.finish()
         return results
     finally:
         run.store.lock.release()
@@ -255,15 +255,20 @@ def _report_files(spec: SweepSpec) -> list[str]:
 
 
 def _write_report(
-    run: _Run, results: pd.DataFrame, elapsed: float, devices: int, rss_chunks_mb: float
+    run: _Run,
+    results: pd.DataFrame,
+    folder: str,
+    elapsed: float,
+    devices: int,
+    rss_chunks_mb: float,
 ) -> None:
-    """summary.md and the figures of the merged table, into the run's OUT."""
+    """summary.md and the figures of the merged table, into ``folder``."""
     from jaxquad.reports.sweep import write_report
 
     write_report(
         run.spec,
         results,
-        run.store.out,
+        folder,
         elapsed=elapsed,
         chunk=run.chunk,
         devices=devices,
@@ -289,7 +294,7 @@ class _Run:
         self.store.write_part(i, run_chunk(self.spec, rows, self.chunk, self.sharding))
 
 
-def _plan(spec: SweepSpec, out: str, devices: int | None) -> tuple[_Run, int]:
+def _plan(spec: SweepSpec, out: str, devices: int | None, naming: Naming) -> tuple[_Run, int]:
     """The variant table (validated), its chunk plan, the sharding over ``devices`` and the
     store of OUT with the run's manifest identity; returns (the run, the device count)."""
     table = variant_table(spec)
@@ -307,7 +312,8 @@ def _plan(spec: SweepSpec, out: str, devices: int | None) -> tuple[_Run, int]:
         "seed": spec.seed,
         "spec_path": spec.path,
     }
-    return _Run(spec, table, plan, chunk, sharding, Store(out, identity, variants)), ndev
+    store = Store(out, identity, variants, naming)
+    return _Run(spec, table, plan, chunk, sharding, store), ndev
 
 
 def _run_share(

@@ -649,6 +649,78 @@ def write_gains_toml(
         fh.write("\n".join(lines))
 
 
+#: What ``jaxquad tune`` writes besides the report: the gains and the run's data (the
+#: optimiser's result and the held-out comparison, from which the report is redrawn).
+TUNE_FILES = ("gains.toml", "tuning.json")
+#: The report's files (:data:`jaxquad.reports.tuning.REPORT_FILES`).
+REPORT_NAMES = ("summary.md", "convergence.png")
+
+
+def tune_identity(spec: TuneSpec, baselines: bool = True) -> dict:
+    """What a tuning folder's run is: the spec's content with its controller, every file it
+    reads (the training plants' parameters resolved, gains_file included), the options, the
+    objective, the held-out plants and jaxquad's version (the path is not compared)."""
+    from jaxquad.studies.folder import digest
+
+    return {
+        "spec": spec.sweep.name,
+        "spec_path": spec.sweep.path,
+        "controller": spec.settings.controller,
+        "spec_sha256": digest(
+            spec.sweep.digest(),
+            repr(spec.options),
+            spec.weights,
+            spec.heldout_samples,
+            spec.heldout_seed,
+            bool(baselines),
+        ),
+        "jaxquad": package_version("jaxquad"),
+    }
+
+
+def _jsonable(x):
+    """numpy values as JSON (arrays as lists)."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON: {type(x).__name__}")
+
+
+def save_tuning(path: str, result: TuneResult, comparison: Comparison) -> None:
+    """``tuning.json``: the optimiser's result and the held-out comparison, as data."""
+    data = {
+        "result": dataclasses.asdict(result),
+        "gains_dtype": str(np.asarray(result.gains).dtype),
+        "comparison": dataclasses.asdict(comparison),
+    }
+    with open(path, "w") as fh:
+        json.dump(data, fh, default=_jsonable)
+
+
+def load_tuning(path: str) -> tuple[TuneResult, Comparison]:
+    """What :func:`save_tuning` wrote."""
+    from jaxquad.studies.minmax import Round
+
+    with open(path) as fh:
+        data = json.load(fh)
+    r = data["result"]
+    rounds = [
+        Round(
+            **{
+                **d,
+                "seeds": np.asarray(d["seeds"]),
+                "seed_J": np.asarray(d["seed_J"]),
+                "found": {k: np.asarray(v) for k, v in d["found"].items()},
+                "found_J": np.asarray(d["found_J"]),
+            }
+        )
+        for d in r.pop("rounds")
+    ]
+    gains = np.asarray(r.pop("gains"), dtype=data["gains_dtype"])
+    return TuneResult(**r, gains=gains, rounds=rounds), Comparison(**data["comparison"])
+
+
 def run_tuning(
     spec: TuneSpec,
     out: str | None = None,
@@ -656,9 +728,14 @@ def run_tuning(
     devices: int | None = None,
     report: bool = True,
     baselines: bool = True,
+    resume: bool = False,
+    force: bool = False,
+    naming=None,
 ) -> tuple[TuneResult, Comparison]:
     """Tune, compare on held-out plants with the true law, and write OUT as ``jaxquad tune``
-    does: ``gains.toml`` and (``report``) ``summary.md`` and ``convergence.png``.
+    does: ``gains.toml``, ``tuning.json`` and (``report``) ``summary.md`` and
+    ``convergence.png``, under the rules of every study folder (:mod:`jaxquad.studies.folder`:
+    lock, manifest, no user file touched).
 
     Args:
         spec: a validated tuning spec (:func:`~jaxquad.studies.tune_spec.load_tune_spec`).
@@ -668,27 +745,53 @@ def run_tuning(
         report: also write the summary and the figure (:mod:`jaxquad.reports.tuning`).
         baselines: also run CMA-ES and TPE at the tuner's budget and at 10x
             (:func:`compare`).
+        resume: reuse a finished tuning of the same identity (:func:`tune_identity`) whose
+            files verify (a missing report is redrawn); anything less is tuned again.
+        force: start over in an OUT holding another tuning (only jaxquad's files removed).
+        naming: how errors name the folder and flags (:data:`jaxquad.studies.folder.CLI`
+            from the command line; default the Python arguments).
 
     Returns:
         The optimiser's :class:`TuneResult` and the held-out :class:`Comparison`.
     """
-    out = out or default_out(spec)
-    os.makedirs(out, exist_ok=True)
-    result = tune(spec, progress=progress, devices=devices)
-    tuned_for = {
-        "controller": spec.settings.controller,
-        "reference": spec.settings.reference,
-        "spec": spec.sweep.path,
-        "jaxquad": package_version("jaxquad"),
-    }
-    write_gains_toml(
-        result.keys, result.gains, os.path.join(out, "gains.toml"), spec.sweep.base, tuned_for
-    )
-    comparison = compare(spec, result, devices=devices, baselines=baselines, progress=progress)
-    if report:
-        from jaxquad.reports.tuning import write_report
+    from jaxquad.studies.folder import PYTHON, StudyFolder
 
-        write_report(spec, result, comparison, out)
+    out = out or default_out(spec)
+    say = progress or (lambda line: None)
+    folder = StudyFolder(out, "tune", tune_identity(spec, baselines), naming or PYTHON)
+    outputs = [*TUNE_FILES, *(REPORT_NAMES if report else ())]
+    try:
+        folder.prepare(resume, force, outputs)
+        reused = all(name in folder.files for name in TUNE_FILES)
+        if reused:
+            result, comparison = load_tuning(folder.path("tuning.json"))
+            say(f"{out}: a finished tuning of the same spec reused")
+        else:
+            result = tune(spec, progress=progress, devices=devices)
+            tuned_for = {
+                "controller": spec.settings.controller,
+                "reference": spec.settings.reference,
+                "spec": spec.sweep.path,
+                "jaxquad": package_version("jaxquad"),
+            }
+            folder.commit(
+                "gains.toml",
+                lambda tmp: write_gains_toml(
+                    result.keys, result.gains, tmp, spec.sweep.base, tuned_for
+                ),
+            )
+            comparison = compare(
+                spec, result, devices=devices, baselines=baselines, progress=progress
+            )
+            folder.commit("tuning.json", lambda tmp: save_tuning(tmp, result, comparison))
+        if report and not (reused and all(n in folder.files for n in REPORT_NAMES)):
+            from jaxquad.reports.tuning import write_report
+
+            with folder.staged() as stage:
+                write_report(spec, result, comparison, stage)
+        folder.finish()
+    finally:
+        folder.release()
     return result, comparison
 
 
@@ -707,6 +810,7 @@ __all__ = [
     "plain_tuning",
     "run_tuning",
     "tune",
+    "tune_identity",
     "tuning",
     "write_gains_toml",
 ]
