@@ -444,6 +444,11 @@ def cmd_stability_table(args) -> int:
 
 def cmd_report(args) -> int:
     check_output_folder(args.out or f"reports/{args.which}")
+    if args.which != "realism" and (args.resume or args.force):
+        flag = "--resume" if args.resume else "--force"
+        raise ConfigError(
+            flag, f"only for jaxquad report realism (a study folder), not {args.which}"
+        )
     if args.which == "helix":
         from jaxquad.reports.helix import write_helix_report
 
@@ -451,8 +456,14 @@ def cmd_report(args) -> int:
         return 0
     if args.which == "realism":
         from jaxquad.reports.realism import write_realism_report
+        from jaxquad.studies.folder import CLI
 
-        print(f"wrote {write_realism_report(args.out or 'reports/realism')}")
+        out = args.out or "reports/realism"
+        path = _resumable(
+            f"jaxquad report realism --out {out} --resume",
+            lambda: write_realism_report(out, resume=args.resume, force=args.force, naming=CLI),
+        )
+        print(f"wrote {path}")
         return 0
     if args.which == "stability":
         from jaxquad.reports.stability import write_report
@@ -548,18 +559,29 @@ def use_all_cores() -> None:
 
 
 def cmd_falsify(args) -> int:
-    from jaxquad.reports.falsify import write_report
-    from jaxquad.studies.falsify import METHODS, falsify, load_falsify_spec
+    from jaxquad.studies.falsify import METHODS, default_out, load_falsify_spec, run_falsify
+    from jaxquad.studies.folder import CLI
 
     spec = load_falsify_spec(args.spec)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for m in methods:
         if m not in METHODS:
             raise ConfigError("--methods", f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
-    out = args.out or f"reports/falsify/{spec.name}"
+    out = args.out or default_out(spec)
     check_output_folder(out)
-    df = falsify(spec, methods, progress=lambda line: print(line, flush=True))
-    print(f"wrote {write_report(spec, df, out)} and {out}/worst.parquet")
+    _resumable(
+        f"jaxquad falsify {args.spec} --out {out} --methods {','.join(methods)} --resume",
+        lambda: run_falsify(
+            spec,
+            out,
+            methods,
+            progress=lambda line: print(line, flush=True),
+            resume=args.resume,
+            force=args.force,
+            naming=CLI,
+        ),
+    )
+    print(f"wrote {out}/summary.md and {out}/worst.parquet")
     return 0
 
 

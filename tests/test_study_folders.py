@@ -299,3 +299,101 @@ def test_resume_and_force_parse_on_every_study_command(command):
     assert args.resume and args.force
     args = build_parser().parse_args(["report", "realism", "--resume"])
     assert args.resume and not args.force
+
+
+# ----------------------------------------------------------------------------- falsify
+def _falsify_spec():
+    from jaxquad.studies.falsify import parse_falsify_spec
+
+    return parse_falsify_spec(
+        {
+            "name": "fz",
+            "T": 0.2,
+            "seed": 4,
+            "falsify": {"budget": 12, "screen": 4, "starts": 2, "keep": 2},
+            "objective": {"z": {"ITAE": 1.0}},
+            "box": {"plant.m": {"low": 0.7, "high": 1.3, "relative": True}},
+        }
+    )
+
+
+def test_falsify_resumes_from_its_table_after_an_interrupted_report(tmp_path, monkeypatch):
+    import jaxquad.reports.falsify as report
+    from jaxquad.studies import falsify
+
+    spec, out = _falsify_spec(), tmp_path / "out"
+    real, runs = report.draw_report, []
+    real_falsify = falsify.falsify
+
+    def counted(*a, **kw):
+        runs.append(1)
+        return real_falsify(*a, **kw)
+
+    def interrupted(spec, df, folder):
+        real(spec, df, folder)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(falsify, "falsify", counted)
+    monkeypatch.setattr(report, "draw_report", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        falsify.run_falsify(spec, str(out), ["montecarlo"], progress=lambda line: None)
+    assert (out / "worst.parquet").exists() and not (out / "worst.png").exists()
+    monkeypatch.setattr(report, "draw_report", real)
+    with pytest.raises(ConfigError, match="use resume=True to continue it or force=True"):
+        falsify.run_falsify(spec, str(out), ["montecarlo"], progress=lambda line: None)
+    df = falsify.run_falsify(spec, str(out), ["montecarlo"], progress=print, resume=True)
+    assert len(runs) == 1 and {"summary.md", "worst.png"} <= set(os.listdir(out))
+    pd.testing.assert_frame_equal(df, pd.read_parquet(out / "worst.parquet"))
+    # another method list is another run: refused on resume
+    with pytest.raises(ConfigError, match="holds a run of a different spec"):
+        falsify.run_falsify(spec, str(out), ["cmaes"], progress=lambda line: None, resume=True)
+
+
+def test_a_users_worst_png_is_left_alone_and_the_run_refused_before_it_searches(
+    tmp_path, monkeypatch, capsys
+):
+    from jaxquad.cli import main
+    from jaxquad.studies import falsify
+
+    def never(*a, **kw):
+        raise AssertionError("searched before the folder was checked")
+
+    monkeypatch.setattr(falsify, "falsify", never)
+    out = tmp_path / "out"
+    out.mkdir()
+    mine = out / "worst.png"
+    mine.write_bytes(b"my own figure")
+    with pytest.raises(ConfigError, match="worst.png exists and jaxquad cannot verify"):
+        falsify.run_falsify(_falsify_spec(), str(out), progress=None, force=True)
+    path = tmp_path / "fz.toml"
+    path.write_text(
+        'name = "fz"\nT = 0.2\n[falsify]\nbudget = 12\nscreen = 4\nstarts = 2\n'
+        "[objective.z]\nITAE = 1.0\n[box]\n"
+        '"plant.m" = { low = 0.7, high = 1.3, relative = true }\n'
+    )
+    assert main(["falsify", str(path), "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "jaxquad: error: --out: " in err and "use another --out" in err
+    assert mine.read_bytes() == b"my own figure"
+
+
+# ----------------------------------------------------------------------------- realism
+def test_a_users_readme_in_the_realism_folder_is_refused_before_anything_runs(
+    tmp_path, monkeypatch, capsys
+):
+    from jaxquad.cli import main
+    from jaxquad.studies import realism
+
+    def never(*a, **kw):
+        raise AssertionError("ran before the folder was checked")
+
+    monkeypatch.setattr(realism, "wind_delay", never)
+    out = tmp_path / "realism"
+    out.mkdir()
+    (out / "README.md").write_text("my notes\n")
+    for flags in ([], ["--force"], ["--resume"]):
+        assert main(["report", "realism", "--out", str(out), *flags]) in (2,)
+    assert (out / "README.md").read_text() == "my notes\n"
+    assert "README.md" in capsys.readouterr().err
+    assert main(["report", "paper", "--out", str(tmp_path / "p"), "--resume"]) == 2
+    assert "--resume: only for jaxquad report realism" in capsys.readouterr().err

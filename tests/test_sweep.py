@@ -554,3 +554,88 @@ def test_replays_reproduce_the_table_and_their_command_lines_rerun_the_variant(t
     assert main([*shlex.split(line)[1:], "--json"]) == 0
     got = json.loads(capsys.readouterr().out)["metrics"]["z"]["ISE"]
     np.testing.assert_allclose(got, best["z.ISE"], rtol=1e-5)
+
+
+# ----------------------------------------------------------------------------- report phase
+REPORTED = SMALL.replace("T = 0.3", "T = 0.05")
+
+
+def _interrupt_after(monkeypatch, stage: str):
+    """Make the report phase raise KeyboardInterrupt (as SIGTERM does in the CLI): right
+    after results.parquet is renamed into place, or after the figures are drawn."""
+    import jaxquad.reports.sweep as report
+
+    real = report.write_report
+
+    def interrupted(spec, df, out, **kw):
+        if stage == "drawn":
+            real(spec, df, out, **kw)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "write_report", interrupted)
+
+    def restore():
+        monkeypatch.setattr(report, "write_report", real)
+
+    return restore
+
+
+@pytest.mark.parametrize("stage", ["merged", "drawn"])
+def test_a_sweep_interrupted_in_its_report_phase_resumes_or_starts_over(
+    tmp_path, monkeypatch, stage
+):
+    spec = load_spec(_write(tmp_path, REPORTED))
+    full = run_sweep(spec, out=str(tmp_path / "full"), devices=1, progress=False)
+    for flag in ("resume", "force"):
+        out = str(tmp_path / flag)
+        restore = _interrupt_after(monkeypatch, stage)
+        with pytest.raises(KeyboardInterrupt):
+            run_sweep(spec, out=out, devices=1, progress=False)
+        restore()
+        assert os.path.exists(os.path.join(out, "results.parquet"))
+        assert not os.path.exists(os.path.join(out, "summary.md"))
+        assert [n for n in os.listdir(out) if "staging" in n or ".tmp-" in n] == []
+        df = run_sweep(spec, out=out, devices=1, progress=False, **{flag: True})
+        _same(df, full)
+        _same(pd.read_parquet(os.path.join(out, "results.parquet")), full)
+        names = sorted(n for n in os.listdir(out) if n.endswith((".md", ".png")))
+        assert names == sorted(
+            n for n in os.listdir(tmp_path / "full") if n.endswith((".md", ".png"))
+        )
+        with open(os.path.join(out, "manifest.json")) as fh:
+            manifest = json.load(fh)
+        assert "pending" not in manifest and set(names) <= set(manifest["files"])
+
+
+def test_an_unreadable_manifest_is_moved_aside_under_force_never_deleted(tmp_path, capsys):
+    spec = load_spec(_write(tmp_path, REPORTED))
+    out = str(tmp_path / "o")
+    full = run_sweep(spec, out=out, devices=1, progress=False, report=False)
+    manifest = os.path.join(out, "manifest.json")
+    with open(manifest, "wb") as fh:
+        fh.write(b'{"format": "jaxquad-sweep/2", "files": {trunc')
+    with pytest.raises(ConfigError, match="is not a manifest jaxquad can read .*force=True"):
+        run_sweep(spec, out=out, devices=1, progress=False, resume=True)
+    _same(run_sweep(spec, out=out, devices=1, progress=False, report=False, force=True), full)
+    aside = [n for n in os.listdir(out) if n.startswith("manifest.json.unreadable-")]
+    assert len(aside) == 1
+    with open(os.path.join(out, aside[0]), "rb") as fh:
+        assert fh.read() == b'{"format": "jaxquad-sweep/2", "files": {trunc'
+    assert f"moved it aside to {os.path.join(out, aside[0])}" in capsys.readouterr().err
+
+
+def test_sigterm_after_results_parquet_appears_then_resume_exits_0(tmp_path):
+    spec = _write(tmp_path, SMALL.replace("T = 0.3", "T = 0.1"))
+    out = str(tmp_path / "q")
+    proc = _cli(spec, "--out", out)
+    results = os.path.join(out, "results.parquet")
+    deadline = time.time() + 120
+    while time.time() < deadline and not os.path.exists(results) and proc.poll() is None:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGTERM)
+    proc.wait()
+    resumed = _cli(spec, "--out", out, "--resume")
+    assert resumed.wait() == 0, resumed.stderr.read()
+    with open(os.path.join(out, "manifest.json")) as fh:
+        files = json.load(fh)["files"]
+    assert {"results.parquet", "summary.md"} <= set(files) and len(pd.read_parquet(results)) == 12

@@ -101,10 +101,22 @@ def _verdict(df: pd.DataFrame) -> list[str]:
     return lines
 
 
+#: The files :func:`draw_report` writes.
+REPORT_FILES = ("summary.md", "worst.png")
+
+
 def write_report(spec, df: pd.DataFrame, out: str) -> str:
-    """``worst.parquet``, ``summary.md`` and ``worst.png`` (the worst variant's trajectory)."""
+    """``worst.parquet``, ``summary.md`` and ``worst.png`` (the worst variant's trajectory)
+    into ``out`` as they are (the study folder's runner is
+    :func:`jaxquad.studies.falsify.run_falsify`)."""
     os.makedirs(out, exist_ok=True)
     write_parquet(df, os.path.join(out, "worst.parquet"))
+    return draw_report(spec, df, out)
+
+
+def draw_report(spec, df: pd.DataFrame, out: str) -> str:
+    """``summary.md`` and ``worst.png`` of the table ``df`` (as ``worst.parquet``) in ``out``;
+    returns the summary's path."""
     best = df.loc[df["J"].idxmax()]
     again = replay(spec, best, record=True)
     plot_rollout(

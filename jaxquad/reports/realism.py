@@ -9,6 +9,11 @@ Writes to the output folder (default ``reports/realism/``):
 * ``faults.png``, ``faults.csv``: one rotor's thrust cut at t_f, channel lost first and time
   to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients;
 * ``README.md``: what ran and the tables.
+
+The folder is a study folder (:mod:`jaxquad.studies.folder`): locked, its top-level files
+recorded in its manifest (identity: the spec's content, the tuned gains file's, jaxquad's
+version), the sweep folders under the same rules; ``resume`` continues a killed run (finished
+sweeps merged again, the rest redrawn), ``force`` starts over.
 """
 
 from __future__ import annotations
@@ -76,17 +81,96 @@ def _trajectory_figure(
     plt.close(fig)
 
 
-def write_realism_report(out: str = "reports/realism", progress=print) -> str:
+#: The top-level files of the report (besides one sweep folder per configuration).
+REALISM_FILES = (
+    "boundary.csv",
+    "boundary.png",
+    "faults.csv",
+    "faults.png",
+    "payload.csv",
+    "payload.png",
+    "README.md",
+)
+
+
+def realism_identity(spec_path: str = realism.SPEC, tuned_gains: str | None = None) -> dict:
+    """What the report's run is: the wind x delay spec's content, the tuned gains file's
+    (if there is one), jaxquad's version (the fault and payload studies are code)."""
+    from jaxquad.studies.folder import digest, file_sha256
+    from jaxquad.studies.provenance import package_version
+    from jaxquad.studies.spec_values import read_toml
+
+    gains = realism.TUNED_GAINS if tuned_gains is None else tuned_gains
+    return {
+        "spec": "realism",
+        "spec_path": spec_path,
+        "tuned_gains": gains,
+        "spec_sha256": digest(read_toml(spec_path), file_sha256(gains)),
+        "jaxquad": package_version("jaxquad"),
+    }
+
+
+def write_realism_report(
+    out: str = "reports/realism",
+    progress=print,
+    resume: bool = False,
+    force: bool = False,
+    naming=None,
+    spec_path: str = realism.SPEC,
+    tuned_gains: str | None = None,
+) -> str:
     """Run the studies of :mod:`jaxquad.studies.realism` and write the report; returns the
-    README's path."""
-    os.makedirs(out, exist_ok=True)
-    tables = realism.wind_delay(out, progress=progress)
-    boundary, overall = realism.failure_boundary(tables)
-    boundary.to_csv(os.path.join(out, "boundary.csv"), index=False)
-    _boundary_figure(boundary, os.path.join(out, "boundary.png"))
-    progress("rotor faults")
-    faults, fault_trajs = realism.rotor_faults()
-    faults.to_csv(os.path.join(out, "faults.csv"), index=False)
+    README's path.
+
+    Args:
+        resume: continue a killed run of the same inputs (:func:`realism_identity`).
+        force: start over in an OUT holding another run (only jaxquad's files removed).
+        naming: how errors name the folder and flags. spec_path, tuned_gains: the wind x
+            delay spec and the tuned gains (default ``realism.TUNED_GAINS``).
+    """
+    from jaxquad.studies.folder import PYTHON, StudyFolder
+
+    naming = naming or PYTHON
+    gains = realism.TUNED_GAINS if tuned_gains is None else tuned_gains
+    runs = realism.configurations(spec_path, gains)
+    folder = StudyFolder(
+        out,
+        "realism",
+        realism_identity(spec_path, gains),
+        naming,
+        tuple(raw["name"] for raw in runs.values()),
+    )
+    try:
+        folder.prepare(resume, force, list(REALISM_FILES))
+        tables = realism.wind_delay(
+            out,
+            spec_path,
+            gains,
+            progress=progress,
+            resume=resume,
+            force=force,
+            naming=naming,
+        )
+        boundary, overall = realism.failure_boundary(tables)
+        progress("rotor faults")
+        faults, fault_trajs = realism.rotor_faults()
+        progress("payload steps")
+        payload, payload_trajs = realism.payload_steps()
+        with folder.staged() as stage:
+            _write_files(
+                stage, tables, boundary, overall, faults, fault_trajs, payload, payload_trajs
+            )
+        folder.finish()
+    finally:
+        folder.release()
+    return folder.path("README.md")
+
+
+def _write_files(stage, tables, boundary, overall, faults, fault_trajs, payload, payload_trajs):
+    """The report's top-level files into ``stage``."""
+    boundary.to_csv(os.path.join(stage, "boundary.csv"), index=False)
+    _boundary_figure(boundary, os.path.join(stage, "boundary.png"))
+    faults.to_csv(os.path.join(stage, "faults.csv"), index=False)
     keys = [(c, fr) for c in ("st-equivalent", "pid") for fr in (1.0, 0.7, 0.0)]
     ends = {(r.controller, r.fraction): r["t_diverged [s]"] for _, r in faults.iterrows()}
     _trajectory_figure(
@@ -94,25 +178,21 @@ def write_realism_report(out: str = "reports/realism", progress=print) -> str:
         keys,
         "theta",
         "rotor 1 to a fraction of its thrust at t = 2 s (drawn up to the failure)",
-        os.path.join(out, "faults.png"),
+        os.path.join(stage, "faults.png"),
         2.0,
         ends,
     )
-    progress("payload steps")
-    payload, payload_trajs = realism.payload_steps()
-    payload.to_csv(os.path.join(out, "payload.csv"), index=False)
+    payload.to_csv(os.path.join(stage, "payload.csv"), index=False)
     _trajectory_figure(
         payload_trajs,
         list(payload_trajs),
         "z",
         "payload of +-0.2 kg at t = 3 s in hover (model: nominal 0.5 kg)",
-        os.path.join(out, "payload.png"),
+        os.path.join(stage, "payload.png"),
         3.0,
     )
-    path = os.path.join(out, "README.md")
-    with open(path, "w") as fh:
+    with open(os.path.join(stage, "README.md"), "w") as fh:
         fh.write(_readme(tables, boundary, overall, faults, payload))
-    return path
 
 
 def _readme(tables, boundary, overall, faults, payload) -> str:

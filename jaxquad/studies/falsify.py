@@ -26,8 +26,11 @@ budget, every candidate scored with the TRUE law:
   ``budget`` evaluations.
 
 :func:`falsify` returns a DataFrame of every method's best variants (the box values, every
-index, J, method, rollouts); ``jaxquad falsify`` writes it as ``OUT/worst.parquet`` with
-``OUT/summary.md`` and the worst variant's trajectory (:mod:`jaxquad.reports.falsify`).
+index, J, method, rollouts); :func:`run_falsify` (``jaxquad falsify``) writes it as
+``OUT/worst.parquet`` with ``OUT/summary.md`` and the worst variant's trajectory
+(:mod:`jaxquad.reports.falsify`) in a study folder (:mod:`jaxquad.studies.folder`): with
+``resume``, a ``worst.parquet`` of the same spec, methods and inputs is reused and the report
+redrawn.
 """
 
 from __future__ import annotations
@@ -398,3 +401,67 @@ def falsify(spec: FalsifySpec, methods=METHODS, progress=print) -> pd.DataFrame:
         trace  # (the surrogate's J is that of the iterate before its step)
     )
     return out
+
+
+#: What :func:`run_falsify` writes in OUT.
+FALSIFY_FILES = ("worst.parquet", "summary.md", "worst.png")
+
+
+def falsify_identity(spec: FalsifySpec, methods) -> dict:
+    """What a falsification folder's run is: the spec's content (box, settings, the resolved
+    parameters, gains_file included), the objective, the options, the methods, jaxquad."""
+    from jaxquad.studies.folder import digest
+    from jaxquad.studies.provenance import package_version
+
+    options = {k: getattr(spec, k) for k in FALSIFY_DEFAULTS}
+    return {
+        "spec": spec.name,
+        "spec_path": spec.path,
+        "spec_sha256": digest(spec.sweep.digest(), spec.weights, options, list(methods)),
+        "jaxquad": package_version("jaxquad"),
+    }
+
+
+def default_out(spec: FalsifySpec) -> str:
+    """``reports/falsify/<spec name>``."""
+    return os.path.join("reports", "falsify", spec.name)
+
+
+def run_falsify(
+    spec: FalsifySpec,
+    out: str | None = None,
+    methods=METHODS,
+    progress=print,
+    resume: bool = False,
+    force: bool = False,
+    naming=None,
+) -> pd.DataFrame:
+    """Falsify and write OUT as ``jaxquad falsify`` does (module docstring); returns the
+    table of ``worst.parquet``.
+
+    Args:
+        out: output folder (default ``reports/falsify/<name>``). resume: reuse the table of a
+            finished run of the same identity (:func:`falsify_identity`) and redraw the
+            report. force: start over in an OUT holding another run (only jaxquad's files
+            removed). naming: how errors name the folder and flags.
+    """
+    from jaxquad.reports.falsify import draw_report
+    from jaxquad.studies.folder import PYTHON, StudyFolder
+
+    methods = list(methods)
+    out = out or default_out(spec)
+    folder = StudyFolder(out, "falsify", falsify_identity(spec, methods), naming or PYTHON)
+    try:
+        folder.prepare(resume, force, list(FALSIFY_FILES))
+        if "worst.parquet" in folder.files:
+            df = pd.read_parquet(folder.path("worst.parquet"))
+            progress(f"{out}: the table of a finished run of the same spec reused")
+        else:
+            df = falsify(spec, methods, progress=progress)
+            folder.commit("worst.parquet", lambda tmp: df.to_parquet(tmp, index=False))
+        with folder.staged() as stage:
+            draw_report(spec, df, stage)
+        folder.finish()
+    finally:
+        folder.release()
+    return df

@@ -53,9 +53,16 @@ def configurations(spec_path: str = SPEC, tuned_gains: str | None = TUNED_GAINS)
 
 
 def wind_delay(
-    out: str, spec_path: str = SPEC, tuned_gains: str | None = TUNED_GAINS, progress=print
+    out: str,
+    spec_path: str = SPEC,
+    tuned_gains: str | None = TUNED_GAINS,
+    progress=print,
+    resume: bool = False,
+    force: bool = False,
+    naming=None,
 ) -> dict[str, pd.DataFrame]:
-    """Run every configuration of :func:`configurations` into ``out/<spec name>/``.
+    """Run every configuration of :func:`configurations` into ``out/<spec name>/``, each a
+    sweep folder (``resume``, ``force``, ``naming``: as :func:`~jaxquad.studies.sweep.run_sweep`).
 
     Returns:
         label -> the sweep's results table (one row per variant).
@@ -66,7 +73,14 @@ def wind_delay(
     for label, raw in configurations(spec_path, tuned_gains).items():
         spec = parse_spec(raw, spec_path)
         progress(f"wind x delay: {label}")
-        df = run_sweep(spec, out=os.path.join(out, raw["name"]), force=True, progress=False)
+        df = run_sweep(
+            spec,
+            out=os.path.join(out, raw["name"]),
+            resume=resume,
+            force=force,
+            progress=False,
+            **({"naming": naming} if naming else {}),
+        )
         tables[label] = df.assign(
             lost=lost(df, spec.report.tolerance),
             folder=raw["name"],
