@@ -293,12 +293,13 @@ class StudyFolder:
             return
         ident = self.old_identity(old)
         if resume and not same:
+            version = f", jaxquad {ident['jaxquad']}" if "jaxquad" in ident else ""
             raise StoreError(
                 n.resume,
                 f"{self.out} holds a run of a different spec or input "
-                f"({ident.get('spec')!r}, sha256 {str(ident.get('spec_sha256'))[:12]}, "
-                f"jaxquad {ident.get('jaxquad', '?')}); refusing to mix results: use "
-                f"another {n.out}, or {n.force} to start over",
+                f"({ident.get('spec')!r}, sha256 {str(ident.get('spec_sha256'))[:12]}"
+                f"{version}); refusing to mix results: use another {n.out}, or {n.force} "
+                "to start over",
             )
         if not same and not force:
             raise StoreError(
