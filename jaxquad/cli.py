@@ -4,13 +4,17 @@
                      [--dt 1e-3] [--dt-ctrl DT] [--aero-moment signed|paper] [--x64]
                      [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
-    jaxquad tune FILE [--out OUT] [--devices N]
-    jaxquad compare FILE [--out OUT]
-    jaxquad falsify FILE [--out OUT] [--methods montecarlo,gradient,cmaes]
+    jaxquad tune FILE [--out OUT] [--resume] [--force] [--devices N]
+    jaxquad compare FILE [--out OUT] [--resume] [--force]
+    jaxquad falsify FILE [--out OUT] [--resume] [--force] [--methods montecarlo,gradient,cmaes]
     jaxquad plan --risk 0.01 [--confidence 0.99] [--failures 3]
     jaxquad keys [PREFIX] [--csv]
     jaxquad stability-table [--out CSV] [--dt 2e-4]
-    jaxquad report paper|stability|helix|realism [--out reports/<which>]
+    jaxquad report paper|stability|helix|realism [--out reports/<which>] [--resume] [--force]
+
+Every command that writes a study folder (sweep, tune, compare, falsify, report realism)
+follows :mod:`jaxquad.studies.folder`: a lock, a manifest of what jaxquad wrote, no file of
+yours touched; ``--resume`` continues a killed run of the same inputs, ``--force`` starts over.
 
 Short runs (``simulate``, ``report``, sweeps under ~2e8 variant-steps) keep their compiled
 programs in a persistent cache (``~/.cache/jaxquad/xla``; ``JAXQUAD_CACHE_DIR`` moves it,
@@ -166,6 +170,7 @@ def _add_tune(sub) -> None:
     t = sub.add_parser("tune", help="tune gains with optax through the rollout")
     t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
     t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
+    _add_folder_flags(t)
     t.add_argument(
         "--devices",
         type=int,
@@ -181,9 +186,11 @@ def _add_keys(sub) -> None:
     )
     cmp.add_argument("spec", help="comparison spec (sweeps/compare_controllers.toml)")
     cmp.add_argument("--out", default=None, help="output folder (default reports/compare)")
+    _add_folder_flags(cmp)
     fz = sub.add_parser("falsify", help="search a box of leaves for the worst variant")
     fz.add_argument("spec", help="falsification spec (sweeps/falsify_*.toml)")
     fz.add_argument("--out", default=None, help="output folder (default reports/falsify/<name>)")
+    _add_folder_flags(fz)
     fz.add_argument(
         "--methods", default="montecarlo,gradient,cmaes", help="comma-separated methods to run"
     )
@@ -223,6 +230,22 @@ def _add_report(sub) -> None:
     r = sub.add_parser("report", help="regenerate a report under reports/")
     r.add_argument("which", choices=["paper", "stability", "helix", "realism"])
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
+    _add_folder_flags(r, "(realism only)")
+
+
+def _add_folder_flags(p, only: str = "") -> None:
+    """``--resume`` and ``--force``: the same meaning for every study folder."""
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help=f"continue a killed run of the same inputs (verified files kept) {only}".strip(),
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="start over in an OUT holding another run (only jaxquad's own files removed) "
+        f"{only}".strip(),
+    )
 
 
 def load_gains_file(path: str, controller: str | None = None):
@@ -463,6 +486,11 @@ def cmd_stability_table(args) -> int:
 
 def cmd_report(args) -> int:
     check_output_folder(args.out or f"reports/{args.which}")
+    if args.which != "realism" and (args.resume or args.force):
+        flag = "--resume" if args.resume else "--force"
+        raise ConfigError(
+            flag, f"only for jaxquad report realism (a study folder), not {args.which}"
+        )
     if args.which == "helix":
         from jaxquad.reports.helix import write_helix_report
 
@@ -470,8 +498,14 @@ def cmd_report(args) -> int:
         return 0
     if args.which == "realism":
         from jaxquad.reports.realism import write_realism_report
+        from jaxquad.studies.folder import CLI
 
-        print(f"wrote {write_realism_report(args.out or 'reports/realism')}")
+        out = args.out or "reports/realism"
+        path = _resumable(
+            f"jaxquad report realism --out {out} --resume",
+            lambda: write_realism_report(out, resume=args.resume, force=args.force, naming=CLI),
+        )
+        print(f"wrote {path}")
         return 0
     if args.which == "stability":
         from jaxquad.reports.stability import write_report
@@ -489,6 +523,7 @@ def cmd_report(args) -> int:
 def cmd_sweep(args) -> int:
     import time
 
+    from jaxquad.studies.folder import CLI
     from jaxquad.studies.spec import load_spec
     from jaxquad.studies.sweep import default_out, run_sweep
 
@@ -516,6 +551,7 @@ def cmd_sweep(args) -> int:
             progress=not args.no_progress,
             allow_large=args.allow_large,
             csv=args.csv,
+            naming=CLI,
         )
     except KeyboardInterrupt:
         print(
@@ -536,6 +572,21 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+class _Interrupted(Exception):
+    """Ctrl-C or SIGTERM during a study: its folder stays resumable."""
+
+
+def _resumable(resume_line: str, run):
+    """``run()`` with SIGTERM ending it like Ctrl-C (temporary files removed, the lock
+    released); an interruption prints the line that resumes it and exits 130."""
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return run()
+    except KeyboardInterrupt:
+        print(f"\njaxquad: interrupted; resume with: {resume_line}", file=sys.stderr)
+        raise _Interrupted from None
+
+
 def use_all_cores() -> None:
     """Expose one CPU device per core (before the backend starts), so that a sweep can shard
     its batch over all of them: one thread per device runs faster than XLA's own threading of
@@ -550,18 +601,29 @@ def use_all_cores() -> None:
 
 
 def cmd_falsify(args) -> int:
-    from jaxquad.reports.falsify import write_report
-    from jaxquad.studies.falsify import METHODS, falsify, load_falsify_spec
+    from jaxquad.studies.falsify import METHODS, default_out, load_falsify_spec, run_falsify
+    from jaxquad.studies.folder import CLI
 
     spec = load_falsify_spec(args.spec)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for m in methods:
         if m not in METHODS:
             raise ConfigError("--methods", f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
-    out = args.out or f"reports/falsify/{spec.name}"
+    out = args.out or default_out(spec)
     check_output_folder(out)
-    df = falsify(spec, methods, progress=lambda line: print(line, flush=True))
-    print(f"wrote {write_report(spec, df, out)} and {out}/worst.parquet")
+    _resumable(
+        f"jaxquad falsify {args.spec} --out {out} --methods {','.join(methods)} --resume",
+        lambda: run_falsify(
+            spec,
+            out,
+            methods,
+            progress=lambda line: print(line, flush=True),
+            resume=args.resume,
+            force=args.force,
+            naming=CLI,
+        ),
+    )
+    print(f"wrote {out}/summary.md and {out}/worst.parquet")
     return 0
 
 
@@ -582,24 +644,45 @@ def cmd_plan(args) -> int:
 
 def cmd_compare(args) -> int:
     from jaxquad.studies.compare import load_compare_spec, run_compare
+    from jaxquad.studies.folder import CLI
 
     spec = load_compare_spec(args.spec)
     out = args.out or "reports/compare"
     check_output_folder(out)
-    df = run_compare(spec, out, progress=lambda line: print(line, flush=True))
+    df = _resumable(
+        f"jaxquad compare {args.spec} --out {out} --resume",
+        lambda: run_compare(
+            spec,
+            out,
+            progress=lambda line: print(line, flush=True),
+            resume=args.resume,
+            force=args.force,
+            naming=CLI,
+        ),
+    )
     print(f"{len(df)} flights of plants; wrote {out}/results.parquet and {out}/summary.md")
     return 0
 
 
 def cmd_tune(args) -> int:
+    from jaxquad.studies.folder import CLI
     from jaxquad.studies.tune_spec import load_tune_spec
     from jaxquad.studies.tuning import default_out, run_tuning
 
     spec = load_tune_spec(args.spec)
     out = args.out or default_out(spec)
     check_output_folder(out)
-    _, held = run_tuning(
-        spec, out, progress=lambda line: print(line, flush=True), devices=args.devices
+    _, held = _resumable(
+        f"jaxquad tune {args.spec} --out {out} --resume",
+        lambda: run_tuning(
+            spec,
+            out,
+            progress=lambda line: print(line, flush=True),
+            devices=args.devices,
+            resume=args.resume,
+            force=args.force,
+            naming=CLI,
+        ),
     )
     for lab, v, r in zip(held.labels, held.heldout_objective, held.change_vs_initial):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
@@ -644,6 +727,8 @@ def main(argv=None) -> int:
         if args.command == "stability-table":
             return cmd_stability_table(args)
         return cmd_report(args)
+    except _Interrupted:
+        return 130
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)
         return 2
