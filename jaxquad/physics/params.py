@@ -576,13 +576,19 @@ def _out_of_range(values: np.ndarray, pred, inf_ok: bool) -> np.ndarray:
 
 
 def validate(params: Params, dtype=np.float64) -> None:
-    """Check every leaf against its allowed range; raise :class:`ConfigError` on the first bad.
+    """Check every leaf against its allowed range, and the vehicle the leaves make together;
+    raise :class:`ConfigError` on the first bad.
 
     Works on concrete values only (scalars or batched ``(N,)`` arrays): call it before
     ``jit``. Raises a message naming the dotted field, the value and the allowed range.
     The ranges hold for the values as the run will see them, cast to ``dtype`` (in float32
-    ``plant.m = 1e-50`` is a zero mass and 1e39 is inf).
+    ``plant.m = 1e-50`` is a zero mass and 1e39 is inf), and every finite non-zero value
+    must be a normal number of ``dtype``: a denormal (``plant.m = 1e-45`` in float32) passes
+    a range check but loses its precision, and every division by it overflows at t = 0.
+    The payload's changes must leave the true vehicle's mass and inertias positive
+    (:func:`check_totals`).
     """
+    info = np.finfo(dtype)
     for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
         name = ".".join(_key_name(k) for k in path)
         given = np.asarray(leaf, dtype=float).ravel()
@@ -590,16 +596,58 @@ def validate(params: Params, dtype=np.float64) -> None:
             values = given.astype(dtype).astype(float)
         pred, text, inf_ok = _range_of(name)
         bad = _out_of_range(values, pred, inf_ok)
+        where = (lambda i: f" (variant {i})") if values.size > 1 else (lambda i: "")
         if bad.any():
             i = int(np.argmax(bad))
-            where = f" (variant {i})" if values.size > 1 else ""
             # a value that is fine as given, and out of range only in the run's dtype
             cast = not _out_of_range(given[i : i + 1], pred, inf_ok)[0]
             seen = f" ({np.dtype(dtype).name}: {float(values[i])!r})" if cast else ""
             raise ConfigError(
                 public_name(name),
-                f"value {float(given[i])!r}{where}{seen} is out of range; allowed: {text}"
+                f"value {float(given[i])!r}{where(i)}{seen} is out of range; allowed: {text}"
                 + ("" if np.isfinite(values[i]) or inf_ok or text == "finite" else ", finite"),
+            )
+        size = np.abs(given)
+        odd = np.isfinite(given) & (given != 0) & ((size < info.tiny) | (size > info.max))
+        if odd.any():
+            i = int(np.argmax(odd))
+            kind = "a denormal" if size[i] < info.tiny else "an overflow"
+            raise ConfigError(
+                public_name(name),
+                f"value {float(given[i])!r}{where(i)} is not a normal {np.dtype(dtype).name} "
+                f"number ({kind}); allowed: {text}, with |value| in [{float(info.tiny):.8g}, "
+                f"{float(info.max):.8g}] or 0"
+                + ("" if np.dtype(dtype) == np.float64 else " (wider with x64)"),
+            )
+    check_totals(params, dtype)
+
+
+#: The plant's quantities a payload changes, and their units.
+_TOTALS = {"m": ("mass", "kg"), "Ixx": ("inertia Ixx", "kg m^2"),
+           "Iyy": ("inertia Iyy", "kg m^2"), "Izz": ("inertia Izz", "kg m^2")}  # fmt: skip
+
+
+def check_totals(params: Params, dtype=np.float64) -> None:
+    """Refuse a payload step that leaves the true vehicle with a mass or an inertia <= 0
+    from ``payload.t`` on (``plant.m + payload.m`` and the same for each inertia, in
+    ``dtype``, for every variant): the vehicle flown must exist at every time."""
+    for k, (what, unit) in _TOTALS.items():
+        base, step = np.broadcast_arrays(
+            np.asarray(getattr(params.plant, k), float),
+            np.asarray(getattr(params.payload, k), float),
+        )
+        base, step = base.ravel(), step.ravel()
+        with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+            total = (base.astype(dtype) + step.astype(dtype)).astype(float)
+        bad = ~(total > 0)
+        if bad.any():
+            i = int(np.argmax(bad))
+            where = f" (variant {i})" if total.size > 1 else ""
+            raise ConfigError(
+                f"payload.{k}",
+                f"value {float(step[i])!r}{where} leaves a true {what} plant.{k} + payload.{k} "
+                f"= {float(total[i]):g} {unit} from payload.t on; allowed: payload.{k} > "
+                f"-plant.{k} = {-float(base[i]):g} (positive at every time)",
             )
 
 

@@ -55,13 +55,15 @@ class Distribution:
         return stats.truncnorm.ppf(u, lo, hi, loc=a["mean"], scale=a["std"])
 
 
-def parse_distribution(key: str, entry: Any, where: str, path: str, base: Params) -> Distribution:
+def parse_distribution(
+    key: str, entry: Any, where: str, path: str, base: Params, dtype=np.float64
+) -> Distribution:
     """The distribution of the field ``key`` (canonical) from its spec table ``entry``, e.g.
     ``{ dist = "uniform", low = 0.7, high = 1.3, relative = true }``; ``where`` names it in
-    errors."""
+    errors; ``dtype``: the run's (a bounded support's ends must be normal numbers in it)."""
     args = _distribution_args(entry, where, path)
     d = Distribution(key, entry["dist"], args, bool(entry.get("relative", False)))
-    _check_support(d, where, path, base)
+    _check_support(d, where, path, base, dtype)
     return d
 
 
@@ -104,7 +106,7 @@ def _distribution_args(entry: Any, where: str, path: str) -> dict:
     return args
 
 
-def _check_support(d: Distribution, where: str, path: str, base: Params) -> None:
+def _check_support(d: Distribution, where: str, path: str, base: Params, dtype) -> None:
     """Can the distribution produce an invalid value? Check its support's ends (and, for
     unbounded supports, a value far out): a normal on a positive field is refused."""
     scale = float(get(base, d.key)) if d.relative else 1.0
@@ -112,8 +114,14 @@ def _check_support(d: Distribution, where: str, path: str, base: Params) -> None
     probes = [v if math.isfinite(v) else math.copysign(1e30, v) for v in (lo, hi)]
     if d.dist == "lognormal":
         probes = [1e-300, 1e30]
+    # the far probes of an unbounded support stand for "very small, very large", not for
+    # values a run will see: they are checked in float64
+    bounded = d.dist in ("uniform", "truncnormal")
     try:
-        validate(with_values(base, {d.key: np.asarray(probes) * scale}))
+        validate(
+            with_values(base, {d.key: np.asarray(probes) * scale}),
+            dtype if bounded else np.float64,
+        )
     except ConfigError as exc:
         allowed = str(exc).split("allowed: ", 1)[-1]
         raise spec_error(

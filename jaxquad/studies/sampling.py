@@ -19,8 +19,11 @@ import itertools
 import numpy as np
 import pandas as pd
 
-from jaxquad.physics.params import get
-from jaxquad.studies.spec import SweepSpec
+from jaxquad.errors import ConfigError
+from jaxquad.physics.params import get, validate, with_values
+from jaxquad.sim.features import check_horizon
+from jaxquad.studies.spec import SweepSpec, run_dtype
+from jaxquad.studies.spec_values import public_key, reason, spec_error
 
 
 def uniform_samples(n: int, d: int, sampler: str, seed: int) -> np.ndarray:
@@ -79,3 +82,19 @@ def variant_table(spec: SweepSpec) -> pd.DataFrame:
     table = grid.merge(mc, how="cross")
     table.insert(0, "variant", np.arange(len(table)))
     return table
+
+
+def check_variant_table(spec: SweepSpec, table: pd.DataFrame) -> None:
+    """Refuse a drawn variant the runs would refuse: every value in the run's dtype (ranges,
+    normal numbers, the payload's totals) and the horizon at every static setting. Called
+    before the output folder is touched, so that a corrected spec is not "another spec"."""
+    full = with_values(spec.base, {k: table[k].to_numpy(float) for k in spec.varied_leaves})
+    static = spec.varied_static
+    # a grid is a full product: every row's leaves are flown at every static value
+    combos = table[static].drop_duplicates().to_dict("records") if static else [{}]
+    try:
+        validate(full, run_dtype(spec.settings))
+        for combo in combos:
+            check_horizon(full, spec.settings_for(combo))
+    except ConfigError as exc:
+        raise spec_error(spec.path, public_key(exc.field), reason(exc)) from None

@@ -66,7 +66,7 @@ import numpy as np
 
 from jaxquad.control.registry import check_gain_keys
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, gains_from_mapping, validate, with_values
+from jaxquad.physics.params import Params, gains_from_mapping, get, validate, with_values
 from jaxquad.references.registry import check_reference_keys
 from jaxquad.sim.features import check_horizon, features_for_keys, with_features
 from jaxquad.sim.settings import Settings
@@ -76,8 +76,11 @@ from jaxquad.studies.spec_values import (  # noqa: F401 (read_toml: tuning.py im
     NAMED_AXES,
     STATIC_AXES,
     axis_values,
+    boolean,
     check_leaf_values,
     check_name,
+    choice,
+    integer,
     jsonable,
     leaf_key,
     named_axis_values,
@@ -87,6 +90,7 @@ from jaxquad.studies.spec_values import (  # noqa: F401 (read_toml: tuning.py im
     section,
     spec_error,
     static_value,
+    string,
 )
 
 SETTINGS_KEYS = (
@@ -205,13 +209,15 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         k = sorted(unknown)[0]
         raise spec_error(path, k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
     settings = _parse_settings(raw, path)
-    fixed, base = _parse_fixed(raw, _parse_gains_file(raw, path), path)
+    dtype = run_dtype(settings)
+    fixed, base = _parse_fixed(raw, _parse_gains_file(raw, path), path, dtype)
     grid = _parse_grid(section(raw, "grid", path), settings, base, path)
-    mc, samples, sampler, sensitivity = _parse_montecarlo(raw, grid, base, path)
+    mc, samples, sampler, sensitivity = _parse_montecarlo(raw, grid, base, path, dtype)
     if not grid and not mc:
         raise spec_error(
             path, "[grid]", "nothing varies: give a [grid] axis or [montecarlo.fields]"
         )
+    _check_totals_over_ranges(base, grid, mc, path)
     _check_keys_read(fixed, grid, mc, settings, path)
     settings = _with_realism(settings, base, fixed, grid, mc, path)
     seed, chunk = _parse_seed_and_chunk(raw, path)
@@ -244,6 +250,11 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     )
 
 
+def run_dtype(settings: Settings):
+    """The numpy dtype the runs compute in: float64 with ``x64``, else float32."""
+    return np.float64 if settings.x64 else np.float32
+
+
 def _parse_settings(raw: dict, path: str) -> Settings:
     """The top-level :data:`SETTINGS_KEYS` as :class:`Settings` (validated there)."""
     kwargs = {k: raw[k] for k in SETTINGS_KEYS if k in raw}
@@ -261,7 +272,8 @@ def _parse_gains_file(raw: dict, path: str) -> Params:
     """Default parameters, with the gains of ``gains_file`` (relative to the spec) if given."""
     base = Params()
     if "gains_file" in raw:
-        gpath = os.path.join(os.path.dirname(path), raw["gains_file"])
+        name = string(raw["gains_file"], path, "gains_file", "a file name (relative to the spec)")
+        gpath = os.path.join(os.path.dirname(path), name)
         try:
             base = dataclasses.replace(base, gains=gains_from_mapping(read_toml(gpath)))
         except ConfigError as exc:
@@ -269,8 +281,9 @@ def _parse_gains_file(raw: dict, path: str) -> Params:
     return base
 
 
-def _parse_fixed(raw: dict, base: Params, path: str) -> tuple[dict, Params]:
-    """``[fixed]`` as {canonical key: float}, and ``base`` with those values (validated)."""
+def _parse_fixed(raw: dict, base: Params, path: str, dtype) -> tuple[dict, Params]:
+    """``[fixed]`` as {canonical key: float}, and ``base`` with those values (validated as
+    the runs see them, in ``dtype``)."""
     fixed = {}
     for key, value in section(raw, "fixed", path).items():
         ckey = leaf_key(key, path, "[fixed]")
@@ -279,7 +292,7 @@ def _parse_fixed(raw: dict, base: Params, path: str) -> tuple[dict, Params]:
         fixed[ckey] = float(value)
     base = with_values(base, fixed)
     try:
-        validate(base)
+        validate(base, dtype)
     except ConfigError as exc:
         raise spec_error(path, f"[fixed] {public_key(exc.field)}", reason(exc)) from None
     return fixed, base
@@ -306,12 +319,12 @@ def _parse_grid(axes: dict, settings: Settings, base: Params, path: str) -> dict
             continue
         ckey = leaf_key(key, path, "[grid]")
         grid[ckey] = axis_values(axis, where, path)
-        check_leaf_values(base, ckey, grid[ckey], where, path)
+        check_leaf_values(base, ckey, grid[ckey], where, path, run_dtype(settings))
     return grid
 
 
 def _parse_montecarlo(
-    raw: dict, grid: dict, base: Params, path: str
+    raw: dict, grid: dict, base: Params, path: str, dtype=np.float64
 ) -> tuple[list[Distribution], Any, str, bool]:
     """``[montecarlo]``: (the fields' distributions, samples, sampler, sensitivity)."""
     mc_raw = section(raw, "montecarlo", path)
@@ -324,30 +337,15 @@ def _parse_montecarlo(
         ckey = leaf_key(key, path, "[montecarlo.fields]")
         if ckey in grid:
             raise spec_error(path, f"[montecarlo.fields] {key}", "is also a grid axis")
-        mc.append(parse_distribution(ckey, entry, f"[montecarlo.fields] {key}", path, base))
+        where = f"[montecarlo.fields] {key}"
+        mc.append(parse_distribution(ckey, entry, where, path, base, dtype))
     samples = mc_raw.get("samples", 0)
-    if mc and (
-        not isinstance(samples, int) or isinstance(samples, bool) or not 1 <= samples <= MAX_SAMPLES
-    ):
-        raise spec_error(
-            path,
-            "[montecarlo] samples",
-            f"value {samples!r} is out of range; allowed: integer 1 .. {MAX_SAMPLES:_}",
-        )
+    if mc:
+        integer(samples, path, "[montecarlo] samples", 1, MAX_SAMPLES)
     if mc_raw and not mc:
         raise spec_error(path, "[montecarlo] fields", "empty: name at least one field to sample")
-    sampler = mc_raw.get("sampler", "random")
-    if not isinstance(sampler, str) or sampler not in SAMPLERS:
-        raise spec_error(
-            path,
-            "[montecarlo] sampler",
-            f"unknown value {sampler!r}; allowed: {', '.join(SAMPLERS)}",
-        )
-    sensitivity = mc_raw.get("sensitivity", False)
-    if not isinstance(sensitivity, bool):
-        raise spec_error(
-            path, "[montecarlo] sensitivity", f"value {sensitivity!r} is not a boolean"
-        )
+    sampler = choice(mc_raw.get("sampler", "random"), SAMPLERS, path, "[montecarlo] sampler")
+    sensitivity = boolean(mc_raw.get("sensitivity", False), path, "[montecarlo] sensitivity")
     if sensitivity and len(mc) < 2:
         raise spec_error(
             path,
@@ -386,16 +384,65 @@ def _with_realism(
     latencies = [common + max(own, default=0.0)]
     settings = with_features(base, settings)
     settings = features_for_keys(keys, settings, int(max(latencies, default=0)))
-    for key, values in [(None, None), *grid.items()]:
+    # a Monte Carlo field's support ends stand for every value it may draw (a tuner or a
+    # falsifier draws them after the output folder exists)
+    probes = [(d.key, _support_ends(d, base), "[montecarlo.fields]") for d in mc]
+    for key, values, label in [
+        (None, None, "[fixed]"),
+        *[(k, v, "[grid]") for k, v in grid.items()],
+        *probes,
+    ]:
         if key is not None and key.startswith("settings."):
             continue
         try:
             check = base if key is None else with_values(base, {key: np.asarray(values)})
             check_horizon(check, settings)
         except ConfigError as exc:
-            where = "[fixed]" if key is None else "[grid]"
-            raise spec_error(path, f"{where} {public_key(exc.field)}", reason(exc)) from None
+            raise spec_error(path, f"{label} {public_key(exc.field)}", reason(exc)) from None
     return settings
+
+
+def _support_ends(d: Distribution, base: Params) -> np.ndarray:
+    """The ends of a field's support in the field's units (an unbounded end as +-1e30)."""
+    scale = float(np.asarray(get(base, d.key))) if d.relative else 1.0
+    ends = np.clip(np.asarray(d.support(), float), -1e30, 1e30)
+    return ends * scale
+
+
+def _check_totals_over_ranges(base: Params, grid: dict, mc: list, path: str) -> None:
+    """The payload's changes leave the true mass and inertias positive over the whole study:
+    the smallest ``plant.<k>`` a grid axis or Monte Carlo field can give plus the smallest
+    ``payload.<k>`` (the axes and fields combine independently, so that sum is reached, or
+    approached, by some variant). Checked here for every study, whose plants a tuner or
+    falsifier draws later; a sweep's drawn table is checked again before it runs."""
+    fields = {d.key: d for d in mc}
+
+    def lowest(key: str) -> tuple[float, str]:
+        if key in grid:
+            return float(np.min(grid[key])), "[grid]"
+        if key in fields:
+            d = fields[key]
+            scale = float(np.asarray(get(base, key))) if d.relative else 1.0
+            with np.errstate(invalid="ignore"):  # an unbounded end times a zero base
+                ends = np.nan_to_num(np.asarray(d.support()) * scale, nan=0.0)
+            return float(ends.min()), "[montecarlo.fields]"
+        return float(np.min(np.asarray(get(base, key)))), "[fixed]"
+
+    for k in ("m", "Ixx", "Iyy", "Izz"):
+        step_key, plant_key = f"payload.{k}", f"plant.{k}"
+        varied = step_key in grid or step_key in fields
+        if not varied and not np.any(np.asarray(get(base, step_key)) != 0):
+            continue  # no payload change: plant.<k> > 0 is the leaf's own range
+        (p, p_where), (q, q_where) = lowest(plant_key), lowest(step_key)
+        if not p + q > 0:
+            where = f"{q_where} {step_key}" if varied else f"{p_where} {plant_key}"
+            raise spec_error(
+                path,
+                where,
+                f"the smallest {plant_key} ({p:g}) plus the smallest {step_key} ({q:g}) is "
+                f"{p + q:g}: some variant would fly a true {'mass' if k == 'm' else k} <= 0 "
+                f"from payload.t on; allowed: ranges with {plant_key} + {step_key} > 0",
+            )
 
 
 def _check_keys_read(fixed: dict, grid: dict, mc: list, settings: Settings, path: str) -> None:
@@ -436,9 +483,7 @@ def _parse_seed_and_chunk(raw: dict, path: str) -> tuple[int, int]:
         check_seed(seed)
     except ConfigError as exc:
         raise spec_error(path, "seed", reason(exc)) from None
-    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
-        raise spec_error(path, "chunk", f"value {chunk!r} is out of range; allowed: integer >= 1")
-    return seed, chunk
+    return seed, integer(chunk, path, "chunk", 1)
 
 
 def _parse_box(box_raw: dict, path: str):

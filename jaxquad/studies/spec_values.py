@@ -76,11 +76,10 @@ def check_name(name: Any, path: str = "spec.toml") -> None:
     """A spec name is a plain file name (it names the default OUT): letters, digits, ``-``,
     ``_`` and ``.``, at most 100 characters, not ``.`` or ``..``."""
     if not isinstance(name, str) or not _NAME.match(name) or name in (".", ".."):
-        shown = repr(name) if len(repr(name)) < 60 else repr(name)[:57] + "..."
         raise spec_error(
             path,
             "name",
-            f"value {shown} is not a plain file name; allowed: 1-100 "
+            f"value {shown(name)} is not a plain file name; allowed: 1-100 "
             "letters, digits, '-', '_', '.' (not '.' or '..')",
         )
 
@@ -110,6 +109,125 @@ MAX_AXIS = 100_000
 def is_number(v) -> bool:
     """True for an int or float that is not a bool (TOML's true is not 1)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def shown(value: Any) -> str:
+    """``repr(value)``, cut to 60 characters (a long list in an error stays one short line)."""
+    text = repr(value)
+    return text if len(text) < 60 else text[:57] + "..."
+
+
+def integer(value: Any, path: str, where: str, low: int = 1, high: int | None = None) -> int:
+    """An integer in ``[low, high]`` (``high`` None: no upper bound). A bool (TOML's true) or
+    a float (1.5, 1e9) is refused: a count is written as an integer."""
+    ok = isinstance(value, int) and not isinstance(value, bool)
+    if not ok or value < low or (high is not None and value > high):
+        allowed = f"integer >= {low}" if high is None else f"integer {low:_} .. {high:_}"
+        raise spec_error(path, where, f"value {shown(value)} is out of range; allowed: {allowed}")
+    return value
+
+
+def real(
+    value: Any,
+    path: str,
+    where: str,
+    low: float | None = None,
+    high: float | None = None,
+    open_low: bool = False,
+    open_high: bool = False,
+):
+    """A finite number (int or float, not a bool, not nan or inf) in the interval from
+    ``low`` to ``high`` (each None: unbounded; ``open_*``: that end excluded). Returned as
+    given (an int stays an int)."""
+    ok = is_number(value)
+    if ok:
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond any float
+            ok = False
+        else:
+            ok = (
+                math.isfinite(v)
+                and (low is None or (v > low if open_low else v >= low))
+                and (high is None or (v < high if open_high else v <= high))
+            )
+    if not ok:
+        raise spec_error(
+            path,
+            where,
+            f"value {shown(value)} is out of range; allowed: "
+            + _interval(low, high, open_low, open_high),
+        )
+    return value
+
+
+def _interval(low, high, open_low: bool, open_high: bool) -> str:
+    """The allowed range of :func:`real` as text: ``finite, > 0``, ``in [0, 1)``."""
+    if low is not None and high is not None:
+        return f"in {'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+    if low is not None:
+        return f"finite, {'>' if open_low else '>='} {low:g}"
+    if high is not None:
+        return f"finite, {'<' if open_high else '<='} {high:g}"
+    return "finite"
+
+
+def positive(value: Any, path: str, where: str):
+    """A finite number > 0."""
+    return real(value, path, where, low=0, open_low=True)
+
+
+def non_negative(value: Any, path: str, where: str):
+    """A finite number >= 0."""
+    return real(value, path, where, low=0)
+
+
+def boolean(value: Any, path: str, where: str) -> bool:
+    """true or false (not the string "true", not 1)."""
+    if not isinstance(value, bool):
+        raise spec_error(
+            path, where, f"value {shown(value)} is not a boolean; allowed: true, false"
+        )
+    return value
+
+
+def choice(value: Any, allowed, path: str, where: str) -> str:
+    """One of the strings ``allowed``."""
+    allowed = [str(a) for a in allowed]
+    if not isinstance(value, str) or value not in allowed:
+        raise spec_error(
+            path, where, f"unknown value {shown(value)}; allowed: {', '.join(allowed)}"
+        )
+    return value
+
+
+def string(value: Any, path: str, where: str, what: str) -> str:
+    """A non-empty string (``what`` says what it names, for the error)."""
+    if not isinstance(value, str) or not value:
+        raise spec_error(path, where, f"value {shown(value)} is not {what}")
+    return value
+
+
+def names(
+    value: Any, allowed, path: str, where: str, what: str = "name", empty: bool = False
+) -> tuple[str, ...]:
+    """A list of distinct strings, each one of ``allowed`` (``what`` names one in errors),
+    never empty unless ``empty``; as a tuple. A single string is refused, not read as its
+    letters."""
+    allowed = [str(a) for a in allowed]
+    listing = f"a list of distinct {what}s from {', '.join(allowed)}"
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise spec_error(path, where, f"value {shown(value)} is not a list; allowed: {listing}")
+    if not value and not empty:
+        raise spec_error(path, where, f"empty list; allowed: {listing} (at least one)")
+    for i, v in enumerate(value):
+        if v not in allowed:
+            raise spec_error(
+                path, where, f"unknown {what} {shown(v)}; allowed: {', '.join(allowed)}"
+            )
+        if v in value[:i]:
+            raise spec_error(path, where, f"{what} {v!r} is listed twice; allowed: {listing}")
+    return tuple(value)
 
 
 def axis_values(axis: Any, where: str, path: str) -> np.ndarray:
@@ -166,10 +284,13 @@ def axis_values(axis: Any, where: str, path: str) -> np.ndarray:
     return values
 
 
-def check_leaf_values(base: Params, key: str, values: np.ndarray, where: str, path: str) -> None:
-    """Refuse values (any shape) of the leaf ``key`` that the parameter tree does not allow."""
+def check_leaf_values(
+    base: Params, key: str, values: np.ndarray, where: str, path: str, dtype=np.float64
+) -> None:
+    """Refuse values (any shape) of the leaf ``key`` that the parameter tree does not allow,
+    as the run sees them in ``dtype``."""
     try:
-        validate(with_values(base, {key: values}))
+        validate(with_values(base, {key: values}), dtype)
     except ConfigError as exc:
         raise spec_error(path, where, reason(exc)) from None
 

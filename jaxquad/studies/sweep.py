@@ -26,12 +26,12 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import validate, with_values
+from jaxquad.physics.params import with_values
 from jaxquad.sim import failure
 from jaxquad.sim.batch import padded_rows, simulate_batch
 from jaxquad.sim.failure import REASONS
 from jaxquad.studies.provenance import provenance
-from jaxquad.studies.sampling import variant_table
+from jaxquad.studies.sampling import check_variant_table, variant_table
 from jaxquad.studies.spec import SweepSpec
 from jaxquad.studies.spec_values import public_key
 from jaxquad.studies.store import Store, part_name
@@ -293,7 +293,7 @@ def _plan(spec: SweepSpec, out: str, devices: int | None) -> tuple[_Run, int]:
     """The variant table (validated), its chunk plan, the sharding over ``devices`` and the
     store of OUT with the run's manifest identity; returns (the run, the device count)."""
     table = variant_table(spec)
-    validate(with_values(spec.base, {k: table[k].to_numpy(float) for k in spec.varied_leaves}))
+    check_variant_table(spec, table)
     sharding, ndev = batch_sharding(devices)
     chunk = min(spec.chunk, len(table))
     plan = chunk_plan(spec, table, chunk)
