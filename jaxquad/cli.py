@@ -509,13 +509,10 @@ def use_all_cores() -> None:
 
 def cmd_falsify(args) -> int:
     from jaxquad.reports.falsify import write_report
-    from jaxquad.studies.falsify import METHODS, falsify, load_falsify_spec
+    from jaxquad.studies.falsify import check_methods, falsify, load_falsify_spec
 
     spec = load_falsify_spec(args.spec)
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    for m in methods:
-        if m not in METHODS:
-            raise ConfigError("--methods", f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
+    methods = check_methods([m.strip() for m in args.methods.split(",") if m.strip()])
     out = args.out or f"reports/falsify/{spec.name}"
     check_output_folder(out)
     df = falsify(spec, methods, progress=lambda line: print(line, flush=True))

@@ -50,7 +50,7 @@ def _raw(tmp_path, **compare):
     "change, message",
     [
         ({"controllers": ["lqr"]}, "controllers: unknown controller 'lqr'"),
-        ({"controllers": []}, "controllers: a list of distinct controller names"),
+        ({"controllers": []}, "controllers: empty list; allowed: a list of distinct controllers"),
         ({"table_one": ["pid"]}, "table_one: 'pid' is not one of controllers"),
         ({"dt_ctrl": [1.5e-3]}, "dt_ctrl: value 0.0015 is not a whole multiple"),
         ({"tune": 3}, "tune: the tuning spec's file name"),

@@ -446,12 +446,12 @@ def test_tune_options_are_typed_and_keep_the_toml_defaults():
     ):
         _spec(tune={"gradient": "exact"})
     with pytest.raises(
-        ConfigError, match=r"\[tune\] steps: value 0 out of range; allowed: integer >= 1"
+        ConfigError, match=r"\[tune\] steps: value 0 is out of range; allowed: integer 1 .. 100_000"
     ):
         _spec(tune={"steps": 0})
-    with pytest.raises(ConfigError, match=r"\[tune\] resample: value 'yes' out of range"):
+    with pytest.raises(ConfigError, match=r"\[tune\] resample: value 'yes' is not a boolean"):
         _spec(tune={"resample": "yes"})
-    with pytest.raises(ConfigError, match=r"\[tune\] diverged_penalty: value -1 out of range"):
+    with pytest.raises(ConfigError, match=r"\[tune\] diverged_penalty: value -1 is out of range"):
         _spec(tune={"diverged_penalty": -1})
 
 

@@ -30,7 +30,7 @@ import pandas as pd
 from jaxquad.control.registry import CONTROLLERS
 from jaxquad.errors import ConfigError
 from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml
-from jaxquad.studies.spec_values import is_number
+from jaxquad.studies.spec_values import names, positive, spec_error, string
 from jaxquad.studies.store_io import write_parquet
 
 COMPARE_KEYS = ("controllers", "dt_ctrl", "tune", "table_one")
@@ -98,9 +98,12 @@ def parse_compare_spec(raw: dict, path: str = "compare.toml") -> CompareSpec:
         if name not in controllers:
             raise _fail(path, "table_one", f"{name!r} is not one of controllers")
     dt_ctrl = _sample_times(table.get("dt_ctrl"), population, path)
-    tune = table.get("tune")
-    if not isinstance(tune, str) or not tune:
-        raise _fail(path, "tune", "the tuning spec's file name (relative to this spec)")
+    tune = string(
+        table.get("tune"),
+        path,
+        "[compare] tune",
+        "the tuning spec's file name (relative to this spec)",
+    )
     tune_path = os.path.join(os.path.dirname(path), tune)
     for name in controllers:  # every tuning is valid before anything runs
         tuning_spec(tune_path, name)
@@ -117,20 +120,18 @@ def parse_compare_spec(raw: dict, path: str = "compare.toml") -> CompareSpec:
 
 
 def _names(value, key: str, path: str, empty: bool = False) -> tuple[str, ...]:
-    ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
-    if not ok or (not value and not empty) or len(set(value)) != len(value):
-        raise _fail(path, key, "a list of distinct controller names")
-    for name in value:
-        if name not in CONTROLLERS:
-            raise _fail(
-                path, key, f"unknown controller {name!r}; allowed: {', '.join(CONTROLLERS)}"
-            )
-    return tuple(value)
+    return names(value, CONTROLLERS, path, f"[compare] {key}", "controller", empty)
 
 
 def _sample_times(value, population: SweepSpec, path: str) -> tuple[float, ...]:
-    if not isinstance(value, list) or not value or not all(is_number(v) for v in value):
+    if not isinstance(value, list) or not value:
         raise _fail(path, "dt_ctrl", "a non-empty list of sample times [s]")
+    for i, v in enumerate(value):
+        positive(v, path, "[compare] dt_ctrl")
+        if v in value[:i]:
+            raise spec_error(
+                path, "[compare] dt_ctrl", f"{v!r} is listed twice; allowed: distinct sample times"
+            )
     for v in value:
         try:
             dataclasses.replace(population.settings, dt_ctrl=float(v))

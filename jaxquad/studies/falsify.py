@@ -50,11 +50,20 @@ from jaxquad.physics.params import get, with_values
 from jaxquad.sim.batch import cast, fold_in_each, simulate_batch
 from jaxquad.sim.closed_loop import rollout
 from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml
-from jaxquad.studies.spec_values import is_number, public_key
+from jaxquad.studies.spec_values import (
+    integer,
+    names_problem,
+    positive,
+    public_key,
+    section,
+)
 from jaxquad.studies.tune_objective import weighted_indices
 from jaxquad.studies.tune_spec import parse_weights
 
 METHODS = ("montecarlo", "gradient", "cmaes")
+#: Most rollouts a method may spend: the Monte Carlo method scores its whole budget in one
+#: batch, whose table (about a kilobyte a rollout) must fit in memory.
+MAX_BUDGET = 1_000_000
 FALSIFY_DEFAULTS = {
     "budget": 512,
     "screen": 128,
@@ -106,12 +115,11 @@ def parse_falsify_spec(raw: dict, path: str = "falsify.toml") -> FalsifySpec:
     """Validate a falsification spec given as a mapping (the parsed TOML)."""
     raw = dict(raw)
     name = os.path.basename(path)
-    table = raw.pop("falsify", {})
+    table = section(raw, "falsify", name)
     objective = raw.pop("objective", {})
     box = raw.pop("box", None)
-    if not isinstance(table, dict):
-        raise _fail(name, "", "must be a table")
-    for key in set(table) - set(FALSIFY_DEFAULTS):
+    raw.pop("falsify", None)
+    for key in sorted(set(table) - set(FALSIFY_DEFAULTS)):
         raise _fail(name, key, f"unknown key; allowed: {', '.join(FALSIFY_DEFAULTS)}")
     opts = {**FALSIFY_DEFAULTS, **table}
     _check_options(opts, name)
@@ -128,7 +136,7 @@ def parse_falsify_spec(raw: dict, path: str = "falsify.toml") -> FalsifySpec:
         if not isinstance(entry, dict) or set(entry) - {"low", "high", "relative"}:
             raise ConfigError(f"{name}: [box] {key}", "a table { low, high, relative }")
         fields[key] = {"dist": "uniform", **entry}
-    named = list(fields) + list(raw.get("fixed", {}))
+    named = list(fields) + list(section(raw, "fixed", name))
     if any(k.startswith("noise.") for k in named):
         raise ConfigError(
             f"{name}: noise", "measurement noise makes the worst case a property of one noise draw"
@@ -158,14 +166,11 @@ def parse_falsify_spec(raw: dict, path: str = "falsify.toml") -> FalsifySpec:
 
 
 def _check_options(opts: dict, name: str) -> None:
-    for key in ("budget", "screen", "starts", "keep"):
-        v = opts[key]
-        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise _fail(name, key, f"value {v!r} is out of range; allowed: integer >= 1")
+    integer(opts["budget"], name, "[falsify] budget", 1, MAX_BUDGET)
+    for key in ("screen", "starts", "keep"):
+        integer(opts[key], name, f"[falsify] {key}", 1, MAX_BUDGET)
     for key in ("learning_rate", "eps", "diverged_penalty"):
-        v = opts[key]
-        if not is_number(v) or not math.isfinite(v) or v <= 0:
-            raise _fail(name, key, f"value {v!r} is out of range; allowed: finite, > 0")
+        positive(opts[key], name, f"[falsify] {key}")
     if opts["starts"] > opts["screen"]:
         raise _fail(name, "starts", f"value {opts['starts']} exceeds screen = {opts['screen']}")
     if opts["budget"] < opts["screen"] + 2 * opts["starts"]:
@@ -363,16 +368,22 @@ def _cmaes(spec: FalsifySpec, scorer: _Scorer, progress) -> tuple[np.ndarray, np
     return np.concatenate(seen_u), np.concatenate(seen_J)
 
 
+def check_methods(methods: list, where: str = "--methods") -> tuple[str, ...]:
+    """The methods to run: a non-empty list of distinct names of :data:`METHODS`; errors
+    are named ``where``."""
+    problem = names_problem(methods, METHODS, "method")
+    if problem:
+        raise ConfigError(where, problem)
+    return tuple(methods)
+
+
 def falsify(spec: FalsifySpec, methods=METHODS, progress=print) -> pd.DataFrame:
     """Run the methods at the spec's budget and return every method's ``keep`` worst
     variants, re-scored with the true law: columns method, rank, rollouts, J, the box's
     public keys and every index of the run (``z.ITAE``, ..., ``diverged``, ``t_diverged``)."""
     frames, trace = [], []
+    check_methods(list(methods), "methods")
     for method in methods:
-        if method not in METHODS:
-            raise ConfigError(
-                "methods", f"unknown method {method!r}; allowed: {', '.join(METHODS)}"
-            )
         rng = np.random.default_rng(spec.sweep.seed + METHODS.index(method))
         scorer = _Scorer(spec)
         if method == "montecarlo":

@@ -202,9 +202,9 @@ def choice(value: Any, allowed, path: str, where: str) -> str:
 
 
 def string(value: Any, path: str, where: str, what: str) -> str:
-    """A non-empty string (``what`` says what it names, for the error)."""
+    """A non-empty string; ``what`` says what it names (the error: ``<what>; got 5``)."""
     if not isinstance(value, str) or not value:
-        raise spec_error(path, where, f"value {shown(value)} is not {what}")
+        raise spec_error(path, where, f"{what}; got {shown(value)}")
     return value
 
 
@@ -214,20 +214,28 @@ def names(
     """A list of distinct strings, each one of ``allowed`` (``what`` names one in errors),
     never empty unless ``empty``; as a tuple. A single string is refused, not read as its
     letters."""
+    problem = names_problem(value, allowed, what, empty)
+    if problem:
+        raise spec_error(path, where, problem)
+    return tuple(value)
+
+
+def names_problem(value: Any, allowed, what: str = "name", empty: bool = False) -> str | None:
+    """What is wrong with ``value`` as :func:`names` takes it (None: nothing), for callers
+    whose errors are not a spec's (a command-line flag)."""
     allowed = [str(a) for a in allowed]
     listing = f"a list of distinct {what}s from {', '.join(allowed)}"
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise spec_error(path, where, f"value {shown(value)} is not a list; allowed: {listing}")
+    # a tuple is the Python API's list (TuneOptions' defaults)
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+        return f"value {shown(value)} is not a list; allowed: {listing}"
     if not value and not empty:
-        raise spec_error(path, where, f"empty list; allowed: {listing} (at least one)")
+        return f"empty list; allowed: {listing} (at least one)"
     for i, v in enumerate(value):
         if v not in allowed:
-            raise spec_error(
-                path, where, f"unknown {what} {shown(v)}; allowed: {', '.join(allowed)}"
-            )
+            return f"unknown {what} {shown(v)}; allowed: {', '.join(allowed)}"
         if v in value[:i]:
-            raise spec_error(path, where, f"{what} {v!r} is listed twice; allowed: {listing}")
-    return tuple(value)
+            return f"{what} {v!r} is listed twice; allowed: {listing}"
+    return None
 
 
 def axis_values(axis: Any, where: str, path: str) -> np.ndarray:

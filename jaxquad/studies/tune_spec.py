@@ -65,6 +65,7 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import optax
 
 from jaxquad.control.registry import check_gain_keys, tuned_gain_names
@@ -73,8 +74,25 @@ from jaxquad.physics.params import ChannelGains
 from jaxquad.physics.state import CHANNELS
 from jaxquad.sim.batch import check_seed
 from jaxquad.sim.settings import POSITION_REFERENCES, Settings
-from jaxquad.studies.spec import SweepSpec, parse_spec, public_key, read_toml
+from jaxquad.studies.spec import MAX_SAMPLES, SweepSpec, parse_spec, public_key, read_toml
+from jaxquad.studies.spec_values import (
+    boolean,
+    choice,
+    integer,
+    is_number,
+    names,
+    non_negative,
+    positive,
+    real,
+    section,
+    shown,
+    spec_error,
+)
 
+#: Most optimiser iterations (a typo beyond this, not a tuning budget).
+MAX_STEPS = 100_000
+#: Most multi-start candidates: they are rolled out on the training plants in one batch.
+MAX_INIT_CANDIDATES = 100_000
 #: The indices an objective may weight (SPEC 9), per channel.
 TERMS = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "effort", "peak_u", "chattering")
 #: Public gain names of ``[tune] gains`` -> leaf names of ChannelGains: every gain but the
@@ -162,7 +180,7 @@ class Adversary:
                     name, f"adversary.{k}", f"value {v!r} out of range; allowed: integer >= 1"
                 )
         v = raw["learning_rate"]
-        if not (_is_number(v) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+        if not (is_number(v) and math.isfinite(v) and v > 0):
             raise _fail(
                 name, "adversary.learning_rate", f"value {v!r} out of range; allowed: finite, > 0"
             )
@@ -272,6 +290,8 @@ class TuneOptions:
     def from_table(cls, table: dict, name: str = "tune.toml") -> TuneOptions:
         """Validate a ``[tune]`` table (missing keys take the defaults); errors name the key,
         prefixed with ``name`` (the spec file's base name)."""
+        if not isinstance(table, dict):
+            raise spec_error(name, "[tune]", "must be a table")
         unknown = set(table) - set(TUNE_DEFAULTS)
         if unknown:
             raise ConfigError(
@@ -279,9 +299,11 @@ class TuneOptions:
                 f"unknown key; allowed: {', '.join(TUNE_DEFAULTS)}",
             )
         raw = {**TUNE_DEFAULTS, **table}
-        _check_names(raw, name)
-        _check_choices(raw, name)
-        _check_numbers(raw, name)
+        for key, check in _CHECKS.items():  # in the key order of TUNE_DEFAULTS
+            check(raw[key], name, f"[tune] {key}")
+        if raw["chain"] is not None:
+            _optax_chain(raw["chain"], name)  # errors name the transform and its arguments
+        _check_optimizer(raw, name)
         if raw["backtrack"] and raw["adversary"] is not None:
             raise _fail(
                 name,
@@ -316,68 +338,58 @@ def _fail(name: str, key: str, message: str) -> ConfigError:
     return ConfigError(f"{name}: [tune] {key}", message)
 
 
-def _check_names(raw: dict, name: str) -> None:
-    """Channels and gains."""
-    for ch in raw["channels"]:
-        if ch not in CHANNELS:
-            raise _fail(name, "channels", f"unknown channel {ch!r}; allowed: {', '.join(CHANNELS)}")
-    for g in raw["gains"]:
-        if g not in GAIN_NAMES:
-            raise _fail(name, "gains", f"unknown gain {g!r}; allowed: {', '.join(GAIN_NAMES)}")
+def _checks() -> dict:
+    """The check of every ``[tune]`` key but ``chain`` and ``adversary`` (each validated by
+    its own parser): ``check(value, file name, where)`` raises naming the key and the range."""
+    gradients = [g.value for g in Gradient]
+    statistics = [st.value for st in Statistic]
+    return {
+        "channels": lambda v, n, w: names(v, CHANNELS, n, w, "channel"),
+        "gains": lambda v, n, w: names(v, GAIN_NAMES, n, w, "gain"),
+        "steps": lambda v, n, w: integer(v, n, w, 1, MAX_STEPS),
+        "optimizer": lambda v, n, w: None,  # built with the learning rate: _check_optimizer
+        "learning_rate": positive,
+        "clip": positive,
+        "resample": boolean,
+        "statistic": lambda v, n, w: choice(v, statistics, n, w),
+        "cvar_level": lambda v, n, w: real(v, n, w, 0, 1, open_high=True),
+        "eps_start": positive,
+        "eps_end": positive,
+        "patience": lambda v, n, w: integer(v, n, w, 1),
+        "min_improvement": non_negative,
+        "diverged_penalty": non_negative,
+        "random_search_box": positive,
+        "init_candidates": lambda v, n, w: integer(v, n, w, 0, MAX_INIT_CANDIDATES),
+        "stability_weight": non_negative,
+        "gradient": lambda v, n, w: choice(v, gradients, n, w),
+        "backtrack": boolean,
+        "backtrack_factor": lambda v, n, w: real(v, n, w, 0, 1, open_low=True, open_high=True),
+    }
 
 
-def _check_choices(raw: dict, name: str) -> None:
-    """Gradient mode, statistic, the multi-start count, the CVaR level, the optimiser."""
-    if raw["gradient"] not in tuple(Gradient):
-        raise _fail(
+_CHECKS = _checks()
+
+
+def _check_optimizer(raw: dict, name: str) -> None:
+    """``optimizer`` names an optax optimiser: a public optax function that, given the
+    learning rate, makes a gradient transformation that initialises (``"__name__"``,
+    ``"chain"`` or ``"tree_utils"`` are refused here, not at the first step)."""
+    opt = raw["optimizer"]
+    tx = None
+    if isinstance(opt, str) and opt.isidentifier() and not opt.startswith("_"):
+        fn = getattr(optax, opt, None)
+        try:
+            tx = fn(raw["learning_rate"])
+            tx.init({"gains": np.zeros(1)})
+        except Exception:  # any failure of a name that is not an optimiser means the same
+            tx = None
+    if not isinstance(tx, optax.GradientTransformation):
+        raise spec_error(
             name,
-            "gradient",
-            f"unknown value {raw['gradient']!r}; allowed: {', '.join(g.value for g in Gradient)}",
+            "[tune] optimizer",
+            f"unknown optax optimiser {shown(opt)}; allowed: the name of an optax optimiser "
+            "taking a learning rate (adam, adamw, sgd, rmsprop, lion, ...)",
         )
-    if raw["statistic"] not in tuple(Statistic):
-        raise _fail(
-            name,
-            "statistic",
-            f"unknown value {raw['statistic']!r}; allowed: {', '.join(s.value for s in Statistic)}",
-        )
-    if not isinstance(raw["init_candidates"], int) or raw["init_candidates"] < 0:
-        raise _fail(
-            name,
-            "init_candidates",
-            f"value {raw['init_candidates']!r} out of range; allowed: integer >= 0",
-        )
-    if not 0 <= raw["cvar_level"] < 1:
-        raise _fail(name, "cvar_level", f"value {raw['cvar_level']} out of range; allowed: [0, 1)")
-    if raw["chain"] is not None:
-        _optax_chain(raw["chain"], name)  # errors name the transform and its arguments
-    if not isinstance(raw["optimizer"], str) or not hasattr(optax, raw["optimizer"]):
-        raise _fail(name, "optimizer", f"unknown optax optimiser {raw['optimizer']!r}")
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float))
-
-
-def _check_numbers(raw: dict, name: str) -> None:
-    """Counts, factors, weights and positive reals; flags."""
-    for k in ("steps", "patience"):
-        if not isinstance(raw[k], int) or raw[k] < 1:
-            raise _fail(name, k, f"value {raw[k]!r} out of range; allowed: integer >= 1")
-    if not (_is_number(raw["backtrack_factor"]) and 0 < raw["backtrack_factor"] < 1):
-        raise _fail(
-            name,
-            "backtrack_factor",
-            f"value {raw['backtrack_factor']!r} out of range; allowed: (0, 1)",
-        )
-    for k in ("stability_weight", "min_improvement", "diverged_penalty"):
-        if not (_is_number(raw[k]) and raw[k] >= 0):
-            raise _fail(name, k, f"value {raw[k]!r} out of range; allowed: >= 0")
-    for k in ("learning_rate", "clip", "eps_start", "eps_end", "random_search_box"):
-        if not (_is_number(raw[k]) and raw[k] > 0):
-            raise _fail(name, k, f"value {raw[k]!r} out of range; allowed: > 0")
-    for k in ("resample", "backtrack"):
-        if not isinstance(raw[k], bool):
-            raise _fail(name, k, f"value {raw[k]!r} out of range; allowed: true, false")
 
 
 def build_optimiser(options: TuneOptions) -> optax.GradientTransformation:
@@ -466,14 +478,19 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
     errors. The ``[tune]`` table is checked first, then ``[objective]``, ``[heldout]``'s keys,
     the sweep part, and the held-out seed."""
     raw = dict(raw)
-    tune = dict(raw.pop("tune", {}))
-    objective = raw.pop("objective", {})
-    heldout = raw.pop("heldout", {})
     name = os.path.basename(path)
+    tune = dict(section(raw, "tune", name))
+    objective = section(raw, "objective", name)
+    heldout = section(raw, "heldout", name)
+    for key in ("tune", "objective", "heldout"):
+        raw.pop(key, None)
     options = TuneOptions.from_table(tune, name)
     weights = parse_weights(objective, raw.get("reference"), name)
-    for k in set(heldout) - {"samples", "seed"}:
+    for k in sorted(set(heldout) - {"samples", "seed"}):
         raise ConfigError(f"{name}: [heldout] {k}", "unknown key; allowed: samples, seed")
+    heldout_samples = integer(
+        heldout.get("samples", 256), name, "[heldout] samples", 1, MAX_SAMPLES
+    )
     sweep = parse_spec(raw, path)
     if "settings.controller" in sweep.grid:
         raise ConfigError(
@@ -497,7 +514,7 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
         sweep=sweep,
         options=options,
         weights=weights,
-        heldout_samples=int(heldout.get("samples", 256)),
+        heldout_samples=heldout_samples,
         heldout_seed=heldout_seed,
     )
 
@@ -549,6 +566,8 @@ def parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, 
     channels for position references."""
     weights = {}
     allowed = list(CHANNELS) + (["x", "y"] if reference in POSITION_REFERENCES else [])
+    if not isinstance(objective, dict):
+        raise spec_error(name, "[objective]", "must be a table of [objective.<channel>] tables")
     for ch, terms in objective.items():
         if ch not in allowed or not isinstance(terms, dict):
             raise ConfigError(
@@ -560,13 +579,12 @@ def parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, 
                     f"{name}: [objective.{ch}] {term}",
                     f"unknown index; allowed: {', '.join(TERMS)}",
                 )
-            if not isinstance(w, (int, float)) or w < 0:
-                raise ConfigError(
-                    f"{name}: [objective.{ch}] {term}", f"weight {w!r} out of range; allowed: >= 0"
-                )
+            # a nan or inf weight makes every J nan or inf: no ranking, no verdict
+            non_negative(w, name, f"[objective.{ch}] {term}")
         weights[ch] = {t: float(w) for t, w in terms.items()}
-    if not weights:
+    if not any(w > 0 for terms in weights.values() for w in terms.values()):
         raise ConfigError(
-            f"{name}: [objective]", "empty: give at least one weight, e.g. [objective.z] ITAE = 1"
+            f"{name}: [objective]",
+            "empty or all zero: give at least one weight > 0, e.g. [objective.z] ITAE = 1",
         )
     return weights
