@@ -94,7 +94,16 @@ def check_variant_table(spec: SweepSpec, table: pd.DataFrame) -> None:
     combos = table[static].drop_duplicates().to_dict("records") if static else [{}]
     try:
         validate(full, run_dtype(spec.settings))
-        for combo in combos:
-            check_horizon(full, spec.settings_for(combo))
     except ConfigError as exc:
         raise spec_error(spec.path, public_key(exc.field), reason(exc)) from None
+    for combo in combos:
+        try:
+            # the delay line the study's latencies need may not fit a coarser sample time
+            settings = spec.settings_for(combo)
+        except ConfigError as exc:
+            values = ", ".join(f"{k} = {v!r}" for k, v in combo.items())
+            raise spec_error(spec.path, "[grid]", f"{values}: {exc}") from None
+        try:
+            check_horizon(full, settings)
+        except ConfigError as exc:
+            raise spec_error(spec.path, public_key(exc.field), reason(exc)) from None
