@@ -601,14 +601,11 @@ def use_all_cores() -> None:
 
 
 def cmd_falsify(args) -> int:
-    from jaxquad.studies.falsify import METHODS, default_out, load_falsify_spec, run_falsify
+    from jaxquad.studies.falsify import check_methods, default_out, load_falsify_spec, run_falsify
     from jaxquad.studies.folder import CLI
 
     spec = load_falsify_spec(args.spec)
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    for m in methods:
-        if m not in METHODS:
-            raise ConfigError("--methods", f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
+    methods = check_methods([m.strip() for m in args.methods.split(",") if m.strip()])
     out = args.out or default_out(spec)
     check_output_folder(out)
     _resumable(
