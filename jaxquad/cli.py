@@ -16,8 +16,10 @@ Short runs (``simulate``, ``report``, sweeps under ~2e8 variant-steps) keep thei
 programs in a persistent cache (``~/.cache/jaxquad/xla``; ``JAXQUAD_CACHE_DIR`` moves it,
 ``JAXQUAD_NO_CACHE=1`` turns it off): see :mod:`jaxquad._xla.cache`.
 
-Exit status: 0 done; 2 bad input (one line on stderr, no traceback, nothing written);
-3 ``simulate``: the vehicle diverged (the indices are still printed); 130 interrupted.
+Exit status: 0 done (also when stdout is a pipe closed early, as by ``head``); 2 bad input
+(one line on stderr, no traceback, nothing written); 3 ``simulate``: the vehicle diverged
+(the indices are still printed); 130 interrupted, by Ctrl-C (SIGINT) or SIGTERM alike, in any
+phase, within seconds (:mod:`jaxquad.interrupt`; a sweep prints its resume command).
 """
 
 from __future__ import annotations
@@ -25,15 +27,19 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
 import sys
 
-from jaxquad.control.registry import CONTROLLERS, check_gain_keys
-from jaxquad.errors import ConfigError
-from jaxquad.physics.state import CHANNELS
-from jaxquad.references.registry import check_reference_keys
-from jaxquad.sim.indices import INDEX_NAMES
-from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
+try:  # the imports take seconds (jax): a Ctrl-C there is an interruption, not a traceback
+    from jaxquad import interrupt
+    from jaxquad.control.registry import CONTROLLERS, check_gain_keys
+    from jaxquad.errors import ConfigError
+    from jaxquad.physics.state import CHANNELS
+    from jaxquad.references.registry import check_reference_keys
+    from jaxquad.sim.indices import INDEX_NAMES
+    from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
+except KeyboardInterrupt:
+    print("\njaxquad: interrupted", file=sys.stderr)
+    sys.exit(130)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -450,6 +456,7 @@ def cmd_sweep(args) -> int:
     from jaxquad.studies.spec import load_spec
     from jaxquad.studies.sweep import default_out, run_sweep
 
+    check_processes(args)
     spec = load_spec(args.spec)
     cache_short_run(spec.n_variants * spec.settings.n_steps)
     if args.coordinator:
@@ -461,9 +468,13 @@ def cmd_sweep(args) -> int:
         )
     out = args.out or default_out(spec)
     t0 = time.time()
-    # SIGTERM ends the run like Ctrl-C: the part in flight is dropped (its temporary file
-    # removed), the finished parts stay, the lock is released
-    signal.signal(signal.SIGTERM, _interrupt)
+    # SIGTERM ends the run like Ctrl-C (jaxquad.interrupt): the part in flight is dropped
+    # (its temporary file removed), the finished parts stay, the lock is released
+    resume = (
+        f"jaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
+        f"jaxquad sweep {args.spec} --out {out} --resume"
+    )
+    interrupt.on_interrupt(resume)
     try:
         df = run_sweep(
             spec,
@@ -476,22 +487,13 @@ def cmd_sweep(args) -> int:
             csv=args.csv,
         )
     except KeyboardInterrupt:
-        print(
-            f"\njaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
-            f"jaxquad sweep {args.spec} --out {out} --resume",
-            file=sys.stderr,
-        )
-        return 130
+        return interrupt.report(resume)
     if df is not None:
         print(
             f"{len(df)} variants in {time.time() - t0:.1f} s; {int(df['diverged'].sum())} diverged; "
             f"wrote {out}/results.parquet and {out}/summary.md"
         )
     return 0
-
-
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
 
 
 def use_all_cores() -> None:
@@ -504,6 +506,28 @@ def use_all_cores() -> None:
     if "xla_force_host_platform_device_count" not in flags:
         os.environ["XLA_FLAGS"] = (
             f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
+        )
+
+
+def check_processes(args) -> None:
+    """Refuse a multi-process layout that jax.distributed would not give: several processes
+    need ``--coordinator`` (without it each would run the whole sweep as one process), and
+    ``--process-id`` is one of ``0 .. --num-processes - 1``."""
+    if args.num_processes < 1:
+        raise ConfigError(
+            "--num-processes", f"value {args.num_processes} is out of range; allowed: >= 1"
+        )
+    if not 0 <= args.process_id < args.num_processes:
+        raise ConfigError(
+            "--process-id",
+            f"value {args.process_id} is out of range; allowed: 0 .. {args.num_processes - 1} "
+            "(--num-processes - 1)",
+        )
+    if args.num_processes > 1 and not args.coordinator:
+        raise ConfigError(
+            "--num-processes",
+            f"{args.num_processes} processes need --coordinator HOST:PORT (without it every "
+            "process would run the whole sweep)",
         )
 
 
@@ -524,10 +548,22 @@ def cmd_falsify(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from jaxquad.studies.certify import samples_needed
+    from jaxquad.studies.certify import MAX_FAILURES, MIN_RISK, samples_needed
 
-    if args.failures < 0:
-        raise ConfigError("--failures", f"value {args.failures} is out of range; allowed: >= 0")
+    if not (math.isfinite(args.risk) and MIN_RISK <= args.risk < 1):
+        raise ConfigError(
+            "--risk", f"value {args.risk!r} is out of range; allowed: {MIN_RISK:g} <= risk < 1"
+        )
+    if not (math.isfinite(args.confidence) and 0 < args.confidence < 1):
+        raise ConfigError(
+            "--confidence",
+            f"value {args.confidence!r} is out of range; allowed: 0 < confidence < 1",
+        )
+    if not 0 <= args.failures <= MAX_FAILURES:
+        raise ConfigError(
+            "--failures",
+            f"value {args.failures} is out of range; allowed: 0 <= failures <= {MAX_FAILURES}",
+        )
     needed = [samples_needed(args.risk, args.confidence, k) for k in range(args.failures + 1)]
     print(
         f"samples to certify P(failure) <= {args.risk:g} with {args.confidence:.4g} confidence "
@@ -579,12 +615,52 @@ def cache_short_run(variant_steps: float) -> None:
 
 
 def main(argv=None) -> int:
+    """The command line (``argv``: the arguments, default ``sys.argv[1:]``). Run as the
+    program (no ``argv``), it takes over SIGINT and SIGTERM (:func:`jaxquad.interrupt.install`);
+    called with arguments, from Python, it leaves the caller's signal handling alone."""
+    if argv is None:
+        interrupt.install()
+    try:
+        status = _run(argv)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handlers below
+    except KeyboardInterrupt:
+        return interrupt.report()
+    except BrokenPipeError:  # output piped into `head` and closed early: quiet, as POSIX tools
+        _silence_stdout()
+        return 0
+    if interrupt.received() is not None:  # a KeyboardInterrupt that some code swallowed
+        return interrupt.report()
+    return status
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's last flush at exit does not fail
+    on the closed pipe again (the recipe of Python's signal documentation)."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+def check_out_flag(args) -> None:
+    """Refuse ``--out ''`` on every command that takes --out: an empty name is a mistake
+    (a script's unset variable), not a request for the default."""
+    if getattr(args, "out", None) == "":
+        kind = "file" if args.command == "stability-table" else "folder"
+        raise ConfigError("--out", f"empty {kind} name")
+
+
+def _run(argv) -> int:
     args = build_parser().parse_args(argv)
     if args.command in ("sweep", "tune", "compare"):
         use_all_cores()
     if args.command == "report":
         cache_short_run(0)
     try:
+        check_out_flag(args)
         if args.command == "simulate":
             return cmd_simulate(args)
         if args.command == "sweep":
@@ -605,13 +681,12 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise  # to main (an OSError, but not a file the user named)
     except OSError as exc:  # a file system error the checks could not foresee
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"jaxquad: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # output piped into `head` and closed early
-        sys.stderr.close()
-        return 0
 
 
 if __name__ == "__main__":

@@ -14,13 +14,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad import interrupt
 from jaxquad._xla import compiler
 from jaxquad._xla.precision import float64, to_host
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, validate, with_values
-from jaxquad.sim.closed_loop import rollout
+from jaxquad.sim.closed_loop import finish, rollout, run_samples, start_carry
 from jaxquad.sim.failure import Reason
 from jaxquad.sim.features import check_horizon, with_features
+from jaxquad.sim.loop import make_loop
 from jaxquad.sim.result import Result
 from jaxquad.sim.settings import Settings
 
@@ -78,10 +80,42 @@ def simulate(
     settings = with_features(params, settings)
     with float64(settings.x64):
         params, key = cast(params, settings), variant_keys(seed, [0])[0]
-        result = _rollout_jit(params, settings, key)
+        result = _rollout_one(params, settings, key)
         if _went_nonfinite(result).any():
-            result = _rollout_jit(params, _guarded(settings), key)
+            result = _rollout_one(params, _guarded(settings), key)
         return to_host(result) if settings.x64 else result
+
+
+def _rollout_one(params: Params, settings: Settings, key) -> Result:
+    """:data:`_rollout_jit`, in segments past :data:`ONE_CALL_STEPS` (see :func:`_rollouts`)."""
+    length = segment_length(settings, 1, jax.default_backend())
+    interrupt.check()
+    if length >= settings.n_ctrl:
+        return _rollout_jit(params, settings, key)
+    carry = _start_one(params, settings, key)
+    for k0 in range(0, settings.n_ctrl, length):
+        carry = _segment_one(
+            params, settings, key, np.int32(k0), min(length, settings.n_ctrl - k0), carry
+        )
+        jax.block_until_ready(carry)
+        interrupt.check()
+    return _finish_one(params, settings, carry)
+
+
+@functools.partial(compiler.jit, static_argnums=1)
+def _start_one(params: Params, settings: Settings, key):
+    return start_carry(params, make_loop(settings), key)
+
+
+@functools.partial(compiler.jit, static_argnums=(1, 4))
+def _segment_one(params: Params, settings: Settings, key, k0, length: int, carry):
+    ks = k0 + jnp.arange(length, dtype=jnp.int32)
+    return run_samples(carry, ks, params, make_loop(settings), key)
+
+
+@functools.partial(compiler.jit, static_argnums=1)
+def _finish_one(params: Params, settings: Settings, carry) -> Result:
+    return finish(carry, params, make_loop(settings))
 
 
 def _put_rows(rows: np.ndarray, a, b):
@@ -115,10 +149,11 @@ def _rerun_guarded(
     if not len(rows):
         return result
     guarded = _guarded(settings)
+    length = segment_length(guarded, ALIGN_PER_DEVICE, jax.default_backend())
     for start in range(0, len(rows), ALIGN_PER_DEVICE):
         take = rows[padded_rows(len(rows), ALIGN_PER_DEVICE, start)]
         ov = {key: v[take] for key, v in overrides.items()}
-        fixed = _batched(base, ov, guarded, seed_key, index[take])
+        fixed = _rollouts(base, ov, guarded, seed_key, index[take], length)
         done = take[: min(ALIGN_PER_DEVICE, len(rows) - start)]
         result = jax.tree.map(functools.partial(_put_rows, done), result, fixed)
     return result
@@ -130,6 +165,86 @@ def _batched(base: Params, overrides: dict, settings: Settings, seed_key, index)
     # cost ~0.3 s of dispatch before the first call (and are dead code without noise)
     keys = fold_in_each(seed_key, index)
     return jax.vmap(lambda ov, key: rollout(with_values(base, ov), settings, key))(overrides, keys)
+
+
+#: Wall time [s] one compiled segment of a long rollout aims at: SIGINT and SIGTERM are
+#: acted on between segments, so a run stops within about this long.
+SEGMENT_S = 1.0
+#: Cost model of one plant step of a batch on one device: (fixed, per row) seconds. CPU:
+#: measured (reports/benchmarks.md: ~11 us a step for 1 to 50 rows a device, ~2.4e7
+#: variant-steps/s a core for thousands). Accelerators: an estimate, not a measurement.
+STEP_COST_S = {"cpu": (1.1e-5, 1 / 2.4e7), "accelerator": (2e-5, 1 / 2e9)}
+#: Plant steps up to which a rollout is always one compiled call (60 s at dt = 1 ms): a
+#: segment costs a round trip to the host and, where it does not divide the horizon, a
+#: compile of its own; the common horizons never pay either.
+ONE_CALL_STEPS = 60_000
+
+
+def segment_length(settings: Settings, rows_per_device: int, platform: str = "cpu") -> int:
+    """Control samples per compiled segment of a rollout of ``rows_per_device`` rows per
+    device: ``settings.n_ctrl`` (one call) up to :data:`ONE_CALL_STEPS` plant steps, or with a
+    recorded trajectory or gradient checkpoints; beyond, the samples that take about
+    :data:`SEGMENT_S` by :data:`STEP_COST_S`, shortened (to no less than half) to a divisor of
+    ``n_ctrl`` when there is one, so that every segment has one compiled shape."""
+    n = settings.n_ctrl
+    if settings.n_steps <= ONE_CALL_STEPS or settings.record_every or settings.checkpoint_every:
+        return n
+    fixed, per_row = STEP_COST_S["cpu" if platform == "cpu" else "accelerator"]
+    step_s = (fixed + per_row * max(rows_per_device, 1)) * settings.substeps
+    target = max(1, int(SEGMENT_S / step_s))
+    if target >= n:
+        return n
+    for length in range(target, max(target // 2, 1) - 1, -1):
+        if n % length == 0:
+            return length
+    return target
+
+
+@functools.partial(compiler.jit, static_argnums=2)
+def _batched_start(base: Params, overrides: dict, settings: Settings, seed_key, index):
+    keys = fold_in_each(seed_key, index)
+    loop = make_loop(settings)
+    return jax.vmap(lambda ov, key: start_carry(with_values(base, ov), loop, key))(overrides, keys)
+
+
+@functools.partial(compiler.jit, static_argnums=(2, 6))
+def _batched_segment(
+    base: Params, overrides: dict, settings: Settings, seed_key, index, k0, length: int, carry
+):
+    keys = fold_in_each(seed_key, index)
+    loop = make_loop(settings)
+    ks = k0 + jnp.arange(length, dtype=jnp.int32)
+    return jax.vmap(lambda ov, key, c: run_samples(c, ks, with_values(base, ov), loop, key))(
+        overrides, keys, carry
+    )
+
+
+@functools.partial(compiler.jit, static_argnums=2)
+def _batched_finish(base: Params, overrides: dict, settings: Settings, carry) -> Result:
+    loop = make_loop(settings)
+    return jax.vmap(lambda ov, c: finish(c, with_values(base, ov), loop))(overrides, carry)
+
+
+def _rollouts(
+    base: Params, overrides: dict, settings: Settings, seed_key, index, length: int
+) -> Result:
+    """:func:`_batched`, in segments of ``length`` control samples when that is shorter than
+    the horizon: the carry goes from one compiled call to the next, the same numbers as one
+    scan, and :func:`jaxquad.interrupt.check` runs between segments."""
+    interrupt.check()
+    n = settings.n_ctrl
+    if length >= n:
+        return _batched(base, overrides, settings, seed_key, index)
+    carry = _batched_start(base, overrides, settings, seed_key, index)
+    for k0 in range(0, n, length):
+        carry = _batched_segment(
+            base, overrides, settings, seed_key, index, np.int32(k0), min(length, n - k0), carry
+        )
+        # wait for it: dispatch is asynchronous, and a signal is acted on only between
+        # segments that have run
+        jax.block_until_ready(carry)
+        interrupt.check()
+    return _batched_finish(base, overrides, settings, carry)
 
 
 @functools.partial(jax.jit, static_argnums=1)
@@ -266,10 +381,15 @@ def _checked_overrides(overrides: dict, params: Params, dtype) -> tuple[Params, 
 def _default_chunk(sharding) -> int:
     """Variants per compiled call: per device, times the devices the sharding spans."""
     ndev = len(sharding.device_set) if sharding is not None else 1
-    platform = (
+    platform = _platform(sharding)
+    return (CHUNK_PER_DEVICE if platform == "cpu" else CHUNK_PER_ACCELERATOR) * ndev
+
+
+def _platform(sharding) -> str:
+    """The platform (``cpu``, ``gpu``, ...) the batch runs on."""
+    return (
         next(iter(sharding.device_set)).platform if sharding is not None else jax.default_backend()
     )
-    return (CHUNK_PER_DEVICE if platform == "cpu" else CHUNK_PER_ACCELERATOR) * ndev
 
 
 def _run_chunks(base, overrides: dict, settings, seed_key, index, sharding, chunk) -> Result:
@@ -278,12 +398,13 @@ def _run_chunks(base, overrides: dict, settings, seed_key, index, sharding, chun
     n = len(index)
     ndev = len(sharding.device_set) if sharding is not None else 1
     size = chunk_size(n, ndev, _default_chunk(sharding) if chunk is None else chunk)
+    length = segment_length(settings, size // ndev, _platform(sharding))
     parts = []
     for start in range(0, n, size):
         stop = min(start + size, n)
         rows = padded_rows(n, size, start)
         ov, ix = {k: v[rows] for k, v in overrides.items()}, index[rows]
         ov, ix = jax.device_put((ov, ix), sharding) if sharding is not None else (ov, ix)
-        res = _batched(base, ov, settings, seed_key, ix)
+        res = _rollouts(base, ov, settings, seed_key, ix, length)
         parts.append(res if stop - start == size else _head(res, stop - start))
     return parts[0] if len(parts) == 1 else _join(parts)

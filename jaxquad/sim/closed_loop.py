@@ -186,6 +186,22 @@ def run_loop(params: Params, loop: Loop, key=None) -> Result:
     """:func:`rollout` for a loop given part by part (:class:`~jaxquad.sim.loop.Loop`): how
     a controller, sensor or environment that is not registered runs, unchanged loop."""
     cfg = loop.settings
+    carry = start_carry(params, loop, key)
+    ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
+    record = cfg.record_every > 0
+    step = functools.partial(control_sample, params=params, loop=loop, record=record, key=key)
+    if record:
+        carry, traj = _scan_recorded(step, carry, ks, cfg)
+    elif cfg.checkpoint_every:
+        carry, traj = _scan_checkpointed(step, carry, ks, cfg), None
+    else:
+        carry, traj = run_samples(carry, ks, params, loop, key), None
+    return _finish(carry, params, loop, traj)
+
+
+def start_carry(params: Params, loop: Loop, key=None) -> Carry:
+    """The carry at t = 0, its initial state checked: what :func:`run_samples` takes."""
+    cfg = loop.settings
     if (cfg.noise or cfg.wind) and key is None:
         raise ValueError("settings.noise and settings.wind need a PRNG key")
     if cfg.x64 and not jax.config.jax_enable_x64:
@@ -196,19 +212,24 @@ def run_loop(params: Params, loop: Loop, key=None) -> Result:
     dtype = jnp.float64 if cfg.x64 else jnp.float32
     carry = init_carry(params, dtype, loop, key)
     # the initial state is checked here, every later one at the end of the step making it
-    carry = carry._replace(
+    return carry._replace(
         status=check_failure(loop, carry.status, carry.s, jnp.zeros((), dtype), params)
     )
-    ks = jnp.arange(cfg.n_ctrl, dtype=jnp.int32)
-    record = cfg.record_every > 0
-    step = functools.partial(control_sample, params=params, loop=loop, record=record, key=key)
-    if record:
-        carry, traj = _scan_recorded(step, carry, ks, cfg)
-    elif cfg.checkpoint_every:
-        carry, traj = _scan_checkpointed(step, carry, ks, cfg), None
-    else:
-        carry, traj = jax.lax.scan(step, carry, ks, unroll=cfg.unroll)[0], None
-    return _finish(carry, params, loop, traj)
+
+
+def run_samples(carry: Carry, ks, params: Params, loop: Loop, key=None) -> Carry:
+    """The carry after the control samples ``ks`` (int32, consecutive), no trajectory kept.
+
+    ``run_samples(run_samples(c, ks[:j]), ks[j:])`` is ``run_samples(c, ks)``: a long horizon may run
+    in segments, its carry handed from one compiled call to the next
+    (:func:`jaxquad.sim.batch.simulate_batch`)."""
+    step = functools.partial(control_sample, params=params, loop=loop, record=False, key=key)
+    return jax.lax.scan(step, carry, ks, unroll=loop.settings.unroll)[0]
+
+
+def finish(carry: Carry, params: Params, loop: Loop) -> Result:
+    """The :class:`Result` of a final carry of :func:`run_samples` (no trajectory)."""
+    return _finish(carry, params, loop, None)
 
 
 def _scan_checkpointed(step, carry: Carry, ks, cfg: Settings) -> Carry:

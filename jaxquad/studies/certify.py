@@ -38,23 +38,42 @@ def clopper_pearson_upper(failures: int, n: int, confidence: float = 0.99) -> fl
     return brentq(lambda p: binom.cdf(failures, n, p) - alpha, 0.0, 1.0, xtol=1e-15, rtol=1e-14)
 
 
+#: Smallest risk :func:`samples_needed` plans for: below it the sample sizes (~4.6/risk at
+#: 99 %) pass 1e12 and the binomial tails lose their accuracy; 1 - risk rounds to 1 in
+#: float64 below ~1e-16 (the division by zero of ln(1 - risk)).
+MIN_RISK = 1e-12
+#: Most observed failures a plan lists (one line and one bisection each).
+MAX_FAILURES = 100
+
+
 def samples_needed(risk: float, confidence: float = 0.99, failures: int = 0) -> int:
     """The fewest Monte Carlo samples that, with at most ``failures`` failures observed,
     certify P(failure) <= ``risk`` at ``confidence`` (Clopper-Pearson)."""
     _check(risk, "risk")
     _check(confidence)
+    if risk < MIN_RISK:
+        raise ConfigError(
+            "risk", f"value {risk!r} is out of range; allowed: {MIN_RISK:g} <= risk < 1"
+        )
     if not isinstance(failures, int) or isinstance(failures, bool) or failures < 0:
         raise ConfigError("failures", f"value {failures!r} is out of range; allowed: integer >= 0")
+    alpha = 1.0 - confidence
+
+    def certifies(n: int) -> bool:
+        # p_u(n) <= risk exactly when P(Binomial(n, risk) <= k) <= 1 - c (the tail falls
+        # with p): one tail per probe instead of a root search for p_u
+        return failures < n and binom.cdf(failures, n, risk) <= alpha
+
     # the zero-failure size is a lower bound for any k; the bound falls with n, so bisect
-    lo = max(1, math.ceil(math.log(1 - confidence) / math.log(1 - risk)))
-    if clopper_pearson_upper(failures, max(lo, failures + 1), confidence) <= risk:
+    lo = max(1, math.ceil(math.log(alpha) / math.log1p(-risk)))
+    if certifies(max(lo, failures + 1)):
         return max(lo, failures + 1)
     hi = max(lo, failures + 1)
-    while clopper_pearson_upper(failures, hi, confidence) > risk:
+    while not certifies(hi):
         hi *= 2
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if clopper_pearson_upper(failures, mid, confidence) <= risk:
+        if certifies(mid):
             hi = mid
         else:
             lo = mid

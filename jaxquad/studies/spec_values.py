@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import stat
 import tomllib
 from typing import Any
 
@@ -56,15 +57,79 @@ def reason(exc: ConfigError) -> str:
     return str(exc).split(": ", 1)[1]
 
 
+#: Largest spec or gains file read: a spec is a few KB, so anything near this is a mistake
+#: (``/dev/zero``, a data file) that would otherwise be read until memory runs out.
+MAX_TOML_BYTES = 16 * 2**20
+#: Deepest nesting of arrays and tables a spec may have (a spec needs 3 or 4 levels; the
+#: parser itself would recurse past Python's limit at ~1000).
+MAX_TOML_DEPTH = 32
+
+
 def read_toml(path: str) -> dict:
-    """Parse a TOML file; unreadable or invalid files raise :class:`ConfigError`."""
+    """Parse a TOML file; unreadable or invalid files raise :class:`ConfigError`: only a
+    regular file (a FIFO would block for ever, a device never end), at most
+    :data:`MAX_TOML_BYTES`, UTF-8, nested at most :data:`MAX_TOML_DEPTH` levels."""
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
+        # O_NONBLOCK: opening a FIFO with no writer returns at once instead of blocking, and
+        # fstat on the open file tells what it is (no race with a stat of the name)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except OSError as exc:
         raise ConfigError(path, f"cannot read: {exc.strerror}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError(
+                path, "not a regular file (a folder, FIFO or device); allowed: a file"
+            )
+        if st.st_size > MAX_TOML_BYTES:
+            raise ConfigError(
+                path, f"{st.st_size:_} bytes; allowed: at most {MAX_TOML_BYTES // 2**20} MiB"
+            )
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb") as fh:
+            fd = None
+            data = fh.read(MAX_TOML_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(path, f"cannot read: {exc.strerror}") from None
+    finally:
+        if fd is not None:
+            os.close(fd)
+    if len(data) > MAX_TOML_BYTES:  # grew since fstat
+        raise ConfigError(path, f"allowed: at most {MAX_TOML_BYTES // 2**20} MiB")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            path, f"not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line}"
+        ) from None
+    try:
+        table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(
+            path, f"nested too deeply; allowed: at most {MAX_TOML_DEPTH} levels"
+        ) from None
+    if _depth(table) > MAX_TOML_DEPTH:
+        raise ConfigError(path, f"nested too deeply; allowed: at most {MAX_TOML_DEPTH} levels")
+    return table
+
+
+def _depth(value, limit: int = MAX_TOML_DEPTH + 1) -> int:
+    """Nesting depth of arrays and tables (1 for a scalar), counted up to ``limit``."""
+    depth, level = 1, [value]
+    while level and depth <= limit:
+        children = []
+        for v in level:
+            if isinstance(v, dict):
+                children.extend(v.values())
+            elif isinstance(v, list):
+                children.extend(v)
+        if not children:
+            break
+        depth, level = depth + 1, children
+    return depth
 
 
 def public_key(key: str) -> str:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from jaxquad import interrupt
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import validate, with_values
 from jaxquad.sim import failure
@@ -328,6 +329,7 @@ def _run_share(
     for n_done, i in enumerate(todo):
         if stop_after is not None and n_done >= stop_after:
             return None
+        interrupt.check()
         run.write_part(i)
         bar.advance(len(plan[i]))
     return time.time() - t0
