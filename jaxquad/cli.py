@@ -27,19 +27,35 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
+import threading
 
-try:  # the imports take seconds (jax): a Ctrl-C there is an interruption, not a traceback
-    from jaxquad import interrupt
-    from jaxquad.control.registry import CONTROLLERS, check_gain_keys
-    from jaxquad.errors import ConfigError
-    from jaxquad.physics.state import CHANNELS
-    from jaxquad.references.registry import check_reference_keys
-    from jaxquad.sim.indices import INDEX_NAMES
-    from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
-except KeyboardInterrupt:
+# The imports below take seconds (jax, numpy). A KeyboardInterrupt raised inside one can
+# leave a C extension half initialised (numpy then fails with a RecursionError) or be
+# dropped by a gc callback, so SIGINT and SIGTERM are only recorded while they run.
+_during_imports: list = []
+_handlers = (
+    {
+        s: signal.signal(s, lambda signum, frame: _during_imports.append(signum))
+        for s in (signal.SIGINT, signal.SIGTERM)
+    }
+    if threading.current_thread() is threading.main_thread()
+    else {}
+)
+from jaxquad import interrupt  # noqa: E402
+from jaxquad.control.registry import CONTROLLERS, check_gain_keys  # noqa: E402
+from jaxquad.errors import ConfigError  # noqa: E402
+from jaxquad.physics.state import CHANNELS  # noqa: E402
+from jaxquad.references.registry import check_reference_keys  # noqa: E402
+from jaxquad.sim.indices import INDEX_NAMES  # noqa: E402
+from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings  # noqa: E402
+
+for _sig, _handler in _handlers.items():
+    signal.signal(_sig, _handler)
+if _during_imports:
     print("\njaxquad: interrupted", file=sys.stderr)
-    sys.exit(130)
+    sys.exit(interrupt.EXIT_INTERRUPTED)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -618,18 +634,42 @@ def main(argv=None) -> int:
     """The command line (``argv``: the arguments, default ``sys.argv[1:]``). Run as the
     program (no ``argv``), it takes over SIGINT and SIGTERM (:func:`jaxquad.interrupt.install`);
     called with arguments, from Python, it leaves the caller's signal handling alone."""
-    if argv is None:
+    program = argv is None
+    if program:
         interrupt.install()
     try:
         status = _run(argv)
         sys.stdout.flush()  # a closed pipe shows here, inside the handlers below
     except KeyboardInterrupt:
-        return interrupt.report()
+        return _interrupted(program)
     except BrokenPipeError:  # output piped into `head` and closed early: quiet, as POSIX tools
         _silence_stdout()
         return 0
+    except Exception:
+        # raised inside an import or a C extension, the interrupt can surface as another
+        # error (a half-initialised module); after a signal, any error is the interruption
+        if interrupt.received() is not None:
+            return _interrupted(program)
+        raise
     if interrupt.received() is not None:  # a KeyboardInterrupt that some code swallowed
-        return interrupt.report()
+        return _interrupted(program)
+    return status
+
+
+def _interrupted(program: bool) -> int:
+    """Report the interruption; as the program, end the process here: the interpreter's
+    teardown while XLA's threads are still compiling or running has crashed (SIGSEGV), and
+    everything a command cleans up (temporary parts, the lock) its finally blocks have done."""
+    import os
+
+    status = interrupt.report()
+    if program:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(status)
     return status
 
 

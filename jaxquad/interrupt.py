@@ -9,7 +9,7 @@ when that code returns; long rollouts therefore run in segments of bounded time
 
 :func:`check` raises again when a signal was recorded: a :class:`KeyboardInterrupt` raised
 inside a finaliser or a callback is printed as "Exception ignored" and dropped by Python, and
-the run would go on; the next check stops it.
+the run would go on; the next check stops it (and the dropped exception is not printed).
 
 A watchdog thread, woken through :func:`signal.set_wakeup_fd` even while the main thread is
 inside compiled code, ends the process after :data:`GRACE_S` seconds if the main thread has
@@ -49,10 +49,21 @@ def install() -> None:
     _state["installed"] = True
     signal.signal(signal.SIGINT, _handler)
     signal.signal(signal.SIGTERM, _handler)
+    _state["unraisablehook"] = sys.unraisablehook
+    sys.unraisablehook = _unraisable
     read, write = os.pipe()
     os.set_blocking(write, False)
     signal.set_wakeup_fd(write, warn_on_full_buffer=False)
     threading.Thread(target=_watch, args=(read,), name="jaxquad-interrupt", daemon=True).start()
+
+
+def _unraisable(unraisable) -> None:
+    # the handler ran inside a finaliser or a gc callback (jax has one), where Python
+    # prints the exception and drops it: the signal is recorded, so check() or the watchdog
+    # still stops the run; the printed traceback would only alarm
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and _state["signal"] is not None:
+        return
+    _state["unraisablehook"](unraisable)
 
 
 def received() -> int | None:
