@@ -20,8 +20,10 @@ Short runs (``simulate``, ``report``, sweeps under ~2e8 variant-steps) keep thei
 programs in a persistent cache (``~/.cache/jaxquad/xla``; ``JAXQUAD_CACHE_DIR`` moves it,
 ``JAXQUAD_NO_CACHE=1`` turns it off): see :mod:`jaxquad._xla.cache`.
 
-Exit status: 0 done; 2 bad input (one line on stderr, no traceback, nothing written);
-3 ``simulate``: the vehicle diverged (the indices are still printed); 130 interrupted.
+Exit status: 0 done (also when stdout is a pipe closed early, as by ``head``); 2 bad input
+(one line on stderr, no traceback, nothing written); 3 ``simulate``: the vehicle diverged
+(the indices are still printed); 130 interrupted, by Ctrl-C (SIGINT) or SIGTERM alike, in any
+phase, within seconds (:mod:`jaxquad.interrupt`; a sweep prints its resume command).
 """
 
 from __future__ import annotations
@@ -31,14 +33,34 @@ import json
 import math
 import signal
 import sys
+import threading
 
-from jaxquad.control.registry import CONTROLLERS, check_gain_keys
-from jaxquad.errors import ConfigError
-from jaxquad.physics.state import CHANNELS
-from jaxquad.references.registry import check_reference_keys
-from jaxquad.sim.convergence import TOLERANCE, judge
-from jaxquad.sim.indices import INDEX_NAMES
-from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
+# The imports below take seconds (jax, numpy). A KeyboardInterrupt raised inside one can
+# leave a C extension half initialised (numpy then fails with a RecursionError) or be
+# dropped by a gc callback, so SIGINT and SIGTERM are only recorded while they run.
+_during_imports: list = []
+_handlers = (
+    {
+        s: signal.signal(s, lambda signum, frame: _during_imports.append(signum))
+        for s in (signal.SIGINT, signal.SIGTERM)
+    }
+    if threading.current_thread() is threading.main_thread()
+    else {}
+)
+from jaxquad import interrupt  # noqa: E402
+from jaxquad.control.registry import CONTROLLERS, check_gain_keys  # noqa: E402
+from jaxquad.errors import ConfigError  # noqa: E402
+from jaxquad.physics.state import CHANNELS  # noqa: E402
+from jaxquad.references.registry import check_reference_keys  # noqa: E402
+from jaxquad.sim.convergence import TOLERANCE, judge  # noqa: E402
+from jaxquad.sim.indices import INDEX_NAMES  # noqa: E402
+from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings  # noqa: E402
+
+for _sig, _handler in _handlers.items():
+    signal.signal(_sig, _handler)
+if _during_imports:
+    print("\njaxquad: interrupted", file=sys.stderr)
+    sys.exit(interrupt.EXIT_INTERRUPTED)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -527,6 +549,7 @@ def cmd_sweep(args) -> int:
     from jaxquad.studies.spec import load_spec
     from jaxquad.studies.sweep import default_out, run_sweep
 
+    check_processes(args)
     spec = load_spec(args.spec)
     cache_short_run(spec.n_variants * spec.settings.n_steps)
     if args.coordinator:
@@ -538,9 +561,13 @@ def cmd_sweep(args) -> int:
         )
     out = args.out or default_out(spec)
     t0 = time.time()
-    # SIGTERM ends the run like Ctrl-C: the part in flight is dropped (its temporary file
-    # removed), the finished parts stay, the lock is released
-    signal.signal(signal.SIGTERM, _interrupt)
+    # SIGTERM ends the run like Ctrl-C (jaxquad.interrupt): the part in flight is dropped
+    # (its temporary file removed), the finished parts stay, the lock is released
+    resume = (
+        f"jaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
+        f"jaxquad sweep {args.spec} --out {out} --resume"
+    )
+    interrupt.on_interrupt(resume)
     try:
         df = run_sweep(
             spec,
@@ -554,12 +581,7 @@ def cmd_sweep(args) -> int:
             naming=CLI,
         )
     except KeyboardInterrupt:
-        print(
-            f"\njaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
-            f"jaxquad sweep {args.spec} --out {out} --resume",
-            file=sys.stderr,
-        )
-        return 130
+        return interrupt.report(resume)
     if df is not None:
         print(
             f"{len(df)} variants in {time.time() - t0:.1f} s; {int(df['diverged'].sum())} diverged; "
@@ -568,23 +590,17 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
-class _Interrupted(Exception):
-    """Ctrl-C or SIGTERM during a study: its folder stays resumable."""
-
-
 def _resumable(resume_line: str, run):
-    """``run()`` with SIGTERM ending it like Ctrl-C (temporary files removed, the lock
-    released); an interruption prints the line that resumes it and exits 130."""
-    signal.signal(signal.SIGTERM, _interrupt)
+    """``run()``; an interruption (Ctrl-C or SIGTERM, :mod:`jaxquad.interrupt`) prints the
+    line that resumes it (the watchdog prints the same line if the run is stuck in compiled
+    code) and ends the command with status 130; the study's folder stays resumable."""
+    message = f"jaxquad: interrupted; resume with: {resume_line}"
+    interrupt.on_interrupt(message)
     try:
         return run()
     except KeyboardInterrupt:
-        print(f"\njaxquad: interrupted; resume with: {resume_line}", file=sys.stderr)
-        raise _Interrupted from None
+        interrupt.report(message)
+        raise
 
 
 def use_all_cores() -> None:
@@ -597,6 +613,28 @@ def use_all_cores() -> None:
     if "xla_force_host_platform_device_count" not in flags:
         os.environ["XLA_FLAGS"] = (
             f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
+        )
+
+
+def check_processes(args) -> None:
+    """Refuse a multi-process layout that jax.distributed would not give: several processes
+    need ``--coordinator`` (without it each would run the whole sweep as one process), and
+    ``--process-id`` is one of ``0 .. --num-processes - 1``."""
+    if args.num_processes < 1:
+        raise ConfigError(
+            "--num-processes", f"value {args.num_processes} is out of range; allowed: >= 1"
+        )
+    if not 0 <= args.process_id < args.num_processes:
+        raise ConfigError(
+            "--process-id",
+            f"value {args.process_id} is out of range; allowed: 0 .. {args.num_processes - 1} "
+            "(--num-processes - 1)",
+        )
+    if args.num_processes > 1 and not args.coordinator:
+        raise ConfigError(
+            "--num-processes",
+            f"{args.num_processes} processes need --coordinator HOST:PORT (without it every "
+            "process would run the whole sweep)",
         )
 
 
@@ -625,10 +663,22 @@ def cmd_falsify(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from jaxquad.studies.certify import samples_needed
+    from jaxquad.studies.certify import MAX_FAILURES, MIN_RISK, samples_needed
 
-    if args.failures < 0:
-        raise ConfigError("--failures", f"value {args.failures} is out of range; allowed: >= 0")
+    if not (math.isfinite(args.risk) and MIN_RISK <= args.risk < 1):
+        raise ConfigError(
+            "--risk", f"value {args.risk!r} is out of range; allowed: {MIN_RISK:g} <= risk < 1"
+        )
+    if not (math.isfinite(args.confidence) and 0 < args.confidence < 1):
+        raise ConfigError(
+            "--confidence",
+            f"value {args.confidence!r} is out of range; allowed: 0 < confidence < 1",
+        )
+    if not 0 <= args.failures <= MAX_FAILURES:
+        raise ConfigError(
+            "--failures",
+            f"value {args.failures} is out of range; allowed: 0 <= failures <= {MAX_FAILURES}",
+        )
     needed = [samples_needed(args.risk, args.confidence, k) for k in range(args.failures + 1)]
     print(
         f"samples to certify P(failure) <= {args.risk:g} with {args.confidence:.4g} confidence "
@@ -701,12 +751,76 @@ def cache_short_run(variant_steps: float) -> None:
 
 
 def main(argv=None) -> int:
+    """The command line (``argv``: the arguments, default ``sys.argv[1:]``). Run as the
+    program (no ``argv``), it takes over SIGINT and SIGTERM (:func:`jaxquad.interrupt.install`);
+    called with arguments, from Python, it leaves the caller's signal handling alone."""
+    program = argv is None
+    if program:
+        interrupt.install()
+    try:
+        status = _run(argv)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handlers below
+    except KeyboardInterrupt:
+        return _interrupted(program)
+    except BrokenPipeError:  # output piped into `head` and closed early: quiet, as POSIX tools
+        _silence_stdout()
+        return 0
+    except Exception:
+        # raised inside an import or a C extension, the interrupt can surface as another
+        # error (a half-initialised module); after a signal, any error is the interruption
+        if interrupt.received() is not None:
+            return _interrupted(program)
+        raise
+    if interrupt.received() is not None:  # a KeyboardInterrupt that some code swallowed
+        return _interrupted(program)
+    return status
+
+
+def _interrupted(program: bool) -> int:
+    """Report the interruption; as the program, end the process here: the interpreter's
+    teardown while XLA's threads are still compiling or running has crashed (SIGSEGV), and
+    everything a command cleans up (temporary parts, the lock) its finally blocks have done."""
+    import os
+
+    status = interrupt.report()
+    if program:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(status)
+    return status
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's last flush at exit does not fail
+    on the closed pipe again (the recipe of Python's signal documentation)."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+def check_out_flag(args) -> None:
+    """Refuse ``--out ''`` on every command that takes --out: an empty name is a mistake
+    (a script's unset variable), not a request for the default."""
+    if getattr(args, "out", None) == "":
+        kind = "file" if args.command == "stability-table" else "folder"
+        raise ConfigError("--out", f"empty {kind} name")
+
+
+def _run(argv) -> int:
     args = build_parser().parse_args(argv)
     if args.command in ("sweep", "tune", "compare"):
         use_all_cores()
     if args.command == "report":
         cache_short_run(0)
     try:
+        check_out_flag(args)
         if args.command == "simulate":
             return cmd_simulate(args)
         if args.command == "sweep":
@@ -724,18 +838,15 @@ def main(argv=None) -> int:
         if args.command == "stability-table":
             return cmd_stability_table(args)
         return cmd_report(args)
-    except _Interrupted:
-        return 130
     except ConfigError as exc:
         print(f"jaxquad: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise  # to main (an OSError, but not a file the user named)
     except OSError as exc:  # a file system error the checks could not foresee
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"jaxquad: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # output piped into `head` and closed early
-        sys.stderr.close()
-        return 0
 
 
 if __name__ == "__main__":
