@@ -82,3 +82,28 @@ def test_a_tolerance_that_is_not_a_positive_number_is_refused(capsys):
     assert "--tolerance" in capsys.readouterr().err
     assert main(["simulate", "--T", "0.1", "--position-tolerance", "-1"]) == 2
     assert "position_tolerance" in capsys.readouterr().err
+
+
+def test_a_position_sweep_counts_lost_flights_and_ranks_by_x_indices(tmp_path):
+    from jaxquad.studies.spec import parse_spec
+    from jaxquad.studies.sweep import run_sweep
+
+    raw = {
+        "reference": "helix",
+        "T": 1.0,
+        "grid": {"wind.mean.x": [0.0, 15.0]},
+        "report": {"index": "x.ITAE", "heatmaps": ["x.ITAE"], "position_tolerance": 0.3},
+    }
+    spec = parse_spec(raw, str(tmp_path / "windy_helix.toml"))
+    assert spec.settings.position_tolerance == 0.3
+    df = run_sweep(spec, out=str(tmp_path / "out"), progress=False)
+    assert {"x.ITAE", "x.final_error", "y.t_within", "tilt_limited_time"} <= set(df)
+    v = judge(df, position_tolerance=0.3)
+    assert list(v["lost"]) == ["", "x"]
+    text = (tmp_path / "out" / "summary.md").read_text()
+    assert "* lost (flew to the end, a final |p_ref - p| >= 0.3 m): 1 of 2 = 50.00% " in text
+    assert "(axis that left first: x 1, y 0, z 0)" in text
+    assert "tilt-limited: 1 of 2 flights" in text
+    # an attitude study has no x indices to rank by
+    with pytest.raises(Exception, match=r"\[report\] index"):
+        parse_spec({"grid": {"plant.m": [0.5]}, "report": {"index": "x.ITAE"}}, "a.toml")

@@ -538,6 +538,7 @@ def test_replays_reproduce_the_table_and_their_command_lines_rerun_the_variant(t
 
     from jaxquad.cli import main
     from jaxquad.reports.replay import command_line, picked_variants, replay
+    from jaxquad.reports.sweep_stats import converged
 
     text = ONE_FIELD.replace("samples = 5", "samples = 4") + "[report]\nreplay = 1\n"
     spec = load_spec(_write(tmp_path, text))
@@ -551,7 +552,11 @@ def test_replays_reproduce_the_table_and_their_command_lines_rerun_the_variant(t
     line = command_line(spec, best)
     assert line in open(os.path.join(out, "summary.md")).read()
     capsys.readouterr()
-    assert main([*shlex.split(line)[1:], "--json"]) == 0
+    # the replay's exit status is the table's verdict: 0 converged, 4 flew to the end but not
+    converged_in_table = bool(
+        converged(df, spec.report.tolerance)[df["variant"] == best["variant"]].iloc[0]
+    )
+    assert main([*shlex.split(line)[1:], "--json"]) == (0 if converged_in_table else 4)
     got = json.loads(capsys.readouterr().out)["metrics"]["z"]["ISE"]
     np.testing.assert_allclose(got, best["z.ISE"], rtol=1e-5)
 

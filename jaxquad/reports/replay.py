@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.physics.params import canonical_key
+from jaxquad.references.registry import POSITION_REFERENCES
 from jaxquad.reports.plotting import plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate_batch
 from jaxquad.studies.spec import SweepSpec
@@ -63,11 +64,18 @@ def replay(spec: SweepSpec, row: pd.Series):
 
 
 def command_line(spec: SweepSpec, row: pd.Series) -> str:
-    """The ``jaxquad simulate`` line that runs the variant of ``row`` (without noise keys)."""
+    """The ``jaxquad simulate`` line that runs the variant of ``row`` (without noise keys),
+    judged with the report's tolerances (so its exit status says what the table does)."""
     s = spec.settings_for({k: row[k] for k in spec.varied if k in STATIC_AXES})
     parts = [
         f"jaxquad simulate --controller {s.controller} --reference {s.reference} --T {s.T:g} --dt {s.dt:g}",
         f"--dt-ctrl {s.dt_ctrl:g}" + (" --x64" if s.x64 else ""),
+        f"--tolerance {spec.report.tolerance:g}"
+        + (
+            f" --position-tolerance {spec.report.position_tolerance:g}"
+            if s.reference in POSITION_REFERENCES
+            else ""
+        ),
     ]
     values = {**spec.fixed, **{k: row[public_key(k)] for k in spec.varied if k not in STATIC_AXES}}
     parts += [f"--set {public_key(canonical_key(k))}={float(v)!r}" for k, v in values.items()]

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from jaxquad.physics.state import CHANNELS
+from jaxquad.sim.convergence import judge
 from jaxquad.studies.spec import SweepSpec
 from jaxquad.studies.spec_values import public_key
 
@@ -23,12 +23,11 @@ def wilson_interval(failures: int, n: int, z: float = 1.959964) -> tuple[float, 
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def converged(df: pd.DataFrame, tolerance: float) -> pd.Series:
-    """Not diverged and every channel's |final error| below ``tolerance``."""
-    ok = ~df["diverged"].astype(bool)
-    for ch in CHANNELS:
-        ok &= df[f"{ch}.final_error"].abs() < tolerance
-    return ok
+def converged(df: pd.DataFrame, tolerance: float, position_tolerance: float = 0.5) -> pd.Series:
+    """Not diverged, every channel's |final error| below ``tolerance`` and, for position
+    references, every final |p_ref - p| below ``position_tolerance``
+    (:func:`jaxquad.sim.convergence.judge`)."""
+    return pd.Series(judge(df, tolerance, position_tolerance)["converged"], index=df.index)
 
 
 def cell_statistic(values: pd.Series, statistic: str) -> float:

@@ -8,7 +8,15 @@ from dataclasses import dataclass
 
 from jaxquad.studies.spec_values import STATIC_AXES, is_number, leaf_key, public_key, spec_error
 
-REPORT_KEYS = {"index", "heatmaps", "axes", "statistic", "tolerance", "replay"}
+REPORT_KEYS = {
+    "index",
+    "heatmaps",
+    "axes",
+    "statistic",
+    "tolerance",
+    "position_tolerance",
+    "replay",
+}
 #: Most variants of each end (best, worst) ``replay`` may draw.
 MAX_REPLAY = 10
 STATISTICS = ("mean", "median", "p95", "max")
@@ -24,7 +32,9 @@ class ReportOptions:
         axes: canonical keys of the varied quantities on the figures' x and y axes.
         statistic: per-cell statistic of a heatmap, one of :data:`STATISTICS`.
         tolerance: "converged" means not diverged and every |final error| below this (in the
-            channel's unit: m or rad).
+            channel's unit: m or rad). position_tolerance: position references: converged
+            also needs every final |p_ref - p| below this [m]; a flight that ends outside it
+            is lost (:mod:`jaxquad.sim.convergence`).
         replay: simulate again and draw the trajectories of this many best and worst variants
             by ``index`` (0: none; :mod:`jaxquad.reports.replay`).
     """
@@ -34,6 +44,7 @@ class ReportOptions:
     axes: tuple[str, ...] = ()
     statistic: str = "mean"
     tolerance: float = 0.05
+    position_tolerance: float = 0.5
     replay: int = 0
 
     @property
@@ -53,10 +64,13 @@ STABILITY_COLUMNS = (
 )
 
 
-def parse_report(rep: dict, varied: list[str], path: str, stability: bool = False) -> ReportOptions:
+def parse_report(
+    rep: dict, varied: list[str], path: str, stability: bool = False, position: bool = False
+) -> ReportOptions:
     """Validate the ``[report]`` table ``rep`` of the spec ``path`` whose varied keys
     (canonical, grid axes first) are ``varied``; with ``stability`` the (3.4) columns
-    (:data:`STABILITY_COLUMNS`, per channel) may be drawn too."""
+    (:data:`STABILITY_COLUMNS`, per channel) may be drawn too; with ``position`` (a position
+    reference) the x and y indices too."""
     for k in set(rep) - REPORT_KEYS:
         raise spec_error(
             path, f"[report] {k}", f"unknown key; allowed: {', '.join(sorted(REPORT_KEYS))}"
@@ -67,14 +81,19 @@ def parse_report(rep: dict, varied: list[str], path: str, stability: bool = Fals
     tolerance = rep.get("tolerance", 0.05)
     if not isinstance(index, str):
         raise spec_error(path, "[report] index", f"value {index!r} is not a string")
-    _check_indices([index], "index", path)
-    _check_indices(heatmaps, "heatmaps", path, stability)
-    if not (is_number(tolerance) and math.isfinite(tolerance) and tolerance > 0):
-        raise spec_error(
-            path,
-            "[report] tolerance",
-            f"value {tolerance!r} is out of range; allowed: a finite number > 0 (m or rad)",
-        )
+    _check_indices([index], "index", path, position=position)
+    _check_indices(heatmaps, "heatmaps", path, stability, position)
+    position_tolerance = rep.get("position_tolerance", 0.5)
+    for key, value, unit in (
+        ("tolerance", tolerance, "m or rad"),
+        ("position_tolerance", position_tolerance, "m"),
+    ):
+        if not (is_number(value) and math.isfinite(value) and value > 0):
+            raise spec_error(
+                path,
+                f"[report] {key}",
+                f"value {value!r} is out of range; allowed: a finite number > 0 ({unit})",
+            )
     replay = rep.get("replay", 0)
     if not isinstance(replay, int) or isinstance(replay, bool) or not 0 <= replay <= MAX_REPLAY:
         raise spec_error(
@@ -106,6 +125,7 @@ def parse_report(rep: dict, varied: list[str], path: str, stability: bool = Fals
         axes=tuple(axes),
         statistic=statistic,
         tolerance=float(tolerance),
+        position_tolerance=float(position_tolerance),
         replay=replay,
     )
 
@@ -117,13 +137,23 @@ def _string_list(value, name: str, path: str) -> list[str]:
     return value
 
 
-def _check_indices(names: list[str], key: str, path: str, stability: bool = False) -> None:
+#: The position axes' tracking indices (position references: the table's ``x.*``, ``y.*``).
+POSITION_INDICES = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "final_error")
+
+
+def _check_indices(
+    names: list[str], key: str, path: str, stability: bool = False, position: bool = False
+) -> None:
     """Every name must be a result column of an index: ``<channel>.<index>`` or ``peak_rpm``
-    (or, with ``stability``, a (3.4) column such as ``z.cond_holds``)."""
+    (with ``stability``, a (3.4) column such as ``z.cond_holds``; with ``position``, an x or
+    y index such as ``x.ITAE``, or ``tilt_limited_time``)."""
     from jaxquad.physics.state import CHANNELS
     from jaxquad.sim.indices import INDEX_NAMES
 
     index_cols = {f"{c}.{n}" for c in CHANNELS for n in INDEX_NAMES} | {"peak_rpm"}
+    if position:
+        index_cols |= {f"{a}.{n}" for a in ("x", "y") for n in POSITION_INDICES}
+        index_cols |= {"tilt_limited_time"}
     if stability:
         index_cols |= {f"{c}.{n}" for c in CHANNELS for n in STABILITY_COLUMNS}
     for name in names:

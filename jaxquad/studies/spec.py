@@ -74,7 +74,7 @@ from jaxquad.physics.params import (
     validate,
     with_values,
 )
-from jaxquad.references.registry import check_reference_keys
+from jaxquad.references.registry import POSITION_REFERENCES, check_reference_keys
 from jaxquad.sim.features import check_horizon, features_for_keys, with_features
 from jaxquad.sim.settings import Settings
 from jaxquad.studies.distributions import Distribution, parse_distribution
@@ -229,9 +229,16 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     _check_keys_read(fixed, grid, mc, settings, path, file_gains)
     settings = _with_realism(settings, base, fixed, grid, mc, path)
     seed, chunk = _parse_seed_and_chunk(raw, path)
+    position = settings.reference in POSITION_REFERENCES
     report = parse_report(
-        section(raw, "report", path), list(grid) + [d.key for d in mc], path, settings.stability
+        section(raw, "report", path),
+        list(grid) + [d.key for d in mc],
+        path,
+        settings.stability,
+        position,
     )
+    if position:  # the loop records when each axis left the tolerance the report judges by
+        settings = dataclasses.replace(settings, position_tolerance=report.position_tolerance)
     box = _parse_box(section(raw, "stability_box", path), path)
     name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
     check_name(name, path)
