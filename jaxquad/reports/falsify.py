@@ -77,12 +77,12 @@ def _verdict(df: pd.DataFrame) -> list[str]:
         + (
             f"(**the gradient found a strictly worse case**, {g / mc:.3g}x)"
             if g > mc
-            else "(**the gradient did not find a worse case**: its screen is smaller than "
-            "the Monte Carlo sample, and the ascent below did not climb past it; where the "
-            "surrogate's J rises while the true J does not, the smooth law's gradient points "
-            "away from the true law's worst)"
+            else "(**the gradient did not find a worse case**)"
         )
     ]
+    climb = _climb(df.attrs.get("gradient_trace") or [])
+    if climb:
+        lines.append(climb)
     trace = df.attrs.get("gradient_trace") or []
     steps = [r for r in trace if r["step"] > 0]
     if steps and all(r.get("nonfinite", 0) > 0 for r in steps):
@@ -99,6 +99,23 @@ def _verdict(df: pd.DataFrame) -> list[str]:
             + " the gradient's)"
         )
     return lines
+
+
+def _climb(trace: list) -> str:
+    """What the ascent did, from its trace: the surrogate's J and the worst true J from the
+    first to the last step, and (computed) whether it climbed the surrogate but not the true
+    law. Empty without a trace."""
+    if len(trace) < 2:
+        return ""
+    first, last = trace[0], trace[-1]
+    s0, s1, w0, w1 = first["surrogate"], last["surrogate"], first["worst"], last["worst"]
+    line = (
+        f"* the ascent (mean over its starts) took the surrogate J from {s0:.5g} to {s1:.5g} "
+        f"and the worst true J from {w0:.5g} to {w1:.5g}"
+    )
+    if s1 > s0 and not w1 > w0:
+        line += ": it climbed the smooth law's objective, not the true law's"
+    return line
 
 
 #: The files :func:`draw_report` writes.

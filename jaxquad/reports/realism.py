@@ -25,6 +25,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 from jaxquad.reports.sweep import md_table  # noqa: E402
 from jaxquad.studies import realism  # noqa: E402
@@ -195,6 +196,83 @@ def _write_files(stage, tables, boundary, overall, faults, fault_trajs, payload,
         fh.write(_readme(tables, boundary, overall, faults, payload))
 
 
+X, Y = "wind.turbulence.w20", "sensor.latency"
+
+
+def _plants_per_cell(tables) -> str:
+    """How many plants each cell holds (read from the tables)."""
+    sizes = sorted({int(n) for df in tables.values() for n in df.groupby([X, Y]).size()})
+    return " to ".join(str(n) for n in sizes[:: max(len(sizes) - 1, 1)]) + " plants per cell"
+
+
+def boundary_lines(boundary: pd.DataFrame) -> list[str]:
+    """Does turbulence move the failure boundary, or does latency alone set it? Per
+    configuration, the boundary (first latency losing half the plants) in the calmest air
+    against every other intensity, from the boundary table; a configuration that never
+    loses half its plants is said so."""
+    col = f"first {Y} lost"
+    lines, moved, fixed, never = [], [], [], []
+    for label, g in boundary.groupby("configuration", sort=False):
+        g = g.sort_values(X)
+        b = g[col].to_numpy(float)
+        if np.isnan(b).all():
+            never.append(label)
+            continue
+        calm = b[0]
+        changed = ~((b == calm) | (np.isnan(b) & np.isnan(calm)))
+        if changed.any():
+            finite = b[np.isfinite(b)]
+            moved.append(
+                f"{label} ({_samples(calm)} in the calmest air, w20 = {g[X].iloc[0]:g} m/s; "
+                f"{_samples(finite.min())} to {_samples(finite.max())} over the intensities)"
+            )
+        else:
+            fixed.append(f"{label} ({_samples(calm)} at every intensity)")
+    n = boundary["configuration"].nunique()
+    if fixed:
+        lines.append(
+            f"* latency alone sets the boundary (turbulence does not move it) for {len(fixed)} "
+            f"of {n} configurations: " + "; ".join(fixed)
+        )
+    if moved:
+        lines.append(
+            f"* turbulence moves the boundary for {len(moved)} of {n} configurations: "
+            + "; ".join(moved)
+        )
+    if never:
+        lines.append(
+            f"* no cell loses half its plants for {len(never)} of {n}: " + ", ".join(never)
+        )
+    return lines
+
+
+def _samples(v: float) -> str:
+    return "none within the grid" if not np.isfinite(v) else f"{v:g} samples"
+
+
+def turbulence_lines(tables: dict) -> list[str]:
+    """Where turbulence shows: median z.ITAE and phi.ITAE of the flown plants at the
+    smallest latency, in the roughest over the calmest air, per configuration."""
+    parts = []
+    for label, df in tables.items():
+        first = df[(df[Y] == df[Y].min()) & ~df["diverged"].astype(bool)]
+        calm, rough = first[first[X] == first[X].min()], first[first[X] == first[X].max()]
+        if not len(calm) or not len(rough):
+            parts.append(f"{label}: no flown plant in the calmest or roughest cell")
+            continue
+        ratios = [
+            float(rough[f"{ch}.ITAE"].median() / calm[f"{ch}.ITAE"].median()) for ch in ("z", "phi")
+        ]
+        parts.append(f"{label} z {ratios[0]:.3g}x, phi {ratios[1]:.3g}x")
+    if not tables:
+        return []
+    any_df = next(iter(tables.values()))
+    return [
+        f"Turbulence at the smallest latency: median ITAE of the flown plants at w20 = "
+        f"{any_df[X].max():g} over w20 = {any_df[X].min():g} m/s: " + "; ".join(parts) + "."
+    ]
+
+
 def _readme(tables, boundary, overall, faults, payload) -> str:
     pivot = boundary.pivot(
         index="wind.turbulence.w20", columns="configuration", values="first sensor.latency lost"
@@ -208,28 +286,32 @@ def _readme(tables, boundary, overall, faults, payload) -> str:
         "",
         "## Wind x sensor delay (`sweeps/wind_delay.toml`)",
         "",
-        "Dryden turbulence (MIL-F-8785C low altitude, 10 m; w20 on the x axis) in a 5 m/s mean "
-        "wind, a transport delay common to every channel (`sensor.latency`, control samples "
-        "of 1 ms), angle noise 1e-4 rad and altitude noise 1 mm, 8 Monte Carlo plants per "
-        "cell (mass, inertias +-20 %, vertical drag +-50 %), attitude reference, 4 s. Each "
-        f"configuration is an ordinary sweep folder with its summary and heatmaps: {folders}.",
+        "Dryden turbulence (MIL-F-8785C low altitude; w20 on the x axis) and a transport "
+        "delay common to every channel (`sensor.latency`, in control samples) on a Monte Carlo "
+        f"population per cell ({_plants_per_cell(tables)}). Each configuration is an ordinary "
+        f"sweep folder whose summary says exactly what was run: {folders}.",
         "",
         f"A plant is *lost* when it diverged or a channel's |final error| exceeds {tol:g} "
         "(the spec's tolerance). Smallest latency at which half of a cell's plants are lost "
-        "(nan: none lost up to 60 samples):",
+        "(nan: none lost within the grid):",
         "",
         md_table(pivot.reset_index()),
         "",
         "![boundary](boundary.png)",
         "",
+        *boundary_lines(boundary),
+        "",
         "Over the whole grid:",
         "",
         md_table(overall),
         "",
-        "In this model the wind acts through translational drag only (no aerodynamic moments), "
-        "so turbulence reaches the attitude channels only through the altitude loop: latency, "
-        "not turbulence, sets the boundary, and turbulence shows in z.ITAE (see each folder's "
-        "`heatmap_z_ITAE.png`).",
+        *turbulence_lines(tables),
+        "",
+        "What the model leaves out: the wind acts through translational drag only (no "
+        "aerodynamic moments, no rotor drag), so under the attitude reference horizontal wind "
+        "and turbulence reach the vehicle only as forces on x and y, which are not tracked, "
+        "and the attitude channels feel the vertical gusts only through the altitude loop. "
+        "What turbulence does to attitude on a real vehicle this study cannot show.",
         "",
         "## Rotor fault (rotor 1 to a fraction of its thrust at t = 2 s)",
         "",
