@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint report bench bench-crazyflow clean
+.PHONY: demo test lint report studies bench bench-crazyflow clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,21 @@ lint: $(STAMP)
 
 report: $(STAMP)
 	$(VENV)/bin/jaxquad report paper
+
+# every committed study under reports/, regenerated from its spec (about an hour on 2 cores);
+# the tunings before the realism report, which flies reports/tuning/tune_equivalent/gains.toml
+JQ := $(VENV)/bin/jaxquad
+studies: $(STAMP)
+	$(JQ) sweep sweeps/quick.toml --force --no-progress
+	$(JQ) sweep sweeps/mass_drag_mc.toml --force --no-progress
+	$(JQ) sweep sweeps/mass_drag_sobol.toml --force --no-progress
+	$(JQ) tune sweeps/tune_equivalent.toml --force
+	$(JQ) tune sweeps/tune_paper.toml --force
+	$(JQ) tune sweeps/tune_minmax.toml --force
+	$(JQ) falsify sweeps/falsify_equivalent.toml --force
+	$(JQ) falsify sweeps/falsify_paper.toml --force
+	$(JQ) compare sweeps/compare_controllers.toml --force
+	$(JQ) report realism --force
 
 bench: $(STAMP)
 	$(PY) benchmarks/throughput.py

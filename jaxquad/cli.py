@@ -63,19 +63,37 @@ if _during_imports:
     sys.exit(interrupt.EXIT_INTERRUPTED)
 
 
+class _DefaultsOnce(argparse.ArgumentDefaultsHelpFormatter):
+    """Each option's default, once: not where its help already says it, and not for a flag
+    (off by default) or an option without a default (None)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS, []):
+            return text
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
-        # every --help shows each option's default
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        # every --help shows each option's default, once
+        kwargs.setdefault("formatter_class", _DefaultsOnce)
         super().__init__(*args, **kwargs)
 
     def error(self, message):  # one line, status 2, no usage dump
         self.exit(2, f"jaxquad: error: {message}\n")
 
 
+def _version() -> str:
+    from jaxquad.studies.provenance import package_version
+
+    return package_version("jaxquad")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``jaxquad`` parser: one ``_add_<command>`` function per sub-command."""
     p = _Parser(prog="jaxquad", description="Quadrotor super-twisting SMC batch simulator.")
+    p.add_argument("--version", action="version", version=f"jaxquad {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add in (
         _add_simulate,
@@ -223,17 +241,27 @@ def _add_keys(sub) -> None:
         "--failures", type=int, default=3, help="also for 1 .. this many observed failures"
     )
     k = sub.add_parser("keys", help="list the settable keys (--set, specs) with units and ranges")
-    k.add_argument("prefix", nargs="?", default="", help="only keys starting with this")
+    k.add_argument(
+        "prefix",
+        nargs="?",
+        default="",
+        help="only keys starting with this; 'settings': a spec's settings and static axes",
+    )
     k.add_argument("--csv", action="store_true", help="print CSV instead of a table")
 
 
 def cmd_keys(args) -> int:
-    from jaxquad.physics.keys import describe_keys
+    from jaxquad.physics.keys import describe_keys, describe_settings, format_keys
 
-    table = describe_keys(args.prefix)
+    if args.prefix == "settings":
+        table = describe_settings()
+    else:
+        table = describe_keys(args.prefix)
     if table.empty:
-        raise ConfigError("keys", f"no key starts with {args.prefix!r}; try plant, gains, ref")
-    print(table.to_csv(index=False) if args.csv else table.to_string(index=False))
+        raise ConfigError(
+            "keys", f"no key starts with {args.prefix!r}; try plant, gains, ref, settings"
+        )
+    print(table.to_csv(index=False) if args.csv else format_keys(table))
     return 0
 
 
