@@ -149,9 +149,10 @@ def _run_lines(
         "## What was run",
         "",
         f"* spec: `{spec.path}` (sha256 `{spec.digest()[:16]}`)",
-        f"* controller `{s.controller}`, reference `{s.reference}`, T = {s.T:g} s, dt = {s.dt:g} s, "
-        f"dt_ctrl = {s.dt_ctrl:g} s, aero moment `{s.aero_moment}`, "
-        f"{'float64' if s.x64 else 'float32'}",
+        f"* {_static_text(spec, 'settings.controller', f'controller `{s.controller}`')}, "
+        f"reference `{s.reference}`, T = {s.T:g} s, dt = {s.dt:g} s, "
+        f"{_static_text(spec, 'settings.dt_ctrl', f'dt_ctrl = {s.dt_ctrl:g} s')}, "
+        f"aero moment `{s.aero_moment}`, {'float64' if s.x64 else 'float32'}",
         f"* {n} variants"
         + (
             f" = {spec.n_cells} grid cells x {n // spec.n_cells} Monte Carlo plants"
@@ -190,23 +191,61 @@ def _run_lines(
     return lines
 
 
+def _static_text(spec: SweepSpec, axis: str, single: str) -> str:
+    """``single`` (the setting of every row), or every value of the static grid ``axis``."""
+    if axis not in spec.grid:
+        return single
+    name = axis.split(".", 1)[1]
+    values = spec.grid[axis]
+    shown = (f"`{v}`" for v in values) if values.dtype == object else (f"{v:g} s" for v in values)
+    return f"{name} (grid axis) {', '.join(shown)}"
+
+
+#: The controllers whose default gains are the paper's Table I (lambda, alpha, c).
+TABLE_ONE = ("st-paper", "st-equivalent", "st-implicit")
+
+
 def _provenance_lines(spec: SweepSpec) -> list[str]:
-    """Versions, gains file and the base gains (what a varied gain overrides)."""
+    """Versions, gains file and the base gains of each controller of the study with their
+    origin (what a varied gain overrides); a fixed gain read by only some of the controllers
+    names them."""
     from jaxquad.control.registry import gain_names
     from jaxquad.studies.provenance import gains_of, provenance
 
     p = provenance(spec)
-    controllers = spec.grid.get("settings.controller", [spec.settings.controller])
-    read = {g for name in controllers for g in gain_names(name)}
-    per_channel = {}
-    for key, value in gains_of(spec.base).items():
-        _, ch, name = key.split(".")
-        if name in read:  # the gains of the study's controllers (all are in the metadata)
-            per_channel.setdefault(ch, []).append(f"{name} {value:g}")
-    gains = "; ".join(f"{ch}: {', '.join(v)}" for ch, v in per_channel.items())
-    source = f"`{p['gains_file']}`" if p["gains_file"] else "Table I (no gains_file)"
-    return [
-        f"* base gains from {source}: {gains}",
+    controllers = list(spec.grid.get("settings.controller", [spec.settings.controller]))
+    values = gains_of(spec.base)
+    lines = []
+    for name in controllers:
+        read = gain_names(name)
+        per_channel = {}
+        for key, value in values.items():
+            _, ch, gain = key.split(".")
+            if gain in read:
+                per_channel.setdefault(ch, []).append(f"{gain} {value:g}")
+        if p["gains_file"]:
+            origin = f"`{p['gains_file']}`"
+        elif name in TABLE_ONE:
+            origin = "Table I"
+        else:
+            origin = "jaxquad's defaults (docs/controllers.md)"
+        gains = "; ".join(f"{ch}: {', '.join(v)}" for ch, v in per_channel.items())
+        fixed = [
+            public_key(k)
+            for k in spec.fixed
+            if k.startswith("gains.") and k.split(".")[2].replace("lam", "lambda") in read
+        ]
+        origin += f", with fixed {', '.join(f'`{k}`' for k in fixed)}" if fixed else ""
+        lines.append(f"* base gains of `{name}` from {origin}: {gains}")
+    if len(controllers) > 1:
+        for key in (k for k in [*spec.fixed, *spec.varied] if k.startswith("gains.")):
+            gain = key.split(".")[2].replace("lam", "lambda")
+            readers = [c for c in controllers if gain in gain_names(c)]
+            if len(readers) < len(controllers):
+                lines.append(
+                    f"* `{public_key(key)}` is read by the rows of {', '.join(readers)} only"
+                )
+    return lines + [
         f"* jaxquad {p['jaxquad']}, jax {p['jax']}; resolved settings and gains also in "
         "`results.parquet`'s metadata (`pd.read_parquet(...).attrs['jaxquad']`)",
     ]

@@ -165,19 +165,28 @@ def failure_map(df: pd.DataFrame, spec: SweepSpec, path: str) -> None:
 
 
 def ecdf(df: pd.DataFrame, spec: SweepSpec, indices: list[str], path: str) -> None:
-    """Empirical CDFs of Monte Carlo indices (non-diverged variants; log x)."""
+    """Empirical CDFs of Monte Carlo indices (non-diverged variants; log x): one curve per
+    combination of the static axes' values (controller, sample time), never pooled."""
     fig, axes = plt.subplots(1, len(indices), figsize=(4.2 * len(indices), 3.4), squeeze=False)
-    alive = df.loc[~df["diverged"].astype(bool)]
+    static = [public_key(k) for k in spec.varied_static]
+    groups = list(df.groupby(static, sort=False)) if static else [((), df)]
     for ax, col in zip(axes[0], indices):
-        v = np.sort(alive[col].to_numpy(float))
-        if len(v):
-            ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post")
-            if v[0] > 0 and v[-1] / v[0] > 100:
-                ax.set_xscale("log")
+        tracked = 0
+        for key, g in groups:
+            v = np.sort(g.loc[~g["diverged"].astype(bool), col].to_numpy(float))
+            tracked += len(v)
+            if len(v):
+                label = ", ".join(f"{a}={x:g}" if isinstance(x, float) else str(x)
+                                  for a, x in zip(static, np.atleast_1d(key))) or None  # fmt: skip
+                ax.step(v, np.arange(1, len(v) + 1) / len(g), where="post", label=label)
+                if v[0] > 0 and v[-1] / v[0] > 100:
+                    ax.set_xscale("log")
+        if static:
+            ax.legend(fontsize=7)
         ax.set_xlabel(index_label(col))
-        ax.set_ylabel("share of variants")
+        ax.set_ylabel("share of variants" + (" (diverged never reach 1)" if static else ""))
         ax.grid(alpha=0.3)
-        ax.set_title(f"{len(v)} tracked, {len(df) - len(v)} diverged", fontsize=8)
+        ax.set_title(f"{tracked} tracked, {len(df) - tracked} diverged", fontsize=8)
     fig.suptitle(f"{spec.name}: distribution of indices", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)

@@ -27,7 +27,7 @@ import pandas as pd
 
 from jaxquad import interrupt
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import with_values
+from jaxquad.physics.params import get, with_values
 from jaxquad.sim import failure
 from jaxquad.sim.batch import padded_rows, simulate_batch
 from jaxquad.sim.failure import REASONS
@@ -112,11 +112,18 @@ def chunk_plan(spec: SweepSpec, table: pd.DataFrame, chunk: int) -> list[np.ndar
     return plan
 
 
+#: The leaf a chunk is batched over when only static axes (controller, sample time) vary:
+#: held at its base value, so every row flies the base vehicle.
+BATCHED_LEAF = "plant.m"
+
+
 def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) -> pd.DataFrame:
     """Simulate one chunk of variant rows (padded to ``chunk``) and return its result rows."""
     n = len(rows)
     pad = padded_rows(n, chunk)
     overrides = {k: rows[k].to_numpy(float)[pad] for k in spec.varied_leaves}
+    if not overrides:  # only static axes vary: every row flies the base vehicle, batched
+        overrides = {BATCHED_LEAF: np.full(len(pad), float(get(spec.base, BATCHED_LEAF)))}
     settings = spec.settings_for({k: rows[k].iloc[0] for k in spec.varied_static})
     variant = rows["variant"].to_numpy()[pad]
     result = simulate_batch(
