@@ -430,11 +430,15 @@ def cmd_simulate(args) -> int:
     if args.plot:
         from jaxquad.reports.plotting import plot_rollout
 
-        plot_rollout(
-            result.trajectory,
-            args.plot,
-            title=f"controller={settings.controller}, reference={settings.reference}, dt={settings.dt:g} s",
+        title = (
+            f"controller={settings.controller}, reference={settings.reference}, "
+            f"dt={settings.dt:g} s"
         )
+        if out["overrides"] or args.gains:
+            shown = [f"{k}={v:g}" for k, v in out["overrides"].items()]
+            title += "\n" + ", ".join(([f"gains {args.gains}"] if args.gains else []) + shown)
+        failure = (float(out["t_diverged"]), out["reason"]) if out["diverged"] else None
+        plot_rollout(result.trajectory, args.plot, title=title, failure=failure)
     if args.trajectory:
         frame = result.trajectory.to_frame()
         if args.trajectory.endswith(".csv"):

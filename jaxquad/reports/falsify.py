@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.physics.params import canonical_key, public_name, with_values
-from jaxquad.reports.plotting import plot_rollout, record_every_for
+from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate
 from jaxquad.studies.store_io import write_parquet
 
@@ -140,6 +140,7 @@ def draw_report(spec, df: pd.DataFrame, out: str) -> str:
         again.trajectory,
         os.path.join(out, "worst.png"),
         f"{spec.name}: worst variant ({best['method']}), J = {best['J']:.4g}",
+        failure=failure_of(best),
     )
     box = ", ".join(
         f"`{public_name(k)}` in [{lo:.4g}, {hi:.4g}]"

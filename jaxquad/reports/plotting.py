@@ -1,4 +1,5 @@
-"""Figures of one recorded rollout: outputs against references, and the four inputs."""
+"""Figures of one recorded rollout: outputs against references, tracking errors and the four
+inputs, drawn up to the failure (marked with its time and reason) when the run failed."""
 
 from __future__ import annotations
 
@@ -24,6 +25,43 @@ INPUT_LABELS = {
 }
 
 
+def until_failure(traj, t_fail: float | None):
+    """The trajectory's samples up to the failure time (all of it when ``t_fail`` is None
+    or NaN): after a failure the state is frozen, and drawn on it would look like a hover."""
+    if t_fail is None or not np.isfinite(t_fail):
+        return traj
+    keep = np.asarray(traj.t) <= t_fail
+    import jax
+
+    return jax.tree.map(lambda a: np.asarray(a)[keep], traj)
+
+
+def mark_failure(ax, failure, t_end: float | None = None) -> None:
+    """A red line at the failure time; the axis runs on to ``t_end`` (the horizon) so that
+    the curves are seen to stop there."""
+    if failure is None:
+        return
+    ax.axvline(failure[0], color="red", lw=1.0, ls=":")
+    if t_end is not None:
+        ax.set_xlim(right=t_end)
+
+
+def failure_of(row) -> tuple[float, str] | None:
+    """(time, reason) of a failed table row (``diverged``, ``t_diverged``, ``reason``), else
+    None: what :func:`plot_rollout` marks."""
+    if not bool(row["diverged"]):
+        return None
+    return float(row["t_diverged"]), str(row.get("reason", "failed"))
+
+
+def failure_title(title: str, failure) -> str:
+    """``title`` with the failure's time and reason on a line of its own."""
+    if failure is None:
+        return title
+    line = f"FAILED at t = {failure[0]:.4g} s: {failure[1]} (curves end there)"
+    return f"{title}\n{line}" if title else line
+
+
 def plot_tracking(ax, traj, channel: str, label: str | None = None, ref: bool = True):
     """Draw one channel's output (and reference) against time on ``ax``."""
     t = np.asarray(traj.t)
@@ -43,8 +81,21 @@ def plot_input(ax, traj, channel: str, label: str | None = None):
     ax.grid(alpha=0.3)
 
 
-def plot_path(traj, path: str, title: str = "") -> None:
-    """Position references: 3D path (reference and flown) and the per-axis errors."""
+def plot_error(ax, traj, channel: str) -> None:
+    """One channel's tracking error r - y against time on ``ax``."""
+    e = np.asarray(getattr(traj.r, channel)) - np.asarray(getattr(traj.s, channel))
+    ax.plot(np.asarray(traj.t), e, lw=0.9)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"error {channel}_ref - {channel}")
+    ax.grid(alpha=0.3)
+
+
+def plot_path(traj, path: str, title: str = "", failure=None) -> None:
+    """Position references: 3D path (reference and flown) and the per-axis errors, up to the
+    failure (``failure``: (time [s], reason) or None)."""
+    t_end = float(np.asarray(traj.t)[-1])
+    traj = until_failure(traj, failure[0] if failure else None)
+    title = failure_title(title, failure)
     t = np.asarray(traj.t)
     ref = [np.asarray(v) for v in traj.path]
     flown = [np.asarray(traj.s.x), np.asarray(traj.s.y), np.asarray(traj.s.z)]
@@ -63,6 +114,7 @@ def plot_path(traj, path: str, title: str = "") -> None:
     ax2.set_ylabel("position error [m]")
     ax2.grid(alpha=0.3)
     ax2.legend(fontsize=8)
+    mark_failure(ax2, failure, t_end)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
@@ -82,16 +134,24 @@ def record_every_for(n_ctrl: int, target: int = 100_000) -> int:
     return n_ctrl
 
 
-def plot_rollout(traj, path: str, title: str = "") -> None:
-    """Save a 2x4 figure: tracking of z, phi, theta, psi (top) and u1..u4 (bottom); for a
-    position reference also ``<path>_path.png`` (3D path and per-axis errors)."""
+def plot_rollout(traj, path: str, title: str = "", failure=None) -> None:
+    """Save a 3x4 figure: tracking of z, phi, theta, psi (top), their errors (middle) and
+    u1..u4 (bottom); for a position reference also ``<path>_path.png`` (3D path and per-axis
+    errors). ``failure``: (time [s], reason) of a failed run: every curve stops there and
+    the time and reason are marked."""
     if getattr(traj, "path", None) is not None:
         stem, ext = path.rsplit(".", 1) if "." in path else (path, "png")
-        plot_path(traj, f"{stem}_path.{ext}", title)
-    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5))
+        plot_path(traj, f"{stem}_path.{ext}", title, failure)
+    t_end = float(np.asarray(traj.t)[-1])
+    traj = until_failure(traj, failure[0] if failure else None)
+    title = failure_title(title, failure)
+    fig, axes = plt.subplots(3, 4, figsize=(16, 9))
     for i, ch in enumerate(CHANNELS):
         plot_tracking(axes[0, i], traj, ch)
-        plot_input(axes[1, i], traj, ch)
+        plot_error(axes[1, i], traj, ch)
+        plot_input(axes[2, i], traj, ch)
+        for row in axes[:, i]:
+            mark_failure(row, failure, t_end)
     axes[0, 0].legend(loc="best", fontsize=8)
     if title:
         fig.suptitle(title)

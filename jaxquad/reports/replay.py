@@ -18,7 +18,7 @@ import pandas as pd
 
 from jaxquad.physics.params import canonical_key
 from jaxquad.references.registry import POSITION_REFERENCES
-from jaxquad.reports.plotting import plot_rollout, record_every_for
+from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate_batch
 from jaxquad.studies.spec import SweepSpec
 from jaxquad.studies.spec_values import STATIC_AXES, public_key
@@ -94,7 +94,7 @@ def write_replays(df: pd.DataFrame, spec: SweepSpec, out: str) -> list[str]:
             result = replay(spec, row)
             traj = type(result.trajectory)(*(_first(v) for v in result.trajectory))
             title = f"{spec.name}: {kind} {i}, variant {int(row['variant'])}"
-            plot_rollout(traj, os.path.join(out, name), title=title)
+            plot_rollout(traj, os.path.join(out, name), title=title, failure=failure_of(row))
             lines += [f"* {kind} {i}: variant {int(row['variant'])}, `{command_line(spec, row)}`",
                       f"  ![{name}]({name})"]  # fmt: skip
     return lines + [""]
