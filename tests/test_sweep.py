@@ -644,3 +644,35 @@ def test_sigterm_after_results_parquet_appears_then_resume_exits_0(tmp_path):
     with open(os.path.join(out, "manifest.json")) as fh:
         files = json.load(fh)["files"]
     assert {"results.parquet", "summary.md"} <= set(files) and len(pd.read_parquet(results)) == 12
+
+
+def test_resume_of_a_finished_sweep_says_it_simulated_nothing(tmp_path, capsys):
+    spec = load_spec(_write(tmp_path, ONE_AXIS))
+    out = str(tmp_path / "out")
+    first = run_sweep(spec, out=out, devices=1, progress=False)
+    assert "nothing simulated" not in capsys.readouterr().err
+    again = run_sweep(spec, out=out, devices=1, progress=False, resume=True)
+    assert "jaxquad: nothing simulated: every part" in capsys.readouterr().err
+    pd.testing.assert_frame_equal(first, again)
+
+
+def test_the_progress_line_after_an_interrupt_counts_the_parts_written(capsys, monkeypatch):
+    from jaxquad.studies import sweep as sweep_module
+
+    calls = []
+
+    class FakeRun:
+        plan = [np.arange(3), np.arange(3, 6), np.arange(6, 8)]
+        table = pd.DataFrame({"variant": np.arange(8)})
+        store = None
+
+        def write_part(self, i):
+            if i == 2:
+                raise KeyboardInterrupt
+            calls.append(i)
+
+    monkeypatch.setattr(sweep_module, "_needs_run", lambda store, i, resume: True)
+    with pytest.raises(KeyboardInterrupt):
+        sweep_module._run_share(FakeRun(), 0, 1, False, True, None)
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert calls == [0, 1] and " 6/8 variants " in last

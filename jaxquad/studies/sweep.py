@@ -79,7 +79,13 @@ class Progress:
         now = time.time()
         if not self.enabled or (not self.tty and now - self.last < 5 and self.done < self.total):
             return
-        self.last = now
+        self.show()
+
+    def show(self) -> None:
+        """Draw the line now (the variants whose parts are written)."""
+        if not self.enabled:
+            return
+        now = self.last = time.time()
         rate = (self.done - self.start_done) / max(now - self.start, 1e-9)
         eta = (self.total - self.done) / rate if rate > 0 else float("inf")
         bar = "#" * int(30 * self.done / self.total)
@@ -206,9 +212,10 @@ def run_sweep(
         if rank == 0:  # the coordinator's lock covers every process's share
             run.store.prepare(resume, force, outputs)
         _barrier("jaxquad-prepared")
-        elapsed = _run_share(run, rank, size, resume, progress, stop_after)
-        if elapsed is None:
+        share = _run_share(run, rank, size, resume, progress, stop_after)
+        if share is None:
             return None
+        elapsed, simulated = share
         rss_chunks = _peak_rss_mb()
         _barrier("jaxquad-parts-written")
         if rank != 0:
@@ -223,6 +230,12 @@ def run_sweep(
             with run.store.staged() as stage:
                 _write_report(run, results, stage, elapsed, ndev * size, rss_chunks)
         run.store.finish()
+        if not simulated:
+            print(
+                "jaxquad: nothing simulated: every part of this run was already written and "
+                "verifies; the table was merged again and the report redrawn",
+                file=sys.stderr,
+            )
         return results
     finally:
         run.store.lock.release()
@@ -326,9 +339,10 @@ def _plan(spec: SweepSpec, out: str, devices: int | None, naming: Naming) -> tup
 
 def _run_share(
     run: _Run, rank: int, size: int, resume: bool, progress: bool, stop_after: int | None
-) -> float | None:
+) -> tuple[float, int] | None:
     """Write this process's parts (``i % size == rank``) that need it; returns the wall time
-    [s] they took, or None when ``stop_after`` parts were written first."""
+    [s] they took and the variants they hold, or None when ``stop_after`` parts were written
+    first. An interruption shows the progress line once more: the parts written."""
     plan = run.plan
     mine = [i for i in range(len(plan)) if i % size == rank]
     todo = [i for i in mine if _needs_run(run.store, i, resume)]
@@ -339,13 +353,17 @@ def _run_share(
         enabled=progress,
     )
     t0 = time.time()
-    for n_done, i in enumerate(todo):
-        if stop_after is not None and n_done >= stop_after:
-            return None
-        interrupt.check()
-        run.write_part(i)
-        bar.advance(len(plan[i]))
-    return time.time() - t0
+    try:
+        for n_done, i in enumerate(todo):
+            if stop_after is not None and n_done >= stop_after:
+                return None
+            interrupt.check()
+            run.write_part(i)
+            bar.advance(len(plan[i]))
+    except KeyboardInterrupt:
+        bar.show()
+        raise
+    return time.time() - t0, sum(len(plan[i]) for i in todo)
 
 
 def _needs_run(store: Store, i: int, resume: bool) -> bool:
