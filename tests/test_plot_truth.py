@@ -39,3 +39,24 @@ def test_the_cli_plot_of_a_failed_flight_is_drawn(tmp_path, capsys):
     args = ["simulate", "--T", "0.5", "--set", "disturbance.tx.const=2", "--plot", str(png)]
     assert main(args) == 3
     assert png.stat().st_size > 10_000
+
+
+def test_heatmap_cells_without_a_sample_differ_from_cells_where_all_diverged():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jaxquad.reports.sweep_figures import _mark_empty, _mark_failures
+
+    fig, ax = plt.subplots()
+    count = np.array([[3, 0], [2, 5]])
+    fail = np.array([[1.0, 0.0], [0.5, 0.0]])
+    _mark_failures(ax, fail, count)
+    assert _mark_empty(ax, count) == 1
+    hatches = sorted((p.get_xy(), p.get_hatch()) for p in ax.patches)
+    # (1, 0): the empty bin, white and dotted; (0, 1): a partly diverged cell, hatched red
+    assert hatches == [((0, 1), "//"), ((1, 0), "..")]
+    crosses = [line for line in ax.lines if list(line.get_xdata()) in ([0, 1],)]
+    assert len(crosses) == 2  # the all-diverged cell (0, 0) is crossed out
+    plt.close(fig)

@@ -44,6 +44,7 @@ def heatmap(df: pd.DataFrame, spec: SweepSpec, index: str, path: str) -> None:
     )
     fig.colorbar(mesh, ax=ax, label=f"{spec.report.statistic} of {index_label(index)}")
     _mark_failures(ax, fail, count)
+    empty = _mark_empty(ax, count)
     _ticks(ax, xs, ys)
     ax.set_xlabel(axis_label(ax_x, spec.settings.controller))
     ax.set_ylabel(axis_label(ax_y, spec.settings.controller))
@@ -51,6 +52,7 @@ def heatmap(df: pd.DataFrame, spec: SweepSpec, index: str, path: str) -> None:
     ax.set_title(
         f"{spec.name}: {index} ({_controller_text(spec)})\n"
         "grey ×: every variant diverged; red hatch: share that diverged"
+        + (f"; white dotted: no sample ({empty} bins)" if empty else "")
         + (f"\n{note}" if note else ""),
         fontsize=9,
     )
@@ -108,6 +110,19 @@ def _mark_failures(ax, fail: np.ndarray, count: np.ndarray) -> None:
                     fontsize=6,
                     color="red",
                 )
+
+
+def _mark_empty(ax, count: np.ndarray) -> int:
+    """Draw the cells that hold no variant (Monte Carlo bins nothing fell in) white and
+    dotted, unlike the grey of a cell where every variant diverged; returns how many."""
+    empty = np.argwhere(count == 0)
+    for i, j in empty:
+        ax.add_patch(
+            matplotlib.patches.Rectangle(
+                (j, i), 1, 1, facecolor="white", hatch="..", edgecolor="0.6", lw=0
+            )
+        )
+    return len(empty)
 
 
 def _ticks(ax, xs, ys):
