@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 
 from jaxquad.physics.params import RefParams
-from jaxquad.physics.state import Channels
+from jaxquad.physics.state import Channels, channel_outputs
+from jaxquad.references import step_response
 from jaxquad.references.base import Sampled
 from jaxquad.references.derivatives import with_derivatives as time_derivatives
 
@@ -79,16 +80,31 @@ def with_derivatives(kind: str, t, ref: RefParams):
     return time_derivatives(lambda tt: fn(tt, ref), t)
 
 
+#: References that step at t = 0 from the initial state to constant set-points: their
+#: channels also get the step-response indices (:mod:`jaxquad.references.step_response`).
+STEP_REFERENCES = ("step", "hover")
+
+
 @dataclass(frozen=True)
 class AngleReferences:
     """References given directly for the four channels (``Settings.reference`` in
     :data:`REFERENCES`): the reference strategy of :mod:`jaxquad.references.base`
-    interface with nothing to carry, no failure of its own and no extra indices."""
+    interface with no failure of its own; a step reference (:data:`STEP_REFERENCES`)
+    carries the step-response indices of its channels, the others nothing.
+
+    Attributes:
+        kind: the reference's name. dt: the plant step [s] (the settling time's resolution).
+    """
 
     kind: str
+    dt: float = 1e-3
+
+    @property
+    def steps(self) -> bool:
+        return self.kind in STEP_REFERENCES
 
     def init(self, params, dtype):
-        return ()
+        return step_response.init_channels(params, dtype) if self.steps else ()
 
     def initial_state(self, s0, params):
         return s0
@@ -97,14 +113,22 @@ class AngleReferences:
         return Sampled(*with_derivatives(self.kind, t, params.ref))
 
     def at_step(self, t, s, params):
-        return None
+        """A step reference: the references and outputs at the step's start."""
+        if not self.steps:
+            return None
+        return REFERENCES[self.kind](t, params.ref), channel_outputs(s)[0]
 
     def between_samples(self, t, r, step_ref, params) -> Channels:
         """The reference function itself, at the plant step's time."""
         return REFERENCES[self.kind](t, params.ref)
 
     def track(self, carry, step_ref, t, dt, taken):
-        return carry
+        if not self.steps:
+            return carry
+        r, y = step_ref
+        return Channels(
+            *(step_response.update_step(a, ri, yi, t, taken) for a, ri, yi in zip(carry, r, y))
+        )
 
     def violation(self, s, t, params):
         return None
@@ -113,7 +137,18 @@ class AngleReferences:
         return out
 
     def finish(self, carry, t_end, s, params, T):
-        return REFERENCES[self.kind](t_end, params.ref), {}
+        r_end = REFERENCES[self.kind](t_end, params.ref)
+        if not self.steps:
+            return r_end, {}
+        t_last = T - self.dt
+        flew = t_end >= T - 0.5 * self.dt
+        indices = Channels(
+            *(
+                step_response.finish_step(a, ri, self.dt, t_last, flew)
+                for a, ri in zip(carry, r_end)
+            )
+        )
+        return r_end, {"step_response": indices}
 
     def flow(self, carry, sampled, params):
         def refs(t, st, z):

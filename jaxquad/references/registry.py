@@ -27,7 +27,7 @@ def make_references(settings):
             settings.max_position_error,
             settings.position_tolerance,
         )
-    return AngleReferences(settings.reference)
+    return AngleReferences(settings.reference, settings.dt)
 
 
 #: The ``ref.*`` leaves each reference reads (the others are not read by any reference).

@@ -60,7 +60,9 @@ class Result(NamedTuple):
         :class:`Trajectory` or None. Position references also: position_metrics (x, y
         indices), tilt_limited and its time, position_error (x, y, z) p_ref - p at the end
         [m], within (x, y, z): the last time [s] each axis's error was within
-        ``Settings.position_tolerance`` (0 if it never was).
+        ``Settings.position_tolerance`` (0 if it never was). Step references also:
+        step_response, per channel the overshoot [%], rise_time and settling_time [s] of
+        :mod:`jaxquad.references.step_response` (NaN for a channel without a step).
     """
 
     metrics: Channels
@@ -78,6 +80,7 @@ class Result(NamedTuple):
     tilt_limited_time: float | None = None  # for this long [s]
     position_error: tuple | None = None  # (x, y, z) p_ref - p at the end [m]
     within: tuple | None = None  # (x, y, z) last time [s] each was within the tolerance
+    step_response: Channels | None = None  # step references: StepIndices per channel
 
     def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
         """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
@@ -106,6 +109,10 @@ class Result(NamedTuple):
             ch: {name: float(getattr(getattr(self.metrics, ch), name)) for name in ix.INDEX_NAMES}
             for ch in CHANNELS
         }
+        if self.step_response is not None:
+            for ch in CHANNELS:
+                step = getattr(self.step_response, ch)
+                metrics[ch] |= {name: float(v) for name, v in step._asdict().items()}
         t_div = float(self.t_diverged)
         return {
             "metrics": metrics,
@@ -142,6 +149,10 @@ class Result(NamedTuple):
             m = getattr(self.metrics, ch)
             for name in ix.INDEX_NAMES:
                 out[f"{ch}.{name}"] = np.asarray(getattr(m, name))
+        if self.step_response is not None:
+            for ch in CHANNELS:
+                for name, v in getattr(self.step_response, ch)._asdict().items():
+                    out[f"{ch}.{name}"] = np.asarray(v)
         out["peak_rpm"] = np.asarray(self.peak_rpm)
         out["diverged"] = np.asarray(self.diverged)
         out["t_diverged"] = np.asarray(self.t_diverged)

@@ -65,12 +65,18 @@ STABILITY_COLUMNS = (
 
 
 def parse_report(
-    rep: dict, varied: list[str], path: str, stability: bool = False, position: bool = False
+    rep: dict,
+    varied: list[str],
+    path: str,
+    stability: bool = False,
+    position: bool = False,
+    step: bool = False,
 ) -> ReportOptions:
     """Validate the ``[report]`` table ``rep`` of the spec ``path`` whose varied keys
     (canonical, grid axes first) are ``varied``; with ``stability`` the (3.4) columns
     (:data:`STABILITY_COLUMNS`, per channel) may be drawn too; with ``position`` (a position
-    reference) the x and y indices too."""
+    reference) the x and y indices too; with ``step`` (a step reference) the step-response
+    indices too."""
     for k in set(rep) - REPORT_KEYS:
         raise spec_error(
             path, f"[report] {k}", f"unknown key; allowed: {', '.join(sorted(REPORT_KEYS))}"
@@ -81,8 +87,8 @@ def parse_report(
     tolerance = rep.get("tolerance", 0.05)
     if not isinstance(index, str):
         raise spec_error(path, "[report] index", f"value {index!r} is not a string")
-    _check_indices([index], "index", path, position=position)
-    _check_indices(heatmaps, "heatmaps", path, stability, position)
+    _check_indices([index], "index", path, position=position, step=step)
+    _check_indices(heatmaps, "heatmaps", path, stability, position, step)
     position_tolerance = rep.get("position_tolerance", 0.5)
     for key, value, unit in (
         ("tolerance", tolerance, "m or rad"),
@@ -142,7 +148,12 @@ POSITION_INDICES = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "final_error")
 
 
 def _check_indices(
-    names: list[str], key: str, path: str, stability: bool = False, position: bool = False
+    names: list[str],
+    key: str,
+    path: str,
+    stability: bool = False,
+    position: bool = False,
+    step: bool = False,
 ) -> None:
     """Every name must be a result column of an index: ``<channel>.<index>`` or ``peak_rpm``
     (with ``stability``, a (3.4) column such as ``z.cond_holds``; with ``position``, an x or
@@ -151,6 +162,10 @@ def _check_indices(
     from jaxquad.sim.indices import INDEX_NAMES
 
     index_cols = {f"{c}.{n}" for c in CHANNELS for n in INDEX_NAMES} | {"peak_rpm"}
+    if step:
+        from jaxquad.references.step_response import STEP_INDICES
+
+        index_cols |= {f"{c}.{n}" for c in CHANNELS for n in STEP_INDICES}
     if position:
         index_cols |= {f"{a}.{n}" for a in ("x", "y") for n in POSITION_INDICES}
         index_cols |= {"tilt_limited_time"}

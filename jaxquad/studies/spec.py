@@ -74,6 +74,7 @@ from jaxquad.physics.params import (
     validate,
     with_values,
 )
+from jaxquad.references.angles import STEP_REFERENCES
 from jaxquad.references.registry import POSITION_REFERENCES, check_reference_keys
 from jaxquad.sim.features import check_horizon, features_for_keys, with_features
 from jaxquad.sim.settings import Settings
@@ -236,6 +237,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         path,
         settings.stability,
         position,
+        settings.reference in STEP_REFERENCES,
     )
     if position:  # the loop records when each axis left the tolerance the report judges by
         settings = dataclasses.replace(settings, position_tolerance=report.position_tolerance)

@@ -1,0 +1,71 @@
+"""Step-response indices (overshoot, 10-90 % rise time, 2 % settling time), accumulated in
+the carry, against python-control's ``step_info`` on the recorded trajectory, and their
+place in the JSON, the tables and the report options."""
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxquad import Params, Settings, simulate
+from jaxquad.physics.params import with_values
+
+control = pytest.importorskip("control")
+
+STEP = {"ref.z": 1.0, "ref.phi": 0.2, "gains.z.c": 1.0, "gains.phi.c": 1.0}
+
+
+@pytest.fixture(scope="module")
+def flight():
+    params = with_values(Params(), STEP)
+    return simulate(
+        params, Settings(reference="step", T=4.0, x64=True, record_every=1)
+    )  # dt_ctrl = dt: the trajectory holds every plant step
+
+
+def test_indices_match_python_control_step_info(flight):
+    assert not bool(flight.diverged)
+    tr = flight.trajectory
+    t = np.asarray(tr.t)
+    checked = 0
+    for ch in ("z", "phi", "theta", "psi"):
+        y = np.asarray(getattr(tr.s, ch))
+        r = float(np.asarray(getattr(tr.r, ch))[0])
+        got = getattr(flight.step_response, ch)
+        if r == y[0]:
+            assert np.isnan([float(v) for v in got]).all()
+            continue
+        info = control.step_info(y - y[0], T=t, yfinal=r - y[0])
+        assert float(got.overshoot) == pytest.approx(info["Overshoot"], abs=1e-9)
+        assert float(got.rise_time) == pytest.approx(info["RiseTime"], abs=1e-12)
+        assert float(got.settling_time) == pytest.approx(info["SettlingTime"], abs=1e-12)
+        checked += 1
+    assert checked >= 3
+
+
+def test_a_failed_flight_never_settles():
+    params = with_values(Params(), {**STEP, "disturbance.tx.const": 2.0})
+    r = simulate(params, Settings(reference="step", T=1.0, x64=True))
+    assert bool(r.diverged) and np.isnan(float(r.step_response.phi.settling_time))
+
+
+def test_the_indices_are_in_json_tables_and_report_options(capsys, tmp_path):
+    from jaxquad.cli import main
+    from jaxquad.studies.spec import parse_spec
+
+    args = ["simulate", "--json", "--reference", "step", "--T", "1", "--set", "ref.z=1"]
+    assert main(args) in (0, 4)
+    metrics = json.loads(capsys.readouterr().out)["metrics"]
+    assert {"overshoot", "rise_time", "settling_time"} <= set(metrics["z"])
+    spec = parse_spec(
+        {
+            "reference": "step",
+            "T": 1.0,
+            "grid": {"ref.z": [0.5, 1.0]},
+            "report": {"index": "z.rise_time", "heatmaps": ["z.overshoot"]},
+        },
+        str(tmp_path / "s.toml"),
+    )
+    assert spec.report.index == "z.rise_time"
+    with pytest.raises(Exception, match=r"\[report\] index"):
+        parse_spec({"grid": {"plant.m": [0.5]}, "report": {"index": "z.rise_time"}}, "a.toml")
