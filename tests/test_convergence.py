@@ -107,3 +107,15 @@ def test_a_position_sweep_counts_lost_flights_and_ranks_by_x_indices(tmp_path):
     # an attitude study has no x indices to rank by
     with pytest.raises(Exception, match=r"\[report\] index"):
         parse_spec({"grid": {"plant.m": [0.5]}, "report": {"index": "x.ITAE"}}, "a.toml")
+
+
+def test_a_batch_result_as_a_frame_has_one_row_per_variant_and_its_verdict():
+    from jaxquad import Settings, simulate_batch
+
+    masses = np.array([0.45, 0.5, 0.55])
+    batch = simulate_batch({"plant.m": masses}, settings=Settings(T=0.3, x64=True))
+    frame = batch.to_frame()
+    assert len(frame) == 3
+    np.testing.assert_array_equal(frame["z.ISE"], np.asarray(batch.metrics.z.ISE))
+    expect = judge({k: frame[k] for k in frame.columns})["converged"]
+    assert list(frame["converged"]) == list(expect) and set(frame["lost"]) == {""}

@@ -142,6 +142,22 @@ class Result(NamedTuple):
             "within": {ax: float(v) for ax, v in zip(("x", "y", "z"), self.within)},
         }
 
+    def to_frame(self):
+        """The result as a pandas DataFrame, one row per variant (one row for one vehicle):
+        the columns of :meth:`columns` (``z.ISE``, ..., ``diverged``, ``t_diverged``,
+        ``reason`` as the failure's code) and ``converged``, ``lost``, ``t_lost`` judged by
+        :func:`jaxquad.sim.convergence.judge` with its default tolerances."""
+        import pandas as pd
+
+        from jaxquad.sim.convergence import judge
+
+        cols = {k: np.atleast_1d(np.asarray(v)) for k, v in self.columns().items()}
+        n = max(len(v) for v in cols.values())
+        frame = pd.DataFrame({k: np.broadcast_to(v, (n,)) for k, v in cols.items()})
+        for name, v in judge(frame).items():
+            frame[name] = v
+        return frame
+
     def columns(self) -> dict[str, np.ndarray]:
         """Flat table columns: ``z.ISE``, ``phi.IAE``, ..., ``peak_rpm``, ``diverged``, ..."""
         out = {}
