@@ -166,6 +166,11 @@ def _add_simulate(sub) -> None:
         help="position references: start on the path or at rest",
     )
     s.add_argument(
+        "--allow-inert",
+        action="store_true",
+        help="run although a --set key changes no recorded output (listed in the output)",
+    )
+    s.add_argument(
         "--tolerance",
         type=float,
         default=TOLERANCE,
@@ -410,6 +415,15 @@ def cmd_simulate(args) -> int:
     check_reference_keys(overrides, settings)
     check_gain_keys(overrides, settings.controller)
     params = with_values(params, overrides)
+    from jaxquad.sim.features import with_features
+    from jaxquad.sim.inert import check_inert, inert_keys
+
+    run_settings = with_features(params, settings)
+    if args.allow_inert:
+        inert = inert_keys(list(overrides), [run_settings])
+    else:
+        check_inert(list(overrides), [run_settings])
+        inert = []
     if args.trajectory:
         settings = dataclasses.replace(settings, record_every=1)
     elif args.plot:
@@ -425,6 +439,8 @@ def cmd_simulate(args) -> int:
     out["tolerance"] = args.tolerance
     out["settings"] = dataclasses.asdict(settings)
     out["overrides"] = {public_name(k): v for k, v in overrides.items()}
+    if inert:
+        out["inert"] = [public_name(k) for k in inert]
     if args.gains:
         out["gains_file"] = args.gains
     if args.plot:

@@ -15,7 +15,7 @@ def make_environment(settings):
     if settings.disturbance:
         parts.append(WaveDisturbance())
     if settings.wind:
-        parts.append(Wind(settings.dt_ctrl))
+        parts.append(Wind(settings.dt_ctrl, settings.turbulence))
     if not parts:
         return None
     return parts[0] if len(parts) == 1 else Combined(tuple(parts))

@@ -45,8 +45,8 @@ class WindState(NamedTuple):
     once in ``init``) and states, and the air's velocity (x, y, z) [m/s] held over the
     current control sample."""
 
-    filter: dryden.Filter
-    turbulence: dryden.Gusts
+    filter: dryden.Filter | None  # None without turbulence (``Settings.turbulence`` off)
+    turbulence: dryden.Gusts | None
     velocity: tuple
 
 
@@ -66,6 +66,7 @@ class Wind:
     a third of the step (benchmarks/README.md, item 26)."""
 
     dt_ctrl: float
+    turbulence: bool = True  # Settings.turbulence: the Dryden filters run (else none)
 
     @property
     def every(self) -> int:
@@ -74,6 +75,8 @@ class Wind:
         return max(1, int(round(TURBULENCE_PERIOD / self.dt_ctrl)))
 
     def init(self, params, key, dtype) -> WindState:
+        if not self.turbulence:  # a mean wind and gusts only: nothing to filter
+            return WindState(None, None, _air(params, None, None, jnp.zeros((), dtype)))
         w = params.wind
         h = jnp.asarray(self.every * self.dt_ctrl, dtype)
         f = dryden.make_filter(w.turbulence, w.mean, h)
@@ -81,6 +84,8 @@ class Wind:
         return WindState(f, g, _air(params, f, g, jnp.zeros((), dtype)))
 
     def update(self, state: WindState, k, t, dt, params, key) -> WindState:
+        if not self.turbulence:
+            return WindState(None, None, _air(params, None, None, t + dt))
         nxt = k + 1  # the sample whose wind this is
 
         def advance(g):
@@ -100,9 +105,12 @@ class Wind:
 
 
 def _air(params, f: dryden.Filter, g: dryden.Gusts, t) -> tuple:
-    """The air's velocity (x, y, z) [m/s] at time t: mean + turbulence + gusts."""
+    """The air's velocity (x, y, z) [m/s] at time t: mean + turbulence (none when ``g`` is
+    None) + gusts."""
     w = params.wind
-    tx, ty, tz = dryden.velocity(g, f)
+    tx = ty = tz = 0.0
+    if g is not None:
+        tx, ty, tz = dryden.velocity(g, f)
     return (
         w.mean.x + tx + gust(w.gust.x, t),
         w.mean.y + ty + gust(w.gust.y, t),

@@ -413,6 +413,11 @@ def uses_wind(params: Params) -> bool:
     return any(np.any(np.asarray(v) != 0) for v in jax.tree.leaves(moving))
 
 
+def uses_turbulence(params: Params) -> bool:
+    """True when the Dryden turbulence is not zero (concrete ``wind.turbulence.w20``)."""
+    return bool(np.any(np.asarray(params.wind.turbulence.w20) != 0))
+
+
 def uses_sensing(params: Params) -> bool:
     """True when any ``sensor.*`` leaf differs from the ideal sensor (concrete values)."""
     return _differs(params.sensor, Sensors())

@@ -26,6 +26,7 @@ from jaxquad.physics.params import (
     uses_noise,
     uses_payload,
     uses_sensing,
+    uses_turbulence,
     uses_wind,
 )
 from jaxquad.physics.state import CHANNELS
@@ -36,6 +37,9 @@ FEATURES = {
     "disturbance": (uses_disturbance, ("disturbance.",)),
     "noise": (uses_noise, ("noise.",)),
     "wind": (uses_wind, ("wind.",)),
+    # the Dryden filters run only when the turbulence is (or may be) non-zero: a mean wind
+    # alone then reaches the vehicle through drag only, as the model says
+    "turbulence": (uses_turbulence, ("wind.turbulence.",)),
     "sensing": (uses_sensing, ("sensor.",)),
     "actuation": (
         uses_actuation,

@@ -46,6 +46,10 @@ class Settings:
             velocity) or ``"rest"`` (``Params.init``, at rest). ``Params.init`` offsets add to
             the trajectory start.
         max_position_error: failure when |p - p_ref| exceeds this [m] (SPEC 8).
+        failure_checks: the failure checks of SPEC 8 (non-finite state, angle and distance
+            bounds); off only for the inertness analysis (:mod:`jaxquad.sim.inert`), which
+            asks what reaches the recorded outputs through the dynamics, not through a
+            safety bound that reads the whole state.
         position_tolerance: position references: a flight converged only if its final x, y
             and z errors are below this [m]; the loop records, per axis, the last time the
             error was within it (when a lost flight left its path for good).
@@ -69,7 +73,9 @@ class Settings:
             sees. Both are static so that the default loop pays nothing for them;
             :func:`~jaxquad.sim.batch.simulate` turns them on when the parameters need them.
         wind: the wind environment (``Params.wind``: mean, Dryden turbulence, gusts; drag
-            on the airspeed). sensing: the realistic sensor (``Params.sensor``: latency,
+            on the airspeed). turbulence: with ``wind``, the Dryden filters run (on when
+            ``wind.turbulence.w20`` is non-zero or varied; off, a mean wind and gusts act
+            alone). sensing: the realistic sensor (``Params.sensor``: latency,
             sample period, bias, quantisation; with ``noise`` its Gaussian noise).
         latency_buffer: measurements the sensor's delay line holds [control samples]: the
             largest ``sensor.<ch>.latency`` a run may use (static: it sets the carry's size).
@@ -115,7 +121,9 @@ class Settings:
     max_position_error: float = 100.0
     position_tolerance: float = 0.5
     guard_nonfinite: bool = False
+    failure_checks: bool = True
     wind: bool = False
+    turbulence: bool = False
     sensing: bool = False
     latency_buffer: int = 0
     rates: str = "measured"
@@ -319,7 +327,9 @@ _FLAGS = (
     "noise",
     "stability",
     "guard_nonfinite",
+    "failure_checks",
     "wind",
+    "turbulence",
     "sensing",
     "actuation",
     "payload",

@@ -132,8 +132,9 @@ def guarded_update(alive, s_new: State, acc: Channels, r, y, u, t, dt):
 def check_failure(loop: Loop, status: Status, s: State, t, params: Params) -> Status:
     """Every failure check for the state s at time t: SPEC 8, then the reference's own bound
     (position references: ``Reason.POSITION_ERROR``). The first failure is the one kept."""
-    reason = state_violation(s, loop.settings.max_distance)
-    status = fail(status, reason > 0, t, reason)
+    if loop.settings.failure_checks:
+        reason = state_violation(s, loop.settings.max_distance)
+        status = fail(status, reason > 0, t, reason)
     far = loop.references.violation(s, t, params)
     if far is not None:
         status = fail(status, far, t, int(Reason.POSITION_ERROR))

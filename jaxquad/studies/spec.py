@@ -121,6 +121,7 @@ SETTINGS_KEYS = (
 WHOLE_NUMBER_KEYS = ("latency", "period", "rotor")
 TOP_KEYS = {
     "name",
+    "allow_inert",
     "description",
     "seed",
     "chunk",
@@ -159,6 +160,7 @@ class SweepSpec:
     description: str = ""
     source: str = ""  # canonical JSON of the spec
     path: str = ""
+    inert: tuple = ()  # keys run although they change no output (allow_inert = true)
 
     @property
     def varied(self) -> list[str]:
@@ -229,6 +231,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     _check_totals_over_ranges(base, grid, mc, path)
     _check_keys_read(fixed, grid, mc, settings, path, file_gains)
     settings = _with_realism(settings, base, fixed, grid, mc, path)
+    inert = _check_inert(raw, settings, fixed, grid, mc, path)
     seed, chunk = _parse_seed_and_chunk(raw, path)
     position = settings.reference in POSITION_REFERENCES
     report = parse_report(
@@ -264,6 +267,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         description=description,
         source=json.dumps(jsonable(raw), sort_keys=True),
         path=path,
+        inert=inert,
     )
 
 
@@ -386,6 +390,31 @@ def _parse_montecarlo(
             f"value {samples} must be a power of 2 with sensitivity = true",
         )
     return mc, samples, sampler, sensitivity
+
+
+def _check_inert(
+    raw: dict, settings: Settings, fixed: dict, grid: dict, mc: list, path: str
+) -> tuple:
+    """Refuse a key of ``[fixed]``, ``[grid]`` or ``[montecarlo.fields]`` that changes no
+    recorded output of any of the study's runs (:mod:`jaxquad.sim.inert`: one trace per
+    controller of the study), unless ``allow_inert = true``; returns the inert keys then."""
+    from jaxquad.sim.inert import inert_keys, message
+
+    allow = raw.get("allow_inert", False)
+    if not isinstance(allow, bool):
+        raise spec_error(path, "allow_inert", f"value {allow!r} is not a boolean")
+    keys = {
+        **{k: "[fixed]" for k in fixed},
+        **{k: "[grid]" for k in grid if k not in STATIC_AXES},
+        **{d.key: "[montecarlo.fields]" for d in mc},
+    }
+    controllers = grid.get("settings.controller", [settings.controller])
+    runs = [dataclasses.replace(settings, controller=str(c)) for c in controllers]
+    inert = inert_keys(list(keys), runs)
+    if inert and not allow:
+        k = inert[0]
+        raise spec_error(path, f"{keys[k]} {public_key(k)}", message(runs, "allow_inert = true"))
+    return tuple(inert)
 
 
 def _with_realism(
