@@ -6,28 +6,12 @@ import os
 import numpy as np
 import pandas as pd
 import pytest
+from tiny_tuning import COMPARE_TUNE as TUNE
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.state import CHANNELS
 from jaxquad.reports.compare import flight_table, verdict_a, verdict_c
 from jaxquad.studies.compare import parse_compare_spec, run_compare
-
-TUNE = """
-reference = "attitude"
-T = 0.2
-dt = 1e-3
-seed = 3
-[tune]
-steps = 1
-[objective.z]
-ITAE = 1.0
-[montecarlo]
-samples = 2
-[montecarlo.fields]
-"plant.m" = { dist = "uniform", low = 0.9, high = 1.1, relative = true }
-[heldout]
-samples = 2
-"""
 
 
 def _raw(tmp_path, **compare):

@@ -69,3 +69,23 @@ def test_the_indices_are_in_json_tables_and_report_options(capsys, tmp_path):
     assert spec.report.index == "z.rise_time"
     with pytest.raises(Exception, match=r"\[report\] index"):
         parse_spec({"grid": {"plant.m": [0.5]}, "report": {"index": "z.rise_time"}}, "a.toml")
+
+
+def test_step_terms_in_objectives_count_a_time_never_reached_as_the_horizon():
+    from types import SimpleNamespace
+
+    from jaxquad.errors import ConfigError
+    from jaxquad.physics.state import Channels
+    from jaxquad.references.step_response import StepIndices
+    from jaxquad.studies.tune_objective import weighted_indices
+    from jaxquad.studies.tune_spec import parse_weights
+
+    weights = parse_weights({"z": {"settling_time": 2.0, "overshoot": 0.5}}, "step", "t.toml")
+    never = StepIndices(overshoot=10.0, rise_time=0.3, settling_time=np.nan)
+    settled = StepIndices(overshoot=10.0, rise_time=0.3, settling_time=1.5)
+    for indices, want in ((never, 2.0 * 4.0 + 5.0), (settled, 2.0 * 1.5 + 5.0)):
+        result = SimpleNamespace(step_response=Channels(indices, indices, indices, indices),
+                                 metrics=None)  # fmt: skip
+        assert float(weighted_indices(result, weights, horizon=4.0)) == want
+    with pytest.raises(ConfigError, match="settling_time: unknown index"):
+        parse_weights({"z": {"settling_time": 1.0}}, "attitude", "t.toml")

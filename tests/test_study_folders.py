@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from tiny_tuning import COMPARE_TUNE as TUNE
 from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
@@ -182,22 +183,6 @@ def test_a_held_lock_refuses_the_command_line_tune(tmp_path, fake, capsys):
 
 
 # ----------------------------------------------------------------------------- compare
-TUNE = """
-reference = "attitude"
-T = 0.2
-dt = 1e-3
-seed = 3
-[tune]
-steps = 1
-[objective.z]
-ITAE = 1.0
-[montecarlo]
-samples = 2
-[montecarlo.fields]
-"plant.m" = { dist = "uniform", low = 0.9, high = 1.1, relative = true }
-[heldout]
-samples = 2
-"""
 
 
 def _compare_spec(tmp_path, tune=TUNE):

@@ -29,3 +29,22 @@ def tiny_tune_raw(steps: int = 6, **tune) -> dict:
         },
         "heldout": {"samples": 4, "seed": 9},
     }
+
+
+#: The tiny tuning spec (TOML text) the comparison tests give every controller.
+COMPARE_TUNE = """
+reference = "attitude"
+T = 0.2
+dt = 1e-3
+seed = 3
+[tune]
+steps = 1
+[objective.z]
+ITAE = 1.0
+[montecarlo]
+samples = 2
+[montecarlo.fields]
+"plant.m" = { dist = "uniform", low = 0.9, high = 1.1, relative = true }
+[heldout]
+samples = 2
+"""

@@ -189,7 +189,7 @@ def _check_options(opts: dict, name: str) -> None:
 def score(result, weights: dict, penalty: float, T: float):
     """J of each variant of a rollout result (module docstring); arrays in, arrays out."""
     soon = jnp.where(result.diverged, 1.0 + (T - jnp.nan_to_num(result.t_diverged)) / T, 0.0)
-    return jnp.where(result.diverged, 0.0, weighted_indices(result, weights)) + penalty * soon
+    return jnp.where(result.diverged, 0.0, weighted_indices(result, weights, T)) + penalty * soon
 
 
 class _Scorer:

@@ -34,14 +34,23 @@ from jaxquad.studies.tune_spec import Statistic, TuneSpec
 
 
 # ----------------------------------------------------------------------------- objective
-def plant_objective(result, weights: dict, diverged_penalty: float):
-    """J of one plant (or of a batch, elementwise) from a rollout :class:`Result`."""
-    return weighted_indices(result, weights) + jnp.where(result.diverged, diverged_penalty, 0.0)
+def plant_objective(result, weights: dict, diverged_penalty: float, horizon: float = 0.0):
+    """J of one plant (or of a batch, elementwise) from a rollout :class:`Result`;
+    ``horizon`` [s]: what a rise or settling time never reached counts."""
+    return weighted_indices(result, weights, horizon) + jnp.where(
+        result.diverged, diverged_penalty, 0.0
+    )
 
 
-def weighted_indices(result, weights: dict):
+def weighted_indices(result, weights: dict, horizon: float = 0.0):
     """sum_ch sum_term w[ch][term] * index[ch][term] of a rollout :class:`Result`
-    (elementwise over a batch); x and y are the position channels."""
+    (elementwise over a batch); x and y are the position channels. A step-response term
+    (step references) that the flight never reached (NaN rise or settling time) counts as
+    ``horizon`` [s], the run's T: not settled within the run. Rise and settling times are
+    first and last crossing times: piecewise constant in the gains, so they steer the
+    derivative-free searches and the true-law scores, not the gradient."""
+    from jaxquad.references.step_response import STEP_INDICES
+
     total = 0.0
     for ch, terms in weights.items():
         m = (
@@ -50,7 +59,11 @@ def weighted_indices(result, weights: dict):
             else getattr(result.metrics, ch)
         )
         for term, w in terms.items():
-            total = total + w * getattr(m, term)
+            if term in STEP_INDICES:
+                v = jnp.nan_to_num(getattr(getattr(result.step_response, ch), term), nan=horizon)
+            else:
+                v = getattr(m, term)
+            total = total + w * v
     return total
 
 
@@ -97,7 +110,7 @@ def penalised_objective(result, params: Params, spec: TuneSpec):
     ``stability_weight`` > 0, that weight times the (3.4) deficit summed over the tuned
     channels."""
     opts = spec.options
-    j = plant_objective(result, spec.weights, opts.diverged_penalty)
+    j = plant_objective(result, spec.weights, opts.diverged_penalty, spec.settings.T)
     if opts.stability_weight > 0:
         if result.stability is None:
             raise ValueError(

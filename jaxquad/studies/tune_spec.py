@@ -563,9 +563,15 @@ def _gains_for_controller(
 
 def parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, float]]:
     """``[objective.<ch>]`` tables as ``{ch: {term: float weight}}``; x and y are allowed
-    channels for position references."""
+    channels for position references, the step-response indices (``overshoot``,
+    ``rise_time``, ``settling_time``) terms for step references."""
+    from jaxquad.references.angles import STEP_REFERENCES
+    from jaxquad.references.step_response import STEP_INDICES
+
     weights = {}
     allowed = list(CHANNELS) + (["x", "y"] if reference in POSITION_REFERENCES else [])
+    # the step-response indices exist for the channels of a step reference
+    terms_allowed = TERMS + (STEP_INDICES if reference in STEP_REFERENCES else ())
     if not isinstance(objective, dict):
         raise spec_error(name, "[objective]", "must be a table of [objective.<channel>] tables")
     for ch, terms in objective.items():
@@ -574,10 +580,10 @@ def parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, 
                 f"{name}: [objective.{ch}]", f"unknown channel; allowed: {', '.join(allowed)}"
             )
         for term, w in terms.items():
-            if term not in TERMS:
+            if term not in terms_allowed or (ch in ("x", "y") and term not in TERMS):
                 raise ConfigError(
                     f"{name}: [objective.{ch}] {term}",
-                    f"unknown index; allowed: {', '.join(TERMS)}",
+                    f"unknown index; allowed: {', '.join(terms_allowed)}",
                 )
             # a nan or inf weight makes every J nan or inf: no ranking, no verdict
             non_negative(w, name, f"[objective.{ch}] {term}")

@@ -1,0 +1,90 @@
+"""Every committed study folder was written by the current code from the current spec: its
+manifest's format and identity (the sha256 of the spec's content and of every input it
+reads) are what the spec gives today, so a spec edited without regenerating its report fails
+here; and the default sweep reproduces its committed table to the last bit."""
+
+import glob
+import json
+import os
+
+import pandas as pd
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _manifest(folder: str) -> dict:
+    with open(os.path.join(ROOT, folder, "manifest.json")) as fh:
+        return json.load(fh)
+
+
+def _folders(pattern: str) -> list[str]:
+    found = sorted(glob.glob(os.path.join(ROOT, pattern, "manifest.json")))
+    return [os.path.relpath(os.path.dirname(p), ROOT) for p in found]
+
+
+@pytest.fixture(autouse=True)
+def _in_root(monkeypatch):
+    monkeypatch.chdir(ROOT)  # the specs' and the realism study's paths are relative
+
+
+@pytest.mark.parametrize("folder", _folders("reports/sweeps/*"))
+def test_sweep_folders_match_their_spec(folder):
+    from jaxquad.studies.spec import load_spec
+    from jaxquad.studies.store import FORMAT
+
+    m = _manifest(folder)
+    spec = load_spec(f"sweeps/{os.path.basename(folder)}.toml")
+    assert m["format"] == FORMAT and m["spec_sha256"] == spec.digest(), folder
+
+
+@pytest.mark.parametrize("folder", _folders("reports/tuning/*"))
+def test_tuning_folders_match_their_spec(folder):
+    from jaxquad.studies.tune_spec import load_tune_spec
+    from jaxquad.studies.tuning import tune_identity
+
+    m = _manifest(folder)
+    want = tune_identity(load_tune_spec(f"sweeps/{os.path.basename(folder)}.toml"))
+    assert m["spec_sha256"] == want["spec_sha256"], folder
+
+
+@pytest.mark.parametrize("folder", _folders("reports/falsify/*"))
+def test_falsify_folders_match_their_spec(folder):
+    from jaxquad.studies.falsify import METHODS, falsify_identity, load_falsify_spec
+
+    m = _manifest(folder)
+    spec = load_falsify_spec(f"sweeps/{os.path.basename(folder)}.toml")
+    assert m["spec_sha256"] == falsify_identity(spec, METHODS)["spec_sha256"], folder
+
+
+def test_the_comparison_and_its_tunings_match_their_specs():
+    from jaxquad.studies.compare import compare_identity, load_compare_spec, tuning_spec
+    from jaxquad.studies.tuning import tune_identity
+
+    spec = load_compare_spec("sweeps/compare_controllers.toml")
+    assert _manifest("reports/compare")["spec_sha256"] == compare_identity(spec)["spec_sha256"]
+    for c in spec.controllers:
+        want = tune_identity(tuning_spec(spec.tune_path, c), baselines=False)
+        assert _manifest(f"reports/compare/tuned/{c}")["spec_sha256"] == want["spec_sha256"], c
+
+
+def test_the_realism_report_and_its_sweeps_match_their_spec():
+    from jaxquad.reports.realism import realism_identity
+    from jaxquad.studies import realism
+    from jaxquad.studies.spec import parse_spec
+
+    assert _manifest("reports/realism")["spec_sha256"] == realism_identity()["spec_sha256"]
+    for raw in realism.configurations().values():
+        spec = parse_spec(raw, realism.SPEC)
+        folder = f"reports/realism/{spec.name}"
+        assert _manifest(folder)["spec_sha256"] == spec.digest(), folder
+
+
+def test_the_default_sweep_reproduces_its_committed_table(tmp_path):
+    from jaxquad.cli import main
+
+    out = tmp_path / "quick"
+    assert main(["sweep", "sweeps/quick.toml", "--out", str(out), "--no-progress"]) == 0
+    new = pd.read_parquet(out / "results.parquet")
+    old = pd.read_parquet("reports/sweeps/quick/results.parquet")
+    pd.testing.assert_frame_equal(new, old, check_exact=True)
