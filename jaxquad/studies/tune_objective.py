@@ -53,16 +53,13 @@ def weighted_indices(result, weights: dict, horizon: float = 0.0):
 
     total = 0.0
     for ch, terms in weights.items():
-        m = (
-            result.position_metrics[("x", "y").index(ch)]
-            if ch in ("x", "y")
-            else getattr(result.metrics, ch)
-        )
         for term, w in terms.items():
             if term in STEP_INDICES:
                 v = jnp.nan_to_num(getattr(getattr(result.step_response, ch), term), nan=horizon)
+            elif ch in ("x", "y"):
+                v = getattr(result.position_metrics[("x", "y").index(ch)], term)
             else:
-                v = getattr(m, term)
+                v = getattr(getattr(result.metrics, ch), term)
             total = total + w * v
     return total
 
