@@ -85,7 +85,7 @@ def test_a_gust_box_runs_with_the_wind_on_and_its_gradient_is_finite():
     raw = _raw()
     raw["box"] = {
         "wind.gust.z.amp": {"low": -3.0, "high": 3.0},
-        "wind.mean.x": {"low": 0, "high": 5},
+        "wind.mean.z": {"low": 0, "high": 5},  # vertical: the attitude loop feels it
     }
     raw["fixed"] = {"wind.gust.z.start": 0.1, "wind.gust.z.duration": 0.1}
     spec = parse_falsify_spec(raw)

@@ -47,18 +47,20 @@ def test_what_the_analysis_calls_inert_changes_nothing_when_flown():
 
 
 def test_a_spec_varying_an_inert_key_is_refused_unless_allowed(tmp_path):
+    """Checked when a runner starts (tracing starts jax's backend, which jax.distributed
+    must start first), before anything is written."""
     raw = {"T": 0.3, "grid": {"plant.m": [0.5, 0.6]}, "montecarlo": {"samples": 2, "fields": {
         "plant.k2": {"dist": "uniform", "low": 0.7, "high": 1.3, "relative": True}}}}  # fmt: skip
     with pytest.raises(ConfigError, match=r"\[montecarlo.fields\] plant.k2: does not affect"):
-        parse_spec(raw, str(tmp_path / "s.toml"))
+        parse_spec(raw, str(tmp_path / "s.toml")).check_inert()
     spec = parse_spec({**raw, "allow_inert": True}, str(tmp_path / "s.toml"))
-    assert spec.inert == ("plant.k2",)
+    assert spec.check_inert() == ("plant.k2",)
     helix = parse_spec({**raw, "reference": "helix"}, str(tmp_path / "s.toml"))
-    assert helix.inert == ()
+    assert helix.check_inert() == ()
     # a gain only pid reads is live on a controller axis that holds pid
     axis = {"T": 0.3, "grid": {"settings.controller": ["st-equivalent", "pid"],
                                "gains.z.kp": [100.0, 300.0]}}  # fmt: skip
-    assert parse_spec(axis, str(tmp_path / "a.toml")).inert == ()
+    assert parse_spec(axis, str(tmp_path / "a.toml")).check_inert() == ()
 
 
 def test_an_allowed_inert_key_is_listed_in_the_summary(tmp_path):
@@ -75,3 +77,12 @@ def test_an_allowed_inert_key_is_listed_in_the_summary(tmp_path):
         "* **inert keys run anyway** (`allow_inert = true`; no recorded output depends on them): `plant.k1`"
         in text
     )
+
+
+def test_a_sweep_of_an_inert_key_is_refused_before_its_folder_exists(tmp_path):
+    from jaxquad.studies.sweep import run_sweep
+
+    spec = parse_spec({"T": 0.2, "grid": {"plant.k1": [0.3, 0.4]}}, str(tmp_path / "s.toml"))
+    with pytest.raises(ConfigError, match=r"\[grid\] plant.k1: does not affect"):
+        run_sweep(spec, out=str(tmp_path / "out"), progress=False)
+    assert not (tmp_path / "out").exists()

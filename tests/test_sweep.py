@@ -512,7 +512,7 @@ def test_the_summary_maps_condition_3_4_against_the_outcome(tmp_path):
     )
     assert os.path.exists(os.path.join(out, "heatmap_phi_cond_holds.png"))
     # provenance: versions, resolved settings and base gains in the summary and the table
-    assert "* base gains from Table I (no gains_file): z: lambda 60, alpha 1" in summary
+    assert "* base gains of `st-equivalent` from Table I: z: lambda 60, alpha 1" in summary
     meta = json.loads(pd.read_parquet(os.path.join(out, "results.parquet")).attrs["jaxquad"])
     assert meta["settings"]["T"] == 0.3 and meta["settings"]["stability"] is True
     assert meta["gains"]["gains.theta.lambda"] == 15.0 and meta["jax"] != "unknown"

@@ -187,10 +187,11 @@ def _run_lines(
         )
     for k, v in spec.fixed.items():
         lines.append(f"* fixed `{public_key(k)}` = {v:g}")
-    if spec.inert:
+    inert = spec.inert_keys() if spec.allow_inert else ()
+    if inert:
         lines.append(
             "* **inert keys run anyway** (`allow_inert = true`; no recorded output depends on "
-            "them): " + ", ".join(f"`{public_key(k)}`" for k in spec.inert)
+            "them): " + ", ".join(f"`{public_key(k)}`" for k in inert)
         )
     lines += _provenance_lines(spec)
     return lines

@@ -33,6 +33,7 @@ import dataclasses
 import os
 from dataclasses import dataclass
 
+import numpy as np
 import pandas as pd
 
 from jaxquad.control.registry import CONTROLLERS
@@ -255,6 +256,11 @@ def run_compare(
     from jaxquad.reports.compare import write_report
 
     naming = naming or PYTHON
+    # the population's keys, before anything runs: refused when no controller reads them
+    pop = spec.population
+    dataclasses.replace(
+        pop, grid={"settings.controller": np.array(spec.controllers, dtype=object)}
+    ).check_inert()
     out = out or os.path.join("reports", "compare")
     folder = StudyFolder(out, "compare", compare_identity(spec), naming, ("tuned", "flights"))
     flags = {"resume": resume, "force": force, "naming": naming}

@@ -386,6 +386,7 @@ def falsify(spec: FalsifySpec, methods=METHODS, progress=print) -> pd.DataFrame:
     public keys and every index of the run (``z.ITAE``, ..., ``diverged``, ``t_diverged``)."""
     frames, trace = [], []
     check_methods(list(methods), "methods")
+    spec.sweep.check_inert()
     for method in methods:
         rng = np.random.default_rng(spec.sweep.seed + METHODS.index(method))
         scorer = _Scorer(spec)
@@ -460,6 +461,7 @@ def run_falsify(
     from jaxquad.studies.folder import PYTHON, StudyFolder
 
     methods = list(methods)
+    spec.sweep.check_inert()  # before OUT is touched: a box key that changes nothing
     out = out or default_out(spec)
     folder = StudyFolder(out, "falsify", falsify_identity(spec, methods), naming or PYTHON)
     try:

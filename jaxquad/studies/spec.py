@@ -160,7 +160,7 @@ class SweepSpec:
     description: str = ""
     source: str = ""  # canonical JSON of the spec
     path: str = ""
-    inert: tuple = ()  # keys run although they change no output (allow_inert = true)
+    allow_inert: bool = False  # run keys that change no recorded output (listed)
 
     @property
     def varied(self) -> list[str]:
@@ -195,6 +195,41 @@ class SweepSpec:
         for a Saltelli design)."""
         per_cell = self.samples * (len(self.mc) + 2 if self.sensitivity else 1) if self.mc else 1
         return self.n_cells * per_cell
+
+    def inert_keys(self) -> tuple:
+        """The keys of ``[fixed]``, ``[grid]`` and ``[montecarlo.fields]`` that change no
+        recorded output of any of the study's runs (:mod:`jaxquad.sim.inert`: one trace of
+        the loop per controller of the study; this starts jax's backend)."""
+        from jaxquad.sim.inert import inert_keys
+
+        keys = [*self.fixed, *(k for k in self.grid if k not in STATIC_AXES)]
+        keys += [d.key for d in self.mc]
+        return tuple(inert_keys(keys, self._runs()))
+
+    def check_inert(self) -> tuple:
+        """Refuse an inert key (:meth:`inert_keys`), naming its section and why, unless the
+        spec says ``allow_inert = true``; returns the inert keys then. Called by every
+        runner before anything is written (after ``jax.distributed`` has started)."""
+        from jaxquad.sim.inert import message
+
+        inert = self.inert_keys()
+        if inert and not self.allow_inert:
+            k = inert[0]
+            where = (
+                "[fixed]"
+                if k in self.fixed
+                else "[grid]"
+                if k in self.grid
+                else ("[montecarlo.fields]")
+            )
+            raise spec_error(
+                self.path, f"{where} {public_key(k)}", message(self._runs(), "allow_inert = true")
+            )
+        return inert
+
+    def _runs(self) -> list:
+        controllers = self.grid.get("settings.controller", [self.settings.controller])
+        return [dataclasses.replace(self.settings, controller=str(c)) for c in controllers]
 
     def digest(self) -> str:
         """sha256 of the spec's canonical content and of the resolved base parameters (so an
@@ -231,7 +266,9 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     _check_totals_over_ranges(base, grid, mc, path)
     _check_keys_read(fixed, grid, mc, settings, path, file_gains)
     settings = _with_realism(settings, base, fixed, grid, mc, path)
-    inert = _check_inert(raw, settings, fixed, grid, mc, path)
+    allow_inert = raw.get("allow_inert", False)
+    if not isinstance(allow_inert, bool):
+        raise spec_error(path, "allow_inert", f"value {allow_inert!r} is not a boolean")
     seed, chunk = _parse_seed_and_chunk(raw, path)
     position = settings.reference in POSITION_REFERENCES
     report = parse_report(
@@ -267,7 +304,7 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         description=description,
         source=json.dumps(jsonable(raw), sort_keys=True),
         path=path,
-        inert=inert,
+        allow_inert=allow_inert,
     )
 
 
@@ -390,31 +427,6 @@ def _parse_montecarlo(
             f"value {samples} must be a power of 2 with sensitivity = true",
         )
     return mc, samples, sampler, sensitivity
-
-
-def _check_inert(
-    raw: dict, settings: Settings, fixed: dict, grid: dict, mc: list, path: str
-) -> tuple:
-    """Refuse a key of ``[fixed]``, ``[grid]`` or ``[montecarlo.fields]`` that changes no
-    recorded output of any of the study's runs (:mod:`jaxquad.sim.inert`: one trace per
-    controller of the study), unless ``allow_inert = true``; returns the inert keys then."""
-    from jaxquad.sim.inert import inert_keys, message
-
-    allow = raw.get("allow_inert", False)
-    if not isinstance(allow, bool):
-        raise spec_error(path, "allow_inert", f"value {allow!r} is not a boolean")
-    keys = {
-        **{k: "[fixed]" for k in fixed},
-        **{k: "[grid]" for k in grid if k not in STATIC_AXES},
-        **{d.key: "[montecarlo.fields]" for d in mc},
-    }
-    controllers = grid.get("settings.controller", [settings.controller])
-    runs = [dataclasses.replace(settings, controller=str(c)) for c in controllers]
-    inert = inert_keys(list(keys), runs)
-    if inert and not allow:
-        k = inert[0]
-        raise spec_error(path, f"{keys[k]} {public_key(k)}", message(runs, "allow_inert = true"))
-    return tuple(inert)
 
 
 def _with_realism(

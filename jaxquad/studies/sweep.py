@@ -205,6 +205,7 @@ def run_sweep(
     import jax
 
     check_fits(spec, allow_large)
+    spec.check_inert()
     run, ndev = _plan(spec, out or default_out(spec), devices, naming)
     outputs = (_report_files(spec) if report else []) + (["results.csv"] if csv else [])
     rank, size = jax.process_index(), jax.process_count()

@@ -779,6 +779,7 @@ def run_tuning(
     """
     from jaxquad.studies.folder import PYTHON, StudyFolder
 
+    spec.sweep.check_inert()  # before OUT is touched: a key that changes nothing is refused
     out = out or default_out(spec)
     say = progress or (lambda line: None)
     folder = StudyFolder(out, "tune", tune_identity(spec, baselines), naming or PYTHON)
