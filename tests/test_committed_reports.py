@@ -18,6 +18,16 @@ def _manifest(folder: str) -> dict:
         return json.load(fh)
 
 
+def _study_sha(folder: str) -> str:
+    """The identity's sha256 of a study folder (tune, compare, falsify, realism), after
+    checking its format marker."""
+    from jaxquad.studies.folder import FORMAT
+
+    m = _manifest(folder)
+    assert m["format"] == FORMAT, folder
+    return m["identity"]["spec_sha256"]
+
+
 def _folders(pattern: str) -> list[str]:
     found = sorted(glob.glob(os.path.join(ROOT, pattern, "manifest.json")))
     return [os.path.relpath(os.path.dirname(p), ROOT) for p in found]
@@ -43,18 +53,16 @@ def test_tuning_folders_match_their_spec(folder):
     from jaxquad.studies.tune_spec import load_tune_spec
     from jaxquad.studies.tuning import tune_identity
 
-    m = _manifest(folder)
     want = tune_identity(load_tune_spec(f"sweeps/{os.path.basename(folder)}.toml"))
-    assert m["spec_sha256"] == want["spec_sha256"], folder
+    assert _study_sha(folder) == want["spec_sha256"], folder
 
 
 @pytest.mark.parametrize("folder", _folders("reports/falsify/*"))
 def test_falsify_folders_match_their_spec(folder):
     from jaxquad.studies.falsify import METHODS, falsify_identity, load_falsify_spec
 
-    m = _manifest(folder)
     spec = load_falsify_spec(f"sweeps/{os.path.basename(folder)}.toml")
-    assert m["spec_sha256"] == falsify_identity(spec, METHODS)["spec_sha256"], folder
+    assert _study_sha(folder) == falsify_identity(spec, METHODS)["spec_sha256"], folder
 
 
 def test_the_comparison_and_its_tunings_match_their_specs():
@@ -62,10 +70,10 @@ def test_the_comparison_and_its_tunings_match_their_specs():
     from jaxquad.studies.tuning import tune_identity
 
     spec = load_compare_spec("sweeps/compare_controllers.toml")
-    assert _manifest("reports/compare")["spec_sha256"] == compare_identity(spec)["spec_sha256"]
+    assert _study_sha("reports/compare") == compare_identity(spec)["spec_sha256"]
     for c in spec.controllers:
         want = tune_identity(tuning_spec(spec.tune_path, c), baselines=False)
-        assert _manifest(f"reports/compare/tuned/{c}")["spec_sha256"] == want["spec_sha256"], c
+        assert _study_sha(f"reports/compare/tuned/{c}") == want["spec_sha256"], c
 
 
 def test_the_realism_report_and_its_sweeps_match_their_spec():
@@ -73,7 +81,7 @@ def test_the_realism_report_and_its_sweeps_match_their_spec():
     from jaxquad.studies import realism
     from jaxquad.studies.spec import parse_spec
 
-    assert _manifest("reports/realism")["spec_sha256"] == realism_identity()["spec_sha256"]
+    assert _study_sha("reports/realism") == realism_identity()["spec_sha256"]
     for raw in realism.configurations().values():
         spec = parse_spec(raw, realism.SPEC)
         folder = f"reports/realism/{spec.name}"
