@@ -36,3 +36,33 @@ def test_the_summary_lists_every_controller_and_the_gains_origin(controller_grid
     assert "* base gains of `pid` from jaxquad's defaults (docs/controllers.md): z: " in text
     assert "kp 300" in text.split("base gains of `pid`")[1].split("\n")[0]
     assert "* `gains.z.lambda` is read by the rows of st-equivalent only" in text
+
+
+def test_line_plots_and_ecdfs_draw_one_curve_per_controller(tmp_path, monkeypatch):
+    import matplotlib.figure
+    import numpy as np
+    import pandas as pd
+
+    from jaxquad.reports.sweep_figures import ecdf, line_plot
+    from jaxquad.studies.spec import parse_spec
+
+    figures = []
+    monkeypatch.setattr(
+        matplotlib.figure.Figure, "savefig", lambda self, *a, **k: figures.append(self)
+    )
+    raw = {"T": 0.3, "grid": {"settings.controller": ["st-equivalent", "pid"],
+                              "plant.m": [0.4, 0.6]}, "report": {"axes": ["plant.m"]}}  # fmt: skip
+    spec = parse_spec(raw, str(tmp_path / "s.toml"))
+    df = pd.DataFrame({
+        "settings.controller": ["st-equivalent", "st-equivalent", "pid", "pid"],
+        "plant.m": [0.4, 0.6, 0.4, 0.6], "z.ISE": [1.0, 2.0, 3.0, 4.0],
+        "diverged": [False] * 4,
+    })  # fmt: skip
+    line_plot(df, spec, "z.ISE", str(tmp_path / "l.png"))
+    ecdf(df, spec, ["z.ISE"], str(tmp_path / "e.png"))
+    index_lines = [ln for ln in figures[0].axes[0].lines if ln.get_marker() == "o"]
+    assert [ln.get_label() for ln in index_lines] == ["st-equivalent", "pid"]
+    assert [list(ln.get_ydata()) for ln in index_lines] == [[1.0, 2.0], [3.0, 4.0]]
+    steps = figures[1].axes[0].lines
+    assert sorted(ln.get_label() for ln in steps) == ["pid", "st-equivalent"]
+    assert np.all([len(ln.get_xdata()) == 2 for ln in steps])

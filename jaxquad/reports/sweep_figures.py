@@ -236,8 +236,8 @@ def pooled_axes(spec: SweepSpec) -> list[str]:
     return [public_key(k) for k in varied if k not in shown]
 
 
-def _pooled_note(spec: SweepSpec) -> str:
-    pooled = pooled_axes(spec)
+def _pooled_note(spec: SweepSpec, exclude=()) -> str:
+    pooled = [a for a in pooled_axes(spec) if a not in exclude]
     return f"pooled over: {', '.join(pooled)}" if pooled else ""
 
 
@@ -261,24 +261,34 @@ def _line_cells(df: pd.DataFrame, spec: SweepSpec, index: str, axis: str):
 
 def line_plot(df: pd.DataFrame, spec: SweepSpec, index: str, path: str) -> None:
     """One report axis: the per-cell statistic of ``index`` against the varied value (over
-    the non-diverged variants), and the share of variants that diverged on a second axis."""
+    the non-diverged variants), and the share of variants that diverged on a second axis;
+    one line per value of every other static axis (controller, sample time), never pooled."""
     axis = public_key(spec.report.axes[0])
-    names, stat, fail = _line_cells(df, spec, index, axis)
-    xs = _positions(names)
+    static = [public_key(k) for k in spec.varied_static if public_key(k) != axis]
+    groups = list(df.groupby(static, sort=False)) if static else [((), df)]
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    ax.plot(xs, stat, "o-", color="tab:blue", ms=3)
-    finite = stat[np.isfinite(stat)]
-    if len(finite) and finite.min() > 0 and finite.max() / finite.min() > 100:
+    share = ax.twinx()
+    colours = plt.cm.tab10(np.arange(len(groups)) % 10)
+    finite = []
+    for colour, (key, g) in zip(colours, groups):
+        names, stat, fail = _line_cells(g, spec, index, axis)
+        xs = _positions(names)
+        label = ", ".join(f"{a}={x:g}" if isinstance(x, float) else str(x)
+                          for a, x in zip(static, np.atleast_1d(key))) or None  # fmt: skip
+        ax.plot(xs, stat, "o-", color=colour if static else "tab:blue", ms=3, label=label)
+        share.plot(xs, fail, "x--", color=colour if static else "tab:red", ms=4)
+        finite += list(stat[np.isfinite(stat)])
+    if finite and min(finite) > 0 and max(finite) / min(finite) > 100:
         ax.set_yscale("log")
     _x_scale(ax, names)
+    if static:
+        ax.legend(fontsize=7, title="o-: index, x--: share diverged", title_fontsize=7)
     ax.set_xlabel(axis_label(axis, spec.settings.controller))
     ax.set_ylabel(f"{spec.report.statistic} of {index_label(index)}", color="tab:blue")
-    share = ax.twinx()
-    share.plot(xs, fail, "x--", color="tab:red", ms=4)
     share.set_ylim(-0.02, 1.02)
     share.set_ylabel("share diverged", color="tab:red")
     ax.grid(alpha=0.3)
-    note = _pooled_note(spec)
+    note = _pooled_note(spec, exclude=static)
     ax.set_title(
         f"{spec.name}: {index} ({_controller_text(spec)})" + (f"\n{note}" if note else ""),
         fontsize=9,
