@@ -53,13 +53,14 @@ def test_the_falsify_verdict_and_the_ascent_sentence_follow_the_data():
     from jaxquad.reports.falsify import _verdict
 
     climbs_surrogate = [
-        {"step": 0, "surrogate": 1.0, "true": 2.0, "worst": 2.0, "nonfinite": 0},
+        {"step": 0, "surrogate": float("nan"), "true": 2.0, "worst": 2.0, "nonfinite": 0},
+        {"step": 1, "surrogate": 1.0, "true": 2.0, "worst": 2.0, "nonfinite": 0},
         {"step": 5, "surrogate": 3.0, "true": 1.5, "worst": 2.0, "nonfinite": 0},
     ]
     text = "\n".join(_verdict(_falsified(2.0, 2.5, climbs_surrogate)))
     assert "(**the gradient did not find a worse case**)" in text
     assert "from 1 to 3 and the worst true J from 2 to 2: it climbed the smooth law's" in text
-    climbs_true = [dict(climbs_surrogate[0]), dict(climbs_surrogate[1], worst=4.0)]
+    climbs_true = [dict(climbs_surrogate[1]), dict(climbs_surrogate[2], worst=4.0)]
     text = "\n".join(_verdict(_falsified(4.0, 2.5, climbs_true)))
     assert "**the gradient found a strictly worse case**, 1.6x" in text
     assert "climbed the smooth law's" not in text

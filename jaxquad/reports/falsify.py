@@ -103,11 +103,12 @@ def _verdict(df: pd.DataFrame) -> list[str]:
 
 def _climb(trace: list) -> str:
     """What the ascent did, from its trace: the surrogate's J and the worst true J from the
-    first to the last step, and (computed) whether it climbed the surrogate but not the true
+    first to the last step with a finite surrogate J, and (computed) whether it climbed the surrogate but not the true
     law. Empty without a trace."""
-    if len(trace) < 2:
+    steps = [r for r in trace if np.isfinite(r["surrogate"])]  # step 0 has no surrogate J
+    if len(steps) < 2:
         return ""
-    first, last = trace[0], trace[-1]
+    first, last = steps[0], steps[-1]
     s0, s1, w0, w1 = first["surrogate"], last["surrogate"], first["worst"], last["worst"]
     line = (
         f"* the ascent (mean over its starts) took the surrogate J from {s0:.5g} to {s1:.5g} "
