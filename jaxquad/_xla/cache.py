@@ -87,3 +87,10 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     # the rollout compiles as several programs, most under jax's default 1 s threshold
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return path
+
+
+def cache_short_run(variant_steps: float) -> None:
+    """Load and store compiled programs in the persistent cache when the run is short
+    enough for compilation to dominate its wall time (:mod:`jaxquad._xla.cache`)."""
+    if variant_steps <= SHORT_RUN_VARIANT_STEPS:
+        enable_compilation_cache()

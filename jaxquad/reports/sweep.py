@@ -239,13 +239,13 @@ def _provenance_lines(spec: SweepSpec) -> list[str]:
         fixed = [
             public_key(k)
             for k in spec.fixed
-            if k.startswith("gains.") and k.split(".")[2].replace("lam", "lambda") in read
+            if k.startswith("gains.") and public_key(k).split(".")[2] in read
         ]
         origin += f", with fixed {', '.join(f'`{k}`' for k in fixed)}" if fixed else ""
         lines.append(f"* base gains of `{name}` from {origin}: {gains}")
     if len(controllers) > 1:
         for key in (k for k in [*spec.fixed, *spec.varied] if k.startswith("gains.")):
-            gain = key.split(".")[2].replace("lam", "lambda")
+            gain = public_key(key).split(".")[2]
             readers = [c for c in controllers if gain in gain_names(c)]
             if len(readers) < len(controllers):
                 lines.append(

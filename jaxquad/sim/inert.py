@@ -64,10 +64,11 @@ def inert_keys(keys, settings_list) -> list[str]:
 
 def describe(settings_list) -> str:
     """The runs' reference, controllers and enabled parts, for a message."""
+    from jaxquad.sim.features import FEATURES
+
     s = settings_list[0]
     controllers = sorted({x.controller for x in settings_list})
-    parts = [f for f in ("disturbance", "noise", "wind", "sensing", "actuation", "payload")
-             if any(getattr(x, f) for x in settings_list)]  # fmt: skip
+    parts = [f for f in FEATURES if any(getattr(x, f) for x in settings_list)]
     text = f"reference {s.reference!r}, controller {', '.join(map(repr, controllers))}"
     return text + (f", parts on: {', '.join(parts)}" if parts else "")
 

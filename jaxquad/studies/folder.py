@@ -40,7 +40,14 @@ import time
 from dataclasses import dataclass
 
 from jaxquad.studies.lock import LOCK, Lock
-from jaxquad.studies.store_io import StoreError, io_error, remove_quietly, sha256_file, write_json
+from jaxquad.studies.store_io import (
+    StoreError,
+    atomic_write,
+    io_error,
+    remove_quietly,
+    sha256_file,
+    write_json,
+)
 
 MANIFEST = "manifest.json"
 FORMAT = "jaxquad-study/1"
@@ -384,19 +391,12 @@ class StudyFolder:
         """Write ``OUT/name``: ``write(tmp)`` to a temporary name, its sha256 recorded in the
         manifest, then the rename. Returns what ``write`` returns."""
         self._check_writable(name)
-        path = self.path(name)
-        tmp = f"{path}.tmp-{os.getpid()}"
-        try:
-            value = write(tmp)
+
+        def record(tmp):
             self.pending[name] = sha256_file(tmp)
             self.write_manifest()
-            os.replace(tmp, path)
-        except OSError as exc:
-            remove_quietly(tmp)
-            raise io_error(path, exc) from None
-        except BaseException:
-            remove_quietly(tmp)
-            raise
+
+        value = atomic_write(self.path(name), write, before_rename=record)
         self.files[name] = self.pending.pop(name)
         return value
 

@@ -32,12 +32,15 @@ def sha256_file(path: str) -> str:
     return h.hexdigest()
 
 
-def atomic_write(path: str, write):
-    """``write(tmp)`` to a temporary name beside ``path``, then rename it into place; the
+def atomic_write(path: str, write, before_rename=None):
+    """``write(tmp)`` to a temporary name beside ``path``, then (after
+    ``before_rename(tmp)``, if given: e.g. recording its checksum) rename it into place; the
     temporary file is removed on any failure. Returns what ``write`` returns."""
     tmp = f"{path}.tmp-{os.getpid()}"
     try:
         value = write(tmp)
+        if before_rename is not None:
+            before_rename(tmp)
         os.replace(tmp, path)
         return value
     except OSError as exc:

@@ -36,7 +36,7 @@ import optax
 from jaxquad._xla import compiler
 from jaxquad._xla.precision import float64
 from jaxquad.control.registry import gain_names
-from jaxquad.physics.params import Params, get
+from jaxquad.physics.params import Params, canonical_key, get
 from jaxquad.physics.state import CHANNELS
 from jaxquad.studies import tune_baselines
 from jaxquad.studies.provenance import package_version
@@ -644,7 +644,8 @@ def write_gains_toml(
         controller = (tuned_for or {}).get("controller", "st-equivalent")
     names = gain_names(controller)
     values = dict(zip(keys, gains))
-    stray = sorted(k for k in values if k.split(".")[-1] not in {_leaf(n) for n in names})
+    read = {canonical_key(f"gains.z.{n}").split(".")[-1] for n in names}
+    stray = sorted(k for k in values if k.split(".")[-1] not in read)
     if stray:
         raise ValueError(f"{controller!r} does not read the tuned gains {stray}")
     lines = [
@@ -659,17 +660,12 @@ def write_gains_toml(
     for ch in CHANNELS:
         lines.append(f"[{ch}]")
         for name in names:
-            key = f"gains.{ch}.{_leaf(name)}"
+            key = canonical_key(f"gains.{ch}.{name}")
             v = float(values.get(key, get(base, key)))
             lines.append(f"{name} = {'inf' if math.isinf(v) else repr(v)}")
         lines.append("")
     with open(path, "w") as fh:
         fh.write("\n".join(lines))
-
-
-def _leaf(name: str) -> str:
-    """The :class:`~jaxquad.physics.params.ChannelGains` field of a public gain name."""
-    return "lam" if name == "lambda" else name
 
 
 #: What ``jaxquad tune`` writes besides the report: the gains and the run's data (the
