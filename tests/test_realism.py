@@ -336,10 +336,10 @@ def test_the_shipped_study_turns_on_wind_and_sensing_with_one_delay_line():
     assert s.latency_buffer == max(spec.grid["sensor.latency"])
 
 
-def test_the_failure_boundary_is_the_first_latency_with_half_the_plants_lost():
+def test_the_failure_boundary_is_the_first_latency_with_half_the_plants_not_converged():
     import pandas as pd
 
-    from jaxquad.studies.realism import failure_boundary, lost
+    from jaxquad.studies.realism import failure_boundary, not_converged
 
     df = pd.DataFrame(
         {
@@ -352,25 +352,29 @@ def test_the_failure_boundary_is_the_first_latency_with_half_the_plants_lost():
             **{f"{ch}.final_error": 0.0 for ch in ("z", "phi", "theta", "psi")},
         }
     )
-    df.loc[11, "phi.final_error"] = 0.2  # lost by tracking, not by divergence
-    df["lost"] = lost(df, 0.05)
+    df.loc[11, "phi.final_error"] = 0.2  # not converged by tracking, not by divergence
+    df["not_converged"] = not_converged(df, 0.05, 0.5)
+    df["tolerance"], df["position_tolerance"] = 0.05, 0.5
     boundary, overall = failure_boundary({"x": df})
-    first = dict(zip(boundary["wind.turbulence.w20"], boundary["first sensor.latency lost"]))
+    col = "first sensor.latency not converged"
+    first = dict(zip(boundary["wind.turbulence.w20"], boundary[col]))
     assert first[0.0] == 4.0 and first[5.0] == 8.0
-    assert overall["lost"].iloc[0] == pytest.approx(4 / 12)
     assert overall["diverged"].iloc[0] == pytest.approx(3 / 12)
+    assert overall["unsettled"].iloc[0] == pytest.approx(1 / 12)
+    assert overall["converged"].iloc[0] == pytest.approx(8 / 12)
+    assert "lost" not in overall  # an attitude table has no position to lose
 
 
-def test_a_dead_rotor_loses_a_channel_and_a_healthy_one_loses_none():
+def test_a_dead_rotor_drives_a_channel_out_of_bounds_and_a_healthy_one_none():
     from jaxquad.studies.realism import rotor_faults
 
     table, _ = rotor_faults(
         fractions=(1.0, 0.0), controllers=("st-equivalent",), T=2.0, t_fault=1.0
     )
     healthy, dead = table.iloc[0], table.iloc[1]
-    assert healthy["channel lost first"] == "none" and not healthy["diverged"]
-    assert dead["channel lost first"] in ("z", "phi", "theta", "psi")
-    assert 1.0 <= dead["t lost [s]"] <= 2.0
+    assert healthy["first channel out of bounds"] == "none" and not healthy["diverged"]
+    assert dead["first channel out of bounds"] in ("z", "phi", "theta", "psi")
+    assert 1.0 <= dead["t out [s]"] <= 2.0
 
 
 def test_bad_realism_values_on_the_command_line_are_one_line_errors(capsys):

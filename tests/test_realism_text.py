@@ -10,7 +10,7 @@ from jaxquad.reports.realism import X, Y, boundary_lines, turbulence_lines
 
 def _boundary(**configs):
     rows = [
-        {"configuration": name, X: w, f"first {Y} lost": b}
+        {"configuration": name, X: w, f"first {Y} not converged": b}
         for name, values in configs.items()
         for w, b in zip((0.0, 5.0, 10.0), values)
     ]

@@ -18,18 +18,30 @@ import pandas as pd  # noqa: E402
 
 from jaxquad.physics.state import CHANNELS  # noqa: E402
 from jaxquad.reports.sweep_stats import wilson_interval  # noqa: E402
+from jaxquad.sim.convergence import TOLERANCE, outcomes, position_columns  # noqa: E402
 
 #: Tracking is "equal" when the median ITAE is within this factor.
 EQUAL_TRACKING = 1.25
 
 
-def flight_table(df: pd.DataFrame) -> pd.DataFrame:
-    """One row per (flight, dt_ctrl): medians and p95s of the indices, failure rate."""
+def flight_table(
+    df: pd.DataFrame,
+    tolerance: float = TOLERANCE,
+    position_tolerance: float = 0.5,
+    T: float | None = None,
+) -> pd.DataFrame:
+    """One row per (flight, dt_ctrl): medians and p95s of the indices (x and y too for
+    position references), the failure rate, and how the flights ended
+    (:func:`~jaxquad.sim.convergence.outcomes` with the population's ``[report]``
+    tolerances: shares ``lost``, ``converged``, ``unsettled`` and, for position references,
+    ``tilt_limited`` and ``tilt_limited_time``, the mean share of T)."""
     rows = []
+    position = position_columns(df)
     for (flight, dt), g in df.groupby(["flight", "settings.dt_ctrl"], sort=False):
         alive = g.loc[~g["diverged"].astype(bool)]
         fails = int(g["diverged"].sum())
         lo, hi = wilson_interval(fails, len(g))
+        counted = outcomes(g, tolerance, position_tolerance, T)
         row = {
             "flight": flight,
             "controller": g["controller"].iloc[0],
@@ -39,7 +51,13 @@ def flight_table(df: pd.DataFrame) -> pd.DataFrame:
             "failure_rate": fails / len(g),
             "failure_lo": lo,
             "failure_hi": hi,
+            "lost": counted["lost"] / len(g),
+            "converged": counted["converged"] / len(g),
+            "unsettled": counted["unsettled"] / len(g),
         }
+        if "tilt_limited" in counted:
+            row["tilt_limited"] = counted["tilt_limited"] / len(g)
+            row["tilt_limited_time"] = counted.get("tilt_limited_time_share", np.nan)
         for ch in CHANNELS:
             for name in ("ITAE", "effort", "chattering", "chatter_hz"):
                 v = alive[f"{ch}.{name}"]
@@ -47,6 +65,10 @@ def flight_table(df: pd.DataFrame) -> pd.DataFrame:
             row[f"{ch}.ITAE.p95"] = (
                 float(alive[f"{ch}.ITAE"].quantile(0.95)) if len(alive) else np.nan
             )
+        for ax in ("x", "y") if position else ():
+            v = alive[f"{ax}.ITAE"]
+            row[f"{ax}.ITAE.median"] = float(v.median()) if len(v) else np.nan
+            row[f"{ax}.ITAE.p95"] = float(v.quantile(0.95)) if len(v) else np.nan
         row["peak_rpm.p95"] = float(alive["peak_rpm"].quantile(0.95)) if len(alive) else np.nan
         rows.append(row)
     return pd.DataFrame(rows)
@@ -58,10 +80,15 @@ def _g(x) -> str:
 
 def _tables(t: pd.DataFrame) -> list[str]:
     head = "| flight | dt [ms] |"
-    lines = ["### Tracking: ITAE per channel, median / p95", "", head + " z | phi | theta | psi |"]
-    lines.append("|---|---|---|---|---|---|")
+    tracked = [*CHANNELS, *(ax for ax in ("x", "y") if f"{ax}.ITAE.median" in t)]
+    lines = [
+        "### Tracking: ITAE per channel, median / p95",
+        "",
+        head + " " + " | ".join(tracked) + " |",
+    ]
+    lines.append("|---|---|" + "---|" * len(tracked))
     for _, r in t.iterrows():
-        cells = [f"{_g(r[f'{c}.ITAE.median'])} / {_g(r[f'{c}.ITAE.p95'])}" for c in CHANNELS]
+        cells = [f"{_g(r[f'{c}.ITAE.median'])} / {_g(r[f'{c}.ITAE.p95'])}" for c in tracked]
         lines.append(f"| {r.flight} | {r.dt_ctrl_ms:g} | " + " | ".join(cells) + " |")
     lines += [
         "",
@@ -84,17 +111,35 @@ def _tables(t: pd.DataFrame) -> list[str]:
         lines.append(
             f"| {r.flight} | {r.dt_ctrl_ms:g} | " + " | ".join(_g(c) for c in cells) + " |"
         )
-    lines += [
+    return lines + _outcome_table(t)
+
+
+def _outcome_table(t: pd.DataFrame) -> list[str]:
+    """How the flights ended: diverged (with its 95 % Wilson interval), lost (position
+    references), converged, unsettled, tilt-limited where counted; p95 peak rotor speed."""
+    position = "x.ITAE.median" in t
+    tilt = "tilt_limited" in t
+    cols = ["diverged", "95 % interval", *(["lost"] if position else []), "converged"]
+    cols += ["unsettled", *(["tilt-limited flights", "tilt-limited time"] if tilt else [])]
+    lines = [
         "",
-        "### Robustness: failure rate with its 95 % Wilson interval, p95 of the peak rotor speed",
+        "### Robustness: how the flights ended (shares of the population; diverged with its "
+        "95 % Wilson interval; unsettled = flew to the end without converging"
+        + (" or being lost" if position else "")
+        + "), p95 of the peak rotor speed",
         "",
-        head + " failed | 95 % interval | p95 peak rpm |",
-        "|---|---|---|---|---|",
+        "| flight | dt [ms] | " + " | ".join(cols) + " | p95 peak rpm |",
+        "|---|---|" + "---|" * (len(cols) + 1),
     ]
     for _, r in t.iterrows():
+        cells = [f"{r.failure_rate:.2%}", f"[{r.failure_lo:.2%}, {r.failure_hi:.2%}]"]
+        cells += [f"{r.lost:.2%}"] if position else []
+        cells += [f"{r.converged:.2%}", f"{r.unsettled:.2%}"]
+        cells += [f"{r.tilt_limited:.2%}", f"{r.tilt_limited_time:.2%}"] if tilt else []
         lines.append(
-            f"| {r.flight} | {r.dt_ctrl_ms:g} | {r.failure_rate:.2%} | "
-            f"[{r.failure_lo:.2%}, {r.failure_hi:.2%}] | {_g(r['peak_rpm.p95'])} |"
+            f"| {r.flight} | {r.dt_ctrl_ms:g} | "
+            + " | ".join(cells)
+            + f" | {_g(r['peak_rpm.p95'])} |"
         )
     return lines
 
@@ -346,12 +391,12 @@ def _verdicts(spec, t: pd.DataFrame) -> list[str]:
 def write_report(spec, df: pd.DataFrame, out: str) -> str:
     """``summary.md``, ``pareto_chattering.png``, ``pareto_effort.png``, ``ecdf.png`` and
     ``table.csv`` (the per-flight statistics) in ``out``; returns the summary's path."""
-    t = flight_table(df)
+    pop = spec.population
+    t = flight_table(df, pop.report.tolerance, pop.report.position_tolerance, pop.settings.T)
     t.to_csv(os.path.join(out, "table.csv"), index=False)
     _pareto(t, "chattering", os.path.join(out, "pareto_chattering.png"))
     _pareto(t, "effort", os.path.join(out, "pareto_effort.png"))
     _ecdfs(df, os.path.join(out, "ecdf.png"))
-    pop = spec.population
     lines = [
         f"# Controller comparison `{spec.name}`",
         "",

@@ -12,6 +12,7 @@ import pandas as pd
 from jaxquad.physics.params import canonical_key, public_name, with_values
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate
+from jaxquad.sim.convergence import outcomes, position_columns
 from jaxquad.studies.store_io import write_parquet
 
 
@@ -36,14 +37,30 @@ def replay(spec, row: pd.Series, record: bool = False):
     return simulate(with_values(spec.sweep.base, values), s, seed=spec.sweep.seed)
 
 
-def _method_lines(df: pd.DataFrame) -> list[str]:
-    lines = ["| method | rollouts | worst J | diverged among the kept |", "|---|---|---|---|"]
+def _method_lines(df: pd.DataFrame, report, T: float) -> list[str]:
+    """Per method: its rollouts, worst J, and how its kept variants ended
+    (:func:`~jaxquad.sim.convergence.outcomes` with the spec's ``[report]`` tolerances)."""
+    position = position_columns(df)
+    ends = ["diverged", *(["lost"] if position else []), "converged", "unsettled"]
+    lines = [
+        "| method | rollouts | worst J | kept | " + " | ".join(ends) + " |",
+        "|---|---|---|---|" + "---|" * len(ends),
+    ]
     for method, g in df.groupby("method", sort=False):
+        counted = outcomes(g, report.tolerance, report.position_tolerance, T)
         lines.append(
-            f"| {method} | {int(g['rollouts'].iloc[0])} | {g['J'].max():.6g} | "
-            f"{int(g['diverged'].sum())} of {len(g)} |"
+            f"| {method} | {int(g['rollouts'].iloc[0])} | {g['J'].max():.6g} | {len(g)} | "
+            + " | ".join(str(counted[e]) for e in ends)
+            + " |"
         )
-    return lines
+    return lines + [
+        "",
+        "(Counts of the kept variants: diverged = failed; "
+        + ("lost = flew to the end off the path by the position tolerance; " if position else "")
+        + f"converged = every |final error| < {report.tolerance:g}"
+        + (f" and every final |p_ref - p| < {report.position_tolerance:g} m" if position else "")
+        + "; unsettled = the rest.)",
+    ]
 
 
 def _trace_lines(df: pd.DataFrame) -> list[str]:
@@ -184,7 +201,7 @@ def draw_report(spec, df: pd.DataFrame, out: str) -> str:
         "",
         "## Worst found, at equal rollouts",
         "",
-        *_method_lines(df),
+        *_method_lines(df, spec.sweep.report, s.T),
         "",
         *_verdict(df),
         *_trace_lines(df),

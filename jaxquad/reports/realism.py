@@ -5,9 +5,9 @@ Writes to the output folder (default ``reports/realism/``):
 * one sweep folder per configuration (``wind_delay_<name>/``: results, summary.md, the
   ITAE and chattering heatmaps over turbulence x latency, the failure map);
 * ``boundary.png`` and ``boundary.csv``: per turbulence intensity, the smallest latency at
-  which half of the plants are lost, one line per configuration;
-* ``faults.png``, ``faults.csv``: one rotor's thrust cut at t_f, channel lost first and time
-  to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients;
+  which half of the plants do not converge, one line per configuration;
+* ``faults.png``, ``faults.csv``: one rotor's thrust cut at t_f, first channel out of bounds
+  and time to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients;
 * ``README.md``: what ran and the tables.
 
 The folder is a study folder (:mod:`jaxquad.studies.folder`): locked, its top-level files
@@ -33,8 +33,8 @@ from jaxquad.studies import realism  # noqa: E402
 
 def _boundary_figure(boundary, path: str) -> None:
     """The boundary as an annotated grid: configurations x turbulence intensity, each cell
-    the first latency at which half of the plants are lost ("none": not within the grid)."""
-    col = "first sensor.latency lost"
+    the first latency at which half of the plants do not converge ("none": not within the grid)."""
+    col = "first sensor.latency not converged"
     grid = boundary.pivot(index="configuration", columns="wind.turbulence.w20", values=col)
     grid = grid.loc[list(dict.fromkeys(boundary["configuration"]))]
     values = grid.to_numpy(float)
@@ -47,7 +47,7 @@ def _boundary_figure(boundary, path: str) -> None:
     ax.set_yticks(range(grid.shape[0]), list(grid.index), fontsize=8)
     ax.set_xlabel("turbulence: wind speed at 20 ft, w20 [m/s]")
     ax.set_title(
-        "failure boundary: first sensor latency [control samples] with half the plants lost",
+        "failure boundary: first sensor latency [control samples] with half the plants not converged",
         fontsize=9,
     )
     fig.colorbar(image, ax=ax, shrink=0.8, label="latency [samples]")
@@ -210,7 +210,7 @@ def boundary_lines(boundary: pd.DataFrame) -> list[str]:
     configuration, the boundary (first latency losing half the plants) in the calmest air
     against every other intensity, from the boundary table; a configuration that never
     loses half its plants is said so."""
-    col = f"first {Y} lost"
+    col = f"first {Y} not converged"
     lines, moved, fixed, never = [], [], [], []
     for label, g in boundary.groupby("configuration", sort=False):
         g = g.sort_values(X)
@@ -275,7 +275,9 @@ def turbulence_lines(tables: dict) -> list[str]:
 
 def _readme(tables, boundary, overall, faults, payload) -> str:
     pivot = boundary.pivot(
-        index="wind.turbulence.w20", columns="configuration", values="first sensor.latency lost"
+        index="wind.turbulence.w20",
+        columns="configuration",
+        values="first sensor.latency not converged",
     )[list(tables)]
     tol = next(iter(tables.values()))["tolerance"].iloc[0]
     folders = ", ".join(f"`{df['folder'].iloc[0]}/`" for df in tables.values())
@@ -291,9 +293,9 @@ def _readme(tables, boundary, overall, faults, payload) -> str:
         f"population per cell ({_plants_per_cell(tables)}). Each configuration is an ordinary "
         f"sweep folder whose summary says exactly what was run: {folders}.",
         "",
-        f"A plant is *lost* when it diverged or a channel's |final error| exceeds {tol:g} "
-        "(the spec's tolerance). Smallest latency at which half of a cell's plants are lost "
-        "(nan: none lost within the grid):",
+        f"A plant does not converge when it diverged or a channel's |final error| is not "
+        f"below {tol:g} (the spec's tolerance). Smallest latency at which half of a cell's "
+        "plants do not converge (nan: none within the grid):",
         "",
         md_table(pivot.reset_index()),
         "",
@@ -301,7 +303,8 @@ def _readme(tables, boundary, overall, faults, payload) -> str:
         "",
         *boundary_lines(boundary),
         "",
-        "Over the whole grid:",
+        "Over the whole grid, how the flights ended (shares; unsettled = flew to the end "
+        "without converging) and the mean indices of the flown ones:",
         "",
         md_table(overall),
         "",
@@ -315,8 +318,8 @@ def _readme(tables, boundary, overall, faults, payload) -> str:
         "",
         "## Rotor fault (rotor 1 to a fraction of its thrust at t = 2 s)",
         "",
-        "Attitude reference, nominal plant, float64. A channel is lost when its error exceeds "
-        f"{realism.LOST['z']:g} (m or rad); `t lost` is when the first one does.",
+        "Attitude reference, nominal plant, float64. A channel is out of bounds when its error "
+        f"exceeds {realism.OUT_OF_BOUNDS['z']:g} (m or rad); `t out` is when the first one is.",
         "",
         md_table(faults),
         "",

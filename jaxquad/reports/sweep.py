@@ -19,10 +19,11 @@ from jaxquad.reports.sweep_figures import ecdf, failure_map, heatmap, line_plot,
 from jaxquad.reports.sweep_stats import (
     cell_table,
     first_order_given_data,
+    outcome_lines,
     sobol_table,
     wilson_interval,
 )
-from jaxquad.sim.convergence import AXES, judge, position_columns
+from jaxquad.sim.convergence import outcomes
 from jaxquad.studies.certify import clopper_pearson_upper
 from jaxquad.studies.spec import SweepSpec
 from jaxquad.studies.spec_values import public_key
@@ -258,14 +259,11 @@ def _provenance_lines(spec: SweepSpec) -> list[str]:
 
 
 def _outcome_lines(df: pd.DataFrame, report, T: float) -> list[str]:
-    """ "Outcome": diverged share with its 95 % Wilson interval and certificate; then, of the
-    flights that flew to the end, the lost ones (position references: off the path by the
-    position tolerance, per axis), the converged ones and the rest; the tilt-limited share."""
+    """ "Outcome": diverged share with its 95 % Wilson interval and certificate, then
+    :func:`outcome_lines` (lost, converged, unsettled, tilt-limited)."""
     n = len(df)
     fails = int(df["diverged"].sum())
     lo, hi = wilson_interval(fails, n)
-    verdict = judge(df, report.tolerance, report.position_tolerance)
-    ok = verdict["converged"]
     bound = clopper_pearson_upper(fails, n, 0.99)
     lines = [
         "",
@@ -275,30 +273,8 @@ def _outcome_lines(df: pd.DataFrame, report, T: float) -> list[str]:
         f"* certificate: with 99 % confidence, P(failure) <= {bound:.3g} (exact one-sided "
         "Clopper-Pearson bound; `jaxquad plan` gives the samples a target needs)",
     ]
-    position = position_columns(df)
-    if position:
-        lost = verdict["lost"] != ""
-        per_axis = ", ".join(f"{ax} {int(np.sum(verdict['lost'] == ax))}" for ax in AXES)
-        lines.append(
-            f"* lost (flew to the end, a final |p_ref - p| >= {report.position_tolerance:g} m): "
-            f"{int(lost.sum())} of {n} = {lost.mean():.2%} (axis that left first: {per_axis})"
-        )
-    condition = f"every |final error| < {report.tolerance:g}" + (
-        f" and every final |p_ref - p| < {report.position_tolerance:g} m" if position else ""
-    )
-    rest = n - fails - int(ok.sum()) - (int(lost.sum()) if position else 0)
-    lines += [
-        f"* converged (not diverged, {condition}): {int(ok.sum())} of {n} = {ok.mean():.2%}",
-        f"* flew to the end without converging{' or being lost' if position else ''}: "
-        f"{rest} of {n} = {rest / n:.2%}",
-    ]
-    if position:
-        limited = df["tilt_limited"].astype(bool)
-        lines.append(
-            f"* tilt-limited: {int(limited.sum())} of {n} flights = {limited.mean():.2%}; "
-            f"{float(df['tilt_limited_time'].mean()) / T:.2%} of the flight time on average"
-        )
-    return lines + [""]
+    counted = outcomes(df, report.tolerance, report.position_tolerance, T)
+    return lines + outcome_lines(counted, report.tolerance, report.position_tolerance) + [""]
 
 
 def _variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:

@@ -30,6 +30,44 @@ def converged(df: pd.DataFrame, tolerance: float, position_tolerance: float = 0.
     return pd.Series(judge(df, tolerance, position_tolerance)["converged"], index=df.index)
 
 
+def outcome_lines(counted: dict, tolerance: float, position_tolerance: float) -> list[str]:
+    """Bullet lines of :func:`jaxquad.sim.convergence.outcomes`: the lost flights (position
+    references, per axis that left first), the converged ones, the rest that flew to the end,
+    and the tilt-limited shares where the table has them. Each line states its count."""
+    n, position = counted["n"], counted["position"]
+    lines = []
+    if position:
+        per_axis = ", ".join(f"{ax} {k}" for ax, k in counted["lost_axis"].items())
+        lines.append(
+            f"* lost (flew to the end, a final |p_ref - p| >= {position_tolerance:g} m): "
+            f"{counted['lost']} of {n} = {_share(counted['lost'], n)} "
+            f"(axis that left first: {per_axis})"
+        )
+    condition = f"every |final error| < {tolerance:g}" + (
+        f" and every final |p_ref - p| < {position_tolerance:g} m" if position else ""
+    )
+    rest = counted["unsettled"]
+    lines += [
+        f"* converged (not diverged, {condition}): {counted['converged']} of {n} = "
+        f"{_share(counted['converged'], n)}",
+        f"* flew to the end without converging{' or being lost' if position else ''}: "
+        f"{rest} of {n} = {_share(rest, n)}",
+    ]
+    if "tilt_limited" in counted:
+        line = (
+            f"* tilt-limited: {counted['tilt_limited']} of {n} flights = "
+            f"{_share(counted['tilt_limited'], n)}"
+        )
+        if "tilt_limited_time_share" in counted:
+            line += f"; {counted['tilt_limited_time_share']:.2%} of the flight time on average"
+        lines.append(line)
+    return lines
+
+
+def _share(k: int, n: int) -> str:
+    return f"{k / n:.2%}" if n else "-"
+
+
 def cell_statistic(values: pd.Series, statistic: str) -> float:
     """``statistic`` (mean | median | p95 | max) of one cell's values; NaN if there are none."""
     if values.empty:

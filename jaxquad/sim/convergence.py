@@ -59,3 +59,44 @@ def judge(columns: Mapping, tolerance: float = TOLERANCE, position_tolerance: fl
         t_lost[is_lost] = np.take_along_axis(within, first[None], axis=0)[0][is_lost]
         ok &= ~outside.any(axis=0)
     return {"converged": ok, "lost": lost, "t_lost": t_lost}
+
+
+def outcomes(
+    columns: Mapping,
+    tolerance: float = TOLERANCE,
+    position_tolerance: float = 0.5,
+    T: float | None = None,
+) -> dict:
+    """How a set of flights ended, counted: every flight is exactly one of diverged, lost
+    (position references only), converged, or *unsettled* (flew to the end, no position
+    left, but a channel's |final error| not below ``tolerance``).
+
+    Args:
+        columns: as :func:`judge`; with ``tilt_limited`` and ``tilt_limited_time`` [s] (position
+            references) the tilt-limited shares are counted too.
+        T: flight time [s], for the share of time spent tilt-limited.
+
+    Returns:
+        dict: ``n``, ``diverged``, ``lost``, ``converged``, ``unsettled`` (counts),
+        ``lost_axis`` (axis -> count), ``position`` (bool), and when the columns have them
+        ``tilt_limited`` (count of flights) and ``tilt_limited_time_share`` (mean share of T).
+    """
+    verdict = judge(columns, tolerance, position_tolerance)
+    diverged = np.asarray(columns["diverged"], bool)
+    n = int(diverged.size)
+    lost = verdict["lost"] != ""
+    out = {
+        "n": n,
+        "diverged": int(diverged.sum()),
+        "lost": int(lost.sum()),
+        "converged": int(verdict["converged"].sum()),
+        "lost_axis": {a: int(np.sum(verdict["lost"] == a)) for a in AXES},
+        "position": position_columns(columns),
+    }
+    out["unsettled"] = n - out["diverged"] - out["lost"] - out["converged"]
+    if "tilt_limited" in columns:
+        out["tilt_limited"] = int(np.asarray(columns["tilt_limited"], bool).sum())
+        if T is not None and n:
+            share = np.asarray(columns["tilt_limited_time"], float) / T
+            out["tilt_limited_time_share"] = float(np.mean(share))
+    return out

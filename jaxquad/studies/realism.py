@@ -5,10 +5,10 @@
   ``reports/tuning/tune_equivalent/gains.toml`` under st-equivalent, and every other
   controller with its default gains. Each run is an ordinary sweep folder.
 * :func:`failure_boundary` reads those tables: per turbulence intensity, the smallest latency
-  at which at least half of the plants are lost (diverged, or a final error above the
-  spec's tolerance).
-* :func:`rotor_faults`: one rotor's thrust cut to a fraction at t_f; which channel is lost
-  first (its error past :data:`LOST`) and when the vehicle fails.
+  at which at least half of the plants do not converge (diverged, lost, or a final error
+  above the spec's tolerance: :func:`jaxquad.sim.convergence.judge`).
+* :func:`rotor_faults`: one rotor's thrust cut to a fraction at t_f; which channel leaves
+  its bounds first (its error past :data:`OUT_OF_BOUNDS`) and when the vehicle fails.
 * :func:`payload_steps`: a payload picked up and dropped in hover, unknown to the model: the
   transient of the altitude and the hover thrust before and after.
 """
@@ -24,8 +24,8 @@ import pandas as pd
 from jaxquad.control.registry import CONTROLLERS
 from jaxquad.physics.params import Params, with_values
 from jaxquad.physics.state import CHANNELS
-from jaxquad.reports.sweep_stats import converged
 from jaxquad.sim.batch import simulate
+from jaxquad.sim.convergence import judge, outcomes
 from jaxquad.sim.failure import Reason
 from jaxquad.sim.settings import Settings
 from jaxquad.studies.spec import parse_spec
@@ -33,9 +33,9 @@ from jaxquad.studies.spec_values import read_toml
 
 SPEC = "sweeps/wind_delay.toml"
 TUNED_GAINS = "reports/tuning/tune_equivalent/gains.toml"
-#: A channel is lost when its tracking error exceeds this: 0.5 m of altitude, 0.5 rad of
-#: attitude (far outside any tracking, well inside the angle bound of SPEC 8).
-LOST = {"z": 0.5, "phi": 0.5, "theta": 0.5, "psi": 0.5}
+#: A channel is out of bounds when its tracking error exceeds this: 0.5 m of altitude, 0.5 rad
+#: of attitude (far outside any tracking, well inside the angle bound of SPEC 8).
+OUT_OF_BOUNDS = {"z": 0.5, "phi": 0.5, "theta": 0.5, "psi": 0.5}
 
 
 def configurations(spec_path: str = SPEC, tuned_gains: str | None = TUNED_GAINS) -> dict:
@@ -82,59 +82,66 @@ def wind_delay(
             **({"naming": naming} if naming else {}),
         )
         tables[label] = df.assign(
-            lost=lost(df, spec.report.tolerance),
+            not_converged=not_converged(df, spec.report.tolerance, spec.report.position_tolerance),
             folder=raw["name"],
             tolerance=spec.report.tolerance,
+            position_tolerance=spec.report.position_tolerance,
         )
     return tables
 
 
-def lost(df: pd.DataFrame, tolerance: float) -> pd.Series:
-    """Diverged, or a channel's |final error| not below ``tolerance``: the plants a sweep's
-    summary does not count as converged."""
-    return ~converged(df, tolerance)
+def not_converged(df: pd.DataFrame, tolerance: float, position_tolerance: float) -> pd.Series:
+    """The plants a sweep's summary does not count as converged: diverged, lost (position
+    references) or unsettled (:func:`jaxquad.sim.convergence.judge`)."""
+    return pd.Series(~judge(df, tolerance, position_tolerance)["converged"], index=df.index)
 
 
 def failure_boundary(tables: dict, x: str = "wind.turbulence.w20", y: str = "sensor.latency"):
     """Per configuration and value of ``x``: the smallest ``y`` at which at least half of the
-    plants are lost (NaN: none within the grid), and the shares lost and diverged overall."""
+    plants do not converge (NaN: none within the grid); and per configuration how all its
+    flights ended (shares diverged, lost for position references, unsettled, converged:
+    :func:`jaxquad.sim.convergence.outcomes`) with the mean indices of the flown ones.
+
+    The tables carry ``not_converged`` and the ``tolerance`` and ``position_tolerance``
+    they were judged with (as :func:`wind_delay` returns them)."""
     rows = []
     for label, df in tables.items():
-        cells = df.groupby([x, y])[["lost", "diverged"]].mean().reset_index()
+        cells = df.groupby([x, y])[["not_converged", "diverged"]].mean().reset_index()
         for xv, group in cells.groupby(x):
-            bad = group[group["lost"] >= 0.5]
+            bad = group[group["not_converged"] >= 0.5]
             rows.append(
                 {
                     "configuration": label,
                     x: xv,
-                    f"first {y} lost": float(bad[y].min()) if len(bad) else np.nan,
+                    f"first {y} not converged": float(bad[y].min()) if len(bad) else np.nan,
                 }
             )
     boundary = pd.DataFrame(rows)
-    overall = pd.DataFrame(
-        [
-            {
-                "configuration": label,
-                "lost": df["lost"].mean(),
-                "diverged": df["diverged"].mean(),
-                "z.ITAE (mean, flown)": df.loc[~df["diverged"], "z.ITAE"].mean(),
-                "phi.ITAE (mean, flown)": df.loc[~df["diverged"], "phi.ITAE"].mean(),
-                "phi.chattering (mean, flown)": df.loc[~df["diverged"], "phi.chattering"].mean(),
-            }
-            for label, df in tables.items()
-        ]
-    )
+    overall = pd.DataFrame([_overall_row(label, df) for label, df in tables.items()])
     return boundary, overall
 
 
-def _first_lost(traj, t_from: float) -> tuple[str, float]:
-    """The channel whose error first exceeds :data:`LOST` after ``t_from``, and when (each
+def _overall_row(label: str, df: pd.DataFrame) -> dict:
+    counted = outcomes(df, df["tolerance"].iloc[0], df["position_tolerance"].iloc[0])
+    flown = df.loc[~df["diverged"].astype(bool)]
+    ends = ["diverged", *(["lost"] if counted["position"] else []), "unsettled", "converged"]
+    return {
+        "configuration": label,
+        **{end: counted[end] / counted["n"] for end in ends},
+        "z.ITAE (mean, flown)": flown["z.ITAE"].mean(),
+        "phi.ITAE (mean, flown)": flown["phi.ITAE"].mean(),
+        "phi.chattering (mean, flown)": flown["phi.chattering"].mean(),
+    }
+
+
+def _first_out(traj, t_from: float) -> tuple[str, float]:
+    """The channel whose error first exceeds :data:`OUT_OF_BOUNDS` after ``t_from``, and when (each
     channel's output is the state of its name: z, phi, theta, psi)."""
     t = np.asarray(traj.t)
     best = ("none", np.nan)
     for ch in CHANNELS:
         e = np.abs(np.asarray(getattr(traj.r, ch)) - np.asarray(getattr(traj.s, ch)))
-        past = np.flatnonzero((t >= t_from) & ~(e <= LOST[ch]))
+        past = np.flatnonzero((t >= t_from) & ~(e <= OUT_OF_BOUNDS[ch]))
         if len(past) and (np.isnan(best[1]) or t[past[0]] < best[1]):
             best = (ch, float(t[past[0]]))
     return best
@@ -151,7 +158,7 @@ def rotor_faults(
     reference, nominal plant, float64).
 
     Returns:
-        (table: controller, fraction, channel lost first, t lost [s], diverged, t_diverged
+        (table: controller, fraction, first channel out of bounds, t out [s], diverged, t_diverged
         [s], reason; trajectories by (controller, fraction) for the figures).
     """
     rows, trajs = [], {}
@@ -162,13 +169,13 @@ def rotor_faults(
                 Params(), {"fault.rotor": float(rotor), "fault.t": t_fault, "fault.fraction": fr}
             )
             r = simulate(params, s)
-            ch, t_lost = _first_lost(r.trajectory, t_fault)
+            ch, t_out = _first_out(r.trajectory, t_fault)
             rows.append(
                 {
                     "controller": name,
                     "fraction": fr,
-                    "channel lost first": ch,
-                    "t lost [s]": t_lost,
+                    "first channel out of bounds": ch,
+                    "t out [s]": t_out,
                     "diverged": bool(r.diverged),
                     "t_diverged [s]": float(r.t_diverged),
                     "reason": Reason(int(r.reason)).label,
