@@ -89,3 +89,28 @@ def test_step_terms_in_objectives_count_a_time_never_reached_as_the_horizon():
         assert float(weighted_indices(result, weights, horizon=4.0)) == want
     with pytest.raises(ConfigError, match="settling_time: unknown index"):
         parse_weights({"z": {"settling_time": 1.0}}, "attitude", "t.toml")
+
+
+def test_the_sweep_summary_gives_statistics_of_the_step_indices():
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    from jaxquad.reports.sweep import _variant_lines
+
+    cols = {
+        f"{ch}.{k}": [1.0, 2.0, 3.0]
+        for ch in ("z", "phi", "theta", "psi")
+        for k in ("ISE", "IAE", "ITAE", "effort", "chattering")
+    }
+    df = pd.DataFrame(
+        {**cols, "peak_rpm": 1.0, "variant": [0, 1, 2], "diverged": False, "t_diverged": np.nan}
+    )
+    plain = "\n".join(_variant_lines(df, SimpleNamespace(varied=()), "z.ITAE"))
+    assert "z.settling_time" not in plain
+    df["z.overshoot"] = [5.0, 10.0, 15.0]
+    df["z.settling_time"] = [0.5, np.nan, 1.5]
+    text = "\n".join(_variant_lines(df, SimpleNamespace(varied=()), "z.ITAE"))
+    assert "| z.overshoot | 10 |" in text
+    assert "| z.settling_time | 1 |" in text  # the mean of the two that settled
+    assert "`z.settling_time`: not reached in 1 of 3 flown variants" in text

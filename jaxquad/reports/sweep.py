@@ -299,13 +299,29 @@ def _variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
         md_table(worst[show]),
         "",
     ]
-    stat_cols = [
-        f"{ch}.{k}" for ch in CHANNELS for k in ("ISE", "IAE", "ITAE", "effort", "chattering")
-    ]
-    stats = alive[stat_cols + ["peak_rpm"]].describe(percentiles=[0.05, 0.5, 0.95]).T
+    stat_cols = _statistics_columns(alive)
+    stats = alive[stat_cols].describe(percentiles=[0.05, 0.5, 0.95]).T
     stats = stats[["mean", "std", "min", "5%", "50%", "95%", "max"]].reset_index(names="index")
     lines += ["## Index statistics (non-diverged variants)", "", md_table(stats), ""]
-    return lines
+    for col in stat_cols:
+        missing = int(alive[col].isna().sum())
+        if missing:
+            lines.append(
+                f"* `{col}`: not reached in {missing} of {len(alive)} flown variants "
+                "(statistics over the rest)"
+            )
+    return lines + ([""] if lines[-1] else [])
+
+
+def _statistics_columns(df: pd.DataFrame) -> list[str]:
+    """The indices the statistics table shows: per channel ISE, IAE, ITAE, effort and
+    chattering; x and y ISE, IAE, ITAE for position references; the step-response indices
+    (overshoot, rise_time, settling_time) for references with a step; peak_rpm."""
+    cols = [f"{ch}.{k}" for ch in CHANNELS for k in ("ISE", "IAE", "ITAE", "effort", "chattering")]
+    cols += [f"{ax}.{k}" for ax in ("x", "y") for k in ("ISE", "IAE", "ITAE") if f"{ax}.{k}" in df]
+    step = ("overshoot", "rise_time", "settling_time")
+    cols += [f"{ch}.{k}" for ch in CHANNELS for k in step if f"{ch}.{k}" in df]
+    return cols + ["peak_rpm"]
 
 
 def _stability_lines(df: pd.DataFrame) -> list[str]:
