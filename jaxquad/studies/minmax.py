@@ -43,7 +43,7 @@ import numpy as np
 from jaxquad._xla import compiler
 from jaxquad.physics.params import get
 from jaxquad.studies.falsify import projected_ascent
-from jaxquad.studies.tune_objective import make_per_plant
+from jaxquad.studies.tune_objective import kept, make_per_plant, objective_key
 from jaxquad.studies.tune_spec import TuneSpec
 
 #: Two plants closer than this in every box coordinate are the same plant (de-duplication).
@@ -115,7 +115,11 @@ class Game:
             J = per(log_gains, ov, eps, index)
             return jnp.sum(J), J  # plants are independent: d sum / du is each one's dJ/du
 
-        self._grad = compiler.jit(jax.value_and_grad(total, has_aux=True))
+        key = ("adversary", objective_key(spec, gradient_settings, devices), self.keys)
+        self._grad = kept(
+            (*key, repr(low), repr(high), repr(dtype)),
+            lambda: compiler.jit(jax.value_and_grad(total, has_aux=True)),
+        )
         self.pool_u = np.zeros((0, len(self.keys)))  # box coordinates of the pool
         self.rounds: list[Round] = []
 

@@ -46,8 +46,10 @@ from jaxquad.studies.tune_objective import (
     evaluate,
     evaluate_per_plant,
     initial_log_gains,
+    kept,
     make_objective,
     make_per_plant,
+    objective_key,
     random_search,
     robust_statistic,
     stability_share,
@@ -120,13 +122,31 @@ def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResu
         return _tune(spec, progress, devices)
 
 
+def compiled_objectives(spec: TuneSpec, smooth, true, devices: int | None):
+    """``(value_and_grad, true_per_plant)``: the jitted smooth-law objective with its
+    gradient and the true law's per-plant J (:func:`make_objective`, :func:`make_per_plant`).
+
+    Each is a fresh closure, which jit would compile again (~7 s on 2 cores) every time a
+    spec with the same objective is tuned (a notebook's re-run, a reproducibility check,
+    plain tuning beside min-max): they are kept by :func:`objective_key`, everything of the
+    spec and settings they read."""
+    vg = kept(
+        ("value_and_grad", objective_key(spec, smooth, devices, statistic=True)),
+        lambda: compiler.jit(jax.value_and_grad(make_objective(spec, smooth, devices))),
+    )
+    per = kept(
+        ("per_plant", objective_key(spec, true, devices)),
+        lambda: compiler.jit(make_per_plant(spec, true, devices)),
+    )
+    return vg, per
+
+
 def _tune(spec: TuneSpec, progress, devices: int | None) -> TuneResult:
     opts = spec.options
     smooth = dataclasses.replace(spec.settings, smooth=opts.gradient.settings_smooth)
     true = dataclasses.replace(spec.settings, smooth=False)
     dtype = jnp.float64 if smooth.x64 else jnp.float32
-    value_and_grad = compiler.jit(jax.value_and_grad(make_objective(spec, smooth, devices)))
-    true_per_plant = compiler.jit(make_per_plant(spec, true, devices))
+    value_and_grad, true_per_plant = compiled_objectives(spec, smooth, true, devices)
     game = None
     if opts.adversary is not None:
         from jaxquad.studies.minmax import Game
