@@ -1,6 +1,11 @@
 """``jaxquad simulate``: one vehicle, its indices and verdict as a table or JSON, optional
 plots and trajectory; its parser, the gains file it reads and its exit statuses (documented
 in the README: 0 converged, 3 diverged, 4 flew to the end but did not converge).
+
+The command in named steps: :func:`settings_from_args` (the static Settings), the output
+checks, :func:`params_from_args` (gains file, ``--set``, inert keys), the recording the
+outputs need, the run, :func:`output_dict` (indices, verdict, provenance), the files
+(plot, trajectory), the print and :func:`exit_status`.
 """
 
 from __future__ import annotations
@@ -10,7 +15,7 @@ import math
 import sys
 
 from jaxquad._xla.cache import cache_short_run
-from jaxquad.cli_paths import check_output_file
+from jaxquad.cli.common import EXIT_DIVERGED, EXIT_NOT_CONVERGED, check_output_file
 from jaxquad.control.registry import CONTROLLERS, check_gain_keys
 from jaxquad.errors import ConfigError
 from jaxquad.physics.state import CHANNELS
@@ -19,16 +24,21 @@ from jaxquad.sim.convergence import TOLERANCE, judge
 from jaxquad.sim.indices import INDEX_NAMES
 from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
 
-#: Exit status of ``jaxquad simulate`` when the vehicle diverged (scripts can tell).
-EXIT_DIVERGED = 3
-#: ... when it flew to the end but did not converge (a final error above the tolerance, or
-#: a position flight lost: off its path by more than the position tolerance).
-EXIT_NOT_CONVERGED = 4
+NAME = "simulate"
 
 
-def add_simulate(sub) -> None:
+def add_parser(sub) -> None:
     """``jaxquad simulate``: one vehicle, its indices as a table or JSON, optional plots."""
-    s = sub.add_parser("simulate", help="simulate one vehicle and print its indices")
+    s = sub.add_parser(NAME, help="simulate one vehicle and print its indices")
+    _add_flight_flags(s)
+    _add_value_flags(s)
+    _add_output_flags(s)
+    _add_position_flags(s)
+    _add_verdict_flags(s)
+
+
+def _add_flight_flags(s) -> None:
+    """What flies: controller, reference, horizon, steps, drag moment, precision."""
     s.add_argument(
         "--controller",
         choices=tuple(CONTROLLERS),
@@ -52,6 +62,10 @@ def add_simulate(sub) -> None:
         "--aero-moment", choices=AERO_MOMENTS, default="signed", help="form of the drag moment"
     )
     s.add_argument("--x64", action="store_true", help="float64 (default float32)")
+
+
+def _add_value_flags(s) -> None:
+    """The parameter values: ``--set`` leaves and a gains file."""
     s.add_argument(
         "--set",
         action="append",
@@ -60,6 +74,10 @@ def add_simulate(sub) -> None:
         help="override a leaf, e.g. plant.m=0.6, gains.z.lambda=40 (repeatable)",
     )
     s.add_argument("--gains", metavar="FILE", help="gains TOML file ([z] lambda=..., alpha=...)")
+
+
+def _add_output_flags(s) -> None:
+    """What it writes: JSON instead of the table, the time series, plots."""
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument(
         "--trajectory",
@@ -72,6 +90,10 @@ def add_simulate(sub) -> None:
         help="save tracking and input plots (and, for "
         "position references, FILE_path.png: 3D path and per-axis errors)",
     )
+
+
+def _add_position_flags(s) -> None:
+    """Position references only: the yaw set-point and the start."""
     s.add_argument(
         "--yaw",
         choices=["constant", "path"],
@@ -84,6 +106,10 @@ def add_simulate(sub) -> None:
         default="trajectory",
         help="position references: start on the path or at rest",
     )
+
+
+def _add_verdict_flags(s) -> None:
+    """The checks and the verdict: inert keys, the convergence tolerances."""
     s.add_argument(
         "--allow-inert",
         action="store_true",
@@ -139,15 +165,31 @@ def load_gains_file(path: str, controller: str | None = None):
     return gains
 
 
-def cmd_simulate(args) -> int:
-    import dataclasses
-
-    from jaxquad.physics.params import Params, parse_assignments, public_name, with_values
+def run(args) -> int:
+    """``jaxquad simulate``: check everything, fly, print; the exit status is the verdict."""
     from jaxquad.sim.batch import simulate
 
+    settings = settings_from_args(args)
+    check_tolerance(args.tolerance, "--tolerance")
+    cache_short_run(settings.n_steps)
+    _check_outputs(args)
+    params, overrides, inert = params_from_args(args, settings)
+    settings = _recording(args, settings)
+    result = simulate(params, settings)
+    out = output_dict(args, result, settings, overrides, inert)
+    if args.plot:
+        _write_plot(args, result, out, settings)
+    if args.trajectory:
+        _write_trajectory(args.trajectory, result)
+    print(strict_json(out) if args.json else format_table(out, settings))
+    return exit_status(out)
+
+
+def settings_from_args(args) -> Settings:
+    """The static :class:`Settings` of the flags (``--law``: the older ``--controller``)."""
     if args.controller and args.law:
         raise ConfigError("--law", "give --controller or --law (its older name), not both")
-    settings = Settings(
+    return Settings(
         T=args.T,
         dt=args.dt,
         dt_ctrl=args.dt_ctrl,
@@ -160,8 +202,11 @@ def cmd_simulate(args) -> int:
         start=args.start,
         position_tolerance=args.position_tolerance,
     )
-    check_tolerance(args.tolerance, "--tolerance")
-    cache_short_run(settings.n_steps)
+
+
+def _check_outputs(args) -> None:
+    """Refuse a ``--plot`` or ``--trajectory`` that cannot be written and an empty
+    ``--gains``, before anything runs."""
     if args.plot is not None:
         check_output_file(args.plot, "--plot")
     if args.trajectory is not None:
@@ -170,6 +215,17 @@ def cmd_simulate(args) -> int:
             raise ConfigError("--trajectory", f"{args.trajectory}: allowed: FILE.csv, FILE.parquet")
     if args.gains == "":
         raise ConfigError("--gains", "empty file name")
+
+
+def params_from_args(args, settings: Settings):
+    """The flight's ``(params, overrides, inert)``: the default parameters, the gains file,
+    then the ``--set`` overrides (checked against the reference and the controller); a key
+    that changes no recorded output is refused, or with ``--allow-inert`` listed in
+    ``inert``."""
+    import dataclasses
+
+    from jaxquad.physics.params import Params, parse_assignments, with_values
+
     params = Params()
     if args.gains:
         params = dataclasses.replace(params, gains=load_gains_file(args.gains, settings.controller))
@@ -186,13 +242,31 @@ def cmd_simulate(args) -> int:
     else:
         check_inert(list(overrides), [run_settings])
         inert = []
+    return params, overrides, inert
+
+
+def _recording(args, settings: Settings) -> Settings:
+    """``settings`` recording what the outputs need: every sample for ``--trajectory``, a
+    plot's share of them for ``--plot``, else nothing."""
+    import dataclasses
+
     if args.trajectory:
-        settings = dataclasses.replace(settings, record_every=1)
-    elif args.plot:
+        return dataclasses.replace(settings, record_every=1)
+    if args.plot:
         from jaxquad.reports.plotting import record_every_for
 
-        settings = dataclasses.replace(settings, record_every=record_every_for(settings.n_ctrl))
-    result = simulate(params, settings)
+        return dataclasses.replace(settings, record_every=record_every_for(settings.n_ctrl))
+    return settings
+
+
+def output_dict(args, result, settings: Settings, overrides: dict, inert: list) -> dict:
+    """What ``jaxquad simulate`` prints (as JSON, or as the table): the result's indices,
+    the verdict (converged, lost and when), the tolerance, the settings, the overrides, the
+    inert keys and the gains file."""
+    import dataclasses
+
+    from jaxquad.physics.params import public_name
+
     out = result.to_dict()
     verdict = judge(result.columns(), args.tolerance, settings.position_tolerance)
     out["converged"] = bool(verdict["converged"])
@@ -205,28 +279,34 @@ def cmd_simulate(args) -> int:
         out["inert"] = [public_name(k) for k in inert]
     if args.gains:
         out["gains_file"] = args.gains
-    if args.plot:
-        from jaxquad.reports.plotting import plot_rollout
+    return out
 
-        title = (
-            f"controller={settings.controller}, reference={settings.reference}, "
-            f"dt={settings.dt:g} s"
-        )
-        if out["overrides"] or args.gains:
-            shown = [f"{k}={v:g}" for k, v in out["overrides"].items()]
-            title += "\n" + ", ".join(([f"gains {args.gains}"] if args.gains else []) + shown)
-        failure = (float(out["t_diverged"]), out["reason"]) if out["diverged"] else None
-        plot_rollout(result.trajectory, args.plot, title=title, failure=failure)
-    if args.trajectory:
-        frame = result.trajectory.to_frame()
-        if args.trajectory.endswith(".csv"):
-            frame.to_csv(args.trajectory, index=False)
-        else:
-            frame.to_parquet(args.trajectory, index=False)
-    if args.json:
-        print(strict_json(out))
+
+def _write_plot(args, result, out: dict, settings: Settings) -> None:
+    """The tracking and input plots of ``--plot``, titled with the run's choices."""
+    from jaxquad.reports.plotting import plot_rollout
+
+    title = (
+        f"controller={settings.controller}, reference={settings.reference}, dt={settings.dt:g} s"
+    )
+    if out["overrides"] or args.gains:
+        shown = [f"{k}={v:g}" for k, v in out["overrides"].items()]
+        title += "\n" + ", ".join(([f"gains {args.gains}"] if args.gains else []) + shown)
+    failure = (float(out["t_diverged"]), out["reason"]) if out["diverged"] else None
+    plot_rollout(result.trajectory, args.plot, title=title, failure=failure)
+
+
+def _write_trajectory(path: str, result) -> None:
+    """The time series of ``--trajectory``: CSV or parquet, by the name's ending."""
+    frame = result.trajectory.to_frame()
+    if path.endswith(".csv"):
+        frame.to_csv(path, index=False)
     else:
-        print(format_table(out, settings))
+        frame.to_parquet(path, index=False)
+
+
+def exit_status(out: dict) -> int:
+    """0 converged, :data:`EXIT_DIVERGED`, else :data:`EXIT_NOT_CONVERGED`."""
     if out["diverged"]:
         return EXIT_DIVERGED
     return 0 if out["converged"] else EXIT_NOT_CONVERGED

@@ -1,0 +1,59 @@
+"""``jaxquad report paper|stability|helix|realism``: regenerate a report folder; realism is
+a study folder (``--resume``, ``--force``), the others are written whole."""
+
+from __future__ import annotations
+
+from jaxquad._xla.cache import cache_short_run
+from jaxquad.cli.common import add_folder_flags, check_output_folder, resumable
+from jaxquad.errors import ConfigError
+
+NAME = "report"
+
+
+def add_parser(sub) -> None:
+    """``jaxquad report paper|stability|helix|realism``: regenerate a report folder."""
+    r = sub.add_parser(NAME, help="regenerate a report under reports/")
+    r.add_argument("which", choices=["paper", "stability", "helix", "realism"])
+    r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
+    add_folder_flags(r, "(realism only)")
+
+
+def prepare(args) -> None:
+    """Before any check: the persistent compilation cache (a report's runs are short)."""
+    cache_short_run(0)
+
+
+def run(args) -> int:
+    check_output_folder(args.out or f"reports/{args.which}")
+    if args.which != "realism" and (args.resume or args.force):
+        flag = "--resume" if args.resume else "--force"
+        raise ConfigError(
+            flag, f"only for jaxquad report realism (a study folder), not {args.which}"
+        )
+    if args.which == "helix":
+        from jaxquad.reports.helix import write_helix_report
+
+        print(f"wrote {write_helix_report(args.out or 'reports/helix')}")
+        return 0
+    if args.which == "realism":
+        from jaxquad.reports.realism import write_realism_report
+        from jaxquad.studies.folder import CLI
+
+        out = args.out or "reports/realism"
+        path = resumable(
+            f"jaxquad report realism --out {out} --resume",
+            lambda: write_realism_report(out, resume=args.resume, force=args.force, naming=CLI),
+        )
+        print(f"wrote {path}")
+        return 0
+    if args.which == "stability":
+        from jaxquad.reports.stability import write_report
+
+        path = write_report(args.out or "reports/stability")
+        print(f"wrote {path}")
+        return 0
+    from jaxquad.reports.paper import write_paper_report
+
+    path = write_paper_report(args.out or "reports/paper")
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,88 @@
+"""``jaxquad sweep FILE``: a sweep spec into OUT (resume, force, devices, processes); a
+killed run prints the command that resumes it."""
+
+from __future__ import annotations
+
+from jaxquad import interrupt
+from jaxquad._xla.cache import cache_short_run
+from jaxquad.cli.common import check_processes, use_all_cores
+
+NAME = "sweep"
+
+
+def add_parser(sub) -> None:
+    """``jaxquad sweep FILE``: a sweep spec into OUT (resume, force, devices, processes)."""
+    w = sub.add_parser(NAME, help="run a sweep spec: results.parquet, summary.md, heatmaps")
+    w.add_argument("spec", metavar="FILE", help="sweep spec (TOML), e.g. sweeps/quick.toml")
+    w.add_argument("--out", help="output folder (default reports/sweeps/<spec name>)")
+    w.add_argument("--resume", action="store_true", help="continue a killed run of the same spec")
+    w.add_argument("--force", action="store_true", help="overwrite an OUT holding another spec")
+    w.add_argument(
+        "--devices",
+        type=int,
+        default=None,
+        help="local devices to shard each chunk over (default: all)",
+    )
+    w.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    w.add_argument("--csv", action="store_true", help="also write OUT/results.csv")
+    w.add_argument(
+        "--allow-large",
+        action="store_true",
+        help="run a study whose tables need more than half of this machine's memory",
+    )
+    w.add_argument("--coordinator", help="jax.distributed coordinator HOST:PORT (multi-process)")
+    w.add_argument("--num-processes", type=int, default=1, help="processes (multi-process)")
+    w.add_argument("--process-id", type=int, default=0, help="this process (multi-process)")
+
+
+def prepare(args) -> None:
+    """Before any check: one CPU device per core, for the sharded chunks."""
+    use_all_cores()
+
+
+def run(args) -> int:
+    import time
+
+    from jaxquad.studies.folder import CLI
+    from jaxquad.studies.spec import load_spec
+    from jaxquad.studies.sweep import default_out, run_sweep
+
+    check_processes(args)
+    spec = load_spec(args.spec)
+    cache_short_run(spec.n_variants * spec.settings.n_steps)
+    if args.coordinator:
+        import jax
+
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(
+            args.coordinator, num_processes=args.num_processes, process_id=args.process_id
+        )
+    out = args.out or default_out(spec)
+    t0 = time.time()
+    # SIGTERM ends the run like Ctrl-C (jaxquad.interrupt): the part in flight is dropped
+    # (its temporary file removed), the finished parts stay, the lock is released
+    resume = (
+        f"jaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
+        f"jaxquad sweep {args.spec} --out {out} --resume"
+    )
+    interrupt.on_interrupt(resume)
+    try:
+        df = run_sweep(
+            spec,
+            out=out,
+            resume=args.resume,
+            force=args.force,
+            devices=args.devices,
+            progress=not args.no_progress,
+            allow_large=args.allow_large,
+            csv=args.csv,
+            naming=CLI,
+        )
+    except KeyboardInterrupt:
+        return interrupt.report(resume)
+    if df is not None:
+        print(
+            f"{len(df)} variants in {time.time() - t0:.1f} s; {int(df['diverged'].sum())} diverged; "
+            f"wrote {out}/results.parquet and {out}/summary.md"
+        )
+    return 0
