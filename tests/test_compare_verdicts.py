@@ -98,3 +98,15 @@ def test_verdicts_never_print_a_heading_without_lines():
         if line.startswith("* (") and line.endswith(":"):
             assert lines[i + 1].startswith("  * "), lines
     assert np.all([not line.startswith("* (c)") for line in lines])
+
+
+def test_the_helix_report_says_what_its_literal_runs_did():
+    from jaxquad.reports.helix import literal_lines
+
+    down = {"diverged": True, "t_diverged": 0.53, "reason": "angle bound"}
+    flew = {"diverged": False, "t_diverged": float("nan"), "reason": "none"}
+    (both,) = literal_lines({"helix-literal": down, "oblique-helix-literal": down})
+    assert "2 of 2 diverged: `helix-literal` at t = 0.53 s (angle bound)" in both
+    assert "flew to the end" not in both
+    (one,) = literal_lines({"helix-literal": down, "oblique-helix-literal": flew})
+    assert "1 of 2 diverged" in one and "`oblique-helix-literal` flew to the end" in one

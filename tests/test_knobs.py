@@ -46,22 +46,20 @@ def test_a_constant_push_is_rejected_by_the_integral_term_and_zero_leaves_the_lo
 
 
 def test_noise_is_reproducible_per_seed_and_independent_of_batch_position():
-    noisy = {"noise.phi": 1e-3, "noise.dphi": 1e-2}
-    a = simulate(with_values(Params(), noisy), S, seed=1)
-    b = simulate(with_values(Params(), noisy), S, seed=1)
-    c = simulate(with_values(Params(), noisy), S, seed=2)
-    clean = simulate(Params(), S)
-    assert float(a.metrics.phi.ISE) == float(b.metrics.phi.ISE)
-    assert float(a.metrics.phi.ISE) != float(c.metrics.phi.ISE)
-    assert float(a.metrics.phi.ISE) > float(clean.metrics.phi.ISE)
-    # variant 3's noise depends on (seed, 3) only: chunked or whole, same numbers
-    ov = {"noise.phi": np.full(6, 1e-3)}
-    whole = simulate_batch(ov, settings=S, seed=5)
-    tail = simulate_batch({"noise.phi": np.full(3, 1e-3)}, settings=S, seed=5, first_index=3)
-    np.testing.assert_array_equal(
-        np.asarray(whole.metrics.phi.ISE)[3:], np.asarray(tail.metrics.phi.ISE)
-    )
-    assert len(set(np.asarray(whole.metrics.phi.ISE).tolist())) == 6
+    # every noisy run is a batch of 6 (one compiled program); the clean run is the previous
+    # test's program
+    noisy = {"noise.phi": np.full(6, 1e-3), "noise.dphi": np.full(6, 1e-2)}
+    a = np.asarray(simulate_batch(noisy, settings=S, seed=1).metrics.phi.ISE)
+    b = np.asarray(simulate_batch(noisy, settings=S, seed=1).metrics.phi.ISE)
+    c = np.asarray(simulate_batch(noisy, settings=S, seed=2).metrics.phi.ISE)
+    clean = float(simulate(Params(), S).metrics.phi.ISE)
+    np.testing.assert_array_equal(a, b)
+    assert np.all(a != c)
+    assert a[0] > clean  # variant 0 of seed 1 (noise can also lower a flight's ISE)
+    assert len(set(a.tolist())) == 6  # each variant its own noise
+    # variant 3's noise depends on (seed, 3) only: started at index 3, the same numbers
+    shifted = simulate_batch(noisy, settings=S, seed=1, first_index=3)
+    np.testing.assert_array_equal(a[3:], np.asarray(shifted.metrics.phi.ISE)[:3])
 
 
 def test_negative_noise_std_is_refused():

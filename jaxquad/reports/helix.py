@@ -42,10 +42,13 @@ def write_helix_report(out: str = "reports/helix", T: float = 10.0) -> str:
         f"{TRANSIENT:g} s [m] | tilt limited [s] |",
         "|---|---|---|---|---|---|---|",
     ]
+    literal = {}
     for kind, label in RUNS.items():
         settings = Settings(reference=kind, T=T, x64=True, record_every=5)
         r = simulate(Params(), settings)
         d = r.to_dict()
+        if not settings.position:
+            literal[kind] = d
         plot_rollout(r.trajectory, os.path.join(out, f"{kind}.png"), title=label)
         if settings.position:
             tr = r.trajectory
@@ -72,9 +75,7 @@ def write_helix_report(out: str = "reports/helix", T: float = 10.0) -> str:
         "Figures: `<run>.png` (channels and inputs) and, for position references, "
         "`<run>_path.png` (3D path, reference dashed, and per-axis errors).",
         "",
-        "The literal runs reproduce what the paper printed: angle references of metres "
-        "drive phi (or theta) past pi/2 within a second, so the run is flagged diverged; "
-        "SPEC 8 explains why jaxquad flies the helices as position references instead.",
+        *literal_lines(literal),
         "",
     ]
     lines += [f"![{f}]({f})" for f in sorted(os.listdir(out)) if f.endswith("_path.png")]
@@ -82,3 +83,18 @@ def write_helix_report(out: str = "reports/helix", T: float = 10.0) -> str:
     with open(path, "w") as fh:
         fh.write("\n".join(lines) + "\n")
     return path
+
+
+def literal_lines(literal: dict) -> list[str]:
+    """What the literal angle-reference runs did, from their JSON (``kind -> to_dict()``):
+    how many diverged, when and why; the ones that flew to the end named."""
+    failed = {k: d for k, d in literal.items() if d["diverged"]}
+    parts = [f"`{k}` at t = {d['t_diverged']:.3g} s ({d['reason']})" for k, d in failed.items()]
+    line = (
+        f"The literal runs (metres fed to angle references): {len(failed)} of {len(literal)} "
+        "diverged" + (": " + "; ".join(parts) if parts else "")
+    )
+    flew = [f"`{k}`" for k in literal if k not in failed]
+    if flew:
+        line += f"; {', '.join(flew)} flew to the end"
+    return [line + ". SPEC 8 explains why jaxquad flies the helices as position references."]

@@ -23,7 +23,8 @@ tuning spec's content per controller (and every file they read) and jaxquad's ve
 ``tuned/<controller>/`` are tuning folders and ``flights/<label>/`` sweep folders under the
 same rules: a ``gains.toml`` there that no manifest lists is refused, never flown. With
 ``resume`` a killed run continues (finished tunings reused, flights from their parts, the
-table merged and the report redrawn); an edited spec or tuning spec is refused on resume
+table merged and the report redrawn; a finished run's table is reused as it is and only the
+report redrawn); an edited spec or tuning spec is refused on resume
 (its tunings would not be the ones in OUT): ``force`` tunes and flies again.
 """
 
@@ -266,13 +267,17 @@ def run_compare(
     flags = {"resume": resume, "force": force, "naming": naming}
     try:
         folder.prepare(resume, force, list(COMPARE_FILES))
-        gains = {c: _tuned_gains(spec, c, out, progress, flags) for c in spec.controllers}
-        tables = [
-            _fly(spec, f, gains[f.controller] if f.tuned else None, out, progress, flags)
-            for f in spec.flights
-        ]
-        df = pd.concat(tables, ignore_index=True)
-        folder.commit("results.parquet", lambda tmp: df.to_parquet(tmp, index=False))
+        if "results.parquet" in folder.files:  # resume of a finished run: redraw only
+            df = pd.read_parquet(folder.path("results.parquet"))
+            progress(f"{out}: the table of a finished run of the same spec reused")
+        else:
+            gains = {c: _tuned_gains(spec, c, out, progress, flags) for c in spec.controllers}
+            tables = [
+                _fly(spec, f, gains[f.controller] if f.tuned else None, out, progress, flags)
+                for f in spec.flights
+            ]
+            df = pd.concat(tables, ignore_index=True)
+            folder.commit("results.parquet", lambda tmp: df.to_parquet(tmp, index=False))
         with folder.staged() as stage:
             write_report(spec, df, stage)
         folder.finish()
