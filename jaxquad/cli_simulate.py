@@ -109,7 +109,7 @@ def load_gains_file(path: str, controller: str | None = None):
     its ``[tuned_for]`` controller is not ``controller`` (gains of one law mean little under
     another; files written before the controller family say ``law = "equivalent"``)."""
     from jaxquad.control.registry import LAW_ALIASES, check_gain_keys
-    from jaxquad.physics.params import gains_from_mapping
+    from jaxquad.physics.param_keys import gains_from_mapping
     from jaxquad.studies.spec_values import read_toml
 
     table = read_toml(path)
@@ -142,7 +142,9 @@ def load_gains_file(path: str, controller: str | None = None):
 def cmd_simulate(args) -> int:
     import dataclasses
 
-    from jaxquad.physics.params import Params, parse_assignments, public_name, with_values
+    from jaxquad.physics.param_base import public_name
+    from jaxquad.physics.param_keys import parse_assignments, with_values
+    from jaxquad.physics.params import Params
     from jaxquad.sim.batch import simulate
 
     if args.controller and args.law:

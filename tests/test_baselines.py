@@ -6,7 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from jaxquad.physics.params import Params, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params
 from jaxquad.sim.batch import simulate_batch
 from jaxquad.sim.settings import Settings
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from jaxquad.physics.params import Params, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params
 from jaxquad.stability.a_priori import Box, a_priori
 
 

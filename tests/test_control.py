@@ -14,8 +14,9 @@ from jaxquad.control.super_twisting import (
 )
 from jaxquad.physics.dynamics import vector_field
 from jaxquad.physics.mixer import realised_input, rotor_commands
-from jaxquad.physics.params import ChannelGains, Gains, Model, Params, Plant
+from jaxquad.physics.params import ChannelGains, Gains, Params
 from jaxquad.physics.state import Channels, State, channel_outputs
+from jaxquad.physics.vehicle import Model, Plant
 from jaxquad.references.angles import with_derivatives
 
 S = State(

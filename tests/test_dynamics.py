@@ -6,8 +6,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from jaxquad.physics.dynamics import rk4_step, vector_field
-from jaxquad.physics.params import Params, Plant
+from jaxquad.physics.params import Params
 from jaxquad.physics.state import Input, State, as_array
+from jaxquad.physics.vehicle import Plant
 from jaxquad.sim.batch import simulate
 from jaxquad.sim.settings import Settings
 

@@ -12,7 +12,8 @@ import pytest
 from jaxquad.cli import main
 from jaxquad.control.registry import CONTROLLERS, gain_names, tuned_gain_names
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, get
+from jaxquad.physics.param_keys import get
+from jaxquad.physics.params import Params
 from jaxquad.studies.spec import parse_spec
 from jaxquad.studies.tuning import write_gains_toml
 

@@ -10,7 +10,7 @@ import pytest
 from jaxquad import Params, Settings, simulate
 from jaxquad.cli import main
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import with_values
+from jaxquad.physics.param_keys import with_values
 from jaxquad.sim.inert import inert_keys
 from jaxquad.studies.spec import parse_spec
 

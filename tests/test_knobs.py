@@ -5,8 +5,10 @@ import pytest
 
 from jaxquad.environment.disturbance import wave_wrench
 from jaxquad.physics.dynamics import vector_field
-from jaxquad.physics.params import Params, Plant, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params
 from jaxquad.physics.state import Input, State
+from jaxquad.physics.vehicle import Plant
 from jaxquad.sim.batch import simulate, simulate_batch
 from jaxquad.sim.settings import Settings
 

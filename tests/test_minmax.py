@@ -11,7 +11,7 @@ import pytest
 from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import get
+from jaxquad.physics.param_keys import get
 from jaxquad.reports.tuning import write_report
 from jaxquad.studies import minmax
 from jaxquad.studies.falsify import projected_ascent

@@ -3,8 +3,8 @@
 import numpy as np
 
 from jaxquad.physics.mixer import forces_from_inputs, motor_lag, realised_input, rotor_commands
-from jaxquad.physics.params import Model, Plant
 from jaxquad.physics.state import Channels, Rotors
+from jaxquad.physics.vehicle import Model, Plant
 
 
 def test_round_trip_inputs_to_speeds_to_inputs():

@@ -4,16 +4,15 @@ import numpy as np
 import pytest
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import (
-    Params,
+from jaxquad.physics.param_base import leaf_paths
+from jaxquad.physics.param_keys import (
     canonical_key,
     gains_from_mapping,
     get,
-    leaf_paths,
     parse_assignments,
-    validate,
     with_values,
 )
+from jaxquad.physics.params import Params, validate
 from jaxquad.sim.batch import simulate, simulate_batch
 from jaxquad.sim.settings import Settings
 

@@ -11,11 +11,15 @@ import pytest
 from scipy import signal
 
 from jaxquad.environment import dryden
+from jaxquad.environment.wind_params import Turbulence, Vec3
 from jaxquad.errors import ConfigError
 from jaxquad.physics import actuation
+from jaxquad.physics.actuation_params import RotorFault
 from jaxquad.physics.mixer import realised_input
-from jaxquad.physics.params import Params, Plant, RotorFault, Turbulence, Vec3, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params
 from jaxquad.physics.state import Rotors, State
+from jaxquad.physics.vehicle import Plant
 from jaxquad.sensing.realistic import RealisticSensor
 from jaxquad.sim.batch import simulate, simulate_batch
 from jaxquad.sim.settings import Settings
@@ -112,7 +116,7 @@ def test_a_steady_wind_drifts_the_level_vehicle_as_the_closed_form():
 
 def test_a_one_cosine_gust_is_zero_outside_its_window_and_peaks_at_mid_duration():
     from jaxquad.environment.wind import gust
-    from jaxquad.physics.params import Gust
+    from jaxquad.environment.wind_params import Gust
 
     g = Gust(start=1.0, duration=0.4, amp=2.5)
     t = np.array([0.0, 0.99, 1.0, 1.1, 1.2, 1.4, 1.41, 5.0])

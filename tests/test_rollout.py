@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from trees import assert_trees_equal
 
-from jaxquad.physics.params import Params, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params
 from jaxquad.physics.state import CHANNELS, as_array
 from jaxquad.sim.batch import simulate, simulate_batch
 from jaxquad.sim.settings import Settings

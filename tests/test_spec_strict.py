@@ -18,7 +18,8 @@ from tiny_tuning import tiny_tune_raw
 
 from jaxquad.cli import main
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, validate, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params, validate
 from jaxquad.studies.compare import load_compare_spec, parse_compare_spec
 from jaxquad.studies.falsify import check_methods, load_falsify_spec, parse_falsify_spec
 from jaxquad.studies.spec import load_spec, parse_spec

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxquad import Params, Settings, simulate
-from jaxquad.physics.params import with_values
+from jaxquad.physics.param_keys import with_values
 
 control = pytest.importorskip("control")
 

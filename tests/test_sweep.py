@@ -310,7 +310,8 @@ def test_wilson_interval_closed_form():
 
 
 def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(tmp_path):
-    from jaxquad.physics.params import Params, with_values
+    from jaxquad.physics.param_keys import with_values
+    from jaxquad.physics.params import Params
     from jaxquad.sim.batch import simulate
     from jaxquad.sim.settings import Settings
 

@@ -4,7 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad.physics.params import Params, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params
 from jaxquad.references.outer_loop import forward, inversion
 from jaxquad.references.paths import with_derivatives
 from jaxquad.sim.batch import simulate, simulate_batch

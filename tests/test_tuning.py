@@ -331,7 +331,7 @@ def test_stability_penalty_moves_the_gains_towards_condition_3_4():
         },
         objective={"z": {"ITAE": 1.0}},
     )
-    from jaxquad.physics.params import with_values
+    from jaxquad.physics.param_keys import with_values
     from jaxquad.sim.batch import simulate_batch
 
     res = tune(spec, progress=None)

@@ -22,8 +22,9 @@ from jaxquad._xla.fusion import once
 from jaxquad._xla.trig import sincos
 from jaxquad.control.base import ControlOutput
 from jaxquad.physics.dynamics import angular_drift
-from jaxquad.physics.params import ChannelGains, Gains, Model
+from jaxquad.physics.params import ChannelGains, Gains
 from jaxquad.physics.state import Channels, State, channel_outputs
+from jaxquad.physics.vehicle import Model
 
 
 class Affine(NamedTuple):

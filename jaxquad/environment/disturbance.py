@@ -7,16 +7,16 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 
 from jaxquad.environment.base import Wrench
-from jaxquad.physics.params import Disturbance, Wave
+from jaxquad.environment.disturbance_params import Disturbance, Wave
 
 
 def wave(w: Wave, t):
-    """Value of a :class:`~jaxquad.physics.params.Wave` at time t [s]."""
+    """Value of a :class:`~jaxquad.environment.disturbance_params.Wave` at time t [s]."""
     return w.const + w.amp * jnp.sin(2.0 * jnp.pi * w.freq * t + w.phase)
 
 
 def wave_wrench(d: Disturbance, t) -> Wrench:
-    """The wrench of a :class:`~jaxquad.physics.params.Disturbance` at time t [s]."""
+    """The wrench of a :class:`~jaxquad.environment.disturbance_params.Disturbance` at time t [s]."""
     return Wrench(
         wave(d.fx, t), wave(d.fy, t), wave(d.fz, t), wave(d.tx, t), wave(d.ty, t), wave(d.tz, t)
     )

@@ -34,7 +34,7 @@ TURBULENCE_PERIOD = 0.01
 
 
 def gust(g, t):
-    """Velocity [m/s] of one 1-cosine gust (:class:`~jaxquad.physics.params.Gust`) at t [s]."""
+    """Velocity [m/s] of one 1-cosine gust (:class:`~jaxquad.environment.wind_params.Gust`) at t [s]."""
     phase = (t - g.start) / g.duration
     inside = (phase >= 0.0) & (phase <= 1.0)
     return jnp.where(inside, 0.5 * g.amp * (1.0 - jnp.cos(2.0 * jnp.pi * phase)), 0.0)

@@ -11,8 +11,9 @@ import dataclasses
 
 import jax.numpy as jnp
 
-from jaxquad.physics.params import Payload, Plant, RotorFault
+from jaxquad.physics.actuation_params import Payload, RotorFault
 from jaxquad.physics.state import Rotors
+from jaxquad.physics.vehicle import Plant
 
 
 def efficiencies(t, plant: Plant, fault: RotorFault) -> Rotors:

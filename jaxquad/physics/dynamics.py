@@ -11,8 +11,8 @@ import jax.numpy as jnp
 
 from jaxquad._xla.fusion import once
 from jaxquad._xla.trig import sincos
-from jaxquad.physics.params import Model
 from jaxquad.physics.state import Input, State
+from jaxquad.physics.vehicle import Model
 
 
 def aero_drag(w, aero_moment: str):

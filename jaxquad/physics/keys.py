@@ -9,14 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from jaxquad.physics.params import Params, allowed_range, get, leaf_paths, public_name
+from jaxquad.physics.param_base import leaf_paths, public_name
+from jaxquad.physics.param_keys import get
+from jaxquad.physics.params import PART_OF, Params, allowed_range
+from jaxquad.physics.state import STATE_UNITS
 
-_STATE_UNITS = {
-    **dict.fromkeys(("x", "y", "z"), "m"),
-    **dict.fromkeys(("phi", "theta", "psi"), "rad"),
-    **dict.fromkeys(("dx", "dy", "dz"), "m/s"),
-    **dict.fromkeys(("dphi", "dtheta", "dpsi"), "rad/s"),
-}
 _VEHICLE = {
     "m": ("kg", "mass"),
     "l": ("m", "arm length"),
@@ -33,35 +30,6 @@ _VEHICLE = {
     "tau_motor": ("s", "first-order motor time constant (0: no lag); of a rising speed"),
     "tau_fall": ("s", "motor time constant of a falling speed (-1: = tau_motor)"),
     **{f"eta{i}": ("-", f"thrust efficiency of rotor {i} (1: nominal)") for i in range(1, 5)},
-}
-_WIND = {
-    "w20": ("m/s", "Dryden turbulence: wind speed at 20 ft (0: none); sets the intensities"),
-    "altitude": ("m", "Dryden turbulence: altitude of the length scales and intensities"),
-    "v_min": ("m/s", "Dryden turbulence: least speed the frozen field passes the vehicle at"),
-    "start": ("s", "start of the 1-cosine gust"),
-    "duration": ("s", "duration of the 1-cosine gust"),
-    "amp": ("m/s", "peak speed of the 1-cosine gust (0: none)"),
-}
-_SENSOR = {
-    "latency": ("samples", "transport delay of the measurement [control samples]"),
-    "period": ("samples", "sensor sample period (new reading every n control samples)"),
-    "bias": ("channel units", "constant offset of the measured output"),
-    "rate_bias": ("channel units/s", "constant offset of the measured rate"),
-    "quant": ("channel units", "quantisation step of the measured output (0: none)"),
-    "rate_quant": ("channel units/s", "quantisation step of the measured rate (0: none)"),
-    "tau_diff": ("s", "time constant of the rate differentiator (rates = differentiator)"),
-}
-_FAULT = {
-    "rotor": ("-", "the rotor that fails (1..4)"),
-    "t": ("s", "time of the rotor fault"),
-    "fraction": ("-", "thrust fraction the rotor keeps from then on (1: no fault, 0: none)"),
-}
-_PAYLOAD = {
-    "t": ("s", "time of the payload step"),
-    "m": ("kg", "mass added (negative: dropped) at the payload step"),
-    "Ixx": ("kg m^2", "inertia about body x added at the payload step"),
-    "Iyy": ("kg m^2", "inertia about body y added at the payload step"),
-    "Izz": ("kg m^2", "inertia about body z added at the payload step"),
 }
 _GAINS = {
     "lambda": ("law units", "super-twisting proportional gain (on |sigma|^(1/2)) [st-*]"),
@@ -105,16 +73,11 @@ _OUTER = {
     "wn": ("rad/s", "command filter natural frequency"),
     "zeta": ("-", "command filter damping ratio"),
 }
-_WAVE = {
-    "const": "constant part",
-    "amp": "sinusoid amplitude",
-    "freq": "sinusoid frequency",
-    "phase": "sinusoid phase",
-}
 
 
 def _describe(key: str) -> tuple[str, str]:
-    """(unit, meaning) of a public dotted key."""
+    """(unit, meaning) of a public dotted key: the vehicle's, gains', references' and outer
+    loop's here, an optional part's from its :class:`~jaxquad.physics.param_base.Part`."""
     parts = key.split(".")
     group, last = parts[0], parts[-1]
     if group in ("plant", "model"):
@@ -128,30 +91,12 @@ def _describe(key: str) -> tuple[str, str]:
         if parts[1].startswith("wp"):
             return "m", f"waypoint {parts[1][2:]}, {last} coordinate"
         return _REF[last]
-    if group in ("init", "noise"):
-        what = "initial" if group == "init" else "std of the measurement noise on"
-        return _STATE_UNITS[last], f"{what} {last}"
-    if group == "disturbance":
-        force = parts[1].startswith("f")
-        unit = {"freq": "Hz", "phase": "rad"}.get(last, "N" if force else "N m")
-        frame = "world-frame force" if force else "body torque"
-        return unit, f"{_WAVE[last]} of the {frame} {parts[1]}"
+    if group == "init":
+        return STATE_UNITS[last], f"initial {last}"
     if group == "outer":
         return _OUTER[last]
-    if group == "wind":
-        if parts[1] == "mean":
-            return "m/s", f"mean wind, world {last} component"
-        what = _WIND[last]
-        return what if parts[1] == "turbulence" else (what[0], f"{what[1]} along world {parts[2]}")
-    if key == "sensor.latency":
-        return "samples", "transport delay common to every channel, added to each one's own"
-    if group == "sensor":
-        unit, meaning = _SENSOR[last]
-        return unit, f"{parts[1]} channel: {meaning}"
-    if group == "fault":
-        return _FAULT[last]
-    if group == "payload":
-        return _PAYLOAD[last]
+    if group in PART_OF:  # an optional part describes its own keys
+        return PART_OF[group].describe(parts[1:])
     if key == "eps":
         return "sigma units", "width of the smooth surrogate law (tuning only)"
     raise KeyError(key)

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxquad.physics.params import Model
 from jaxquad.physics.state import Channels, Input, Rotors
+from jaxquad.physics.vehicle import Model
 
 
 def forces_from_inputs(u: Channels, v: Model):

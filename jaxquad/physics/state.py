@@ -68,6 +68,13 @@ class Channels(NamedTuple):
 
 CHANNELS = Channels._fields
 STATE_FIELDS = State._fields
+#: The unit of each State component.
+STATE_UNITS = {
+    **dict.fromkeys(("x", "y", "z"), "m"),
+    **dict.fromkeys(("phi", "theta", "psi"), "rad"),
+    **dict.fromkeys(("dx", "dy", "dz"), "m/s"),
+    **dict.fromkeys(("dphi", "dtheta", "dpsi"), "rad/s"),
+}
 
 #: The output of each controlled channel and its rate, as State field names.
 CHANNEL_OUTPUT = Channels(

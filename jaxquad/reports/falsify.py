@@ -9,7 +9,8 @@ import os
 import numpy as np
 import pandas as pd
 
-from jaxquad.physics.params import canonical_key, public_name, with_values
+from jaxquad.physics.param_base import public_name
+from jaxquad.physics.param_keys import canonical_key, with_values
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate
 from jaxquad.sim.convergence import outcomes, position_columns

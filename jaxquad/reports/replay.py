@@ -16,7 +16,7 @@ import jax
 import numpy as np
 import pandas as pd
 
-from jaxquad.physics.params import canonical_key
+from jaxquad.physics.param_keys import canonical_key
 from jaxquad.references.registry import POSITION_REFERENCES
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate_batch

@@ -30,7 +30,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from jaxquad.physics.params import Params, with_values  # noqa: E402
+from jaxquad.physics.param_keys import with_values  # noqa: E402
+from jaxquad.physics.params import Params  # noqa: E402
 from jaxquad.physics.state import CHANNELS  # noqa: E402
 from jaxquad.sim.batch import simulate_batch  # noqa: E402
 from jaxquad.sim.settings import Settings  # noqa: E402

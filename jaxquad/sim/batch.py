@@ -18,7 +18,8 @@ from jaxquad import interrupt
 from jaxquad._xla import compiler
 from jaxquad._xla.precision import float64, to_host
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, validate, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params, validate
 from jaxquad.sim.closed_loop import finish, rollout, run_samples, start_carry
 from jaxquad.sim.failure import Reason
 from jaxquad.sim.features import check_horizon, with_features

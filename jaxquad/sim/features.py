@@ -16,37 +16,15 @@ import functools
 import numpy as np
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import (
-    Params,
-    channel_latencies,
-    max_latency,
-    public_name,
-    uses_actuation,
-    uses_disturbance,
-    uses_noise,
-    uses_payload,
-    uses_sensing,
-    uses_turbulence,
-    uses_wind,
-)
+from jaxquad.physics.param_base import public_name
+from jaxquad.physics.params import PARTS, Params
 from jaxquad.physics.state import CHANNELS
+from jaxquad.sensing.sensor_params import channel_latencies, max_latency
 from jaxquad.sim.settings import Settings
 
-#: Settings flag -> (does a parameter tree use it, the key prefixes that belong to it).
-FEATURES = {
-    "disturbance": (uses_disturbance, ("disturbance.",)),
-    "noise": (uses_noise, ("noise.",)),
-    "wind": (uses_wind, ("wind.",)),
-    # the Dryden filters run only when the turbulence is (or may be) non-zero: a mean wind
-    # alone then reaches the vehicle through drag only, as the model says
-    "turbulence": (uses_turbulence, ("wind.turbulence.",)),
-    "sensing": (uses_sensing, ("sensor.",)),
-    "actuation": (
-        uses_actuation,
-        ("fault.", "plant.eta1", "plant.eta2", "plant.eta3", "plant.eta4", "plant.tau_fall"),
-    ),
-    "payload": (uses_payload, ("payload.",)),
-}
+#: Settings flag -> (does a parameter tree use it, the key prefixes that belong to it), from
+#: each optional part's features (:data:`jaxquad.physics.params.PARTS`), in the tree's order.
+FEATURES = {f.flag: (f.uses, f.prefixes) for part in PARTS for f in part.features}
 
 
 def with_features(params: Params, settings: Settings) -> Settings:

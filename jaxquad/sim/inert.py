@@ -21,7 +21,8 @@ import functools
 import jax
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, leaf_paths, public_name
+from jaxquad.physics.param_base import leaf_paths, public_name
+from jaxquad.physics.params import Params
 from jaxquad.sim.settings import Settings
 
 

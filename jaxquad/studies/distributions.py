@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, get, validate, with_values
+from jaxquad.physics.param_keys import get, with_values
+from jaxquad.physics.params import Params, validate
 from jaxquad.studies.spec_values import is_number, spec_error
 
 DISTRIBUTIONS = {  # name -> required parameters

@@ -49,7 +49,7 @@ import pandas as pd
 
 from jaxquad._xla.precision import float64
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import get, with_values
+from jaxquad.physics.param_keys import get, with_values
 from jaxquad.sim.batch import cast, fold_in_each, simulate_batch
 from jaxquad.sim.closed_loop import rollout
 from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml

@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad._xla import compiler
-from jaxquad.physics.params import get
+from jaxquad.physics.param_keys import get
 from jaxquad.studies.falsify import projected_ascent
 from jaxquad.studies.tune_objective import make_per_plant
 from jaxquad.studies.tune_spec import TuneSpec

@@ -12,8 +12,8 @@ import json
 import math
 from importlib import metadata
 
-from jaxquad.physics.params import get as get_leaf
-from jaxquad.physics.params import leaf_paths, public_name
+from jaxquad.physics.param_base import leaf_paths, public_name
+from jaxquad.physics.param_keys import get as get_leaf
 
 
 def package_version(name: str) -> str:

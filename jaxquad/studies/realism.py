@@ -22,7 +22,8 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.control.registry import CONTROLLERS
-from jaxquad.physics.params import Params, with_values
+from jaxquad.physics.param_keys import with_values
+from jaxquad.physics.params import Params
 from jaxquad.physics.state import CHANNELS
 from jaxquad.sim.batch import simulate
 from jaxquad.sim.convergence import judge, outcomes

@@ -20,7 +20,8 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import get, validate, with_values
+from jaxquad.physics.param_keys import get, with_values
+from jaxquad.physics.params import validate
 from jaxquad.sim.features import check_horizon
 from jaxquad.studies.spec import SweepSpec, run_dtype
 from jaxquad.studies.spec_values import public_key, reason, spec_error

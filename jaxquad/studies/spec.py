@@ -66,14 +66,8 @@ import numpy as np
 
 from jaxquad.control.registry import check_gain_keys
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import (
-    Params,
-    canonical_key,
-    gains_from_mapping,
-    get,
-    validate,
-    with_values,
-)
+from jaxquad.physics.param_keys import canonical_key, gains_from_mapping, get, with_values
+from jaxquad.physics.params import Params, validate
 from jaxquad.references.angles import STEP_REFERENCES
 from jaxquad.references.registry import POSITION_REFERENCES, check_reference_keys
 from jaxquad.sim.features import check_horizon, features_for_keys, with_features

@@ -17,7 +17,9 @@ from typing import Any
 import numpy as np
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import Params, canonical_key, public_name, validate, with_values
+from jaxquad.physics.param_base import public_name
+from jaxquad.physics.param_keys import canonical_key, with_values
+from jaxquad.physics.params import Params, validate
 
 #: Static settings that a grid axis may vary; each value compiles its own function.
 STATIC_AXES = ("settings.dt_ctrl", "settings.controller")

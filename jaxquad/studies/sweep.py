@@ -27,7 +27,7 @@ import pandas as pd
 
 from jaxquad import interrupt
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import get, with_values
+from jaxquad.physics.param_keys import get, with_values
 from jaxquad.sim import failure
 from jaxquad.sim.batch import padded_rows, simulate_batch
 from jaxquad.sim.failure import REASONS

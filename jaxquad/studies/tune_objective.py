@@ -24,7 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.physics.params import Params, get, with_values
+from jaxquad.physics.param_keys import get, with_values
+from jaxquad.physics.params import Params
 from jaxquad.sim.batch import cast, padded_rows, simulate_batch, variant_keys
 from jaxquad.sim.closed_loop import rollout
 from jaxquad.stability import condition as formulas

@@ -36,7 +36,8 @@ import optax
 from jaxquad._xla import compiler
 from jaxquad._xla.precision import float64
 from jaxquad.control.registry import gain_names
-from jaxquad.physics.params import Params, canonical_key, get
+from jaxquad.physics.param_keys import canonical_key, get
+from jaxquad.physics.params import Params
 from jaxquad.physics.state import CHANNELS
 from jaxquad.studies import tune_baselines
 from jaxquad.studies.provenance import package_version
