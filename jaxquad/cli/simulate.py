@@ -135,7 +135,7 @@ def load_gains_file(path: str, controller: str | None = None):
     its ``[tuned_for]`` controller is not ``controller`` (gains of one law mean little under
     another; files written before the controller family say ``law = "equivalent"``)."""
     from jaxquad.control.registry import LAW_ALIASES, check_gain_keys
-    from jaxquad.physics.params import gains_from_mapping
+    from jaxquad.physics.param_keys import gains_from_mapping
     from jaxquad.studies.spec_values import read_toml
 
     table = read_toml(path)
@@ -224,7 +224,8 @@ def params_from_args(args, settings: Settings):
     ``inert``."""
     import dataclasses
 
-    from jaxquad.physics.params import Params, parse_assignments, with_values
+    from jaxquad.physics.param_keys import parse_assignments, with_values
+    from jaxquad.physics.params import Params
 
     params = Params()
     if args.gains:
@@ -265,7 +266,7 @@ def output_dict(args, result, settings: Settings, overrides: dict, inert: list) 
     inert keys and the gains file."""
     import dataclasses
 
-    from jaxquad.physics.params import public_name
+    from jaxquad.physics.param_base import public_name
 
     out = result.to_dict()
     verdict = judge(result.columns(), args.tolerance, settings.position_tolerance)
