@@ -10,7 +10,8 @@ from tiny_tuning import COMPARE_TUNE as TUNE
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.state import CHANNELS
-from jaxquad.reports.compare import flight_table, verdict_a, verdict_c
+from jaxquad.reports.compare import flight_table
+from jaxquad.reports.compare_verdicts import verdict_a, verdict_c
 from jaxquad.studies.compare import parse_compare_spec, run_compare
 
 
@@ -91,6 +92,7 @@ def _table(rows):
                         f"{ch}.chattering": tv,
                         f"{ch}.effort": effort,
                         f"{ch}.chatter_hz": hz,
+                        f"{ch}.final_error": 0.0,
                     }
                 )
             out.append(r)

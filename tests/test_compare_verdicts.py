@@ -7,7 +7,8 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.physics.state import CHANNELS
-from jaxquad.reports.compare import _verdicts, chatter_frequency_lines, verdict_a, verdict_b
+from jaxquad.reports.compare_verdicts import chatter_frequency_lines, verdict_a, verdict_b
+from jaxquad.reports.compare_verdicts import verdicts as _verdicts
 
 
 def _row(flight, dt_ms=1.0, itae=0.01, effort=1.0, chatter=10.0, hz=200.0, fail=0.0, p95=None):
