@@ -74,7 +74,7 @@ def test_console_script_prints_no_traceback():
 def test_gains_file_written_by_the_tuner_is_read_by_simulate_and_sweeps(tmp_path, capsys):
     import numpy as np
 
-    from jaxquad.studies.spec import load_spec
+    from jaxquad.spec.sweep import load_spec
     from jaxquad.studies.tuning import write_gains_toml
 
     path = tmp_path / "gains.toml"

@@ -40,7 +40,7 @@ def _in_root(monkeypatch):
 
 @pytest.mark.parametrize("folder", _folders("reports/sweeps/*"))
 def test_sweep_folders_match_their_spec(folder):
-    from jaxquad.studies.spec import load_spec
+    from jaxquad.spec.sweep import load_spec
     from jaxquad.studies.store import FORMAT
 
     m = _manifest(folder)
@@ -50,7 +50,7 @@ def test_sweep_folders_match_their_spec(folder):
 
 @pytest.mark.parametrize("folder", _folders("reports/tuning/*"))
 def test_tuning_folders_match_their_spec(folder):
-    from jaxquad.studies.tune_spec import load_tune_spec
+    from jaxquad.spec.tune import load_tune_spec
     from jaxquad.studies.tuning import tune_identity
 
     want = tune_identity(load_tune_spec(f"sweeps/{os.path.basename(folder)}.toml"))
@@ -78,8 +78,8 @@ def test_the_comparison_and_its_tunings_match_their_specs():
 
 def test_the_realism_report_and_its_sweeps_match_their_spec():
     from jaxquad.reports.realism import realism_identity
+    from jaxquad.spec.sweep import parse_spec
     from jaxquad.studies import realism
-    from jaxquad.studies.spec import parse_spec
 
     assert _study_sha("reports/realism") == realism_identity()["spec_sha256"]
     for raw in realism.configurations().values():

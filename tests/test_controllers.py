@@ -215,7 +215,7 @@ def test_unknown_controller_and_foreign_gains_are_one_line_errors():
 
 # ------------------------------------------------------------------ a controller grid axis
 def test_a_controller_axis_sweeps_each_law_as_its_own_run(tmp_path):
-    from jaxquad.studies.spec import parse_spec
+    from jaxquad.spec.sweep import parse_spec
     from jaxquad.studies.sweep import run_sweep
 
     raw = {
@@ -245,7 +245,7 @@ def test_a_controller_axis_sweeps_each_law_as_its_own_run(tmp_path):
 
 
 def test_a_gain_no_controller_of_the_axis_reads_is_refused(tmp_path):
-    from jaxquad.studies.spec import parse_spec
+    from jaxquad.spec.sweep import parse_spec
 
     raw = {"grid": {"settings.controller": ["smc", "pid"], "gains.z.lambda": [1.0, 2.0]}}
     with pytest.raises(ConfigError, match=r"\[grid\] gains.z.lambda: the controller 'smc' has no"):

@@ -14,7 +14,7 @@ import random
 import pytest
 
 from jaxquad.errors import ConfigError
-from jaxquad.studies.spec import parse_spec
+from jaxquad.spec.sweep import parse_spec
 
 BASE = {
     "name": "fuzz",

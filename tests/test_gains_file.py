@@ -13,7 +13,7 @@ from jaxquad.cli import main
 from jaxquad.control.registry import CONTROLLERS, gain_names, tuned_gain_names
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, get
-from jaxquad.studies.spec import parse_spec
+from jaxquad.spec.sweep import parse_spec
 from jaxquad.studies.tuning import write_gains_toml
 
 # short flights judged loosely: exit 0 means it flew and converged within 1 m / 1 rad
@@ -90,7 +90,7 @@ def test_tune_writes_the_tuned_controllers_gains_and_simulate_flies_them(tmp_pat
     write OUT/gains.toml, fly it with --gains: the same flight as the tuned values."""
     from tiny_tuning import tiny_tune_raw
 
-    from jaxquad.studies.tune_spec import parse_tune_spec
+    from jaxquad.spec.tune import parse_tune_spec
     from jaxquad.studies.tuning import run_tuning
 
     raw = tiny_tune_raw(steps=2)

@@ -12,7 +12,7 @@ from jaxquad.cli import main
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import with_values
 from jaxquad.sim.inert import inert_keys
-from jaxquad.studies.spec import parse_spec
+from jaxquad.spec.sweep import parse_spec
 
 SHORT = ["--T", "0.3", "--x64", "--tolerance", "1"]
 

@@ -13,6 +13,7 @@ from tiny_tuning import tiny_tune_raw
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import get
 from jaxquad.reports.tuning import write_report
+from jaxquad.spec.tune import parse_tune_spec
 from jaxquad.studies import minmax
 from jaxquad.studies.falsify import projected_ascent
 from jaxquad.studies.minmax import Game, box
@@ -20,7 +21,6 @@ from jaxquad.studies.tune_objective import (
     draw_plants,
     evaluate_per_plant,
 )
-from jaxquad.studies.tune_spec import parse_tune_spec
 from jaxquad.studies.tuning import compare, tune
 
 # (starts = the 3 training plants: the round's true scores reuse the tuner's compiled batch)

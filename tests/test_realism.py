@@ -328,7 +328,7 @@ def test_a_delay_line_longer_than_the_run_is_refused():
 
 # ----------------------------------------------------------------------------- studies, CLI
 def test_the_shipped_study_turns_on_wind_and_sensing_with_one_delay_line():
-    from jaxquad.studies.spec import load_spec
+    from jaxquad.spec.sweep import load_spec
 
     spec = load_spec("sweeps/wind_delay.toml")
     s = spec.settings

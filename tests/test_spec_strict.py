@@ -19,11 +19,11 @@ from tiny_tuning import tiny_tune_raw
 from jaxquad.cli import main
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, validate, with_values
+from jaxquad.spec.sweep import load_spec, parse_spec
+from jaxquad.spec.tune import load_tune_spec, parse_tune_spec
+from jaxquad.spec.values import read_toml
 from jaxquad.studies.compare import load_compare_spec, parse_compare_spec
 from jaxquad.studies.falsify import check_methods, load_falsify_spec, parse_falsify_spec
-from jaxquad.studies.spec import load_spec, parse_spec
-from jaxquad.studies.spec_values import read_toml
-from jaxquad.studies.tune_spec import load_tune_spec, parse_tune_spec
 
 
 def _set(raw: dict, path: str, value) -> dict:

@@ -44,7 +44,7 @@ def test_line_plots_and_ecdfs_draw_one_curve_per_controller(tmp_path, monkeypatc
     import pandas as pd
 
     from jaxquad.reports.sweep_figures import ecdf, line_plot
-    from jaxquad.studies.spec import parse_spec
+    from jaxquad.spec.sweep import parse_spec
 
     figures = []
     monkeypatch.setattr(

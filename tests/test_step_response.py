@@ -51,7 +51,7 @@ def test_a_failed_flight_never_settles():
 
 def test_the_indices_are_in_json_tables_and_report_options(capsys, tmp_path):
     from jaxquad.cli import main
-    from jaxquad.studies.spec import parse_spec
+    from jaxquad.spec.sweep import parse_spec
 
     args = ["simulate", "--json", "--reference", "step", "--T", "1", "--set", "ref.z=1"]
     assert main(args) in (0, 4)
@@ -77,8 +77,8 @@ def test_step_terms_in_objectives_count_a_time_never_reached_as_the_horizon():
     from jaxquad.errors import ConfigError
     from jaxquad.physics.state import Channels
     from jaxquad.references.step_response import StepIndices
+    from jaxquad.spec.tune import parse_weights
     from jaxquad.studies.tune_objective import weighted_indices
-    from jaxquad.studies.tune_spec import parse_weights
 
     weights = parse_weights({"z": {"settling_time": 2.0, "overshoot": 0.5}}, "step", "t.toml")
     never = StepIndices(overshoot=10.0, rise_time=0.3, settling_time=np.nan)

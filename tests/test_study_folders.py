@@ -17,9 +17,9 @@ from tiny_tuning import COMPARE_TUNE as TUNE
 from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
+from jaxquad.spec.tune import parse_tune_spec
 from jaxquad.studies import tuning
 from jaxquad.studies.lock import Lock
-from jaxquad.studies.tune_spec import parse_tune_spec
 
 
 def _digest(path) -> str:

@@ -15,8 +15,8 @@ import pytest
 
 from jaxquad.errors import ConfigError
 from jaxquad.reports.sweep_stats import wilson_interval
-from jaxquad.studies.sampling import variant_table
-from jaxquad.studies.spec import load_spec, parse_spec
+from jaxquad.spec.sampling import variant_table
+from jaxquad.spec.sweep import load_spec, parse_spec
 from jaxquad.studies.sweep import run_sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -92,7 +92,7 @@ def test_yaw_along_the_path_follows_the_heading():
 
 
 def test_tuning_objective_accepts_position_indices():
-    from jaxquad.studies.tune_spec import parse_tune_spec
+    from jaxquad.spec.tune import parse_tune_spec
 
     spec = parse_tune_spec(
         {
@@ -134,7 +134,7 @@ def test_path_yaw_never_jumps_by_two_pi_on_the_helix():
 
 
 def test_a_sweep_on_a_position_reference_reports_position_error_failures(tmp_path):
-    from jaxquad.studies.spec import parse_spec
+    from jaxquad.spec.sweep import parse_spec
     from jaxquad.studies.sweep import run_sweep
 
     spec = parse_spec(

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from jaxquad.spec.tune import parse_tune_spec
 from jaxquad.studies import tune_baselines
 from jaxquad.studies.tune_baselines import cmaes_search, population_size, tpe_search
 from jaxquad.studies.tune_objective import initial_log_gains
-from jaxquad.studies.tune_spec import parse_tune_spec
 from jaxquad.studies.tuning import cmaes_target
 
 SEARCHES = [cmaes_search, tpe_search]

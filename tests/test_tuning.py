@@ -11,6 +11,8 @@ import pytest
 from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
+from jaxquad.spec.optimiser import build_optimiser
+from jaxquad.spec.tune import parse_tune_spec
 from jaxquad.studies.tune_objective import (
     draw_plants,
     evaluate,
@@ -18,7 +20,6 @@ from jaxquad.studies.tune_objective import (
     make_objective,
     stability_deficit,
 )
-from jaxquad.studies.tune_spec import build_optimiser, parse_tune_spec
 from jaxquad.studies.tuning import tune
 
 
@@ -244,7 +245,7 @@ def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
     sys.path.insert(0, os.path.join(root, "benchmarks"))
     import baseline_numpy as bn
 
-    from jaxquad.studies.tune_spec import load_tune_spec
+    from jaxquad.spec.tune import load_tune_spec
 
     spec = load_tune_spec(os.path.join(root, "sweeps", f"{name}.toml"))
     with open(os.path.join(root, "reports", "tuning", name, "gains.toml"), "rb") as fh:
@@ -430,7 +431,7 @@ def test_condition_table_and_stability_penalty_agree_on_random_accumulators():
 
 
 def test_tune_options_are_typed_and_keep_the_toml_defaults():
-    from jaxquad.studies.tune_spec import TUNE_DEFAULTS, Gradient, Statistic, TuneOptions
+    from jaxquad.spec.tune_options import TUNE_DEFAULTS, Gradient, Statistic, TuneOptions
 
     spec = _spec(tune={"gradient": "straight-through", "statistic": "mean"})
     assert spec.options.gradient is Gradient.STRAIGHT_THROUGH
@@ -468,7 +469,7 @@ def test_the_engine_does_not_import_matplotlib():
 
     code = (
         "import sys, jaxquad.studies.tuning, jaxquad.studies.tune_objective, "
-        "jaxquad.studies.tune_spec; print('matplotlib' in sys.modules)"
+        "jaxquad.spec.tune; print('matplotlib' in sys.modules)"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.stdout.strip() == "False", proc.stderr
@@ -479,7 +480,7 @@ def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
 
     import numpy as np
 
-    from jaxquad.studies.tune_spec import load_tune_spec
+    from jaxquad.spec.tune import load_tune_spec
     from jaxquad.studies.tuning import verdict
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -136,7 +136,7 @@ def load_gains_file(path: str, controller: str | None = None):
     another; files written before the controller family say ``law = "equivalent"``)."""
     from jaxquad.control.registry import LAW_ALIASES, check_gain_keys
     from jaxquad.physics.params import gains_from_mapping
-    from jaxquad.studies.spec_values import read_toml
+    from jaxquad.spec.values import read_toml
 
     table = read_toml(path)
     tuned_for = table.get("tuned_for")

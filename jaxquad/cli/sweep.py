@@ -43,8 +43,8 @@ def prepare(args) -> None:
 def run(args) -> int:
     import time
 
+    from jaxquad.spec.sweep import load_spec
     from jaxquad.studies.folder import CLI
-    from jaxquad.studies.spec import load_spec
     from jaxquad.studies.sweep import default_out, run_sweep
 
     check_processes(args)

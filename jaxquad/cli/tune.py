@@ -28,8 +28,8 @@ def prepare(args) -> None:
 
 
 def run(args) -> int:
+    from jaxquad.spec.tune import load_tune_spec
     from jaxquad.studies.folder import CLI
-    from jaxquad.studies.tune_spec import load_tune_spec
     from jaxquad.studies.tuning import default_out, run_tuning
 
     spec = load_tune_spec(args.spec)

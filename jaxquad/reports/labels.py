@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from jaxquad.studies.spec_values import public_key
+from jaxquad.spec.values import public_key
 
 _UNITS = {
     "m": "kg",

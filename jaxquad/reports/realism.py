@@ -97,9 +97,9 @@ REALISM_FILES = (
 def realism_identity(spec_path: str = realism.SPEC, tuned_gains: str | None = None) -> dict:
     """What the report's run is: the wind x delay spec's content, the tuned gains file's
     (if there is one), jaxquad's version (the fault and payload studies are code)."""
+    from jaxquad.spec.values import read_toml
     from jaxquad.studies.folder import digest, file_sha256
     from jaxquad.studies.provenance import package_version
-    from jaxquad.studies.spec_values import read_toml
 
     gains = realism.TUNED_GAINS if tuned_gains is None else tuned_gains
     return {

@@ -20,8 +20,8 @@ from jaxquad.physics.params import canonical_key
 from jaxquad.references.registry import POSITION_REFERENCES
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate_batch
-from jaxquad.studies.spec import SweepSpec
-from jaxquad.studies.spec_values import STATIC_AXES, public_key
+from jaxquad.spec.sweep import SweepSpec
+from jaxquad.spec.values import STATIC_AXES, public_key
 
 #: Most control samples a replay keeps (decimated beyond: plotting.record_every_for).
 _MAX_SAMPLES = 20_000

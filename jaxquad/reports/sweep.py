@@ -24,9 +24,9 @@ from jaxquad.reports.sweep_stats import (
     wilson_interval,
 )
 from jaxquad.sim.convergence import outcomes
+from jaxquad.spec.sweep import SweepSpec
+from jaxquad.spec.values import public_key
 from jaxquad.studies.certify import clopper_pearson_upper
-from jaxquad.studies.spec import SweepSpec
-from jaxquad.studies.spec_values import public_key
 
 
 def _fmt(x) -> str:

@@ -12,8 +12,8 @@ import pandas as pd  # noqa: E402
 
 from jaxquad.reports.labels import axis_label, index_label  # noqa: E402
 from jaxquad.reports.sweep_stats import cell_statistic  # noqa: E402
-from jaxquad.studies.spec import SweepSpec  # noqa: E402
-from jaxquad.studies.spec_values import public_key  # noqa: E402
+from jaxquad.spec.sweep import SweepSpec  # noqa: E402
+from jaxquad.spec.values import public_key  # noqa: E402
 
 
 def heatmap(df: pd.DataFrame, spec: SweepSpec, index: str, path: str) -> None:

@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.sim.convergence import judge
-from jaxquad.studies.spec import SweepSpec
-from jaxquad.studies.spec_values import public_key
+from jaxquad.spec.sweep import SweepSpec
+from jaxquad.spec.values import public_key
 
 
 def wilson_interval(failures: int, n: int, z: float = 1.959964) -> tuple[float, float]:

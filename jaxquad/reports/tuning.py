@@ -14,9 +14,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from jaxquad.studies.spec import public_key  # noqa: E402
+from jaxquad.spec.tune import TuneSpec  # noqa: E402
+from jaxquad.spec.values import public_key  # noqa: E402
 from jaxquad.studies.tune_baselines import population_size  # noqa: E402
-from jaxquad.studies.tune_spec import TuneSpec  # noqa: E402
 from jaxquad.studies.tuning import Comparison, TuneResult  # noqa: E402
 
 #: The files :func:`write_report` writes in OUT.

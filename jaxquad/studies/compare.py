@@ -38,9 +38,9 @@ import pandas as pd
 
 from jaxquad.control.registry import CONTROLLERS
 from jaxquad.errors import ConfigError
+from jaxquad.spec.sweep import SweepSpec, parse_spec
+from jaxquad.spec.values import names, positive, read_toml, spec_error, string
 from jaxquad.studies.folder import PYTHON, StudyFolder, digest
-from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml
-from jaxquad.studies.spec_values import names, positive, spec_error, string
 
 COMPARE_KEYS = ("controllers", "dt_ctrl", "tune", "table_one")
 #: What :func:`run_compare` writes in OUT besides ``tuned/`` and ``flights/``.
@@ -160,7 +160,7 @@ def _sample_times(value, population: SweepSpec, path: str) -> tuple[float, ...]:
 
 def tuning_spec(tune_path: str, controller: str):
     """The tuning spec of one controller: the common tuning with its ``controller`` set."""
-    from jaxquad.studies.tune_spec import parse_tune_spec
+    from jaxquad.spec.tune import parse_tune_spec
 
     raw = read_toml(tune_path)
     for key in ("controller", "law"):

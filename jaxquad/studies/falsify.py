@@ -52,16 +52,17 @@ from jaxquad.errors import ConfigError
 from jaxquad.physics.params import get, with_values
 from jaxquad.sim.batch import cast, fold_in_each, simulate_batch
 from jaxquad.sim.closed_loop import rollout
-from jaxquad.studies.spec import SweepSpec, parse_spec, read_toml
-from jaxquad.studies.spec_values import (
+from jaxquad.spec.sweep import SweepSpec, parse_spec
+from jaxquad.spec.tune import parse_weights
+from jaxquad.spec.values import (
     integer,
     names_problem,
     positive,
     public_key,
+    read_toml,
     section,
 )
 from jaxquad.studies.tune_objective import weighted_indices
-from jaxquad.studies.tune_spec import parse_weights
 
 METHODS = ("montecarlo", "gradient", "cmaes")
 #: Most rollouts a method may spend: the Monte Carlo method scores its whole budget in one

@@ -1,7 +1,7 @@
 """Min-max tuning: falsification rounds that feed the worst plants back to the tuner.
 
 With ``[tune] adversary = { every, starts, steps, learning_rate, keep, pool }``
-(:class:`~jaxquad.studies.tune_spec.Adversary`) the tuner (:func:`jaxquad.studies.tuning.tune`)
+(:class:`~jaxquad.spec.tune.Adversary`) the tuner (:func:`jaxquad.studies.tuning.tune`)
 alternates its gradient steps on the training plants with falsification rounds. A round runs
 after every ``every`` iterations, under the CURRENT gains:
 
@@ -42,9 +42,9 @@ import numpy as np
 
 from jaxquad._xla import compiler
 from jaxquad.physics.params import get
+from jaxquad.spec.tune import TuneSpec
 from jaxquad.studies.falsify import projected_ascent
 from jaxquad.studies.tune_objective import kept, make_per_plant, objective_key
-from jaxquad.studies.tune_spec import TuneSpec
 
 #: Two plants closer than this in every box coordinate are the same plant (de-duplication).
 SAME_PLANT = 1e-6

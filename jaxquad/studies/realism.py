@@ -28,8 +28,8 @@ from jaxquad.sim.batch import simulate
 from jaxquad.sim.convergence import judge, outcomes
 from jaxquad.sim.failure import Reason
 from jaxquad.sim.settings import Settings
-from jaxquad.studies.spec import parse_spec
-from jaxquad.studies.spec_values import read_toml
+from jaxquad.spec.sweep import parse_spec
+from jaxquad.spec.values import read_toml
 
 SPEC = "sweeps/wind_delay.toml"
 TUNED_GAINS = "reports/tuning/tune_equivalent/gains.toml"

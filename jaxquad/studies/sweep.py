@@ -31,11 +31,11 @@ from jaxquad.physics.params import get, with_values
 from jaxquad.sim import failure
 from jaxquad.sim.batch import padded_rows, simulate_batch
 from jaxquad.sim.failure import REASONS
+from jaxquad.spec.sampling import check_variant_table, variant_table
+from jaxquad.spec.sweep import SweepSpec
+from jaxquad.spec.values import public_key
 from jaxquad.studies.folder import PYTHON, Naming
 from jaxquad.studies.provenance import provenance
-from jaxquad.studies.sampling import check_variant_table, variant_table
-from jaxquad.studies.spec import SweepSpec
-from jaxquad.studies.spec_values import public_key
 from jaxquad.studies.store import Store, part_name
 
 #: Short labels of the failure codes for the table's ``reason`` column.
@@ -179,7 +179,7 @@ def run_sweep(
     """Run (or resume) a sweep and return its results table.
 
     Args:
-        spec: a validated spec (:func:`jaxquad.studies.spec.load_spec`).
+        spec: a validated spec (:func:`jaxquad.spec.sweep.load_spec`).
         out: output folder (default ``reports/sweeps/<name>``); see :mod:`jaxquad.studies.store`
             for what jaxquad writes there and what it will never touch.
         resume: continue from the parts already written (verified; a part that fails
@@ -399,7 +399,7 @@ def _barrier(name: str) -> None:
 
 def sweep(path: str, **kwargs) -> pd.DataFrame:
     """Load the spec at ``path`` and :func:`run_sweep` it (keyword arguments as there)."""
-    from jaxquad.studies.spec import load_spec
+    from jaxquad.spec.sweep import load_spec
 
     return run_sweep(load_spec(path), **kwargs)
 

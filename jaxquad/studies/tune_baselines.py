@@ -30,8 +30,8 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxquad.sim.batch import padded_rows
+from jaxquad.spec.tune import TuneSpec
 from jaxquad.studies.tune_objective import evaluate, initial_log_gains
-from jaxquad.studies.tune_spec import TuneSpec
 
 
 class SearchResult(NamedTuple):

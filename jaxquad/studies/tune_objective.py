@@ -27,10 +27,11 @@ import numpy as np
 from jaxquad.physics.params import Params, get, with_values
 from jaxquad.sim.batch import cast, padded_rows, simulate_batch, variant_keys
 from jaxquad.sim.closed_loop import rollout
+from jaxquad.spec.sampling import variant_table
+from jaxquad.spec.tune import TuneSpec
+from jaxquad.spec.tune_options import Statistic
 from jaxquad.stability import condition as formulas
-from jaxquad.studies.sampling import variant_table
 from jaxquad.studies.sweep import batch_sharding
-from jaxquad.studies.tune_spec import Statistic, TuneSpec
 
 
 # ----------------------------------------------------------------------------- objective

@@ -2,7 +2,7 @@
 
 Gains are optimised in log space (they stay positive) on the robust objective of
 :mod:`jaxquad.studies.tune_objective`, over training plants drawn from the spec's Monte Carlo
-fields (:mod:`jaxquad.studies.tune_spec` lists every ``[tune]`` key). During optimisation the
+fields (:mod:`jaxquad.spec.tune` lists every ``[tune]`` key). During optimisation the
 law is the smooth surrogate of SPEC 6 with a width eps annealed geometrically from
 ``eps_start`` to ``eps_end``; every number this module reports (held-out comparison, random
 search) comes from the true discontinuous law.
@@ -38,9 +38,12 @@ from jaxquad._xla.precision import float64
 from jaxquad.control.registry import gain_names
 from jaxquad.physics.params import Params, canonical_key, get
 from jaxquad.physics.state import CHANNELS
+from jaxquad.spec.optimiser import build_optimiser
+from jaxquad.spec.tune import TuneSpec, load_tune_spec
+from jaxquad.spec.tune_options import Statistic, TuneOptions
+from jaxquad.spec.values import public_key
 from jaxquad.studies import tune_baselines
 from jaxquad.studies.provenance import package_version
-from jaxquad.studies.spec import public_key
 from jaxquad.studies.tune_objective import (
     draw_plants,
     evaluate,
@@ -53,13 +56,6 @@ from jaxquad.studies.tune_objective import (
     random_search,
     robust_statistic,
     stability_share,
-)
-from jaxquad.studies.tune_spec import (
-    Statistic,
-    TuneOptions,
-    TuneSpec,
-    build_optimiser,
-    load_tune_spec,
 )
 
 
@@ -777,7 +773,7 @@ def run_tuning(
     lock, manifest, no user file touched).
 
     Args:
-        spec: a validated tuning spec (:func:`~jaxquad.studies.tune_spec.load_tune_spec`).
+        spec: a validated tuning spec (:func:`~jaxquad.spec.tune.load_tune_spec`).
         out: output folder (default ``reports/tuning/<spec name>``), created if missing.
         progress: called with one line per event (None: silent).
         devices: local devices every batch of rollouts is split over (None: all).

@@ -11,7 +11,7 @@ import numpy as np
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, get, validate, with_values
-from jaxquad.studies.spec_values import is_number, spec_error
+from jaxquad.spec.values import is_number, spec_error
 
 DISTRIBUTIONS = {  # name -> required parameters
     "uniform": ("low", "high"),

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from jaxquad.studies.spec_values import STATIC_AXES, is_number, leaf_key, public_key, spec_error
+from jaxquad.spec.values import STATIC_AXES, is_number, leaf_key, public_key, spec_error
 
 REPORT_KEYS = {
     "index",

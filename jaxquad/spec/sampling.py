@@ -22,8 +22,9 @@ import pandas as pd
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import get, validate, with_values
 from jaxquad.sim.features import check_horizon
-from jaxquad.studies.spec import SweepSpec, run_dtype
-from jaxquad.studies.spec_values import public_key, reason, spec_error
+from jaxquad.spec.sections import run_dtype
+from jaxquad.spec.sweep import SweepSpec
+from jaxquad.spec.values import public_key, reason, spec_error
 
 
 def uniform_samples(n: int, d: int, sampler: str, seed: int) -> np.ndarray:

@@ -1,0 +1,74 @@
+"""The tuner's optax optimiser from the ``[tune]`` options: ``clip`` + ``optimizer`` by name,
+or a ``[tune] chain`` of optax transforms; both checked when the spec is read."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import optax
+
+from jaxquad.errors import ConfigError
+from jaxquad.spec.values import shown, spec_error
+
+if TYPE_CHECKING:
+    from jaxquad.spec.tune_options import TuneOptions
+
+
+def check_optimizer(raw: dict, name: str) -> None:
+    """``optimizer`` names an optax optimiser: a public optax function that, given the
+    learning rate, makes a gradient transformation that initialises (``"__name__"``,
+    ``"chain"`` or ``"tree_utils"`` are refused here, not at the first step)."""
+    opt = raw["optimizer"]
+    tx = None
+    if isinstance(opt, str) and opt.isidentifier() and not opt.startswith("_"):
+        fn = getattr(optax, opt, None)
+        try:
+            tx = fn(raw["learning_rate"])
+            tx.init({"gains": np.zeros(1)})
+        except Exception:  # any failure of a name that is not an optimiser means the same
+            tx = None
+    if not isinstance(tx, optax.GradientTransformation):
+        raise spec_error(
+            name,
+            "[tune] optimizer",
+            f"unknown optax optimiser {shown(opt)}; allowed: the name of an optax optimiser "
+            "taking a learning rate (adam, adamw, sgd, rmsprop, lion, ...)",
+        )
+
+
+def build_optimiser(options: TuneOptions) -> optax.GradientTransformation:
+    """``[tune] chain`` as an optax chain, or clip_by_global_norm(clip) + optimizer(lr)."""
+    if options.chain is None:
+        return optax.chain(
+            optax.clip_by_global_norm(options.clip),
+            getattr(optax, options.optimizer)(options.learning_rate),
+        )
+    return optax_chain(options.chain)
+
+
+def optax_chain(chain, name: str = "tune.toml") -> optax.GradientTransformation:
+    """The optax chain of a ``[tune] chain`` list; errors name the item and its arguments."""
+    if not isinstance(chain, (list, tuple)) or not chain:
+        raise ConfigError(
+            f"{name}: [tune] chain",
+            'must be a non-empty list of tables { transform = "<optax name>", <arguments> }',
+        )
+    parts = []
+    for i, item in enumerate(chain):
+        where = f"{name}: [tune] chain[{i}]"
+        if not isinstance(item, dict) or "transform" not in item:
+            raise ConfigError(where, 'needs transform = "<optax name>" (e.g. "adam")')
+        kwargs = {k: v for k, v in item.items() if k != "transform"}
+        fn = getattr(optax, str(item["transform"]), None)
+        if not callable(fn):
+            raise ConfigError(
+                f"{where} transform", f"unknown optax transform {item['transform']!r}"
+            )
+        try:
+            parts.append(fn(**kwargs))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"{where} {item['transform']}", f"bad arguments {kwargs}: {exc}"
+            ) from None
+    return optax.chain(*parts)

@@ -1,0 +1,242 @@
+"""Tuning specs: the ``[tune]`` options, the ``[objective]`` weights, ``[heldout]``.
+
+A tuning spec is a sweep spec (law, reference, T, dt, seed, ``[fixed]``, ``[montecarlo]`` for
+the training plants) plus::
+
+    [tune]
+    channels = ["z", "phi", "theta", "psi"]     # which channels' gains move
+    gains = ["lambda", "alpha"]                 # which gains ("c" too, if wanted)
+    steps = 60                                  # optimiser iterations (early stop on plateau)
+    optimizer = "adam"                          # any optax optimiser by name: adam, sgd, adamw, ...
+    learning_rate = 0.1                         # in log-gain units
+    clip = 1.0                                  # global-norm gradient clipping
+    # or any optax chain, which then replaces clip + optimizer (learning rates inside):
+    # chain = [{ transform = "clip_by_global_norm", max_norm = 1.0 },
+    #          { transform = "add_decayed_weights", weight_decay = 1e-4 },
+    #          { transform = "adam", learning_rate = 0.05, b1 = 0.8 }]
+    resample = true                             # new training plants every step (else fixed)
+    statistic = "cvar"                          # or "mean"
+    cvar_level = 0.8
+    eps_start = 0.5                             # smooth-law width, annealed to eps_end
+    eps_end = 0.01
+    patience = 15                               # early stop after this many steps without
+    min_improvement = 1e-3                      #   a relative improvement of this much
+    diverged_penalty = 100.0
+    random_search_box = 30.0                    # candidates log-uniform in [g/box, g*box]
+                                                #   (CMA-ES and TPE baselines: same box)
+    gradient = "smooth"                         # or "straight-through": the true law forward,
+                                                #   the surrogate's derivatives backward
+    init_candidates = 0                         # multi-start: begin from the best of this many
+                                                #   random candidates (true law; counted in rollouts)
+    backtrack = false                           # true-law acceptance: a step whose true
+    backtrack_factor = 0.5                      #   objective is worse than the best so far is
+                                                #   undone and the step length shrinks by this
+                                                #   factor (grows back by 1/sqrt(factor) on success)
+    stability_weight = 0.0                      # > 0: add this weight times the (3.4)
+                                                #   deficit of every tuned channel (see
+                                                #   jaxquad.studies.tune_objective.stability_deficit)
+                                                #   to J; runs then carry the a-posteriori bounds
+                                                #   (Settings.stability)
+    # min-max tuning (jaxquad.studies.minmax): every `every` iterations, projected gradient
+    # ascent of the per-plant objective under the current gains, from the `starts` worst
+    # training plants, `steps` steps of Adam at `learning_rate` (box units: [0, 1] per
+    # Monte Carlo field, the box being the fields' supports); the `keep` worst plants found
+    # join a pool of at most `pool` adversarial plants that replace as many training plants
+    adversary = { every = 5, starts = 4, steps = 3, learning_rate = 0.1, keep = 2, pool = 4 }
+
+    [objective.z]                               # weights per channel and index
+    ITAE = 1.0
+    chattering = 1e-4
+
+    [heldout]                                   # plants nobody tunes on
+    samples = 256
+    seed = 99
+
+Everything is validated here, once, before anything runs: :class:`TuneOptions` holds the
+``[tune]`` table as typed fields, and the tuner reads only those.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass
+
+from jaxquad.control.registry import check_gain_keys, tuned_gain_names
+from jaxquad.errors import ConfigError
+from jaxquad.physics.state import CHANNELS
+from jaxquad.sim.batch import check_seed
+from jaxquad.sim.settings import POSITION_REFERENCES, Settings
+from jaxquad.spec.sections import MAX_SAMPLES
+from jaxquad.spec.sweep import SweepSpec, parse_spec
+from jaxquad.spec.tune_options import GAIN_NAMES, TuneOptions, tune_error
+from jaxquad.spec.values import integer, non_negative, public_key, read_toml, section, spec_error
+
+#: The indices an objective may weight (SPEC 9), per channel.
+TERMS = ("ISE", "IAE", "ITSE", "ITAE", "MSE", "effort", "peak_u", "chattering")
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """A parsed tuning spec: the training-plant sweep, the tuner's options, the weights.
+
+    Attributes:
+        sweep: the sweep spec of the training plants (settings, base parameters, Monte Carlo
+            fields; ``sweep.samples`` plants per step, ``sweep.seed`` their seed).
+        options: the validated ``[tune]`` table.
+        weights: ``{channel: {index name: weight}}`` of the per-plant objective (x, y too
+            for position references); weights >= 0.
+        heldout_samples, heldout_seed: size and seed of the held-out plants.
+    """
+
+    sweep: SweepSpec
+    options: TuneOptions
+    weights: dict  # channel -> {term: weight}
+    heldout_samples: int
+    heldout_seed: int
+
+    @property
+    def settings(self) -> Settings:
+        """The runs' settings: the sweep's, with the (3.4) bounds on when they are penalised."""
+        st = self.sweep.settings
+        if self.options.stability_weight > 0 and not st.stability:
+            st = dataclasses.replace(st, stability=True)
+        return st
+
+    @property
+    def keys(self) -> list[str]:
+        """Canonical dotted keys of the tuned gains, e.g. ``gains.z.lam``: channel major."""
+        return [
+            f"gains.{ch}.{GAIN_NAMES[g]}"
+            for ch in self.options.channels
+            for g in self.options.gains
+        ]
+
+
+def load_tune_spec(path: str) -> TuneSpec:
+    """Read and validate a tuning spec; errors name the offending key."""
+    return parse_tune_spec(read_toml(path), path)
+
+
+def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
+    """Validate a tuning spec given as a mapping (the parsed TOML); ``path`` names it in
+    errors. The ``[tune]`` table is checked first, then ``[objective]``, ``[heldout]``'s keys,
+    the sweep part, and the held-out seed."""
+    raw = dict(raw)
+    name = os.path.basename(path)
+    tune = dict(section(raw, "tune", name))
+    objective = section(raw, "objective", name)
+    heldout = section(raw, "heldout", name)
+    for key in ("tune", "objective", "heldout"):
+        raw.pop(key, None)
+    options = TuneOptions.from_table(tune, name)
+    weights = parse_weights(objective, raw.get("reference"), name)
+    for k in sorted(set(heldout) - {"samples", "seed"}):
+        raise ConfigError(f"{name}: [heldout] {k}", "unknown key; allowed: samples, seed")
+    heldout_samples = integer(
+        heldout.get("samples", 256), name, "[heldout] samples", 1, MAX_SAMPLES
+    )
+    sweep = parse_spec(raw, path)
+    if "settings.controller" in sweep.grid:
+        raise ConfigError(
+            f"{name}: [grid] settings.controller",
+            "a tuning spec tunes one controller; give it as controller = NAME",
+        )
+    options = _gains_for_controller(options, "gains" in tune, sweep.settings.controller, name)
+    if not sweep.mc:
+        raise ConfigError(
+            f"{name}: [montecarlo]", "a tuning spec needs training plants ([montecarlo.fields])"
+        )
+    if options.adversary is not None:
+        options.adversary.check_plants(sweep.samples, name)
+        _check_box(sweep, name)
+    heldout_seed = heldout.get("seed", (sweep.seed + 1) % 2**32)
+    try:
+        check_seed(heldout_seed)
+    except ConfigError as exc:
+        raise ConfigError(f"{name}: [heldout] seed", str(exc).split(": ", 1)[1]) from None
+    return TuneSpec(
+        sweep=sweep,
+        options=options,
+        weights=weights,
+        heldout_samples=heldout_samples,
+        heldout_seed=heldout_seed,
+    )
+
+
+def _check_box(sweep: SweepSpec, name: str) -> None:
+    """The adversary searches the Monte Carlo fields' supports: each must be bounded; no
+    measurement noise or turbulence (the worst case would be a property of one random draw,
+    as ``jaxquad falsify`` refuses them)."""
+    for d in sweep.mc:
+        lo, hi = d.support()
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ConfigError(
+                f"{name}: [montecarlo.fields] {public_key(d.key)}",
+                f"{d.dist} is unbounded; [tune] adversary searches the fields' supports: use "
+                "uniform or truncnormal",
+            )
+    if sweep.settings.noise:
+        raise tune_error(
+            name,
+            "adversary",
+            "not with measurement noise (the worst case would be a property of one noise draw)",
+        )
+    named = list(sweep.fixed) + [d.key for d in sweep.mc]
+    if any(k.startswith("wind.turbulence.") for k in named):
+        raise tune_error(
+            name,
+            "adversary",
+            "not with turbulence (the worst case would be a property of one random draw); "
+            "allowed: the mean wind and gusts (wind.mean.*, wind.gust.*)",
+        )
+
+
+def _gains_for_controller(
+    options: TuneOptions, given: bool, controller: str, name: str
+) -> TuneOptions:
+    """The tuned gains checked against what ``controller`` reads; when ``[tune] gains`` is
+    not given, the controller's gains except c and u_max (lambda, alpha for super-twisting)."""
+    if not given:
+        return dataclasses.replace(options, gains=tuned_gain_names(controller))
+    try:
+        check_gain_keys([f"gains.z.{g}" for g in options.gains], controller)
+    except ConfigError as exc:
+        raise tune_error(name, "gains", str(exc).split(": ", 1)[1]) from None
+    return options
+
+
+def parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, float]]:
+    """``[objective.<ch>]`` tables as ``{ch: {term: float weight}}``; x and y are allowed
+    channels for position references, the step-response indices (``overshoot``,
+    ``rise_time``, ``settling_time``) terms for step references."""
+    from jaxquad.references.angles import STEP_REFERENCES
+    from jaxquad.references.step_response import STEP_INDICES
+
+    weights = {}
+    allowed = list(CHANNELS) + (["x", "y"] if reference in POSITION_REFERENCES else [])
+    # the step-response indices exist for the channels of a step reference
+    terms_allowed = TERMS + (STEP_INDICES if reference in STEP_REFERENCES else ())
+    if not isinstance(objective, dict):
+        raise spec_error(name, "[objective]", "must be a table of [objective.<channel>] tables")
+    for ch, terms in objective.items():
+        if ch not in allowed or not isinstance(terms, dict):
+            raise ConfigError(
+                f"{name}: [objective.{ch}]", f"unknown channel; allowed: {', '.join(allowed)}"
+            )
+        for term, w in terms.items():
+            if term not in terms_allowed or (ch in ("x", "y") and term not in TERMS):
+                raise ConfigError(
+                    f"{name}: [objective.{ch}] {term}",
+                    f"unknown index; allowed: {', '.join(terms_allowed)}",
+                )
+            # a nan or inf weight makes every J nan or inf: no ranking, no verdict
+            non_negative(w, name, f"[objective.{ch}] {term}")
+        weights[ch] = {t: float(w) for t, w in terms.items()}
+    if not any(w > 0 for terms in weights.values() for w in terms.values()):
+        raise ConfigError(
+            f"{name}: [objective]",
+            "empty or all zero: give at least one weight > 0, e.g. [objective.z] ITAE = 1",
+        )
+    return weights
