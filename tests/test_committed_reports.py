@@ -21,7 +21,7 @@ def _manifest(folder: str) -> dict:
 def _study_sha(folder: str) -> str:
     """The identity's sha256 of a study folder (tune, compare, falsify, realism), after
     checking its format marker."""
-    from jaxquad.studies.folder import FORMAT
+    from jaxquad.store.manifest import FORMAT
 
     m = _manifest(folder)
     assert m["format"] == FORMAT, folder
@@ -41,7 +41,7 @@ def _in_root(monkeypatch):
 @pytest.mark.parametrize("folder", _folders("reports/sweeps/*"))
 def test_sweep_folders_match_their_spec(folder):
     from jaxquad.spec.sweep import load_spec
-    from jaxquad.studies.store import FORMAT
+    from jaxquad.store.parts import FORMAT
 
     m = _manifest(folder)
     spec = load_spec(f"sweeps/{os.path.basename(folder)}.toml")

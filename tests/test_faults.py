@@ -16,7 +16,7 @@ from test_sweep import SMALL
 
 from jaxquad.errors import ConfigError
 from jaxquad.spec.sweep import load_spec, parse_spec
-from jaxquad.studies.lock import LOCK, Lock
+from jaxquad.store.lock import LOCK, Lock
 from jaxquad.studies.sweep import run_sweep
 
 # the sweep tests' 12-variant study (3 parts of chunk 5), on a horizon of 50 steps

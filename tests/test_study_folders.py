@@ -1,4 +1,4 @@
-"""Every study's output folder under one discipline (jaxquad.studies.folder): tune, compare,
+"""Every study's output folder under one discipline (jaxquad.store.folder): tune, compare,
 falsify and report realism take the lock, record what they write, never touch a user's file,
 refuse results whose inputs changed, and resume or start over with the same flags.
 
@@ -18,8 +18,8 @@ from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
 from jaxquad.spec.tune import parse_tune_spec
+from jaxquad.store.lock import Lock
 from jaxquad.studies import tuning
-from jaxquad.studies.lock import Lock
 
 
 def _digest(path) -> str:

@@ -13,7 +13,7 @@
     jaxquad report paper|stability|helix|realism [--out reports/<which>] [--resume] [--force]
 
 Every command that writes a study folder (sweep, tune, compare, falsify, report realism)
-follows :mod:`jaxquad.studies.folder`: a lock, a manifest of what jaxquad wrote, no file of
+follows :mod:`jaxquad.store.folder`: a lock, a manifest of what jaxquad wrote, no file of
 yours touched; ``--resume`` continues a killed run of the same inputs, ``--force`` starts over.
 
 Short runs (``simulate``, ``report``, sweeps under ~2e8 variant-steps) keep their compiled
@@ -104,7 +104,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _version() -> str:
-    from jaxquad.studies.provenance import package_version
+    from jaxquad.store.provenance import package_version
 
     return package_version("jaxquad")
 

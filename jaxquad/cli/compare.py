@@ -24,8 +24,8 @@ def prepare(args) -> None:
 
 
 def run(args) -> int:
+    from jaxquad.store.manifest import CLI
     from jaxquad.studies.compare import load_compare_spec, run_compare
-    from jaxquad.studies.folder import CLI
 
     spec = load_compare_spec(args.spec)
     out = args.out or "reports/compare"

@@ -20,8 +20,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from jaxquad.store.manifest import CLI
     from jaxquad.studies.falsify import check_methods, default_out, load_falsify_spec, run_falsify
-    from jaxquad.studies.folder import CLI
 
     spec = load_falsify_spec(args.spec)
     methods = check_methods([m.strip() for m in args.methods.split(",") if m.strip()])

@@ -37,7 +37,7 @@ def run(args) -> int:
         return 0
     if args.which == "realism":
         from jaxquad.reports.realism import write_realism_report
-        from jaxquad.studies.folder import CLI
+        from jaxquad.store.manifest import CLI
 
         out = args.out or "reports/realism"
         path = resumable(

@@ -44,7 +44,7 @@ def run(args) -> int:
     import time
 
     from jaxquad.spec.sweep import load_spec
-    from jaxquad.studies.folder import CLI
+    from jaxquad.store.manifest import CLI
     from jaxquad.studies.sweep import default_out, run_sweep
 
     check_processes(args)

@@ -29,7 +29,7 @@ def prepare(args) -> None:
 
 def run(args) -> int:
     from jaxquad.spec.tune import load_tune_spec
-    from jaxquad.studies.folder import CLI
+    from jaxquad.store.manifest import CLI
     from jaxquad.studies.tuning import default_out, run_tuning
 
     spec = load_tune_spec(args.spec)

@@ -13,7 +13,7 @@ from jaxquad.physics.params import canonical_key, public_name, with_values
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate
 from jaxquad.sim.convergence import outcomes, position_columns
-from jaxquad.studies.store_io import write_parquet
+from jaxquad.store.io import write_parquet
 
 
 def replay_line(spec, row: pd.Series) -> str:

@@ -10,7 +10,7 @@ Writes to the output folder (default ``reports/realism/``):
   and time to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients;
 * ``README.md``: what ran and the tables.
 
-The folder is a study folder (:mod:`jaxquad.studies.folder`): locked, its top-level files
+The folder is a study folder (:mod:`jaxquad.store.folder`): locked, its top-level files
 recorded in its manifest (identity: the spec's content, the tuned gains file's, jaxquad's
 version), the sweep folders under the same rules; ``resume`` continues a killed run (finished
 sweeps merged again, the rest redrawn), ``force`` starts over.
@@ -98,8 +98,8 @@ def realism_identity(spec_path: str = realism.SPEC, tuned_gains: str | None = No
     """What the report's run is: the wind x delay spec's content, the tuned gains file's
     (if there is one), jaxquad's version (the fault and payload studies are code)."""
     from jaxquad.spec.values import read_toml
-    from jaxquad.studies.folder import digest, file_sha256
-    from jaxquad.studies.provenance import package_version
+    from jaxquad.store.manifest import digest, file_sha256
+    from jaxquad.store.provenance import package_version
 
     gains = realism.TUNED_GAINS if tuned_gains is None else tuned_gains
     return {
@@ -129,7 +129,8 @@ def write_realism_report(
         naming: how errors name the folder and flags. spec_path, tuned_gains: the wind x
             delay spec and the tuned gains (default ``realism.TUNED_GAINS``).
     """
-    from jaxquad.studies.folder import PYTHON, StudyFolder
+    from jaxquad.store.folder import StudyFolder
+    from jaxquad.store.manifest import PYTHON
 
     naming = naming or PYTHON
     gains = realism.TUNED_GAINS if tuned_gains is None else tuned_gains

@@ -217,7 +217,7 @@ def _provenance_lines(spec: SweepSpec) -> list[str]:
     origin (what a varied gain overrides); a fixed gain read by only some of the controllers
     names them."""
     from jaxquad.control.registry import gain_names
-    from jaxquad.studies.provenance import gains_of, provenance
+    from jaxquad.store.provenance import gains_of, provenance
 
     p = provenance(spec)
     controllers = list(spec.grid.get("settings.controller", [spec.settings.controller]))

@@ -17,7 +17,7 @@ time, each flight a sweep in ``OUT/flights/<label>/`` (resumable chunk by chunk)
 the flights into ``OUT/results.parquet`` with the columns ``flight``, ``controller``,
 ``gains`` (``tuned`` or ``Table I``) and ``settings.dt_ctrl`` beside every index.
 
-``OUT`` is a study folder (:mod:`jaxquad.studies.folder`): locked, its ``results.parquet``
+``OUT`` is a study folder (:mod:`jaxquad.store.folder`): locked, its ``results.parquet``
 and report recorded in its manifest, whose identity is the comparison spec's content, the
 tuning spec's content per controller (and every file they read) and jaxquad's version.
 ``tuned/<controller>/`` are tuning folders and ``flights/<label>/`` sweep folders under the
@@ -40,7 +40,8 @@ from jaxquad.control.registry import CONTROLLERS
 from jaxquad.errors import ConfigError
 from jaxquad.spec.sweep import SweepSpec, parse_spec
 from jaxquad.spec.values import names, positive, read_toml, spec_error, string
-from jaxquad.studies.folder import PYTHON, StudyFolder, digest
+from jaxquad.store.folder import StudyFolder
+from jaxquad.store.manifest import PYTHON, digest
 
 COMPARE_KEYS = ("controllers", "dt_ctrl", "tune", "table_one")
 #: What :func:`run_compare` writes in OUT besides ``tuned/`` and ``flights/``.
@@ -175,7 +176,7 @@ def compare_identity(spec: CompareSpec) -> dict:
     """What a comparison folder's run is: the population, flights and sample times, every
     controller's tuning (:func:`~jaxquad.studies.tuning.tune_identity`: the tuning spec's
     content and every file it reads) and jaxquad's version."""
-    from jaxquad.studies.provenance import package_version
+    from jaxquad.store.provenance import package_version
     from jaxquad.studies.tuning import tune_identity
 
     tunings = {
@@ -251,7 +252,7 @@ def run_compare(
         out: output folder (default ``reports/compare``). resume: continue a killed run of
             the same identity (:func:`compare_identity`). force: start over in an OUT holding
             another comparison (only jaxquad's files removed). naming: how errors name the
-            folder and flags (:data:`jaxquad.studies.folder.CLI` from the command line).
+            folder and flags (:data:`jaxquad.store.folder.CLI` from the command line).
     """
     from jaxquad.reports.compare import write_report
 

@@ -28,7 +28,7 @@ budget, every candidate scored with the TRUE law:
 :func:`falsify` returns a DataFrame of every method's best variants (the box values, every
 index, J, method, rollouts); :func:`run_falsify` (``jaxquad falsify``) writes it as
 ``OUT/worst.parquet`` with ``OUT/summary.md`` and the worst variant's trajectory
-(:mod:`jaxquad.reports.falsify`) in a study folder (:mod:`jaxquad.studies.folder`): with
+(:mod:`jaxquad.reports.falsify`) in a study folder (:mod:`jaxquad.store.folder`): with
 ``resume``, a ``worst.parquet`` of the same spec, methods and inputs is reused and the report
 redrawn.
 """
@@ -423,8 +423,8 @@ FALSIFY_FILES = ("worst.parquet", "summary.md", "worst.png")
 def falsify_identity(spec: FalsifySpec, methods) -> dict:
     """What a falsification folder's run is: the spec's content (box, settings, the resolved
     parameters, gains_file included), the objective, the options, the methods, jaxquad."""
-    from jaxquad.studies.folder import digest
-    from jaxquad.studies.provenance import package_version
+    from jaxquad.store.manifest import digest
+    from jaxquad.store.provenance import package_version
 
     options = {k: getattr(spec, k) for k in FALSIFY_DEFAULTS}
     return {
@@ -459,7 +459,8 @@ def run_falsify(
             removed). naming: how errors name the folder and flags.
     """
     from jaxquad.reports.falsify import draw_report
-    from jaxquad.studies.folder import PYTHON, StudyFolder
+    from jaxquad.store.folder import StudyFolder
+    from jaxquad.store.manifest import PYTHON
 
     methods = list(methods)
     spec.sweep.check_inert()  # before OUT is touched: a box key that changes nothing

@@ -1,7 +1,7 @@
 """Run a sweep: fixed-size chunks, atomic parquet parts, manifest, resume, devices, hosts.
 
 The output folder ``OUT`` (manifest, parts with their records, results.parquet, report) and
-the rules by which jaxquad touches it are :mod:`jaxquad.studies.store`'s.
+the rules by which jaxquad touches it are :mod:`jaxquad.store.parts`'s.
 
 Every chunk has the same size (the last is padded by repeating its final variant, and the
 padding dropped), so one compiled function serves the whole sweep and peak memory depends on
@@ -34,9 +34,9 @@ from jaxquad.sim.failure import REASONS
 from jaxquad.spec.sampling import check_variant_table, variant_table
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
-from jaxquad.studies.folder import PYTHON, Naming
-from jaxquad.studies.provenance import provenance
-from jaxquad.studies.store import Store, part_name
+from jaxquad.store.manifest import PYTHON, Naming
+from jaxquad.store.parts import Store, part_name
+from jaxquad.store.provenance import provenance
 
 #: Short labels of the failure codes for the table's ``reason`` column.
 REASON_LABELS = {int(r): r.label for r in failure.Reason}
@@ -180,7 +180,7 @@ def run_sweep(
 
     Args:
         spec: a validated spec (:func:`jaxquad.spec.sweep.load_spec`).
-        out: output folder (default ``reports/sweeps/<name>``); see :mod:`jaxquad.studies.store`
+        out: output folder (default ``reports/sweeps/<name>``); see :mod:`jaxquad.store.parts`
             for what jaxquad writes there and what it will never touch.
         resume: continue from the parts already written (verified; a part that fails
             verification is run again). force: start over in an OUT holding another run

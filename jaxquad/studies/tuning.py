@@ -42,8 +42,8 @@ from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec, load_tune_spec
 from jaxquad.spec.tune_options import Statistic, TuneOptions
 from jaxquad.spec.values import public_key
+from jaxquad.store.provenance import package_version
 from jaxquad.studies import tune_baselines
-from jaxquad.studies.provenance import package_version
 from jaxquad.studies.tune_objective import (
     draw_plants,
     evaluate,
@@ -695,7 +695,7 @@ def tune_identity(spec: TuneSpec, baselines: bool = True) -> dict:
     """What a tuning folder's run is: the spec's content with its controller, every file it
     reads (the training plants' parameters resolved, gains_file included), the options, the
     objective, the held-out plants and jaxquad's version (the path is not compared)."""
-    from jaxquad.studies.folder import digest
+    from jaxquad.store.manifest import digest
 
     return {
         "spec": spec.sweep.name,
@@ -769,7 +769,7 @@ def run_tuning(
 ) -> tuple[TuneResult, Comparison]:
     """Tune, compare on held-out plants with the true law, and write OUT as ``jaxquad tune``
     does: ``gains.toml``, ``tuning.json`` and (``report``) ``summary.md`` and
-    ``convergence.png``, under the rules of every study folder (:mod:`jaxquad.studies.folder`:
+    ``convergence.png``, under the rules of every study folder (:mod:`jaxquad.store.folder`:
     lock, manifest, no user file touched).
 
     Args:
@@ -783,13 +783,14 @@ def run_tuning(
         resume: reuse a finished tuning of the same identity (:func:`tune_identity`) whose
             files verify (a missing report is redrawn); anything less is tuned again.
         force: start over in an OUT holding another tuning (only jaxquad's files removed).
-        naming: how errors name the folder and flags (:data:`jaxquad.studies.folder.CLI`
+        naming: how errors name the folder and flags (:data:`jaxquad.store.folder.CLI`
             from the command line; default the Python arguments).
 
     Returns:
         The optimiser's :class:`TuneResult` and the held-out :class:`Comparison`.
     """
-    from jaxquad.studies.folder import PYTHON, StudyFolder
+    from jaxquad.store.folder import StudyFolder
+    from jaxquad.store.manifest import PYTHON
 
     spec.sweep.check_inert()  # before OUT is touched: a key that changes nothing is refused
     out = out or default_out(spec)

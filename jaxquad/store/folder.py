@@ -3,7 +3,7 @@ jaxquad touches it: one discipline for every command that writes a folder.
 
 Every study's ``OUT`` holds::
 
-    OUT/.jaxquad.lock    advisory lock held for the duration of a run (:mod:`.lock`)
+    OUT/.jaxquad.lock    advisory lock held for the duration of a run (:mod:`jaxquad.store.lock`)
     OUT/manifest.json    format marker, kind, the run's identity (sha256 of the spec's
                          content and of every input it reads, jaxquad's version), and the
                          sha256 of every file the run wrote ("files"; "pending": files
@@ -30,17 +30,11 @@ The rules:
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
-import re
-import shlex
 import sys
-import time
-from dataclasses import dataclass
 
-from jaxquad.studies.lock import LOCK, Lock
-from jaxquad.studies.store_io import (
+from jaxquad.store.io import (
     StoreError,
     atomic_write,
     io_error,
@@ -48,39 +42,19 @@ from jaxquad.studies.store_io import (
     sha256_file,
     write_json,
 )
-
-MANIFEST = "manifest.json"
-FORMAT = "jaxquad-study/1"
-STAGING = ".jaxquad-staging-"
-_STAGING = re.compile(r"^\.jaxquad-staging-\d+$")
-_TEMPORARY = re.compile(r"^(.+)\.tmp-\d+$")
-#: What a resume must match in a study's identity (its name and path may differ).
-MATCH = ("spec_sha256", "jaxquad")
-
-
-@dataclass(frozen=True)
-class Naming:
-    """How errors name the output folder and the two flags: the CLI's flags or the Python
-    API's keyword arguments."""
-
-    out: str
-    resume: str
-    force: str
-
-
-PYTHON = Naming("out", "resume=True", "force=True")
-CLI = Naming("--out", "--resume", "--force")
-
-
-def digest(*parts) -> str:
-    """sha256 of the canonical JSON of ``parts`` (an identity's fingerprint)."""
-    text = json.dumps(parts, sort_keys=True, default=repr)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def file_sha256(path: str | None) -> str | None:
-    """sha256 of an input file, or None where there is none."""
-    return sha256_file(path) if path and os.path.isfile(path) else None
+from jaxquad.store.lock import LOCK, Lock
+from jaxquad.store.manifest import (
+    FORMAT,
+    MANIFEST,
+    MATCH,
+    PYTHON,
+    STAGING,
+    STAGING_RE,
+    TEMPORARY_RE,
+    Naming,
+    aside_name,
+    blocked_error,
+)
 
 
 class StudyFolder:
@@ -152,7 +126,7 @@ class StudyFolder:
 
     def is_temporary(self, name: str) -> bool:
         """Whether ``name`` in OUT is jaxquad's temporary file of this study."""
-        m = _TEMPORARY.match(name)
+        m = TEMPORARY_RE.match(name)
         return bool(m) and m.group(1) in (*self.outputs, MANIFEST)
 
     def temporary_folders(self) -> list[tuple[str, object]]:
@@ -182,7 +156,7 @@ class StudyFolder:
                     f"touch this folder: use another {n.out}, or {n.force} to set that file "
                     "aside (renamed, never deleted) and start over",
                 ) from None
-            aside = self._aside(path)
+            aside = aside_name(path)
             try:
                 os.rename(path, aside)
             except OSError as err:
@@ -207,15 +181,6 @@ class StudyFolder:
                 "or move the folder's files away",
             )
         return old
-
-    @staticmethod
-    def _aside(path: str) -> str:
-        """A free name beside ``path`` that says it was unreadable."""
-        base = f"{path}.unreadable-{time.strftime('%Y%m%d-%H%M%S')}"
-        aside, k = base, 1
-        while os.path.exists(aside):
-            aside, k = f"{base}-{k}", k + 1
-        return aside
 
     # ------------------------------------------------------------------ preparing OUT
     def prepare(self, resume: bool, force: bool, outputs: list[str]) -> bool:
@@ -272,7 +237,7 @@ class StudyFolder:
                 blockers.append((self.path(name), "no manifest lists it"))
         blockers += self.extra_blockers()
         if blockers:
-            raise self._blocked(blockers)
+            raise blocked_error(self.out, self.naming, blockers)
         if resume:
             self.files = listed
         else:  # start over: remove what this folder's runs wrote
@@ -289,7 +254,7 @@ class StudyFolder:
         n = self.naming
         if old is None:
             foreign = [e for e in self._entries() if e not in (LOCK, *self.folders)]
-            foreign = [e for e in foreign if not (self.is_temporary(e) or _STAGING.match(e))]
+            foreign = [e for e in foreign if not (self.is_temporary(e) or STAGING_RE.match(e))]
             if foreign and not force and not resume:
                 raise StoreError(
                     n.out,
@@ -340,34 +305,6 @@ class StudyFolder:
                 changed.append(path)
         return listed, changed
 
-    def _blocked(self, blockers: list[tuple[str, str]]) -> StoreError:
-        """One error naming every file in the way, with one line that moves them aside."""
-        n = self.naming
-        aside = f"{self.out.rstrip(os.sep)}.moved-aside"
-        paths = [p for p, _ in blockers]
-        mv = f"mkdir -p {shlex.quote(aside)} && mv {' '.join(map(shlex.quote, paths))} " + (
-            f"{shlex.quote(aside)}/"
-        )
-        if len(blockers) == 1:
-            path, why = blockers[0]
-            what = (
-                f"{path} was changed since jaxquad wrote it"
-                if why.startswith("changed")
-                else f"{path} exists and jaxquad cannot verify that it wrote it ({why})"
-            )
-            return StoreError(
-                n.out,
-                f"{what}; jaxquad will not overwrite or delete it: move it away ({mv}) or "
-                f"use another {n.out}",
-            )
-        listing = ", ".join(f"{p} ({why})" for p, why in blockers)
-        return StoreError(
-            n.out,
-            f"{len(blockers)} files in the way that jaxquad cannot verify it wrote: {listing}; "
-            f"jaxquad will not overwrite or delete them: move them away ({mv}) or use "
-            f"another {n.out}",
-        )
-
     def remove_temporaries(self) -> None:
         """Delete jaxquad's temporary files and staging folders left by a killed or failed
         run (safe under the lock: no other jaxquad process writes here)."""
@@ -378,14 +315,14 @@ class StudyFolder:
                 if is_temporary(name):
                     remove_quietly(os.path.join(folder, name))
         for name in os.listdir(self.out):
-            if _STAGING.match(name):
+            if STAGING_RE.match(name):
                 _empty_staging(self.path(name))
 
     # ------------------------------------------------------------------ writing
     def _check_writable(self, name: str) -> None:
         """Refuse to write ``name`` over a file this folder's manifest does not list."""
         if os.path.exists(self.path(name)) and name not in self.files and name not in self.pending:
-            raise self._blocked([(self.path(name), "no manifest lists it")])
+            raise blocked_error(self.out, self.naming, [(self.path(name), "no manifest lists it")])
 
     def commit(self, name: str, write):
         """Write ``OUT/name``: ``write(tmp)`` to a temporary name, its sha256 recorded in the

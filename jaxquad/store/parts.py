@@ -10,7 +10,7 @@ Layout of ``OUT``::
     OUT/results.parquet            the merged table, one row per variant
     OUT/summary.md, *.png, ...     the report
 
-The rules are every study folder's (:mod:`jaxquad.studies.folder`: the lock, files recorded
+The rules are every study folder's (:mod:`jaxquad.store.folder`: the lock, files recorded
 in the manifest before they appear, nothing removed that jaxquad cannot prove it wrote, every
 blocker in one error), plus the parts: a part whose record (``part-N.json``, written before
 the part is renamed into place) carries jaxquad's format marker is jaxquad's, even without a
@@ -33,8 +33,8 @@ import re
 import numpy as np
 import pandas as pd
 
-from jaxquad.studies.folder import PYTHON, Naming, StudyFolder
-from jaxquad.studies.store_io import (
+from jaxquad.store.folder import StudyFolder
+from jaxquad.store.io import (
     StoreError,
     atomic_write,
     io_error,
@@ -42,6 +42,7 @@ from jaxquad.studies.store_io import (
     sha256_file,
     write_json,
 )
+from jaxquad.store.manifest import PYTHON, Naming
 
 FORMAT = "jaxquad-sweep/2"
 PART_FORMAT = "jaxquad-part/1"

@@ -8,7 +8,7 @@ import socket
 import sys
 import time
 
-from jaxquad.studies.store_io import StoreError, io_error
+from jaxquad.store.io import StoreError, io_error
 
 LOCK = ".jaxquad.lock"
 
