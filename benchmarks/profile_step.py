@@ -163,7 +163,7 @@ def profile(n: int, T: float) -> dict:
     from jaxquad import Settings, simulate_batch
     from jaxquad.physics.params import Params
     from jaxquad.sim import batch
-    from jaxquad.studies.sweep import batch_sharding
+    from jaxquad.sweep.devices import batch_sharding
 
     sharding, ndev = batch_sharding(None)
     most = batch.CHUNK_PER_DEVICE * ndev

@@ -112,7 +112,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         if impl == "jax64":
             jax.config.update("jax_enable_x64", True)
         from jaxquad import Settings, simulate_batch
-        from jaxquad.studies.sweep import batch_sharding
+        from jaxquad.sweep.devices import batch_sharding
 
         settings = Settings(
             T=T, dt=1e-3, x64=impl == "jax64", controller=controller or "st-equivalent"

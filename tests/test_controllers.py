@@ -215,8 +215,8 @@ def test_unknown_controller_and_foreign_gains_are_one_line_errors():
 
 # ------------------------------------------------------------------ a controller grid axis
 def test_a_controller_axis_sweeps_each_law_as_its_own_run(tmp_path):
+    from jaxquad.runs.sweep import run_sweep
     from jaxquad.spec.sweep import parse_spec
-    from jaxquad.studies.sweep import run_sweep
 
     raw = {
         "name": "ctl",

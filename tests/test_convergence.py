@@ -85,8 +85,8 @@ def test_a_tolerance_that_is_not_a_positive_number_is_refused(capsys):
 
 
 def test_a_position_sweep_counts_lost_flights_and_ranks_by_x_indices(tmp_path):
+    from jaxquad.runs.sweep import run_sweep
     from jaxquad.spec.sweep import parse_spec
-    from jaxquad.studies.sweep import run_sweep
 
     raw = {
         "reference": "helix",

@@ -15,9 +15,9 @@ import pytest
 from test_sweep import SMALL
 
 from jaxquad.errors import ConfigError
+from jaxquad.runs.sweep import run_sweep
 from jaxquad.spec.sweep import load_spec, parse_spec
 from jaxquad.store.lock import LOCK, Lock
-from jaxquad.studies.sweep import run_sweep
 
 # the sweep tests' 12-variant study (3 parts of chunk 5), on a horizon of 50 steps
 SPEC = SMALL.replace("T = 0.3", "T = 0.05")

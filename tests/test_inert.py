@@ -64,7 +64,7 @@ def test_a_spec_varying_an_inert_key_is_refused_unless_allowed(tmp_path):
 
 
 def test_an_allowed_inert_key_is_listed_in_the_summary(tmp_path):
-    from jaxquad.studies.sweep import run_sweep
+    from jaxquad.runs.sweep import run_sweep
 
     spec = parse_spec(
         {"T": 0.2, "allow_inert": True, "grid": {"plant.k1": [0.3, 0.4]}},
@@ -80,7 +80,7 @@ def test_an_allowed_inert_key_is_listed_in_the_summary(tmp_path):
 
 
 def test_a_sweep_of_an_inert_key_is_refused_before_its_folder_exists(tmp_path):
-    from jaxquad.studies.sweep import run_sweep
+    from jaxquad.runs.sweep import run_sweep
 
     spec = parse_spec({"T": 0.2, "grid": {"plant.k1": [0.3, 0.4]}}, str(tmp_path / "s.toml"))
     with pytest.raises(ConfigError, match=r"\[grid\] plant.k1: does not affect"):

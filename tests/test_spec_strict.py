@@ -325,7 +325,7 @@ def test_tuning_and_falsification_plants_are_checked_for_their_mass_before_anyth
 
 
 def test_a_sweep_whose_drawn_table_fails_at_one_sample_time_never_creates_its_folder(tmp_path):
-    from jaxquad.studies.sweep import run_sweep
+    from jaxquad.runs.sweep import run_sweep
 
     # a latency of 5 samples fits the horizon at dt_ctrl = 1e-3 (20 samples), not at 5e-3 (4)
     raw = _sweep_raw(grid={"settings.dt_ctrl": [1e-3, 5e-3], "sensor.latency": [0.0, 5.0]})

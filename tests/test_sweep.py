@@ -15,9 +15,9 @@ import pytest
 
 from jaxquad.errors import ConfigError
 from jaxquad.reports.sweep_stats import wilson_interval
+from jaxquad.runs.sweep import run_sweep
 from jaxquad.spec.sampling import variant_table
 from jaxquad.spec.sweep import load_spec, parse_spec
-from jaxquad.studies.sweep import run_sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -657,7 +657,7 @@ def test_resume_of_a_finished_sweep_says_it_simulated_nothing(tmp_path, capsys):
 
 
 def test_the_progress_line_after_an_interrupt_counts_the_parts_written(capsys, monkeypatch):
-    from jaxquad.studies import sweep as sweep_module
+    from jaxquad.runs import sweep as sweep_module
 
     calls = []
 

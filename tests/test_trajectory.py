@@ -134,8 +134,8 @@ def test_path_yaw_never_jumps_by_two_pi_on_the_helix():
 
 
 def test_a_sweep_on_a_position_reference_reports_position_error_failures(tmp_path):
+    from jaxquad.runs.sweep import run_sweep
     from jaxquad.spec.sweep import parse_spec
-    from jaxquad.studies.sweep import run_sweep
 
     spec = parse_spec(
         {"reference": "helix", "T": 10.0, "chunk": 2, "grid": {"plant.w_max": [50.0, 1e4]}},

@@ -43,9 +43,9 @@ def prepare(args) -> None:
 def run(args) -> int:
     import time
 
+    from jaxquad.runs.sweep import default_out, run_sweep
     from jaxquad.spec.sweep import load_spec
     from jaxquad.store.manifest import CLI
-    from jaxquad.studies.sweep import default_out, run_sweep
 
     check_processes(args)
     spec = load_spec(args.spec)

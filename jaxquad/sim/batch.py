@@ -306,7 +306,7 @@ def simulate_batch(
 
     Args:
         sharding: optional ``jax.sharding.Sharding`` for the batch axis (see
-            :mod:`jaxquad.studies.sweep`); the computation follows the data.
+            :mod:`jaxquad.sweep.devices`); the computation follows the data.
         chunk: variants per call of the compiled rollout (default ``CHUNK_PER_DEVICE``, on
             an accelerator ``CHUNK_PER_ACCELERATOR``, times the number of devices the
             sharding spans); larger batches run in near-equal

@@ -218,7 +218,7 @@ def _tuned_gains(spec: CompareSpec, controller: str, out: str, progress, flags: 
 
 def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, progress, flags):
     """One flight: the population at every sample time under one gain set (a sweep)."""
-    from jaxquad.studies.sweep import run_sweep
+    from jaxquad.runs.sweep import run_sweep
 
     raw = {
         **spec.raw,

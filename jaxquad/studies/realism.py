@@ -62,12 +62,12 @@ def wind_delay(
     naming=None,
 ) -> dict[str, pd.DataFrame]:
     """Run every configuration of :func:`configurations` into ``out/<spec name>/``, each a
-    sweep folder (``resume``, ``force``, ``naming``: as :func:`~jaxquad.studies.sweep.run_sweep`).
+    sweep folder (``resume``, ``force``, ``naming``: as :func:`~jaxquad.runs.sweep.run_sweep`).
 
     Returns:
         label -> the sweep's results table (one row per variant).
     """
-    from jaxquad.studies.sweep import run_sweep
+    from jaxquad.runs.sweep import run_sweep
 
     tables = {}
     for label, raw in configurations(spec_path, tuned_gains).items():

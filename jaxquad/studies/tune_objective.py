@@ -31,7 +31,7 @@ from jaxquad.spec.sampling import variant_table
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Statistic
 from jaxquad.stability import condition as formulas
-from jaxquad.studies.sweep import batch_sharding
+from jaxquad.sweep.devices import batch_sharding
 
 
 # ----------------------------------------------------------------------------- objective

@@ -1,0 +1,248 @@
+"""Run a sweep: fixed-size chunks, atomic parquet parts, manifest, resume, devices, hosts.
+
+The output folder ``OUT`` (manifest, parts with their records, results.parquet, report) and
+the rules by which jaxquad touches it are :mod:`jaxquad.store.parts`'s; the chunks, devices
+and memory checks are the engine's (:mod:`jaxquad.sweep`); the report is
+:mod:`jaxquad.reports.sweep`'s.
+
+A killed run loses at most the chunk in flight: ``resume=True`` skips every chunk whose part
+verifies. Hosts: under ``jax.distributed`` each process takes chunks ``i`` with
+``i % process_count == process_index`` and writes its own parts; process 0 merges.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from jaxquad import interrupt
+from jaxquad.spec.sampling import check_variant_table, variant_table
+from jaxquad.spec.sweep import SweepSpec
+from jaxquad.store.manifest import PYTHON, Naming
+from jaxquad.store.parts import Store, part_name
+from jaxquad.store.provenance import provenance
+from jaxquad.sweep.chunks import chunk_plan, run_chunk
+from jaxquad.sweep.devices import barrier, batch_sharding
+from jaxquad.sweep.memory import check_fits, peak_rss_mb
+from jaxquad.sweep.progress import Progress
+
+
+def default_out(spec: SweepSpec) -> str:
+    """``reports/sweeps/<spec name>``."""
+    return os.path.join("reports", "sweeps", spec.name)
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: str | None = None,
+    resume: bool = False,
+    force: bool = False,
+    devices: int | None = 1,
+    progress: bool = True,
+    report: bool = True,
+    stop_after: int | None = None,
+    allow_large: bool = False,
+    csv: bool = False,
+    naming: Naming = PYTHON,
+) -> pd.DataFrame | None:
+    """Run (or resume) a sweep and return its results table.
+
+    Args:
+        spec: a validated spec (:func:`jaxquad.spec.sweep.load_spec`).
+        out: output folder (default ``reports/sweeps/<name>``); see :mod:`jaxquad.store.parts`
+            for what jaxquad writes there and what it will never touch.
+        resume: continue from the parts already written (verified; a part that fails
+            verification is run again). force: start over in an OUT holding another run
+            (only files jaxquad wrote are removed).
+        devices: local devices to shard each chunk over (None: all). The chunks do not
+            depend on it, so a run may be resumed with another device count.
+        progress: draw the progress line on stderr. report: write summary.md and figures.
+        stop_after: stop after this many chunks (tests of resume); returns None then.
+        allow_large: run a study whose tables would take more than half of this machine's
+            memory (:func:`check_fits`; refused otherwise, before anything runs).
+        csv: also write the table as ``OUT/results.csv`` (for tools without parquet).
+        naming: how errors name the folder and flags (the CLI passes its flags).
+
+    Returns:
+        The merged table (one row per variant; varied values under their dotted names,
+        indices as ``z.ISE``, ..., ``peak_rpm``, ``diverged``, ``t_diverged``, ``variant``,
+        ``seed``), or None on the processes other than 0 under ``jax.distributed``.
+
+    Raises:
+        ConfigError: bad input, or an OUT that cannot be used safely (before any simulation).
+    """
+    import jax
+
+    check_fits(spec, allow_large)
+    spec.check_inert()
+    run, ndev = _plan(spec, out or default_out(spec), devices, naming)
+    outputs = (_report_files(spec) if report else []) + (["results.csv"] if csv else [])
+    rank, size = jax.process_index(), jax.process_count()
+    try:
+        if rank == 0:  # the coordinator's lock covers every process's share
+            run.store.prepare(resume, force, outputs)
+        barrier("jaxquad-prepared")
+        share = _run_share(run, rank, size, resume, progress, stop_after)
+        if share is None:
+            return None
+        rss_chunks = peak_rss_mb()
+        barrier("jaxquad-parts-written")
+        if rank != 0:
+            return None
+        return _merge_and_report(run, share, ndev * size, rss_chunks, report, csv)
+    finally:
+        run.store.lock.release()
+
+
+def _merge_and_report(
+    run: _Run, share: tuple[float, int], devices: int, rss_chunks: float, report: bool, csv: bool
+) -> pd.DataFrame:
+    """Process 0, after every share is written: the parts of other processes (or changed
+    meanwhile) written, the merge into ``results.parquet`` (and ``results.csv``), the report
+    drawn in a staging folder (each file recorded before it appears), the manifest finished;
+    returns the merged table."""
+    elapsed, simulated = share
+    for i in range(len(run.plan)):  # parts of other processes, or changed meanwhile
+        if _needs_run(run.store, i, resume=True):
+            run.write_part(i)
+    results, _ = run.store.merge(provenance(run.spec))
+    if csv:
+        run.store.commit("results.csv", lambda tmp: results.to_csv(tmp, index=False))
+    if report:
+        with run.store.staged() as stage:
+            _write_report(run, results, stage, elapsed, devices, rss_chunks)
+    run.store.finish()
+    if not simulated:
+        print(
+            "jaxquad: nothing simulated: every part of this run was already written and "
+            "verifies; the table was merged again and the report redrawn",
+            file=sys.stderr,
+        )
+    return results
+
+
+def _report_files(spec: SweepSpec) -> list[str]:
+    """The report's file names in OUT (:func:`jaxquad.reports.sweep.report_files`)."""
+    from jaxquad.reports.sweep import report_files
+
+    return report_files(spec)
+
+
+def _write_report(
+    run: _Run,
+    results: pd.DataFrame,
+    folder: str,
+    elapsed: float,
+    devices: int,
+    rss_chunks_mb: float,
+) -> None:
+    """summary.md and the figures of the merged table, into ``folder``."""
+    from jaxquad.reports.sweep import write_report
+
+    write_report(
+        run.spec,
+        results,
+        folder,
+        elapsed=elapsed,
+        chunk=run.chunk,
+        devices=devices,
+        rss_chunks_mb=rss_chunks_mb,
+    )
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One sweep's work: the variant table, its chunk plan (row positions per part), the
+    chunk size every compiled call is padded to, the batch sharding, and the output store."""
+
+    spec: SweepSpec
+    table: pd.DataFrame
+    plan: list[np.ndarray]
+    chunk: int
+    sharding: Any
+    store: Store
+
+    def write_part(self, i: int) -> None:
+        """Simulate part ``i`` of the plan and write it (atomically, with its record)."""
+        rows = self.table.iloc[self.plan[i]]
+        self.store.write_part(i, run_chunk(self.spec, rows, self.chunk, self.sharding))
+
+
+def _plan(spec: SweepSpec, out: str, devices: int | None, naming: Naming) -> tuple[_Run, int]:
+    """The variant table (validated), its chunk plan, the sharding over ``devices`` and the
+    store of OUT with the run's manifest identity; returns (the run, the device count)."""
+    table = variant_table(spec)
+    check_variant_table(spec, table)
+    sharding, ndev = batch_sharding(devices)
+    chunk = min(spec.chunk, len(table))
+    plan = chunk_plan(spec, table, chunk)
+    variants = [table["variant"].to_numpy()[idx] for idx in plan]
+    identity = {
+        "spec": spec.name,
+        "spec_sha256": spec.digest(),
+        "variants": len(table),
+        "chunk": chunk,
+        "chunks": len(plan),
+        "seed": spec.seed,
+        "spec_path": spec.path,
+    }
+    store = Store(out, identity, variants, naming)
+    return _Run(spec, table, plan, chunk, sharding, store), ndev
+
+
+def _run_share(
+    run: _Run, rank: int, size: int, resume: bool, progress: bool, stop_after: int | None
+) -> tuple[float, int] | None:
+    """Write this process's parts (``i % size == rank``) that need it; returns the wall time
+    [s] they took and the variants they hold, or None when ``stop_after`` parts were written
+    first. An interruption shows the progress line once more: the parts written."""
+    plan = run.plan
+    mine = [i for i in range(len(plan)) if i % size == rank]
+    todo = [i for i in mine if _needs_run(run.store, i, resume)]
+    total = len(run.table)
+    bar = Progress(
+        total,
+        done=total - sum(len(plan[i]) for i in todo) if size == 1 else 0,
+        enabled=progress,
+    )
+    t0 = time.time()
+    try:
+        for n_done, i in enumerate(todo):
+            if stop_after is not None and n_done >= stop_after:
+                return None
+            interrupt.check()
+            run.write_part(i)
+            bar.advance(len(plan[i]))
+    except KeyboardInterrupt:
+        bar.show()
+        raise
+    return time.time() - t0, sum(len(plan[i]) for i in todo)
+
+
+def _needs_run(store: Store, i: int, resume: bool) -> bool:
+    """Whether part i must be (re)computed: always on a fresh start; on resume, unless it
+    verifies (a part that exists and fails is reported)."""
+    if not resume:
+        return True
+    why = store.verify_part(i)
+    if why and why != "missing":
+        print(
+            f"jaxquad: {part_name(i)} fails verification ({why}); running it again", file=sys.stderr
+        )
+    return why is not None
+
+
+def sweep(path: str, **kwargs) -> pd.DataFrame:
+    """Load the spec at ``path`` and :func:`run_sweep` it (keyword arguments as there)."""
+    from jaxquad.spec.sweep import load_spec
+
+    return run_sweep(load_spec(path), **kwargs)
+
+
+__all__ = ["run_sweep", "sweep", "default_out"]
