@@ -36,7 +36,7 @@ def objective_pair(n: int, every: int, devices: int | None = None, T: float | No
 
     from jaxquad._xla import compiler
     from jaxquad.spec.tune import load_tune_spec
-    from jaxquad.studies.tune_objective import draw_plants, initial_log_gains, make_objective
+    from jaxquad.tuning.objective import draw_plants, initial_log_gains, make_objective
 
     spec = load_tune_spec(os.path.join(ROOT, "sweeps", "tune_equivalent.toml"))
     smooth = dataclasses.replace(spec.sweep.settings, smooth=True, checkpoint_every=0)

@@ -75,7 +75,7 @@ def test_gains_file_written_by_the_tuner_is_read_by_simulate_and_sweeps(tmp_path
     import numpy as np
 
     from jaxquad.spec.sweep import load_spec
-    from jaxquad.studies.tuning import write_gains_toml
+    from jaxquad.tuning.gains_file import write_gains_toml
 
     path = tmp_path / "gains.toml"
     write_gains_toml(["gains.z.lam", "gains.phi.alpha"], np.array([22.5, 7.0]), str(path))
@@ -146,7 +146,7 @@ def test_gains_file_records_what_it_was_tuned_for_and_simulate_warns_on_another_
 ):
     import numpy as np
 
-    from jaxquad.studies.tuning import write_gains_toml
+    from jaxquad.tuning.gains_file import write_gains_toml
 
     path = tmp_path / "gains.toml"
     tuned_for = {"controller": "st-paper", "reference": "attitude", "spec": "x.toml"}

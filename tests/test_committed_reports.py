@@ -51,7 +51,7 @@ def test_sweep_folders_match_their_spec(folder):
 @pytest.mark.parametrize("folder", _folders("reports/tuning/*"))
 def test_tuning_folders_match_their_spec(folder):
     from jaxquad.spec.tune import load_tune_spec
-    from jaxquad.studies.tuning import tune_identity
+    from jaxquad.tuning.record import tune_identity
 
     want = tune_identity(load_tune_spec(f"sweeps/{os.path.basename(folder)}.toml"))
     assert _study_sha(folder) == want["spec_sha256"], folder
@@ -59,7 +59,7 @@ def test_tuning_folders_match_their_spec(folder):
 
 @pytest.mark.parametrize("folder", _folders("reports/falsify/*"))
 def test_falsify_folders_match_their_spec(folder):
-    from jaxquad.studies.falsify import METHODS, falsify_identity, load_falsify_spec
+    from jaxquad.studies.falsify_spec import METHODS, falsify_identity, load_falsify_spec
 
     spec = load_falsify_spec(f"sweeps/{os.path.basename(folder)}.toml")
     assert _study_sha(folder) == falsify_identity(spec, METHODS)["spec_sha256"], folder
@@ -67,7 +67,7 @@ def test_falsify_folders_match_their_spec(folder):
 
 def test_the_comparison_and_its_tunings_match_their_specs():
     from jaxquad.studies.compare import compare_identity, load_compare_spec, tuning_spec
-    from jaxquad.studies.tuning import tune_identity
+    from jaxquad.tuning.record import tune_identity
 
     spec = load_compare_spec("sweeps/compare_controllers.toml")
     assert _study_sha("reports/compare") == compare_identity(spec)["spec_sha256"]
@@ -77,9 +77,9 @@ def test_the_comparison_and_its_tunings_match_their_specs():
 
 
 def test_the_realism_report_and_its_sweeps_match_their_spec():
-    from jaxquad.reports.realism import realism_identity
     from jaxquad.spec.sweep import parse_spec
     from jaxquad.studies import realism
+    from jaxquad.studies.realism import realism_identity
 
     assert _study_sha("reports/realism") == realism_identity()["spec_sha256"]
     for raw in realism.configurations().values():

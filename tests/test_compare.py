@@ -11,7 +11,8 @@ from tiny_tuning import COMPARE_TUNE as TUNE
 from jaxquad.errors import ConfigError
 from jaxquad.physics.state import CHANNELS
 from jaxquad.reports.compare import flight_table, verdict_a, verdict_c
-from jaxquad.studies.compare import parse_compare_spec, run_compare
+from jaxquad.runs.compare import run_compare
+from jaxquad.studies.compare import parse_compare_spec
 
 
 def _raw(tmp_path, **compare):

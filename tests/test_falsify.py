@@ -9,7 +9,8 @@ import pytest
 
 from jaxquad.errors import ConfigError
 from jaxquad.reports.falsify import replay, write_report
-from jaxquad.studies.falsify import _gradient_function, falsify, parse_falsify_spec, score
+from jaxquad.studies.falsify import _gradient_function, falsify, score
+from jaxquad.studies.falsify_spec import parse_falsify_spec
 
 
 def _raw(**falsify):

@@ -14,7 +14,7 @@ from jaxquad.control.registry import CONTROLLERS, gain_names, tuned_gain_names
 from jaxquad.errors import ConfigError
 from jaxquad.physics.params import Params, get
 from jaxquad.spec.sweep import parse_spec
-from jaxquad.studies.tuning import write_gains_toml
+from jaxquad.tuning.gains_file import write_gains_toml
 
 # short flights judged loosely: exit 0 means it flew and converged within 1 m / 1 rad
 FAST = ["--T", "0.3", "--x64", "--tolerance", "1"]
@@ -90,8 +90,8 @@ def test_tune_writes_the_tuned_controllers_gains_and_simulate_flies_them(tmp_pat
     write OUT/gains.toml, fly it with --gains: the same flight as the tuned values."""
     from tiny_tuning import tiny_tune_raw
 
+    from jaxquad.runs.tune import run_tuning
     from jaxquad.spec.tune import parse_tune_spec
-    from jaxquad.studies.tuning import run_tuning
 
     raw = tiny_tune_raw(steps=2)
     raw.pop("law")

@@ -14,14 +14,15 @@ from jaxquad.errors import ConfigError
 from jaxquad.physics.params import get
 from jaxquad.reports.tuning import write_report
 from jaxquad.spec.tune import parse_tune_spec
-from jaxquad.studies import minmax
-from jaxquad.studies.falsify import projected_ascent
-from jaxquad.studies.minmax import Game, box
-from jaxquad.studies.tune_objective import (
+from jaxquad.tuning import adversary as minmax
+from jaxquad.tuning.adversary import Game, box
+from jaxquad.tuning.ascent import projected_ascent
+from jaxquad.tuning.heldout import compare
+from jaxquad.tuning.loop import tune
+from jaxquad.tuning.objective import (
     draw_plants,
     evaluate_per_plant,
 )
-from jaxquad.studies.tuning import compare, tune
 
 # (starts = the 3 training plants: the round's true scores reuse the tuner's compiled batch)
 ADVERSARY = {"every": 2, "starts": 3, "steps": 2, "learning_rate": 0.3, "keep": 1, "pool": 1}

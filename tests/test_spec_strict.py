@@ -23,7 +23,7 @@ from jaxquad.spec.sweep import load_spec, parse_spec
 from jaxquad.spec.tune import load_tune_spec, parse_tune_spec
 from jaxquad.spec.values import read_toml
 from jaxquad.studies.compare import load_compare_spec, parse_compare_spec
-from jaxquad.studies.falsify import check_methods, load_falsify_spec, parse_falsify_spec
+from jaxquad.studies.falsify_spec import check_methods, load_falsify_spec, parse_falsify_spec
 
 
 def _set(raw: dict, path: str, value) -> dict:

@@ -78,7 +78,7 @@ def test_step_terms_in_objectives_count_a_time_never_reached_as_the_horizon():
     from jaxquad.physics.state import Channels
     from jaxquad.references.step_response import StepIndices
     from jaxquad.spec.tune import parse_weights
-    from jaxquad.studies.tune_objective import weighted_indices
+    from jaxquad.tuning.objective import weighted_indices
 
     weights = parse_weights({"z": {"settling_time": 2.0, "overshoot": 0.5}}, "step", "t.toml")
     never = StepIndices(overshoot=10.0, rise_time=0.3, settling_time=np.nan)

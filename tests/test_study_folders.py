@@ -17,9 +17,9 @@ from tiny_tuning import COMPARE_TUNE as TUNE
 from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
+from jaxquad.runs import tune as tuning
 from jaxquad.spec.tune import parse_tune_spec
 from jaxquad.store.lock import Lock
-from jaxquad.studies import tuning
 
 
 def _digest(path) -> str:
@@ -202,7 +202,8 @@ def _compare_spec(tmp_path, tune=TUNE):
 
 
 def test_compare_records_its_files_and_refuses_a_planted_gains_file(tmp_path, fake):
-    from jaxquad.studies.compare import COMPARE_FILES, run_compare
+    from jaxquad.runs.compare import run_compare
+    from jaxquad.studies.compare import COMPARE_FILES
 
     spec, out = _compare_spec(tmp_path), tmp_path / "out"
     planted = out / "tuned" / "smc-sat" / "gains.toml"
@@ -226,7 +227,7 @@ def test_compare_records_its_files_and_refuses_a_planted_gains_file(tmp_path, fa
 def test_compare_after_an_edited_tuning_spec_is_refused_on_resume_and_retuned_on_force(
     tmp_path, fake
 ):
-    from jaxquad.studies.compare import run_compare
+    from jaxquad.runs.compare import run_compare
 
     out = str(tmp_path / "out")
     lines = []
@@ -244,7 +245,7 @@ def test_compare_after_an_edited_tuning_spec_is_refused_on_resume_and_retuned_on
 
 def test_an_interrupted_compare_report_is_redrawn_on_resume(tmp_path, fake, monkeypatch):
     import jaxquad.reports.compare as report
-    from jaxquad.studies.compare import run_compare
+    from jaxquad.runs.compare import run_compare
 
     spec, out = _compare_spec(tmp_path), tmp_path / "out"
     real = report.write_report
@@ -265,7 +266,7 @@ def test_an_interrupted_compare_report_is_redrawn_on_resume(tmp_path, fake, monk
 
 @pytest.mark.parametrize("name", ["summary.md", "table.csv"])
 def test_a_users_file_in_a_compare_folder_is_left_alone_and_refused_first(tmp_path, fake, name):
-    from jaxquad.studies.compare import run_compare
+    from jaxquad.runs.compare import run_compare
 
     out = tmp_path / "out"
     out.mkdir()
@@ -288,7 +289,7 @@ def test_resume_and_force_parse_on_every_study_command(command):
 
 # ----------------------------------------------------------------------------- falsify
 def _falsify_spec():
-    from jaxquad.studies.falsify import parse_falsify_spec
+    from jaxquad.studies.falsify_spec import parse_falsify_spec
 
     return parse_falsify_spec(
         {
@@ -304,7 +305,7 @@ def _falsify_spec():
 
 def test_falsify_resumes_from_its_table_after_an_interrupted_report(tmp_path, monkeypatch):
     import jaxquad.reports.falsify as report
-    from jaxquad.studies import falsify
+    from jaxquad.runs import falsify
 
     spec, out = _falsify_spec(), tmp_path / "out"
     real, runs = report.draw_report, []
@@ -338,7 +339,7 @@ def test_a_users_worst_png_is_left_alone_and_the_run_refused_before_it_searches(
     tmp_path, monkeypatch, capsys
 ):
     from jaxquad.cli import main
-    from jaxquad.studies import falsify
+    from jaxquad.runs import falsify
 
     def never(*a, **kw):
         raise AssertionError("searched before the folder was checked")
@@ -367,7 +368,7 @@ def test_a_users_readme_in_the_realism_folder_is_refused_before_anything_runs(
     tmp_path, monkeypatch, capsys
 ):
     from jaxquad.cli import main
-    from jaxquad.studies import realism
+    from jaxquad.runs import realism
 
     def never(*a, **kw):
         raise AssertionError("ran before the folder was checked")

@@ -108,7 +108,7 @@ def test_tuning_objective_accepts_position_indices():
             },
         }
     )
-    from jaxquad.studies.tune_objective import draw_plants, evaluate, initial_log_gains
+    from jaxquad.tuning.objective import draw_plants, evaluate, initial_log_gains
 
     v = evaluate(spec, np.exp(initial_log_gains(spec))[None], draw_plants(spec, 2, 0))
     assert np.isfinite(v).all() and v[0] > 0

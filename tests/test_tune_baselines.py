@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from jaxquad.spec.tune import parse_tune_spec
-from jaxquad.studies import tune_baselines
-from jaxquad.studies.tune_baselines import cmaes_search, population_size, tpe_search
-from jaxquad.studies.tune_objective import initial_log_gains
-from jaxquad.studies.tuning import cmaes_target
+from jaxquad.tuning import baselines as tune_baselines
+from jaxquad.tuning.baselines import cmaes_search, population_size, tpe_search
+from jaxquad.tuning.heldout import cmaes_target
+from jaxquad.tuning.objective import initial_log_gains
 
 SEARCHES = [cmaes_search, tpe_search]
 

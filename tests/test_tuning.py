@@ -13,14 +13,14 @@ from tiny_tuning import tiny_tune_raw
 from jaxquad.errors import ConfigError
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import parse_tune_spec
-from jaxquad.studies.tune_objective import (
+from jaxquad.tuning.loop import tune
+from jaxquad.tuning.objective import (
     draw_plants,
     evaluate,
     initial_log_gains,
     make_objective,
     stability_deficit,
 )
-from jaxquad.studies.tuning import tune
 
 
 def _spec(**over):
@@ -118,7 +118,7 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
 ):
     import os
 
-    from jaxquad.studies.tuning import run_tuning
+    from jaxquad.runs.tune import run_tuning
 
     spec = _spec()
     lines = []
@@ -468,7 +468,7 @@ def test_the_engine_does_not_import_matplotlib():
     import sys
 
     code = (
-        "import sys, jaxquad.studies.tuning, jaxquad.studies.tune_objective, "
+        "import sys, jaxquad.runs.tune, jaxquad.tuning.heldout, jaxquad.tuning.objective, "
         "jaxquad.spec.tune; print('matplotlib' in sys.modules)"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -481,7 +481,7 @@ def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
     import numpy as np
 
     from jaxquad.spec.tune import load_tune_spec
-    from jaxquad.studies.tuning import verdict
+    from jaxquad.tuning.heldout import verdict
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     spec = load_tune_spec(os.path.join(root, "sweeps", "tune_equivalent.toml"))

@@ -24,8 +24,9 @@ def prepare(args) -> None:
 
 
 def run(args) -> int:
+    from jaxquad.runs.compare import run_compare
     from jaxquad.store.manifest import CLI
-    from jaxquad.studies.compare import load_compare_spec, run_compare
+    from jaxquad.studies.compare import load_compare_spec
 
     spec = load_compare_spec(args.spec)
     out = args.out or "reports/compare"

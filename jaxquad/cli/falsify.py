@@ -20,8 +20,9 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from jaxquad.runs.falsify import default_out, run_falsify
     from jaxquad.store.manifest import CLI
-    from jaxquad.studies.falsify import check_methods, default_out, load_falsify_spec, run_falsify
+    from jaxquad.studies.falsify_spec import check_methods, load_falsify_spec
 
     spec = load_falsify_spec(args.spec)
     methods = check_methods([m.strip() for m in args.methods.split(",") if m.strip()])

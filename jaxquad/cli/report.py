@@ -36,7 +36,7 @@ def run(args) -> int:
         print(f"wrote {write_helix_report(args.out or 'reports/helix')}")
         return 0
     if args.which == "realism":
-        from jaxquad.reports.realism import write_realism_report
+        from jaxquad.runs.realism import write_realism_report
         from jaxquad.store.manifest import CLI
 
         out = args.out or "reports/realism"

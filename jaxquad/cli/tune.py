@@ -28,9 +28,9 @@ def prepare(args) -> None:
 
 
 def run(args) -> int:
+    from jaxquad.runs.tune import default_out, run_tuning
     from jaxquad.spec.tune import load_tune_spec
     from jaxquad.store.manifest import CLI
-    from jaxquad.studies.tuning import default_out, run_tuning
 
     spec = load_tune_spec(args.spec)
     out = args.out or default_out(spec)

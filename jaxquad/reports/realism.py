@@ -1,20 +1,6 @@
-"""``jaxquad report realism``: wind x sensor delay for every controller, rotor faults, payload.
-
-Writes to the output folder (default ``reports/realism/``):
-
-* one sweep folder per configuration (``wind_delay_<name>/``: results, summary.md, the
-  ITAE and chattering heatmaps over turbulence x latency, the failure map);
-* ``boundary.png`` and ``boundary.csv``: per turbulence intensity, the smallest latency at
-  which half of the plants do not converge, one line per configuration;
-* ``faults.png``, ``faults.csv``: one rotor's thrust cut at t_f, first channel out of bounds
-  and time to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients;
-* ``README.md``: what ran and the tables.
-
-The folder is a study folder (:mod:`jaxquad.store.folder`): locked, its top-level files
-recorded in its manifest (identity: the spec's content, the tuned gains file's, jaxquad's
-version), the sweep folders under the same rules; ``resume`` continues a killed run (finished
-sweeps merged again, the rest redrawn), ``force`` starts over.
-"""
+"""The report of ``jaxquad report realism`` (the runner: :mod:`jaxquad.runs.realism`): the
+failure boundary, fault and payload figures and tables, and the README, drawn from the
+studies' data (:mod:`jaxquad.studies.realism`)."""
 
 from __future__ import annotations
 
@@ -94,81 +80,7 @@ REALISM_FILES = (
 )
 
 
-def realism_identity(spec_path: str = realism.SPEC, tuned_gains: str | None = None) -> dict:
-    """What the report's run is: the wind x delay spec's content, the tuned gains file's
-    (if there is one), jaxquad's version (the fault and payload studies are code)."""
-    from jaxquad.spec.values import read_toml
-    from jaxquad.store.manifest import digest, file_sha256
-    from jaxquad.store.provenance import package_version
-
-    gains = realism.TUNED_GAINS if tuned_gains is None else tuned_gains
-    return {
-        "spec": "realism",
-        "spec_path": spec_path,
-        "tuned_gains": gains,
-        "spec_sha256": digest(read_toml(spec_path), file_sha256(gains)),
-        "jaxquad": package_version("jaxquad"),
-    }
-
-
-def write_realism_report(
-    out: str = "reports/realism",
-    progress=print,
-    resume: bool = False,
-    force: bool = False,
-    naming=None,
-    spec_path: str = realism.SPEC,
-    tuned_gains: str | None = None,
-) -> str:
-    """Run the studies of :mod:`jaxquad.studies.realism` and write the report; returns the
-    README's path.
-
-    Args:
-        resume: continue a killed run of the same inputs (:func:`realism_identity`).
-        force: start over in an OUT holding another run (only jaxquad's files removed).
-        naming: how errors name the folder and flags. spec_path, tuned_gains: the wind x
-            delay spec and the tuned gains (default ``realism.TUNED_GAINS``).
-    """
-    from jaxquad.store.folder import StudyFolder
-    from jaxquad.store.manifest import PYTHON
-
-    naming = naming or PYTHON
-    gains = realism.TUNED_GAINS if tuned_gains is None else tuned_gains
-    runs = realism.configurations(spec_path, gains)
-    folder = StudyFolder(
-        out,
-        "realism",
-        realism_identity(spec_path, gains),
-        naming,
-        tuple(raw["name"] for raw in runs.values()),
-    )
-    try:
-        folder.prepare(resume, force, list(REALISM_FILES))
-        tables = realism.wind_delay(
-            out,
-            spec_path,
-            gains,
-            progress=progress,
-            resume=resume,
-            force=force,
-            naming=naming,
-        )
-        boundary, overall = realism.failure_boundary(tables)
-        progress("rotor faults")
-        faults, fault_trajs = realism.rotor_faults()
-        progress("payload steps")
-        payload, payload_trajs = realism.payload_steps()
-        with folder.staged() as stage:
-            _write_files(
-                stage, tables, boundary, overall, faults, fault_trajs, payload, payload_trajs
-            )
-        folder.finish()
-    finally:
-        folder.release()
-    return folder.path("README.md")
-
-
-def _write_files(stage, tables, boundary, overall, faults, fault_trajs, payload, payload_trajs):
+def write_files(stage, tables, boundary, overall, faults, fault_trajs, payload, payload_trajs):
     """The report's top-level files into ``stage``."""
     boundary.to_csv(os.path.join(stage, "boundary.csv"), index=False)
     _boundary_figure(boundary, os.path.join(stage, "boundary.png"))

@@ -1,8 +1,8 @@
 """A tuning run's report: ``summary.md`` and ``convergence.png``.
 
-Everything here reads the tuner's data (:class:`~jaxquad.studies.tuning.TuneResult` and the
-held-out :class:`~jaxquad.studies.tuning.Comparison`), so a notebook can redraw it from a
-finished run; :func:`jaxquad.studies.tuning.run_tuning` calls :func:`write_report`.
+Everything here reads the tuner's data (:class:`~jaxquad.tuning.loop.TuneResult` and the
+held-out :class:`~jaxquad.tuning.heldout.Comparison`), so a notebook can redraw it from a
+finished run; :func:`jaxquad.runs.tune.run_tuning` calls :func:`write_report`.
 """
 
 from __future__ import annotations
@@ -16,8 +16,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from jaxquad.spec.tune import TuneSpec  # noqa: E402
 from jaxquad.spec.values import public_key  # noqa: E402
-from jaxquad.studies.tune_baselines import population_size  # noqa: E402
-from jaxquad.studies.tuning import Comparison, TuneResult  # noqa: E402
+from jaxquad.tuning.baselines import population_size  # noqa: E402
+from jaxquad.tuning.heldout import Comparison  # noqa: E402
+from jaxquad.tuning.loop import TuneResult  # noqa: E402
 
 #: The files :func:`write_report` writes in OUT.
 REPORT_FILES = ("summary.md", "convergence.png")
@@ -194,7 +195,7 @@ def _minmax_lines(spec: TuneSpec, comparison: Comparison) -> list[str]:
 
 
 def _target_lines(comparison: Comparison) -> list[str]:
-    """The answer to the target against CMA-ES (:func:`~jaxquad.studies.tuning.cmaes_target`)."""
+    """The answer to the target against CMA-ES (:func:`~jaxquad.tuning.heldout.cmaes_target`)."""
     return [comparison.target, ""] if comparison.target else []
 
 

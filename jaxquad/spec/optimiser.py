@@ -3,16 +3,11 @@ or a ``[tune] chain`` of optax transforms; both checked when the spec is read.""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import optax
 
 from jaxquad.errors import ConfigError
 from jaxquad.spec.values import shown, spec_error
-
-if TYPE_CHECKING:
-    from jaxquad.spec.tune_options import TuneOptions
 
 
 def check_optimizer(raw: dict, name: str) -> None:
@@ -37,8 +32,9 @@ def check_optimizer(raw: dict, name: str) -> None:
         )
 
 
-def build_optimiser(options: TuneOptions) -> optax.GradientTransformation:
-    """``[tune] chain`` as an optax chain, or clip_by_global_norm(clip) + optimizer(lr)."""
+def build_optimiser(options) -> optax.GradientTransformation:
+    """``[tune] chain`` as an optax chain, or clip_by_global_norm(clip) + optimizer(lr), of
+    ``options`` (a :class:`~jaxquad.spec.tune_options.TuneOptions`)."""
     if options.chain is None:
         return optax.chain(
             optax.clip_by_global_norm(options.clip),

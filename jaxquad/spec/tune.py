@@ -34,10 +34,10 @@ the training plants) plus::
                                                 #   factor (grows back by 1/sqrt(factor) on success)
     stability_weight = 0.0                      # > 0: add this weight times the (3.4)
                                                 #   deficit of every tuned channel (see
-                                                #   jaxquad.studies.tune_objective.stability_deficit)
+                                                #   jaxquad.tuning.objective.stability_deficit)
                                                 #   to J; runs then carry the a-posteriori bounds
                                                 #   (Settings.stability)
-    # min-max tuning (jaxquad.studies.minmax): every `every` iterations, projected gradient
+    # min-max tuning (jaxquad.tuning.adversary): every `every` iterations, projected gradient
     # ascent of the per-plant objective under the current gains, from the `starts` worst
     # training plants, `steps` steps of Adam at `learning_rate` (box units: [0, 1] per
     # Monte Carlo field, the box being the fields' supports); the `keep` worst plants found

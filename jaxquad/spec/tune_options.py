@@ -70,7 +70,7 @@ class Statistic(enum.StrEnum):
 @dataclass(frozen=True)
 class Adversary:
     """``[tune] adversary``, validated (:meth:`from_table`): the falsification steps of
-    min-max tuning (:mod:`jaxquad.studies.minmax`). Names follow ``[falsify]``'s.
+    min-max tuning (:mod:`jaxquad.tuning.adversary`). Names follow ``[falsify]``'s.
 
     Attributes:
         every: a falsification round after every this many tuning iterations, integer >= 1.

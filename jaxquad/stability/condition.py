@@ -6,7 +6,7 @@ For one channel with bounds C on |dh| + U_M |dk|, 0 < K_m <= k <= K_M and |h/k| 
 
 Two users evaluate them: :func:`jaxquad.stability.a_posteriori.condition` (numpy, float64:
 the table columns of sweeps, the a-priori bounds) and
-:func:`jaxquad.studies.tune_objective.stability_deficit` (jax.numpy, in the differentiated
+:func:`jaxquad.tuning.objective.stability_deficit` (jax.numpy, in the differentiated
 tuning objective). Each function here takes the array namespace ``xp`` (``numpy`` or
 ``jax.numpy``) and applies exactly the operations written, in that order, elementwise, so that
 numpy callers keep their float64 numpy arithmetic and the jax caller its trace. The callers

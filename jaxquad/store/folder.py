@@ -363,6 +363,17 @@ class StudyFolder:
         finally:
             _empty_staging(stage)
 
+    @contextlib.contextmanager
+    def running(self, resume: bool, force: bool, outputs: list[str]):
+        """One run in this folder: :meth:`prepare` (under the lock), the body, :meth:`finish`
+        when the body completes; the lock released however it ends."""
+        try:
+            self.prepare(resume, force, outputs)
+            yield self
+            self.finish()
+        finally:
+            self.release()
+
     def finish(self) -> None:
         """Record the files this run wrote (nothing pending) in the manifest."""
         self.pending = {}

@@ -1,1 +1,2 @@
-"""Studies from specs: spec parsing, sampling, the sweep runner and its output folder, tuning."""
+"""The analyses built on sweeps and tuning, returning data: compare, falsify, realism,
+certificates. Their folders are written by :mod:`jaxquad.runs`."""

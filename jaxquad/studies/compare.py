@@ -9,7 +9,7 @@ settings, ``[fixed]`` and ``[montecarlo]``, no grid) plus a ``[compare]`` table:
     tune = "compare_tune.toml"                           # the tuning every controller gets
     table_one = ["st-equivalent", "st-paper"]            # also flown with Table I gains
 
-:func:`run_compare` tunes each controller with the tuning spec (its ``controller`` set,
+:func:`jaxquad.runs.compare.run_compare` tunes each controller with the tuning spec (its ``controller`` set,
 the controller's default gains tuned: same plants, objective, optimiser and budget for all),
 writing ``OUT/tuned/<controller>/`` as ``jaxquad tune`` does; then flies every tuned
 controller (and the ``table_one`` ones with Table I gains) on the population at every sample
@@ -33,15 +33,11 @@ import dataclasses
 import os
 from dataclasses import dataclass
 
-import numpy as np
-import pandas as pd
-
 from jaxquad.control.registry import CONTROLLERS
 from jaxquad.errors import ConfigError
 from jaxquad.spec.sweep import SweepSpec, parse_spec
 from jaxquad.spec.values import names, positive, read_toml, spec_error, string
-from jaxquad.store.folder import StudyFolder
-from jaxquad.store.manifest import PYTHON, digest
+from jaxquad.store.manifest import digest
 
 COMPARE_KEYS = ("controllers", "dt_ctrl", "tune", "table_one")
 #: What :func:`run_compare` writes in OUT besides ``tuned/`` and ``flights/``.
@@ -174,10 +170,10 @@ def tuning_spec(tune_path: str, controller: str):
 
 def compare_identity(spec: CompareSpec) -> dict:
     """What a comparison folder's run is: the population, flights and sample times, every
-    controller's tuning (:func:`~jaxquad.studies.tuning.tune_identity`: the tuning spec's
+    controller's tuning (:func:`~jaxquad.tuning.record.tune_identity`: the tuning spec's
     content and every file it reads) and jaxquad's version."""
     from jaxquad.store.provenance import package_version
-    from jaxquad.studies.tuning import tune_identity
+    from jaxquad.tuning.record import tune_identity
 
     tunings = {
         c: tune_identity(tuning_spec(spec.tune_path, c), baselines=False)["spec_sha256"]
@@ -196,87 +192,3 @@ def compare_identity(spec: CompareSpec) -> dict:
         ),
         "jaxquad": package_version("jaxquad"),
     }
-
-
-def _tuned_gains(spec: CompareSpec, controller: str, out: str, progress, flags: dict) -> str:
-    """``OUT/tuned/<controller>/gains.toml``: a tuning folder, tuned now or (resume) reused
-    from a finished run of the same tuning spec, controller and inputs."""
-    from jaxquad.studies.tuning import run_tuning
-
-    folder = os.path.join(out, "tuned", controller)
-    progress(f"{controller}: {spec.tune_path} -> {folder}")
-    # no CMA-ES/TPE baselines here: the controllers are compared, not the tuner
-    run_tuning(
-        tuning_spec(spec.tune_path, controller),
-        out=folder,
-        progress=progress,
-        baselines=False,
-        **flags,
-    )
-    return os.path.join(folder, "gains.toml")
-
-
-def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, progress, flags):
-    """One flight: the population at every sample time under one gain set (a sweep)."""
-    from jaxquad.runs.sweep import run_sweep
-
-    raw = {
-        **spec.raw,
-        "name": flight.label,
-        "controller": flight.controller,
-        "grid": {"settings.dt_ctrl": list(spec.dt_ctrl)},
-    }
-    if gains_file:
-        raw["gains_file"] = os.path.abspath(gains_file)
-    sweep = parse_spec(raw, spec.path)
-    folder = os.path.join(out, "flights", flight.label)
-    progress(f"{flight.label}: flying {sweep.n_variants:_} variants")
-    df = run_sweep(sweep, out=folder, devices=None, progress=False, report=False, **flags)
-    df.insert(0, "gains", "tuned" if flight.tuned else "Table I")
-    df.insert(0, "controller", flight.controller)
-    df.insert(0, "flight", flight.label)
-    return df
-
-
-def run_compare(
-    spec: CompareSpec,
-    out: str | None = None,
-    progress=print,
-    resume: bool = False,
-    force: bool = False,
-    naming=None,
-) -> pd.DataFrame:
-    """Tune, fly and report (module docstring); returns the merged table.
-
-    Args:
-        out: output folder (default ``reports/compare``). resume: continue a killed run of
-            the same identity (:func:`compare_identity`). force: start over in an OUT holding
-            another comparison (only jaxquad's files removed). naming: how errors name the
-            folder and flags (:data:`jaxquad.store.folder.CLI` from the command line).
-    """
-    from jaxquad.reports.compare import write_report
-
-    naming = naming or PYTHON
-    # the population's keys, before anything runs: refused when no controller reads them
-    pop = spec.population
-    dataclasses.replace(
-        pop, grid={"settings.controller": np.array(spec.controllers, dtype=object)}
-    ).check_inert()
-    out = out or os.path.join("reports", "compare")
-    folder = StudyFolder(out, "compare", compare_identity(spec), naming, ("tuned", "flights"))
-    flags = {"resume": resume, "force": force, "naming": naming}
-    try:
-        folder.prepare(resume, force, list(COMPARE_FILES))
-        gains = {c: _tuned_gains(spec, c, out, progress, flags) for c in spec.controllers}
-        tables = [
-            _fly(spec, f, gains[f.controller] if f.tuned else None, out, progress, flags)
-            for f in spec.flights
-        ]
-        df = pd.concat(tables, ignore_index=True)
-        folder.commit("results.parquet", lambda tmp: df.to_parquet(tmp, index=False))
-        with folder.staged() as stage:
-            write_report(spec, df, stage)
-        folder.finish()
-    finally:
-        folder.release()
-    return df

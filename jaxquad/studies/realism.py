@@ -1,6 +1,6 @@
 """The flight-realism studies behind ``jaxquad report realism`` (a pandas table each).
 
-* :func:`wind_delay` runs ``sweeps/wind_delay.toml`` (turbulence intensity x sensor latency,
+* :func:`jaxquad.runs.realism.wind_delay` runs ``sweeps/wind_delay.toml`` (turbulence intensity x sensor latency,
   Monte Carlo plants per cell) once per configuration: Table I gains and the tuned gains of
   ``reports/tuning/tune_equivalent/gains.toml`` under st-equivalent, and every other
   controller with its default gains. Each run is an ordinary sweep folder.
@@ -28,7 +28,6 @@ from jaxquad.sim.batch import simulate
 from jaxquad.sim.convergence import judge, outcomes
 from jaxquad.sim.failure import Reason
 from jaxquad.sim.settings import Settings
-from jaxquad.spec.sweep import parse_spec
 from jaxquad.spec.values import read_toml
 
 SPEC = "sweeps/wind_delay.toml"
@@ -52,42 +51,21 @@ def configurations(spec_path: str = SPEC, tuned_gains: str | None = TUNED_GAINS)
     return runs
 
 
-def wind_delay(
-    out: str,
-    spec_path: str = SPEC,
-    tuned_gains: str | None = TUNED_GAINS,
-    progress=print,
-    resume: bool = False,
-    force: bool = False,
-    naming=None,
-) -> dict[str, pd.DataFrame]:
-    """Run every configuration of :func:`configurations` into ``out/<spec name>/``, each a
-    sweep folder (``resume``, ``force``, ``naming``: as :func:`~jaxquad.runs.sweep.run_sweep`).
+def realism_identity(spec_path: str = SPEC, tuned_gains: str | None = None) -> dict:
+    """What the report's run is: the wind x delay spec's content, the tuned gains file's
+    (if there is one), jaxquad's version (the fault and payload studies are code)."""
+    from jaxquad.spec.values import read_toml
+    from jaxquad.store.manifest import digest, file_sha256
+    from jaxquad.store.provenance import package_version
 
-    Returns:
-        label -> the sweep's results table (one row per variant).
-    """
-    from jaxquad.runs.sweep import run_sweep
-
-    tables = {}
-    for label, raw in configurations(spec_path, tuned_gains).items():
-        spec = parse_spec(raw, spec_path)
-        progress(f"wind x delay: {label}")
-        df = run_sweep(
-            spec,
-            out=os.path.join(out, raw["name"]),
-            resume=resume,
-            force=force,
-            progress=False,
-            **({"naming": naming} if naming else {}),
-        )
-        tables[label] = df.assign(
-            not_converged=not_converged(df, spec.report.tolerance, spec.report.position_tolerance),
-            folder=raw["name"],
-            tolerance=spec.report.tolerance,
-            position_tolerance=spec.report.position_tolerance,
-        )
-    return tables
+    gains = TUNED_GAINS if tuned_gains is None else tuned_gains
+    return {
+        "spec": "realism",
+        "spec_path": spec_path,
+        "tuned_gains": gains,
+        "spec_sha256": digest(read_toml(spec_path), file_sha256(gains)),
+        "jaxquad": package_version("jaxquad"),
+    }
 
 
 def not_converged(df: pd.DataFrame, tolerance: float, position_tolerance: float) -> pd.Series:

@@ -1,13 +1,13 @@
 """Min-max tuning: falsification rounds that feed the worst plants back to the tuner.
 
 With ``[tune] adversary = { every, starts, steps, learning_rate, keep, pool }``
-(:class:`~jaxquad.spec.tune.Adversary`) the tuner (:func:`jaxquad.studies.tuning.tune`)
+(:class:`~jaxquad.spec.tune_options.Adversary`) the tuner (:func:`jaxquad.tuning.loop.tune`)
 alternates its gradient steps on the training plants with falsification rounds. A round runs
 after every ``every`` iterations, under the CURRENT gains:
 
 1. the ``starts`` worst plants of the iteration's training batch (their true-law J, which the
    tuner has just computed) seed a projected gradient ascent
-   (:func:`jaxquad.studies.falsify.projected_ascent`) of the tuner's own per-plant objective
+   (:func:`jaxquad.tuning.ascent.projected_ascent`) of the tuner's own per-plant objective
    J(plant) -- the rollouts the tuner's gradient flies (smooth or straight-through, the
    current eps), differentiated with respect to the plant instead of the gains;
 2. the box is the Monte Carlo fields' supports (:func:`box`): the worst case is searched in
@@ -43,8 +43,8 @@ import numpy as np
 from jaxquad._xla import compiler
 from jaxquad.physics.params import get
 from jaxquad.spec.tune import TuneSpec
-from jaxquad.studies.falsify import projected_ascent
-from jaxquad.studies.tune_objective import kept, make_per_plant, objective_key
+from jaxquad.tuning.ascent import projected_ascent
+from jaxquad.tuning.objective import kept, make_per_plant, objective_key
 
 #: Two plants closer than this in every box coordinate are the same plant (de-duplication).
 SAME_PLANT = 1e-6
@@ -95,7 +95,7 @@ class Game:
         gradient_settings: the settings of the tuner's gradient rollouts (smooth or
             straight-through).
         true_per_plant: the tuner's jitted true-law per-plant objective
-            (:func:`~jaxquad.studies.tune_objective.make_per_plant`).
+            (:func:`~jaxquad.tuning.objective.make_per_plant`).
         devices: local devices the starts are split over (None: all).
         dtype: of the gradient's arguments.
     """

@@ -1,11 +1,11 @@
 """Derivative-free baselines for the tuner: CMA-ES and TPE at a rollout budget.
 
 Both search the parameterisation random search samples from
-(:func:`~jaxquad.studies.tune_objective.random_search`): the offset x of the log-gains from
+(:func:`~jaxquad.tuning.objective.random_search`): the offset x of the log-gains from
 the spec's initial gains, in the box ``|x_i| <= ln(random_search_box)``, so gains lie in
 ``[g0/box, g0*box]``. Every candidate is scored as random search scores it: the robust
 objective on the training plants with the TRUE law
-(:func:`~jaxquad.studies.tune_objective.evaluate`); the result is the best candidate seen.
+(:func:`~jaxquad.tuning.objective.evaluate`); the result is the best candidate seen.
 
 * :func:`cmaes_search`: CMA-ES (the ``cmaes`` package), mean at the initial gains (x = 0),
   step size sigma0 = ln(box) / 2 (a quarter of the box's width), the box as bounds, its
@@ -31,7 +31,7 @@ import numpy as np
 
 from jaxquad.sim.batch import padded_rows
 from jaxquad.spec.tune import TuneSpec
-from jaxquad.studies.tune_objective import evaluate, initial_log_gains
+from jaxquad.tuning.objective import evaluate, initial_log_gains
 
 
 class SearchResult(NamedTuple):

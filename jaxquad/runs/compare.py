@@ -1,0 +1,104 @@
+"""``jaxquad compare``'s folder (the spec, its identity and the layout of OUT:
+:mod:`jaxquad.studies.compare`): :func:`run_compare` tunes every controller alike
+(``OUT/tuned/<controller>/``, tuning folders), flies every flight on the population at every
+sample time (``OUT/flights/<label>/``, sweep folders), merges the flights into
+``OUT/results.parquet`` and draws the report (:mod:`jaxquad.reports.compare`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+import pandas as pd
+
+from jaxquad.spec.sweep import parse_spec
+from jaxquad.store.folder import StudyFolder
+from jaxquad.store.manifest import PYTHON
+from jaxquad.studies.compare import (
+    COMPARE_FILES,
+    CompareSpec,
+    Flight,
+    compare_identity,
+    tuning_spec,
+)
+
+
+def _tuned_gains(spec: CompareSpec, controller: str, out: str, progress, flags: dict) -> str:
+    """``OUT/tuned/<controller>/gains.toml``: a tuning folder, tuned now or (resume) reused
+    from a finished run of the same tuning spec, controller and inputs."""
+    from jaxquad.runs.tune import run_tuning
+
+    folder = os.path.join(out, "tuned", controller)
+    progress(f"{controller}: {spec.tune_path} -> {folder}")
+    # no CMA-ES/TPE baselines here: the controllers are compared, not the tuner
+    run_tuning(
+        tuning_spec(spec.tune_path, controller),
+        out=folder,
+        progress=progress,
+        baselines=False,
+        **flags,
+    )
+    return os.path.join(folder, "gains.toml")
+
+
+def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, progress, flags):
+    """One flight: the population at every sample time under one gain set (a sweep)."""
+    from jaxquad.runs.sweep import run_sweep
+
+    raw = {
+        **spec.raw,
+        "name": flight.label,
+        "controller": flight.controller,
+        "grid": {"settings.dt_ctrl": list(spec.dt_ctrl)},
+    }
+    if gains_file:
+        raw["gains_file"] = os.path.abspath(gains_file)
+    sweep = parse_spec(raw, spec.path)
+    folder = os.path.join(out, "flights", flight.label)
+    progress(f"{flight.label}: flying {sweep.n_variants:_} variants")
+    df = run_sweep(sweep, out=folder, devices=None, progress=False, report=False, **flags)
+    df.insert(0, "gains", "tuned" if flight.tuned else "Table I")
+    df.insert(0, "controller", flight.controller)
+    df.insert(0, "flight", flight.label)
+    return df
+
+
+def run_compare(
+    spec: CompareSpec,
+    out: str | None = None,
+    progress=print,
+    resume: bool = False,
+    force: bool = False,
+    naming=None,
+) -> pd.DataFrame:
+    """Tune, fly and report (module docstring); returns the merged table.
+
+    Args:
+        out: output folder (default ``reports/compare``). resume: continue a killed run of
+            the same identity (:func:`compare_identity`). force: start over in an OUT holding
+            another comparison (only jaxquad's files removed). naming: how errors name the
+            folder and flags (:data:`jaxquad.store.manifest.CLI` from the command line).
+    """
+    from jaxquad.reports.compare import write_report
+
+    naming = naming or PYTHON
+    # the population's keys, before anything runs: refused when no controller reads them
+    pop = spec.population
+    dataclasses.replace(
+        pop, grid={"settings.controller": np.array(spec.controllers, dtype=object)}
+    ).check_inert()
+    out = out or os.path.join("reports", "compare")
+    folder = StudyFolder(out, "compare", compare_identity(spec), naming, ("tuned", "flights"))
+    flags = {"resume": resume, "force": force, "naming": naming}
+    with folder.running(resume, force, list(COMPARE_FILES)):
+        gains = {c: _tuned_gains(spec, c, out, progress, flags) for c in spec.controllers}
+        tables = [
+            _fly(spec, f, gains[f.controller] if f.tuned else None, out, progress, flags)
+            for f in spec.flights
+        ]
+        df = pd.concat(tables, ignore_index=True)
+        folder.commit("results.parquet", lambda tmp: df.to_parquet(tmp, index=False))
+        with folder.staged() as stage:
+            write_report(spec, df, stage)
+    return df

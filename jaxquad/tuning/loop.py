@@ -1,0 +1,350 @@
+"""Gain auto-tuning with optax, by differentiating through the rollout: the optimiser loop.
+
+Gains are optimised in log space (they stay positive) on the robust objective of
+:mod:`jaxquad.tuning.objective`, over training plants drawn from the spec's Monte Carlo
+fields (:mod:`jaxquad.spec.tune` lists every ``[tune]`` key). During optimisation the law is
+the smooth surrogate of SPEC 6 with a width eps annealed geometrically from ``eps_start`` to
+``eps_end``; every iterate is judged with the true discontinuous law. :func:`tune` returns a
+:class:`TuneResult` (data only); :mod:`jaxquad.tuning.heldout` scores it on held-out plants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxquad._xla import compiler
+from jaxquad._xla.precision import float64
+from jaxquad.spec.optimiser import build_optimiser
+from jaxquad.spec.tune import TuneSpec
+from jaxquad.spec.tune_options import TuneOptions
+from jaxquad.spec.values import public_key
+from jaxquad.tuning.objective import (
+    draw_plants,
+    evaluate,
+    initial_log_gains,
+    kept,
+    make_objective,
+    make_per_plant,
+    objective_key,
+    random_search,
+    robust_statistic,
+)
+
+
+@dataclass
+class TuneResult:
+    """Outcome of :func:`tune`.
+
+    Attributes:
+        keys: canonical dotted keys of the tuned gains (``spec.keys``), G of them.
+        gains: (G,) the gains of the iterate with the best true-law objective.
+        history: one dict per iteration: step, objective (smooth law), true_objective,
+            grad_norm (log-gain units), eps, gains (list of G), step_scale.
+        rollouts: rollouts used (gradient and true-law ones, multi-start and adversary
+            rounds included).
+        wall_s: wall time of the optimisation [s] (compilation included).
+        rounds: the adversary's :class:`~jaxquad.tuning.adversary.Round` s (min-max tuning;
+            empty without ``[tune] adversary``).
+    """
+
+    keys: list
+    gains: np.ndarray
+    history: list
+    rollouts: int
+    wall_s: float
+    rounds: list = dataclasses.field(default_factory=list)
+
+
+@dataclass
+class _Search:
+    """The optimiser's state between iterations: the iterate, the best one so far, the
+    patience count and, for backtracking, the step that left the best iterate."""
+
+    theta: Any  # (G,) log-gains
+    state: Any  # optax state at theta
+    best: float = math.inf  # best true-law objective so far
+    best_theta: Any = None
+    stale: int = 0  # iterations since the last significant improvement
+    skipped: int = 0  # steps skipped for a non-finite gradient
+    scale: float = 1.0  # step-length factor (backtracking)
+    best_state: Any = None  # optax state and gradient at the best iterate (backtracking)
+    best_grad: Any = None
+    reference: float = math.inf  # the value at the last significant improvement (patience)
+
+
+def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResult:
+    """Run the optimiser (see the module docstring). Deterministic for a fixed spec seed.
+
+    ``progress``: called with one line of text per event (None: silent). ``devices``: local
+    devices the plants of every rollout batch are split over (None: all).
+
+    Each iteration takes one gradient step on the smooth-law objective and evaluates the
+    current gains with the TRUE law on the same plants; the result is the iterate with the
+    best true-law objective (the smooth law steers, the true law decides). Both rollouts of
+    an iteration count towards ``rollouts`` (the random-search budget). With ``[tune]
+    adversary``, falsification rounds feed the worst plants found back into the training
+    batch (:mod:`jaxquad.tuning.adversary`; their rollouts count too).
+    """
+    with float64(spec.settings.x64):
+        return _tune(spec, progress, devices)
+
+
+def compiled_objectives(spec: TuneSpec, smooth, true, devices: int | None):
+    """``(value_and_grad, true_per_plant)``: the jitted smooth-law objective with its
+    gradient and the true law's per-plant J (:func:`make_objective`, :func:`make_per_plant`).
+
+    Each is a fresh closure, which jit would compile again (~7 s on 2 cores) every time a
+    spec with the same objective is tuned (a notebook's re-run, a reproducibility check,
+    plain tuning beside min-max): they are kept by :func:`objective_key`, everything of the
+    spec and settings they read."""
+    vg = kept(
+        ("value_and_grad", objective_key(spec, smooth, devices, statistic=True)),
+        lambda: compiler.jit(jax.value_and_grad(make_objective(spec, smooth, devices))),
+    )
+    per = kept(
+        ("per_plant", objective_key(spec, true, devices)),
+        lambda: compiler.jit(make_per_plant(spec, true, devices)),
+    )
+    return vg, per
+
+
+@dataclass
+class _Loop:
+    """What every iteration of one tuning uses: the compiled objectives, the adversary (or
+    None), the optimiser, the dtype, the fixed training plants (on the devices: the plants
+    the true law judges every iterate on with backtracking) and their row indices."""
+
+    spec: TuneSpec
+    value_and_grad: Any
+    true_per_plant: Any
+    game: Any
+    optimiser: Any
+    dtype: Any
+    fixed: dict
+    judge: dict
+    rows: Any
+    progress: Any
+
+
+def _tune(spec: TuneSpec, progress, devices: int | None) -> TuneResult:
+    opts = spec.options
+    loop = _prepare(spec, progress, devices)
+    t0 = time.time()
+    fixed = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    start, rollouts = _multi_start(spec, fixed, progress, devices)
+    # With backtracking the true law judges every iterate on the same (fixed) plants, so
+    # that accepting or rejecting a step is not decided by the draw of the plants.
+    loop.fixed = fixed
+    loop.judge = {key: jnp.asarray(v, loop.dtype) for key, v in fixed.items()}
+    theta = jnp.asarray(start, loop.dtype)
+    state = loop.optimiser.init(theta)
+    search = _Search(theta, state, best_theta=theta, best_state=state)
+    history = []
+    for k in range(opts.steps):
+        grad, finite, improved, spent = _iteration(loop, k, search, history)
+        rollouts += spent
+        if _out_of_patience(search, opts, progress):
+            break
+        _advance(search, grad, finite, improved, loop.optimiser, opts, progress, k)
+    return TuneResult(
+        keys=spec.keys,
+        gains=np.exp(np.asarray(search.best_theta, float)),
+        history=history,
+        rollouts=rollouts,
+        wall_s=time.time() - t0,
+        rounds=[] if loop.game is None else loop.game.rounds,
+    )
+
+
+def _prepare(spec: TuneSpec, progress, devices: int | None) -> _Loop:
+    """The compiled objectives (smooth law for the gradient, true law for the judgement),
+    the adversary with ``[tune] adversary`` and the optimiser (the plants follow)."""
+    opts = spec.options
+    smooth = dataclasses.replace(spec.settings, smooth=opts.gradient.settings_smooth)
+    true = dataclasses.replace(spec.settings, smooth=False)
+    dtype = jnp.float64 if smooth.x64 else jnp.float32
+    value_and_grad, true_per_plant = compiled_objectives(spec, smooth, true, devices)
+    game = None
+    if opts.adversary is not None:
+        from jaxquad.tuning.adversary import Game
+
+        game = Game(spec, smooth, true_per_plant, devices, dtype)
+    optimiser = build_optimiser(opts)
+    rows = jnp.arange(spec.sweep.samples)
+    return _Loop(
+        spec, value_and_grad, true_per_plant, game, optimiser, dtype, {}, {}, rows, progress
+    )
+
+
+def _iteration(loop: _Loop, k: int, search: _Search, history: list):
+    """Iteration k: the smooth-law gradient and the true-law objective at the iterate, its
+    history entry, the best and patience updated, and the adversary's round when due;
+    returns (gradient, whether it is finite, whether the iterate improved, rollouts spent)."""
+    spec, opts, dtype, progress = loop.spec, loop.spec.options, loop.dtype, loop.progress
+    b = spec.sweep.samples
+    eps = _eps(opts, k)
+    plants = draw_plants(spec, b, spec.sweep.seed + 1000 + k) if opts.resample else loop.fixed
+    if loop.game is not None:
+        plants = loop.game.batch(plants)
+    plants = {key: jnp.asarray(v, dtype) for key, v in plants.items()}
+    # (an uncommitted copy: the optimiser's step leaves the iterate on the devices of
+    # the batch's split, a sharding the first call did not see, which would compile
+    # both functions a second time)
+    theta = jnp.asarray(np.asarray(search.theta), dtype)
+    value, grad = loop.value_and_grad(theta, plants, jnp.asarray(eps, dtype))
+    # (the variant indices given: the adversary's scores of as many starts then reuse
+    # this compiled function)
+    per = loop.true_per_plant(
+        theta, loop.judge if opts.backtrack else plants, jnp.asarray(eps, dtype), loop.rows
+    )
+    true_value = float(robust_statistic(per, opts.statistic, opts.cvar_level))
+    spent = 2 * b
+    entry, finite = _entry(k, value, true_value, grad, eps, search)
+    history.append(entry)
+    if progress:
+        progress(_step_line(spec, entry))
+    improved = _judge(search, true_value, finite, opts)
+    if loop.game is not None and loop.game.due(k):
+        spent += _round(loop, k, theta, eps, plants, per, entry, search)
+    return grad, finite, improved, spent
+
+
+def _round(loop: _Loop, k: int, theta, eps: float, plants: dict, per, entry, search) -> int:
+    """The adversary's falsification round after iteration k (recorded in its history
+    entry); the training set changes, so the best iterate and patience restart on it.
+    Returns the round's rollouts."""
+    game = loop.game
+    played = game.round(k, theta, jnp.asarray(eps, loop.dtype), plants, np.asarray(per))
+    entry["adversary"] = {
+        "worst_seed": float(played.seed_J.max()),
+        "worst_found": float(played.found_J.max()),
+        "pool": played.pool,
+    }
+    if loop.progress:
+        loop.progress(game.line(played))
+    # the training set changed: the best iterate and patience restart on it
+    search.best, search.reference, search.stale = math.inf, math.inf, 0
+    return played.rollouts
+
+
+def _eps(opts: TuneOptions, k: int) -> float:
+    """The smooth-law width at iteration k: geometric from eps_start to eps_end."""
+    frac = k / max(opts.steps - 1, 1)
+    return opts.eps_start * (opts.eps_end / opts.eps_start) ** frac
+
+
+def _multi_start(spec: TuneSpec, fixed: dict, progress, devices) -> tuple[np.ndarray, int]:
+    """The (G,) log-gains the gradient starts from and the rollouts spent choosing them:
+    the initial gains, or (``init_candidates`` > 0) the best of that many random candidates
+    if it beats them on the training plants ``fixed`` (true law)."""
+    start = initial_log_gains(spec)
+    n = spec.options.init_candidates
+    if not n:
+        return start, 0
+    # Global first, local next: the candidates and the initial gains compete on the
+    # training plants with the true law; the gradient refines the winner.
+    g, v = random_search(spec, n, fixed, seed=spec.sweep.seed + 5, devices=devices)
+    v0 = float(evaluate(spec, np.exp(start)[None], fixed, devices=devices)[0])
+    rollouts = (n + 1) * spec.sweep.samples
+    if v < v0:
+        start = np.log(g)
+    if progress:
+        progress(
+            f"multi-start: best of {n} candidates {v:.5g} vs initial "
+            f"{v0:.5g}: starting from the {'candidate' if v < v0 else 'initial gains'}"
+        )
+    return start, rollouts
+
+
+def _entry(k: int, value, true_value: float, grad, eps: float, search: _Search):
+    """The history entry of iteration k, and whether its gradient and value are finite."""
+    gnorm = float(optax.tree.norm(grad))
+    finite = math.isfinite(gnorm) and math.isfinite(float(value))
+    entry = {
+        "step": k,
+        "objective": float(value),
+        "true_objective": true_value,
+        "grad_norm": gnorm,
+        "eps": eps,
+        "gains": np.exp(np.asarray(search.theta)).tolist(),
+        "step_scale": search.scale,
+    }
+    return entry, finite
+
+
+def _step_line(spec: TuneSpec, entry: dict) -> str:
+    """The progress line of one iteration."""
+    gains = ", ".join(f"{public_key(key)[6:]}={g:.4g}" for key, g in zip(spec.keys, entry["gains"]))
+    return (
+        f"step {entry['step']:3d}  smooth {entry['objective']:.5g}  "
+        f"true {entry['true_objective']:.5g}  |grad| {entry['grad_norm']:.3g}  "
+        f"eps {entry['eps']:.3g}  {gains}"
+    )
+
+
+def _judge(search: _Search, true_value: float, finite: bool, opts: TuneOptions) -> bool:
+    """Fold the current iterate's true objective into the best and the patience count;
+    returns whether it improved on the best."""
+    improved = math.isfinite(true_value) and true_value < search.best
+    # patience counts steps since the last improvement of min_improvement over the value
+    # at the previous such improvement, so many small gains add up
+    if math.isfinite(true_value) and true_value < search.reference * (1 - opts.min_improvement):
+        search.stale, search.reference = 0, true_value
+    else:
+        search.stale += 1
+    if improved:
+        search.best, search.best_theta = true_value, search.theta
+        if opts.backtrack and not finite:
+            # no usable step from here yet: the next finite gradient anchors the retries
+            search.best_state, search.best_grad = search.state, None
+    return improved
+
+
+def _out_of_patience(search: _Search, opts: TuneOptions, progress) -> bool:
+    """Whether to stop early: ``patience`` iterations without a significant improvement."""
+    if search.stale < opts.patience:
+        return False
+    if progress:
+        progress(
+            f"early stop: no true-law improvement of {opts.min_improvement:.0e} "
+            f"in {search.stale} steps"
+        )
+    return True
+
+
+def _advance(search: _Search, grad, finite, improved, optimiser, opts, progress, k) -> None:
+    """Move to the next iterate: retry from the best one shorter (backtracking, not
+    improved), stay (non-finite gradient: the step is skipped), or take the optax step."""
+    if opts.backtrack and not improved and search.best_grad is not None:
+        # Undo: retry the step from the best iterate, shorter.
+        search.scale *= opts.backtrack_factor
+        search.theta, search.state, grad = search.best_theta, search.best_state, search.best_grad
+        if progress:
+            progress(
+                f"step {k:3d}: true objective not improved, back to the best iterate, "
+                f"step scale {search.scale:.3g}"
+            )
+    elif not finite:  # non-finite guard: skip the step, keep the optimiser state
+        search.skipped += 1
+        if progress:
+            progress(f"step {k:3d}: non-finite gradient, step skipped ({search.skipped} so far)")
+        return
+    elif opts.backtrack:
+        search.best_state, search.best_grad = search.state, grad
+        search.scale = min(1.0, search.scale / math.sqrt(opts.backtrack_factor))
+    # optax multiplies its int32 step count into floats, which strict promotion (the
+    # test suite's) refuses; everything of jaxquad's own stays strict
+    with jax.numpy_dtype_promotion("standard"):
+        updates, search.state = optimiser.update(grad, search.state, search.theta)
+    search.theta = optax.apply_updates(
+        search.theta, jax.tree.map(lambda u, s=search.scale: s * u, updates)
+    )

@@ -1,0 +1,80 @@
+"""What a tuning run is and what it found, as data: :func:`tune_identity` (the manifest's
+identity of a tuning folder) and ``tuning.json`` (:func:`save_tuning`, :func:`load_tuning`:
+the optimiser's result and the held-out comparison, from which the report is redrawn)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+
+from jaxquad.spec.tune import TuneSpec
+from jaxquad.store.provenance import package_version
+from jaxquad.tuning.heldout import Comparison
+from jaxquad.tuning.loop import TuneResult
+
+
+def tune_identity(spec: TuneSpec, baselines: bool = True) -> dict:
+    """What a tuning folder's run is: the spec's content with its controller, every file it
+    reads (the training plants' parameters resolved, gains_file included), the options, the
+    objective, the held-out plants and jaxquad's version (the path is not compared)."""
+    from jaxquad.store.manifest import digest
+
+    return {
+        "spec": spec.sweep.name,
+        "spec_path": spec.sweep.path,
+        "controller": spec.settings.controller,
+        "spec_sha256": digest(
+            spec.sweep.digest(),
+            repr(spec.options),
+            spec.weights,
+            spec.heldout_samples,
+            spec.heldout_seed,
+            bool(baselines),
+        ),
+        "jaxquad": package_version("jaxquad"),
+    }
+
+
+def _jsonable(x):
+    """numpy values as JSON (arrays as lists)."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON: {type(x).__name__}")
+
+
+def save_tuning(path: str, result: TuneResult, comparison: Comparison) -> None:
+    """``tuning.json``: the optimiser's result and the held-out comparison, as data."""
+    data = {
+        "result": dataclasses.asdict(result),
+        "gains_dtype": str(np.asarray(result.gains).dtype),
+        "comparison": dataclasses.asdict(comparison),
+    }
+    with open(path, "w") as fh:
+        json.dump(data, fh, default=_jsonable)
+
+
+def load_tuning(path: str) -> tuple[TuneResult, Comparison]:
+    """What :func:`save_tuning` wrote."""
+    from jaxquad.tuning.adversary import Round
+
+    with open(path) as fh:
+        data = json.load(fh)
+    r = data["result"]
+    rounds = [
+        Round(
+            **{
+                **d,
+                "seeds": np.asarray(d["seeds"]),
+                "seed_J": np.asarray(d["seed_J"]),
+                "found": {k: np.asarray(v) for k, v in d["found"].items()},
+                "found_J": np.asarray(d["found_J"]),
+            }
+        )
+        for d in r.pop("rounds")
+    ]
+    gains = np.asarray(r.pop("gains"), dtype=data["gains_dtype"])
+    return TuneResult(**r, gains=gains, rounds=rounds), Comparison(**data["comparison"])
