@@ -1,4 +1,5 @@
-"""``jaxquad report realism``'s folder: wind x sensor delay for every controller, rotor faults, payload.
+"""``jaxquad report realism``'s folder: wind x sensor delay for every controller, rotor faults,
+payload (the studies: :mod:`jaxquad.studies.realism`; the report: :mod:`jaxquad.reports.realism`).
 
 Writes to the output folder (default ``reports/realism/``):
 
@@ -39,7 +40,7 @@ def wind_delay(
     force: bool = False,
     naming=None,
 ) -> dict[str, pd.DataFrame]:
-    """Run every configuration of :func:`configurations` into ``out/<spec name>/``, each a
+    """Run every configuration of :func:`~jaxquad.studies.realism.configurations` into ``out/<spec name>/``, each a
     sweep folder (``resume``, ``force``, ``naming``: as :func:`~jaxquad.runs.sweep.run_sweep`).
 
     Returns:
