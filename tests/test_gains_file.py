@@ -14,8 +14,8 @@ from jaxquad.control.registry import CONTROLLERS, gain_names, tuned_gain_names
 from jaxquad.errors import ConfigError
 from jaxquad.physics.param_keys import get
 from jaxquad.physics.params import Params
-from jaxquad.studies.spec import parse_spec
-from jaxquad.studies.tuning import write_gains_toml
+from jaxquad.spec.sweep import parse_spec
+from jaxquad.tuning.gains_file import write_gains_toml
 
 # short flights judged loosely: exit 0 means it flew and converged within 1 m / 1 rad
 FAST = ["--T", "0.3", "--x64", "--tolerance", "1"]
@@ -91,8 +91,8 @@ def test_tune_writes_the_tuned_controllers_gains_and_simulate_flies_them(tmp_pat
     write OUT/gains.toml, fly it with --gains: the same flight as the tuned values."""
     from tiny_tuning import tiny_tune_raw
 
-    from jaxquad.studies.tune_spec import parse_tune_spec
-    from jaxquad.studies.tuning import run_tuning
+    from jaxquad.runs.tune import run_tuning
+    from jaxquad.spec.tune import parse_tune_spec
 
     raw = tiny_tune_raw(steps=2)
     raw.pop("law")

@@ -20,11 +20,11 @@ from jaxquad.cli import main
 from jaxquad.errors import ConfigError
 from jaxquad.physics.param_keys import with_values
 from jaxquad.physics.params import Params, validate
+from jaxquad.spec.sweep import load_spec, parse_spec
+from jaxquad.spec.tune import load_tune_spec, parse_tune_spec
+from jaxquad.spec.values import read_toml
 from jaxquad.studies.compare import load_compare_spec, parse_compare_spec
-from jaxquad.studies.falsify import check_methods, load_falsify_spec, parse_falsify_spec
-from jaxquad.studies.spec import load_spec, parse_spec
-from jaxquad.studies.spec_values import read_toml
-from jaxquad.studies.tune_spec import load_tune_spec, parse_tune_spec
+from jaxquad.studies.falsify_spec import check_methods, load_falsify_spec, parse_falsify_spec
 
 
 def _set(raw: dict, path: str, value) -> dict:
@@ -326,7 +326,7 @@ def test_tuning_and_falsification_plants_are_checked_for_their_mass_before_anyth
 
 
 def test_a_sweep_whose_drawn_table_fails_at_one_sample_time_never_creates_its_folder(tmp_path):
-    from jaxquad.studies.sweep import run_sweep
+    from jaxquad.runs.sweep import run_sweep
 
     # a latency of 5 samples fits the horizon at dt_ctrl = 1e-3 (20 samples), not at 5e-3 (4)
     raw = _sweep_raw(grid={"settings.dt_ctrl": [1e-3, 5e-3], "sensor.latency": [0.0, 5.0]})

@@ -93,7 +93,7 @@ def test_yaw_along_the_path_follows_the_heading():
 
 
 def test_tuning_objective_accepts_position_indices():
-    from jaxquad.studies.tune_spec import parse_tune_spec
+    from jaxquad.spec.tune import parse_tune_spec
 
     spec = parse_tune_spec(
         {
@@ -109,7 +109,7 @@ def test_tuning_objective_accepts_position_indices():
             },
         }
     )
-    from jaxquad.studies.tune_objective import draw_plants, evaluate, initial_log_gains
+    from jaxquad.tuning.objective import draw_plants, evaluate, initial_log_gains
 
     v = evaluate(spec, np.exp(initial_log_gains(spec))[None], draw_plants(spec, 2, 0))
     assert np.isfinite(v).all() and v[0] > 0
@@ -135,8 +135,8 @@ def test_path_yaw_never_jumps_by_two_pi_on_the_helix():
 
 
 def test_a_sweep_on_a_position_reference_reports_position_error_failures(tmp_path):
-    from jaxquad.studies.spec import parse_spec
-    from jaxquad.studies.sweep import run_sweep
+    from jaxquad.runs.sweep import run_sweep
+    from jaxquad.spec.sweep import parse_spec
 
     spec = parse_spec(
         {"reference": "helix", "T": 10.0, "chunk": 2, "grid": {"plant.w_max": [50.0, 1e4]}},

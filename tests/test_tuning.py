@@ -11,15 +11,16 @@ import pytest
 from tiny_tuning import tiny_tune_raw
 
 from jaxquad.errors import ConfigError
-from jaxquad.studies.tune_objective import (
+from jaxquad.spec.optimiser import build_optimiser
+from jaxquad.spec.tune import parse_tune_spec
+from jaxquad.tuning.loop import tune
+from jaxquad.tuning.objective import (
     draw_plants,
     evaluate,
     initial_log_gains,
     make_objective,
     stability_deficit,
 )
-from jaxquad.studies.tune_spec import build_optimiser, parse_tune_spec
-from jaxquad.studies.tuning import tune
 
 
 def _spec(**over):
@@ -117,7 +118,7 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
 ):
     import os
 
-    from jaxquad.studies.tuning import run_tuning
+    from jaxquad.runs.tune import run_tuning
 
     spec = _spec()
     lines = []
@@ -244,7 +245,7 @@ def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
     sys.path.insert(0, os.path.join(root, "benchmarks"))
     import baseline_numpy as bn
 
-    from jaxquad.studies.tune_spec import load_tune_spec
+    from jaxquad.spec.tune import load_tune_spec
 
     spec = load_tune_spec(os.path.join(root, "sweeps", f"{name}.toml"))
     with open(os.path.join(root, "reports", "tuning", name, "gains.toml"), "rb") as fh:
@@ -430,7 +431,7 @@ def test_condition_table_and_stability_penalty_agree_on_random_accumulators():
 
 
 def test_tune_options_are_typed_and_keep_the_toml_defaults():
-    from jaxquad.studies.tune_spec import TUNE_DEFAULTS, Gradient, Statistic, TuneOptions
+    from jaxquad.spec.tune_options import TUNE_DEFAULTS, Gradient, Statistic, TuneOptions
 
     spec = _spec(tune={"gradient": "straight-through", "statistic": "mean"})
     assert spec.options.gradient is Gradient.STRAIGHT_THROUGH
@@ -467,8 +468,8 @@ def test_the_engine_does_not_import_matplotlib():
     import sys
 
     code = (
-        "import sys, jaxquad.studies.tuning, jaxquad.studies.tune_objective, "
-        "jaxquad.studies.tune_spec; print('matplotlib' in sys.modules)"
+        "import sys, jaxquad.runs.tune, jaxquad.tuning.heldout, jaxquad.tuning.objective, "
+        "jaxquad.spec.tune; print('matplotlib' in sys.modules)"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.stdout.strip() == "False", proc.stderr
@@ -479,8 +480,8 @@ def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
 
     import numpy as np
 
-    from jaxquad.studies.tune_spec import load_tune_spec
-    from jaxquad.studies.tuning import verdict
+    from jaxquad.spec.tune import load_tune_spec
+    from jaxquad.tuning.heldout import verdict
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     spec = load_tune_spec(os.path.join(root, "sweeps", "tune_equivalent.toml"))

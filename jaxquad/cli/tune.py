@@ -28,9 +28,9 @@ def prepare(args) -> None:
 
 
 def run(args) -> int:
-    from jaxquad.studies.folder import CLI
-    from jaxquad.studies.tune_spec import load_tune_spec
-    from jaxquad.studies.tuning import default_out, run_tuning
+    from jaxquad.runs.tune import default_out, run_tuning
+    from jaxquad.spec.tune import load_tune_spec
+    from jaxquad.store.manifest import CLI
 
     spec = load_tune_spec(args.spec)
     out = args.out or default_out(spec)

@@ -24,9 +24,9 @@ from jaxquad.reports.sweep_stats import (
     wilson_interval,
 )
 from jaxquad.sim.convergence import outcomes
+from jaxquad.spec.sweep import SweepSpec
+from jaxquad.spec.values import public_key
 from jaxquad.studies.certify import clopper_pearson_upper
-from jaxquad.studies.spec import SweepSpec
-from jaxquad.studies.spec_values import public_key
 
 
 def _fmt(x) -> str:
@@ -217,7 +217,7 @@ def _provenance_lines(spec: SweepSpec) -> list[str]:
     origin (what a varied gain overrides); a fixed gain read by only some of the controllers
     names them."""
     from jaxquad.control.registry import gain_names
-    from jaxquad.studies.provenance import gains_of, provenance
+    from jaxquad.store.provenance import gains_of, provenance
 
     p = provenance(spec)
     controllers = list(spec.grid.get("settings.controller", [spec.settings.controller]))

@@ -28,10 +28,11 @@ from jaxquad.physics.param_keys import get, with_values
 from jaxquad.physics.params import Params
 from jaxquad.sim.batch import cast, padded_rows, simulate_batch, variant_keys
 from jaxquad.sim.closed_loop import rollout
+from jaxquad.spec.sampling import variant_table
+from jaxquad.spec.tune import TuneSpec
+from jaxquad.spec.tune_options import Statistic
 from jaxquad.stability import condition as formulas
-from jaxquad.studies.sampling import variant_table
-from jaxquad.studies.sweep import batch_sharding
-from jaxquad.studies.tune_spec import Statistic, TuneSpec
+from jaxquad.sweep.devices import batch_sharding
 
 
 # ----------------------------------------------------------------------------- objective

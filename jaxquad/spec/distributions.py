@@ -12,7 +12,7 @@ import numpy as np
 from jaxquad.errors import ConfigError
 from jaxquad.physics.param_keys import get, with_values
 from jaxquad.physics.params import Params, validate
-from jaxquad.studies.spec_values import is_number, spec_error
+from jaxquad.spec.values import is_number, spec_error
 
 DISTRIBUTIONS = {  # name -> required parameters
     "uniform": ("low", "high"),
