@@ -20,7 +20,6 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
 os.environ["JAXQUAD_NO_CACHE"] = "1"
 
 import jax  # noqa: E402
-import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 # strict numerics, as diffrax's suite runs: no implicit dtype promotion between arrays, no
@@ -50,10 +49,18 @@ def _malloc_trim() -> None:
         pass
 
 
-@pytest.fixture(autouse=True)
-def _release_compiled_programs():
-    yield
-    if _resident_mb() > _CLEAR_ABOVE_MB:
+#: Within one test file (whose tests share shapes and compiled programs) the caches are kept
+#: up to this much; past it they are cleared anyway.
+_CLEAR_WITHIN_FILE_MB = 1500
+
+
+def pytest_runtest_teardown(item, nextitem):
+    """Clear the compiled programs past ``_CLEAR_ABOVE_MB`` when the next test is in another
+    file (or none follows), and past ``_CLEAR_WITHIN_FILE_MB`` in any case: the tests of a file
+    reuse each other's programs (the tuning tests their objective's), other files seldom."""
+    rss = _resident_mb()
+    same_file = nextitem is not None and nextitem.path == item.path
+    if rss > (_CLEAR_WITHIN_FILE_MB if same_file else _CLEAR_ABOVE_MB):
         jax.clear_caches()
         gc.collect()
         _malloc_trim()

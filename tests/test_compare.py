@@ -10,7 +10,8 @@ from tiny_tuning import COMPARE_TUNE as TUNE
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.state import CHANNELS
-from jaxquad.reports.compare import flight_table, verdict_a, verdict_c
+from jaxquad.reports.compare import flight_table
+from jaxquad.reports.compare_verdicts import verdict_a, verdict_c
 from jaxquad.runs.compare import run_compare
 from jaxquad.studies.compare import parse_compare_spec
 

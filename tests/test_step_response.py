@@ -96,7 +96,7 @@ def test_the_sweep_summary_gives_statistics_of_the_step_indices():
 
     import pandas as pd
 
-    from jaxquad.reports.sweep import _variant_lines
+    from jaxquad.reports.sweep_results import variant_lines as _variant_lines
 
     cols = {
         f"{ch}.{k}": [1.0, 2.0, 3.0]

@@ -31,12 +31,8 @@ ENGINE = {
 MAX_LINES = 400
 #: Modules allowed past MAX_LINES, and why.
 LONG_MODULES = {
-    "jaxquad/physics/params.py": "the parameter tree of every plug-in (issue 29, item 3: the "
-    "plug-ins' parameter classes move to their modules)",
     "jaxquad/sim/batch.py": "simulate_batch's validation, precision, keys, chunks, sharding "
     "and guarded re-run: one entry point",
-    "jaxquad/reports/compare.py": "the comparison's tables, figures and claim verdicts",
-    "jaxquad/reports/sweep.py": "summary.md of a sweep: every section of one document",
 }
 
 
@@ -163,3 +159,29 @@ def test_no_module_is_longer_than_400_lines_but_the_listed_ones():
     }
     long = {name: n for name, n in lines.items() if n > MAX_LINES}
     assert set(long) <= set(LONG_MODULES), long
+
+
+MAX_FUNCTION_LINES = 60
+#: Functions allowed past MAX_FUNCTION_LINES (a few lines), and why.
+LONG_FUNCTIONS = {
+    ("jaxquad/reports/sweep.py", "_run_lines"): "'What was run': one bullet per kind of axis, "
+    "in the order the summary prints them",
+    ("jaxquad/spec/sweep.py", "parse_spec"): "one call per section, in the order their errors "
+    "are reported",
+    ("jaxquad/reports/realism.py", "_readme"): "the realism README: one document, in order",
+}
+
+
+def test_no_function_is_longer_than_60_lines_but_the_listed_ones():
+    import ast
+
+    long = {}
+    for path in ROOT.rglob("*.py"):
+        name = str(path.relative_to(ROOT.parent))
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    long[(name, node.name)] = n
+    assert set(long) <= set(LONG_FUNCTIONS), long
+    assert max(long.values(), default=0) <= MAX_FUNCTION_LINES + 10, long

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from jaxquad.reports.sweep import md_table  # noqa: E402
+from jaxquad.reports.markdown import md_table  # noqa: E402
 from jaxquad.studies import realism  # noqa: E402
 
 

@@ -11,44 +11,18 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
 import pandas as pd
 
-from jaxquad.physics.state import CHANNELS
+from jaxquad.reports.markdown import md_table
 from jaxquad.reports.sweep_figures import ecdf, failure_map, heatmap, line_plot, pooled_axes
+from jaxquad.reports.sweep_results import outcome_section, stability_lines, variant_lines
 from jaxquad.reports.sweep_stats import (
     cell_table,
     first_order_given_data,
-    outcome_lines,
     sobol_table,
-    wilson_interval,
 )
-from jaxquad.sim.convergence import outcomes
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
-from jaxquad.studies.certify import clopper_pearson_upper
-
-
-def _fmt(x) -> str:
-    """A table cell: booleans and integers as they are, other numbers to 4 significant
-    digits, anything else as ``str``."""
-    if isinstance(x, (bool, np.bool_)):
-        return str(bool(x))
-    if isinstance(x, (int, np.integer)):
-        return str(int(x))
-    try:
-        return f"{float(x):.4g}"
-    except (TypeError, ValueError):
-        return str(x)
-
-
-def md_table(df: pd.DataFrame) -> str:
-    """``df`` as a Markdown table (every column, every row)."""
-    cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in df.iterrows():
-        lines.append("| " + " | ".join(_fmt(r[c]) for c in cols) + " |")
-    return "\n".join(lines)
 
 
 def heatmap_name(col: str) -> str:
@@ -103,8 +77,8 @@ def write_report(
     index = spec.report.index
     heat = list(spec.report.heatmap_indices)
     lines = _run_lines(spec, len(df), elapsed, chunk, devices, rss_chunks_mb)
-    lines += _outcome_lines(df, spec.report, spec.settings.T)
-    lines += _variant_lines(df, spec, index)
+    lines += outcome_section(df, spec.report, spec.settings.T)
+    lines += variant_lines(df, spec, index)
     if spec.grid and spec.mc:
         cells = cell_table(df, spec, index)
         cells.to_csv(os.path.join(out, "cells.csv"), index=False)
@@ -116,7 +90,7 @@ def write_report(
             md_table(cells.head(40)),
             "",
         ]
-    lines += _stability_lines(df)
+    lines += stability_lines(df)
     figures = _write_figures(df, spec, heat, out)
     lines += _sensitivity_lines(df, spec, heat)
     from jaxquad.reports.replay import write_replays
@@ -256,111 +230,6 @@ def _provenance_lines(spec: SweepSpec) -> list[str]:
         f"* jaxquad {p['jaxquad']}, jax {p['jax']}; resolved settings and gains also in "
         "`results.parquet`'s metadata (`pd.read_parquet(...).attrs['jaxquad']`)",
     ]
-
-
-def _outcome_lines(df: pd.DataFrame, report, T: float) -> list[str]:
-    """ "Outcome": diverged share with its 95 % Wilson interval and certificate, then
-    :func:`outcome_lines` (lost, converged, unsettled, tilt-limited)."""
-    n = len(df)
-    fails = int(df["diverged"].sum())
-    lo, hi = wilson_interval(fails, n)
-    bound = clopper_pearson_upper(fails, n, 0.99)
-    lines = [
-        "",
-        "## Outcome",
-        "",
-        f"* diverged: {fails} of {n} = {fails / n:.2%} (95 % Wilson interval [{lo:.2%}, {hi:.2%}])",
-        f"* certificate: with 99 % confidence, P(failure) <= {bound:.3g} (exact one-sided "
-        "Clopper-Pearson bound; `jaxquad plan` gives the samples a target needs)",
-    ]
-    counted = outcomes(df, report.tolerance, report.position_tolerance, T)
-    return lines + outcome_lines(counted, report.tolerance, report.position_tolerance) + [""]
-
-
-def _variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
-    """The best and worst variants by ``index``, and the statistics of every index."""
-    varied = [public_key(k) for k in spec.varied]
-    alive = df.loc[~df["diverged"].astype(bool)]
-    show = ["variant", *varied, index, "diverged", "t_diverged"]
-    lines = []
-    if len(alive):
-        lines += [
-            f"### Best variants by `{index}`",
-            "",
-            md_table(alive.nsmallest(5, index)[show]),
-            "",
-        ]
-    worst = pd.concat(
-        [df[df["diverged"].astype(bool)].sort_values("t_diverged"), alive.nlargest(5, index)]
-    ).head(5)
-    lines += [
-        f"### Worst variants (diverged first, earliest first; then largest `{index}`)",
-        "",
-        md_table(worst[show]),
-        "",
-    ]
-    stat_cols = _statistics_columns(alive)
-    stats = alive[stat_cols].describe(percentiles=[0.05, 0.5, 0.95]).T
-    stats = stats[["mean", "std", "min", "5%", "50%", "95%", "max"]].reset_index(names="index")
-    lines += ["## Index statistics (non-diverged variants)", "", md_table(stats), ""]
-    for col in stat_cols:
-        missing = int(alive[col].isna().sum())
-        if missing:
-            lines.append(
-                f"* `{col}`: not reached in {missing} of {len(alive)} flown variants "
-                "(statistics over the rest)"
-            )
-    return lines + ([""] if lines[-1] else [])
-
-
-def _statistics_columns(df: pd.DataFrame) -> list[str]:
-    """The indices the statistics table shows: per channel ISE, IAE, ITAE, effort and
-    chattering; x and y ISE, IAE, ITAE for position references; the step-response indices
-    (overshoot, rise_time, settling_time) for references with a step; peak_rpm."""
-    cols = [f"{ch}.{k}" for ch in CHANNELS for k in ("ISE", "IAE", "ITAE", "effort", "chattering")]
-    cols += [f"{ax}.{k}" for ax in ("x", "y") for k in ("ISE", "IAE", "ITAE") if f"{ax}.{k}" in df]
-    step = ("overshoot", "rise_time", "settling_time")
-    cols += [f"{ch}.{k}" for ch in CHANNELS for k in step if f"{ch}.{k}" in df]
-    return cols + ["peak_rpm"]
-
-
-def _stability_lines(df: pd.DataFrame) -> list[str]:
-    """Condition (3.4) against the outcome, per channel: where it holds a priori and a
-    posteriori, and how many variants diverged where it holds and where it does not."""
-    from jaxquad.physics.state import CHANNELS
-
-    rows = []
-    diverged = df["diverged"].astype(bool)
-    for ch in CHANNELS:
-        if f"{ch}.cond_holds" not in df:
-            continue
-        post = df[f"{ch}.cond_holds"].astype(bool)
-        prior = df.get(f"{ch}.apriori.cond_holds")
-        rows.append(
-            {
-                "channel": ch,
-                "holds a priori": "-" if prior is None else f"{prior.astype(bool).mean():.1%}",
-                "holds a posteriori": f"{post.mean():.1%}",
-                "diverged where it holds": _share(diverged[post]),
-                "diverged where it does not": _share(diverged[~post]),
-            }
-        )
-    if not rows:
-        return []
-    return [
-        "## Condition (3.4) against the outcome",
-        "",
-        "A sufficient condition: where it holds (a posteriori, on the run's own bounds) no "
-        "variant should diverge; where it does not, it says nothing.",
-        "",
-        md_table(pd.DataFrame(rows)),
-        "",
-    ]
-
-
-def _share(flags: pd.Series) -> str:
-    """``"3 of 40 (7.5%)"``, or ``"-"`` for no variants."""
-    return f"{int(flags.sum())} of {len(flags)} ({flags.mean():.1%})" if len(flags) else "-"
 
 
 def _figure_axes_line(spec: SweepSpec) -> str:

@@ -84,11 +84,33 @@ def parse_report(
     index = rep.get("index", "z.ISE")
     heatmaps = _string_list(rep.get("heatmaps", []), "heatmaps", path)
     statistic = rep.get("statistic", "mean")
-    tolerance = rep.get("tolerance", 0.05)
     if not isinstance(index, str):
         raise spec_error(path, "[report] index", f"value {index!r} is not a string")
     _check_indices([index], "index", path, position=position, step=step)
     _check_indices(heatmaps, "heatmaps", path, stability, position, step)
+    tolerance, position_tolerance = _tolerances(rep, path)
+    replay = _replay(rep, path)
+    if not isinstance(statistic, str) or statistic not in STATISTICS:
+        raise spec_error(
+            path,
+            "[report] statistic",
+            f"unknown value {statistic!r}; allowed: {', '.join(STATISTICS)}",
+        )
+    axes = _axes(rep, varied, path)
+    return ReportOptions(
+        index=index,
+        heatmaps=tuple(heatmaps or ()),
+        axes=tuple(axes),
+        statistic=statistic,
+        tolerance=float(tolerance),
+        position_tolerance=float(position_tolerance),
+        replay=replay,
+    )
+
+
+def _tolerances(rep: dict, path: str) -> tuple[float, float]:
+    """``tolerance`` [m or rad] and ``position_tolerance`` [m]: finite and > 0."""
+    tolerance = rep.get("tolerance", 0.05)
     position_tolerance = rep.get("position_tolerance", 0.5)
     for key, value, unit in (
         ("tolerance", tolerance, "m or rad"),
@@ -100,6 +122,11 @@ def parse_report(
                 f"[report] {key}",
                 f"value {value!r} is out of range; allowed: a finite number > 0 ({unit})",
             )
+    return tolerance, position_tolerance
+
+
+def _replay(rep: dict, path: str) -> int:
+    """``replay``: how many worst variants to replay, an integer 0 .. MAX_REPLAY."""
     replay = rep.get("replay", 0)
     if not isinstance(replay, int) or isinstance(replay, bool) or not 0 <= replay <= MAX_REPLAY:
         raise spec_error(
@@ -107,12 +134,12 @@ def parse_report(
             "[report] replay",
             f"value {replay!r} is out of range; allowed: integer 0 .. {MAX_REPLAY}",
         )
-    if not isinstance(statistic, str) or statistic not in STATISTICS:
-        raise spec_error(
-            path,
-            "[report] statistic",
-            f"unknown value {statistic!r}; allowed: {', '.join(STATISTICS)}",
-        )
+    return replay
+
+
+def _axes(rep: dict, varied: list[str], path: str) -> list[str]:
+    """``axes``: varied keys (or static axes) the heatmaps are drawn over; default the
+    first two varied."""
     axes = [
         a if a in STATIC_AXES else leaf_key(a, path, "[report] axes")
         for a in _string_list(rep.get("axes", varied[:2]), "axes", path)
@@ -125,15 +152,7 @@ def parse_report(
                 f"{public_key(a)!r} is not varied; varied: "
                 f"{', '.join(public_key(v) for v in varied)}",
             )
-    return ReportOptions(
-        index=index,
-        heatmaps=tuple(heatmaps or ()),
-        axes=tuple(axes),
-        statistic=statistic,
-        tolerance=float(tolerance),
-        position_tolerance=float(position_tolerance),
-        replay=replay,
-    )
+    return axes
 
 
 def _string_list(value, name: str, path: str) -> list[str]:
