@@ -15,19 +15,6 @@ ROOT = Path(__file__).resolve().parents[1] / "jaxquad"
 #: The packages that may import :mod:`jaxquad.reports`: the runners, the reports themselves,
 #: the command line.
 MAY_IMPORT_REPORTS = ("jaxquad.runs", "jaxquad.reports", "jaxquad.cli")
-#: The engine's packages import each other inside functions (``physics/keys.py``'s table of
-#: every key reads the controller and reference registries and ``Settings``;
-#: ``references/position.py`` accumulates ``sim.indices``): one known package cycle, among
-#: these packages only. A package cycle reaching any other package fails.
-ENGINE = {
-    "jaxquad.control",
-    "jaxquad.environment",
-    "jaxquad.physics",
-    "jaxquad.references",
-    "jaxquad.sensing",
-    "jaxquad.sim",
-    "jaxquad.stability",
-}
 MAX_LINES = 400
 #: Modules allowed past MAX_LINES, and why.
 LONG_MODULES = {
@@ -131,13 +118,25 @@ def test_no_import_cycle_between_modules():
     assert _cycles(GRAPH) == []
 
 
-def test_no_import_cycle_between_packages_but_the_engines_known_one():
+#: The one cycle between packages (none between modules): ``physics/params.py`` assembles the
+#: tree from the plug-ins' parameter modules (``environment/*_params.py``,
+#: ``sensing/sensor_params.py``), which build on ``physics/param_base.py`` and
+#: ``physics/state.py``; the plug-ins own their parameters, the tree is assembled in one place.
+PARAMETER_TREE = {"jaxquad.physics", "jaxquad.environment", "jaxquad.sensing"}
+
+
+def test_no_import_cycle_between_packages_but_the_parameter_trees():
     packages: dict[str, set[str]] = {}
     for module, targets in GRAPH.items():
         own = _package(module)
         packages.setdefault(own, set()).update(_package(t) for t in targets if _package(t) != own)
     for cycle in _cycles(packages):
-        assert cycle <= ENGINE, sorted(cycle)
+        assert cycle <= PARAMETER_TREE, sorted(cycle)
+    # and within it only through the parameter modules
+    for module, targets in GRAPH.items():
+        if _package(module) == "jaxquad.physics":
+            plugins = {t for t in targets if _package(t) in PARAMETER_TREE - {"jaxquad.physics"}}
+            assert all(t.endswith("_params") for t in plugins), (module, plugins)
 
 
 @pytest.mark.parametrize(

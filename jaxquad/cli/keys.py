@@ -21,7 +21,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from jaxquad.physics.keys import describe_keys, describe_settings, format_keys
+    from jaxquad.physics.keys import describe_keys, format_keys
+    from jaxquad.sim.settings_keys import describe_settings
 
     if args.prefix == "settings":
         table = describe_settings()

@@ -18,10 +18,10 @@ from jaxquad._xla.cache import cache_short_run
 from jaxquad.cli.common import EXIT_DIVERGED, EXIT_NOT_CONVERGED, check_output_file
 from jaxquad.control.registry import CONTROLLERS, check_gain_keys
 from jaxquad.errors import ConfigError
+from jaxquad.metrics.indices import INDEX_NAMES
 from jaxquad.physics.state import CHANNELS
 from jaxquad.references.registry import check_reference_keys
 from jaxquad.sim.convergence import TOLERANCE, judge
-from jaxquad.sim.indices import INDEX_NAMES
 from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
 
 NAME = "simulate"

@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad.metrics import indices as ix
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, State
 from jaxquad.references import outer_loop
@@ -23,7 +24,6 @@ from jaxquad.references import paths as trajectory
 from jaxquad.references.base import Sampled
 from jaxquad.references.derivatives import with_derivatives as time_derivatives
 from jaxquad.references.outer_loop import FilterState
-from jaxquad.sim import indices as ix
 
 
 class Axes(NamedTuple):

@@ -37,10 +37,10 @@ import jax.numpy as jnp
 
 from jaxquad._xla.fusion import once
 from jaxquad.control.base import Observation, Surrogate
+from jaxquad.metrics import indices as ix
 from jaxquad.physics.mixer import rpm
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, channel_outputs
-from jaxquad.sim import indices as ix
 from jaxquad.sim.failure import Reason
 from jaxquad.sim.loop import Carry, Loop, freeze, init_carry, make_loop
 from jaxquad.sim.result import Result, Trajectory

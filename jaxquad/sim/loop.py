@@ -18,11 +18,11 @@ import jax.numpy as jnp
 
 from jaxquad.control.registry import make_controller
 from jaxquad.environment.registry import make_environment
+from jaxquad.metrics import indices as ix
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, Rotors, State
 from jaxquad.references.registry import make_references
 from jaxquad.sensing.registry import make_sensor
-from jaxquad.sim import indices as ix
 from jaxquad.sim.failure import Status, alive_status
 from jaxquad.sim.settings import Settings
 from jaxquad.stability import a_posteriori as stability

@@ -8,9 +8,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jaxquad.metrics import indices as ix
 from jaxquad.physics.state import CHANNELS, Channels, Rotors, State
 from jaxquad.references.paths import Path
-from jaxquad.sim import indices as ix
 from jaxquad.sim.failure import message as failure_message
 
 
@@ -51,7 +51,7 @@ class Result(NamedTuple):
     """What a rollout returns (leaves scalar for one vehicle, ``(N,)`` for a batch).
 
     Attributes:
-        metrics: a :class:`~jaxquad.sim.indices.ChannelIndices` per channel (z, phi, theta, psi).
+        metrics: a :class:`~jaxquad.metrics.indices.ChannelIndices` per channel (z, phi, theta, psi).
         peak_rpm: peak rotor speed [rpm]. diverged: failure flag. t_diverged: time [s] of
         failure (NaN if none). reason: failure code (:class:`~jaxquad.sim.failure.Reason`);
         nonfinite: what went non-finite, for that reason (:mod:`jaxquad.sim.failure`).

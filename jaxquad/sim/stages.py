@@ -22,13 +22,13 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 
 from jaxquad._xla.fusion import once
+from jaxquad.metrics import indices as ix
 from jaxquad.physics import actuation
 from jaxquad.physics.actuation import plant_at
 from jaxquad.physics.dynamics import rk4_step, vector_field
 from jaxquad.physics.mixer import motor_lag, realised_input, rotor_commands
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, Input, Rotors, State, channel_outputs
-from jaxquad.sim import indices as ix
 from jaxquad.sim.failure import Reason, Status, fail, nonfinite_mask, state_violation
 from jaxquad.sim.loop import Carry, Loop, freeze
 

@@ -177,8 +177,8 @@ def _check_indices(
     """Every name must be a result column of an index: ``<channel>.<index>`` or ``peak_rpm``
     (with ``stability``, a (3.4) column such as ``z.cond_holds``; with ``position``, an x or
     y index such as ``x.ITAE``, or ``tilt_limited_time``)."""
+    from jaxquad.metrics.indices import INDEX_NAMES
     from jaxquad.physics.state import CHANNELS
-    from jaxquad.sim.indices import INDEX_NAMES
 
     index_cols = {f"{c}.{n}" for c in CHANNELS for n in INDEX_NAMES} | {"peak_rpm"}
     if step:
