@@ -53,14 +53,18 @@ def test_bad_falsification_specs_are_one_line_errors(change, message):
 def test_the_ascent_direction_is_the_surrogates_gradient():
     spec = parse_falsify_spec(_raw())
     grad_fn, dtype = _gradient_function(spec)
-    u = jnp.asarray([[0.3, 0.6]], dtype)
+    # two starts, the shape falsify's ascent flies (its compiled program is this one)
+    u = jnp.asarray([[0.3, 0.6], [0.8, 0.2]], dtype)
     J, g = grad_fn(u)
     h = 1e-5
     for i in range(2):
-        e = np.zeros((1, 2))
-        e[0, i] = h
+        e = np.zeros((2, 2))
+        e[:, i] = h
         fd = (grad_fn(u + e)[0] - grad_fn(u - e)[0]) / (2 * h)
-        np.testing.assert_allclose(float(g[0, i]), float(fd[0]), rtol=1e-4, atol=1e-9)
+        for row in range(2):
+            np.testing.assert_allclose(
+                float(g[row, i]), float(fd[row]), rtol=1e-4, atol=1e-9, err_msg=f"{row}, {i}"
+            )
 
 
 def test_methods_spend_equal_budgets_and_the_worst_replays_alone(tmp_path):

@@ -36,7 +36,7 @@ from jaxquad.sim.closed_loop import rollout
 from jaxquad.spec.values import public_key
 from jaxquad.studies.falsify_spec import METHODS, FalsifySpec, check_methods
 from jaxquad.tuning.ascent import projected_ascent
-from jaxquad.tuning.objective import weighted_indices
+from jaxquad.tuning.objective import kept, weighted_indices
 
 
 def score(result, weights: dict, penalty: float, T: float):
@@ -68,7 +68,28 @@ class _Scorer:
 
 
 def _gradient_function(spec: FalsifySpec):
-    """``u (S, d) -> (J (S,), dJ/du (S, d))`` of the smooth surrogate law, jitted."""
+    """``u (S, d) -> (J (S,), dJ/du (S, d))`` of the smooth surrogate law, jitted; built once
+    per box, objective and settings (:func:`jaxquad.tuning.objective.kept`), so a second
+    falsification of the same spec reuses the compiled program."""
+    sw = spec.sweep
+    key = repr(
+        (
+            "falsify-gradient",
+            sw.settings,
+            sw.base,
+            sw.seed,
+            tuple(spec.keys),
+            tuple(float(v) for v in spec.low),
+            tuple(float(v) for v in spec.high),
+            spec.eps,
+            spec.weights,
+            spec.diverged_penalty,
+        )
+    )
+    return kept(key, lambda: _build_gradient_function(spec))
+
+
+def _build_gradient_function(spec: FalsifySpec):
     s = spec.sweep.settings
     smooth = dataclasses.replace(
         s,
