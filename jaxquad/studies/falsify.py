@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
+from jaxquad._xla.kept import kept
 from jaxquad._xla.precision import float64
 from jaxquad.physics.param_keys import with_values
 from jaxquad.sim.batch import cast, fold_in_each, simulate_batch
@@ -36,7 +37,7 @@ from jaxquad.sim.closed_loop import rollout
 from jaxquad.spec.values import public_key
 from jaxquad.studies.falsify_spec import METHODS, FalsifySpec, check_methods
 from jaxquad.tuning.ascent import projected_ascent
-from jaxquad.tuning.objective import kept, weighted_indices
+from jaxquad.tuning.objective import weighted_indices
 
 
 def score(result, weights: dict, penalty: float, T: float):

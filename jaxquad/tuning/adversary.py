@@ -41,10 +41,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad._xla import compiler
+from jaxquad._xla.kept import kept
 from jaxquad.physics.param_keys import get
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.tuning.ascent import projected_ascent
-from jaxquad.tuning.objective import kept, make_per_plant, objective_key
+from jaxquad.tuning.objective import make_per_plant, objective_key
 
 #: Two plants closer than this in every box coordinate are the same plant (de-duplication).
 SAME_PLANT = 1e-6

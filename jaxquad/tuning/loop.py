@@ -22,6 +22,7 @@ import numpy as np
 import optax
 
 from jaxquad._xla import compiler
+from jaxquad._xla.kept import kept
 from jaxquad._xla.precision import float64
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec
@@ -31,7 +32,6 @@ from jaxquad.tuning.objective import (
     draw_plants,
     evaluate,
     initial_log_gains,
-    kept,
     make_objective,
     make_per_plant,
     objective_key,

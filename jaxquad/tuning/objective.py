@@ -124,22 +124,6 @@ def penalised_objective(result, params: Params, spec: TuneSpec):
     return j
 
 
-#: Jitted objectives by what they read (:func:`objective_key`), most recent last.
-_COMPILED: dict = {}
-_COMPILED_KEEP = 16
-
-
-def kept(key, build):
-    """The jitted function stored under ``key``, built by ``build()`` when it is not among
-    the last :data:`_COMPILED_KEEP` used. Every objective here is a fresh closure, which jit
-    compiles anew (~7 s on 2 cores) however often the same one is built."""
-    hit = _COMPILED.pop(key, None)
-    _COMPILED[key] = hit = build() if hit is None else hit  # most recent last
-    while len(_COMPILED) > _COMPILED_KEEP:
-        _COMPILED.pop(next(iter(_COMPILED)))
-    return hit
-
-
 def objective_key(spec: TuneSpec, settings, devices: int | None, statistic: bool = False) -> str:
     """Everything of ``spec`` that :func:`make_per_plant` (``statistic``: and
     :func:`make_objective`) reads, with the settings and devices, as one string: two specs
