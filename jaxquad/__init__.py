@@ -21,6 +21,8 @@ _EXPORTS = {
     "Plant": "jaxquad.physics.vehicle",
     "RefParams": "jaxquad.physics.params",
     "canonical_key": "jaxquad.physics.param_keys",
+    "VEHICLES": "jaxquad.physics.presets",
+    "vehicle_params": "jaxquad.physics.presets",
     "validate": "jaxquad.physics.params",
     "with_values": "jaxquad.physics.param_keys",
     "Result": "jaxquad.sim.result",

@@ -1,6 +1,7 @@
 """Command line: a thin layer over the Python API.
 
-    jaxquad simulate [--controller NAME] [--reference attitude|hover|step] [--T 10]
+    jaxquad simulate [--vehicle NAME] [--controller NAME] [--reference attitude|hover|step]
+                     [--T 10]
                      [--dt 1e-3] [--dt-ctrl DT] [--aero-moment signed|paper] [--x64]
                      [--set KEY=VALUE ...] [--gains FILE.toml] [--json] [--plot FILE.png]
     jaxquad sweep FILE [--out OUT] [--resume] [--force] [--devices N]
@@ -8,7 +9,8 @@
     jaxquad compare FILE [--out OUT] [--resume] [--force]
     jaxquad falsify FILE [--out OUT] [--resume] [--force] [--methods montecarlo,gradient,cmaes]
     jaxquad plan --risk 0.01 [--confidence 0.99] [--failures 3]
-    jaxquad keys [PREFIX] [--csv]
+    jaxquad keys [PREFIX] [--csv] [--vehicle NAME]
+    jaxquad vehicles [--json]
     jaxquad stability-table [--out CSV] [--dt 2e-4]
     jaxquad report paper|stability|helix|realism [--out reports/<which>] [--resume] [--force]
 
@@ -62,6 +64,7 @@ from jaxquad.cli import (  # noqa: E402
     stability_table,
     sweep,
     tune,
+    vehicles,
 )
 from jaxquad.cli.common import (  # noqa: E402, F401 (EXIT_*: the exit statuses, here too)
     EXIT_BAD_INPUT,
@@ -78,7 +81,7 @@ if _during_imports:
     sys.exit(interrupt.EXIT_INTERRUPTED)
 
 #: The sub-commands, in the order of ``jaxquad --help``: a new one is a module + one entry.
-COMMANDS = (simulate, sweep, tune, compare, falsify, plan, keys, stability_table, report)
+COMMANDS = (simulate, sweep, tune, compare, falsify, plan, keys, vehicles, stability_table, report)
 _BY_NAME = {command.NAME: command for command in COMMANDS}
 
 

@@ -1,5 +1,6 @@
-"""``jaxquad keys [PREFIX]``: every settable key (``--set``, specs) with its unit, default,
-range and meaning; ``keys settings``: a spec's settings and static axes."""
+"""``jaxquad keys [PREFIX] [--vehicle NAME]``: every settable key (``--set``, specs) with its
+unit, default (the preset's value with ``--vehicle``), range and meaning; ``keys settings``: a
+spec's settings and static axes."""
 
 from __future__ import annotations
 
@@ -18,16 +19,24 @@ def add_parser(sub) -> None:
         help="only keys starting with this; 'settings': a spec's settings and static axes",
     )
     k.add_argument("--csv", action="store_true", help="print CSV instead of a table")
+    k.add_argument(
+        "--vehicle",
+        default="paper",
+        metavar="NAME",
+        help="show this preset's values as the defaults (jaxquad vehicles lists them)",
+    )
 
 
 def run(args) -> int:
     from jaxquad.physics.keys import describe_keys, format_keys
+    from jaxquad.physics.presets import check_vehicle, vehicle_params
     from jaxquad.sim.settings_keys import describe_settings
 
+    check_vehicle(args.vehicle, "--vehicle")
     if args.prefix == "settings":
         table = describe_settings()
     else:
-        table = describe_keys(args.prefix)
+        table = describe_keys(args.prefix, vehicle_params(args.vehicle))
     if table.empty:
         raise ConfigError(
             "keys", f"no key starts with {args.prefix!r}; try plant, gains, ref, settings"

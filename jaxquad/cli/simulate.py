@@ -3,7 +3,7 @@ plots and trajectory; its parser, the gains file it reads and its exit statuses 
 in the README: 0 converged, 3 diverged, 4 flew to the end but did not converge).
 
 The command in named steps: :func:`settings_from_args` (the static Settings), the output
-checks, :func:`params_from_args` (gains file, ``--set``, inert keys), the recording the
+checks, :func:`params_from_args` (vehicle preset, gains file, ``--set``, inert keys), the recording the
 outputs need, the run, :func:`output_dict` (indices, verdict, provenance), the files
 (plot, trajectory), the print and :func:`exit_status`.
 """
@@ -65,7 +65,14 @@ def _add_flight_flags(s) -> None:
 
 
 def _add_value_flags(s) -> None:
-    """The parameter values: ``--set`` leaves and a gains file."""
+    """The parameter values: the vehicle preset, ``--set`` leaves and a gains file."""
+    s.add_argument(
+        "--vehicle",
+        default="paper",
+        metavar="NAME",
+        help="vehicle preset: plant, model, rotor limits and gains (jaxquad vehicles lists "
+        "them; --set and --gains apply after it)",
+    )
     s.add_argument(
         "--set",
         action="append",
@@ -130,10 +137,12 @@ def _add_verdict_flags(s) -> None:
     )
 
 
-def load_gains_file(path: str, controller: str | None = None):
-    """Read a gains TOML file into :class:`~jaxquad.physics.params.Gains`; warn on stderr when
+def load_gains_file(path: str, controller: str | None = None, base=None, vehicle=None):
+    """Read a gains TOML file into :class:`~jaxquad.physics.params.Gains` (the gains it does
+    not name from ``base``, default Table I and the controllers' defaults); warn on stderr when
     its ``[tuned_for]`` controller is not ``controller`` (gains of one law mean little under
-    another; files written before the controller family say ``law = "equivalent"``)."""
+    another; files written before the controller family say ``law = "equivalent"``) or its
+    vehicle (``paper`` when it names none) is not ``vehicle``."""
     from jaxquad.control.registry import LAW_ALIASES, check_gain_keys
     from jaxquad.physics.param_keys import gains_from_mapping
     from jaxquad.spec.values import read_toml
@@ -150,7 +159,14 @@ def load_gains_file(path: str, controller: str | None = None):
             f"{controller!r}",
             file=sys.stderr,
         )
-    gains = gains_from_mapping(table)
+    tuned_vehicle = tuned_for.get("vehicle", "paper") if isinstance(tuned_for, dict) else None
+    if vehicle is not None and tuned_vehicle is not None and tuned_vehicle != vehicle:
+        print(
+            f"jaxquad: warning: {path} was tuned for the {tuned_vehicle!r} vehicle; flying "
+            f"{vehicle!r}",
+            file=sys.stderr,
+        )
+    gains = gains_from_mapping(table, base)
     if controller is not None:
         entries = table.get("gains", table)
         check_gain_keys(
@@ -218,18 +234,20 @@ def _check_outputs(args) -> None:
 
 
 def params_from_args(args, settings: Settings):
-    """The flight's ``(params, overrides, inert)``: the default parameters, the gains file,
-    then the ``--set`` overrides (checked against the reference and the controller); a key
+    """The flight's ``(params, overrides, inert)``: the vehicle preset's parameters, the
+    gains file (over the preset's gains), then the ``--set`` overrides (checked against the reference and the controller); a key
     that changes no recorded output is refused, or with ``--allow-inert`` listed in
     ``inert``."""
     import dataclasses
 
     from jaxquad.physics.param_keys import parse_assignments, with_values
-    from jaxquad.physics.params import Params
+    from jaxquad.physics.presets import check_vehicle, vehicle_params
 
-    params = Params()
+    check_vehicle(args.vehicle, "--vehicle")
+    params = vehicle_params(args.vehicle)
     if args.gains:
-        params = dataclasses.replace(params, gains=load_gains_file(args.gains, settings.controller))
+        gains = load_gains_file(args.gains, settings.controller, params.gains, args.vehicle)
+        params = dataclasses.replace(params, gains=gains)
     overrides = parse_assignments(args.set, params)
     check_reference_keys(overrides, settings)
     check_gain_keys(overrides, settings.controller)
@@ -275,6 +293,8 @@ def output_dict(args, result, settings: Settings, overrides: dict, inert: list) 
     out["t_lost"] = None if out["lost"] is None else float(verdict["t_lost"])
     out["tolerance"] = args.tolerance
     out["settings"] = dataclasses.asdict(settings)
+    if args.vehicle != "paper":  # recorded only off the default, so paper output is as it was
+        out["vehicle"] = args.vehicle
     out["overrides"] = {public_name(k): v for k, v in overrides.items()}
     if inert:
         out["inert"] = [public_name(k) for k in inert]
@@ -290,6 +310,8 @@ def _write_plot(args, result, out: dict, settings: Settings) -> None:
     title = (
         f"controller={settings.controller}, reference={settings.reference}, dt={settings.dt:g} s"
     )
+    if args.vehicle != "paper":
+        title = f"vehicle={args.vehicle}, {title}"
     if out["overrides"] or args.gains:
         shown = [f"{k}={v:g}" for k, v in out["overrides"].items()]
         title += "\n" + ", ".join(([f"gains {args.gains}"] if args.gains else []) + shown)
@@ -338,8 +360,10 @@ def format_table(out: dict, settings: Settings) -> str:
     """Readable text table of a :meth:`Result.to_dict` output."""
     names = list(INDEX_NAMES)
     head = f"{'channel':<8}" + "".join(f"{n:>13}" for n in names) + f"{'final_error':>13}"
+    vehicle = f"vehicle={out['vehicle']}  " if "vehicle" in out else ""
     lines = [
-        f"controller={settings.controller}  reference={settings.reference}  T={settings.T:g} s  "
+        f"{vehicle}controller={settings.controller}  reference={settings.reference}  "
+        f"T={settings.T:g} s  "
         f"dt={settings.dt:g} s  dt_ctrl={settings.dt_ctrl:g} s  "
         f"{'float64' if settings.x64 else 'float32'}",
         head,

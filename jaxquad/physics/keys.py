@@ -107,11 +107,13 @@ def describe_unit(key: str) -> str:
     return _describe(key)[0]
 
 
-def describe_keys(prefix: str = "") -> pd.DataFrame:
+def describe_keys(prefix: str = "", params: Params | None = None) -> pd.DataFrame:
     """Every settable key starting with ``prefix``: columns key, default, unit, allowed,
     meaning (one row per leaf, in the tree's order). ``law units``: N or N m under the paper
-    law, the normalised channel's units (those of dsigma/dt) under the equivalent law."""
-    params = Params()
+    law, the normalised channel's units (those of dsigma/dt) under the equivalent law.
+    ``params``: the tree whose values are the defaults shown (default :class:`Params()`; a
+    vehicle preset's, :func:`jaxquad.physics.presets.vehicle_params`)."""
+    params = Params() if params is None else params
     rows = []
     for path in leaf_paths(params):
         key = public_name(path)

@@ -125,7 +125,7 @@ _CF_ARM = 0.043  # d [m], rotors at d (+-1/sqrt 2, +-1/sqrt 2, 0)
 _CF_TAU = 0.072  # tau_m [s]
 CRAZYFLIE = Vehicle(
     name="crazyflie",
-    title="Bitcraze Crazyflie 2.x (27-32 g nano quadrotor, X frame)",
+    title="Bitcraze Crazyflie 2.x (30 g nano quadrotor, X frame)",
     source=_ROTORPY
     + "rotorpy/vehicles/crazyflie_params.py: mass, inertia, arm, k_eta, k_m (RotorPy "
     "cites Förster, 'System Identification of the Crazyflie 2.0 Nano Quadrocopter', ETH "
@@ -225,6 +225,15 @@ def check_vehicle(name, where: str = "vehicle") -> Vehicle:
     if not isinstance(name, str) or name not in VEHICLES:
         raise ConfigError(where, f"unknown vehicle {name!r}; allowed: {', '.join(VEHICLES)}")
     return VEHICLES[name]
+
+
+def vehicle_lines(name: str) -> list[str]:
+    """The markdown line a report's "What was run" gives the vehicle: none for ``paper``
+    (the default, so the reports of the paper's vehicle read as they always did)."""
+    if name == DEFAULT_VEHICLE:
+        return []
+    v = check_vehicle(name)
+    return [f"* vehicle `{v.name}`: {v.title} (preset; values and sources: docs/vehicles.md)"]
 
 
 def vehicle_params(name: str = DEFAULT_VEHICLE, base: Params | None = None) -> Params:

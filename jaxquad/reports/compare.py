@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from jaxquad.physics.presets import vehicle_lines
 from jaxquad.physics.state import CHANNELS  # noqa: E402
 from jaxquad.reports.compare_verdicts import verdicts  # noqa: E402
 from jaxquad.reports.sweep_stats import wilson_interval  # noqa: E402
@@ -213,6 +214,7 @@ def write_report(spec, df: pd.DataFrame, out: str) -> str:
         "",
         "## What was run",
         "",
+        *vehicle_lines(pop.vehicle),
         f"* tuning: every controller tuned by `{os.path.basename(spec.tune_path)}` (same "
         "training plants, objective, optimiser and budget; `tuned/<controller>/summary.md`)",
         f"* held-out population: {pop.samples:_} plants ({pop.sampler}), "

@@ -11,6 +11,7 @@ import pandas as pd
 
 from jaxquad.physics.param_base import public_name
 from jaxquad.physics.param_keys import canonical_key, with_values
+from jaxquad.physics.presets import vehicle_lines
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate
 from jaxquad.sim.convergence import outcomes, position_columns
@@ -199,6 +200,7 @@ def _searched_lines(spec) -> list[str]:
     return [
         "## What was searched",
         "",
+        *vehicle_lines(spec.sweep.vehicle),
         f"* controller `{s.controller}`, reference `{s.reference}`, T = {s.T:g} s, dt = "
         f"{s.dt:g} s, dt_ctrl = {s.dt_ctrl:g} s, {'float64' if s.x64 else 'float32'}",
         f"* box: {box}",

@@ -13,6 +13,7 @@ import os
 
 import pandas as pd
 
+from jaxquad.physics.presets import vehicle_lines
 from jaxquad.reports.markdown import md_table
 from jaxquad.reports.sweep_figures import ecdf, failure_map, heatmap, line_plot, pooled_axes
 from jaxquad.reports.sweep_results import outcome_section, stability_lines, variant_lines
@@ -124,6 +125,7 @@ def _run_lines(
         "## What was run",
         "",
         f"* spec: `{spec.path}` (sha256 `{spec.digest()[:16]}`)",
+        *vehicle_lines(spec.vehicle),
         f"* {_static_text(spec, 'settings.controller', f'controller `{s.controller}`')}, "
         f"reference `{s.reference}`, T = {s.T:g} s, dt = {s.dt:g} s, "
         f"{_static_text(spec, 'settings.dt_ctrl', f'dt_ctrl = {s.dt_ctrl:g} s')}, "
@@ -206,6 +208,8 @@ def _provenance_lines(spec: SweepSpec) -> list[str]:
                 per_channel.setdefault(ch, []).append(f"{gain} {value:g}")
         if p["gains_file"]:
             origin = f"`{p['gains_file']}`"
+        elif spec.vehicle != "paper":
+            origin = f"the `{spec.vehicle}` preset (docs/vehicles.md)"
         elif name in TABLE_ONE:
             origin = "Table I"
         else:

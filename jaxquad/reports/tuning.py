@@ -14,6 +14,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from jaxquad.physics.presets import vehicle_lines
 from jaxquad.spec.tune import TuneSpec  # noqa: E402
 from jaxquad.spec.values import public_key  # noqa: E402
 from jaxquad.tuning.baselines import population_size  # noqa: E402
@@ -91,6 +92,7 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
         f"{w:g}*{ch}.{t}" for ch, terms in spec.weights.items() for t, w in terms.items()
     )
     lines = [
+        *vehicle_lines(spec.sweep.vehicle),
         f"* law `{s.controller}`, reference `{s.reference}`, T = {s.T:g} s, dt = {s.dt:g} s, "
         f"{'float64' if s.x64 else 'float32'}",
         f"* tuned: {', '.join(public_key(k) for k in spec.keys)} (log space)",

@@ -96,6 +96,8 @@ def _tune_and_compare(spec: TuneSpec, folder, progress, devices, baselines: bool
         "spec": spec.sweep.path,
         "jaxquad": package_version("jaxquad"),
     }
+    if spec.sweep.vehicle != "paper":  # off the default only: the paper's files read as before
+        tuned_for["vehicle"] = spec.sweep.vehicle
     folder.commit(
         "gains.toml",
         lambda tmp: write_gains_toml(

@@ -56,23 +56,46 @@ def fold_in_each(base_key, index) -> jax.Array:
 _rollout_jit = compiler.jit(rollout, static_argnums=1)
 
 
+def _base_params(params: Params | None, vehicle: str | None) -> Params:
+    """The tree a run starts from: ``params``, the preset ``vehicle``'s, or ``Params()``."""
+    if vehicle is None:
+        return Params() if params is None else params
+    from jaxquad.physics.presets import vehicle_params
+
+    if params is not None:
+        raise ConfigError(
+            "vehicle",
+            "give params or vehicle, not both; a changed preset is "
+            "with_values(vehicle_params(NAME), {...}) as params",
+        )
+    return vehicle_params(vehicle)
+
+
 def simulate(
-    params: Params | None = None, settings: Settings | None = None, seed: int = 0
+    params: Params | None = None,
+    settings: Settings | None = None,
+    seed: int = 0,
+    vehicle: str | None = None,
 ) -> Result:
     """Validate, compile (once per settings) and run one vehicle.
 
     Args:
-        params: parameter tree; defaults to the paper's vehicle and Table I gains.
+        params: parameter tree; defaults to the paper's vehicle and Table I gains (or to
+            the preset ``vehicle``).
         settings: static settings; defaults to :class:`Settings()`.
         seed: measurement-noise seed (the run is variant 0 of that seed).
+        vehicle: a preset's name (:data:`jaxquad.physics.presets.VEHICLES`) whose
+            parameters fly, instead of ``params``; to change a preset, pass
+            ``with_values(vehicle_params(NAME), {...})`` as ``params``.
 
     Returns:
         :class:`Result` with scalar leaves.
 
     Raises:
-        ConfigError: a leaf is out of range (before anything is compiled).
+        ConfigError: a leaf is out of range, an unknown ``vehicle``, or both ``params`` and
+            ``vehicle`` (before anything is compiled).
     """
-    params = Params() if params is None else params
+    params = _base_params(params, vehicle)
     settings = Settings() if settings is None else settings
     check_seed(seed)
     validate(params, np.float64 if settings.x64 else np.float32)
@@ -297,6 +320,7 @@ def simulate_batch(
     variant_index=None,
     sharding=None,
     chunk: int | None = None,
+    vehicle: str | None = None,
 ) -> Result:
     """Run N variants at once: ``overrides`` maps dotted keys to ``(N,)`` arrays.
 
@@ -313,10 +337,13 @@ def simulate_batch(
             sharding spans); larger batches run in near-equal
             chunks with one compiled shape, padded to ``ALIGN_PER_DEVICE`` rows per device.
 
+        vehicle: a preset's name whose parameters the overrides apply to, instead of
+            ``params`` (as :func:`simulate`).
+
     Returns:
         A :class:`Result` whose leaves have shape (N,).
     """
-    params = Params() if params is None else params
+    params = _base_params(params, vehicle)
     settings = Settings() if settings is None else settings
     check_seed(seed)
     full, n = _checked_overrides(overrides, params, np.float64 if settings.x64 else np.float32)

@@ -1,5 +1,5 @@
 """The sections of a sweep spec, one parser each (:func:`jaxquad.spec.sweep.parse_spec` calls
-them in a fixed order): the top-level settings, ``gains_file``, ``[fixed]``, ``[grid]``,
+them in a fixed order): the top-level settings, ``vehicle``, ``gains_file``, ``[fixed]``, ``[grid]``,
 ``[montecarlo]`` and the realism features they switch on, seed and chunk, ``stability_box``."""
 
 from __future__ import annotations
@@ -61,6 +61,7 @@ WHOLE_NUMBER_KEYS = ("latency", "period", "rotor")
 
 TOP_KEYS = {
     "name",
+    "vehicle",
     "allow_inert",
     "description",
     "seed",
@@ -104,17 +105,28 @@ def parse_settings(raw: dict, path: str) -> Settings:
         raise spec_error(path, "settings", str(exc)) from None
 
 
-def parse_gains_file(raw: dict, path: str) -> tuple[Params, list[str]]:
-    """Default parameters, with the gains of ``gains_file`` (relative to the spec) if given,
-    and the canonical keys that file sets (each must be read by a controller of the study)."""
-    base = Params()
+def parse_vehicle(raw: dict, path: str) -> tuple[str, Params]:
+    """``vehicle`` (default ``"paper"``) and its preset's parameters
+    (:mod:`jaxquad.physics.presets`): the base every other section applies to."""
+    from jaxquad.physics.presets import DEFAULT_VEHICLE, VEHICLES, vehicle_params
+
+    name = raw.get("vehicle", DEFAULT_VEHICLE)
+    choice(name, VEHICLES, path, "vehicle")
+    return name, vehicle_params(name)
+
+
+def parse_gains_file(raw: dict, path: str, base: Params | None = None) -> tuple[Params, list[str]]:
+    """``base`` (default :class:`Params()`; a vehicle preset's), with the gains of
+    ``gains_file`` (relative to the spec) if given over its gains, and the canonical keys
+    that file sets (each must be read by a controller of the study)."""
+    base = Params() if base is None else base
     if "gains_file" not in raw:
         return base, []
     name = string(raw["gains_file"], path, "gains_file", "a file name (relative to the spec)")
     gpath = os.path.join(os.path.dirname(path), name)
     try:
         table = read_toml(gpath)
-        gains = gains_from_mapping(table)
+        gains = gains_from_mapping(table, base.gains)
     except ConfigError as exc:
         raise spec_error(path, "gains_file", str(exc)) from None
     keys = [

@@ -5,6 +5,9 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
 
     name = "mass_drag_mc"          # default: the file's stem
     description = "..."
+    vehicle = "paper"              # preset (jaxquad vehicles): plant, model, rotor limits and
+                                   #   gains; gains_file, [fixed], [grid], [montecarlo] apply
+                                   #   after it
     controller = "st-equivalent"   # Settings fields: controller (or law = "equivalent"),
     reference = "attitude"         #   reference, T, dt, dt_ctrl, aero_moment, x64
     T = 10.0
@@ -78,6 +81,7 @@ from jaxquad.spec.sections import (
     parse_montecarlo,
     parse_seed_and_chunk,
     parse_settings,
+    parse_vehicle,
     run_dtype,
     with_realism,
 )
@@ -114,6 +118,7 @@ class SweepSpec:
     source: str = ""  # canonical JSON of the spec
     path: str = ""
     allow_inert: bool = False  # run keys that change no recorded output (listed)
+    vehicle: str = "paper"  # the preset ``base`` starts from (jaxquad.physics.presets)
 
     @property
     def varied(self) -> list[str]:
@@ -198,8 +203,8 @@ def load_spec(path: str) -> SweepSpec:
 def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     """Validate a spec given as a mapping (the parsed TOML).
 
-    The sections are checked in a fixed order (top-level keys, settings, ``gains_file``,
-    ``[fixed]``, ``[grid]``, ``[montecarlo]``, seed and chunk, ``[report]``,
+    The sections are checked in a fixed order (top-level keys, settings, ``vehicle``,
+    ``gains_file``, ``[fixed]``, ``[grid]``, ``[montecarlo]``, seed and chunk, ``[report]``,
     ``stability_box``, name), so a spec with several mistakes always names the same one.
     """
     unknown = set(raw) - TOP_KEYS
@@ -208,7 +213,8 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         raise spec_error(path, k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
     settings = parse_settings(raw, path)
     dtype = run_dtype(settings)
-    base, file_gains = parse_gains_file(raw, path)
+    vehicle, base = parse_vehicle(raw, path)
+    base, file_gains = parse_gains_file(raw, path, base)
     fixed, base = parse_fixed(raw, base, path, dtype)
     grid = parse_grid(section(raw, "grid", path), settings, base, path)
     mc, samples, sampler, sensitivity = parse_montecarlo(raw, grid, base, path, dtype)
@@ -258,4 +264,5 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         source=json.dumps(jsonable(raw), sort_keys=True),
         path=path,
         allow_inert=allow_inert,
+        vehicle=vehicle,
     )

@@ -38,7 +38,7 @@ def provenance(spec) -> dict:
     """What made a sweep's table: versions, the spec (path, sha256, gains_file), the resolved
     settings and the base gains every variant starts from (a varied gain overrides its own)."""
     source = json.loads(spec.source)
-    return {
+    out = {
         "jaxquad": package_version("jaxquad"),
         "jax": package_version("jax"),
         "spec": spec.path,
@@ -47,3 +47,7 @@ def provenance(spec) -> dict:
         "settings": {k: _json_number(v) for k, v in dataclasses.asdict(spec.settings).items()},
         "gains": {k: _json_number(v) for k, v in gains_of(spec.base).items()},
     }
+    vehicle = getattr(spec, "vehicle", "paper")
+    if vehicle != "paper":  # recorded off the default only: the paper's tables read as before
+        out["vehicle"] = vehicle
+    return out

@@ -122,7 +122,13 @@ def parse_compare_spec(raw: dict, path: str = "compare.toml") -> CompareSpec:
     )
     tune_path = os.path.join(os.path.dirname(path), tune)
     for name in controllers:  # every tuning is valid before anything runs
-        tuning_spec(tune_path, name)
+        tuned = tuning_spec(tune_path, name).sweep.vehicle
+        if tuned != population.vehicle:
+            raise ConfigError(
+                f"{os.path.basename(path)}: vehicle",
+                f"the population flies {population.vehicle!r}, its tuning spec {tune!r} tunes "
+                f"for {tuned!r}; allowed: the same vehicle in both",
+            )
     return CompareSpec(
         name=population.name,
         path=path,
