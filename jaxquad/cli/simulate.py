@@ -149,23 +149,17 @@ def load_gains_file(path: str, controller: str | None = None, base=None, vehicle
 
     table = read_toml(path)
     tuned_for = table.get("tuned_for")
-    tuned = None
     if isinstance(tuned_for, dict):
         tuned = tuned_for.get("controller", tuned_for.get("law"))
-        tuned = LAW_ALIASES.get(tuned, tuned)
-    if controller is not None and tuned is not None and tuned != controller:
-        print(
-            f"jaxquad: warning: {path} was tuned for the {tuned!r} controller; running "
-            f"{controller!r}",
-            file=sys.stderr,
-        )
-    tuned_vehicle = tuned_for.get("vehicle", "paper") if isinstance(tuned_for, dict) else None
-    if vehicle is not None and tuned_vehicle is not None and tuned_vehicle != vehicle:
-        print(
-            f"jaxquad: warning: {path} was tuned for the {tuned_vehicle!r} vehicle; flying "
-            f"{vehicle!r}",
-            file=sys.stderr,
-        )
+        for what, was, now in (
+            ("controller", LAW_ALIASES.get(tuned, tuned), controller),
+            ("vehicle", tuned_for.get("vehicle", "paper"), vehicle),
+        ):
+            if None not in (was, now) and was != now:
+                print(
+                    f"jaxquad: warning: {path} was tuned for the {was!r} {what}; running {now!r}",
+                    file=sys.stderr,
+                )
     gains = gains_from_mapping(table, base)
     if controller is not None:
         entries = table.get("gains", table)
