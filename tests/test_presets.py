@@ -4,6 +4,7 @@ keys override it, that ``paper`` is the default tree, and one short Crazyflie fl
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -182,3 +183,22 @@ def test_a_crazyflie_hover_converges_at_the_hover_rotor_speed():
     w_end = np.mean([np.asarray(w)[-1] for w in r.trajectory.w])
     assert w_end == pytest.approx(math.sqrt(0.03 * 9.81 / (4 * 2.3e-8)), rel=0.01)
     assert np.asarray(r.peak_rpm) * 2 * math.pi / 60 <= 2500.0 * (1 + 1e-6)  # w_max holds
+
+
+def test_a_comparison_and_its_tuning_spec_must_fly_the_same_vehicle(tmp_path):
+    import shutil
+
+    from jaxquad.spec.values import read_toml
+    from jaxquad.studies.compare import parse_compare_spec
+
+    root = Path(__file__).resolve().parents[1] / "sweeps"
+    shutil.copy(root / "compare_tune.toml", tmp_path)
+    raw = read_toml(str(root / "compare_controllers.toml"))
+    raw = {**raw, "vehicle": "crazyflie"}
+    raw["compare"] = {**raw["compare"], "controllers": ["st-equivalent"], "table_one": []}
+    path = str(tmp_path / "c.toml")
+    with pytest.raises(ConfigError, match="c.toml: vehicle: the population flies 'crazyflie', "):
+        parse_compare_spec(raw, path)
+    tune = tmp_path / "compare_tune.toml"
+    tune.write_text('vehicle = "crazyflie"\n' + tune.read_text())
+    assert parse_compare_spec(raw, path).population.vehicle == "crazyflie"
