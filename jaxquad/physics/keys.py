@@ -57,10 +57,12 @@ _GAINS = {
     "beta0": ("normalised", "constant part of the integral gain [st-adaptive]"),
 }
 _REF = {
-    "z": ("m", "altitude set-point (hover, step)"),
+    "x": ("m", "held position, world x (hold)"),
+    "y": ("m", "held position, world y (hold)"),
+    "z": ("m", "altitude set-point (hover, step, hold)"),
     "phi": ("rad", "roll set-point (step)"),
     "theta": ("rad", "pitch set-point (step)"),
-    "psi": ("rad", "yaw set-point (step)"),
+    "psi": ("rad", "yaw set-point (step), held heading (hold)"),
     "v": ("m/s", "drift speed of oblique-helix-v"),
     "leg_T": ("s", "duration of each waypoint leg"),
 }

@@ -130,9 +130,12 @@ class Point(NamedTuple):
 @dataclass(frozen=True)
 class RefParams:
     """Reference leaves. ``step``: constant set-points z [m], phi, theta, psi [rad] (``hover``
-    uses z only). ``oblique-helix-v``: drift speed v [m/s]. ``waypoints``: wp0..wp3 [m] and
-    the duration of each leg leg_T [s]."""
+    uses z only). ``hold``: the held position x, y, z [m] and heading psi [rad].
+    ``oblique-helix-v``: drift speed v [m/s]. ``waypoints``: wp0..wp3 [m] and the duration of
+    each leg leg_T [s]."""
 
+    x: Any = 0.0
+    y: Any = 0.0
     z: Any = 1.0
     phi: Any = 0.1
     theta: Any = 0.1

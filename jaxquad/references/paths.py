@@ -12,6 +12,12 @@ yaw along the path come from the function itself (``jax.jvp``), never from typed
 * ``waypoints``: a smooth path through ``ref.wp0 .. ref.wp3`` (x, y, z each), one minimum-jerk
   segment per leg of ``ref.leg_T`` seconds (s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5: zero
   velocity and acceleration at every waypoint), holding the last point afterwards.
+* ``hold``: the still point (``ref.x``, ``ref.y``, ``ref.z``) at the heading ``ref.psi``
+  [rad] (:data:`HEADINGS`), for disturbance rejection (gusts, wind): its flights also get
+  the indices of :mod:`jaxquad.references.gust_rejection`.
+
+Under ``yaw = "constant"`` the heading set-point is the reference's own constant heading
+(:func:`constant_heading`): ``ref.psi`` for ``hold``, 0 for the paths.
 """
 
 from __future__ import annotations
@@ -58,12 +64,32 @@ def waypoints(t, ref) -> Path:
     return Path(*out)
 
 
+def hold(t, ref) -> Path:
+    zero = 0.0 * t
+    return Path(ref.x + zero, ref.y + zero, ref.z + zero)
+
+
 POSITION_REFERENCES: dict[str, Callable] = {
     "helix": helix,
     "oblique-helix": oblique_helix,
     "oblique-helix-v": oblique_helix_v,
     "waypoints": waypoints,
+    "hold": hold,
 }
+
+#: References with a heading of their own, ``psi(t, ref)`` [rad] (constant in t): flown
+#: under ``yaw = "constant"``; a still point has no path heading, so ``yaw = "path"`` is
+#: refused for them (:class:`~jaxquad.sim.settings.Settings`).
+HEADINGS: dict[str, Callable] = {
+    "hold": lambda t, ref: ref.psi + 0.0 * t,
+}
+
+
+def constant_heading(kind: str, t, ref):
+    """The heading set-point [rad] of ``kind`` under ``yaw = "constant"``: its own
+    (:data:`HEADINGS`), else 0."""
+    fn = HEADINGS.get(kind)
+    return jnp.zeros_like(t) if fn is None else fn(t, ref)
 
 
 def with_derivatives(kind: str, t, ref):

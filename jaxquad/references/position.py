@@ -3,8 +3,9 @@
 
 The inner references come from
 :mod:`jaxquad.references.outer_loop` (PD on position, inversion, tilt limit, command filter);
-the carry holds the command filter, the x and y tracking indices and the time spent at the
-tilt limit; a run fails (``Reason.POSITION_ERROR``) when |p_ref - p| exceeds
+the carry holds the command filter, the x and y tracking indices, the time spent at the
+tilt limit and, for ``hold``, the gust-rejection indices
+(:mod:`jaxquad.references.gust_rejection`); a run fails (``Reason.POSITION_ERROR``) when |p_ref - p| exceeds
 ``max_position_error``.
 """
 
@@ -19,7 +20,7 @@ import jax.numpy as jnp
 from jaxquad.metrics import indices as ix
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import Channels, State
-from jaxquad.references import outer_loop
+from jaxquad.references import gust_rejection, outer_loop
 from jaxquad.references import paths as trajectory
 from jaxquad.references.base import Sampled
 from jaxquad.references.derivatives import with_derivatives as time_derivatives
@@ -42,6 +43,7 @@ class PositionCarry(NamedTuple):
     y: ix.ChannelAccumulator  # ... and of y
     tilt_time: Any  # time with the tilt limit active [s]
     within: Axes  # per axis, the last time [s] its error was within the position tolerance
+    gust: Any  # gust_rejection.GustAccumulator (hold), else ()
 
 
 class StepReference(NamedTuple):
@@ -71,8 +73,9 @@ def inner_references(kind: str, yaw: str, t, s: State, f: FilterState, params: P
     p, dp, ddp = trajectory.with_derivatives(kind, t, params.ref)
     if yaw == "path":
         psi_d, dpsi_d, ddpsi_d = _path_heading(kind, t, s, params)
-    else:
-        psi_d = dpsi_d = ddpsi_d = jnp.zeros_like(t)
+    else:  # a constant heading: 0, or the reference's own (hold: ref.psi)
+        psi_d = trajectory.constant_heading(kind, t, params.ref)
+        dpsi_d = ddpsi_d = jnp.zeros_like(t)
     ax, ay, az = outer_loop.commanded_acceleration(p, dp, ddp, s, o, params.model)
     phi_raw, theta_raw, _ = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
     limited = (jnp.abs(phi_raw) > o.tilt_max) | (jnp.abs(theta_raw) > o.tilt_max)
@@ -107,6 +110,8 @@ class PositionReferences:
         kind: the path's name. yaw: ``"constant"`` or ``"path"``. start: ``"trajectory"``
         or ``"rest"``. max_position_error: failure bound on |p_ref - p| [m].
         position_tolerance: the error [m] within which an axis counts as on its path.
+        dt: the plant step [s] (the recovery time's resolution). recovery_band: the band [m]
+        of the recovery time (``hold``: :mod:`jaxquad.references.gust_rejection`).
     """
 
     kind: str
@@ -114,21 +119,35 @@ class PositionReferences:
     start: str = "trajectory"
     max_position_error: float = 100.0
     position_tolerance: float = 0.5
+    dt: float = 1e-3
+    recovery_band: float = gust_rejection.RECOVERY_BAND
+
+    @property
+    def gust(self) -> bool:
+        """Whether the flights carry the gust-rejection indices (static)."""
+        return self.kind in gust_rejection.GUST_REFERENCES
 
     def init(self, params: Params, dtype) -> PositionCarry:
         zero = jnp.zeros((), dtype)
         acc = ix.init_channel(dtype)
+        gust = gust_rejection.init_gust(params, dtype) if self.gust else ()
         return PositionCarry(
-            FilterState(zero, zero, zero, zero), acc, acc, zero, Axes(zero, zero, zero)
+            FilterState(zero, zero, zero, zero), acc, acc, zero, Axes(zero, zero, zero), gust
         )
 
     def initial_state(self, s0: State, params: Params) -> State:
-        """``Params.init``, plus the path's start and velocity unless ``start = "rest"``."""
+        """``Params.init``, plus the path's start and velocity unless ``start = "rest"``
+        (and, under ``yaw = "constant"``, the reference's own heading: ``hold`` starts on its
+        point, at rest, heading ``ref.psi``)."""
         if self.start == "rest":
             return s0
-        p, dp, _ = trajectory.with_derivatives(self.kind, jnp.zeros_like(s0.x), params.ref)
+        t0 = jnp.zeros_like(s0.x)
+        p, dp, _ = trajectory.with_derivatives(self.kind, t0, params.ref)
+        psi = s0.psi
+        if self.yaw == "constant" and self.kind in trajectory.HEADINGS:
+            psi = psi + trajectory.constant_heading(self.kind, t0, params.ref)
         return s0._replace(
-            x=s0.x + p.x, y=s0.y + p.y, z=s0.z + p.z, dx=s0.dx + dp.x, dy=s0.dy + dp.y,
+            x=s0.x + p.x, y=s0.y + p.y, z=s0.z + p.z, psi=psi, dx=s0.dx + dp.x, dy=s0.dy + dp.y,
             dz=s0.dz + dp.z,
         )  # fmt: skip
 
@@ -158,7 +177,11 @@ class PositionReferences:
                 for e, last in zip((step_ref.ex, step_ref.ey, step_ref.ez), carry.within)
             )
         )
-        return carry._replace(x=x, y=y, within=within)
+        gust = carry.gust
+        if self.gust:
+            e = (step_ref.ex, step_ref.ey, step_ref.ez)
+            gust = gust_rejection.update_gust(gust, *e, t, self.recovery_band, taken)
+        return carry._replace(x=x, y=y, within=within, gust=gust)
 
     def violation(self, s: State, t, params: Params):
         """True where |p_ref(t) - p| exceeds the bound (``Reason.POSITION_ERROR``)."""
@@ -187,6 +210,11 @@ class PositionReferences:
             position_error=Axes(path.x - s.x, path.y - s.y, path.z - s.z),
             within=carry.within,
         )
+        if self.gust:
+            flew = t_end >= T - 0.5 * self.dt
+            extra["gust_rejection"] = gust_rejection.finish_gust(
+                carry.gust, self.dt, T - self.dt, flew
+            )
         return Channels(path.z, f.phi, f.theta, psi_end), extra
 
     def flow(self, carry: PositionCarry, sampled: Sampled, params: Params):

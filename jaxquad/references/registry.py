@@ -26,6 +26,8 @@ def make_references(settings):
             settings.start,
             settings.max_position_error,
             settings.position_tolerance,
+            settings.dt,
+            settings.recovery_band,
         )
     return AngleReferences(settings.reference, settings.dt)
 
@@ -34,6 +36,7 @@ def make_references(settings):
 REFERENCE_LEAVES = {
     "hover": ("z",),
     "step": ("z", "phi", "theta", "psi"),
+    "hold": ("x", "y", "z", "psi"),
     "oblique-helix-v": ("v",),
     "waypoints": ("wp0", "wp1", "wp2", "wp3", "leg_T"),
 }

@@ -10,6 +10,8 @@ import numpy as np
 
 from jaxquad.metrics import indices as ix
 from jaxquad.physics.state import CHANNELS, Channels, Rotors, State
+from jaxquad.references.gust_rejection import CHANNEL as GUST
+from jaxquad.references.gust_rejection import GustIndices
 from jaxquad.references.paths import Path
 from jaxquad.sim.failure import message as failure_message
 
@@ -63,6 +65,9 @@ class Result(NamedTuple):
         ``Settings.position_tolerance`` (0 if it never was). Step references also:
         step_response, per channel the overshoot [%], rise_time and settling_time [s] of
         :mod:`jaxquad.references.step_response` (NaN for a channel without a step).
+        ``hold`` also: gust_rejection, the peak deviation [m], recovery time [s] and gust
+        start t_gust [s] of :mod:`jaxquad.references.gust_rejection` (NaN recovery time: not
+        recovered).
     """
 
     metrics: Channels
@@ -81,6 +86,7 @@ class Result(NamedTuple):
     position_error: tuple | None = None  # (x, y, z) p_ref - p at the end [m]
     within: tuple | None = None  # (x, y, z) last time [s] each was within the tolerance
     step_response: Channels | None = None  # step references: StepIndices per channel
+    gust_rejection: GustIndices | None = None  # hold: peak deviation, recovery time, t_gust
 
     def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
         """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
@@ -113,6 +119,8 @@ class Result(NamedTuple):
             for ch in CHANNELS:
                 step = getattr(self.step_response, ch)
                 metrics[ch] |= {name: float(v) for name, v in step._asdict().items()}
+        if self.gust_rejection is not None:
+            metrics[GUST] = {k: float(v) for k, v in self.gust_rejection._asdict().items()}
         t_div = float(self.t_diverged)
         return {
             "metrics": metrics,
@@ -159,7 +167,8 @@ class Result(NamedTuple):
         return frame
 
     def columns(self) -> dict[str, np.ndarray]:
-        """Flat table columns: ``z.ISE``, ``phi.IAE``, ..., ``peak_rpm``, ``diverged``, ..."""
+        """Flat table columns: ``z.ISE``, ``phi.IAE``, ..., ``peak_rpm``, ``diverged``, ...
+        (``hold``: ``pos.peak_deviation``, ``pos.recovery_time``, ``pos.t_gust``)."""
         out = {}
         for ch in CHANNELS:
             m = getattr(self.metrics, ch)
@@ -169,6 +178,9 @@ class Result(NamedTuple):
             for ch in CHANNELS:
                 for name, v in getattr(self.step_response, ch)._asdict().items():
                     out[f"{ch}.{name}"] = np.asarray(v)
+        if self.gust_rejection is not None:
+            for name, v in self.gust_rejection._asdict().items():
+                out[f"{GUST}.{name}"] = np.asarray(v)
         out["peak_rpm"] = np.asarray(self.peak_rpm)
         out["diverged"] = np.asarray(self.diverged)
         out["t_diverged"] = np.asarray(self.t_diverged)

@@ -14,6 +14,8 @@ import numpy as np
 
 from jaxquad.control.registry import CONTROLLERS, LAW_ALIASES
 from jaxquad.errors import ConfigError
+from jaxquad.references.gust_rejection import RECOVERY_BAND
+from jaxquad.references.paths import HEADINGS
 from jaxquad.references.registry import POSITION_REFERENCES, REFERENCES
 
 LAWS = tuple(LAW_ALIASES)
@@ -40,11 +42,13 @@ class Settings:
             paper's literal helix runs ``"helix-literal"``, ``"oblique-helix-literal"`` (metres
             fed to angle references: they leave (2.1), a labelled reproduction); position
             references ``"helix"``, ``"oblique-helix"``, ``"oblique-helix-v"``, ``"waypoints"``
+            and ``"hold"`` (hold the point ``ref.x, ref.y, ref.z`` at heading ``ref.psi``)
             flown with the outer loop of :mod:`jaxquad.references.outer_loop`.
-        yaw: position references: ``"constant"`` (psi_d = 0) or ``"path"`` (heading).
+        yaw: position references: ``"constant"`` (psi_d = 0; ``hold``: ``ref.psi``) or
+            ``"path"`` (heading; not for ``hold``, a point has none).
         start: position references: ``"trajectory"`` (on the path at t = 0, with its
-            velocity) or ``"rest"`` (``Params.init``, at rest). ``Params.init`` offsets add to
-            the trajectory start.
+            velocity; ``hold``: on its point, at rest, heading ``ref.psi``) or ``"rest"``
+            (``Params.init``, at rest). ``Params.init`` offsets add to the trajectory start.
         max_position_error: failure when |p - p_ref| exceeds this [m] (SPEC 8).
         failure_checks: the failure checks of SPEC 8 (non-finite state, angle and distance
             bounds); off only for the inertness analysis (:mod:`jaxquad.sim.inert`), which
@@ -53,6 +57,8 @@ class Settings:
         position_tolerance: position references: a flight converged only if its final x, y
             and z errors are below this [m]; the loop records, per axis, the last time the
             error was within it (when a lost flight left its path for good).
+        recovery_band: ``hold``: the band [m] of |p_ref - p| that the recovery time after a
+            gust is measured to (:mod:`jaxquad.references.gust_rejection`).
         aero_moment: ``"signed"`` (k w|w|, default) or ``"paper"`` (k w^2, eq 2.10 literally).
         x64: float64 instead of float32 (enabled for the duration of each call,
             :func:`jaxquad._xla.precision.float64`, never process-wide).
@@ -120,6 +126,7 @@ class Settings:
     start: str = "trajectory"
     max_position_error: float = 100.0
     position_tolerance: float = 0.5
+    recovery_band: float = RECOVERY_BAND
     guard_nonfinite: bool = False
     failure_checks: bool = True
     wind: bool = False
@@ -207,6 +214,7 @@ class Settings:
             "max_distance",
             "max_position_error",
             "position_tolerance",
+            "recovery_band",
         ):
             v = getattr(self, name)
             if not math.isfinite(v) or not 0 < v <= MAX_TIME:
@@ -252,6 +260,12 @@ class Settings:
                     f"settings.{name}",
                     f"unknown value {getattr(self, name)!r}; allowed: {', '.join(allowed)}",
                 )
+        if self.yaw == "path" and self.reference in HEADINGS:
+            raise ConfigError(
+                "settings.yaw",
+                f'value "path" does not apply to reference {self.reference!r} (a still point '
+                'has no path heading; it holds ref.psi); allowed: "constant"',
+            )
         if self.stability and not CONTROLLERS[self.controller].STABILITY:
             with_theory = [n for n, c in CONTROLLERS.items() if c.STABILITY]
             raise ConfigError(
@@ -319,6 +333,7 @@ _NUMBERS = (
     "stability_q",
     "max_position_error",
     "position_tolerance",
+    "recovery_band",
 )
 _FLAGS = (
     "x64",
