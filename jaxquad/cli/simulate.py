@@ -20,6 +20,7 @@ from jaxquad.control.registry import CONTROLLERS, check_gain_keys
 from jaxquad.errors import ConfigError
 from jaxquad.metrics.indices import INDEX_NAMES
 from jaxquad.physics.state import CHANNELS
+from jaxquad.references.gust_rejection import GUST_REFERENCES, RECOVERY_BAND
 from jaxquad.references.registry import check_reference_keys
 from jaxquad.sim.convergence import TOLERANCE, judge
 from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
@@ -128,6 +129,13 @@ def _add_verdict_flags(s) -> None:
         help="position references: converged also needs every final |p_ref - p| below this "
         "[m]; a flight that ends outside it is lost",
     )
+    s.add_argument(
+        "--recovery-band",
+        type=float,
+        default=None,
+        help=f"hold: the band of |p_ref - p| [m] the recovery time after a gust is measured to "
+        f"(default {RECOVERY_BAND:g})",
+    )
 
 
 def load_gains_file(path: str, controller: str | None = None):
@@ -201,7 +209,22 @@ def settings_from_args(args) -> Settings:
         yaw=args.yaw,
         start=args.start,
         position_tolerance=args.position_tolerance,
+        recovery_band=recovery_band(args.recovery_band, args.reference),
     )
+
+
+def recovery_band(value: float | None, reference: str) -> float:
+    """``--recovery-band``: the default when not given; refused for a reference without the
+    gust-rejection indices (it would change nothing)."""
+    if value is None:
+        return RECOVERY_BAND
+    if reference not in GUST_REFERENCES:
+        raise ConfigError(
+            "--recovery-band",
+            f"not read by reference {reference!r}: the recovery time exists for "
+            f"{', '.join(GUST_REFERENCES)}",
+        )
+    return value
 
 
 def _check_outputs(args) -> None:
@@ -376,5 +399,19 @@ def format_table(out: dict, settings: Settings) -> str:
             f"tilt limit active for {out['tilt_limited_time']:.3g} s"
             + (" (FLAGGED: the path needs more tilt than allowed)" if out["tilt_limited"] else "")
         )
+    if "pos" in out["metrics"]:
+        lines.append(_gust_line(out["metrics"]["pos"], settings.recovery_band, out["diverged"]))
     lines.append(f"peak rotor speed {out['peak_rpm']:.0f} rpm; {status}")
     return "\n".join(lines)
+
+
+def _gust_line(g: dict, band: float, diverged: bool) -> str:
+    """The gust-rejection indices of a ``hold`` flight, in words."""
+    if math.isfinite(g["recovery_time"]):
+        back = f"back within {band:g} m for good after {g['recovery_time']:.4g} s"
+    else:
+        back = f"NOT back within {band:g} m " + ("(failed)" if diverged else "by the end")
+    return (
+        f"gust rejection from t = {g['t_gust']:.4g} s: peak deviation "
+        f"{g['peak_deviation']:.4g} m, {back}"
+    )

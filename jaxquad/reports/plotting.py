@@ -101,7 +101,10 @@ def plot_path(traj, path: str, title: str = "", failure=None) -> None:
     flown = [np.asarray(traj.s.x), np.asarray(traj.s.y), np.asarray(traj.s.z)]
     fig = plt.figure(figsize=(13, 5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
-    ax.plot(*ref, "k--", lw=1.0, label="reference")
+    if all(np.ptp(r) == 0 for r in ref):  # a held point (hold): a line would not show
+        ax.plot(*[r[:1] for r in ref], "kx", ms=8, label="reference (held point)")
+    else:
+        ax.plot(*ref, "k--", lw=1.0, label="reference")
     ax.plot(*flown, lw=1.2, label="flown")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")

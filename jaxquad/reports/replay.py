@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.physics.param_keys import canonical_key
+from jaxquad.references.gust_rejection import GUST_REFERENCES
 from jaxquad.references.registry import POSITION_REFERENCES
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.sim.batch import simulate_batch
@@ -74,6 +75,11 @@ def command_line(spec: SweepSpec, row: pd.Series) -> str:
         + (
             f" --position-tolerance {spec.report.position_tolerance:g}"
             if s.reference in POSITION_REFERENCES
+            else ""
+        )
+        + (
+            f" --recovery-band {spec.report.recovery_band:g}"
+            if s.reference in GUST_REFERENCES
             else ""
         ),
     ]

@@ -73,11 +73,13 @@ def variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
 def _statistics_columns(df: pd.DataFrame) -> list[str]:
     """The indices the statistics table shows: per channel ISE, IAE, ITAE, effort and
     chattering; x and y ISE, IAE, ITAE for position references; the step-response indices
-    (overshoot, rise_time, settling_time) for references with a step; peak_rpm."""
+    (overshoot, rise_time, settling_time) for references with a step; the gust-rejection
+    indices (pos.peak_deviation, pos.recovery_time) for hold; peak_rpm."""
     cols = [f"{ch}.{k}" for ch in CHANNELS for k in ("ISE", "IAE", "ITAE", "effort", "chattering")]
     cols += [f"{ax}.{k}" for ax in ("x", "y") for k in ("ISE", "IAE", "ITAE") if f"{ax}.{k}" in df]
     step = ("overshoot", "rise_time", "settling_time")
     cols += [f"{ch}.{k}" for ch in CHANNELS for k in step if f"{ch}.{k}" in df]
+    cols += [f"pos.{k}" for k in ("peak_deviation", "recovery_time") if f"pos.{k}" in df]
     return cols + ["peak_rpm"]
 
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from jaxquad.references.gust_rejection import CHANNEL as GUST
+from jaxquad.references.gust_rejection import GUST_INDICES, GUST_REFERENCES, RECOVERY_BAND
 from jaxquad.spec.values import STATIC_AXES, is_number, leaf_key, public_key, spec_error
 
 REPORT_KEYS = {
@@ -15,6 +17,7 @@ REPORT_KEYS = {
     "statistic",
     "tolerance",
     "position_tolerance",
+    "recovery_band",
     "replay",
 }
 #: Most variants of each end (best, worst) ``replay`` may draw.
@@ -35,6 +38,8 @@ class ReportOptions:
             channel's unit: m or rad). position_tolerance: position references: converged
             also needs every final |p_ref - p| below this [m]; a flight that ends outside it
             is lost (:mod:`jaxquad.sim.convergence`).
+        recovery_band: ``hold``: the band [m] of |p_ref - p| the recovery time after a gust
+            is measured to (:mod:`jaxquad.references.gust_rejection`).
         replay: simulate again and draw the trajectories of this many best and worst variants
             by ``index`` (0: none; :mod:`jaxquad.reports.replay`).
     """
@@ -45,6 +50,7 @@ class ReportOptions:
     statistic: str = "mean"
     tolerance: float = 0.05
     position_tolerance: float = 0.5
+    recovery_band: float = RECOVERY_BAND
     replay: int = 0
 
     @property
@@ -71,12 +77,14 @@ def parse_report(
     stability: bool = False,
     position: bool = False,
     step: bool = False,
+    gust: bool = False,
 ) -> ReportOptions:
     """Validate the ``[report]`` table ``rep`` of the spec ``path`` whose varied keys
     (canonical, grid axes first) are ``varied``; with ``stability`` the (3.4) columns
     (:data:`STABILITY_COLUMNS`, per channel) may be drawn too; with ``position`` (a position
     reference) the x and y indices too; with ``step`` (a step reference) the step-response
-    indices too."""
+    indices too; with ``gust`` (``hold``) the gust-rejection indices too, and
+    ``recovery_band`` may be given."""
     for k in set(rep) - REPORT_KEYS:
         raise spec_error(
             path, f"[report] {k}", f"unknown key; allowed: {', '.join(sorted(REPORT_KEYS))}"
@@ -86,9 +94,10 @@ def parse_report(
     statistic = rep.get("statistic", "mean")
     if not isinstance(index, str):
         raise spec_error(path, "[report] index", f"value {index!r} is not a string")
-    _check_indices([index], "index", path, position=position, step=step)
-    _check_indices(heatmaps, "heatmaps", path, stability, position, step)
+    _check_indices([index], "index", path, position=position, step=step, gust=gust)
+    _check_indices(heatmaps, "heatmaps", path, stability, position, step, gust)
     tolerance, position_tolerance = _tolerances(rep, path)
+    band = _recovery_band(rep, path, gust)
     replay = _replay(rep, path)
     if not isinstance(statistic, str) or statistic not in STATISTICS:
         raise spec_error(
@@ -104,6 +113,7 @@ def parse_report(
         statistic=statistic,
         tolerance=float(tolerance),
         position_tolerance=float(position_tolerance),
+        recovery_band=band,
         replay=replay,
     )
 
@@ -123,6 +133,28 @@ def _tolerances(rep: dict, path: str) -> tuple[float, float]:
                 f"value {value!r} is out of range; allowed: a finite number > 0 ({unit})",
             )
     return tolerance, position_tolerance
+
+
+def _recovery_band(rep: dict, path: str, gust: bool) -> float:
+    """``recovery_band`` [m]: finite and > 0, and only for a reference with the
+    gust-rejection indices (elsewhere it would change nothing)."""
+    if "recovery_band" not in rep:
+        return RECOVERY_BAND
+    band = rep["recovery_band"]
+    if not gust:
+        raise spec_error(
+            path,
+            "[report] recovery_band",
+            f"not read by this reference: the recovery time exists for "
+            f"{', '.join(GUST_REFERENCES)}",
+        )
+    if not (is_number(band) and math.isfinite(band) and 0 < band <= 1e9):
+        raise spec_error(
+            path,
+            "[report] recovery_band",
+            f"value {band!r} is out of range; allowed: a finite number > 0 and <= 1e9 (m)",
+        )
+    return float(band)
 
 
 def _replay(rep: dict, path: str) -> int:
@@ -173,10 +205,12 @@ def _check_indices(
     stability: bool = False,
     position: bool = False,
     step: bool = False,
+    gust: bool = False,
 ) -> None:
     """Every name must be a result column of an index: ``<channel>.<index>`` or ``peak_rpm``
     (with ``stability``, a (3.4) column such as ``z.cond_holds``; with ``position``, an x or
-    y index such as ``x.ITAE``, or ``tilt_limited_time``)."""
+    y index such as ``x.ITAE``, or ``tilt_limited_time``; with ``gust``,
+    ``pos.peak_deviation`` or ``pos.recovery_time``)."""
     from jaxquad.metrics.indices import INDEX_NAMES
     from jaxquad.physics.state import CHANNELS
 
@@ -185,6 +219,8 @@ def _check_indices(
         from jaxquad.references.step_response import STEP_INDICES
 
         index_cols |= {f"{c}.{n}" for c in CHANNELS for n in STEP_INDICES}
+    if gust:
+        index_cols |= {f"{GUST}.{n}" for n in GUST_INDICES}
     if position:
         index_cols |= {f"{a}.{n}" for a in ("x", "y") for n in POSITION_INDICES}
         index_cols |= {"tilt_limited_time"}

@@ -45,6 +45,8 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
     axes = ["gains.z.lambda", "gains.z.alpha"]            # default: the first two varied
     statistic = "mean"             # per-cell statistic: mean | median | p95 | max
     tolerance = 0.05               # "converged": not diverged and all |final error| below
+    position_tolerance = 0.5       # position references: and every final |p_ref - p| below
+    recovery_band = 0.1            # hold: the band [m] of the recovery time after a gust
 
 ``relative = true`` multiplies the sampled factor by the field's base value (after
 ``[fixed]``), so "m and k1..k3 +/-30 %" is ``uniform 0.7..1.3, relative``. Perturbing
@@ -65,6 +67,7 @@ import numpy as np
 
 from jaxquad.physics.params import Params
 from jaxquad.references.angles import STEP_REFERENCES
+from jaxquad.references.gust_rejection import GUST_REFERENCES
 from jaxquad.references.registry import POSITION_REFERENCES
 from jaxquad.sim.settings import Settings
 from jaxquad.spec.checks import check_keys_read, check_totals_over_ranges
@@ -231,9 +234,14 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
         settings.stability,
         position,
         settings.reference in STEP_REFERENCES,
+        settings.reference in GUST_REFERENCES,
     )
     if position:  # the loop records when each axis left the tolerance the report judges by
-        settings = dataclasses.replace(settings, position_tolerance=report.position_tolerance)
+        settings = dataclasses.replace(
+            settings,
+            position_tolerance=report.position_tolerance,
+            recovery_band=report.recovery_band,
+        )
     box = parse_box(section(raw, "stability_box", path), path)
     name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
     check_name(name, path)

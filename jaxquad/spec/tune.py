@@ -210,12 +210,15 @@ def _gains_for_controller(
 def parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, float]]:
     """``[objective.<ch>]`` tables as ``{ch: {term: float weight}}``; x and y are allowed
     channels for position references, the step-response indices (``overshoot``,
-    ``rise_time``, ``settling_time``) terms for step references."""
+    ``rise_time``, ``settling_time``) terms for step references, and ``[objective.pos]``
+    with the gust-rejection terms (``peak_deviation``, ``recovery_time``) for ``hold``."""
+    from jaxquad.references import gust_rejection as gust
     from jaxquad.references.angles import STEP_REFERENCES
     from jaxquad.references.step_response import STEP_INDICES
 
     weights = {}
     allowed = list(CHANNELS) + (["x", "y"] if reference in POSITION_REFERENCES else [])
+    allowed += [gust.CHANNEL] if reference in gust.GUST_REFERENCES else []
     # the step-response indices exist for the channels of a step reference
     terms_allowed = TERMS + (STEP_INDICES if reference in STEP_REFERENCES else ())
     if not isinstance(objective, dict):
@@ -225,11 +228,12 @@ def parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, 
             raise ConfigError(
                 f"{name}: [objective.{ch}]", f"unknown channel; allowed: {', '.join(allowed)}"
             )
+        here = gust.GUST_INDICES if ch == gust.CHANNEL else terms_allowed
         for term, w in terms.items():
-            if term not in terms_allowed or (ch in ("x", "y") and term not in TERMS):
+            if term not in here or (ch in ("x", "y") and term not in TERMS):
                 raise ConfigError(
                     f"{name}: [objective.{ch}] {term}",
-                    f"unknown index; allowed: {', '.join(terms_allowed)}",
+                    f"unknown index; allowed: {', '.join(here)}",
                 )
             # a nan or inf weight makes every J nan or inf: no ranking, no verdict
             non_negative(w, name, f"[objective.{ch}] {term}")

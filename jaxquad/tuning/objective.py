@@ -50,13 +50,19 @@ def weighted_indices(result, weights: dict, horizon: float = 0.0):
     (step references) that the flight never reached (NaN rise or settling time) counts as
     ``horizon`` [s], the run's T: not settled within the run. Rise and settling times are
     first and last crossing times: piecewise constant in the gains, so they steer the
-    derivative-free searches and the true-law scores, not the gradient."""
+    derivative-free searches and the true-law scores, not the gradient. The ``pos``
+    channel (``hold``) holds the gust-rejection indices; a NaN one (not recovered, or no
+    plant step after the gust's start) counts as ``horizon`` too; the recovery time, a
+    last crossing time, is piecewise constant in the gains like the settling time."""
+    from jaxquad.references import gust_rejection as gust
     from jaxquad.references.step_response import STEP_INDICES
 
     total = 0.0
     for ch, terms in weights.items():
         for term, w in terms.items():
-            if term in STEP_INDICES:
+            if ch == gust.CHANNEL:
+                v = jnp.nan_to_num(getattr(result.gust_rejection, term), nan=horizon)
+            elif term in STEP_INDICES:
                 v = jnp.nan_to_num(getattr(getattr(result.step_response, ch), term), nan=horizon)
             elif ch in ("x", "y"):
                 v = getattr(result.position_metrics[("x", "y").index(ch)], term)
