@@ -148,7 +148,8 @@ def test_a_sweep_on_a_position_reference_reports_position_error_failures(tmp_pat
 
 def test_the_reference_leaves_table_is_what_each_reference_reads():
     """REFERENCE_LEAVES against the references themselves: a ref.* leaf is listed for a
-    reference exactly when changing it changes the reference's output."""
+    reference exactly when changing it changes the reference's output (its path and, for
+    hold, its own heading)."""
     import dataclasses
 
     import jax
@@ -159,6 +160,8 @@ def test_the_reference_leaves_table_is_what_each_reference_reads():
     base = Params().ref
     times = [np.float64(t) for t in (0.4, 1.3, 4.1, 7.7)]  # every leg of the waypoints
     tables = {**angles.REFERENCES, **paths.POSITION_REFERENCES}
+    for kind, heading in paths.HEADINGS.items():
+        tables[kind] = lambda t, ref, p=tables[kind], h=heading: (*p(t, ref), h(t, ref))
     for kind, fn in tables.items():
         reads = set()
         for f in dataclasses.fields(base):
