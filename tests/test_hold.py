@@ -174,3 +174,19 @@ def test_specs_and_objectives_name_the_gust_indices(tmp_path):
         parse_weights({"pos": {"peak_deviation": 1.0}}, "helix", "t")
     with pytest.raises(ConfigError, match="ISE: unknown index; allowed: peak_deviation"):
         parse_weights({"pos": {"ISE": 1.0}}, "hold", "t")
+
+
+def test_a_flight_that_never_recovered_ranks_worst_after_the_diverged_ones():
+    import pandas as pd
+
+    from jaxquad.reports.sweep_stats import worst_variants
+
+    df = pd.DataFrame(
+        {
+            "variant": [0, 1, 2, 3],
+            "diverged": [False, False, True, False],
+            "t_diverged": [np.nan, np.nan, 0.7, np.nan],
+            "pos.recovery_time": [1.5, np.nan, np.nan, 0.2],
+        }
+    )
+    assert list(worst_variants(df, "pos.recovery_time", 3)["variant"]) == [2, 1, 0]

@@ -20,6 +20,7 @@ from jaxquad.physics.param_keys import canonical_key
 from jaxquad.references.gust_rejection import GUST_REFERENCES
 from jaxquad.references.registry import POSITION_REFERENCES
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
+from jaxquad.reports.sweep_stats import worst_variants
 from jaxquad.sim.batch import simulate_batch
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import STATIC_AXES, public_key
@@ -36,12 +37,10 @@ def replay_names(n: int, position: bool = False) -> list[str]:
 
 
 def picked_variants(df: pd.DataFrame, index: str, n: int) -> dict[str, pd.DataFrame]:
-    """The ``n`` best rows by ``index`` (not diverged) and the ``n`` worst (diverged first,
-    earliest failure first, then the largest ``index``)."""
-    diverged = df["diverged"].astype(bool)
-    alive = df.loc[~diverged]
-    worst = pd.concat([df.loc[diverged].sort_values("t_diverged"), alive.nlargest(n, index)])
-    return {"best": alive.nsmallest(n, index), "worst": worst.head(n)}
+    """The ``n`` best rows by ``index`` (not diverged) and the ``n`` worst
+    (:func:`~jaxquad.reports.sweep_stats.worst_variants`)."""
+    alive = df.loc[~df["diverged"].astype(bool)]
+    return {"best": alive.nsmallest(n, index), "worst": worst_variants(df, index, n)}
 
 
 def replay(spec: SweepSpec, row: pd.Series):

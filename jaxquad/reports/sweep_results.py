@@ -8,7 +8,7 @@ import pandas as pd
 
 from jaxquad.physics.state import CHANNELS
 from jaxquad.reports.markdown import md_table
-from jaxquad.reports.sweep_stats import outcome_lines, wilson_interval
+from jaxquad.reports.sweep_stats import outcome_lines, wilson_interval, worst_variants
 from jaxquad.sim.convergence import outcomes
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
@@ -47,11 +47,10 @@ def variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
             md_table(alive.nsmallest(5, index)[show]),
             "",
         ]
-    worst = pd.concat(
-        [df[df["diverged"].astype(bool)].sort_values("t_diverged"), alive.nlargest(5, index)]
-    ).head(5)
+    worst = worst_variants(df, index, 5)
+    unreached = " then not reached;" if alive[index].isna().any() else ""
     lines += [
-        f"### Worst variants (diverged first, earliest first; then largest `{index}`)",
+        f"### Worst variants (diverged first, earliest first;{unreached} then largest `{index}`)",
         "",
         md_table(worst[show]),
         "",

@@ -13,6 +13,18 @@ from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
 
 
+def worst_variants(df: pd.DataFrame, index: str, n: int) -> pd.DataFrame:
+    """The ``n`` worst rows by ``index``: diverged first (earliest failure first), then the
+    flown ones whose ``index`` was never reached (NaN: a settling or recovery time, which
+    is worse than any reached one), then the largest ``index``."""
+    diverged = df["diverged"].astype(bool)
+    alive = df.loc[~diverged]
+    unreached = alive.loc[alive[index].isna()]
+    return pd.concat(
+        [df.loc[diverged].sort_values("t_diverged"), unreached, alive.nlargest(n, index)]
+    ).head(n)
+
+
 def wilson_interval(failures: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95 % Wilson score interval of a binomial proportion."""
     if n == 0:
