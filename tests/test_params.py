@@ -129,7 +129,8 @@ def test_bad_value_in_a_batch_names_the_variant():
         (
             dict(reference="circle"),
             "settings.reference: unknown value 'circle'; allowed: attitude, hover, step, "
-            "helix-literal, oblique-helix-literal, helix, oblique-helix, oblique-helix-v, waypoints",
+            "helix-literal, oblique-helix-literal, helix, oblique-helix, oblique-helix-v, waypoints, "
+            "hold",
         ),
     ],
 )
