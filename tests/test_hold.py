@@ -142,6 +142,9 @@ def test_ref_x_is_read_by_hold_only_and_wind_x_is_live_under_hold(capsys):
     assert out["settings"]["recovery_band"] == 0.5 and out["converged"]
     assert set(out["metrics"]["pos"]) == {"peak_deviation", "recovery_time", "t_gust"}
     assert 0 < out["metrics"]["pos"]["peak_deviation"] < 0.5
+    assert main([*args[:1], *args[2:], "--set", "wind.mean.x=2"]) == 0  # the table, same program
+    table = capsys.readouterr().out
+    assert "gust rejection from t = 0 s: peak deviation" in table and "0.5 m for good" in table
     assert main(["simulate", "--reference", "helix", "--recovery-band", "0.5"]) == 2
     assert "--recovery-band: not read by reference 'helix'" in capsys.readouterr().err
 
