@@ -8,7 +8,7 @@ import pandas as pd
 
 from jaxquad.physics.state import CHANNELS
 from jaxquad.reports.markdown import md_table
-from jaxquad.reports.sweep_stats import outcome_lines, wilson_interval
+from jaxquad.reports.sweep_stats import outcome_lines, wilson_interval, worst_variants
 from jaxquad.sim.convergence import outcomes
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
@@ -47,11 +47,10 @@ def variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
             md_table(alive.nsmallest(5, index)[show]),
             "",
         ]
-    worst = pd.concat(
-        [df[df["diverged"].astype(bool)].sort_values("t_diverged"), alive.nlargest(5, index)]
-    ).head(5)
+    worst = worst_variants(df, index, 5)
+    unreached = " then not reached;" if alive[index].isna().any() else ""
     lines += [
-        f"### Worst variants (diverged first, earliest first; then largest `{index}`)",
+        f"### Worst variants (diverged first, earliest first;{unreached} then largest `{index}`)",
         "",
         md_table(worst[show]),
         "",
@@ -73,11 +72,13 @@ def variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
 def _statistics_columns(df: pd.DataFrame) -> list[str]:
     """The indices the statistics table shows: per channel ISE, IAE, ITAE, effort and
     chattering; x and y ISE, IAE, ITAE for position references; the step-response indices
-    (overshoot, rise_time, settling_time) for references with a step; peak_rpm."""
+    (overshoot, rise_time, settling_time) for references with a step; the gust-rejection
+    indices (pos.peak_deviation, pos.recovery_time) for hold; peak_rpm."""
     cols = [f"{ch}.{k}" for ch in CHANNELS for k in ("ISE", "IAE", "ITAE", "effort", "chattering")]
     cols += [f"{ax}.{k}" for ax in ("x", "y") for k in ("ISE", "IAE", "ITAE") if f"{ax}.{k}" in df]
     step = ("overshoot", "rise_time", "settling_time")
     cols += [f"{ch}.{k}" for ch in CHANNELS for k in step if f"{ch}.{k}" in df]
+    cols += [f"pos.{k}" for k in ("peak_deviation", "recovery_time") if f"pos.{k}" in df]
     return cols + ["peak_rpm"]
 
 
