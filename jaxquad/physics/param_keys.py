@@ -135,3 +135,25 @@ def gains_from_mapping(table: dict, base: Gains | None = None) -> Gains:
                 raise ConfigError(public_name(key), f"value {value!r} is not a number")
             flat[key] = float(value)
     return with_values(params, flat).gains
+
+
+def changed_leaves(params: Params) -> list[tuple[str, Any]]:
+    """``[(dotted key, value)]`` of every leaf of ``params`` that differs from ``Params()``'s,
+    in the tree's order: the parameters' identity independent of leaves a run leaves at
+    their defaults (so a leaf added to the tree later, default off, keeps every earlier
+    study's identity). Values as given (a float, or an array's list)."""
+    import jax
+    import numpy as np
+
+    from jaxquad.physics.param_base import dotted
+
+    defaults = dict(
+        (dotted(path), leaf) for path, leaf in jax.tree_util.tree_flatten_with_path(Params())[0]
+    )
+    out = []
+    for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
+        key = dotted(path)
+        value = np.asarray(leaf)
+        if key not in defaults or not np.array_equal(value, np.asarray(defaults[key])):
+            out.append((key, value.tolist()))
+    return out

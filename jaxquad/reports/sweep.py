@@ -152,6 +152,15 @@ def _run_lines(
                 f"size, not by N); {rss:.0f} MB including the merge and this report "
                 "(which hold the N-row table)"
             )
+    lines += _varied_lines(spec)
+    lines += _provenance_lines(spec)
+    return lines
+
+
+def _varied_lines(spec: SweepSpec) -> list[str]:
+    """What was varied and fixed: each grid axis, Monte Carlo field and fixed key, and the
+    inert keys run anyway."""
+    lines = []
     for k, v in spec.grid.items():
         if v.dtype == object:  # names (settings.controller)
             lines.append(f"* grid `{public_key(k)}`: {', '.join(f'`{x}`' for x in v)}")
@@ -170,7 +179,6 @@ def _run_lines(
             "* **inert keys run anyway** (`allow_inert = true`; no recorded output depends on "
             "them): " + ", ".join(f"`{public_key(k)}`" for k in inert)
         )
-    lines += _provenance_lines(spec)
     return lines
 
 

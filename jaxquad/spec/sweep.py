@@ -68,6 +68,7 @@ from typing import Any
 
 import numpy as np
 
+from jaxquad.physics.param_keys import changed_leaves
 from jaxquad.physics.params import Params
 from jaxquad.references.angles import STEP_REFERENCES
 from jaxquad.references.gust_rejection import GUST_REFERENCES
@@ -193,14 +194,50 @@ class SweepSpec:
         return [dataclasses.replace(self.settings, controller=str(c)) for c in controllers]
 
     def digest(self) -> str:
-        """sha256 of the spec's canonical content and of the resolved base parameters (so an
-        edited ``gains_file`` counts as another spec): what a resume must match."""
-        return hashlib.sha256((self.source + repr(self.base)).encode()).hexdigest()
+        """sha256 of the spec's canonical content and of the resolved base parameters' leaves
+        that differ from the defaults (so an edited ``gains_file`` or another vehicle counts
+        as another spec, and a leaf added to the tree at a neutral default does not): what a
+        resume must match."""
+        base = repr(changed_leaves(self.base))
+        return hashlib.sha256((self.source + base).encode()).hexdigest()
 
 
 def load_spec(path: str) -> SweepSpec:
     """Read and validate a spec file; raise :class:`ConfigError` naming the offending key."""
     return parse_spec(read_toml(path), path)
+
+
+def _parse_report(raw: dict, varied: list, settings: Settings, path: str):
+    """``([report] options, settings)``: for position references the settings carry the
+    report's position tolerance and recovery band (the loop records when each axis left the
+    tolerance the report judges by)."""
+    position = settings.reference in POSITION_REFERENCES
+    report = parse_report(
+        section(raw, "report", path),
+        varied,
+        path,
+        settings.stability,
+        position,
+        settings.reference in STEP_REFERENCES,
+        settings.reference in GUST_REFERENCES,
+    )
+    if position:
+        settings = dataclasses.replace(
+            settings,
+            position_tolerance=report.position_tolerance,
+            recovery_band=report.recovery_band,
+        )
+    return report, settings
+
+
+def _name_and_description(raw: dict, path: str) -> tuple[str, str]:
+    """The spec's ``name`` (default: the file's stem) and ``description``, checked."""
+    name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
+    check_name(name, path)
+    description = raw.get("description", "")
+    if not isinstance(description, str) or len(description) > 2000:
+        raise spec_error(path, "description", "must be a string of at most 2000 characters")
+    return name, description
 
 
 def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
@@ -232,28 +269,9 @@ def parse_spec(raw: dict, path: str = "spec.toml") -> SweepSpec:
     if not isinstance(allow_inert, bool):
         raise spec_error(path, "allow_inert", f"value {allow_inert!r} is not a boolean")
     seed, chunk = parse_seed_and_chunk(raw, path)
-    position = settings.reference in POSITION_REFERENCES
-    report = parse_report(
-        section(raw, "report", path),
-        list(grid) + [d.key for d in mc],
-        path,
-        settings.stability,
-        position,
-        settings.reference in STEP_REFERENCES,
-        settings.reference in GUST_REFERENCES,
-    )
-    if position:  # the loop records when each axis left the tolerance the report judges by
-        settings = dataclasses.replace(
-            settings,
-            position_tolerance=report.position_tolerance,
-            recovery_band=report.recovery_band,
-        )
+    report, settings = _parse_report(raw, list(grid) + [d.key for d in mc], settings, path)
     box = parse_box(section(raw, "stability_box", path), path)
-    name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
-    check_name(name, path)
-    description = raw.get("description", "")
-    if not isinstance(description, str) or len(description) > 2000:
-        raise spec_error(path, "description", "must be a string of at most 2000 characters")
+    name, description = _name_and_description(raw, path)
     return SweepSpec(
         name=name,
         settings=settings,
