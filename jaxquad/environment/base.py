@@ -9,7 +9,11 @@ methods, written for one vehicle:
   of sample k [s], dt: the control sample time [s]). Randomness comes only from the variant's
   ``key`` folded with k, so a variant's environment never depends on its batch or chunk;
 * ``wrench(t, s, state, params)``: the :class:`Wrench` at time t and plant state s, evaluated
-  by the plant at every RK4 stage (a function of t between control samples).
+  by the plant at every RK4 stage (a function of t between control samples);
+* optionally ``air(state)``: the air's velocity (x, y, z) in the world frame [m/s] over the
+  current control sample, which the aerodynamics of the airspeed read
+  (:mod:`jaxquad.physics.aerodynamics`, ``Settings.aero``); an environment without it, or
+  returning None, moves no air.
 
 A new wind or disturbance model: a module in this package and an entry in
 :mod:`jaxquad.environment.registry`. The plant (:func:`jaxquad.physics.dynamics.vector_field`)
@@ -19,6 +23,13 @@ takes the wrench as a function ``(t, s) -> Wrench``.
 from __future__ import annotations
 
 from typing import Any, NamedTuple
+
+
+def air_velocity(env, state):
+    """The air's velocity (x, y, z) [m/s, world frame] that environment ``env`` (with state
+    ``state``) makes, or None for still air (no environment, or one that moves no air)."""
+    air = getattr(env, "air", None)
+    return None if air is None else air(state)
 
 
 class Wrench(NamedTuple):

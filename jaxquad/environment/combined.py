@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from jaxquad.environment.base import Wrench
+from jaxquad.environment.base import Wrench, air_velocity
 
 
 @dataclass(frozen=True)
@@ -26,3 +26,11 @@ class Combined:
             w = part.wrench(t, s, st, params)
             total = w if total is None else Wrench(*(a + b for a, b in zip(total, w)))
         return total
+
+    def air(self, state):
+        """The air's velocity of the first part that moves air (None: still air)."""
+        for part, st in zip(self.parts, state):
+            v = air_velocity(part, st)
+            if v is not None:
+                return v
+        return None

@@ -1,10 +1,12 @@
 """Wind: a mean wind, Dryden turbulence and discrete 1-cosine gusts (``Params.wind``).
 
-The air's velocity in the world frame is v_wind(t) = mean + turbulence + gusts(t). Its only
-effect on the plant is through translational drag, which acts on the airspeed: the plant's
-force -k (v - v_wind) is its still-air drag -k v (:func:`jaxquad.physics.dynamics.vector_field`)
+The air's velocity in the world frame is v_wind(t) = mean + turbulence + gusts(t). It acts
+on the plant through translational drag, which acts on the airspeed: the plant's force
+-k (v - v_wind) is its still-air drag -k v (:func:`jaxquad.physics.dynamics.vector_field`)
 plus the wrench k v_wind added here, so k1..k3 keep their meaning and still air changes
 nothing. The rotational drag is unchanged (the vehicle is small against the gusts' scales).
+With ``Settings.aero`` the aerodynamics of the airspeed (:mod:`jaxquad.physics.aerodynamics`)
+read the same velocity (:meth:`Wind.air`) and add their wrench to this one.
 
 Turbulence (:mod:`jaxquad.environment.dryden`) advances every :data:`TURBULENCE_PERIOD` and is
 held in between (its bandwidth, V/L, is far below that rate); its noise is drawn from the
@@ -96,6 +98,11 @@ class Wind:
         # conditional, so the draws and the filter run once per update, not every sample
         g = jax.lax.cond(nxt % self.every == 0, advance, lambda g: g, state.turbulence)
         return WindState(state.filter, g, _air(params, state.filter, g, t + dt))
+
+    def air(self, state: WindState) -> tuple:
+        """The air's velocity (x, y, z) [m/s] held over the current control sample, for the
+        aerodynamics of the airspeed (``Settings.aero``)."""
+        return state.velocity
 
     def wrench(self, t, s, state: WindState, params) -> Wrench:
         vx, vy, vz = state.velocity

@@ -15,12 +15,14 @@ Leaves can be swept by ``vmap`` (give a leaf shape ``(N,)``) and differentiated.
       sensor : Sensors       per channel: latency, sample period, bias, quantisation (ideal)
       fault  : RotorFault    one rotor's thrust to a fraction from a time on (none)
       payload: Payload       a mass and inertia step at a time, unknown to the model (none)
+      aero   : Aero          aerodynamic coefficients of the airspeed (RotorPy's lumped
+                             model: parasitic, rotor and induced drag, flapping; zero: off)
       eps    : float         width of the smooth surrogate law (SPEC 6), used only when
                              ``Settings.smooth`` is on (tuning), never for reported results
 
 This module assembles the tree and checks it (:func:`validate`). The vehicle is
 :mod:`jaxquad.physics.vehicle`; the gains, references and outer loop are here. The optional
-parts (disturbance, noise, wind, sensor, fault, payload) are plug-ins' parameters: each lives
+parts (disturbance, noise, wind, sensor, fault, payload, aero) are plug-ins' parameters: each lives
 beside its plug-in with its ranges, its keys' descriptions and what "used" means
 (a :class:`~jaxquad.physics.param_base.Part`), and :data:`PARTS` lists them once for
 :func:`validate`, :mod:`jaxquad.sim.features` and :mod:`jaxquad.physics.keys`.
@@ -44,6 +46,7 @@ from jaxquad.environment.disturbance_params import DISTURBANCE, Disturbance
 from jaxquad.environment.wind_params import WIND, Wind
 from jaxquad.errors import ConfigError
 from jaxquad.physics.actuation_params import FAULT, PAYLOAD, Payload, RotorFault
+from jaxquad.physics.aero_params import AERO, Aero
 from jaxquad.physics.param_base import (
     FINITE,
     NON_NEGATIVE,
@@ -182,12 +185,13 @@ class Params:
     sensor: Sensors = field(default_factory=Sensors)
     fault: RotorFault = field(default_factory=RotorFault)
     payload: Payload = field(default_factory=Payload)
+    aero: Aero = field(default_factory=Aero)
     eps: Any = 0.05
 
 
 #: The optional parts of the tree, in its order: each a plug-in's parameters, declared beside
 #: the plug-in. A new plug-in's parameters: its field of :class:`Params` and one entry here.
-PARTS: tuple[Part, ...] = (DISTURBANCE, NOISE, WIND, SENSOR, FAULT, PAYLOAD)
+PARTS: tuple[Part, ...] = (DISTURBANCE, NOISE, WIND, SENSOR, FAULT, PAYLOAD, AERO)
 #: The same by field name.
 PART_OF = {part.field: part for part in PARTS}
 

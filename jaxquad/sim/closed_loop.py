@@ -105,7 +105,9 @@ def _advance(out: Carry, carry: Carry, sampled, ctrl, sensor_state, interval, k,
     return out._replace(sensor=sensor_state, env=env_next), advance
 
 
-def _stability_update(out: Carry, carry: Carry, t0, sampled, inp0, advance, params, loop: Loop):
+def _stability_update(
+    out: Carry, carry: Carry, t0, sampled, inp0, rotors0, advance, params, loop: Loop
+):
     """Fold the sample's h, k and their rates into the (3.4) extrema (a posteriori)."""
     refs, z, dz = loop.references.flow(carry.refs, sampled, params)
     return out._replace(
@@ -122,7 +124,7 @@ def _stability_update(out: Carry, carry: Carry, t0, sampled, inp0, advance, para
             dz,
             loop.settings.aero_moment,
             advance,
-            wrench_function(loop, carry.env, params),
+            wrench_function(loop, carry.env, params, rotors0),
         )
     )
 
@@ -152,7 +154,9 @@ def control_sample(carry: Carry, k, params: Params, loop: Loop, record: bool, ke
             once=lambda v: v,  # read once: by the record or the (3.4) update
         )
     if cfg.stability:
-        out = _stability_update(out, carry, interval.t0, sampled, inp0, advance, params, loop)
+        out = _stability_update(
+            out, carry, interval.t0, sampled, inp0, rotors0, advance, params, loop
+        )
     if not record:
         return out, None
     rec = Trajectory(

@@ -87,6 +87,11 @@ class Settings:
             inertia step (``Params.payload``). Like ``disturbance`` and ``noise`` these four
             are static, off by default, and turned on by :func:`~jaxquad.sim.batch.simulate`
             when the parameters use them (:func:`jaxquad.sim.features.with_features`).
+        aero: the aerodynamic wrench of the airspeed (``Params.aero``: parasitic drag, rotor
+            and induced drag, blade flapping; :mod:`jaxquad.physics.aerodynamics`), on when
+            a coefficient is non-zero or an ``aero.*`` key is varied; off, the plant is the
+            plain model's (not to be confused with ``aero_moment``, the shape of its
+            rotational friction).
         stability: accumulate the a-posteriori bounds of condition (3.4) in the carry
             (:mod:`jaxquad.stability.a_posteriori`); ``stability_q`` is the q used when U_M is infinite.
         guard_nonfinite: a plant step that would make the state or an index sum non-finite
@@ -129,6 +134,7 @@ class Settings:
     rates: str = "measured"
     actuation: bool = False
     payload: bool = False
+    aero: bool = False
 
     def __post_init__(self):
         if self.dt_ctrl is None:
@@ -333,6 +339,7 @@ _FLAGS = (
     "sensing",
     "actuation",
     "payload",
+    "aero",
 )
 _CHOICES = ("controller", "reference", "aero_moment", "yaw", "start", "rates")
 #: Largest time [s] (horizon, step) or distance [m] a setting may take: far inside float32.

@@ -7,7 +7,7 @@ In the order :func:`jaxquad.sim.closed_loop.control_sample` composes them (SPEC 
 3. :func:`mix`: commanded inputs -> rotor-speed commands;
 4. per plant step (:func:`plant_step`): :func:`actuate` (motor lag, realised thrust and
    torques), :func:`accumulate` (the indices add the step's terms), :func:`integrate` (one RK4
-   step with the environment's wrench), :func:`check_failure` (SPEC 8 and the reference's own
+   step with the environment's wrench and, under ``Settings.aero``, the aerodynamic one), :func:`check_failure` (SPEC 8 and the reference's own
    bound); under ``Settings.guard_nonfinite`` :func:`guarded_update` replaces accumulate.
 
 A variant that fails is frozen from then on (``jnp.where``), so it never turns a neighbour's
@@ -22,8 +22,9 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 
 from jaxquad._xla.fusion import once
+from jaxquad.environment.base import Wrench, air_velocity
 from jaxquad.metrics import indices as ix
-from jaxquad.physics import actuation
+from jaxquad.physics import actuation, aerodynamics
 from jaxquad.physics.actuation import plant_at
 from jaxquad.physics.dynamics import rk4_step, vector_field
 from jaxquad.physics.mixer import motor_lag, realised_input, rotor_commands
@@ -92,17 +93,35 @@ def accumulate(acc: Channels, r: Channels, y: Channels, u: Channels, t, dt, aliv
     )
 
 
-def wrench_function(loop: Loop, env_state, params: Params):
-    """The environment's wrench as a function ``(t, s)`` for the plant, or None."""
+def wrench_function(loop: Loop, env_state, params: Params, rotors: Rotors | None = None):
+    """The external wrench as a function ``(t, s)`` for the plant, or None (neither part on).
+
+    The environment's wrench, plus under ``Settings.aero`` the aerodynamic wrench of the
+    airspeed (:mod:`jaxquad.physics.aerodynamics`): the vehicle's velocity relative to the
+    environment's air (:func:`~jaxquad.environment.base.air_velocity`; still air without
+    wind) and the rotor speeds ``rotors`` [rad/s] held over the step (needed then)."""
     env = loop.environment
-    if env is None:
-        return None
-    return lambda t, s: env.wrench(t, s, env_state, params)
+    env_wrench = None if env is None else (lambda t, s: env.wrench(t, s, env_state, params))
+    if not loop.settings.aero:
+        return env_wrench
+    if rotors is None:
+        raise ValueError("wrench_function: Settings.aero needs the rotor speeds")
+    air = air_velocity(env, env_state)
+
+    def total(t, s):
+        force, moment = aerodynamics.wrench(s, rotors, air, params.plant.l, params.aero)
+        w = Wrench(*force, *moment)
+        return w if env_wrench is None else Wrench(*map(jnp.add, env_wrench(t, s), w))
+
+    return total
 
 
-def integrate(loop: Loop, t, s: State, inp: Input, params: Params, env_state, dt) -> State:
-    """The plant state after one RK4 step of dt [s] with the input held."""
-    external = wrench_function(loop, env_state, params)
+def integrate(
+    loop: Loop, t, s: State, inp: Input, params: Params, env_state, dt, rotors: Rotors
+) -> State:
+    """The plant state after one RK4 step of dt [s] with the input (realised by the rotor
+    speeds ``rotors``) held."""
+    external = wrench_function(loop, env_state, params, rotors)
     return rk4_step(vector_field, t, s, inp, params.plant, dt, loop.settings.aero_moment, external)
 
 
@@ -165,7 +184,7 @@ def plant_step(j, c: Carry, interval: Interval, params: Params, loop: Loop) -> C
         # (benchmarks/README.md, item 18)
         acc = accumulate(c.acc, rj, y, u, t, dt, alive)
         taken = alive
-    s_new = integrate(loop, t, c.s, inp, params, c.env, dt)
+    s_new = integrate(loop, t, c.s, inp, params, c.env, dt, rotors)
     if cfg.guard_nonfinite:
         s_new, acc, taken = guarded_update(alive, s_new, c.acc, rj, y, u, t, dt)
     peak = jnp.maximum(jnp.maximum(rotors.w1, rotors.w2), jnp.maximum(rotors.w3, rotors.w4))
