@@ -80,6 +80,23 @@ REALISM = {
 }
 
 
+#: The wind of the realism workload alone (``#wind``).
+WIND = {k: v for k, v in REALISM.items() if k.startswith("wind.")}
+#: The aerodynamics of the airspeed (``#aero``; ``#wind+aero``: in the realism workload's
+#: wind): RotorPy's AscTec Hummingbird coefficients (hummingbird_params.py), per-variant
+#: leaves like a sweep's, so every term is computed (k_flap = 0 included).
+AERO = {
+    "aero.c_Dx": 0.5e-2,
+    "aero.c_Dy": 0.5e-2,
+    "aero.c_Dz": 1e-2,
+    "aero.k_d": 1.19e-4,
+    "aero.k_z": 2.32e-4,
+    "aero.k_flap": 0.0,
+}
+#: The extra workloads by the name after ``#`` (joined with ``+``: ``#wind+aero``).
+EXTRAS = {"realism": REALISM, "wind": WIND, "aero": AERO}
+
+
 def workload_parser(doc: str):
     """The arguments of the scripts that time the standard workload against a variant of it
     (``controllers.py``, ``realism.py``): --n, --T, --repeats, --out."""
@@ -105,7 +122,7 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
     rss0 = rss_mb()
     name = impl
     impl, _, controller = impl.partition("@")  # jax32@smc: the workload under another law
-    controller, _, extra = controller.partition("#")  # jax32@st-equivalent#realism
+    controller, _, extra = controller.partition("#")  # jax32@st-equivalent#wind+aero
     if impl.startswith("jax") and impl != "jax-naive":
         import jax
 
@@ -122,10 +139,11 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
         if ndev > 1 and n % ndev:
             sharding, ndev = None, 1
         ov = standard_overrides(n, plant)
-        if extra == "realism":
+        if extra:
             import numpy as np
 
-            ov.update({k: np.full(n, v) for k, v in REALISM.items()})
+            for part in extra.split("+"):
+                ov.update({k: np.full(n, v) for k, v in EXTRAS[part].items()})
 
         def run():
             jax.block_until_ready(simulate_batch(ov, settings=settings, sharding=sharding))

@@ -54,10 +54,12 @@ def rotation(phi, theta, psi):
     sphi, cphi = map(once, sincos(phi))
     sth, cth = map(once, sincos(theta))
     spsi, cpsi = map(once, sincos(psi))
+    # the third column written as the thrust direction of vector_field (eqs 2.17-2.19),
+    # operand for operand, so that it is computed once for both
     return (
-        (cpsi * cth, cpsi * sth * sphi - spsi * cphi, cpsi * sth * cphi + spsi * sphi),
-        (spsi * cth, spsi * sth * sphi + cpsi * cphi, spsi * sth * cphi - cpsi * sphi),
-        (-sth, cth * sphi, cth * cphi),
+        (cpsi * cth, cpsi * sth * sphi - spsi * cphi, cphi * sth * cpsi + sphi * spsi),
+        (spsi * cth, spsi * sth * sphi + cpsi * cphi, cphi * sth * spsi - sphi * cpsi),
+        (-sth, cth * sphi, cphi * cth),
     )
 
 
