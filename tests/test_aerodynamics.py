@@ -20,6 +20,7 @@ from jaxquad.physics.vehicle import Plant
 from jaxquad.sim.batch import variant_keys
 from jaxquad.sim.closed_loop import rollout
 from jaxquad.sim.features import features_for_keys, with_features
+from jaxquad.sim.inert import inert_keys
 from jaxquad.sim.settings import Settings
 
 COEFFICIENTS = ("c_Dx", "c_Dy", "c_Dz", "k_d", "k_z", "k_flap")
@@ -198,6 +199,14 @@ def test_zero_coefficients_leave_the_aero_part_off():
     assert with_features(with_values(Params(), {"aero.k_z": 1e-4}), Settings()).aero
     assert features_for_keys(["aero.k_flap"], Settings()).aero
     assert not features_for_keys(["wind.mean.x"], Settings()).aero
+
+
+def test_a_horizontal_wind_is_inert_under_attitude_only_without_the_aerodynamics():
+    # the inertness analysis reads the traced loop (no compilation): with the aerodynamic
+    # wrench on, the wind reaches the attitude channels' indices
+    wind = ["wind.mean.x", "wind.mean.y"]
+    assert inert_keys(wind, [Settings(T=0.1, wind=True)]) == wind
+    assert inert_keys(wind + ["aero.k_z"], [Settings(T=0.1, wind=True, aero=True)]) == []
 
 
 #: attitude-reference flights with the wind and the aerodynamics on, under the smooth
