@@ -21,7 +21,7 @@ leaves out are in ``docs/vehicles.md``; the essentials:
 * RotorPy gives parasitic drag only as quadratic coefficients (c_Dx.. [N/(m/s)^2]) and no
   rotational friction, so the presets' linear drag k1..k6 are 0, not invented; the
   airspeed-dependent aerodynamics belong to ``aero.*`` leaves, set in each preset's
-  :attr:`Vehicle.aero` (empty until those leaves exist).
+  :attr:`Vehicle.aero` (RotorPy's values for both presets).
 * Gains: the equivalent-control laws act on the normalised loop (units of dsigma), so the
   super-twisting gains of Table I do not depend on mass or inertia; flown on both presets
   they converge unchanged. What does change is the actuator: a motor time constant tau
@@ -66,9 +66,9 @@ class Vehicle:
         plant: actuator leaves of the true vehicle only (``w_max`` [rad/s], ``tau_motor``
             [s]).
         gains: dotted ``gains.*`` keys the preset sets (its controllers' gains).
-        aero: dotted ``aero.*`` keys of the airspeed-dependent aerodynamics, from the
-            source; empty until the ``aero`` part of the tree exists (see
-            ``docs/vehicles.md`` for each source's coefficients).
+        aero: dotted ``aero.*`` keys of the airspeed-dependent aerodynamics
+            (:mod:`jaxquad.physics.aerodynamics`), from the source (``docs/realism.md``,
+            "Aerodynamics"); their non-zero values turn ``Settings.aero`` on.
         notes: how each number that is not copied from the source was derived.
     """
 
@@ -148,7 +148,9 @@ CRAZYFLIE = Vehicle(
     },
     plant={"w_max": 2500.0, "tau_motor": _CF_TAU},
     gains=lag_scaled_gains(_CF_TAU),
-    aero={},  # RotorPy: c_Dx = c_Dy = c_Dz = 0, k_d = 1.02506e-6, k_z = 7.553e-7, k_flap = 0
+    # RotorPy's crazyflie_params.py (the version with tau_m = 0.072 s): c_Dx = c_Dy = c_Dz =
+    # 0, k_d = 10.2506e-7, k_z = 7.553e-7 (cited to Förster 2015), k_flap = 0
+    aero={"aero.k_d": 10.2506e-7, "aero.k_z": 7.553e-7},
     notes=(
         "l = sqrt(2) * 0.043 m = 0.0608 m: the '+' arm with the X frame's roll/pitch "
         "torque per rotor-thrust change and largest roll/pitch torque",
@@ -190,9 +192,15 @@ HUMMINGBIRD = Vehicle(
     },
     plant={"w_max": 1500.0, "tau_motor": _HB_TAU},
     gains=lag_scaled_gains(_HB_TAU),
-    # RotorPy: c_Dx = c_Dy = 0.5e-2, c_Dz = 1e-2 N/(m/s)^2, k_d = 1.19e-4, k_z = 2.32e-4,
-    # k_flap = 0, rotor_radius = 0.10 m
-    aero={},
+    # RotorPy's hummingbird_params.py: c_Dx = c_Dy = 0.5e-2, c_Dz = 1e-2 N/(m/s)^2,
+    # k_d = 1.19e-4, k_z = 2.32e-4, k_flap = 0 (rotor_radius = 0.10 m)
+    aero={
+        "aero.c_Dx": 0.5e-2,
+        "aero.c_Dy": 0.5e-2,
+        "aero.c_Dz": 1e-2,
+        "aero.k_d": 1.19e-4,
+        "aero.k_z": 2.32e-4,
+    },
     notes=(
         "l = sqrt(2) * 0.17 m = 0.2404 m: the '+' arm of the X frame (as for crazyflie)",
         "b = k_eta = 5.57e-6 N s^2; d = k_m = 1.36e-7 N m s^2",

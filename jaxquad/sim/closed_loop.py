@@ -296,5 +296,6 @@ def _finish(carry: Carry, params: Params, loop: Loop, traj) -> Result:
         final_state=carry.s,
         trajectory=traj,
         stability=carry.stab,
+        final_rotors=carry.rotors,
         **extra,
     )

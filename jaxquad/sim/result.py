@@ -67,7 +67,8 @@ class Result(NamedTuple):
         :mod:`jaxquad.references.step_response` (NaN for a channel without a step).
         ``hold`` also: gust_rejection, the peak deviation [m], recovery time [s] and gust
         start t_gust [s] of :mod:`jaxquad.references.gust_rejection` (NaN recovery time: not
-        recovered).
+        recovered). final_rotors: the rotor speeds at the end [rad/s] (in ``--json``, not in
+        the tables).
     """
 
     metrics: Channels
@@ -87,6 +88,7 @@ class Result(NamedTuple):
     within: tuple | None = None  # (x, y, z) last time [s] each was within the tolerance
     step_response: Channels | None = None  # step references: StepIndices per channel
     gust_rejection: GustIndices | None = None  # hold: peak deviation, recovery time, t_gust
+    final_rotors: Rotors | None = None  # rotor speeds at T (or frozen at failure) [rad/s]
 
     def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
         """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
@@ -130,6 +132,15 @@ class Result(NamedTuple):
             "reason": failure_message(int(self.reason), int(self.nonfinite)),
             "final_error": {ch: float(getattr(self.final_error, ch)) for ch in CHANNELS},
             **self._position_dict(),
+            **(
+                {}
+                if self.final_rotors is None
+                else {
+                    "final_rotor_speed": {
+                        k: float(v) for k, v in self.final_rotors._asdict().items()
+                    }
+                }
+            ),
         }
 
     def _position_dict(self) -> dict:
