@@ -17,9 +17,14 @@ arithmetic), and the division disappears: the buffer costs one store, no arithme
 back bit for bit, inf, NaN and subnormals included (benchmarks/README.md, item 10, for the
 alternatives measured). Off the CPU ``once`` is the identity.
 
-The derivative is the identity, and the tangent carries the same hint (a custom JVP:
-``d once(x) = dx / one(x)``, linear in dx), so forward and reverse mode materialise the
-tangents and cotangents of these values once too.
+The derivative is the identity's, and the tangent carries the same hint, by plain autodiff:
+one(x) is made of integer operations, which carry no tangent, so ``d once(x) = dx / one(x)``
+(linear in dx), and forward and reverse mode materialise the tangents and cotangents of
+these values once too. A custom JVP would give the same program (the optimised HLO of the
+rollout and of the tuner's gradient is the same instruction for instruction), but the
+rollout calls ``once`` ~2,000 times per trace, and tracing each custom-JVP call (and a
+``platform_dependent`` with its two branches) was a third of the tracing time of a gradient
+(benchmarks/README.md, item 32).
 """
 
 from __future__ import annotations
@@ -40,32 +45,18 @@ def _opaque_one(v):
     return jax.lax.bitcast_convert_type(((i | 1) & 1) * one_bits, v.dtype)
 
 
-def _one_for(v):
-    """The divisor of the hint: opaque 1 on the CPU, a plain 1 (folded by XLA) elsewhere."""
-    return jax.lax.platform_dependent(v, cpu=_opaque_one, default=jnp.ones_like)
-
-
-@jax.custom_jvp
 def once(x):
     """x, materialised once per step (see the module docstring); shape and dtype of x
     (float32 or float64).
 
-    Applied on the CPU, where it was measured; elsewhere it is the identity: GPU fusion
-    builds large kernels that recompute cheap producers, and a forced buffer there costs a
-    kernel launch and a round trip through memory per value (not measured yet: no GPU has
-    been lent to this project so far). ``platform_dependent`` picks by the platform the
-    computation is compiled for, not the default backend.
+    Applied when the default backend is the CPU, where it was measured; elsewhere it is the
+    identity: GPU fusion builds large kernels that recompute cheap producers, and a forced
+    buffer there costs a kernel launch and a round trip through memory per value (not
+    measured yet: no GPU has been lent to this project so far). The choice is made when
+    tracing, so a computation placed explicitly on the CPU of a machine whose default backend
+    is an accelerator goes without the hint: slower, never different.
     """
     x = jnp.asarray(x)
-    return x / _one_for(x)
-
-
-@once.defjvp
-def _once_jvp(primals, tangents):
-    # The tangent gets the same hint, as a division by the (primal) opaque 1: linear in dx,
-    # so reverse mode transposes it into the same hint on the cotangent: the backward pass then
-    # reads shared cotangents instead of recomputing them in every consumer (benchmarks/README.md,
-    # item 11, with its cost on one device).
-    (x,), (dx,) = primals, tangents
-    x = jnp.asarray(x)
-    return once(x), dx / _one_for(x)
+    if jax.default_backend() != "cpu":
+        return x
+    return x / _opaque_one(x)
