@@ -21,9 +21,9 @@ The derivative is the identity's, and the tangent carries the same hint, by plai
 one(x) is made of integer operations, which carry no tangent, so ``d once(x) = dx / one(x)``
 (linear in dx), and forward and reverse mode materialise the tangents and cotangents of
 these values once too. A custom JVP would give the same program (the optimised HLO of the
-rollout and of the tuner's gradient is the same instruction for instruction), but the
-rollout calls ``once`` ~2,000 times per trace, and tracing each custom-JVP call (and a
-``platform_dependent`` with its two branches) was a third of the tracing time of a gradient
+rollout and of the tuner's gradient is the same instruction for instruction), and the
+rollout calls ``once`` ~2,000 times per trace: each custom-JVP call, and a
+``platform_dependent`` with its two branches, was traced for nothing
 (benchmarks/README.md, item 32).
 """
 
