@@ -171,18 +171,30 @@ def test_the_vehicle_is_recorded_off_the_default_only(capsys):
     assert "plant.tau_motor,0.072," in capsys.readouterr().out
 
 
-def test_a_crazyflie_hover_converges_at_the_hover_rotor_speed():
-    """The preset flies under the default controller; 2 s after a 1 m step, still settling
-    from the climb, the rotors turn at sqrt(m g / (4 b)) within 1 %."""
-    from jaxquad.sim.batch import simulate
+def test_a_crazyflie_holds_its_point_at_the_hover_rotor_speed_and_feels_the_wind():
+    """Issue 30's cases, as two batches of the preset (its own RotorPy aerodynamics on):
+    under ``hold`` in still air the flight converges and its rotors end at
+    sqrt(m g / (4 b)) within 1 %, and a 3 m/s mean wind moves its x indices; under the
+    attitude reference the same wind moves phi and theta (through rotor drag), where the
+    paper's drag-only model leaves them untouched."""
+    from jaxquad.sim.batch import simulate_batch
     from jaxquad.sim.convergence import judge
     from jaxquad.sim.settings import Settings
 
-    r = simulate(vehicle="crazyflie", settings=Settings(reference="hover", T=2.0, record_every=100))
-    assert not bool(r.diverged) and bool(judge(r.columns(), 0.05, 0.5)["converged"])
-    w_end = np.mean([np.asarray(w)[-1] for w in r.trajectory.w])
-    assert w_end == pytest.approx(math.sqrt(0.03 * 9.81 / (4 * 2.3e-8)), rel=0.01)
-    assert np.asarray(r.peak_rpm) * 2 * math.pi / 60 <= 2500.0 * (1 + 1e-6)  # w_max holds
+    wind = {"wind.mean.x": np.array([0.0, 3.0])}
+    held = simulate_batch(wind, vehicle="crazyflie", settings=Settings(reference="hold", T=3.0))
+    calm = judge(held.columns(), 0.05, 0.5)
+    assert not np.asarray(held.diverged).any() and bool(calm["converged"][0])
+    hover = math.sqrt(0.03 * 9.81 / (4 * 2.3e-8))
+    for w in held.final_rotors:
+        assert np.asarray(w)[0] == pytest.approx(hover, rel=0.01)
+    assert np.asarray(held.peak_rpm).max() * 2 * math.pi / 60 <= 2500.0 * (1 + 1e-6)  # w_max
+    x_ise = np.asarray(held.position_metrics[0].ISE)
+    assert x_ise[1] > 1e3 * max(x_ise[0], 1e-12)
+    att = simulate_batch(wind, vehicle="crazyflie", settings=Settings(T=1.0))
+    for ch in ("phi", "theta"):
+        ise = np.asarray(getattr(att.metrics, ch).ISE)
+        assert ise[1] != ise[0], ch
 
 
 def test_a_comparison_and_its_tuning_spec_must_fly_the_same_vehicle(tmp_path):
@@ -202,3 +214,21 @@ def test_a_comparison_and_its_tuning_spec_must_fly_the_same_vehicle(tmp_path):
     tune = tmp_path / "compare_tune.toml"
     tune.write_text('vehicle = "crazyflie"\n' + tune.read_text())
     assert parse_compare_spec(raw, path).population.vehicle == "crazyflie"
+
+
+def test_a_specs_identity_holds_its_non_default_leaves_only():
+    """The digest hashes the leaves that differ from the defaults: the paper's tree has none,
+    a preset's every leaf it sets, so another vehicle is another spec, while a leaf added to
+    the tree at a neutral default changes no existing identity."""
+    from jaxquad.physics.param_keys import changed_leaves, with_values
+    from jaxquad.physics.params import Params
+    from jaxquad.physics.presets import vehicle_params
+    from jaxquad.spec.sweep import parse_spec
+
+    assert changed_leaves(Params()) == []
+    assert changed_leaves(with_values(Params(), {"plant.m": 0.6})) == [("plant.m", 0.6)]
+    cf = dict(changed_leaves(vehicle_params("crazyflie")))
+    assert cf["plant.m"] == cf["model.m"] == 0.03 and cf["aero.k_d"] == 10.2506e-7
+    raw = {"grid": {"plant.m": [0.4, 0.5]}}
+    paper, crazy = parse_spec(raw), parse_spec({**raw, "vehicle": "crazyflie"})
+    assert paper.digest() != crazy.digest() == parse_spec({**raw, "vehicle": "crazyflie"}).digest()
