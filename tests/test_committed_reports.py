@@ -82,8 +82,10 @@ def test_the_realism_report_and_its_sweeps_match_their_spec():
     from jaxquad.studies.realism import realism_identity
 
     assert _study_sha("reports/realism") == realism_identity()["spec_sha256"]
-    for raw in realism.configurations().values():
-        spec = parse_spec(raw, realism.SPEC)
+    runs = realism.configurations()
+    assert {c.airframe.name for c in runs} == {"paper", "paper-aero", "crazyflie"}
+    for config in runs:
+        spec = parse_spec(config.raw, realism.SPEC)
         folder = f"reports/realism/{spec.name}"
         assert _manifest(folder)["spec_sha256"] == spec.digest(), folder
 

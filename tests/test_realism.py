@@ -334,51 +334,107 @@ def test_a_delay_line_longer_than_the_run_is_refused():
 def test_the_shipped_study_turns_on_wind_and_sensing_with_one_delay_line():
     from jaxquad.spec.sweep import load_spec
 
-    spec = load_spec("sweeps/wind_delay.toml")
+    spec = load_spec("sweeps/realism_wind.toml")
     s = spec.settings
-    assert s.wind and s.sensing and s.noise
+    assert s.wind and s.sensing and s.noise and s.reference == "hold"
     assert s.latency_buffer == max(spec.grid["sensor.latency"])
 
 
-def test_the_failure_boundary_is_the_first_latency_with_half_the_plants_not_converged():
+def test_each_configuration_flies_its_airframe_reference_and_controller():
+    from jaxquad.spec.sweep import parse_spec
+    from jaxquad.studies.realism import PAPER_AERO, TUNED, configurations
+
+    runs = {
+        c.name: c for c in configurations(tuned_gains="reports/tuning/tune_equivalent/gains.toml")
+    }
+    aero = parse_spec(runs["paper-aero_helix_pid"].raw, "sweeps/realism_wind.toml")
+    assert aero.vehicle == "paper" and aero.settings.reference == "helix"
+    assert aero.settings.controller == "pid" and aero.settings.aero
+    assert float(aero.base.aero.k_d) == PAPER_AERO["aero.k_d"] == 1.19e-4
+    plain = parse_spec(runs["paper_hold_smc"].raw, "sweeps/realism_wind.toml")
+    assert not plain.settings.aero and not runs["paper_hold_smc"].labels()["aero"]
+    cf = runs["crazyflie_hold_st-implicit"]
+    assert cf.labels() == {
+        "vehicle": "crazyflie",
+        "aero": True,  # the preset's own coefficients
+        "reference": "hold",
+        "controller": "st-implicit",
+    }
+    tuned = runs[f"paper_hold_{TUNED}"]
+    assert tuned.raw["controller"] == "st-equivalent" and "gains_file" in tuned.raw
+    assert not any(n.startswith(("paper-aero", "crazyflie")) and TUNED in n for n in runs)
+
+
+def test_the_identity_changes_with_a_preset_value(monkeypatch):
+    from jaxquad.physics import presets
+    from jaxquad.studies.realism import realism_identity
+
+    before = realism_identity()["spec_sha256"]
+    heavier = dataclasses.replace(
+        presets.CRAZYFLIE, vehicle={**presets.CRAZYFLIE.vehicle, "m": 0.031}
+    )
+    monkeypatch.setitem(presets.VEHICLES, "crazyflie", heavier)
+    assert realism_identity()["spec_sha256"] != before
+
+
+def _flights(not_converged, **extra):
+    """Flights of one hand-made configuration over two mean winds, one w20, three latencies,
+    two plants per cell (``not_converged``: 12 booleans, cells in that order)."""
     import pandas as pd
 
-    from jaxquad.studies.realism import failure_boundary, not_converged
+    cells = [(m, 0.0, lat) for m in (0.0, 9.0) for lat in (0, 4, 8) for _ in range(2)]
+    df = pd.DataFrame(cells, columns=["wind.mean.x", "wind.turbulence.w20", "sensor.latency"])
+    df["not_converged"] = not_converged
+    return df.assign(vehicle="v", aero=False, reference="hold", controller="c", **extra)
 
-    df = pd.DataFrame(
-        {
-            "wind.turbulence.w20": [0.0] * 6 + [5.0] * 6,
-            "sensor.latency": [0, 0, 4, 4, 8, 8] * 2,
-            "diverged": [False, False, False, True, True, True] + [False] * 6,
-            "z.ITAE": 1.0,
-            "phi.ITAE": 1.0,
-            "phi.chattering": 1.0,
-            **{f"{ch}.final_error": 0.0 for ch in ("z", "phi", "theta", "psi")},
-        }
-    )
-    df.loc[11, "phi.final_error"] = 0.2  # not converged by tracking, not by divergence
-    df["not_converged"] = not_converged(df, 0.05, 0.5)
-    df["tolerance"], df["position_tolerance"] = 0.05, 0.5
-    boundary, overall = failure_boundary({"x": df})
-    col = "first sensor.latency not converged"
-    first = dict(zip(boundary["wind.turbulence.w20"], boundary[col]))
-    assert first[0.0] == 4.0 and first[5.0] == 8.0
-    assert overall["diverged"].iloc[0] == pytest.approx(3 / 12)
-    assert overall["unsettled"].iloc[0] == pytest.approx(1 / 12)
-    assert overall["converged"].iloc[0] == pytest.approx(8 / 12)
-    assert "lost" not in overall  # an attitude table has no position to lose
+
+def test_the_failure_boundary_is_the_first_latency_with_half_the_plants_not_converged():
+    from jaxquad.studies.realism_tables import BOUNDARY, failure_boundary, not_converged
+
+    bad = [False, False, False, True, True, True] + [True, False, True, True, True, True]
+    b = failure_boundary(_flights(bad))
+    first = dict(zip(b["wind.mean.x"], b[BOUNDARY]))
+    assert first == {0.0: 4.0, 9.0: 0.0}
+    assert list(b.columns[:6]) == [
+        "vehicle",
+        "aero",
+        "reference",
+        "controller",
+        "wind.mean.x",
+        "wind.turbulence.w20",
+    ]
+    assert np.isnan(failure_boundary(_flights([False] * 12))[BOUNDARY]).all()
+    # not converged: diverged, or a final error past the tolerance
+    import pandas as pd
+
+    df = pd.DataFrame({"diverged": [False, True, False], "z.final_error": [0.0, 0.0, 0.2]})
+    for ch in ("phi", "theta", "psi"):
+        df[f"{ch}.final_error"] = 0.0
+    assert list(not_converged(df, 0.05, 0.5)) == [False, True, True]
+
+
+def test_main_effects_are_the_range_of_the_share_over_each_factor():
+    from jaxquad.studies.realism_tables import main_effects
+
+    bad = [False, False, False, True, True, True] + [True, False, True, True, True, True]
+    e = main_effects(_flights(bad)).set_index("factor")
+    # latency: 1/4, 2/4, 4/4; mean wind: 3/6, 5/6; w20: one value
+    assert e.loc["sensor.latency", "effect"] == pytest.approx(0.75)
+    assert e.loc["sensor.latency", "highest at"] == 8.0
+    assert e.loc["wind.mean.x", "effect"] == pytest.approx(1 / 3)
+    assert e.loc["wind.turbulence.w20", "effect"] == 0.0
 
 
 def test_a_dead_rotor_drives_a_channel_out_of_bounds_and_a_healthy_one_none():
-    from jaxquad.studies.realism import rotor_faults
+    from jaxquad.studies.realism_faults import rotor_faults
 
     table, _ = rotor_faults(
-        fractions=(1.0, 0.0), controllers=("st-equivalent",), T=2.0, t_fault=1.0
+        "paper", fractions=(1.0, 0.0), controllers=("st-equivalent",), T=2.0, t_fault=1.0
     )
     healthy, dead = table.iloc[0], table.iloc[1]
     assert healthy["first channel out of bounds"] == "none" and not healthy["diverged"]
     assert dead["first channel out of bounds"] in ("z", "phi", "theta", "psi")
-    assert 1.0 <= dead["t out [s]"] <= 2.0
+    assert 1.0 <= dead["t out [s]"] <= 2.0 and dead["vehicle"] == "paper"
 
 
 def test_bad_realism_values_on_the_command_line_are_one_line_errors(capsys):

@@ -1,46 +1,209 @@
-"""The realism report's sentences are computed: a boundary table where turbulence moves the
-boundary says so, one where it does not says latency alone sets it, and the turbulence
-ratios are read from the tables."""
+"""The realism report's sentences are computed: each is fed hand-made tables that should
+flip it (what sets the boundary, how the mean wind moves it, what the aerodynamics change,
+the calm cell, gust rejection, rotor faults, payload) and its text follows the table."""
 
 import numpy as np
 import pandas as pd
 
-from jaxquad.reports.realism import X, Y, boundary_lines, turbulence_lines
+from jaxquad.reports import realism_text as rt
+from jaxquad.studies.realism_tables import BOUNDARY, LATENCY, MEAN, W20
+
+CFG = {"vehicle": "crazyflie", "aero": True, "reference": "hold", "controller": "pid"}
 
 
-def _boundary(**configs):
-    rows = [
-        {"configuration": name, X: w, f"first {Y} not converged": b}
-        for name, values in configs.items()
-        for w, b in zip((0.0, 5.0, 10.0), values)
-    ]
-    return pd.DataFrame(rows)
-
-
-def test_latency_alone_or_turbulence_moves_the_boundary_by_the_table():
-    text = "\n".join(boundary_lines(_boundary(a=[20.0, 20.0, 20.0], b=[20.0, 10.0, 0.0])))
-    assert "latency alone sets the boundary (turbulence does not move it) for 1 of 2" in text
-    assert "a (20 samples at every intensity)" in text
-    assert "turbulence moves the boundary for 1 of 2 configurations: b (20 samples in" in text
-    assert "0 samples to 20 samples over the intensities" in text
-    text = "\n".join(boundary_lines(_boundary(a=[20.0, 10.0, 20.0])))
-    assert "latency alone" not in text and "turbulence moves the boundary for 1 of 1" in text
-    text = "\n".join(boundary_lines(_boundary(a=[np.nan] * 3, b=[np.nan, np.nan, 30.0])))
-    assert "no cell loses half its plants for 1 of 2: a" in text
-    assert "b (none within the grid in the calmest air" in text
-
-
-def _table(calm_itae, rough_itae):
+def _effects(mean, w20, latency, **cfg):
+    """The main-effects rows of one configuration with these effects (lowest share 0)."""
     rows = []
-    for w, itae in ((0.0, calm_itae), (10.0, rough_itae)):
-        for latency in (0, 5):
-            rows.append({X: w, Y: latency, "diverged": False, "z.ITAE": itae, "phi.ITAE": 2 * itae})
+    for factor, effect, top in ((MEAN, mean, 9.0), (W20, w20, 12.0), (LATENCY, latency, 40.0)):
+        rows.append(
+            {
+                **{**CFG, **cfg},
+                "factor": factor,
+                "effect": effect,
+                "lowest": 0.0,
+                "lowest at": 0.0,
+                "highest": effect,
+                "highest at": top,
+            }
+        )
     return pd.DataFrame(rows)
 
 
-def test_the_turbulence_ratio_is_the_tables():
-    line = turbulence_lines({"a": _table(0.1, 0.3), "b": _table(0.2, 0.2)})[0]
-    assert "at w20 = 10 over w20 = 0 m/s: a z 3x, phi 3x; b z 1x, phi 1x." in line
+def test_the_factor_with_the_largest_main_effect_sets_the_boundary_or_two_are_comparable():
+    text = "\n".join(rt.factor_lines(_effects(0.1, 0.05, 0.9)))
+    assert "latency sets the boundary (largest main effect, more than 0.1 above the next)" in text
+    assert "for 1 of 1 configurations: crazyflie (aero), hold, pid (latency: share not" in text
+    assert "0.00 at 0 samples to 0.90 at 40 samples; mean wind 0.10, turbulence (w20) 0.05)" in text
+    text = "\n".join(rt.factor_lines(_effects(0.8, 0.05, 0.2)))
+    assert "mean wind sets the boundary" in text and "0.80 at 9 m/s" in text
+    text = "\n".join(rt.factor_lines(_effects(0.7, 0.05, 0.75)))
+    assert "latency and mean wind are comparable (main effects within 0.1" in text
+    assert "sets the boundary" not in text
+    text = "\n".join(rt.factor_lines(_effects(0.02, 0.0, 0.05)))
+    assert "no factor changes the share not converged by 0.1 or more for 1 of 1" in text
+    both = pd.concat([_effects(0.1, 0.0, 0.9), _effects(0.9, 0.0, 0.1, controller="smc")])
+    text = "\n".join(rt.factor_lines(both))
+    assert "latency sets the boundary" in text and "for 1 of 2 configurations" in text
+    assert "mean wind sets the boundary" in text and "crazyflie (aero), hold, smc" in text
+
+
+def _boundary(values, vehicle="crazyflie", aero=True, controller="pid", w20=0.0):
+    return pd.DataFrame(
+        [
+            {
+                **CFG,
+                "vehicle": vehicle,
+                "aero": aero,
+                "controller": controller,
+                MEAN: m,
+                W20: w20,
+                BOUNDARY: b,
+            }
+            for m, b in zip((0.0, 3.0, 9.0), values)
+        ]
+    )
+
+
+def test_the_mean_wind_lowers_raises_or_does_not_move_the_boundary_by_the_table():
+    text = "\n".join(rt.wind_boundary_lines(_boundary([20.0, 10.0, 5.0])))
+    assert "a mean wind of 9 m/s lowers the boundary for 1 of 1" in text
+    assert "crazyflie (aero), hold, pid: 20 samples at 0 m/s, 5 samples at 9 m/s" in text
+    assert "(over the mean winds: 20, 10, 5)" in text
+    text = "\n".join(rt.wind_boundary_lines(_boundary([5.0, 10.0, np.nan])))
+    assert "raises the boundary" in text and "none within the grid at 9 m/s" in text
+    text = "\n".join(rt.wind_boundary_lines(_boundary([20.0, 5.0, 20.0])))
+    assert "does not move the boundary for 1 of 1" in text and "lowers" not in text
+    # only the smallest w20 is read
+    both = pd.concat([_boundary([20.0, 20.0, 20.0]), _boundary([0.0, 0.0, 0.0], w20=6.0)])
+    assert "does not move" in "\n".join(rt.wind_boundary_lines(both))
+
+
+def _gust(peak_off, peak_on, controller="pid"):
+    rows = []
+    for aero, peak in ((False, peak_off), (True, peak_on)):
+        rows.append(
+            {
+                **CFG,
+                "vehicle": "paper",
+                "aero": aero,
+                "controller": controller,
+                "still air: peak deviation [m]": peak,
+                "still air: recovery [s]": 1.5,
+                "still air: not recovered": 0.0,
+                "every wind: peak deviation [m]": peak,
+                "every wind: recovery [s]": 2.0,
+                "every wind: not recovered": 0.25 if aero else 0.5,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def test_the_aerodynamics_lines_count_the_wind_conditions_and_compare_the_peaks():
+    off = _boundary([20.0, 20.0, 10.0], vehicle="paper", aero=False)
+    on = _boundary([10.0, 20.0, np.nan], vehicle="paper", aero=True)
+    text = "\n".join(rt.aero_lines(pd.concat([off, on]), _gust(0.2, 0.3)))
+    assert "Over 1 configurations of `paper` flown with and without aerodynamics and 3" in text
+    assert "with them is lower in 1, higher in 1, the same in 1." in text
+    assert "paper, hold, pid: lower in 1, higher in 1, same in 1; median peak deviation" in text
+    assert "in still air 0.2 m without, 0.3 m with (1.5x)." in text
+    on = _boundary([5.0, 5.0, 5.0], vehicle="paper", aero=True)
+    text = "\n".join(rt.aero_lines(pd.concat([off, on]), _gust(0.3, 0.3)))
+    assert "lower in 3, higher in 0, the same in 0" in text and "(1x)" in text
+    assert rt.aero_lines(off, _gust(0.2, 0.3)) == []  # nothing flown with aerodynamics
+
+
+def _calm(converged):
+    return pd.DataFrame(
+        [
+            {
+                **CFG,
+                "controller": c,
+                MEAN: 0.0,
+                W20: 0.0,
+                LATENCY: 0.0,
+                "plants": 4,
+                "converged": n,
+                "diverged": 4 - n,
+                "lost": 0,
+                "unsettled": 0,
+            }
+            for c, n in zip(("pid", "smc"), converged)
+        ]
+    )
+
+
+def test_the_calm_cell_line_names_the_configurations_that_do_not_fly_it():
+    text = "\n".join(rt.calm_lines(_calm([4, 4])))
+    assert "Every one of the 2 configurations flies its calm cell (mean wind 0 m/s" in text
+    assert "all 4 plants of each converged" in text
+    text = "\n".join(rt.calm_lines(_calm([4, 1])))
+    assert "1 of 2 configurations do not fly their calm cell" in text
+    assert "crazyflie (aero), hold, smc (1 of 4 converged; 3 diverged, 0 lost" in text
+    assert "the other 1 converged with every plant there" in text and "Every one" not in text
+
+
+def test_the_gust_lines_name_the_smallest_and_largest_peak():
+    g = pd.concat([_gust(0.2, 0.3), _gust(0.4, 0.1, controller="smc")])
+    text = "\n".join(rt.gust_lines(g))
+    assert "* paper: smallest peak deviation after the gust in still air pid 0.2 m" in text
+    assert "largest smc 0.4 m (recovered in 1.5 s, median; not recovered 0%)" in text
+    assert "* paper (aero): smallest peak deviation after the gust in still air smc 0.1 m" in text
+    g.loc[g.controller == "smc", "still air: recovery [s]"] = np.nan
+    assert "never recovered" in "\n".join(rt.gust_lines(g))
+
+
+def _faults(fractions_out, controller="pid"):
+    rows = []
+    for fr in (1.0, 0.5, 0.0):
+        out = fr in fractions_out
+        rows.append(
+            {
+                "vehicle": "crazyflie",
+                "controller": controller,
+                "fraction": fr,
+                "first channel out of bounds": "theta" if out else "none",
+                "t out [s]": 2.1 if out else np.nan,
+                "diverged": out,
+                "t_diverged [s]": 2.2 if out else np.nan,
+                "reason": "angle-bound" if out else "none",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def test_the_fault_line_follows_the_first_fraction_that_fails():
+    text = "\n".join(rt.fault_lines(_faults({0.0})))
+    assert "crazyflie: pid flies down to 0.5; at 0 theta leaves its bounds at 2.1 s" in text
+    assert "(diverged at 2.2 s)" in text
+    text = "\n".join(rt.fault_lines(_faults({0.5, 0.0})))
+    assert "pid flies down to 1; at 0.5 theta" in text
+    assert "at every fraction down to 0" in "\n".join(rt.fault_lines(_faults(set())))
+    assert "does not fly even at 1" in "\n".join(rt.fault_lines(_faults({1.0, 0.5, 0.0})))
+
+
+def _payload(change_smc):
+    rows = []
+    for c, change, peak in (("pid", 1.0, 0.01), ("smc", change_smc, 0.5)):
+        for dm in (0.012, -0.012):
+            rows.append(
+                {
+                    "vehicle": "crazyflie",
+                    "controller": c,
+                    "dm [kg]": dm,
+                    "peak z error [m]": peak,
+                    "change / (dm g)": change,
+                    "diverged": False,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def test_the_payload_line_says_which_hover_thrust_carries_the_new_mass():
+    text = "\n".join(rt.payload_lines(_payload(1.01)))
+    assert "within 0.02 of 1) after every step for pid, smc; every controller carries it" in text
+    assert "largest smc 0.5 m (+0.012 kg), smallest pid 0.01 m (+0.012 kg)" in text
+    text = "\n".join(rt.payload_lines(_payload(0.6)))
+    assert "after every step for pid; not for smc (0.6 after +0.012 kg), smc (0.6 after" in text
 
 
 def _falsified(g, mc, trace):

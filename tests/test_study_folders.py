@@ -373,7 +373,7 @@ def test_a_users_readme_in_the_realism_folder_is_refused_before_anything_runs(
     def never(*a, **kw):
         raise AssertionError("ran before the folder was checked")
 
-    monkeypatch.setattr(realism, "wind_delay", never)
+    monkeypatch.setattr(realism, "wind_runs", never)
     out = tmp_path / "realism"
     out.mkdir()
     (out / "README.md").write_text("my notes\n")

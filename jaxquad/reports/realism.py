@@ -1,6 +1,8 @@
 """The report of ``jaxquad report realism`` (the runner: :mod:`jaxquad.runs.realism`): the
-failure boundary, fault and payload figures and tables, and the README, drawn from the
-studies' data (:mod:`jaxquad.studies.realism`)."""
+wind study's failure boundary, main effects and gust rejection, the fault and payload
+figures and tables, and the README, drawn from the studies' data
+(:mod:`jaxquad.studies.realism_tables`, :mod:`jaxquad.studies.realism_faults`); its
+sentences: :mod:`jaxquad.reports.realism_text`."""
 
 from __future__ import annotations
 
@@ -13,65 +15,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from jaxquad.reports import realism_text as text  # noqa: E402
 from jaxquad.reports.markdown import md_table  # noqa: E402
-from jaxquad.studies import realism  # noqa: E402
-
-
-def _boundary_figure(boundary, path: str) -> None:
-    """The boundary as an annotated grid: configurations x turbulence intensity, each cell
-    the first latency at which half of the plants do not converge ("none": not within the grid)."""
-    col = "first sensor.latency not converged"
-    grid = boundary.pivot(index="configuration", columns="wind.turbulence.w20", values=col)
-    grid = grid.loc[list(dict.fromkeys(boundary["configuration"]))]
-    values = grid.to_numpy(float)
-    fig, ax = plt.subplots(figsize=(8, 0.45 * len(grid) + 1.6))
-    top = np.nanmax(values) if np.isfinite(values).any() else 1.0
-    image = ax.imshow(np.where(np.isnan(values), top, values), cmap="RdYlGn", vmin=0, vmax=top)
-    for (i, j), v in np.ndenumerate(values):
-        ax.text(j, i, "none" if np.isnan(v) else f"{v:g}", ha="center", va="center", fontsize=8)
-    ax.set_xticks(range(grid.shape[1]), [f"{w:g}" for w in grid.columns])
-    ax.set_yticks(range(grid.shape[0]), list(grid.index), fontsize=8)
-    ax.set_xlabel("turbulence: wind speed at 20 ft, w20 [m/s]")
-    ax.set_title(
-        "failure boundary: first sensor latency [control samples] with half the plants not converged",
-        fontsize=9,
-    )
-    fig.colorbar(image, ax=ax, shrink=0.8, label="latency [samples]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def _trajectory_figure(
-    trajs, keys, channel: str, title: str, path: str, t_mark: float, ends=None
-) -> None:
-    """Error and input of ``channel`` for the runs ``keys``; ``ends``: key -> the time a run
-    failed (its state is frozen from then on, so it is drawn only up to it)."""
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-    for key in keys:
-        tr = trajs[key]
-        t = np.asarray(tr.t)
-        end = (ends or {}).get(key, np.nan)
-        shown = t <= end if np.isfinite(end) else np.ones_like(t, bool)
-        e = np.asarray(getattr(tr.r, channel)) - np.asarray(getattr(tr.s, channel))
-        axes[0].plot(t[shown], e[shown], lw=0.8, label=f"{key[0]}, {key[1]:+g}")
-        axes[1].plot(t[shown], np.asarray(getattr(tr.u, channel))[shown], lw=0.6)
-    for ax in axes:
-        ax.axvline(t_mark, color="k", lw=0.5, ls=":")
-    axes[0].set_ylabel(f"{channel} error")
-    axes[1].set_ylabel(f"input of {channel}")
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title(title, fontsize=9)
-    axes[0].legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
+from jaxquad.spec.values import read_toml  # noqa: E402
+from jaxquad.studies import realism_faults as rf  # noqa: E402
+from jaxquad.studies import realism_tables as rt  # noqa: E402
+from jaxquad.studies.realism import PAPER_AERO  # noqa: E402
+from jaxquad.studies.realism_tables import BOUNDARY, CONFIG, LATENCY, MEAN, W20  # noqa: E402
 
 #: The top-level files of the report (besides one sweep folder per configuration).
 REALISM_FILES = (
     "boundary.csv",
     "boundary.png",
+    "effects.csv",
+    "gust.csv",
     "faults.csv",
     "faults.png",
     "payload.csv",
@@ -80,172 +37,276 @@ REALISM_FILES = (
 )
 
 
-def write_files(stage, tables, boundary, overall, faults, fault_trajs, payload, payload_trajs):
-    """The report's top-level files into ``stage``."""
-    boundary.to_csv(os.path.join(stage, "boundary.csv"), index=False)
-    _boundary_figure(boundary, os.path.join(stage, "boundary.png"))
-    faults.to_csv(os.path.join(stage, "faults.csv"), index=False)
-    keys = [(c, fr) for c in ("st-equivalent", "pid") for fr in (1.0, 0.7, 0.0)]
-    ends = {(r.controller, r.fraction): r["t_diverged [s]"] for _, r in faults.iterrows()}
+def _boundary_panel(ax, rows: pd.DataFrame, top: float) -> None:
+    """One airframe and reference: controllers x wind conditions, each cell the boundary."""
+    rows = rows.assign(wind=[f"{m:g}/{w:g}" for m, w in zip(rows[MEAN], rows[W20])])
+    grid = rows.pivot(index="controller", columns="wind", values=BOUNDARY)
+    grid = grid.loc[list(dict.fromkeys(rows["controller"])), list(dict.fromkeys(rows["wind"]))]
+    values = grid.to_numpy(float)
+    ax.imshow(np.where(np.isnan(values), top, values), cmap="RdYlGn", vmin=0, vmax=top)
+    for (i, j), v in np.ndenumerate(values):
+        ax.text(j, i, "none" if np.isnan(v) else f"{v:g}", ha="center", va="center", fontsize=6)
+    ax.set_xticks(range(grid.shape[1]), list(grid.columns), rotation=90, fontsize=6)
+    ax.set_yticks(range(grid.shape[0]), list(grid.index), fontsize=7)
+
+
+def _boundary_figure(boundary: pd.DataFrame, path: str) -> None:
+    """A panel per airframe (rows) and reference (columns): the first latency [control
+    samples] at which half the plants do not converge ("none": not within the grid)."""
+    frames = list(dict.fromkeys(zip(boundary["vehicle"], boundary["aero"])))
+    refs = list(dict.fromkeys(boundary["reference"]))
+    fig, axes = plt.subplots(
+        len(frames), len(refs), figsize=(5 * len(refs), 2.4 * len(frames)), squeeze=False
+    )
+    values = boundary[BOUNDARY].to_numpy(float)
+    top = np.nanmax(values) if np.isfinite(values).any() else 1.0
+    for i, (vehicle, aero) in enumerate(frames):
+        for j, ref in enumerate(refs):
+            sel = (boundary["vehicle"] == vehicle) & (boundary["aero"] == aero)
+            _boundary_panel(axes[i, j], boundary[sel & (boundary["reference"] == ref)], top)
+            axes[i, j].set_title(f"{text.airframe(vehicle, aero)}, {ref}", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("mean wind / w20 [m/s]", fontsize=7)
+    fig.suptitle(
+        "failure boundary: first sensor latency [control samples] with half the plants not "
+        "converged (none: not within the grid)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _trajectory_figure(trajs, keys, channel, title, path, t_mark, ends=None) -> None:
+    """Error and input of ``channel`` for the runs ``keys`` ((vehicle, controller, value)),
+    a column per vehicle; ``ends``: key -> the time a run failed (its state is frozen from
+    then on, so it is drawn only up to it)."""
+    vehicles = list(dict.fromkeys(k[0] for k in keys))
+    fig, axes = plt.subplots(2, len(vehicles), figsize=(6 * len(vehicles), 5.5), squeeze=False)
+    for key in keys:
+        col = vehicles.index(key[0])
+        tr = trajs[key]
+        t = np.asarray(tr.t)
+        end = (ends or {}).get(key, np.nan)
+        shown = t <= end if np.isfinite(end) else np.ones_like(t, bool)
+        e = np.asarray(getattr(tr.r, channel)) - np.asarray(getattr(tr.s, channel))
+        axes[0, col].plot(t[shown], e[shown], lw=0.8, label=f"{key[1]}, {key[2]:+.3g}")
+        axes[1, col].plot(t[shown], np.asarray(getattr(tr.u, channel))[shown], lw=0.6)
+        axes[0, col].set_title(f"{key[0]}: {title}", fontsize=8)
+    for ax in axes.ravel():
+        ax.axvline(t_mark, color="k", lw=0.5, ls=":")
+    for col in range(len(vehicles)):
+        axes[0, col].set_ylabel(f"{channel} error")
+        axes[1, col].set_ylabel(f"input of {channel}")
+        axes[1, col].set_xlabel("t [s]")
+        axes[0, col].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fault_figures(stage: str, faults: pd.DataFrame, fault_trajs, payload, payload_trajs):
+    keys = [k for k in fault_trajs if k[1] in ("st-equivalent", "pid") and k[2] in (1.0, 0.7, 0.0)]
+    ends = {
+        (r.vehicle, r.controller, r.fraction): r["t_diverged [s]"] for _, r in faults.iterrows()
+    }
     _trajectory_figure(
         fault_trajs,
         keys,
         "theta",
-        "rotor 1 to a fraction of its thrust at t = 2 s (drawn up to the failure)",
+        f"rotor {rf.FAULT_ROTOR} to a fraction of its thrust at t = {rf.FAULT_T:g} s "
+        "(drawn up to the failure)",
         os.path.join(stage, "faults.png"),
-        2.0,
+        rf.FAULT_T,
         ends,
     )
-    payload.to_csv(os.path.join(stage, "payload.csv"), index=False)
     _trajectory_figure(
         payload_trajs,
         list(payload_trajs),
         "z",
-        "payload of +-0.2 kg at t = 3 s in hover (model: nominal 0.5 kg)",
+        f"payload of {rf.PAYLOAD_SHARE[0]:+.0%} of the mass at t = {rf.PAYLOAD_T:g} s in hover",
         os.path.join(stage, "payload.png"),
-        3.0,
+        rf.PAYLOAD_T,
     )
+
+
+def write_files(
+    stage, flights, faults, fault_trajs, payload, payload_trajs, spec_path: str
+) -> None:
+    """The report's top-level files into ``stage`` (``flights``: every wind-study flight,
+    as :func:`jaxquad.runs.realism.wind_runs` returns them)."""
+    tables = {
+        "boundary": rt.failure_boundary(flights),
+        "effects": rt.main_effects(flights),
+        "gust": rt.gust_table(flights),
+        "outcomes": rt.outcome_table(flights),
+        "calm": rt.calm_cell(flights),
+    }
+    for name in ("boundary", "effects", "gust"):
+        tables[name].to_csv(os.path.join(stage, f"{name}.csv"), index=False)
+    _boundary_figure(tables["boundary"], os.path.join(stage, "boundary.png"))
+    faults.to_csv(os.path.join(stage, "faults.csv"), index=False)
+    payload.to_csv(os.path.join(stage, "payload.csv"), index=False)
+    _fault_figures(stage, faults, fault_trajs, payload, payload_trajs)
     with open(os.path.join(stage, "README.md"), "w") as fh:
-        fh.write(_readme(tables, boundary, overall, faults, payload))
+        fh.write(_readme(flights, tables, faults, payload, read_toml(spec_path), spec_path))
 
 
-X, Y = "wind.turbulence.w20", "sensor.latency"
-
-
-def _plants_per_cell(tables) -> str:
-    """How many plants each cell holds (read from the tables)."""
-    sizes = sorted({int(n) for df in tables.values() for n in df.groupby([X, Y]).size()})
-    return " to ".join(str(n) for n in sizes[:: max(len(sizes) - 1, 1)]) + " plants per cell"
-
-
-def boundary_lines(boundary: pd.DataFrame) -> list[str]:
-    """Does turbulence move the failure boundary, or does latency alone set it? Per
-    configuration, the boundary (first latency losing half the plants) in the calmest air
-    against every other intensity, from the boundary table; a configuration that never
-    loses half its plants is said so."""
-    col = f"first {Y} not converged"
-    lines, moved, fixed, never = [], [], [], []
-    for label, g in boundary.groupby("configuration", sort=False):
-        g = g.sort_values(X)
-        b = g[col].to_numpy(float)
-        if np.isnan(b).all():
-            never.append(label)
-            continue
-        calm = b[0]
-        changed = ~((b == calm) | (np.isnan(b) & np.isnan(calm)))
-        if changed.any():
-            finite = b[np.isfinite(b)]
-            moved.append(
-                f"{label} ({_samples(calm)} in the calmest air, w20 = {g[X].iloc[0]:g} m/s; "
-                f"{_samples(finite.min())} to {_samples(finite.max())} over the intensities)"
-            )
-        else:
-            fixed.append(f"{label} ({_samples(calm)} at every intensity)")
-    n = boundary["configuration"].nunique()
-    if fixed:
-        lines.append(
-            f"* latency alone sets the boundary (turbulence does not move it) for {len(fixed)} "
-            f"of {n} configurations: " + "; ".join(fixed)
-        )
-    if moved:
-        lines.append(
-            f"* turbulence moves the boundary for {len(moved)} of {n} configurations: "
-            + "; ".join(moved)
-        )
-    if never:
-        lines.append(
-            f"* no cell loses half its plants for {len(never)} of {n}: " + ", ".join(never)
-        )
-    return lines
-
-
-def _samples(v: float) -> str:
-    return "none within the grid" if not np.isfinite(v) else f"{v:g} samples"
-
-
-def turbulence_lines(tables: dict) -> list[str]:
-    """Where turbulence shows: median z.ITAE and phi.ITAE of the flown plants at the
-    smallest latency, in the roughest over the calmest air, per configuration."""
-    parts = []
-    for label, df in tables.items():
-        first = df[(df[Y] == df[Y].min()) & ~df["diverged"].astype(bool)]
-        calm, rough = first[first[X] == first[X].min()], first[first[X] == first[X].max()]
-        if not len(calm) or not len(rough):
-            parts.append(f"{label}: no flown plant in the calmest or roughest cell")
-            continue
-        ratios = [
-            float(rough[f"{ch}.ITAE"].median() / calm[f"{ch}.ITAE"].median()) for ch in ("z", "phi")
-        ]
-        parts.append(f"{label} z {ratios[0]:.3g}x, phi {ratios[1]:.3g}x")
-    if not tables:
-        return []
-    any_df = next(iter(tables.values()))
-    return [
-        f"Turbulence at the smallest latency: median ITAE of the flown plants at w20 = "
-        f"{any_df[X].max():g} over w20 = {any_df[X].min():g} m/s: " + "; ".join(parts) + "."
+def _labelled(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with its configuration columns replaced by one ``configuration`` column."""
+    names = [text.label(r) for _, r in df.iterrows()]
+    return df.drop(columns=CONFIG).assign(configuration=names)[
+        ["configuration", *[c for c in df.columns if c not in CONFIG]]
     ]
 
 
-def _readme(tables, boundary, overall, faults, payload) -> str:
-    pivot = boundary.pivot(
-        index="wind.turbulence.w20",
-        columns="configuration",
-        values="first sensor.latency not converged",
-    )[list(tables)]
-    tol = next(iter(tables.values()))["tolerance"].iloc[0]
-    folders = ", ".join(f"`{df['folder'].iloc[0]}/`" for df in tables.values())
+def _boundary_pivot(boundary: pd.DataFrame) -> pd.DataFrame:
+    """Configurations x wind conditions ("mean/w20"), each cell the boundary."""
+    b = boundary.assign(
+        configuration=[text.label(r) for _, r in boundary.iterrows()],
+        wind=[f"{m:g}/{w:g}" for m, w in zip(boundary[MEAN], boundary[W20])],
+    )
+    grid = b.pivot(index="configuration", columns="wind", values=BOUNDARY)
+    grid = grid.loc[list(dict.fromkeys(b["configuration"])), list(dict.fromkeys(b["wind"]))]
+    return grid.reset_index()
+
+
+def _effects_pivot(effects: pd.DataFrame) -> pd.DataFrame:
+    """Configurations x factors, each cell the main effect (range of the share not converged)."""
+    e = effects.assign(configuration=[text.label(r) for _, r in effects.iterrows()])
+    grid = e.pivot(index="configuration", columns="factor", values="effect")
+    grid = grid.loc[list(dict.fromkeys(e["configuration"])), rt.FACTORS]
+    return grid.rename(columns=text.NAMES).reset_index()
+
+
+def _levels(flights: pd.DataFrame, factor: str) -> str:
+    return ", ".join(f"{v:g}" for v in sorted(flights[factor].unique()))
+
+
+def _what_ran(flights: pd.DataFrame, raw: dict, spec_path: str) -> list[str]:
+    """The wind study's inputs, read from its flights and its spec."""
+    fixed = raw.get("fixed", {})
+    per_cell = sorted({int(n) for n in flights.groupby(["folder", *rt.FACTORS]).size()})
+    gust = [fixed.get(f"wind.gust.x.{k}", 0.0) for k in ("amp", "start", "duration")]
+    folders = ", ".join(f"`{f}/`" for f in dict.fromkeys(flights["folder"]))
+    return [
+        f"`{spec_path}` flown for {flights['folder'].nunique()} configurations (airframe x "
+        f"reference x controller), each an ordinary sweep folder whose summary says exactly "
+        f"what was run: {folders}.",
+        "",
+        f"* mean wind along x `{MEAN}`: {_levels(flights, MEAN)} m/s; Dryden turbulence "
+        f"`{W20}`: {_levels(flights, W20)} m/s; sensor latency `{LATENCY}` (every channel): "
+        f"{_levels(flights, LATENCY)} control samples of {raw.get('dt', 1e-3):g} s",
+        f"* a 1-cosine gust on x of {gust[0]:g} m/s from t = {gust[1]:g} s for {gust[2]:g} s; "
+        f"T = {raw.get('T')} s; {' to '.join(str(n) for n in per_cell[:: max(len(per_cell) - 1, 1)])} "
+        "Monte Carlo plants per cell (mass and inertias, `[montecarlo]` of the spec)",
+        "* `paper (aero)`: the paper's vehicle with the AscTec Hummingbird's RotorPy "
+        "coefficients (the published airframe nearest it in mass, 0.5 kg): "
+        + ", ".join(f"`{k}` = {v:g}" for k, v in PAPER_AERO.items())
+        + "; `crazyflie (aero)`: the preset with its own (docs/vehicles.md)",
+    ]
+
+
+def _judged(flights: pd.DataFrame) -> str:
+    tol, ptol = flights["tolerance"].iloc[0], flights["position_tolerance"].iloc[0]
+    return (
+        f"A plant does not converge when it diverged, ended more than {ptol:g} m from its "
+        f"reference (lost: the spec's `position_tolerance`), or a channel's |final error| is "
+        f"not below {tol:g} (unsettled)."
+    )
+
+
+def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
+    """The README: what ran, the tables, the computed sentences, the model's limits."""
     lines = [
-        "# Flight realism: wind x sensor delay, rotor faults, payload",
+        "# Flight realism: wind x sensor delay on three airframes, rotor faults, payload",
         "",
-        "Regenerate with `jaxquad report realism` (about 10 minutes on 2 CPU cores).",
+        "Regenerate with `jaxquad report realism` (`--force` over an older run). Every "
+        "sentence below is computed from the tables beside it.",
         "",
-        "## Wind x sensor delay (`sweeps/wind_delay.toml`)",
+        f"## Wind x turbulence x sensor delay (`{spec_path}`)",
         "",
-        "Dryden turbulence (MIL-F-8785C low altitude; w20 on the x axis) and a transport "
-        "delay common to every channel (`sensor.latency`, in control samples) on a Monte Carlo "
-        f"population per cell ({_plants_per_cell(tables)}). Each configuration is an ordinary "
-        f"sweep folder whose summary says exactly what was run: {folders}.",
+        *_what_ran(flights, raw, spec_path),
         "",
-        f"A plant does not converge when it diverged or a channel's |final error| is not "
-        f"below {tol:g} (the spec's tolerance). Smallest latency at which half of a cell's "
-        "plants do not converge (nan: none within the grid):",
+        _judged(flights),
         "",
-        md_table(pivot.reset_index()),
+        *text.calm_lines(tables["calm"]),
+        "",
+        "### Failure boundary",
+        "",
+        "Smallest latency [control samples] at which half of a cell's plants do not converge, "
+        "per wind condition (mean wind / w20, m/s; nan: none within the grid; `boundary.csv`):",
+        "",
+        md_table(_boundary_pivot(tables["boundary"])),
         "",
         "![boundary](boundary.png)",
         "",
-        *boundary_lines(boundary),
+        *text.wind_boundary_lines(tables["boundary"]),
         "",
-        "Over the whole grid, how the flights ended (shares; unsettled = flew to the end "
-        "without converging) and the mean indices of the flown ones:",
+        "### What sets the boundary",
         "",
-        md_table(overall),
+        "Main effects: the range of the share of plants not converged over each factor's "
+        "values, averaged over the other factors (`effects.csv` has the shares' ends):",
         "",
-        *turbulence_lines(tables),
+        md_table(_effects_pivot(tables["effects"])),
         "",
-        "What the model leaves out: the wind acts through translational drag only (no "
-        "aerodynamic moments, no rotor drag), so under the attitude reference horizontal wind "
-        "and turbulence reach the vehicle only as forces on x and y, which are not tracked, "
-        "and the attitude channels feel the vertical gusts only through the altitude loop. "
-        "What turbulence does to attitude on a real vehicle this study cannot show.",
+        *text.factor_lines(tables["effects"]),
         "",
-        "## Rotor fault (rotor 1 to a fraction of its thrust at t = 2 s)",
+        "### What the aerodynamics change on the paper's vehicle",
         "",
-        "Attitude reference, nominal plant, float64. A channel is out of bounds when its error "
-        f"exceeds {realism.OUT_OF_BOUNDS['z']:g} (m or rad); `t out` is when the first one is.",
+        *text.aero_lines(tables["boundary"], tables["gust"]),
+        "",
+        "### Gust rejection (hold, smallest latency)",
+        "",
+        "Median peak deviation after the gust and median recovery time to the recovery band "
+        "of the recovered flights; not recovered: recovery time NaN (`gust.csv`):",
+        "",
+        md_table(_labelled(tables["gust"])),
+        "",
+        *text.gust_lines(tables["gust"]),
+        "",
+        "### How the flights ended",
+        "",
+        "Shares over each configuration's grid (tilt-limited: flights that reached the tilt limit):",
+        "",
+        md_table(_labelled(tables["outcomes"])),
+        "",
+        "### What the model leaves out",
+        "",
+        *[f"* {limit}" for limit in text.MODEL_LIMITS],
+        "",
+        *_fault_section(faults, payload),
+    ]
+    return "\n".join(lines)
+
+
+def _fault_section(faults: pd.DataFrame, payload: pd.DataFrame) -> list[str]:
+    share = rf.PAYLOAD_SHARE
+    return [
+        f"## Rotor fault (rotor {rf.FAULT_ROTOR} to a fraction of its thrust at t = "
+        f"{rf.FAULT_T:g} s)",
+        "",
+        "Attitude reference, each vehicle's nominal plant and gains, float64. A channel is out "
+        f"of bounds when its error exceeds {rf.OUT_OF_BOUNDS['z']:g} (m or rad); `t out` is "
+        "when the first one is.",
+        "",
+        *text.fault_lines(faults),
         "",
         md_table(faults),
         "",
         "![faults](faults.png)",
         "",
-        "## Payload step (hover at 1 m, +-0.2 kg at t = 3 s, unknown to the model)",
+        f"## Payload step (hover at 1 m, {', '.join(f'{s:+.0%}' for s in share)} of the "
+        f"vehicle's mass at {rf.PAYLOAD_ARM:g} of its arm below the centre, t = "
+        f"{rf.PAYLOAD_T:g} s, unknown to the model)",
         "",
         "`change / (dm g)`: the hover thrust's change over the payload's weight (1: the new "
         "hover thrust carries exactly the new mass).",
+        "",
+        *text.payload_lines(payload),
         "",
         md_table(payload),
         "",
         "![payload](payload.png)",
         "",
     ]
-    return "\n".join(lines)

@@ -1,20 +1,22 @@
-"""``jaxquad report realism``'s folder: wind x sensor delay for every controller, rotor faults,
-payload (the studies: :mod:`jaxquad.studies.realism`; the report: :mod:`jaxquad.reports.realism`).
+"""``jaxquad report realism``'s folder: the wind study on every configuration, rotor faults,
+payload (the studies: :mod:`jaxquad.studies.realism`, :mod:`jaxquad.studies.realism_faults`;
+the tables: :mod:`jaxquad.studies.realism_tables`; the report: :mod:`jaxquad.reports.realism`).
 
 Writes to the output folder (default ``reports/realism/``):
 
-* one sweep folder per configuration (``wind_delay_<name>/``: results, summary.md, the
-  ITAE and chattering heatmaps over turbulence x latency, the failure map);
-* ``boundary.png`` and ``boundary.csv``: per turbulence intensity, the smallest latency at
-  which half of the plants do not converge, one line per configuration;
+* one sweep folder per configuration (``<airframe>_<reference>_<controller>/``: results,
+  summary.md, the heatmaps over mean wind x latency, the failure map);
+* ``boundary.png`` and ``boundary.csv``: per configuration and wind condition, the smallest
+  latency at which half of the plants do not converge; ``effects.csv``, ``gust.csv``;
 * ``faults.png``, ``faults.csv``: one rotor's thrust cut at t_f, first channel out of bounds
-  and time to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients;
-* ``README.md``: what ran and the tables.
+  and time to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients
+  (each on every vehicle of :data:`jaxquad.studies.realism_faults.VEHICLES`);
+* ``README.md``: what ran, the tables and the sentences computed from them.
 
 The folder is a study folder (:mod:`jaxquad.store.folder`): locked, its top-level files
-recorded in its manifest (identity: the spec's content, the tuned gains file's, jaxquad's
-version), the sweep folders under the same rules; ``resume`` continues a killed run (finished
-sweeps merged again, the rest redrawn), ``force`` starts over.
+recorded in its manifest (identity: :func:`jaxquad.studies.realism.realism_identity`), the
+sweep folders under the same rules; ``resume`` continues a killed run (finished sweeps
+merged again, the rest redrawn), ``force`` starts over.
 """
 
 from __future__ import annotations
@@ -27,11 +29,12 @@ from jaxquad.runs.sweep import run_sweep
 from jaxquad.spec.sweep import parse_spec
 from jaxquad.store.folder import StudyFolder
 from jaxquad.store.manifest import PYTHON
-from jaxquad.studies import realism
-from jaxquad.studies.realism import SPEC, TUNED_GAINS, configurations, not_converged
+from jaxquad.studies import realism, realism_faults
+from jaxquad.studies.realism import SPEC, TUNED_GAINS, configurations
+from jaxquad.studies.realism_tables import not_converged
 
 
-def wind_delay(
+def wind_runs(
     out: str,
     spec_path: str = SPEC,
     tuned_gains: str | None = TUNED_GAINS,
@@ -39,32 +42,62 @@ def wind_delay(
     resume: bool = False,
     force: bool = False,
     naming=None,
-) -> dict[str, pd.DataFrame]:
-    """Run every configuration of :func:`~jaxquad.studies.realism.configurations` into ``out/<spec name>/``, each a
-    sweep folder (``resume``, ``force``, ``naming``: as :func:`~jaxquad.runs.sweep.run_sweep`).
+) -> pd.DataFrame:
+    """Run every configuration of :func:`~jaxquad.studies.realism.configurations` into
+    ``out/<name>/``, each a sweep folder (``resume``, ``force``, ``naming``: as
+    :func:`~jaxquad.runs.sweep.run_sweep`).
 
     Returns:
-        label -> the sweep's results table (one row per variant).
+        every flight of every configuration, one row each: the sweep's columns, the
+        configuration's (:meth:`~jaxquad.studies.realism.Configuration.labels`),
+        ``not_converged``, ``folder``, ``tolerance`` and ``position_tolerance``.
     """
-    tables = {}
-    for label, raw in configurations(spec_path, tuned_gains).items():
-        spec = parse_spec(raw, spec_path)
-        progress(f"wind x delay: {label}")
+    tables = []
+    for config in configurations(spec_path, tuned_gains):
+        spec = parse_spec(config.raw, spec_path)
+        progress(f"wind study: {config.name}")
         df = run_sweep(
             spec,
-            out=os.path.join(out, raw["name"]),
+            out=os.path.join(out, config.name),
             resume=resume,
             force=force,
             progress=False,
             **({"naming": naming} if naming else {}),
         )
-        tables[label] = df.assign(
-            not_converged=not_converged(df, spec.report.tolerance, spec.report.position_tolerance),
-            folder=raw["name"],
-            tolerance=spec.report.tolerance,
-            position_tolerance=spec.report.position_tolerance,
+        tables.append(
+            df.assign(
+                **config.labels(),
+                not_converged=not_converged(
+                    df, spec.report.tolerance, spec.report.position_tolerance
+                ),
+                folder=config.name,
+                tolerance=spec.report.tolerance,
+                position_tolerance=spec.report.position_tolerance,
+            )
         )
-    return tables
+    return pd.concat(tables, ignore_index=True)
+
+
+def fault_and_payload_runs(progress=print) -> tuple:
+    """The rotor-fault and payload studies on every vehicle of
+    :data:`~jaxquad.studies.realism_faults.VEHICLES`: (faults, their trajectories, payload,
+    their trajectories), the tables concatenated, the trajectories' keys led by the vehicle."""
+    faults, fault_trajs, payload, payload_trajs = [], {}, [], {}
+    for vehicle in realism_faults.VEHICLES:
+        progress(f"rotor faults: {vehicle}")
+        table, trajs = realism_faults.rotor_faults(vehicle)
+        faults.append(table)
+        fault_trajs.update(trajs)
+        progress(f"payload steps: {vehicle}")
+        table, trajs = realism_faults.payload_steps(vehicle)
+        payload.append(table)
+        payload_trajs.update(trajs)
+    return (
+        pd.concat(faults, ignore_index=True),
+        fault_trajs,
+        pd.concat(payload, ignore_index=True),
+        payload_trajs,
+    )
 
 
 def write_realism_report(
@@ -83,8 +116,8 @@ def write_realism_report(
         resume: continue a killed run of the same inputs
             (:func:`jaxquad.studies.realism.realism_identity`).
         force: start over in an OUT holding another run (only jaxquad's files removed).
-        naming: how errors name the folder and flags. spec_path, tuned_gains: the wind x
-            delay spec and the tuned gains (default ``realism.TUNED_GAINS``).
+        naming: how errors name the folder and flags. spec_path, tuned_gains: the wind
+            study's spec and the tuned gains (default ``realism.TUNED_GAINS``).
     """
     from jaxquad.reports.realism import REALISM_FILES, write_files
 
@@ -96,25 +129,13 @@ def write_realism_report(
         "realism",
         realism.realism_identity(spec_path, gains),
         naming,
-        tuple(raw["name"] for raw in runs.values()),
+        tuple(config.name for config in runs),
     )
     with folder.running(resume, force, list(REALISM_FILES)):
-        tables = wind_delay(
-            out,
-            spec_path,
-            gains,
-            progress=progress,
-            resume=resume,
-            force=force,
-            naming=naming,
+        flights = wind_runs(
+            out, spec_path, gains, progress=progress, resume=resume, force=force, naming=naming
         )
-        boundary, overall = realism.failure_boundary(tables)
-        progress("rotor faults")
-        faults, fault_trajs = realism.rotor_faults()
-        progress("payload steps")
-        payload, payload_trajs = realism.payload_steps()
+        studies = fault_and_payload_runs(progress)
         with folder.staged() as stage:
-            write_files(
-                stage, tables, boundary, overall, faults, fault_trajs, payload, payload_trajs
-            )
+            write_files(stage, flights, *studies, spec_path=spec_path)
     return folder.path("README.md")

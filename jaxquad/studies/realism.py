@@ -1,216 +1,147 @@
-"""The flight-realism studies behind ``jaxquad report realism`` (a pandas table each).
+"""The configurations of ``jaxquad report realism`` and the report's identity.
 
-* :func:`jaxquad.runs.realism.wind_delay` runs ``sweeps/wind_delay.toml`` (turbulence intensity x sensor latency,
-  Monte Carlo plants per cell) once per configuration: Table I gains and the tuned gains of
-  ``reports/tuning/tune_equivalent/gains.toml`` under st-equivalent, and every other
-  controller with its default gains. Each run is an ordinary sweep folder.
-* :func:`failure_boundary` reads those tables: per turbulence intensity, the smallest latency
-  at which at least half of the plants do not converge (diverged, lost, or a final error
-  above the spec's tolerance: :func:`jaxquad.sim.convergence.judge`).
-* :func:`rotor_faults`: one rotor's thrust cut to a fraction at t_f; which channel leaves
-  its bounds first (its error past :data:`OUT_OF_BOUNDS`) and when the vehicle fails.
-* :func:`payload_steps`: a payload picked up and dropped in hover, unknown to the model: the
-  transient of the altitude and the hover thrust before and after.
+The wind study is ``sweeps/realism_wind.toml`` (mean wind x Dryden intensity x sensor
+latency, a 1-cosine gust on x, Monte Carlo plants per cell), flown once per
+:class:`Configuration`: airframe (:data:`AIRFRAMES`: the paper's vehicle without and with
+aerodynamics, the Crazyflie preset with its own) x reference (:data:`REFERENCES`) x
+controller (:data:`CONTROLLERS`), plus st-equivalent with the tuned gains of
+``reports/tuning/tune_equivalent/gains.toml`` on the paper's vehicle (:data:`TUNED`). Each
+configuration is an ordinary sweep spec (its own folder, ``<airframe>_<reference>_<controller>``).
+
+Its tables: :mod:`jaxquad.studies.realism_tables`; the rotor-fault and payload studies:
+:mod:`jaxquad.studies.realism_faults`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
-import numpy as np
-import pandas as pd
-
-from jaxquad.control.registry import CONTROLLERS
-from jaxquad.physics.param_keys import with_values
-from jaxquad.physics.params import Params
-from jaxquad.physics.state import CHANNELS
-from jaxquad.sim.batch import simulate
-from jaxquad.sim.convergence import judge, outcomes
-from jaxquad.sim.failure import Reason
-from jaxquad.sim.settings import Settings
+from jaxquad.physics.presets import HUMMINGBIRD, check_vehicle
 from jaxquad.spec.values import read_toml
+from jaxquad.studies import realism_faults
 
-SPEC = "sweeps/wind_delay.toml"
+SPEC = "sweeps/realism_wind.toml"
 TUNED_GAINS = "reports/tuning/tune_equivalent/gains.toml"
-#: A channel is out of bounds when its tracking error exceeds this: 0.5 m of altitude, 0.5 rad
-#: of attitude (far outside any tracking, well inside the angle bound of SPEC 8).
-OUT_OF_BOUNDS = {"z": 0.5, "phi": 0.5, "theta": 0.5, "psi": 0.5}
+#: The Hummingbird's RotorPy coefficients (docs/realism.md, "Aerodynamics"), flown on the
+#: paper's vehicle: the AscTec Hummingbird (0.5 kg) is the published airframe nearest it in mass.
+PAPER_AERO = dict(HUMMINGBIRD.aero)
+#: The references each airframe flies: a position hold (gust rejection) and the helix.
+REFERENCES = ("hold", "helix")
+#: The controllers each airframe and reference fly, with the preset's gains.
+CONTROLLERS = ("st-equivalent", "st-implicit", "smc", "pid")
+#: The label of st-equivalent with the tuned gains (paper's vehicle without aerodynamics).
+TUNED = "st-equivalent-tuned"
 
 
-def configurations(spec_path: str = SPEC, tuned_gains: str | None = TUNED_GAINS) -> dict:
-    """Label -> the spec's TOML mapping of each wind x delay run."""
+@dataclass(frozen=True)
+class Airframe:
+    """A vehicle as the study flies it.
+
+    Attributes:
+        name: the folders' prefix (``paper``, ``paper-aero``, ``crazyflie``).
+        vehicle: the preset (:mod:`jaxquad.physics.presets`).
+        aero: ``aero.*`` keys added to the spec's ``[fixed]`` (the preset's own apply otherwise).
+    """
+
+    name: str
+    vehicle: str
+    aero: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def has_aero(self) -> bool:
+        """Whether the flights have an aerodynamic wrench (the preset's or :attr:`aero`)."""
+        preset = {k: v for k, v in check_vehicle(self.vehicle).values().items() if "aero." in k}
+        return any(v != 0 for v in {**preset, **self.aero}.values())
+
+
+AIRFRAMES = (
+    Airframe("paper", "paper"),
+    Airframe("paper-aero", "paper", PAPER_AERO),
+    Airframe("crazyflie", "crazyflie"),
+)
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One sweep of the wind study: its airframe, reference, controller label (a controller's
+    name, or :data:`TUNED`) and the spec's TOML mapping (``raw``, for
+    :func:`jaxquad.spec.sweep.parse_spec`)."""
+
+    airframe: Airframe
+    reference: str
+    controller: str
+    raw: dict = field(compare=False)
+
+    @property
+    def name(self) -> str:
+        """The sweep's name and folder."""
+        return self.raw["name"]
+
+    def labels(self) -> dict:
+        """The table columns that name the configuration (``vehicle``, ``aero``,
+        ``reference``, ``controller``)."""
+        return {
+            "vehicle": self.airframe.vehicle,
+            "aero": self.airframe.has_aero,
+            "reference": self.reference,
+            "controller": self.controller,
+        }
+
+
+def _configuration(raw: dict, airframe: Airframe, reference: str, controller: str, **extra):
+    fixed = {**raw.get("fixed", {}), **airframe.aero}
+    spec = dict(
+        raw,
+        vehicle=airframe.vehicle,
+        reference=reference,
+        controller=controller if controller != TUNED else "st-equivalent",
+        name=f"{airframe.name}_{reference}_{controller}",
+        fixed=fixed,
+        **extra,
+    )
+    return Configuration(airframe, reference, controller, spec)
+
+
+def configurations(spec_path: str = SPEC, tuned_gains: str | None = TUNED_GAINS) -> list:
+    """Every :class:`Configuration` of the wind study, in the report's order (airframe,
+    reference, controller); the tuned gains only where ``tuned_gains`` exists."""
     raw = read_toml(spec_path)
-    base = raw.get("controller", "st-equivalent")
-    runs = {f"{base}, Table I gains": dict(raw, name="wind_delay_table_i")}
-    if tuned_gains and os.path.exists(tuned_gains):
-        rel = os.path.relpath(tuned_gains, os.path.dirname(os.path.abspath(spec_path)))
-        runs[f"{base}, tuned gains"] = dict(raw, name="wind_delay_tuned", gains_file=rel)
-    for name in CONTROLLERS:
-        if name != base:
-            runs[name] = dict(raw, controller=name, name=f"wind_delay_{name}")
+    runs = []
+    for airframe in AIRFRAMES:
+        for reference in REFERENCES:
+            for controller in CONTROLLERS:
+                runs.append(_configuration(raw, airframe, reference, controller))
+            if airframe.name == "paper" and tuned_gains and os.path.exists(tuned_gains):
+                rel = os.path.relpath(tuned_gains, os.path.dirname(os.path.abspath(spec_path)))
+                runs.append(_configuration(raw, airframe, reference, TUNED, gains_file=rel))
     return runs
 
 
 def realism_identity(spec_path: str = SPEC, tuned_gains: str | None = None) -> dict:
-    """What the report's run is: the wind x delay spec's content, the tuned gains file's
-    (if there is one), jaxquad's version (the fault and payload studies are code)."""
-    from jaxquad.spec.values import read_toml
+    """What the report's run is: the wind spec's content and every configuration made of it,
+    the tuned gains file's content, the values every preset it flies sets (their leaves
+    that differ from the defaults), the fault and payload studies' inputs, jaxquad's version."""
+    from jaxquad.physics.param_keys import changed_leaves
+    from jaxquad.physics.presets import vehicle_params
     from jaxquad.store.manifest import digest, file_sha256
     from jaxquad.store.provenance import package_version
 
     gains = TUNED_GAINS if tuned_gains is None else tuned_gains
+    runs = configurations(spec_path, gains)
+    vehicles = sorted({c.airframe.vehicle for c in runs} | set(realism_faults.VEHICLES))
+    presets = {v: changed_leaves(vehicle_params(v)) for v in vehicles}
     return {
         "spec": "realism",
         "spec_path": spec_path,
         "tuned_gains": gains,
-        "spec_sha256": digest(read_toml(spec_path), file_sha256(gains)),
+        "spec_sha256": digest(
+            read_toml(spec_path),
+            file_sha256(gains),
+            [c.raw for c in runs],
+            presets,
+            realism_faults.inputs(),
+        ),
         "jaxquad": package_version("jaxquad"),
     }
-
-
-def not_converged(df: pd.DataFrame, tolerance: float, position_tolerance: float) -> pd.Series:
-    """The plants a sweep's summary does not count as converged: diverged, lost (position
-    references) or unsettled (:func:`jaxquad.sim.convergence.judge`)."""
-    return pd.Series(~judge(df, tolerance, position_tolerance)["converged"], index=df.index)
-
-
-def failure_boundary(tables: dict, x: str = "wind.turbulence.w20", y: str = "sensor.latency"):
-    """Per configuration and value of ``x``: the smallest ``y`` at which at least half of the
-    plants do not converge (NaN: none within the grid); and per configuration how all its
-    flights ended (shares diverged, lost for position references, unsettled, converged:
-    :func:`jaxquad.sim.convergence.outcomes`) with the mean indices of the flown ones.
-
-    The tables carry ``not_converged`` and the ``tolerance`` and ``position_tolerance``
-    they were judged with (as :func:`wind_delay` returns them)."""
-    rows = []
-    for label, df in tables.items():
-        cells = df.groupby([x, y])[["not_converged", "diverged"]].mean().reset_index()
-        for xv, group in cells.groupby(x):
-            bad = group[group["not_converged"] >= 0.5]
-            rows.append(
-                {
-                    "configuration": label,
-                    x: xv,
-                    f"first {y} not converged": float(bad[y].min()) if len(bad) else np.nan,
-                }
-            )
-    boundary = pd.DataFrame(rows)
-    overall = pd.DataFrame([_overall_row(label, df) for label, df in tables.items()])
-    return boundary, overall
-
-
-def _overall_row(label: str, df: pd.DataFrame) -> dict:
-    counted = outcomes(df, df["tolerance"].iloc[0], df["position_tolerance"].iloc[0])
-    flown = df.loc[~df["diverged"].astype(bool)]
-    ends = ["diverged", *(["lost"] if counted["position"] else []), "unsettled", "converged"]
-    return {
-        "configuration": label,
-        **{end: counted[end] / counted["n"] for end in ends},
-        "z.ITAE (mean, flown)": flown["z.ITAE"].mean(),
-        "phi.ITAE (mean, flown)": flown["phi.ITAE"].mean(),
-        "phi.chattering (mean, flown)": flown["phi.chattering"].mean(),
-    }
-
-
-def _first_out(traj, t_from: float) -> tuple[str, float]:
-    """The channel whose error first exceeds :data:`OUT_OF_BOUNDS` after ``t_from``, and when (each
-    channel's output is the state of its name: z, phi, theta, psi)."""
-    t = np.asarray(traj.t)
-    best = ("none", np.nan)
-    for ch in CHANNELS:
-        e = np.abs(np.asarray(getattr(traj.r, ch)) - np.asarray(getattr(traj.s, ch)))
-        past = np.flatnonzero((t >= t_from) & ~(e <= OUT_OF_BOUNDS[ch]))
-        if len(past) and (np.isnan(best[1]) or t[past[0]] < best[1]):
-            best = (ch, float(t[past[0]]))
-    return best
-
-
-def rotor_faults(
-    fractions=(1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.3, 0.0),
-    controllers=("st-equivalent", "smc", "pid", "st-implicit"),
-    rotor: int = 1,
-    t_fault: float = 2.0,
-    T: float = 6.0,
-) -> tuple[pd.DataFrame, dict]:
-    """Rotor ``rotor`` keeps ``fraction`` of its thrust from ``t_fault`` on (attitude
-    reference, nominal plant, float64).
-
-    Returns:
-        (table: controller, fraction, first channel out of bounds, t out [s], diverged, t_diverged
-        [s], reason; trajectories by (controller, fraction) for the figures).
-    """
-    rows, trajs = [], {}
-    for name in controllers:
-        s = Settings(controller=name, T=T, x64=True, record_every=1, actuation=True)
-        for fr in fractions:
-            params = with_values(
-                Params(), {"fault.rotor": float(rotor), "fault.t": t_fault, "fault.fraction": fr}
-            )
-            r = simulate(params, s)
-            ch, t_out = _first_out(r.trajectory, t_fault)
-            rows.append(
-                {
-                    "controller": name,
-                    "fraction": fr,
-                    "first channel out of bounds": ch,
-                    "t out [s]": t_out,
-                    "diverged": bool(r.diverged),
-                    "t_diverged [s]": float(r.t_diverged),
-                    "reason": Reason(int(r.reason)).label,
-                }
-            )
-            trajs[(name, fr)] = r.trajectory
-    return pd.DataFrame(rows), trajs
-
-
-def payload_steps(
-    changes=(0.2, -0.2),
-    controllers=("st-equivalent", "smc", "pid", "st-implicit"),
-    t_step: float = 3.0,
-    T: float = 8.0,
-) -> tuple[pd.DataFrame, dict]:
-    """Hover at 1 m (started there), a payload of ``m`` kg picked up (+) or dropped (-) at
-    ``t_step``; about x and y it adds the inertia m r^2 of a mass r = 0.1 m below the centre.
-
-    Returns:
-        (table: controller, dm [kg], peak |z error| after the step [m], settling time to
-        1 cm [s], thrust before and after [N], their difference against dm g; trajectories
-        by (controller, dm)).
-    """
-    rows, trajs = [], {}
-    g = Params().plant.g
-    for name in controllers:
-        s = Settings(controller=name, reference="hover", T=T, x64=True, record_every=1)
-        for dm in changes:
-            di = dm * 0.1**2
-            values = {
-                "init.z": 1.0,
-                "payload.t": t_step,
-                "payload.m": dm,
-                "payload.Ixx": di,
-                "payload.Iyy": di,
-            }
-            r = simulate(with_values(Params(), values), dataclasses.replace(s, payload=True))
-            tr = r.trajectory
-            t, e = np.asarray(tr.t), np.abs(np.asarray(tr.r.z) - np.asarray(tr.s.z))
-            u1 = np.asarray(tr.u.z)
-            after = t >= t_step
-            outside = np.flatnonzero(after & (e > 0.01))
-            settle = float(t[outside[-1]] - t_step) if len(outside) else 0.0
-            before_u = u1[(t >= t_step - 0.5) & (t < t_step)].mean()
-            after_u = u1[t >= T - 0.5].mean()
-            rows.append(
-                {
-                    "controller": name,
-                    "dm [kg]": dm,
-                    "peak z error [m]": float(e[after].max()),
-                    "settling to 1 cm [s]": settle if not r.diverged else np.nan,
-                    "thrust before [N]": before_u,
-                    "thrust after [N]": after_u,
-                    "change / (dm g)": (after_u - before_u) / (dm * g),
-                    "diverged": bool(r.diverged),
-                }
-            )
-            trajs[(name, dm)] = tr
-    return pd.DataFrame(rows), trajs
