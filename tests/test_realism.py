@@ -527,3 +527,16 @@ def test_horizon_checks_take_batched_values_and_name_the_variant():
     base = with_values(Params(), {"payload.t": 2.0})
     with pytest.raises(ConfigError, match="payload.t"):
         simulate_batch({"payload.m": np.array([0.0, 0.1])}, base, Settings(T=1.0))
+
+
+def test_the_payload_scales_with_the_vehicle():
+    from jaxquad.studies.realism_faults import PAYLOAD_ARM, payload_steps
+
+    table, trajs = payload_steps(
+        "crazyflie", shares=(0.4,), controllers=("st-equivalent",), t_step=0.5, T=1.0
+    )
+    # 40 % of the preset's 30 g, where the paper's vehicle takes 0.2 kg
+    assert table["dm [kg]"].tolist() == [pytest.approx(0.012)]
+    assert table["vehicle"].tolist() == ["crazyflie"] and not table["diverged"].any()
+    assert PAYLOAD_ARM * 0.5 == pytest.approx(0.1)  # the paper's 0.1 m below the centre
+    assert list(trajs) == [("crazyflie", "st-equivalent", pytest.approx(0.012))]

@@ -37,7 +37,7 @@ def test_the_factor_with_the_largest_main_effect_sets_the_boundary_or_two_are_co
     text = "\n".join(rt.factor_lines(_effects(0.8, 0.05, 0.2)))
     assert "mean wind sets the boundary" in text and "0.80 at 9 m/s" in text
     text = "\n".join(rt.factor_lines(_effects(0.7, 0.05, 0.75)))
-    assert "latency and mean wind are comparable (main effects within 0.1" in text
+    assert "mean wind and latency are comparable (main effects within 0.1" in text
     assert "sets the boundary" not in text
     text = "\n".join(rt.factor_lines(_effects(0.02, 0.0, 0.05)))
     assert "no factor changes the share not converged by 0.1 or more for 1 of 1" in text
@@ -45,6 +45,21 @@ def test_the_factor_with_the_largest_main_effect_sets_the_boundary_or_two_are_co
     text = "\n".join(rt.factor_lines(both))
     assert "latency sets the boundary" in text and "for 1 of 2 configurations" in text
     assert "mean wind sets the boundary" in text and "crazyflie (aero), hold, smc" in text
+    # a pair is one verdict whichever of the two is larger
+    both = pd.concat([_effects(0.7, 0.0, 0.75), _effects(0.75, 0.0, 0.7, controller="smc")])
+    lines = rt.factor_lines(both)
+    assert len(lines) == 1 and "mean wind and latency are comparable" in lines[0]
+    assert "for 2 of 2 configurations" in lines[0]
+
+
+def test_the_headline_gives_each_factors_smallest_and_largest_main_effect():
+    both = pd.concat([_effects(0.1, 0.02, 0.9), _effects(0.8, 0.05, 0.3, controller="smc")])
+    line = rt.headline_lines(both)[0]
+    assert "over the 2 configurations, smallest to largest: mean wind 0.10" in line
+    assert "to 0.80 (crazyflie (aero), hold, smc); turbulence (w20) 0.02" in line
+    assert (
+        "latency 0.30 (crazyflie (aero), hold, smc) to 0.90 (crazyflie (aero), hold, pid)." in line
+    )
 
 
 def _boundary(values, vehicle="crazyflie", aero=True, controller="pid", w20=0.0):
@@ -150,6 +165,8 @@ def test_the_gust_lines_name_the_smallest_and_largest_peak():
     assert "* paper (aero): smallest peak deviation after the gust in still air smc 0.1 m" in text
     g.loc[g.controller == "smc", "still air: recovery [s]"] = np.nan
     assert "never recovered" in "\n".join(rt.gust_lines(g))
+    g.loc[g.controller == "smc", "still air: recovery [s]"] = 0.0
+    assert "largest smc 0.4 m (never left the recovery band" in "\n".join(rt.gust_lines(g))
 
 
 def _faults(fractions_out, controller="pid"):
@@ -227,3 +244,50 @@ def test_the_falsify_verdict_and_the_ascent_sentence_follow_the_data():
     text = "\n".join(_verdict(_falsified(4.0, 2.5, climbs_true)))
     assert "**the gradient found a strictly worse case**, 1.6x" in text
     assert "climbed the smooth law's" not in text
+
+
+def test_the_readme_is_assembled_from_the_tables_of_hand_made_flights():
+    from jaxquad.reports.realism import _readme
+    from jaxquad.studies import realism_tables as tables
+
+    cells = [(m, 0.0, lat) for m in (0.0, 9.0) for lat in (0, 20) for _ in range(2)]
+    frames = []
+    for aero, bad in ((False, [0, 0, 1, 1, 0, 1, 1, 1]), (True, [1, 0, 1, 1, 1, 1, 1, 1])):
+        df = pd.DataFrame(cells, columns=[MEAN, W20, LATENCY])
+        df["not_converged"] = np.array(bad, bool)
+        df["diverged"] = df["not_converged"]
+        for ch in ("z", "phi", "theta", "psi"):
+            df[f"{ch}.final_error"] = 0.0
+        df["pos.peak_deviation"] = 0.3 if aero else 0.2
+        df["pos.recovery_time"] = 1.5
+        frames.append(
+            df.assign(
+                vehicle="paper",
+                aero=aero,
+                reference="hold",
+                controller="pid",
+                folder=f"paper{'-aero' if aero else ''}_hold_pid",
+                tolerance=0.05,
+                position_tolerance=2.0,
+            )
+        )
+    flights = pd.concat(frames, ignore_index=True)
+    computed = {
+        "boundary": tables.failure_boundary(flights),
+        "effects": tables.main_effects(flights),
+        "gust": tables.gust_table(flights),
+        "outcomes": tables.outcome_table(flights),
+        "calm": tables.calm_cell(flights),
+    }
+    raw = {"T": 4.0, "dt": 1e-3, "fixed": {"wind.gust.x.amp": 3.0, "wind.gust.x.start": 1.0}}
+    text = _readme(flights, computed, _faults({0.0}), _payload(1.0), raw, "spec.toml")
+    assert "`spec.toml` flown for 2 configurations" in text
+    assert "mean wind along x `wind.mean.x`: 0, 9 m/s" in text and "2 Monte Carlo plants" in text
+    assert "ended more than 2 m from its reference" in text
+    assert "1 of 2 configurations do not fly their calm cell" in text
+    assert "paper (aero), hold, pid (1 of 2 converged; 1 diverged" in text
+    assert "| paper, hold, pid | 20 | 0 |" in text and "| paper (aero), hold, pid | 0 | 0 |" in text
+    assert "latency sets the boundary" in text  # paper: latency 0.75 against mean wind 0.25
+    assert "paper, hold, pid: lower in 1, higher in 0, same in 1; median peak" in text
+    assert "0.2 m without, 0.3 m with (1.5x)" in text
+    assert "crazyflie: pid flies down to 0.5" in text and "every controller carries it" in text

@@ -250,6 +250,7 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
         "",
         md_table(_effects_pivot(tables["effects"])),
         "",
+        *text.headline_lines(tables["effects"]),
         *text.factor_lines(tables["effects"]),
         "",
         "### What the aerodynamics change on the paper's vehicle",

@@ -85,7 +85,8 @@ def _verdict(rows: pd.DataFrame, margin: float) -> tuple[tuple, str]:
     if top["effect"] < margin:
         return ("none",), f"{top['lowest']:.2f} to {top['highest']:.2f} over every factor"
     if top["effect"] - second["effect"] <= margin:
-        return ("comparable", top["factor"], second["factor"]), detail
+        pair = sorted((top["factor"], second["factor"]), key=FACTORS.index)
+        return ("comparable", *pair), detail
     return ("sets", top["factor"]), detail
 
 
@@ -114,6 +115,27 @@ def factor_lines(effects: pd.DataFrame, margin: float = MARGIN) -> list[str]:
             head = f"no factor changes the share not converged by {margin:g} or more"
         lines.append(f"* {head} for {len(items)} of {n} configurations: " + "; ".join(items))
     return lines
+
+
+def headline_lines(effects: pd.DataFrame) -> list[str]:
+    """Per factor, its largest and smallest main effect over the configurations, and where."""
+    parts = []
+    for factor in FACTORS:
+        rows = effects[effects["factor"] == factor].reset_index(drop=True)
+        if not len(rows):
+            continue
+        hi, lo = rows.loc[rows["effect"].idxmax()], rows.loc[rows["effect"].idxmin()]
+        parts.append(
+            f"{NAMES[factor]} {lo['effect']:.2f} ({label(lo)}) to {hi['effect']:.2f} ({label(hi)})"
+        )
+    n = effects.groupby(CONFIG, sort=False).ngroups
+    if not parts:
+        return []
+    return [
+        f"* Main effects over the {n} configurations, smallest to largest: "
+        + "; ".join(parts)
+        + "."
+    ]
 
 
 def _key(v: float) -> float:
@@ -193,7 +215,13 @@ def _peaks(gust: pd.DataFrame, vehicle: str, ref: str, ctrl: str) -> str | None:
 
 def _gust_item(r) -> str:
     rec = r["still air: recovery [s]"]
-    recovered = "never recovered" if not np.isfinite(rec) else f"recovered in {rec:.3g} s"
+    recovered = (
+        "never recovered"
+        if not np.isfinite(rec)
+        else "never left the recovery band"
+        if rec == 0
+        else f"recovered in {rec:.3g} s"
+    )
     return (
         f"{r['controller']} {r['still air: peak deviation [m]']:.3g} m ({recovered}, median; "
         f"not recovered {r['still air: not recovered']:.0%})"
