@@ -187,6 +187,7 @@ def _what_ran(flights: pd.DataFrame, raw: dict, spec_path: str) -> list[str]:
     """The wind study's inputs, read from its flights and its spec."""
     fixed = raw.get("fixed", {})
     per_cell = sorted({int(n) for n in flights.groupby(["folder", *rt.FACTORS]).size()})
+    plants = " to ".join(str(n) for n in per_cell[:: max(len(per_cell) - 1, 1)])
     gust = [fixed.get(f"wind.gust.x.{k}", 0.0) for k in ("amp", "start", "duration")]
     folders = ", ".join(f"`{f}/`" for f in dict.fromkeys(flights["folder"]))
     return [
@@ -198,7 +199,7 @@ def _what_ran(flights: pd.DataFrame, raw: dict, spec_path: str) -> list[str]:
         f"`{W20}`: {_levels(flights, W20)} m/s; sensor latency `{LATENCY}` (every channel): "
         f"{_levels(flights, LATENCY)} control samples of {raw.get('dt', 1e-3):g} s",
         f"* a 1-cosine gust on x of {gust[0]:g} m/s from t = {gust[1]:g} s for {gust[2]:g} s; "
-        f"T = {raw.get('T')} s; {' to '.join(str(n) for n in per_cell[:: max(len(per_cell) - 1, 1)])} "
+        f"T = {raw.get('T')} s; {plants} "
         "Monte Carlo plants per cell (mass and inertias, `[montecarlo]` of the spec)",
         "* `paper (aero)`: the paper's vehicle with the AscTec Hummingbird's RotorPy "
         "coefficients (the published airframe nearest it in mass, 0.5 kg): "
@@ -268,7 +269,8 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
         "",
         "### How the flights ended",
         "",
-        "Shares over each configuration's grid (tilt-limited: flights that reached the tilt limit):",
+        "Shares over each configuration's grid (tilt-limited: flights that reached the tilt "
+        "limit):",
         "",
         md_table(_labelled(tables["outcomes"])),
         "",

@@ -45,8 +45,9 @@ def _configs(df: pd.DataFrame):
 
 
 def calm_lines(calm: pd.DataFrame) -> list[str]:
-    """Does every configuration fly its calm cell (:func:`~jaxquad.studies.realism_tables.calm_cell`)?
-    Those that do not are named with how their plants ended."""
+    """Does every configuration fly its calm cell
+    (:func:`~jaxquad.studies.realism_tables.calm_cell`)? Those that do not are named with how
+    their plants ended."""
     if not len(calm):
         return []
     first = calm.iloc[0]
@@ -210,7 +211,10 @@ def _peaks(gust: pd.DataFrame, vehicle: str, ref: str, ctrl: str) -> str | None:
         return None
     a, b = float(off[col].iloc[0]), float(on[col].iloc[0])
     ratio = f" ({b / a:.3g}x)" if a > 0 else ""
-    return f"; median peak deviation after the gust in still air {a:.3g} m without, {b:.3g} m with{ratio}"
+    return (
+        f"; median peak deviation after the gust in still air {a:.3g} m without, "
+        f"{b:.3g} m with{ratio}"
+    )
 
 
 def _gust_item(r) -> str:
@@ -238,13 +242,16 @@ def gust_lines(gust: pd.DataFrame) -> list[str]:
         g = g.sort_values(col, kind="stable").reset_index(drop=True)
         best, worst = g.iloc[0], g.iloc[-1]
         share = g["every wind: not recovered"]
-        text = f"* {airframe(vehicle, aero)}: smallest peak deviation after the gust in still air {_gust_item(best)}"
+        text = (
+            f"* {airframe(vehicle, aero)}: smallest peak deviation after the gust in still "
+            f"air {_gust_item(best)}"
+        )
         if len(g) > 1:
             text += f"; largest {_gust_item(worst)}"
         lo, hi = g.loc[share.idxmin()], g.loc[share.idxmax()]
         text += (
-            f". Over every wind condition the share not recovered goes from {lo['every wind: not recovered']:.0%} "
-            f"({lo['controller']}) to {hi['every wind: not recovered']:.0%} ({hi['controller']})."
+            ". Over every wind condition the share not recovered goes from "
+            f"{share.min():.0%} ({lo['controller']}) to {share.max():.0%} ({hi['controller']})."
         )
         lines.append(text)
     return lines
@@ -257,7 +264,8 @@ def _fault_item(ctrl: str, rows: pd.DataFrame) -> str:
     ok = (rows["first channel out of bounds"] == "none") & ~rows["diverged"].astype(bool)
     failed = rows[~ok.to_numpy()]
     if not len(failed):
-        return f"{ctrl} keeps every channel in bounds at every fraction down to {rows['fraction'].min():g}"
+        down = rows["fraction"].min()
+        return f"{ctrl} keeps every channel in bounds at every fraction down to {down:g}"
     first = failed.iloc[0]
     flown = rows[rows["fraction"] > first["fraction"]]
     what = (
@@ -289,7 +297,10 @@ def payload_lines(payload: pd.DataFrame, match: float = THRUST_MATCH) -> list[st
         ok = (np.abs(g["change / (dm g)"] - 1) <= match) & ~g["diverged"].astype(bool)
         per = ok.groupby(g["controller"], sort=False).all()
         carry = [c for c, v in per.items() if v]
-        text = f"* {vehicle}: the hover thrust carries the new mass (change / (dm g) within {match:g} of 1) after every step for "
+        text = (
+            f"* {vehicle}: the hover thrust carries the new mass (change / (dm g) within "
+            f"{match:g} of 1) after every step for "
+        )
         text += (", ".join(carry) if carry else "no controller") + "; "
         missed = g[~ok]
         if len(missed):
