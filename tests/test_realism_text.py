@@ -163,6 +163,13 @@ def test_the_gust_lines_name_the_smallest_and_largest_peak():
     assert "* paper: smallest peak deviation after the gust in still air pid 0.2 m" in text
     assert "largest smc 0.4 m (recovered in 1.5 s, median; not recovered 0%)" in text
     assert "* paper (aero): smallest peak deviation after the gust in still air smc 0.1 m" in text
+    assert "the share not recovered goes from 25% (pid) to 25% (smc)" not in text
+    assert "Over every wind condition 25% did not recover, for each controller." in text
+    assert (
+        "Over every wind condition the share not recovered goes from 50% (pid) to 50%" not in text
+    )
+    g.loc[(g.controller == "smc") & ~g.aero, "every wind: not recovered"] = 0.75
+    assert "goes from 50% (pid) to 75% (smc)." in "\n".join(rt.gust_lines(g))
     g.loc[g.controller == "smc", "still air: recovery [s]"] = np.nan
     assert "never recovered" in "\n".join(rt.gust_lines(g))
     g.loc[g.controller == "smc", "still air: recovery [s]"] = 0.0

@@ -249,10 +249,16 @@ def gust_lines(gust: pd.DataFrame) -> list[str]:
         if len(g) > 1:
             text += f"; largest {_gust_item(worst)}"
         lo, hi = g.loc[share.idxmin()], g.loc[share.idxmax()]
-        text += (
-            ". Over every wind condition the share not recovered goes from "
-            f"{share.min():.0%} ({lo['controller']}) to {share.max():.0%} ({hi['controller']})."
-        )
+        if share.min() == share.max():
+            text += (
+                f". Over every wind condition {share.min():.0%} did not recover, for each "
+                "controller."
+            )
+        else:
+            text += (
+                ". Over every wind condition the share not recovered goes from "
+                f"{share.min():.0%} ({lo['controller']}) to {share.max():.0%} ({hi['controller']})."
+            )
         lines.append(text)
     return lines
 
