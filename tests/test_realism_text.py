@@ -1,46 +1,233 @@
-"""The realism report's sentences are computed: a boundary table where turbulence moves the
-boundary says so, one where it does not says latency alone sets it, and the turbulence
-ratios are read from the tables."""
+"""The realism report's sentences are computed: each is fed hand-made tables that should
+flip it (what sets the boundary, how the mean wind moves it, what the aerodynamics change,
+the calm cell, gust rejection, rotor faults, payload) and its text follows the table."""
 
 import numpy as np
 import pandas as pd
 
-from jaxquad.reports.realism import X, Y, boundary_lines, turbulence_lines
+from jaxquad.reports import realism_text as rt
+from jaxquad.studies.realism_tables import BOUNDARY, LATENCY, MEAN, W20
+
+CFG = {"vehicle": "crazyflie", "aero": True, "reference": "hold", "controller": "pid"}
 
 
-def _boundary(**configs):
-    rows = [
-        {"configuration": name, X: w, f"first {Y} not converged": b}
-        for name, values in configs.items()
-        for w, b in zip((0.0, 5.0, 10.0), values)
-    ]
-    return pd.DataFrame(rows)
-
-
-def test_latency_alone_or_turbulence_moves_the_boundary_by_the_table():
-    text = "\n".join(boundary_lines(_boundary(a=[20.0, 20.0, 20.0], b=[20.0, 10.0, 0.0])))
-    assert "latency alone sets the boundary (turbulence does not move it) for 1 of 2" in text
-    assert "a (20 samples at every intensity)" in text
-    assert "turbulence moves the boundary for 1 of 2 configurations: b (20 samples in" in text
-    assert "0 samples to 20 samples over the intensities" in text
-    text = "\n".join(boundary_lines(_boundary(a=[20.0, 10.0, 20.0])))
-    assert "latency alone" not in text and "turbulence moves the boundary for 1 of 1" in text
-    text = "\n".join(boundary_lines(_boundary(a=[np.nan] * 3, b=[np.nan, np.nan, 30.0])))
-    assert "no cell loses half its plants for 1 of 2: a" in text
-    assert "b (none within the grid in the calmest air" in text
-
-
-def _table(calm_itae, rough_itae):
+def _effects(mean, w20, latency, **cfg):
+    """The main-effects rows of one configuration with these effects (lowest share 0)."""
     rows = []
-    for w, itae in ((0.0, calm_itae), (10.0, rough_itae)):
-        for latency in (0, 5):
-            rows.append({X: w, Y: latency, "diverged": False, "z.ITAE": itae, "phi.ITAE": 2 * itae})
+    for factor, effect, top in ((MEAN, mean, 9.0), (W20, w20, 12.0), (LATENCY, latency, 40.0)):
+        rows.append(
+            {
+                **{**CFG, **cfg},
+                "factor": factor,
+                "effect": effect,
+                "lowest": 0.0,
+                "lowest at": 0.0,
+                "highest": effect,
+                "highest at": top,
+            }
+        )
     return pd.DataFrame(rows)
 
 
-def test_the_turbulence_ratio_is_the_tables():
-    line = turbulence_lines({"a": _table(0.1, 0.3), "b": _table(0.2, 0.2)})[0]
-    assert "at w20 = 10 over w20 = 0 m/s: a z 3x, phi 3x; b z 1x, phi 1x." in line
+def test_the_factor_with_the_largest_main_effect_sets_the_boundary_or_two_are_comparable():
+    text = "\n".join(rt.factor_lines(_effects(0.1, 0.05, 0.9)))
+    assert "latency sets the boundary (largest main effect, more than 0.1 above the next)" in text
+    assert "for 1 of 1 configurations: crazyflie (aero), hold, pid (latency: share not" in text
+    assert "0.00 at 0 samples to 0.90 at 40 samples; mean wind 0.10, turbulence (w20) 0.05)" in text
+    text = "\n".join(rt.factor_lines(_effects(0.8, 0.05, 0.2)))
+    assert "mean wind sets the boundary" in text and "0.80 at 9 m/s" in text
+    text = "\n".join(rt.factor_lines(_effects(0.7, 0.05, 0.75)))
+    assert "mean wind and latency are comparable (main effects within 0.1" in text
+    assert "sets the boundary" not in text
+    text = "\n".join(rt.factor_lines(_effects(0.02, 0.0, 0.05)))
+    assert "no factor changes the share not converged by 0.1 or more for 1 of 1" in text
+    both = pd.concat([_effects(0.1, 0.0, 0.9), _effects(0.9, 0.0, 0.1, controller="smc")])
+    text = "\n".join(rt.factor_lines(both))
+    assert "latency sets the boundary" in text and "for 1 of 2 configurations" in text
+    assert "mean wind sets the boundary" in text and "crazyflie (aero), hold, smc" in text
+    # a pair is one verdict whichever of the two is larger
+    both = pd.concat([_effects(0.7, 0.0, 0.75), _effects(0.75, 0.0, 0.7, controller="smc")])
+    lines = rt.factor_lines(both)
+    assert len(lines) == 1 and "mean wind and latency are comparable" in lines[0]
+    assert "for 2 of 2 configurations" in lines[0]
+
+
+def test_the_headline_gives_each_factors_smallest_and_largest_main_effect():
+    both = pd.concat([_effects(0.1, 0.02, 0.9), _effects(0.8, 0.05, 0.3, controller="smc")])
+    line = rt.headline_lines(both)[0]
+    assert "over the 2 configurations, smallest to largest: mean wind 0.10" in line
+    assert "to 0.80 (crazyflie (aero), hold, smc); turbulence (w20) 0.02" in line
+    assert (
+        "latency 0.30 (crazyflie (aero), hold, smc) to 0.90 (crazyflie (aero), hold, pid)." in line
+    )
+
+
+def _boundary(values, vehicle="crazyflie", aero=True, controller="pid", w20=0.0):
+    return pd.DataFrame(
+        [
+            {
+                **CFG,
+                "vehicle": vehicle,
+                "aero": aero,
+                "controller": controller,
+                MEAN: m,
+                W20: w20,
+                BOUNDARY: b,
+            }
+            for m, b in zip((0.0, 3.0, 9.0), values)
+        ]
+    )
+
+
+def test_the_mean_wind_lowers_raises_or_does_not_move_the_boundary_by_the_table():
+    text = "\n".join(rt.wind_boundary_lines(_boundary([20.0, 10.0, 5.0])))
+    assert "a mean wind of 9 m/s lowers the boundary for 1 of 1" in text
+    assert "crazyflie (aero), hold, pid: 20 samples at 0 m/s, 5 samples at 9 m/s" in text
+    assert "(over the mean winds: 20, 10, 5)" in text
+    text = "\n".join(rt.wind_boundary_lines(_boundary([5.0, 10.0, np.nan])))
+    assert "raises the boundary" in text and "none within the grid at 9 m/s" in text
+    text = "\n".join(rt.wind_boundary_lines(_boundary([20.0, 5.0, 20.0])))
+    assert "does not move the boundary for 1 of 1" in text and "lowers" not in text
+    # only the smallest w20 is read
+    both = pd.concat([_boundary([20.0, 20.0, 20.0]), _boundary([0.0, 0.0, 0.0], w20=6.0)])
+    assert "does not move" in "\n".join(rt.wind_boundary_lines(both))
+
+
+def _gust(peak_off, peak_on, controller="pid"):
+    rows = []
+    for aero, peak in ((False, peak_off), (True, peak_on)):
+        rows.append(
+            {
+                **CFG,
+                "vehicle": "paper",
+                "aero": aero,
+                "controller": controller,
+                "still air: peak deviation [m]": peak,
+                "still air: recovery [s]": 1.5,
+                "still air: not recovered": 0.0,
+                "every wind: peak deviation [m]": peak,
+                "every wind: recovery [s]": 2.0,
+                "every wind: not recovered": 0.25 if aero else 0.5,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def test_the_aerodynamics_lines_count_the_wind_conditions_and_compare_the_peaks():
+    off = _boundary([20.0, 20.0, 10.0], vehicle="paper", aero=False)
+    on = _boundary([10.0, 20.0, np.nan], vehicle="paper", aero=True)
+    text = "\n".join(rt.aero_lines(pd.concat([off, on]), _gust(0.2, 0.3)))
+    assert "Over 1 configurations of `paper` flown with and without aerodynamics and 3" in text
+    assert "with them is lower in 1, higher in 1, the same in 1." in text
+    assert "paper, hold, pid: lower in 1, higher in 1, same in 1; median peak deviation" in text
+    assert "in still air 0.2 m without, 0.3 m with (1.5x)." in text
+    on = _boundary([5.0, 5.0, 5.0], vehicle="paper", aero=True)
+    text = "\n".join(rt.aero_lines(pd.concat([off, on]), _gust(0.3, 0.3)))
+    assert "lower in 3, higher in 0, the same in 0" in text and "(1x)" in text
+    assert rt.aero_lines(off, _gust(0.2, 0.3)) == []  # nothing flown with aerodynamics
+
+
+def _calm(converged):
+    return pd.DataFrame(
+        [
+            {
+                **CFG,
+                "controller": c,
+                MEAN: 0.0,
+                W20: 0.0,
+                LATENCY: 0.0,
+                "plants": 4,
+                "converged": n,
+                "diverged": 4 - n,
+                "lost": 0,
+                "unsettled": 0,
+            }
+            for c, n in zip(("pid", "smc"), converged)
+        ]
+    )
+
+
+def test_the_calm_cell_line_names_the_configurations_that_do_not_fly_it():
+    text = "\n".join(rt.calm_lines(_calm([4, 4])))
+    assert "Every one of the 2 configurations flies its calm cell (mean wind 0 m/s" in text
+    assert "all 4 plants of each converged" in text
+    text = "\n".join(rt.calm_lines(_calm([4, 1])))
+    assert "1 of 2 configurations do not fly their calm cell" in text
+    assert "crazyflie (aero), hold, smc (1 of 4 converged; 3 diverged, 0 lost" in text
+    assert "the other 1 converged with every plant there" in text and "Every one" not in text
+
+
+def test_the_gust_lines_name_the_smallest_and_largest_peak():
+    g = pd.concat([_gust(0.2, 0.3), _gust(0.4, 0.1, controller="smc")])
+    text = "\n".join(rt.gust_lines(g))
+    assert "* paper: smallest peak deviation after the gust in still air pid 0.2 m" in text
+    assert "largest smc 0.4 m (recovered in 1.5 s, median; not recovered 0%)" in text
+    assert "* paper (aero): smallest peak deviation after the gust in still air smc 0.1 m" in text
+    assert "the share not recovered goes from 25% (pid) to 25% (smc)" not in text
+    assert "Over every wind condition 25% did not recover, for each controller." in text
+    assert (
+        "Over every wind condition the share not recovered goes from 50% (pid) to 50%" not in text
+    )
+    g.loc[(g.controller == "smc") & ~g.aero, "every wind: not recovered"] = 0.75
+    assert "goes from 50% (pid) to 75% (smc)." in "\n".join(rt.gust_lines(g))
+    g.loc[g.controller == "smc", "still air: recovery [s]"] = np.nan
+    assert "never recovered" in "\n".join(rt.gust_lines(g))
+    g.loc[g.controller == "smc", "still air: recovery [s]"] = 0.0
+    assert "largest smc 0.4 m (never left the recovery band" in "\n".join(rt.gust_lines(g))
+
+
+def _faults(fractions_out, controller="pid"):
+    rows = []
+    for fr in (1.0, 0.5, 0.0):
+        out = fr in fractions_out
+        rows.append(
+            {
+                "vehicle": "crazyflie",
+                "controller": controller,
+                "fraction": fr,
+                "first channel out of bounds": "theta" if out else "none",
+                "t out [s]": 2.1 if out else np.nan,
+                "diverged": out,
+                "t_diverged [s]": 2.2 if out else np.nan,
+                "reason": "angle-bound" if out else "none",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def test_the_fault_line_follows_the_first_fraction_that_fails():
+    text = "\n".join(rt.fault_lines(_faults({0.0})))
+    assert "crazyflie: pid flies down to 0.5; at 0 theta leaves its bounds at 2.1 s" in text
+    assert "(diverged at 2.2 s)" in text
+    text = "\n".join(rt.fault_lines(_faults({0.5, 0.0})))
+    assert "pid flies down to 1; at 0.5 theta" in text
+    assert "at every fraction down to 0" in "\n".join(rt.fault_lines(_faults(set())))
+    assert "does not fly even at 1" in "\n".join(rt.fault_lines(_faults({1.0, 0.5, 0.0})))
+
+
+def _payload(change_smc):
+    rows = []
+    for c, change, peak in (("pid", 1.0, 0.01), ("smc", change_smc, 0.5)):
+        for dm in (0.012, -0.012):
+            rows.append(
+                {
+                    "vehicle": "crazyflie",
+                    "controller": c,
+                    "dm [kg]": dm,
+                    "peak z error [m]": peak,
+                    "change / (dm g)": change,
+                    "diverged": False,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def test_the_payload_line_says_which_hover_thrust_carries_the_new_mass():
+    text = "\n".join(rt.payload_lines(_payload(1.01)))
+    assert "within 0.02 of 1) after every step for pid, smc; every controller carries it" in text
+    assert "largest smc 0.5 m (+0.012 kg), smallest pid 0.01 m (+0.012 kg)" in text
+    text = "\n".join(rt.payload_lines(_payload(0.6)))
+    assert "after every step for pid; not for smc (0.6 after +0.012 kg), smc (0.6 after" in text
 
 
 def _falsified(g, mc, trace):
@@ -64,3 +251,50 @@ def test_the_falsify_verdict_and_the_ascent_sentence_follow_the_data():
     text = "\n".join(_verdict(_falsified(4.0, 2.5, climbs_true)))
     assert "**the gradient found a strictly worse case**, 1.6x" in text
     assert "climbed the smooth law's" not in text
+
+
+def test_the_readme_is_assembled_from_the_tables_of_hand_made_flights():
+    from jaxquad.reports.realism import _readme
+    from jaxquad.studies import realism_tables as tables
+
+    cells = [(m, 0.0, lat) for m in (0.0, 9.0) for lat in (0, 20) for _ in range(2)]
+    frames = []
+    for aero, bad in ((False, [0, 0, 1, 1, 0, 1, 1, 1]), (True, [1, 0, 1, 1, 1, 1, 1, 1])):
+        df = pd.DataFrame(cells, columns=[MEAN, W20, LATENCY])
+        df["not_converged"] = np.array(bad, bool)
+        df["diverged"] = df["not_converged"]
+        for ch in ("z", "phi", "theta", "psi"):
+            df[f"{ch}.final_error"] = 0.0
+        df["pos.peak_deviation"] = 0.3 if aero else 0.2
+        df["pos.recovery_time"] = 1.5
+        frames.append(
+            df.assign(
+                vehicle="paper",
+                aero=aero,
+                reference="hold",
+                controller="pid",
+                folder=f"paper{'-aero' if aero else ''}_hold_pid",
+                tolerance=0.05,
+                position_tolerance=2.0,
+            )
+        )
+    flights = pd.concat(frames, ignore_index=True)
+    computed = {
+        "boundary": tables.failure_boundary(flights),
+        "effects": tables.main_effects(flights),
+        "gust": tables.gust_table(flights),
+        "outcomes": tables.outcome_table(flights),
+        "calm": tables.calm_cell(flights),
+    }
+    raw = {"T": 4.0, "dt": 1e-3, "fixed": {"wind.gust.x.amp": 3.0, "wind.gust.x.start": 1.0}}
+    text = _readme(flights, computed, _faults({0.0}), _payload(1.0), raw, "spec.toml")
+    assert "`spec.toml` flown for 2 configurations" in text
+    assert "mean wind along x `wind.mean.x`: 0, 9 m/s" in text and "2 Monte Carlo plants" in text
+    assert "ended more than 2 m from its reference" in text
+    assert "1 of 2 configurations do not fly their calm cell" in text
+    assert "paper (aero), hold, pid (1 of 2 converged; 1 diverged" in text
+    assert "| paper, hold, pid | 20 | 0 |" in text and "| paper (aero), hold, pid | 0 | 0 |" in text
+    assert "latency sets the boundary" in text  # paper: latency 0.75 against mean wind 0.25
+    assert "paper, hold, pid: lower in 1, higher in 0, same in 1; median peak" in text
+    assert "0.2 m without, 0.3 m with (1.5x)" in text
+    assert "crazyflie: pid flies down to 0.5" in text and "every controller carries it" in text
