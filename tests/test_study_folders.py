@@ -45,7 +45,7 @@ class FakeTuner:
 
         monkeypatch.setattr(report, "write_report", self.write_report)
 
-    def tune(self, spec, progress=None, devices=None):
+    def tune(self, spec, progress=None, devices=None, study=None):
         self.tunings += 1
         gains = np.array([10.0 + self.tunings + i for i in range(len(spec.keys))])
         history = [{"step": 0, "objective": 1.0, "true_objective": 1.0, "grad_norm": 0.1}]
@@ -150,7 +150,7 @@ def test_a_second_tuning_into_the_same_folder_is_refused_by_the_lock(tmp_path, f
     seen = []
     first = fake.tune
 
-    def tune_and_start_another(spec, progress=None, devices=None):
+    def tune_and_start_another(spec, progress=None, devices=None, study=None):
         with pytest.raises(ConfigError) as exc:  # a second run while the first one tunes
             tuning.run_tuning(spec, out, progress=None, force=True)
         seen.append(_one_line(exc))

@@ -1,5 +1,6 @@
 """``jaxquad tune FILE``: gains tuned with optax through the rollout, scored on held-out
-plants; writes gains.toml, summary.md and convergence.png."""
+plants; writes history.parquet, gains.toml, summary.md and convergence.png (``--steps``,
+``--plants``, ``--baselines``: :mod:`jaxquad.spec.tune_run`)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,27 @@ def add_parser(sub) -> None:
     t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
     add_folder_flags(t)
     t.add_argument(
+        "--steps", type=int, default=None, help="iterations (default: the spec's [tune] steps)"
+    )
+    t.add_argument(
+        "--plants",
+        type=int,
+        default=None,
+        help="training plants per step (default: the spec's [montecarlo] samples)",
+    )
+    t.add_argument(
+        "--baselines",
+        choices=("none", "cmaes", "all"),  # jaxquad.spec.tune_run.BASELINE_CHOICES
+        default="all",
+        help="derivative-free baselines after the tuning: none, cmaes, or all (CMA-ES and "
+        "TPE; the default)",
+    )
+    t.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar on stderr, no line per iteration",
+    )
+    t.add_argument(
         "--devices",
         type=int,
         default=None,
@@ -27,6 +49,12 @@ def prepare(args) -> None:
     use_all_cores()
 
 
+def _run_flags(args) -> str:
+    """The run flags given, as the resume line must repeat them (they are the identity's)."""
+    out = "".join(f" --{k} {getattr(args, k)}" for k in ("steps", "plants") if getattr(args, k))
+    return out + (f" --baselines {args.baselines}" if args.baselines != "all" else "")
+
+
 def run(args) -> int:
     from jaxquad.runs.tune import default_out, run_tuning
     from jaxquad.spec.tune import load_tune_spec
@@ -36,15 +64,19 @@ def run(args) -> int:
     out = args.out or default_out(spec)
     check_output_folder(out)
     _, held = resumable(
-        f"jaxquad tune {args.spec} --out {out} --resume",
+        f"jaxquad tune {args.spec} --out {out}{_run_flags(args)} --resume",
         lambda: run_tuning(
             spec,
             out,
-            progress=lambda line: print(line, flush=True),
+            progress=None if args.no_progress else (lambda line: print(line, flush=True)),
             devices=args.devices,
+            baselines=args.baselines,
             resume=args.resume,
             force=args.force,
             naming=CLI,
+            steps=args.steps,
+            plants=args.plants,
+            bar=not args.no_progress,
         ),
     )
     for lab, v, r in zip(held.labels, held.heldout_objective, held.change_vs_initial):
@@ -53,5 +85,5 @@ def run(args) -> int:
         print(held.target)
     for warning in held.warnings:
         print(f"WARNING: {warning}")
-    print(f"wrote {out}/gains.toml, {out}/summary.md, {out}/convergence.png")
+    print(f"wrote {out}/history.parquet, {out}/gains.toml, {out}/summary.md, {out}/convergence.png")
     return 0

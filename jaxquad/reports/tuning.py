@@ -27,34 +27,58 @@ REPORT_FILES = ("summary.md", "convergence.png")
 
 def write_report(spec: TuneSpec, result: TuneResult, comparison: Comparison, out: str) -> None:
     """Write ``OUT/convergence.png`` and ``OUT/summary.md`` (OUT must exist)."""
-    convergence_figure(spec, result, os.path.join(out, "convergence.png"))
+    convergence_figure(spec, result, os.path.join(out, "convergence.png"), comparison)
     write_summary(spec, result, comparison, os.path.join(out, "summary.md"))
 
 
-def convergence_figure(spec: TuneSpec, result: TuneResult, path: str) -> None:
-    """Robust objective (smooth law and true law) and gradient norm per iteration, log
-    scales, as a PNG at ``path``; min-max's adversary rounds as dotted lines."""
+def convergence_figure(
+    spec: TuneSpec, result: TuneResult, path: str, comparison: Comparison | None = None
+) -> None:
+    """The robust objective on the training plants (the tuner's smooth and true law, every
+    CMA-ES and TPE run's best so far, true law) against iterations and against wall time,
+    and the gradient norm per iteration, log scales, as a PNG at ``path``; min-max's
+    adversary rounds as dotted lines. The baselines' rollouts are shown as iterations of
+    the tuner's cost (2 rollouts per training plant an iteration)."""
     h = result.history
     steps = [e["step"] for e in h]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
-    ax[0].semilogy(steps, [e["objective"] for e in h], label="smooth law (gradient)")
-    ax[0].semilogy(steps, [e["true_objective"] for e in h], label="true law")
+    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
+    wall = _iteration_walls(result)
+    for x, a in ((steps, ax[0]), (wall, ax[1])):
+        a.semilogy(x, [e["objective"] for e in h], label="tuner, smooth law (gradient)")
+        a.semilogy(x, [e["true_objective"] for e in h], label="tuner, true law")
+    per_iteration = 2 * spec.sweep.samples
+    for label, c in (comparison.curves if comparison is not None else {}).items():
+        line = ax[0].semilogy(
+            [r / per_iteration for r in c["rollouts"]], c["objective"], lw=0.9, label=label
+        )
+        ax[1].semilogy(c["wall_s"], c["objective"], lw=0.9, color=line[0].get_color())
     for i, r in enumerate(result.rounds):  # min-max: the training set changes after these
         ax[0].axvline(
             r.step + 0.5, color="grey", ls=":", lw=0.8, label="adversary round" if not i else None
         )
-    ax[0].set_xlabel("iteration")
-    ax[0].set_ylabel(f"robust objective ({spec.options.statistic.value}), training plants")
-    ax[0].legend(fontsize=8)
-    ax[1].semilogy(steps, [max(e["grad_norm"], 1e-12) for e in h])
-    ax[1].set_xlabel("iteration")
-    ax[1].set_ylabel("gradient norm (log-gains)")
+    ax[0].set_xlabel("iteration (baselines: rollouts / 2 per training plant)")
+    ax[1].set_xlabel("wall time [s] (compilation included)")
+    for a in ax[:2]:
+        a.set_ylabel(f"robust objective ({spec.options.statistic.value}), training plants")
+    ax[0].legend(fontsize=7)
+    ax[2].semilogy(steps, [max(e["grad_norm"], 1e-12) for e in h])
+    ax[2].set_xlabel("iteration")
+    ax[2].set_ylabel("gradient norm (log-gains)")
     for a in ax:
         a.grid(alpha=0.3)
     fig.suptitle(f"tuning {spec.sweep.name}: {spec.sweep.settings.controller} law", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def _iteration_walls(result: TuneResult) -> list[float]:
+    """The tuner's wall time after each iteration [s]; a result saved without them (before
+    ``marks``) spreads its wall time evenly over the iterations."""
+    if len(result.marks) == len(result.history):
+        return [float(m[1]) for m in result.marks]
+    n = len(result.history)
+    return [result.wall_s * (i + 1) / max(n, 1) for i in range(n)]
 
 
 def write_summary(spec: TuneSpec, result: TuneResult, comparison: Comparison, path: str) -> None:

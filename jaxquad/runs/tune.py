@@ -1,6 +1,7 @@
-"""``jaxquad tune``'s folder: tune (:func:`jaxquad.tuning.loop.tune`), compare on held-out
-plants with the true law (:func:`jaxquad.tuning.heldout.compare`), and write OUT:
-``gains.toml`` (:func:`jaxquad.tuning.gains_file.write_gains_toml`), ``tuning.json``
+"""``jaxquad tune``'s folder: tune (:func:`jaxquad.tuning.loop.tune`, resumable: the
+history and the loop's position committed after every iteration, :class:`FolderStudy`),
+compare on held-out plants with the true law (:func:`jaxquad.tuning.heldout.compare`), and
+write OUT: ``history.parquet``, ``tune-state.npz``, ``gains.toml`` (:func:`jaxquad.tuning.gains_file.write_gains_toml`), ``tuning.json``
 (:mod:`jaxquad.tuning.record`) and the report (``summary.md``, ``convergence.png``:
 :func:`jaxquad.reports.tuning.write_report`)."""
 
@@ -9,11 +10,14 @@ from __future__ import annotations
 import os
 
 from jaxquad.spec.tune import TuneSpec, load_tune_spec
+from jaxquad.spec.tune_run import apply_flags, run_flags
 from jaxquad.store.provenance import package_version
+from jaxquad.sweep.progress import Progress
 from jaxquad.tuning.gains_file import write_gains_toml
 from jaxquad.tuning.heldout import Comparison, compare
 from jaxquad.tuning.loop import TuneResult, tune
 from jaxquad.tuning.record import load_tuning, save_tuning, tune_identity
+from jaxquad.tuning.study import history_table, load_position, save_position
 
 
 def default_out(spec: TuneSpec) -> str:
@@ -30,21 +34,30 @@ TUNE_FILES = ("gains.toml", "tuning.json")
 REPORT_NAMES = ("summary.md", "convergence.png")
 
 
+#: Written after every iteration: the history table and the loop's saved position
+#: (:mod:`jaxquad.tuning.study`), from which ``resume`` continues an interrupted tuning.
+HISTORY, STATE = "history.parquet", "tune-state.npz"
+
+
 def run_tuning(
     spec: TuneSpec,
     out: str | None = None,
     progress=print,
     devices: int | None = None,
     report: bool = True,
-    baselines: bool = True,
+    baselines: bool | str = "all",
     resume: bool = False,
     force: bool = False,
     naming=None,
+    steps: int | None = None,
+    plants: int | None = None,
+    bar: bool = True,
 ) -> tuple[TuneResult, Comparison]:
     """Tune, compare on held-out plants with the true law, and write OUT as ``jaxquad tune``
-    does: ``gains.toml``, ``tuning.json`` and (``report``) ``summary.md`` and
-    ``convergence.png``, under the rules of every study folder (:mod:`jaxquad.store.folder`:
-    lock, manifest, no user file touched).
+    does: ``history.parquet`` and ``tune-state.npz`` after every iteration, then
+    ``gains.toml``, ``tuning.json`` and (``report``) ``summary.md`` and ``convergence.png``,
+    under the rules of every study folder (:mod:`jaxquad.store.folder`: lock, manifest, no
+    user file touched).
 
     Args:
         spec: a validated tuning spec (:func:`~jaxquad.spec.tune.load_tune_spec`).
@@ -52,44 +65,91 @@ def run_tuning(
         progress: called with one line per event (None: silent).
         devices: local devices every batch of rollouts is split over (None: all).
         report: also write the summary and the figure (:mod:`jaxquad.reports.tuning`).
-        baselines: also run CMA-ES and TPE at the tuner's budget and at 10x
-            (:func:`compare`).
-        resume: reuse a finished tuning of the same identity (:func:`tune_identity`) whose
-            files verify (a missing report is redrawn); anything less is tuned again.
+        baselines: the derivative-free searches beside random search (:func:`compare`):
+            ``"all"`` (or True: CMA-ES and TPE at the tuner's budget and at 10x, CMA-ES at
+            3x too), ``"cmaes"`` (CMA-ES only) or ``"none"`` (or False).
+        resume: continue a tuning of the same identity (:func:`tune_identity`): a finished
+            one whose files verify is reused (a missing report is redrawn), an interrupted
+            one continues after its last completed iteration, to the result an
+            uninterrupted run gives (:mod:`jaxquad.tuning.study`).
         force: start over in an OUT holding another tuning (only jaxquad's files removed).
         naming: how errors name the folder and flags (:data:`jaxquad.store.manifest.CLI`
             from the command line; default the Python arguments).
+        steps: iterations in place of ``[tune] steps``; plants: training plants per step in
+            place of ``[montecarlo] samples`` (:mod:`jaxquad.spec.tune_run`; either enters
+            the identity when it differs from the spec's).
+        bar: draw the progress bar with its ETA on stderr (:class:`Progress`).
 
     Returns:
         The optimiser's :class:`TuneResult` and the held-out :class:`Comparison`.
     """
     from jaxquad.store.folder import StudyFolder
-    from jaxquad.store.manifest import PYTHON
+    from jaxquad.store.manifest import CLI, PYTHON
 
+    naming = naming or PYTHON
+    flags = run_flags(spec, steps, plants, baselines, cli=naming == CLI)
     spec.sweep.check_inert()  # before OUT is touched: a key that changes nothing is refused
     out = out or default_out(spec)
+    identity = tune_identity(spec, flags=flags)
+    run = apply_flags(spec, flags)
     say = progress or (lambda line: None)
-    folder = StudyFolder(out, "tune", tune_identity(spec, baselines), naming or PYTHON)
-    outputs = [*TUNE_FILES, *(REPORT_NAMES if report else ())]
+    folder = StudyFolder(out, "tune", identity, naming)
+    outputs = [HISTORY, STATE, *TUNE_FILES, *(REPORT_NAMES if report else ())]
     with folder.running(resume, force, outputs):
         reused = all(name in folder.files for name in TUNE_FILES)
         if reused:
             result, comparison = load_tuning(folder.path("tuning.json"))
             say(f"{out}: a finished tuning of the same spec reused")
         else:
-            result, comparison = _tune_and_compare(spec, folder, progress, devices, baselines)
+            study = FolderStudy(folder, run, progress, bar)
+            result, comparison = _tune_and_compare(run, folder, study, devices, flags.baselines)
         if report and not (reused and all(n in folder.files for n in REPORT_NAMES)):
             from jaxquad.reports.tuning import write_report
 
             with folder.staged() as stage:
-                write_report(spec, result, comparison, stage)
+                write_report(run, result, comparison, stage)
     return result, comparison
 
 
-def _tune_and_compare(spec: TuneSpec, folder, progress, devices, baselines: bool):
-    """Tune, commit ``gains.toml``, compare on the held-out plants, commit ``tuning.json``;
-    returns the result and the comparison."""
-    result = tune(spec, progress=progress, devices=devices)
+class FolderStudy:
+    """The tuner's ``study`` (:func:`jaxquad.tuning.loop.tune`) in a study folder: restores
+    the position an interrupted run saved (``tune-state.npz``, if the folder verified it),
+    and after every iteration commits the position and ``history.parquet`` (each recorded
+    in the manifest before it appears) and advances the progress bar."""
+
+    def __init__(self, folder, spec: TuneSpec, progress, bar: bool):
+        self.folder, self.spec, self.say = folder, spec, progress
+        self.bar = Progress(spec.options.steps, enabled=bar, unit="iterations")
+        # the tuner's lines around the bar (cleared and redrawn on a terminal)
+        self.progress = None if progress is None else (lambda line: self.bar.note(line, progress))
+
+    def restore(self, templates: dict, make_search, game):
+        """The saved position, or None (none, or not this folder's)."""
+        if STATE not in self.folder.files:
+            return None
+        at = load_position(self.folder.path(STATE), templates, make_search, game)
+        self.bar.done = self.bar.start_done = at.next
+        return at
+
+    def record(self, at, game) -> None:
+        """Commit the position and the history after an iteration; one step of the bar."""
+        self.folder.commit(STATE, lambda tmp: save_position(tmp, at, game))
+        table = history_table(self.spec.keys, at)
+        self.folder.commit(HISTORY, lambda tmp: table.to_parquet(tmp, index=False))
+        self.bar.advance(1)
+        if at.done or at.next >= self.spec.options.steps:
+            self.bar.show()
+            self.bar.close()
+
+
+def _tune_and_compare(spec: TuneSpec, folder, study: FolderStudy, devices, baselines):
+    """Tune (resumable: ``study``), commit ``gains.toml``, compare on the held-out plants,
+    commit ``tuning.json``; returns the result and the comparison."""
+    progress = study.progress
+    try:
+        result = tune(spec, progress=progress, devices=devices, study=study)
+    finally:
+        study.bar.close()
     tuned_for = {
         "controller": spec.settings.controller,
         "reference": spec.settings.reference,

@@ -24,6 +24,7 @@ population's shape by repeating its last candidate (the padding is not counted, 
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from typing import NamedTuple
 
@@ -42,12 +43,24 @@ class SearchResult(NamedTuple):
         objective: its robust objective on the training plants (true law).
         rollouts: rollouts spent (candidates x training plants).
         best_so_far: the best training objective after each batch of candidates.
+        wall_s: the search's wall time after each batch [s] (its first batch's compilation
+            included).
     """
 
     gains: np.ndarray
     objective: float
     rollouts: int
     best_so_far: list[float]
+    wall_s: list[float] = []
+
+    def curve(self) -> dict:
+        """The best training objective after each batch against the rollouts and the wall
+        time so far (:attr:`~jaxquad.tuning.heldout.Comparison.curves`); batches are equal
+        but the last."""
+        n = len(self.best_so_far)
+        per = -(-self.rollouts // max(n, 1))
+        rollouts = [min(per * (i + 1), self.rollouts) for i in range(n)]
+        return {"rollouts": rollouts, "wall_s": list(self.wall_s), "objective": self.best_so_far}
 
 
 def population_size(n_gains: int) -> int:
@@ -67,6 +80,8 @@ class _Scorer:
         self.candidates = 0
         self.best_x, self.best = None, math.inf
         self.best_so_far: list[float] = []
+        self.wall_s: list[float] = []
+        self.t0 = time.time()
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """(k,) objectives of the (k, G) offsets (k <= size; non-finite ones as +inf)."""
@@ -80,6 +95,7 @@ class _Scorer:
         if values[i] < self.best:
             self.best, self.best_x = float(values[i]), x[i].copy()
         self.best_so_far.append(self.best)
+        self.wall_s.append(time.time() - self.t0)
         return values
 
     def result(self) -> SearchResult:
@@ -89,6 +105,7 @@ class _Scorer:
             objective=self.best,
             rollouts=self.candidates * self.plants_n,
             best_so_far=self.best_so_far,
+            wall_s=self.wall_s,
         )
 
 

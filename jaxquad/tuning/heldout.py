@@ -66,6 +66,9 @@ class Comparison:
             the largest per-plant J over the held-out plants (true law), per gain set.
         minmax: with ``[tune] adversary``, :func:`minmax_verdict`'s sentence (the rows
             "plain tuning (mean)" and "plain tuning (CVaR)" then close ``labels``).
+        curves: ``{label: {"rollouts": [...], "wall_s": [...], "objective": [...]}}`` of
+            every CMA-ES and TPE run: its best training objective (true law) after each
+            batch, against its rollouts and wall time so far (the convergence figure).
     """
 
     labels: list[str]
@@ -82,18 +85,20 @@ class Comparison:
     heldout_cvar: list[float] = dataclasses.field(default_factory=list)
     heldout_worst: list[float] = dataclasses.field(default_factory=list)
     minmax: str = ""
+    curves: dict = dataclasses.field(default_factory=dict)
 
 
 def compare(
     spec: TuneSpec,
     result: TuneResult,
     devices: int | None = None,
-    baselines: bool = True,
+    baselines: bool | str = True,
     progress=None,
 ) -> Comparison:
     """Score the initial gains, ``result``'s gains and random search with the same and with
     10x its rollouts (best on the training plants) on the held-out plants, true law; with
-    ``baselines``, also CMA-ES (at 1x, 3x and 10x) and TPE (1x and 10x)
+    ``baselines`` (True or ``"all"``; ``"cmaes"``: CMA-ES only; False or ``"none"``: neither),
+    also CMA-ES (at 1x, 3x and 10x) and TPE (1x and 10x)
     (:mod:`jaxquad.tuning.baselines`); every batch split over ``devices`` local devices
     (None: all). ``progress``: called with one line per baseline search (None: silent)."""
     with float64(spec.settings.x64):
@@ -114,6 +119,7 @@ class _Sets:
     gains: list
     rollouts: list
     wall: list
+    curves: dict = dataclasses.field(default_factory=dict)
 
     def add(self, label: str, gains, rollouts: int, wall: float) -> None:
         self.labels.append(label)
@@ -123,15 +129,16 @@ class _Sets:
 
 
 def _compare(
-    spec: TuneSpec, result: TuneResult, devices: int | None, baselines: bool = True, progress=None
+    spec: TuneSpec, result: TuneResult, devices: int | None, baselines=True, progress=None
 ) -> Comparison:
     b = spec.sweep.samples
     train = draw_plants(spec, b, spec.sweep.seed)
     heldout = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
     n_same = max(1, result.rollouts // b)  # candidates for the same rollout budget
     sets, searches_wall = _random_searches(spec, result, train, n_same, devices)
-    if baselines:
-        _baselines(spec, sets, train, n_same * b, devices, progress)
+    if baselines not in (False, "none"):
+        only = "CMA-ES" if baselines == "cmaes" else None
+        _baselines(spec, sets, train, n_same * b, devices, progress, only)
     iterations = [len(result.history)]  # min-max's, then the plain runs'
     if spec.options.adversary is not None:
         iterations += _plain_runs(spec, sets, result.rollouts, devices, progress)
@@ -166,9 +173,14 @@ def _random_searches(spec: TuneSpec, result: TuneResult, train: dict, n_same: in
     return sets, rs1_wall + rs10_wall
 
 
-def _baselines(spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices, progress):
-    """CMA-ES and TPE at multiples of the tuner's budget (:data:`BASELINES`), into ``sets``."""
+def _baselines(
+    spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices, progress, only=None
+):
+    """CMA-ES and TPE at multiples of the tuner's budget (:data:`BASELINES`; ``only``: the
+    one of that name), into ``sets``."""
     for name, function, runs in BASELINES:
+        if only is not None and name != only:
+            continue
         search = getattr(tune_baselines, function)
         for times, offset in runs:
             budget = times * budget1
@@ -179,6 +191,7 @@ def _baselines(spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices, 
             if progress:
                 progress(f"{label}: training objective {found.objective:.5g}, {seconds:.0f} s")
             sets.add(label, found.gains, found.rollouts, seconds)
+            sets.curves[label] = found.curve()
 
 
 def _plain_runs(spec: TuneSpec, sets: _Sets, budget: int, devices, progress) -> list[int]:
@@ -235,6 +248,7 @@ def _scored(
         heldout_cvar=cvar,
         heldout_worst=per.max(axis=1).tolist(),
         minmax="" if o.adversary is None else minmax_verdict(spec, per, rollouts, iterations),
+        curves=sets.curves,
     )
 
 

@@ -38,6 +38,7 @@ from jaxquad.tuning.objective import (
     random_search,
     robust_statistic,
 )
+from jaxquad.tuning.study import Position
 
 
 @dataclass
@@ -54,6 +55,7 @@ class TuneResult:
         wall_s: wall time of the optimisation [s] (compilation included).
         rounds: the adversary's :class:`~jaxquad.tuning.adversary.Round` s (min-max tuning;
             empty without ``[tune] adversary``).
+        marks: (rollouts, wall time [s]) so far after each iteration.
     """
 
     keys: list
@@ -62,6 +64,7 @@ class TuneResult:
     rollouts: int
     wall_s: float
     rounds: list = dataclasses.field(default_factory=list)
+    marks: list = dataclasses.field(default_factory=list)
 
 
 @dataclass
@@ -81,11 +84,24 @@ class _Search:
     reference: float = math.inf  # the value at the last significant improvement (patience)
 
 
-def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResult:
+def tune(
+    spec: TuneSpec,
+    progress=print,
+    devices: int | None = None,
+    steps: int | None = None,
+    plants: int | None = None,
+    study=None,
+) -> TuneResult:
     """Run the optimiser (see the module docstring). Deterministic for a fixed spec seed.
 
     ``progress``: called with one line of text per event (None: silent). ``devices``: local
-    devices the plants of every rollout batch are split over (None: all).
+    devices the plants of every rollout batch are split over (None: all). ``steps``,
+    ``plants``: iterations and training plants per step in place of the spec's ``[tune]
+    steps`` and ``[montecarlo] samples`` (:mod:`jaxquad.spec.tune_run`). ``study``: an
+    object with ``restore(templates, make_search, game)`` (the
+    :class:`~jaxquad.tuning.study.Position` an interrupted run saved, or None) and
+    ``record(position, game)`` (called after every iteration): a resumable tuning
+    (:mod:`jaxquad.runs.tune` writes it into the study folder).
 
     Each iteration takes one gradient step on the smooth-law objective and evaluates the
     current gains with the TRUE law on the same plants; the result is the iterate with the
@@ -94,8 +110,12 @@ def tune(spec: TuneSpec, progress=print, devices: int | None = None) -> TuneResu
     adversary``, falsification rounds feed the worst plants found back into the training
     batch (:mod:`jaxquad.tuning.adversary`; their rollouts count too).
     """
+    if steps is not None or plants is not None:
+        from jaxquad.spec.tune_run import apply_flags, run_flags
+
+        spec = apply_flags(spec, run_flags(spec, steps, plants))
     with float64(spec.settings.x64):
-        return _tune(spec, progress, devices)
+        return _tune(spec, progress, devices, study)
 
 
 def compiled_objectives(spec: TuneSpec, smooth, true, devices: int | None):
@@ -135,34 +155,61 @@ class _Loop:
     progress: Any
 
 
-def _tune(spec: TuneSpec, progress, devices: int | None) -> TuneResult:
+def _tune(spec: TuneSpec, progress, devices: int | None, study=None) -> TuneResult:
     opts = spec.options
     loop = _prepare(spec, progress, devices)
     t0 = time.time()
     fixed = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
-    start, rollouts = _multi_start(spec, fixed, progress, devices)
     # With backtracking the true law judges every iterate on the same (fixed) plants, so
     # that accepting or rejecting a step is not decided by the draw of the plants.
     loop.fixed = fixed
     loop.judge = {key: jnp.asarray(v, loop.dtype) for key, v in fixed.items()}
-    theta = jnp.asarray(start, loop.dtype)
-    state = loop.optimiser.init(theta)
-    search = _Search(theta, state, best_theta=theta, best_state=state)
-    history = []
-    for k in range(opts.steps):
-        grad, finite, improved, spent = _iteration(loop, k, search, history)
-        rollouts += spent
-        if _out_of_patience(search, opts, progress):
+    at = _restored(loop, study) or _started(loop, fixed, devices)
+    t0 -= at.wall_s  # a resumed run's wall time counts its earlier sessions'
+    search = at.search
+    for k in range(at.next, at.next if at.done else opts.steps):
+        grad, finite, improved, spent = _iteration(loop, k, search, at.history)
+        at.rollouts += spent
+        at.done = _out_of_patience(search, opts, progress)
+        if not at.done:
+            _advance(search, grad, finite, improved, loop.optimiser, opts, progress, k)
+        at.next, at.wall_s = k + 1, time.time() - t0
+        at.marks.append((at.rollouts, at.wall_s))
+        if study is not None:
+            study.record(at, loop.game)
+        if at.done:
             break
-        _advance(search, grad, finite, improved, loop.optimiser, opts, progress, k)
     return TuneResult(
         keys=spec.keys,
         gains=np.exp(np.asarray(search.best_theta, float)),
-        history=history,
-        rollouts=rollouts,
+        history=at.history,
+        rollouts=at.rollouts,
         wall_s=time.time() - t0,
         rounds=[] if loop.game is None else loop.game.rounds,
+        marks=[list(m) for m in at.marks],
     )
+
+
+def _started(loop: _Loop, fixed: dict, devices) -> Position:
+    """A fresh run's position: the multi-start's (or the initial) gains, no iteration."""
+    start, rollouts = _multi_start(loop.spec, fixed, loop.progress, devices)
+    theta = jnp.asarray(start, loop.dtype)
+    state = loop.optimiser.init(theta)
+    return Position(_Search(theta, state, best_theta=theta, best_state=state), rollouts, [])
+
+
+def _restored(loop: _Loop, study) -> Position | None:
+    """The position an interrupted run of the same identity saved (None: none)."""
+    if study is None:
+        return None
+    theta = jnp.asarray(initial_log_gains(loop.spec), loop.dtype)
+    state = loop.optimiser.init(theta)
+    templates = {"theta": theta, "best_theta": theta, "best_grad": theta}
+    templates.update(state=state, best_state=state)
+    at = study.restore(templates, _Search, loop.game)
+    if at is not None and loop.progress:
+        loop.progress(f"resumed after iteration {at.next - 1} of {loop.spec.options.steps}")
+    return at
 
 
 def _prepare(spec: TuneSpec, progress, devices: int | None) -> _Loop:

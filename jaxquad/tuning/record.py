@@ -15,26 +15,41 @@ from jaxquad.tuning.heldout import Comparison
 from jaxquad.tuning.loop import TuneResult
 
 
-def tune_identity(spec: TuneSpec, baselines: bool = True) -> dict:
+def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None) -> dict:
     """What a tuning folder's run is: the spec's content with its controller, every file it
     reads (the training plants' parameters resolved, gains_file included), the options, the
-    objective, the held-out plants and jaxquad's version (the path is not compared)."""
+    objective, the held-out plants, the baselines, the run flags and jaxquad's version (the
+    path is not compared).
+
+    ``spec`` is the spec as read (not :func:`~jaxquad.spec.tune_run.apply_flags`'s);
+    ``baselines``: True / ``"all"``, False / ``"none"`` or ``"cmaes"``; ``flags``: a
+    :class:`~jaxquad.spec.tune_run.RunFlags`. Only the flags whose value differs from the
+    spec's enter the digest (and the identity's ``flags``), so a run without them keeps the
+    identity it had before the flags existed, and ``--steps 3`` is another run."""
+    from jaxquad.spec.tune_run import run_flags
     from jaxquad.store.manifest import digest
 
-    return {
+    if flags is None:
+        flags = run_flags(spec, baselines=baselines)
+    changed = flags.identity(spec)
+    parts = [
+        spec.sweep.digest(),
+        repr(spec.options),
+        spec.weights,
+        spec.heldout_samples,
+        spec.heldout_seed,
+        flags.digest_part,
+    ]
+    out = {
         "spec": spec.sweep.name,
         "spec_path": spec.sweep.path,
         "controller": spec.settings.controller,
-        "spec_sha256": digest(
-            spec.sweep.digest(),
-            repr(spec.options),
-            spec.weights,
-            spec.heldout_samples,
-            spec.heldout_seed,
-            bool(baselines),
-        ),
+        "spec_sha256": digest(*parts, *([changed] if changed else [])),
         "jaxquad": package_version("jaxquad"),
     }
+    if changed:
+        out["flags"] = changed
+    return out
 
 
 def _jsonable(x):
