@@ -90,24 +90,30 @@ def run_tuning(
     flags = run_flags(spec, steps, plants, baselines, cli=naming == CLI)
     spec.sweep.check_inert()  # before OUT is touched: a key that changes nothing is refused
     out = out or default_out(spec)
-    identity = tune_identity(spec, flags=flags)
-    run = apply_flags(spec, flags)
-    say = progress or (lambda line: None)
-    folder = StudyFolder(out, "tune", identity, naming)
+    folder = StudyFolder(out, "tune", tune_identity(spec, flags=flags), naming)
     outputs = [HISTORY, STATE, *TUNE_FILES, *(REPORT_NAMES if report else ())]
     with folder.running(resume, force, outputs):
-        reused = all(name in folder.files for name in TUNE_FILES)
-        if reused:
-            result, comparison = load_tuning(folder.path("tuning.json"))
-            say(f"{out}: a finished tuning of the same spec reused")
-        else:
-            study = FolderStudy(folder, run, progress, bar)
-            result, comparison = _tune_and_compare(run, folder, study, devices, flags.baselines)
-        if report and not (reused and all(n in folder.files for n in REPORT_NAMES)):
-            from jaxquad.reports.tuning import write_report
+        return _in_folder(
+            folder, apply_flags(spec, flags), flags.baselines, report, progress, devices, bar
+        )
 
-            with folder.staged() as stage:
-                write_report(run, result, comparison, stage)
+
+def _in_folder(folder, spec: TuneSpec, baselines: str, report: bool, progress, devices, bar):
+    """The run in its prepared folder: a finished tuning reused, else tuned (resumed from
+    its saved position where there is one) and compared; the report drawn if missing."""
+    reused = all(name in folder.files for name in TUNE_FILES)
+    if reused:
+        result, comparison = load_tuning(folder.path("tuning.json"))
+        if progress:
+            progress(f"{folder.out}: a finished tuning of the same spec reused")
+    else:
+        study = FolderStudy(folder, spec, progress, bar)
+        result, comparison = _tune_and_compare(spec, folder, study, devices, baselines)
+    if report and not (reused and all(n in folder.files for n in REPORT_NAMES)):
+        from jaxquad.reports.tuning import write_report
+
+        with folder.staged() as stage:
+            write_report(spec, result, comparison, stage)
     return result, comparison
 
 
