@@ -143,8 +143,9 @@ class FolderStudy:
         table = history_table(self.spec.keys, at)
         self.folder.commit(HISTORY, lambda tmp: table.to_parquet(tmp, index=False))
         self.bar.advance(1)
-        if at.done or at.next >= self.spec.options.steps:
+        if at.done and self.bar.done < self.bar.total:  # an early stop: the line as it ends
             self.bar.show()
+        if at.done or at.next >= self.spec.options.steps:
             self.bar.close()
 
 
