@@ -102,6 +102,16 @@ def test_vehicles_json_lists_every_preset_with_its_source_and_every_plant_leaf(c
     by_name = {o["name"]: o for o in out}
     assert by_name["paper"]["plant"]["w_max"] == "inf"
     assert by_name["crazyflie"]["gains"]["phi"]["lambda"] == 15.0
+    # RotorPy's coefficients (typed again here from hummingbird_params.py), zero for paper
+    assert set(by_name["paper"]["aero"].values()) == {0.0}
+    hb = by_name["hummingbird"]["aero"]
+    assert (hb["c_Dx"], hb["c_Dz"], hb["k_d"], hb["k_z"], hb["k_flap"]) == (
+        0.5e-2,
+        1e-2,
+        1.19e-4,
+        2.32e-4,
+        0.0,
+    )
     assert main(["vehicles"]) == 0
     table = capsys.readouterr().out
     assert all(name in table for name in VEHICLES) and "RotorPy" in table

@@ -1,5 +1,6 @@
 """``jaxquad vehicles [--json]``: the vehicle presets (:mod:`jaxquad.physics.presets`) with
-their mass, arm, rotor limits and source; ``--json`` also every plant, model and gain leaf."""
+their mass, arm, rotor limits and source; ``--json`` also every plant, model, aerodynamic
+and gain leaf."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ def add_parser(sub) -> None:
         "--json",
         action="store_true",
         help="print a JSON list, one object per preset: name, title, source, frame, arm [m], "
-        "hover_w [rad/s], notes, and plant, model (every leaf, SI units), gains (per channel, "
+        "hover_w [rad/s], notes, and plant, model, aero (every leaf, SI units), gains (per channel, "
         'every gain); an infinite value (plant.w_max = no limit) is the string "inf"',
     )
 
@@ -53,6 +54,7 @@ def describe(name: str) -> dict:
         "notes": list(v.notes),
         "plant": {k: _number(x) for k, x in dataclasses.asdict(p.plant).items()},
         "model": {k: _number(x) for k, x in dataclasses.asdict(p.model).items()},
+        "aero": {k: _number(x) for k, x in dataclasses.asdict(p.aero).items()},
         "gains": gains,
     }
 
