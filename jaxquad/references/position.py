@@ -5,8 +5,8 @@ The inner references come from
 :mod:`jaxquad.references.outer_loop` (PD on position, inversion, tilt limit, command filter);
 the carry holds the command filter, the x and y tracking indices, the time spent at the
 tilt limit and, for ``hold``, the gust-rejection indices
-(:mod:`jaxquad.references.gust_rejection`); a run fails (``Reason.POSITION_ERROR``) when |p_ref - p| exceeds
-``max_position_error``.
+(:mod:`jaxquad.references.gust_rejection`); a run fails (``Reason.POSITION_ERROR``) when
+|p_ref - p| exceeds ``max_position_error``.
 """
 
 from __future__ import annotations

@@ -7,8 +7,9 @@ In the order :func:`jaxquad.sim.closed_loop.control_sample` composes them (SPEC 
 3. :func:`mix`: commanded inputs -> rotor-speed commands;
 4. per plant step (:func:`plant_step`): :func:`actuate` (motor lag, realised thrust and
    torques), :func:`accumulate` (the indices add the step's terms), :func:`integrate` (one RK4
-   step with the environment's wrench and, under ``Settings.aero``, the aerodynamic one), :func:`check_failure` (SPEC 8 and the reference's own
-   bound); under ``Settings.guard_nonfinite`` :func:`guarded_update` replaces accumulate.
+   step with the environment's wrench and, under ``Settings.aero``, the aerodynamic one),
+   :func:`check_failure` (SPEC 8 and the reference's own bound); under
+   ``Settings.guard_nonfinite`` :func:`guarded_update` replaces accumulate.
 
 A variant that fails is frozen from then on (``jnp.where``), so it never turns a neighbour's
 numbers into NaN.

@@ -13,6 +13,7 @@ from jaxquad.spec.tune import TuneSpec
 from jaxquad.store.provenance import package_version
 from jaxquad.tuning.heldout import Comparison
 from jaxquad.tuning.loop import TuneResult
+from jaxquad.tuning.study import json_default
 
 
 def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None) -> dict:
@@ -52,15 +53,6 @@ def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None) -> d
     return out
 
 
-def _jsonable(x):
-    """numpy values as JSON (arrays as lists)."""
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    raise TypeError(f"not JSON: {type(x).__name__}")
-
-
 def save_tuning(path: str, result: TuneResult, comparison: Comparison) -> None:
     """``tuning.json``: the optimiser's result and the held-out comparison, as data."""
     data = {
@@ -69,7 +61,7 @@ def save_tuning(path: str, result: TuneResult, comparison: Comparison) -> None:
         "comparison": dataclasses.asdict(comparison),
     }
     with open(path, "w") as fh:
-        json.dump(data, fh, default=_jsonable)
+        json.dump(data, fh, default=json_default)
 
 
 def load_tuning(path: str) -> tuple[TuneResult, Comparison]:

@@ -57,7 +57,9 @@ class Position:
     marks: list = field(default_factory=list)
 
 
-def _jsonable(x):
+def json_default(x):
+    """numpy values as JSON (arrays as lists): ``json.dump``'s ``default`` for the tuning's
+    files (tuning.json, the resume state's metadata)."""
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, np.generic):
@@ -95,7 +97,7 @@ def save_position(path: str, position: Position, game=None) -> None:
     if game is not None:
         meta["rounds"] = [dataclasses.asdict(r) for r in game.rounds]
         arrays["pool_u"] = np.asarray(game.pool_u)
-    text = json.dumps(meta, default=_jsonable)
+    text = json.dumps(meta, default=json_default)
     with open(path, "wb") as fh:
         np.savez(fh, meta=np.array(text), **arrays)
 
