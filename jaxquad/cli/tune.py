@@ -25,6 +25,12 @@ def add_parser(sub) -> None:
         help="training plants per step (default: the spec's [montecarlo] samples)",
     )
     t.add_argument(
+        "--method",
+        default=None,
+        help="how the gains are searched: gradient, multistart, cmaes, cmaes-gradient "
+        "(default: the spec's [tune] method)",
+    )
+    t.add_argument(
         "--baselines",
         choices=("none", "cmaes", "all"),  # jaxquad.spec.tune_run.BASELINE_CHOICES
         default="all",
@@ -51,7 +57,8 @@ def prepare(args) -> None:
 
 def _run_flags(args) -> str:
     """The run flags given, as the resume line must repeat them (they are the identity's)."""
-    out = "".join(f" --{k} {getattr(args, k)}" for k in ("steps", "plants") if getattr(args, k))
+    names = ("steps", "plants", "method")
+    out = "".join(f" --{k} {getattr(args, k)}" for k in names if getattr(args, k))
     return out + (f" --baselines {args.baselines}" if args.baselines != "all" else "")
 
 
@@ -77,12 +84,14 @@ def run(args) -> int:
             steps=args.steps,
             plants=args.plants,
             bar=not args.no_progress,
+            method=args.method,
         ),
     )
     for lab, v, r in zip(held.labels, held.heldout_objective, held.change_vs_initial):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
-    if held.target:
-        print(held.target)
+    for target in (held.wall_target, held.target):
+        if target:
+            print(target)
     for warning in held.warnings:
         print(f"WARNING: {warning}")
     print(f"wrote {out}/history.parquet, {out}/gains.toml, {out}/summary.md, {out}/convergence.png")

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from jaxquad.physics.presets import vehicle_lines
 from jaxquad.spec.tune import TuneSpec  # noqa: E402
+from jaxquad.spec.tune_options import Method  # noqa: E402
 from jaxquad.spec.values import public_key  # noqa: E402
 from jaxquad.tuning.baselines import population_size  # noqa: E402
 from jaxquad.tuning.heldout import Comparison  # noqa: E402
@@ -43,10 +44,36 @@ def convergence_figure(
     steps = [e["step"] for e in h]
     fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
     wall = _iteration_walls(result)
-    for x, a in ((steps, ax[0]), (wall, ax[1])):
-        a.semilogy(x, [e["objective"] for e in h], label="tuner, smooth law (gradient)")
-        a.semilogy(x, [e["true_objective"] for e in h], label="tuner, true law")
     per_iteration = 2 * spec.sweep.samples
+    g = result.global_search
+    if g:  # the method's global phase, before its first gradient iteration
+        line = ax[0].semilogy(
+            [r / per_iteration for r in g["rollouts"]],
+            g["objective"],
+            lw=1.4,
+            color="k",
+            label="tuner, global search (CMA-ES, true law)",
+        )
+        ax[1].semilogy(g["wall_s"], g["objective"], lw=1.4, color=line[0].get_color())
+    offset = g["rollouts"][-1] / per_iteration if g else 0.0
+    for start in sorted({e.get("start", 0) for e in h}):
+        rows = [i for i, e in enumerate(h) if e.get("start", 0) == start]
+        tag = f" (start {start})" if start else ""
+        for x, a in (([offset + steps[i] for i in rows], ax[0]), ([wall[i] for i in rows], ax[1])):
+            first = a.semilogy(
+                x,
+                [h[i]["objective"] for i in rows],
+                lw=0.9,
+                label=None if start else "tuner, smooth law (gradient)",
+            )
+            a.semilogy(
+                x,
+                [h[i]["true_objective"] for i in rows],
+                lw=0.9,
+                ls="--",
+                color=first[0].get_color(),
+                label=None if start else "tuner, true law" + tag,
+            )
     for label, c in (comparison.curves if comparison is not None else {}).items():
         line = ax[0].semilogy(
             [r / per_iteration for r in c["rollouts"]], c["objective"], lw=0.9, label=label
@@ -56,12 +83,12 @@ def convergence_figure(
         ax[0].axvline(
             r.step + 0.5, color="grey", ls=":", lw=0.8, label="adversary round" if not i else None
         )
-    ax[0].set_xlabel("iteration (baselines: rollouts / 2 per training plant)")
+    ax[0].set_xlabel("iteration (global search, baselines: rollouts / 2 per training plant)")
     ax[1].set_xlabel("wall time [s] (compilation included)")
     for a in ax[:2]:
         a.set_ylabel(f"robust objective ({spec.options.statistic.value}), training plants")
     ax[0].legend(fontsize=7)
-    ax[2].semilogy(steps, [max(e["grad_norm"], 1e-12) for e in h])
+    ax[2].semilogy(steps, [max(e["grad_norm"], 1e-12) for e in h], ".", ms=3)
     ax[2].set_xlabel("iteration")
     ax[2].set_ylabel("gradient norm (log-gains)")
     for a in ax:
@@ -152,7 +179,35 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
 
 
 def _training_line(spec: TuneSpec, result: TuneResult) -> str:
-    """The training bullet: plants, optimiser, gradient, options in use, cost."""
+    """The training bullet: the method, plants, optimiser, gradient, options in use, cost."""
+    o = spec.options
+    cost = f"{result.rollouts} rollouts, {result.wall_s:.0f} s"
+    if o.method is Method.CMAES:
+        return (
+            f"* method `cmaes`: CMA-ES alone on the {spec.sweep.samples} training plants "
+            f"(true law), {o.global_rollouts} rollouts budgeted; {cost}"
+        )
+    iterations = len({e["step"] for e in result.history})
+    head = {
+        Method.GRADIENT: "* method `gradient` (one start)",
+        Method.MULTISTART: (
+            f"* method `multistart`: {o.starts} starts at once (one batch of starts x "
+            f"plants), the initial gains and the best of a quasi-random screen of "
+            f"{o.init_candidates or 8 * o.starts} gain sets"
+        ),
+        Method.CMAES_GRADIENT: (
+            f"* method `cmaes-gradient`: CMA-ES ({o.global_rollouts} rollouts budgeted, "
+            f"true law), then its {o.starts} best distinct candidates polished at once by "
+            "the gradient"
+        ),
+    }[o.method]
+    if o.method is not Method.GRADIENT:
+        head += f", {o.sensitivities}-mode sensitivities"
+    return f"{head}; {_gradient_line(spec, result)}; {iterations} iterations, {cost}"
+
+
+def _gradient_line(spec: TuneSpec, result: TuneResult) -> str:
+    """What the gradient iterations use: plants, optimiser, gradient, options in use."""
     s = spec.sweep.settings
     o = spec.options
     if o.chain:
@@ -162,7 +217,7 @@ def _training_line(spec: TuneSpec, result: TuneResult) -> str:
     extras = ""
     if s.truncate_gradient:
         extras += f", backprop truncated every {s.checkpoint_every} samples"
-    if o.init_candidates:
+    if o.init_candidates and o.method is Method.GRADIENT:
         extras += f", multi-start from the best of {o.init_candidates} random gain sets"
     if o.backtrack:
         extras += f", true-law backtracking (factor {o.backtrack_factor:g})"
@@ -175,11 +230,9 @@ def _training_line(spec: TuneSpec, result: TuneResult) -> str:
             f"{sum(r.rollouts for r in result.rounds)} rollouts)"
         )
     return (
-        f"* training: {spec.sweep.samples} plants per step "
+        f"training: {spec.sweep.samples} plants per step "
         f"({'resampled' if o.resample else 'fixed'}), {optimiser}, gradient "
         f"`{o.gradient.value}` of width eps {o.eps_start:g} -> {o.eps_end:g}{extras}"
-        f"; {len(result.history)} iterations, "
-        f"{result.rollouts} rollouts (forward + backward), {result.wall_s:.0f} s"
     )
 
 
@@ -221,8 +274,9 @@ def _minmax_lines(spec: TuneSpec, comparison: Comparison) -> list[str]:
 
 
 def _target_lines(comparison: Comparison) -> list[str]:
-    """The answer to the target against CMA-ES (:func:`~jaxquad.tuning.heldout.cmaes_target`)."""
-    return [comparison.target, ""] if comparison.target else []
+    """The answers to the targets against the baselines
+    (:func:`~jaxquad.tuning.verdicts.wall_time_target`, :func:`~jaxquad.tuning.verdicts.cmaes_target`)."""
+    return [t for t in (comparison.wall_target, comparison.target) if t for t in (t, "")]
 
 
 def _heldout_table(comparison: Comparison) -> list[str]:

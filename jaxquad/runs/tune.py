@@ -52,6 +52,7 @@ def run_tuning(
     steps: int | None = None,
     plants: int | None = None,
     bar: bool = True,
+    method: str | None = None,
 ) -> tuple[TuneResult, Comparison]:
     """Tune, compare on held-out plants with the true law, and write OUT as ``jaxquad tune``
     does: ``history.parquet`` and ``tune-state.npz`` after every iteration, then
@@ -79,6 +80,8 @@ def run_tuning(
             place of ``[montecarlo] samples`` (:mod:`jaxquad.spec.tune_run`; either enters
             the identity when it differs from the spec's).
         bar: draw the progress bar with its ETA on stderr (:class:`Progress`).
+        method: the search in place of ``[tune] method`` (``"gradient"``, ``"multistart"``,
+            ``"cmaes"``, ``"cmaes-gradient"``; it enters the identity when it differs).
 
     Returns:
         The optimiser's :class:`TuneResult` and the held-out :class:`Comparison`.
@@ -87,7 +90,7 @@ def run_tuning(
     from jaxquad.store.manifest import CLI, PYTHON
 
     naming = naming or PYTHON
-    flags = run_flags(spec, steps, plants, baselines, cli=naming == CLI)
+    flags = run_flags(spec, steps, plants, baselines, cli=naming == CLI, method=method)
     spec.sweep.check_inert()  # before OUT is touched: a key that changes nothing is refused
     out = out or default_out(spec)
     folder = StudyFolder(out, "tune", tune_identity(spec, flags=flags), naming)

@@ -35,6 +35,12 @@ MAX_STEPS = 100_000
 MAX_INIT_CANDIDATES = 100_000
 
 
+#: Most gradient starts at once (each costs a batch of the training plants per step).
+MAX_STARTS = 1024
+#: Most rollouts of a global search (a typo beyond this, not a budget).
+MAX_GLOBAL_ROLLOUTS = 100_000_000
+
+
 #: Public gain names of ``[tune] gains`` -> leaf names of ChannelGains: every gain but the
 #: output limit u_max (tuned in log space, so it must be finite and positive; it is a design
 #: limit, not a tuning knob). Which of them the chosen controller reads is checked with the
@@ -58,6 +64,23 @@ class Gradient(enum.StrEnum):
     def settings_smooth(self) -> bool | str:
         """The value of :attr:`Settings.smooth` for the gradient rollouts."""
         return True if self is Gradient.SMOOTH else "straight-through"
+
+
+class Method(enum.StrEnum):
+    """How ``jaxquad tune`` searches the gains (``[tune] method``;
+    :mod:`jaxquad.tuning.methods`)."""
+
+    #: one gradient start (from the initial gains or the best random candidate), with
+    #: backtracking, patience and min-max rounds as configured
+    GRADIENT = "gradient"
+    #: ``starts`` gradient starts at once: the initial gains and the best of a quasi-random
+    #: screen of the box (``init_candidates`` candidates, default 8 per start)
+    MULTISTART = "multistart"
+    #: CMA-ES alone, ``global_rollouts`` rollouts (no gradient)
+    CMAES = "cmaes"
+    #: CMA-ES for ``global_rollouts``, then its ``starts`` best distinct candidates
+    #: polished by the multi-start gradient
+    CMAES_GRADIENT = "cmaes-gradient"
 
 
 class Statistic(enum.StrEnum):
@@ -201,6 +224,15 @@ class TuneOptions:
             ``clip`` + ``optimizer``, or None.
         adversary: :class:`Adversary`, the min-max tuning's falsification steps, or None
             (plain robust tuning).
+        method: :class:`Method`, how the gains are searched (:mod:`jaxquad.tuning.methods`).
+        starts: gradient starts tuned at once by ``multistart`` and ``cmaes-gradient``
+            (one batch of starts x plants per step), integer >= 1.
+        global_rollouts: the rollouts of the global search of ``cmaes`` and
+            ``cmaes-gradient`` (CMA-ES on the training plants, true law), integer >= 1.
+        global_patience: the global search stops after this many generations without an
+            improvement of ``min_improvement`` (relative), integer >= 1.
+        sensitivities: how the multi-start gradient is propagated: ``reverse`` (the
+            checkpointed scan's adjoint) or ``forward`` (one tangent per tuned gain).
     """
 
     channels: tuple[str, ...] = tuple(CHANNELS)
@@ -225,6 +257,11 @@ class TuneOptions:
     backtrack_factor: float = 0.5
     chain: tuple[dict[str, Any], ...] | None = None
     adversary: Adversary | None = None
+    method: Method = Method.GRADIENT
+    starts: int = 4
+    global_rollouts: int = 50_000
+    global_patience: int = 30
+    sensitivities: str = "reverse"
 
     @classmethod
     def from_table(cls, table: dict, name: str = "tune.toml") -> TuneOptions:
@@ -244,6 +281,14 @@ class TuneOptions:
         if raw["chain"] is not None:
             optax_chain(raw["chain"], name)  # errors name the transform and its arguments
         check_optimizer(raw, name)
+        if raw["method"] != Method.GRADIENT and (raw["adversary"] or raw["backtrack"]):
+            raise tune_error(
+                name,
+                "method",
+                f"value {raw['method']!r} is not combined with "
+                f"{'adversary' if raw['adversary'] else 'backtrack = true'}; allowed with "
+                'them: "gradient" (the single-start loop that implements them)',
+            )
         if raw["backtrack"] and raw["adversary"] is not None:
             raise tune_error(
                 name,
@@ -261,6 +306,7 @@ class TuneOptions:
                 "gradient": Gradient(raw["gradient"]),
                 "chain": None if chain is None else tuple(dict(c) for c in chain),
                 "adversary": Adversary.from_table(raw["adversary"], name),
+                "method": Method(raw["method"]),
             }
         )
 
@@ -304,6 +350,11 @@ def _checks() -> dict:
         "gradient": lambda v, n, w: choice(v, gradients, n, w),
         "backtrack": boolean,
         "backtrack_factor": lambda v, n, w: real(v, n, w, 0, 1, open_low=True, open_high=True),
+        "method": lambda v, n, w: choice(v, [m.value for m in Method], n, w),
+        "starts": lambda v, n, w: integer(v, n, w, 1, MAX_STARTS),
+        "global_rollouts": lambda v, n, w: integer(v, n, w, 1, MAX_GLOBAL_ROLLOUTS),
+        "global_patience": lambda v, n, w: integer(v, n, w, 1),
+        "sensitivities": lambda v, n, w: choice(v, ["reverse", "forward"], n, w),
     }
 
 

@@ -1,7 +1,8 @@
 """What ``jaxquad tune``'s run flags change: ``--steps N`` (``[tune] steps``), ``--plants N``
 (``[montecarlo] samples``: the training plants of every step, and of the baselines' training
-objective) and ``--baselines none|cmaes|all`` (the derivative-free searches of the held-out
-comparison); in Python the keyword arguments ``steps=``, ``plants=``, ``baselines=`` of
+objective), ``--method NAME`` (``[tune] method``) and ``--baselines none|cmaes|all`` (the
+derivative-free searches of the held-out comparison); in Python the keyword arguments
+``steps=``, ``plants=``, ``method=``, ``baselines=`` of
 :func:`jaxquad.runs.tune.run_tuning`. :func:`run_flags` checks them before anything is
 compiled (errors name the flag or the argument), :func:`apply_flags` gives the spec the run
 tunes, and :meth:`RunFlags.identity` what they add to the folder's identity: only the
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 from jaxquad.errors import ConfigError
 from jaxquad.spec.sections import MAX_SAMPLES
 from jaxquad.spec.tune import TuneSpec
-from jaxquad.spec.tune_options import MAX_STEPS
+from jaxquad.spec.tune_options import MAX_STEPS, Method
 from jaxquad.spec.values import shown
 
 #: ``--baselines``: no derivative-free baseline (random search still runs), CMA-ES only
@@ -31,6 +32,7 @@ class RunFlags:
     steps: int | None = None
     plants: int | None = None
     baselines: str = "all"
+    method: Method | None = None
 
     def identity(self, spec: TuneSpec) -> dict:
         """The flags whose value differs from ``spec``'s (the identity's ``flags``)."""
@@ -39,6 +41,8 @@ class RunFlags:
             out["steps"] = self.steps
         if self.plants is not None and self.plants != spec.sweep.samples:
             out["plants"] = self.plants
+        if self.method is not None and self.method != spec.options.method:
+            out["method"] = self.method.value
         return out
 
     @property
@@ -63,7 +67,9 @@ def _count(value, arg: str, cli: bool, high: int, what: str) -> int | None:
     return value
 
 
-def run_flags(spec: TuneSpec, steps=None, plants=None, baselines="all", cli=False) -> RunFlags:
+def run_flags(
+    spec: TuneSpec, steps=None, plants=None, baselines="all", cli=False, method=None
+) -> RunFlags:
     """The flags checked against ``spec`` (``cli``: errors name ``--steps``, else
     ``steps=``). ``baselines`` may also be a bool (True: ``"all"``, False: ``"none"``)."""
     steps = _count(steps, "steps", cli, MAX_STEPS, "iterations, overrides [tune] steps")
@@ -81,6 +87,8 @@ def run_flags(spec: TuneSpec, steps=None, plants=None, baselines="all", cli=Fals
             _name("baselines", cli),
             f"value {shown(baselines)} is not allowed; allowed: {', '.join(BASELINE_CHOICES)}",
         )
+    if method is not None:
+        method = _method(spec, method, cli)
     adversary = spec.options.adversary
     if plants is not None and adversary is not None:
         low = max(adversary.starts, adversary.pool + 1)
@@ -91,7 +99,26 @@ def run_flags(spec: TuneSpec, steps=None, plants=None, baselines="all", cli=Fals
                 f"adversary: starts = {adversary.starts} <= plants, pool = {adversary.pool} "
                 "< plants)",
             )
-    return RunFlags(steps, plants, baselines)
+    return RunFlags(steps, plants, baselines, method)
+
+
+def _method(spec: TuneSpec, method, cli: bool) -> Method:
+    """``method`` checked as ``[tune] method`` is, against the spec's other options."""
+    allowed = [m.value for m in Method]
+    if method not in allowed:
+        raise ConfigError(
+            _name("method", cli),
+            f"value {shown(method)} is not allowed; allowed: {', '.join(allowed)}",
+        )
+    o = spec.options
+    if method != Method.GRADIENT and (o.adversary is not None or o.backtrack):
+        raise ConfigError(
+            _name("method", cli),
+            f"value {shown(method)} is not combined with the spec's "
+            f"{'adversary' if o.adversary is not None else 'backtrack = true'}; allowed: "
+            "gradient",
+        )
+    return Method(method)
 
 
 def apply_flags(spec: TuneSpec, flags: RunFlags) -> TuneSpec:
@@ -99,6 +126,10 @@ def apply_flags(spec: TuneSpec, flags: RunFlags) -> TuneSpec:
     if flags.steps is not None:
         spec = dataclasses.replace(
             spec, options=dataclasses.replace(spec.options, steps=flags.steps)
+        )
+    if flags.method is not None:
+        spec = dataclasses.replace(
+            spec, options=dataclasses.replace(spec.options, method=flags.method)
         )
     if flags.plants is not None:
         spec = dataclasses.replace(

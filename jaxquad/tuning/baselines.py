@@ -45,6 +45,8 @@ class SearchResult(NamedTuple):
         best_so_far: the best training objective after each batch of candidates.
         wall_s: the search's wall time after each batch [s] (its first batch's compilation
             included).
+        ranked: the gains of the best distinct candidates seen, best first (at most
+            :data:`RANKED`; the starts a gradient polish begins from).
     """
 
     gains: np.ndarray
@@ -52,6 +54,7 @@ class SearchResult(NamedTuple):
     rollouts: int
     best_so_far: list[float]
     wall_s: list[float] = []
+    ranked: list = []
 
     def curve(self) -> dict:
         """The best training objective after each batch against the rollouts and the wall
@@ -69,6 +72,10 @@ def population_size(n_gains: int) -> int:
     return 4 + int(math.floor(3 * math.log(n_gains)))
 
 
+#: Candidates a search keeps, best first (:attr:`SearchResult.ranked`).
+RANKED = 64
+
+
 class _Scorer:
     """True-law training objectives of batches of log-gain offsets, in one fixed batch shape,
     keeping the best candidate seen."""
@@ -81,6 +88,7 @@ class _Scorer:
         self.best_x, self.best = None, math.inf
         self.best_so_far: list[float] = []
         self.wall_s: list[float] = []
+        self.kept: list[tuple[float, int, np.ndarray]] = []  # (value, order seen, offset)
         self.t0 = time.time()
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -96,7 +104,17 @@ class _Scorer:
             self.best, self.best_x = float(values[i]), x[i].copy()
         self.best_so_far.append(self.best)
         self.wall_s.append(time.time() - self.t0)
+        self._keep(x, values)
         return values
+
+    def _keep(self, x: np.ndarray, values: np.ndarray) -> None:
+        """Fold a batch into the :data:`RANKED` best distinct candidates (finite only)."""
+        seen = {tuple(k[2]) for k in self.kept}
+        for i in np.flatnonzero(np.isfinite(values)):
+            if tuple(x[i]) not in seen:
+                seen.add(tuple(x[i]))
+                self.kept.append((float(values[i]), self.candidates - len(x) + int(i), x[i].copy()))
+        self.kept = sorted(self.kept, key=lambda k: (k[0], k[1]))[:RANKED]
 
     def result(self) -> SearchResult:
         x = np.zeros_like(self.log_g0) if self.best_x is None else self.best_x
@@ -106,6 +124,7 @@ class _Scorer:
             rollouts=self.candidates * self.plants_n,
             best_so_far=self.best_so_far,
             wall_s=self.wall_s,
+            ranked=[np.exp(self.log_g0 + k[2]) for k in self.kept],
         )
 
 
@@ -132,10 +151,16 @@ def cmaes_search(
     plants: dict,
     seed: int,
     devices: int | None = None,
+    wall_budget: float | None = None,
+    patience: int | None = None,
+    min_improvement: float = 0.0,
 ) -> SearchResult:
     """CMA-ES over the log-gain offsets (module docstring) with at most ``rollouts_budget``
     rollouts on the training ``plants`` (true law; batches sharded over ``devices``, None:
-    all). Deterministic for a given seed."""
+    all). Deterministic for a given seed; with ``wall_budget`` [s] it also stops at the
+    first generation that ends past that wall time (its rollouts then depend on the
+    machine); with ``patience``, after that many generations in which the best did not
+    improve by ``min_improvement`` (relative) on the best at the last such improvement."""
     from cmaes import CMA
 
     candidates = _candidates(rollouts_budget, plants)
@@ -150,12 +175,21 @@ def cmaes_search(
     )
     lam = cma.population_size
     score = _Scorer(spec, plants, lam, devices)
+    stale, reference = 0, math.inf
     while candidates - score.candidates >= lam:
+        if wall_budget is not None and score.wall_s and score.wall_s[-1] >= wall_budget:
+            return score.result()
+        if patience is not None and stale >= patience:
+            return score.result()
         x = np.array([cma.ask() for _ in range(lam)])
         values = _ranked(score(x), spec.options.diverged_penalty)
         cma.tell(list(zip(x, values)))
+        if score.best < reference * (1 - min_improvement):
+            stale, reference = 0, score.best
+        else:
+            stale += 1
     left = candidates - score.candidates
-    if left:  # the rest of the budget: sampled from the last distribution, not told
+    if left and wall_budget is None:  # the rest of the budget: sampled, not told
         score(np.array([cma.ask() for _ in range(left)]))
     return score.result()
 

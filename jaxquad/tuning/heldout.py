@@ -10,7 +10,6 @@ tuning with the mean and with CVaR at the same rollouts: :func:`plain_tuning`), 
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from dataclasses import dataclass
 
@@ -31,6 +30,7 @@ from jaxquad.tuning.objective import (
     robust_statistic,
     stability_share,
 )
+from jaxquad.tuning.verdicts import cmaes_target, minmax_verdict, verdict, wall_time_target
 
 #: The baselines beside random search (:mod:`jaxquad.tuning.baselines`): label prefix,
 #: search function name, (budget as a multiple of the tuner's, seed offset) per run. CMA-ES
@@ -39,6 +39,9 @@ BASELINES = (
     ("CMA-ES", "cmaes_search", ((1, 9), (3, 13), (10, 10))),
     ("TPE (optuna)", "tpe_search", ((1, 11), (10, 12))),
 )
+#: The CMA-ES run given the tuner's wall time instead of a rollout budget (seed offset 14):
+#: the comparison at equal wall time; its rollouts are whatever that time bought.
+EQUAL_WALL_SEED = 14
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,8 @@ class Comparison:
         curves: ``{label: {"rollouts": [...], "wall_s": [...], "objective": [...]}}`` of
             every CMA-ES and TPE run: its best training objective (true law) after each
             batch, against its rollouts and wall time so far (the convergence figure).
+        wall_target: :func:`~jaxquad.tuning.verdicts.wall_time_target`'s sentence (empty
+            without the baselines).
     """
 
     labels: list[str]
@@ -86,6 +91,7 @@ class Comparison:
     heldout_worst: list[float] = dataclasses.field(default_factory=list)
     minmax: str = ""
     curves: dict = dataclasses.field(default_factory=dict)
+    wall_target: str = ""
 
 
 def compare(
@@ -192,6 +198,27 @@ def _baselines(
                 progress(f"{label}: training objective {found.objective:.5g}, {seconds:.0f} s")
             sets.add(label, found.gains, found.rollouts, seconds)
             sets.curves[label] = found.curve()
+        if name == "CMA-ES":
+            _equal_wall(spec, sets, train, budget1, devices, progress)
+
+
+def _equal_wall(spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices, progress):
+    """CMA-ES for the tuner's wall time (``sets.wall[1]``; at most 100x its rollouts)."""
+    wall = sets.wall[1]
+    found, seconds = _timed(
+        tune_baselines.cmaes_search,
+        spec,
+        100 * budget1,
+        train,
+        seed=spec.sweep.seed + EQUAL_WALL_SEED,
+        devices=devices,
+        wall_budget=wall,
+    )
+    label = f"CMA-ES, equal wall time ({found.rollouts} rollouts)"
+    if progress:
+        progress(f"{label}: training objective {found.objective:.5g}, {seconds:.0f} s")
+    sets.add(label, found.gains, found.rollouts, seconds)
+    sets.curves[label] = found.curve()
 
 
 def _plain_runs(spec: TuneSpec, sets: _Sets, budget: int, devices, progress) -> list[int]:
@@ -249,7 +276,21 @@ def _scored(
         heldout_worst=per.max(axis=1).tolist(),
         minmax="" if o.adversary is None else minmax_verdict(spec, per, rollouts, iterations),
         curves=sets.curves,
+        wall_target=_wall_target(labels, values, sets.wall),
     )
+
+
+def _wall_target(labels: list, values: np.ndarray, wall: list) -> str:
+    """:func:`wall_time_target` of the tuned gains (row 1) against every search baseline
+    (random search, CMA-ES, TPE; not min-max's plain runs); empty without CMA-ES."""
+    rows = [
+        (lab, float(v), float(w))
+        for lab, v, w in zip(labels[2:], values[2:], wall[2:])
+        if lab.startswith(("random search", "CMA-ES", "TPE"))
+    ]
+    if not any(lab.startswith("CMA-ES") for lab, _, _ in rows):
+        return ""
+    return wall_time_target(float(values[1]), float(wall[1]), rows)
 
 
 def plain_tuning(spec: TuneSpec, budget: int, statistic: str, devices=None) -> TuneResult:
@@ -268,132 +309,3 @@ def _plain_label(spec: TuneSpec, statistic: str) -> str:
     if statistic == "mean":
         return "plain tuning (mean)"
     return f"plain tuning (CVaR {spec.options.cvar_level:g})"
-
-
-def minmax_verdict(
-    spec: TuneSpec, per: np.ndarray, rollouts: list, iterations: tuple[int, int, int]
-) -> str:
-    """The plain statement of whether min-max tuning helped: the tuned (min-max) gains
-    against plain tuning with the mean and with CVaR at the same budget, on the held-out
-    plants' mean, CVaR and worst plant.
-
-    Args:
-        per: (sets, plants) true-law J of the compared gain sets, the tuned (min-max) gains
-            second, the plain runs (mean, CVaR) last; ``rollouts`` in the same order.
-        iterations: the tuning iterations of min-max and of the two plain runs (theirs
-            include the ones the adversary's rollouts would have paid for).
-    """
-    level = spec.options.cvar_level
-    stats = {
-        "mean": lambda row: float(np.mean(row)),
-        f"CVaR {level:g}": lambda row: float(robust_statistic(jnp.asarray(row), "cvar", level)),
-        "worst plant": lambda row: float(np.max(row)),
-    }
-    mm, plain = per[1], per[-2:]
-    own = "mean" if spec.options.statistic == "mean" else "CVaR"  # min-max's own statistic
-    head = (
-        f"Min-max ({rollouts[1]} rollouts, {iterations[0]} iterations) against plain tuning "
-        f"with the mean ({rollouts[-2]}, {iterations[1]} iterations) and with CVaR "
-        f"({rollouts[-1]}, {iterations[2]} iterations), held-out plants, true law: "
-    )
-    parts, helped, not_helped = [], [], []
-    for name, f in stats.items():
-        v, a, c = f(mm), f(plain[0]), f(plain[1])
-        best, same = min(a, c), a if own == "mean" else c
-        parts.append(
-            f"{name} {v:.5g} vs {a:.5g} (mean) and {c:.5g} (CVaR): "
-            f"{_relative(v, best)} against the better plain run, {_relative(v, same)} "
-            f"against plain {own} (min-max's own statistic)"
-        )
-        (helped if v < best else not_helped).append(f"{name} ({_relative(v, best)})")
-    out = head + "; ".join(parts) + ". "
-    if helped:
-        out += f"Against the better plain run, min-max helped on: {', '.join(helped)}. "
-    if not_helped:
-        out += f"Against the better plain run, min-max did not help on: {', '.join(not_helped)}."
-    return out.strip()
-
-
-def cmaes_target(tuned: float, tuned_rollouts: int, cmaes: list[tuple[float, int]]) -> str:
-    """The sentence answering issue 20's target: does the tuner reach CMA-ES's held-out
-    objective with at most a third of CMA-ES's rollouts?
-
-    Args:
-        tuned: the tuned gains' held-out objective (lower is better).
-        tuned_rollouts: the rollouts the tuner spent.
-        cmaes: (held-out objective, rollouts) of each CMA-ES run.
-
-    The target is judged against the CMA-ES run with the fewest rollouts that are still at
-    least three times the tuner's (3x when that run exists): met when the tuned gains'
-    objective is at most that run's. Shortfalls are relative gaps, tuned / CMA-ES - 1. Every
-    other CMA-ES run (e.g. the same budget, 10x) gets a sentence for information.
-    """
-    finite = [(r, v) for v, r in cmaes if math.isfinite(v)]
-    eligible = sorted(e for e in finite if e[0] >= 3 * tuned_rollouts)
-    if not eligible:
-        out = (
-            f"No CMA-ES run had at least three times the tuner's {tuned_rollouts} rollouts: "
-            "the target (the tuner reaches CMA-ES's held-out objective with at most a third "
-            "of its rollouts) is not assessed."
-        )
-    else:
-        r, v = eligible[0]
-        head = (
-            f"with {tuned_rollouts} rollouts (1/{r / tuned_rollouts:.3g} of CMA-ES's {r}) the "
-            "tuned gains"
-        )
-        if tuned <= v:
-            out = (
-                f"Target met: {head} reach CMA-ES's held-out objective: {tuned:.5g} vs "
-                f"{v:.5g} ({_relative(tuned, v)} relative to CMA-ES)."
-            )
-        else:
-            out = (
-                f"Target not met: {head} fall short of CMA-ES's held-out objective: "
-                f"{tuned:.5g} vs {v:.5g}, {_relative(tuned, v)} relative to CMA-ES."
-            )
-    for r_, v_ in sorted(finite):
-        if eligible and (r_, v_) == eligible[0]:
-            continue
-        word = "better" if tuned < v_ else "worse" if tuned > v_ else "equal"
-        out += (
-            f" With {r_} rollouts CMA-ES reached {v_:.5g}; the tuned gains "
-            f"({tuned_rollouts} rollouts) are {word} ({_relative(tuned, v_)})."
-        )
-    return out
-
-
-def _relative(value: float, reference: float) -> str:
-    """value / reference - 1 as a signed percentage (lower objectives are better)."""
-    if reference == 0:
-        return "+inf%" if value > 0 else "+0.0%"
-    return f"{(value - reference) / abs(reference):+.1%}"
-
-
-def verdict(spec: TuneSpec, values: np.ndarray) -> list[str]:
-    """What a user must be told about a tuning that did not pay off, with what to change:
-    empty when the tuned gains beat both the initial gains and random search at the same
-    budget. ``values``: held-out objectives of initial, tuned, random search (same budget)."""
-    initial, tuned, random_same = (float(v) for v in values[:3])
-    o = spec.options
-    hints = []
-    if o.gradient.value != "straight-through":
-        hints.append('gradient = "straight-through"')
-    if not o.backtrack:
-        hints.append("backtrack = true")
-    if not o.init_candidates:
-        hints.append("init_candidates = 32 (multi-start)")
-    hints.append("a smaller learning_rate or eps_end")
-    advice = "; try " + ", ".join(hints) if hints else ""
-    out = []
-    if not tuned < initial:
-        out.append(
-            f"The tuner did not improve on the initial gains on the held-out plants "
-            f"({tuned:.5g} vs {initial:.5g}, {tuned / initial - 1:+.1%}){advice}."
-        )
-    if random_same < tuned:
-        out.append(
-            f"Random search with the same rollout budget did better than the tuner "
-            f"({random_same:.5g} vs {tuned:.5g}){advice if not out else ''}."
-        )
-    return out

@@ -26,7 +26,7 @@ from jaxquad._xla.kept import kept
 from jaxquad._xla.precision import float64
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec
-from jaxquad.spec.tune_options import TuneOptions
+from jaxquad.spec.tune_options import Method, TuneOptions
 from jaxquad.spec.values import public_key
 from jaxquad.tuning.objective import (
     draw_plants,
@@ -55,7 +55,10 @@ class TuneResult:
         wall_s: wall time of the optimisation [s] (compilation included).
         rounds: the adversary's :class:`~jaxquad.tuning.adversary.Round` s (min-max tuning;
             empty without ``[tune] adversary``).
-        marks: (rollouts, wall time [s]) so far after each iteration.
+        marks: (rollouts, wall time [s]) so far after each history entry.
+        global_search: the global phase of ``cmaes`` and ``cmaes-gradient``: its best
+            training objective (true law) after each batch against rollouts and wall time
+            (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`); empty otherwise.
     """
 
     keys: list
@@ -65,6 +68,7 @@ class TuneResult:
     wall_s: float
     rounds: list = dataclasses.field(default_factory=list)
     marks: list = dataclasses.field(default_factory=list)
+    global_search: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclass
@@ -115,6 +119,10 @@ def tune(
 
         spec = apply_flags(spec, run_flags(spec, steps, plants))
     with float64(spec.settings.x64):
+        if spec.options.method is not Method.GRADIENT:
+            from jaxquad.tuning.methods import run_method
+
+            return run_method(spec, progress, devices, study)
         return _tune(spec, progress, devices, study)
 
 

@@ -192,29 +192,51 @@ def make_per_plant(spec: TuneSpec, settings, devices: int | None = None):
     statistic of :func:`make_objective` (same arguments; pure, differentiable). ``index``:
     the plants' variant indices (their noise and wind keys), a (B,) integer array; None:
     0 .. B - 1, the training batch's rows."""
-    most = batch_sharding(devices)[1]  # validates ``devices``
-    per_plant = functools.cache(
-        functools.partial(_split_over_devices, _one_device_objectives(spec, settings))
-    )
+    per_row = make_per_row(spec, settings, devices)
 
     def objective(log_gains, plant_overrides, eps, index=None):
         n = len(next(iter(plant_overrides.values())))
+        log_gains = jnp.asarray(log_gains)
+        # The gains go in batched, one copy per plant: shared (unbatched) under vmap, every
+        # use of a gain in the step is a broadcast whose transpose sums the cotangent over
+        # the plants: ~28 reductions per step in the backward pass (one per gain and use).
+        # Batched, each plant's gain cotangent accumulates elementwise along the scan and the
+        # broadcast sums them once (benchmarks/README.md, item 15).
+        rows = jnp.broadcast_to(log_gains, (n,) + log_gains.shape)
+        return per_row(rows, plant_overrides, eps, index)
+
+    return objective
+
+
+def make_per_row(spec: TuneSpec, settings, devices: int | None = None):
+    """``f(row_log_gains, plant_overrides, eps, index=None) -> (B,)``: the J of every row, each
+    with its own gains: ``row_log_gains`` (B, G) (``spec.keys`` order), the plants'
+    ``plant_overrides`` (dotted key -> (B,)), ``index`` their variant indices (None: 0 ..
+    B - 1). Pure and differentiable; the B rows are split over ``devices`` local devices
+    (None: all; never more than B), the last row repeated as padding and dropped."""
+    most = batch_sharding(devices)[1]  # validates ``devices``
+    per_row = functools.cache(
+        functools.partial(_split_over_devices, _one_device_objectives(spec, settings))
+    )
+
+    def objective(row_log_gains, plant_overrides, eps, index=None):
+        n = len(next(iter(plant_overrides.values())))
         ndev = min(most, n)  # e.g. one plant per call under vmap: no padding
         rows = padded_rows(n, -(-n // ndev) * ndev)  # padded to the devices
-        ov = (
-            plant_overrides
-            if len(rows) == n
-            else {k: jnp.asarray(v)[rows] for k, v in plant_overrides.items()}
-        )
+        ov, gains = plant_overrides, jnp.asarray(row_log_gains)
+        if len(rows) != n:
+            ov = {k: jnp.asarray(v)[rows] for k, v in plant_overrides.items()}
+            gains = gains[rows]
         index = rows if index is None else jnp.asarray(index)[rows]
-        return per_plant(ndev)(ov, variant_keys(spec.sweep.seed, index), log_gains, eps)[:n]
+        return per_row(ndev)(ov, variant_keys(spec.sweep.seed, index), gains, eps)[:n]
 
     return objective
 
 
 def _one_device_objectives(spec: TuneSpec, settings):
-    """``f(ov, variant_keys, log_gains, eps) -> (B,)`` per-plant J of the B plants of ``ov``
-    (dotted key -> (B,)) for one (G,) log-gain vector, vmapped on one device."""
+    """``f(ov, variant_keys, row_log_gains, eps) -> (B,)`` per-row J of the B plants of ``ov``
+    (dotted key -> (B,)), each with its (G,) row of the (B, G) log-gains, vmapped on one
+    device."""
     base = cast(spec.sweep.base, settings)
     keys = spec.keys
 
@@ -225,29 +247,18 @@ def _one_device_objectives(spec: TuneSpec, settings):
         params = with_values(base, values)
         return penalised_objective(rollout(params, settings, key), params, spec)
 
-    def one_device(ov, variant_keys, log_gains, eps):
-        # The gains go in batched, one copy per plant: shared (unbatched) under vmap, every
-        # use of a gain in the step is a broadcast whose transpose sums the cotangent over
-        # the plants: ~28 reductions per step in the backward pass (one per gain and use).
-        # Batched, each plant's gain cotangent accumulates elementwise along the scan and the
-        # broadcast below sums them once (benchmarks/README.md, item 15).
-        log_gains = jnp.asarray(log_gains)
-        per_plant_gains = jnp.broadcast_to(log_gains, (len(variant_keys),) + log_gains.shape)
-        return jax.vmap(one, in_axes=(0, 0, 0, None))(ov, variant_keys, per_plant_gains, eps)
-
-    return one_device
+    return jax.vmap(one, in_axes=(0, 0, 0, None))
 
 
 def _split_over_devices(one_device, ndev: int):
-    """``one_device`` with its plants split over ``ndev`` local devices (itself for 1)."""
+    """``one_device`` with its rows split over ``ndev`` local devices (itself for 1)."""
     sharding = batch_sharding(ndev)[0]
     if sharding is None:
         return one_device
     # One block of plants per device, written out with shard_map: left to jit's sharding
     # propagation, the backward pass through the scan runs replicated (benchmarks/README.md,
-    # item 8). The gains are replicated, so their cotangents
-    # are summed over the devices. check_vma=False: the rollout's initial carry is a
-    # constant (device-invariant), its later values vary per device.
+    # item 8). check_vma=False: the rollout's initial carry is a constant (device-invariant),
+    # its later values vary per device.
     from jax.sharding import PartitionSpec as P
 
     axis = P(sharding.mesh.axis_names[0])
@@ -257,7 +268,7 @@ def _split_over_devices(one_device, ndev: int):
         jax.shard_map(
             one_device,
             mesh=sharding.mesh,
-            in_specs=(axis, axis, P(), P()),
+            in_specs=(axis, axis, axis, P()),
             out_specs=axis,
             check_vma=False,
         )

@@ -143,14 +143,15 @@ def load_position(path: str, templates: dict, make_search, game=None) -> Positio
 
 
 def history_table(keys: list, position: Position) -> pd.DataFrame:
-    """One row per iteration and start: ``iteration``, ``start`` (0: one start), the gains of
+    """One row per iteration and start: ``iteration``, ``start`` (0 .. K - 1; 0: one start),
+    the gains of
     the iterate as ``gains.<ch>.<name>`` (public names), ``objective`` (training objective,
     smooth law), ``true_score`` (the iterate's true-law objective), ``rollouts`` and
     ``wall_s`` (cumulative), ``grad_norm`` (log-gain units), ``eps``, ``step_scale``."""
     names = [public_key(k) for k in keys]
     rows = []
     for e, (rollouts, wall) in zip(position.history, position.marks):
-        row = {"iteration": int(e["step"]), "start": 0}
+        row = {"iteration": int(e["step"]), "start": int(e.get("start", 0))}
         row.update(zip(names, map(float, e["gains"])))
         row.update(
             objective=float(e["objective"]),

@@ -1,0 +1,150 @@
+"""The tuning methods of ``[tune] method`` behind one entry point, :func:`run_method`.
+
+* ``gradient``: one start, the loop of :mod:`jaxquad.tuning.loop` (backtracking, min-max);
+* ``multistart``: ``starts`` gradient starts at once (:mod:`jaxquad.tuning.multistart`),
+  the initial gains and the best of a quasi-random (scrambled Sobol) screen of the box;
+* ``cmaes``: CMA-ES alone on the training plants (:func:`~jaxquad.tuning.baselines.
+  cmaes_search`, ``global_rollouts`` rollouts, the baseline's settings and seed);
+* ``cmaes-gradient``: that CMA-ES run, then its ``starts`` best distinct candidates polished
+  by the multi-start gradient; the best candidate itself is start 0, so the result is never
+  worse on the training plants than the CMA-ES run alone.
+
+Every method judges its candidates with the TRUE law on the fixed training plants (the
+plants every baseline is judged on) and returns a :class:`~jaxquad.tuning.loop.TuneResult`
+whose rollouts and wall time cover every phase (the global search's included).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import numpy as np
+
+from jaxquad.spec.tune import TuneSpec
+from jaxquad.spec.tune_options import Method
+from jaxquad.tuning import multistart as ms
+from jaxquad.tuning.objective import draw_plants, evaluate, initial_log_gains
+from jaxquad.tuning.study import Position
+
+#: The seed offset of the methods' CMA-ES run (the 10x baseline's: the same search).
+CMAES_SEED = 10
+
+
+def run_method(spec: TuneSpec, progress, devices, study=None):
+    """Tune ``spec`` by its ``[tune] method`` (:func:`jaxquad.tuning.loop.tune` calls this
+    for every method but ``gradient``); ``study`` as there (resumable after each iteration;
+    a global search interrupted midway runs again, it is deterministic)."""
+    from jaxquad.tuning.loop import TuneResult, _eps
+
+    o = spec.options
+    loop = ms.starts_loop(spec, devices, o.sensitivities)
+    at = _restored(loop, study, progress)
+    global_curve = {}
+    if at is None:
+        at, global_curve = _first_position(spec, loop, progress, devices)
+        if study is not None:
+            study.record(at, None)
+    starts = at.search
+    steps = 0 if o.method is Method.CMAES else o.steps
+    ms.timed_iterations(loop, starts, lambda k: _eps(o, k), steps, at, study, progress)
+    s, value, theta = ms.best_of(starts)
+    if progress:
+        progress(f"{o.method.value}: best true-law training objective {value:.5g} (start {s})")
+    return TuneResult(
+        keys=spec.keys,
+        gains=np.exp(theta),
+        history=at.history,
+        rollouts=at.rollouts,
+        wall_s=at.wall_s,
+        marks=[list(m) for m in at.marks],
+        global_search=global_curve,
+    )
+
+
+def _restored(loop: ms.StartsLoop, study, progress) -> Position | None:
+    """The position an interrupted run of the same identity saved (None: none)."""
+    if study is None:
+        return None
+    spec = loop.spec
+    K = 1 if spec.options.method is Method.CMAES else spec.options.starts
+    theta = np.zeros((K, len(spec.keys)))
+    t = ms.initial_starts(loop.optimiser, theta, loop.dtype)
+    templates = {"theta": t.theta, "state": t.state, "best": t.best, "best_theta": t.best_theta}
+    at = study.restore(templates, ms.Starts, None)
+    if at is not None and progress:
+        progress(f"resumed after iteration {at.next - 1} of {spec.options.steps}")
+    return at
+
+
+def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices):
+    """The starts of a fresh run and the global search's curve: the position before the
+    first gradient iteration (its rollouts and wall time those of the global phase)."""
+    o = spec.options
+    t0 = time.time()
+    curve = {}
+    if o.method is Method.MULTISTART:
+        theta, rollouts = _screened_starts(spec, devices, progress)
+    else:
+        theta, rollouts, curve = _cmaes_starts(spec, devices, progress)
+    starts = ms.initial_starts(loop.optimiser, theta, loop.dtype)
+    wall = time.time() - t0
+    if o.method is Method.CMAES:  # nothing to polish: judged as CMA-ES judged it
+        starts.best, starts.best_theta = np.array([curve["objective"][-1]]), theta.copy()
+    return Position(starts, rollouts, [], wall_s=wall), curve
+
+
+def _screened_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int]:
+    """(K, G) log-gains: the initial gains and the K - 1 best of a scrambled Sobol screen of
+    the box (``init_candidates`` candidates, 0: 8 per start), true law, training plants."""
+    from scipy.stats import qmc
+
+    o = spec.options
+    K = o.starts
+    n = o.init_candidates or 8 * K
+    g0 = initial_log_gains(spec)
+    box = math.log(o.random_search_box)
+    with warnings.catch_warnings():  # a screen of any size, not only a power of 2
+        warnings.simplefilter("ignore", UserWarning)
+        u = qmc.Sobol(len(g0), scramble=True, seed=spec.sweep.seed + 5).random(n)
+    theta = g0 + box * (2.0 * u - 1.0)
+    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    values = evaluate(spec, np.exp(theta), train, devices=devices)
+    order = np.argsort(np.where(np.isfinite(values), values, np.inf), kind="stable")
+    starts = np.vstack([g0[None], theta[order[: K - 1]]])
+    if progress:
+        progress(
+            f"multistart: {K} starts, the initial gains and the best {K - 1} of {n} "
+            f"screened ({values[order[0]]:.5g} the best screened)"
+        )
+    return starts, n * spec.sweep.samples
+
+
+def _cmaes_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int, dict]:
+    """(K, G) log-gains of the K best distinct candidates of a CMA-ES run of
+    ``global_rollouts`` on the training plants (K = 1 for ``cmaes``), its rollouts and its
+    best-so-far curve (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`)."""
+    from jaxquad.tuning.baselines import cmaes_search
+
+    o = spec.options
+    K = 1 if o.method is Method.CMAES else o.starts
+    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    found = cmaes_search(
+        spec,
+        o.global_rollouts,
+        train,
+        seed=spec.sweep.seed + CMAES_SEED,
+        devices=devices,
+        patience=o.global_patience,
+        min_improvement=o.min_improvement,
+    )
+    theta = np.log(np.asarray(found.ranked[:K], float))
+    if len(theta) < K:  # fewer distinct candidates than starts: the best repeated
+        theta = np.vstack([theta, np.repeat(theta[:1], K - len(theta), axis=0)])
+    if progress:
+        progress(
+            f"CMA-ES: {found.rollouts} rollouts, best training objective "
+            f"{found.objective:.5g}" + (f"; polishing its {K} best" if K > 1 else "")
+        )
+    return theta, found.rollouts, found.curve()

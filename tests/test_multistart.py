@@ -1,0 +1,182 @@
+"""The tuning methods beside the single-start gradient (issue 31): K starts in one batch
+against K single-start objectives, forward-mode sensitivities against reverse mode and
+central differences, one optimiser per start, CMA-ES's polish never worse than CMA-ES,
+history rows per start and a resume to the same gains; the target sentence at equal wall
+time flipped by its numbers."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pandas as pd
+import pytest
+from tiny_tuning import tiny_tune_raw
+
+from jaxquad.errors import ConfigError
+from jaxquad.runs import tune as tuning
+from jaxquad.spec.tune import parse_tune_spec
+from jaxquad.tuning import multistart as ms
+from jaxquad.tuning.loop import tune
+from jaxquad.tuning.objective import draw_plants, evaluate, initial_log_gains, make_objective
+from jaxquad.tuning.verdicts import wall_time_target
+
+
+def _spec(**tune_options):
+    return parse_tune_spec(tiny_tune_raw(**tune_options))
+
+
+def _thetas(spec, K: int = 2) -> jnp.ndarray:
+    g0 = initial_log_gains(spec)
+    return jnp.asarray(g0 + np.random.default_rng(1).uniform(-0.4, 0.4, (K, len(g0))))
+
+
+def test_starts_gradient_is_each_starts_own_forward_equals_reverse_and_differences():
+    spec = _spec()
+    smooth = dataclasses.replace(spec.settings, smooth=True)
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
+    theta, eps = _thetas(spec), jnp.asarray(0.05)
+    reverse, _ = ms.compiled_starts(spec, smooth, spec.settings, None, "reverse")
+    forward, _ = ms.compiled_starts(spec, smooth, spec.settings, None, "forward")
+    values, grad = reverse(theta, plants, eps)
+    f_values, f_grad = forward(theta, plants, eps)
+    single = jax.jit(jax.value_and_grad(make_objective(spec, smooth)))
+    for k in range(theta.shape[0]):  # each start as if it were tuned alone
+        v, g = single(theta[k], plants, eps)
+        assert float(values[k]) == pytest.approx(float(v), rel=1e-12)
+        np.testing.assert_allclose(np.asarray(grad[k]), np.asarray(g), rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(np.asarray(f_values), np.asarray(values), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(f_grad), np.asarray(grad), rtol=1e-8, atol=1e-14)
+    objective = jax.jit(ms.make_starts_objective(spec, smooth))
+    h = 1e-5
+    for i in range(theta.shape[1]):  # start 1, every gain
+        e = jnp.zeros_like(theta).at[1, i].set(h)
+        fd = (objective(theta + e, plants, eps)[1] - objective(theta - e, plants, eps)[1]) / 2 / h
+        assert float(grad[1, i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-10), i
+
+
+def test_every_start_has_its_own_optimiser_and_a_non_finite_gradient_stays():
+    spec = _spec()
+    loop = ms.StartsLoop(
+        spec,
+        None,
+        None,
+        optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.1)),
+        jnp.float64,
+        {},
+        False,
+    )
+    theta = np.array([[0.0, 1.0, 2.0, 3.0], [1.0, 1.0, 1.0, 1.0], [2.0, 0.0, 0.0, 2.0]])
+    grads = [np.array([3.0, -4.0, 0.0, 0.0]), np.array([0.1, 0.2, 0.3, 0.4]), np.zeros(4)]
+    starts = ms.initial_starts(loop.optimiser, theta, jnp.float64)
+    for _ in range(2):  # two steps: the second one sees each start's own moments
+        before = np.asarray(starts.theta)
+        finite = np.array([True, True, False])
+        ms._step(loop, starts, jnp.asarray(before), np.stack(grads), finite)
+    # each start alone, by optax itself (the global-norm clip is the start's own norm)
+    for k in range(2):
+        opt = loop.optimiser
+        x, state = jnp.asarray(theta[k]), opt.init(jnp.asarray(theta[k]))
+        for _ in range(2):
+            with jax.numpy_dtype_promotion("standard"):  # optax's int32 step count
+                u, state = opt.update(jnp.asarray(grads[k]), state, x)
+            x = optax.apply_updates(x, u)
+        np.testing.assert_allclose(np.asarray(starts.theta[k]), np.asarray(x), rtol=1e-14)
+    np.testing.assert_array_equal(np.asarray(starts.theta[2]), theta[2])
+
+
+def test_cmaes_gradient_starts_at_cmaes_best_and_is_never_worse_on_the_training_plants():
+    common = dict(steps=2, starts=2, global_rollouts=30)
+    alone = tune(_spec(method="cmaes", **common), progress=None)
+    polished = tune(_spec(method="cmaes-gradient", **common), progress=None)
+    spec = _spec(method="cmaes", **common)
+    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    cma = float(evaluate(spec, alone.gains[None], train)[0])  # simulate_batch's true law
+    first = polished.history[0]
+    assert (first["step"], first["start"]) == (0, 0)
+    np.testing.assert_allclose(first["gains"], alone.gains, rtol=1e-12)
+    assert first["true_objective"] == pytest.approx(cma, rel=1e-10)  # the batch's own path
+    best = min(e["true_objective"] for e in polished.history)
+    assert best <= cma
+    assert float(evaluate(spec, polished.gains[None], train)[0]) == pytest.approx(best, rel=1e-10)
+    assert polished.rollouts == alone.rollouts + 2 * 2 * 2 * spec.sweep.samples
+    assert polished.global_search["rollouts"][-1] == alone.rollouts == 30
+
+
+def _interrupt_at(step: int):
+    def progress(line):
+        if line.startswith(f"step {step:3d} "):
+            raise KeyboardInterrupt
+
+    return progress
+
+
+def _fake_compare(spec, result, devices=None, baselines=True, progress=None):
+    from jaxquad.spec.values import public_key
+
+    gains = dict(zip(map(public_key, spec.keys), map(float, result.gains)))
+    return tuning.Comparison(
+        labels=["initial gains", "tuned gains"],
+        gains={"initial gains": gains, "tuned gains": gains},
+        heldout_objective=[2.0, 1.0],
+        change_vs_initial=[0.0, -0.5],
+        rollouts=[0, result.rollouts],
+        stability_holds=None,
+        random_search_wall_s=0.0,
+        warnings=[],
+    )
+
+
+def test_multistart_history_has_a_row_per_iteration_and_start_and_resumes(tmp_path, monkeypatch):
+    monkeypatch.setattr(tuning, "compare", _fake_compare)
+    spec = _spec(method="multistart", starts=2, init_candidates=4, resample=True)
+    kw = dict(steps=3, baselines="none", report=False)
+    whole, _ = tuning.run_tuning(spec, str(tmp_path / "whole"), progress=None, **kw)
+    table = pd.read_parquet(tmp_path / "whole" / "history.parquet")
+    assert list(zip(table["iteration"], table["start"])) == [
+        (i, s) for i in range(3) for s in (0, 1)
+    ]
+    assert table["rollouts"].is_monotonic_increasing and table["wall_s"].is_monotonic_increasing
+    # start 0 begins at the spec's gains
+    np.testing.assert_allclose(table.iloc[0, 2:6], np.exp(initial_log_gains(spec)), rtol=1e-12)
+    out = str(tmp_path / "cut")
+    with pytest.raises(KeyboardInterrupt):  # killed in iteration 2, after 0 and 1 were saved
+        tuning.run_tuning(spec, out, progress=_interrupt_at(2), **kw)
+    assert len(pd.read_parquet(f"{out}/history.parquet")) == 4
+    lines = []
+    resumed, _ = tuning.run_tuning(spec, out, progress=lines.append, resume=True, **kw)
+    assert lines[0] == "resumed after iteration 1 of 3" and lines[1].startswith("step   2 ")
+    np.testing.assert_array_equal(resumed.gains, whole.gains)
+    assert resumed.history == whole.history and resumed.rollouts == whole.rollouts
+    again = pd.read_parquet(f"{out}/history.parquet")
+    pd.testing.assert_frame_equal(table.drop(columns="wall_s"), again.drop(columns="wall_s"))
+
+
+@pytest.mark.parametrize(
+    "options, key",
+    [
+        ({"method": "bfgs"}, "method"),
+        ({"method": "multistart", "backtrack": True}, "method"),
+        ({"method": "cmaes-gradient", "adversary": {"every": 2}}, "method"),
+        ({"starts": 0}, "starts"),
+        ({"global_rollouts": 0}, "global_rollouts"),
+        ({"sensitivities": "adjoint"}, "sensitivities"),
+    ],
+)
+def test_bad_method_options_name_the_key(options, key):
+    with pytest.raises(ConfigError, match=rf"\[tune\] {key}"):
+        _spec(**options)
+
+
+def test_the_equal_wall_time_target_is_computed_from_its_numbers():
+    rows = [("CMA-ES, 100 rollouts", 1.0, 5.0), ("TPE (optuna), 1000 rollouts", 0.9, 50.0)]
+    met = wall_time_target(0.93, 10.0, rows)  # 3.3 % above the best; the faster one is worse
+    assert met.startswith("Target met") and "within 5%" in met and "TPE (optuna)" in met
+    assert "no baseline that took less wall time is better" in met
+    far = wall_time_target(0.96, 10.0, rows)  # 6.7 % above the best
+    assert far.startswith("Target not met") and "not within 5%" in far
+    faster = wall_time_target(0.93, 10.0, [("CMA-ES, 100 rollouts", 0.92, 5.0), rows[1]])
+    assert faster.startswith("Target not met") and "CMA-ES, 100 rollouts 0.92 in 5.0 s" in faster
+    slower = wall_time_target(0.93, 10.0, [("CMA-ES, 100 rollouts", 0.92, 11.0), rows[1]])
+    assert slower.startswith("Target met")
