@@ -180,3 +180,19 @@ def test_the_equal_wall_time_target_is_computed_from_its_numbers():
     assert faster.startswith("Target not met") and "CMA-ES, 100 rollouts 0.92 in 5.0 s" in faster
     slower = wall_time_target(0.93, 10.0, [("CMA-ES, 100 rollouts", 0.92, 11.0), rows[1]])
     assert slower.startswith("Target met")
+
+
+def test_tpe_cmaes_is_never_worse_than_its_own_tpe_half_and_spends_its_budget():
+    from jaxquad.tuning.baselines import tpe_search
+    from jaxquad.tuning.methods import TPE_CMAES_SEEDS
+
+    spec = _spec(method="tpe-cmaes", global_rollouts=60)
+    result = tune(spec, progress=None)
+    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    alone = tpe_search(spec, 30, train, seed=spec.sweep.seed + TPE_CMAES_SEEDS[0])
+    value = float(evaluate(spec, result.gains[None], train)[0])
+    curve = result.global_search
+    assert value == pytest.approx(min(curve["objective"]), rel=1e-12)
+    assert value <= alone.objective  # CMA-ES starts from TPE's best and keeps the best seen
+    assert curve["objective"] == sorted(curve["objective"], reverse=True)  # best so far
+    assert result.rollouts == curve["rollouts"][-1] <= 60 and result.history == []

@@ -34,6 +34,7 @@ def _spec(**over):
     raw = tiny_tune_raw()
     for k, v in over.items():
         raw[k] = v
+    raw["tune"].setdefault("method", "gradient")  # this file tests the gradient loop
     return parse_tune_spec(raw)
 
 
@@ -153,19 +154,26 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     assert held.labels[1] == "tuned gains" and held.rollouts[1] == a.rollouts
     summary = (tmp_path / "summary.md").read_text()
     assert "| tuned gains |" in summary and "gradient `smooth` of width eps 0.05 -> 0.01" in summary
-    # the baselines beside random search: CMA-ES at the tuner's budget, 3x and 10x, TPE at
-    # the tuner's budget and 10x
+    # the baselines beside random search: CMA-ES at the tuner's budget, 3x, 10x and for the
+    # tuner's wall time, TPE at the tuner's budget and 3x
     same, ten = held.rollouts[2], held.rollouts[3]
     assert (same, ten) == (a.rollouts, 10 * a.rollouts)  # a.rollouts is a multiple of 3 plants
+    equal = held.rollouts[7]
     assert held.labels[4:] == [
         f"CMA-ES, {same} rollouts",
         f"CMA-ES, {3 * same} rollouts",
         f"CMA-ES, {ten} rollouts",
+        f"CMA-ES, equal wall time ({equal} rollouts)",
         f"TPE (optuna), {same} rollouts",
-        f"TPE (optuna), {ten} rollouts",
+        f"TPE (optuna), {3 * same} rollouts",
     ]
-    assert held.rollouts[4:] == [same, 3 * same, ten, same, ten]
-    assert len(held.wall_s) == 9 and held.wall_s[1] == a.wall_s and min(held.wall_s[2:]) > 0
+    assert held.rollouts[4:] == [same, 3 * same, ten, equal, same, 3 * same]
+    assert len(held.wall_s) == 10 and held.wall_s[1] == a.wall_s and min(held.wall_s[2:]) > 0
+    # CMA-ES given the tuner's wall time stops at the first generation past it
+    cma_equal = held.curves[held.labels[7]]
+    assert cma_equal["wall_s"][-1] >= a.wall_s or equal == 100 * same
+    assert all(w < a.wall_s for w in cma_equal["wall_s"][:-1])
+    assert held.wall_target.startswith("Target") and held.wall_target in summary
     assert held.random_search_wall_s == pytest.approx(held.wall_s[2] + held.wall_s[3])
     # every row scored on the same held-out plants with the true law
     sets = np.array(

@@ -12,6 +12,7 @@ def tiny_tune_raw(steps: int = 6, **tune) -> dict:
         "x64": True,
         "seed": 3,
         "tune": {
+            "method": "gradient",  # the gradient loop's tests; the methods' own set theirs
             "channels": ["z", "phi"],
             "gains": ["lambda", "alpha"],
             "steps": steps,
@@ -38,6 +39,7 @@ T = 0.2
 dt = 1e-3
 seed = 3
 [tune]
+method = "gradient"
 steps = 1
 [objective.z]
 ITAE = 1.0

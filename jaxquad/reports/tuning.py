@@ -52,7 +52,7 @@ def convergence_figure(
             g["objective"],
             lw=1.4,
             color="k",
-            label="tuner, global search (CMA-ES, true law)",
+            label=f"tuner, {spec.options.method.value} search (true law)",
         )
         ax[1].semilogy(g["wall_s"], g["objective"], lw=1.4, color=line[0].get_color())
     offset = g["rollouts"][-1] / per_iteration if g else 0.0
@@ -185,7 +185,17 @@ def _training_line(spec: TuneSpec, result: TuneResult) -> str:
     if o.method is Method.CMAES:
         return (
             f"* method `cmaes`: CMA-ES alone on the {spec.sweep.samples} training plants "
-            f"(true law), {o.global_rollouts} rollouts budgeted; {cost}"
+            f"(true law), at most {o.global_rollouts} rollouts, stopped after "
+            f"{o.global_patience} generations without a {o.min_improvement:g} relative "
+            f"improvement; {cost}"
+        )
+    if o.method is Method.TPE_CMAES:
+        return (
+            f"* method `tpe-cmaes`: TPE (optuna) over the box for half of at most "
+            f"{o.global_rollouts} rollouts, then CMA-ES from TPE's best candidate (step "
+            f"ln({o.random_search_box:g})/8, stopped after {o.global_patience} generations "
+            f"without a {o.min_improvement:g} relative improvement), both on the "
+            f"{spec.sweep.samples} training plants, true law; {cost}"
         )
     iterations = len({e["step"] for e in result.history})
     head = {

@@ -67,8 +67,8 @@ def run_tuning(
         devices: local devices every batch of rollouts is split over (None: all).
         report: also write the summary and the figure (:mod:`jaxquad.reports.tuning`).
         baselines: the derivative-free searches beside random search (:func:`compare`):
-            ``"all"`` (or True: CMA-ES and TPE at the tuner's budget and at 10x, CMA-ES at
-            3x too), ``"cmaes"`` (CMA-ES only) or ``"none"`` (or False).
+            ``"all"`` (or True: CMA-ES at the tuner's budget, 3x, 10x and its wall time, TPE
+            at its budget and 3x), ``"cmaes"`` (CMA-ES only) or ``"none"`` (or False).
         resume: continue a tuning of the same identity (:func:`tune_identity`): a finished
             one whose files verify is reused (a missing report is redrawn), an interrupted
             one continues after its last completed iteration, to the result an

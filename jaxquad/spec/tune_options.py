@@ -81,6 +81,14 @@ class Method(enum.StrEnum):
     #: CMA-ES for ``global_rollouts``, then its ``starts`` best distinct candidates
     #: polished by the multi-start gradient
     CMAES_GRADIENT = "cmaes-gradient"
+    #: TPE (optuna) for half of ``global_rollouts``, exploring the box, then CMA-ES from
+    #: TPE's best candidate with a step of an eighth of the box for the other half
+    TPE_CMAES = "tpe-cmaes"
+
+    @property
+    def gradient_steps(self) -> bool:
+        """Whether the method takes gradient steps (else it is derivative-free only)."""
+        return self in (Method.GRADIENT, Method.MULTISTART, Method.CMAES_GRADIENT)
 
 
 class Statistic(enum.StrEnum):
@@ -257,9 +265,9 @@ class TuneOptions:
     backtrack_factor: float = 0.5
     chain: tuple[dict[str, Any], ...] | None = None
     adversary: Adversary | None = None
-    method: Method = Method.GRADIENT
-    starts: int = 4
-    global_rollouts: int = 50_000
+    method: Method = Method.TPE_CMAES
+    starts: int = 8
+    global_rollouts: int = 12_800
     global_patience: int = 30
     sensitivities: str = "reverse"
 

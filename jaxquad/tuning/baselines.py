@@ -47,6 +47,7 @@ class SearchResult(NamedTuple):
             included).
         ranked: the gains of the best distinct candidates seen, best first (at most
             :data:`RANKED`; the starts a gradient polish begins from).
+        ranked_objective: their training objectives, in the same order.
     """
 
     gains: np.ndarray
@@ -55,6 +56,7 @@ class SearchResult(NamedTuple):
     best_so_far: list[float]
     wall_s: list[float] = []
     ranked: list = []
+    ranked_objective: list = []
 
     def curve(self) -> dict:
         """The best training objective after each batch against the rollouts and the wall
@@ -125,6 +127,7 @@ class _Scorer:
             best_so_far=self.best_so_far,
             wall_s=self.wall_s,
             ranked=[np.exp(self.log_g0 + k[2]) for k in self.kept],
+            ranked_objective=[k[0] for k in self.kept],
         )
 
 
@@ -154,21 +157,25 @@ def cmaes_search(
     wall_budget: float | None = None,
     patience: int | None = None,
     min_improvement: float = 0.0,
+    mean: np.ndarray | None = None,
+    sigma: float | None = None,
 ) -> SearchResult:
     """CMA-ES over the log-gain offsets (module docstring) with at most ``rollouts_budget``
     rollouts on the training ``plants`` (true law; batches sharded over ``devices``, None:
     all). Deterministic for a given seed; with ``wall_budget`` [s] it also stops at the
     first generation that ends past that wall time (its rollouts then depend on the
     machine); with ``patience``, after that many generations in which the best did not
-    improve by ``min_improvement`` (relative) on the best at the last such improvement."""
+    improve by ``min_improvement`` (relative) on the best at the last such improvement.
+    ``mean``, ``sigma``: the search's start (a (G,) log-gain offset, default 0: the initial
+    gains) and step size (default ln(box) / 2)."""
     from cmaes import CMA
 
     candidates = _candidates(rollouts_budget, plants)
     G = len(spec.keys)
     box = math.log(spec.options.random_search_box)
     cma = CMA(
-        mean=np.zeros(G),
-        sigma=box / 2,
+        mean=np.zeros(G) if mean is None else np.clip(mean, -box, box),
+        sigma=box / 2 if sigma is None else sigma,
         bounds=np.tile([-box, box], (G, 1)),
         population_size=population_size(G),
         seed=seed,

@@ -1,6 +1,8 @@
 """The tuned gains on held-out plants, with the true law: :func:`compare` scores the initial
-gains, the tuned gains, and random search, CMA-ES and TPE (:mod:`jaxquad.tuning.baselines`)
-each with the same and with 10x the tuner's rollouts (with ``[tune] adversary``, also plain
+gains, the tuned gains, and random search (the tuner's rollouts and 10x), CMA-ES (1x, 3x,
+10x and the tuner's wall time) and TPE (1x, 3x) (:mod:`jaxquad.tuning.baselines`; TPE's
+cost grows with the square of its trials, so 10x of a CMA-ES-sized budget would take
+longer than every other row together) (with ``[tune] adversary``, also plain
 tuning with the mean and with CVaR at the same rollouts: :func:`plain_tuning`), into a
 :class:`Comparison` (data) with its plain sentences: :func:`verdict`, :func:`cmaes_target`
 (does the tuner reach CMA-ES's held-out objective with at most a third of its rollouts?),
@@ -37,7 +39,7 @@ from jaxquad.tuning.verdicts import cmaes_target, minmax_verdict, verdict, wall_
 #: also runs at 3x: the budget at which the target (:func:`cmaes_target`) is judged.
 BASELINES = (
     ("CMA-ES", "cmaes_search", ((1, 9), (3, 13), (10, 10))),
-    ("TPE (optuna)", "tpe_search", ((1, 11), (10, 12))),
+    ("TPE (optuna)", "tpe_search", ((1, 11), (3, 12))),
 )
 #: The CMA-ES run given the tuner's wall time instead of a rollout budget (seed offset 14):
 #: the comparison at equal wall time; its rollouts are whatever that time bought.
@@ -50,8 +52,8 @@ class Comparison:
 
     Attributes (one entry per gain set, in ``labels`` order):
         labels: initial gains, tuned gains, random search (same budget), random search (10x),
-            then (with baselines) CMA-ES at the same budget, 3x and 10x, and TPE at the same
-            budget and 10x.
+            then (with baselines) CMA-ES at the same budget, 3x, 10x and the tuner's wall
+            time, and TPE at the same budget and 3x.
         gains: ``{label: {public gain key: value}}``.
         heldout_objective: robust objective on the held-out plants (objective units).
         change_vs_initial: objective / objective of the initial gains - 1 (a fraction;
@@ -104,7 +106,7 @@ def compare(
     """Score the initial gains, ``result``'s gains and random search with the same and with
     10x its rollouts (best on the training plants) on the held-out plants, true law; with
     ``baselines`` (True or ``"all"``; ``"cmaes"``: CMA-ES only; False or ``"none"``: neither),
-    also CMA-ES (at 1x, 3x and 10x) and TPE (1x and 10x)
+    also CMA-ES (at 1x, 3x, 10x and the tuner's wall time) and TPE (1x and 3x)
     (:mod:`jaxquad.tuning.baselines`); every batch split over ``devices`` local devices
     (None: all). ``progress``: called with one line per baseline search (None: silent)."""
     with float64(spec.settings.x64):

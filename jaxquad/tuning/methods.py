@@ -7,7 +7,10 @@
   cmaes_search`, ``global_rollouts`` rollouts, the baseline's settings and seed);
 * ``cmaes-gradient``: that CMA-ES run, then its ``starts`` best distinct candidates polished
   by the multi-start gradient; the best candidate itself is start 0, so the result is never
-  worse on the training plants than the CMA-ES run alone.
+  worse on the training plants than the CMA-ES run alone;
+* ``tpe-cmaes``: TPE (optuna) for half of ``global_rollouts`` over the whole box, then
+  CMA-ES started at TPE's best candidate with a step of an eighth of the box (ln(box) / 8)
+  for the rest: TPE's global exploration, CMA-ES's local convergence.
 
 Every method judges its candidates with the TRUE law on the fixed training plants (the
 plants every baseline is judged on) and returns a :class:`~jaxquad.tuning.loop.TuneResult`
@@ -28,8 +31,13 @@ from jaxquad.tuning import multistart as ms
 from jaxquad.tuning.objective import draw_plants, evaluate, initial_log_gains
 from jaxquad.tuning.study import Position
 
-#: The seed offset of the methods' CMA-ES run (the 10x baseline's: the same search).
+#: The seed offset of the methods' CMA-ES run (the 10x baseline's: the same search, so
+#: that baseline continues where ``cmaes`` stops).
 CMAES_SEED = 10
+#: The seed offsets of ``tpe-cmaes``'s two searches (no baseline's).
+TPE_CMAES_SEEDS = (16, 17)
+#: ``tpe-cmaes``'s CMA-ES step, in units of ln(box): a local search around TPE's best.
+TPE_CMAES_SIGMA = 1 / 8
 
 
 def run_method(spec: TuneSpec, progress, devices, study=None):
@@ -47,7 +55,7 @@ def run_method(spec: TuneSpec, progress, devices, study=None):
         if study is not None:
             study.record(at, None)
     starts = at.search
-    steps = 0 if o.method is Method.CMAES else o.steps
+    steps = o.steps if o.method.gradient_steps else 0
     ms.timed_iterations(loop, starts, lambda k: _eps(o, k), steps, at, study, progress)
     s, value, theta = ms.best_of(starts)
     if progress:
@@ -68,7 +76,7 @@ def _restored(loop: ms.StartsLoop, study, progress) -> Position | None:
     if study is None:
         return None
     spec = loop.spec
-    K = 1 if spec.options.method is Method.CMAES else spec.options.starts
+    K = spec.options.starts if spec.options.method.gradient_steps else 1
     theta = np.zeros((K, len(spec.keys)))
     t = ms.initial_starts(loop.optimiser, theta, loop.dtype)
     templates = {"theta": t.theta, "state": t.state, "best": t.best, "best_theta": t.best_theta}
@@ -87,11 +95,11 @@ def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices):
     if o.method is Method.MULTISTART:
         theta, rollouts = _screened_starts(spec, devices, progress)
     else:
-        theta, rollouts, curve = _cmaes_starts(spec, devices, progress)
+        theta, rollouts, curve = _global_starts(spec, devices, progress)
     starts = ms.initial_starts(loop.optimiser, theta, loop.dtype)
     wall = time.time() - t0
-    if o.method is Method.CMAES:  # nothing to polish: judged as CMA-ES judged it
-        starts.best, starts.best_theta = np.array([curve["objective"][-1]]), theta.copy()
+    if not o.method.gradient_steps:  # nothing to polish: judged as the search judged it
+        starts.best, starts.best_theta = np.array([min(curve["objective"])]), theta.copy()
     return Position(starts, rollouts, [], wall_s=wall), curve
 
 
@@ -121,30 +129,76 @@ def _screened_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int
     return starts, n * spec.sweep.samples
 
 
-def _cmaes_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int, dict]:
-    """(K, G) log-gains of the K best distinct candidates of a CMA-ES run of
-    ``global_rollouts`` on the training plants (K = 1 for ``cmaes``), its rollouts and its
-    best-so-far curve (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`)."""
-    from jaxquad.tuning.baselines import cmaes_search
-
+def _global_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int, dict]:
+    """(K, G) log-gains of the K best distinct candidates of the method's global search on
+    the training plants (K = 1 without gradient steps), its rollouts and its best-so-far
+    curve (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`)."""
     o = spec.options
-    K = 1 if o.method is Method.CMAES else o.starts
+    K = o.starts if o.method.gradient_steps else 1
     train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
-    found = cmaes_search(
-        spec,
-        o.global_rollouts,
-        train,
-        seed=spec.sweep.seed + CMAES_SEED,
-        devices=devices,
-        patience=o.global_patience,
-        min_improvement=o.min_improvement,
-    )
-    theta = np.log(np.asarray(found.ranked[:K], float))
+    if o.method is Method.TPE_CMAES:
+        ranked, objective, rollouts, curve = _tpe_then_cmaes(spec, train, devices)
+    else:
+        found = _cmaes(spec, o.global_rollouts, train, CMAES_SEED, devices)
+        ranked, objective, rollouts = found.ranked, found.objective, found.rollouts
+        curve = found.curve()
+    theta = np.log(np.asarray(ranked[:K], float))
     if len(theta) < K:  # fewer distinct candidates than starts: the best repeated
         theta = np.vstack([theta, np.repeat(theta[:1], K - len(theta), axis=0)])
     if progress:
         progress(
-            f"CMA-ES: {found.rollouts} rollouts, best training objective "
-            f"{found.objective:.5g}" + (f"; polishing its {K} best" if K > 1 else "")
+            f"{o.method.value}: {rollouts} rollouts, best training objective {objective:.5g}"
+            + (f"; polishing its {K} best" if o.method.gradient_steps else "")
         )
-    return theta, found.rollouts, found.curve()
+    return theta, rollouts, curve
+
+
+def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start):
+    """The methods' CMA-ES run (``start``: its ``mean`` and ``sigma``), with the spec's
+    global patience."""
+    from jaxquad.tuning.baselines import cmaes_search
+
+    o = spec.options
+    return cmaes_search(
+        spec,
+        budget,
+        train,
+        seed=spec.sweep.seed + seed,
+        devices=devices,
+        patience=o.global_patience,
+        min_improvement=o.min_improvement,
+        **start,
+    )
+
+
+def _tpe_then_cmaes(spec: TuneSpec, train: dict, devices):
+    """``tpe-cmaes``'s two searches: the ranked candidates of both (best first), the best
+    objective, the rollouts and the joined curve (CMA-ES's after TPE's)."""
+    from jaxquad.tuning.baselines import tpe_search
+
+    o = spec.options
+    P = spec.sweep.samples
+    half = max(P, o.global_rollouts // 2)
+    tpe = tpe_search(spec, half, train, seed=spec.sweep.seed + TPE_CMAES_SEEDS[0], devices=devices)
+    rest = o.global_rollouts - tpe.rollouts
+    if rest < P:  # no budget left for the local search
+        return tpe.ranked, tpe.objective, tpe.rollouts, tpe.curve()
+    x0 = np.log(tpe.gains) - initial_log_gains(spec)
+    sigma = TPE_CMAES_SIGMA * math.log(o.random_search_box)
+    cma = _cmaes(spec, rest, train, TPE_CMAES_SEEDS[1], devices, mean=x0, sigma=sigma)
+    pairs = sorted(
+        zip(
+            [*tpe.ranked_objective, *cma.ranked_objective],
+            range(len(tpe.ranked) + len(cma.ranked)),
+            [*tpe.ranked, *cma.ranked],
+        ),
+        key=lambda p: (p[0], p[1]),
+    )
+    first, second = tpe.curve(), cma.curve()
+    curve = {
+        "rollouts": first["rollouts"] + [tpe.rollouts + r for r in second["rollouts"]],
+        "wall_s": first["wall_s"] + [first["wall_s"][-1] + w for w in second["wall_s"]],
+        "objective": first["objective"] + [min(tpe.objective, v) for v in second["objective"]],
+    }
+    best = min(tpe.objective, cma.objective)
+    return [p[2] for p in pairs], best, tpe.rollouts + cma.rollouts, curve

@@ -35,7 +35,7 @@ def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None) -> d
     changed = flags.identity(spec)
     parts = [
         spec.sweep.digest(),
-        repr(spec.options),
+        options_identity(spec.options),
         spec.weights,
         spec.heldout_samples,
         spec.heldout_seed,
@@ -51,6 +51,30 @@ def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None) -> d
     if changed:
         out["flags"] = changed
     return out
+
+
+#: The ``[tune]`` options added with the tuning methods, at the values that run the search
+#: every earlier version ran (one gradient start): left out of the identity at these
+#: values, so that a folder such a spec wrote keeps its identity.
+METHOD_OPTIONS = {
+    "method": "gradient",
+    "starts": 8,
+    "global_rollouts": 12_800,
+    "global_patience": 30,
+    "sensitivities": "reverse",
+}
+
+
+def options_identity(options) -> str:
+    """The ``[tune]`` options as the identity reads them: their repr, without the method
+    options (:data:`METHOD_OPTIONS`) when the method is the single-start gradient and
+    they hold those values."""
+    text = repr(options)
+    values = {k: getattr(options, k) for k in METHOD_OPTIONS}
+    if values != METHOD_OPTIONS:
+        return text
+    tail = ", " + ", ".join(f"{k}={v!r}" for k, v in values.items())
+    return text.replace(tail, "")
 
 
 def save_tuning(path: str, result: TuneResult, comparison: Comparison) -> None:
