@@ -7,7 +7,9 @@ and memory checks are the engine's (:mod:`jaxquad.sweep`); the report is
 
 A killed run loses at most the chunk in flight: ``resume=True`` skips every chunk whose part
 verifies. Hosts: under ``jax.distributed`` each process takes chunks ``i`` with
-``i % process_count == process_index`` and writes its own parts; process 0 merges.
+``i % process_count == process_index`` and writes its own parts; process 0 merges. On a Dask
+cluster (``executor="dask"``, :mod:`jaxquad.runs.executor`) each chunk is a task and this
+process writes every part as it arrives; the parts, and so the resume, are the same.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import numpy as np
 import pandas as pd
 
 from jaxquad import interrupt
+from jaxquad.errors import ConfigError
+from jaxquad.runs.executor import Executor, executor_options, session
 from jaxquad.spec.sampling import check_variant_table, variant_table
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.store.manifest import PYTHON, Naming
@@ -50,6 +54,10 @@ def run_sweep(
     allow_large: bool = False,
     csv: bool = False,
     naming: Naming = PYTHON,
+    executor: str = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client: Any = None,
 ) -> pd.DataFrame | None:
     """Run (or resume) a sweep and return its results table.
 
@@ -61,13 +69,20 @@ def run_sweep(
             verification is run again). force: start over in an OUT holding another run
             (only files jaxquad wrote are removed).
         devices: local devices to shard each chunk over (None: all). The chunks do not
-            depend on it, so a run may be resumed with another device count.
+            depend on it, so a run may be resumed with another device count. (A Dask worker
+            runs each chunk on one device: the cluster's parallelism is its workers.)
         progress: draw the progress line on stderr. report: write summary.md and figures.
         stop_after: stop after this many chunks (tests of resume); returns None then.
         allow_large: run a study whose tables would take more than half of this machine's
             memory (:func:`check_fits`; refused otherwise, before anything runs).
         csv: also write the table as ``OUT/results.csv`` (for tools without parquet).
         naming: how errors name the folder and flags (the CLI passes its flags).
+        executor: ``"local"`` (in this process) or ``"dask"`` (each chunk a task on a Dask
+            cluster, this process writing the parts; :mod:`jaxquad.runs.dask_executor`).
+        workers: under ``"dask"``, start a local cluster of this many worker processes (the
+            default when neither scheduler nor client is given: one per core).
+        scheduler: under ``"dask"``, the address of a running scheduler (``HOST:8786``).
+        client: under ``"dask"``, an open ``dask.distributed.Client`` (left open).
 
     Returns:
         The merged table (one row per variant; varied values under their dotted names,
@@ -79,16 +94,24 @@ def run_sweep(
     """
     import jax
 
+    options = executor_options(executor, workers, scheduler, client, naming)
     check_fits(spec, allow_large)
     spec.check_inert()
     run, ndev = _plan(spec, out or default_out(spec), devices, naming)
     outputs = (_report_files(spec) if report else []) + (["results.csv"] if csv else [])
     rank, size = jax.process_index(), jax.process_count()
+    if options.dask and size > 1:
+        raise ConfigError(
+            "executor", "dask runs in one client process, not under jax.distributed; use one"
+        )
     try:
         if rank == 0:  # the coordinator's lock covers every process's share
             run.store.prepare(resume, force, outputs)
         barrier("jaxquad-prepared")
-        share = _run_share(run, rank, size, resume, progress, stop_after)
+        with session(options) as options:  # the cluster starts once OUT is checked
+            share = _run_share(run, rank, size, resume, progress, stop_after, options)
+            if options.dask:  # quoted in the summary: the workers that computed the parts
+                ndev = len(options.client.scheduler_info()["workers"])
         if share is None:
             return None
         rss_chunks = peak_rss_mb()
@@ -197,32 +220,56 @@ def _plan(spec: SweepSpec, out: str, devices: int | None, naming: Naming) -> tup
 
 
 def _run_share(
-    run: _Run, rank: int, size: int, resume: bool, progress: bool, stop_after: int | None
+    run: _Run,
+    rank: int,
+    size: int,
+    resume: bool,
+    progress: bool,
+    stop_after: int | None,
+    options: Executor,
 ) -> tuple[float, int] | None:
-    """Write this process's parts (``i % size == rank``) that need it; returns the wall time
-    [s] they took and the variants they hold, or None when ``stop_after`` parts were written
-    first. An interruption shows the progress line once more: the parts written."""
+    """Write this process's parts (``i % size == rank``) that need it, here or (``options``)
+    as tasks on a Dask cluster; returns the wall time [s] they took and the variants they
+    hold, or None when ``stop_after`` parts were written first. An interruption shows the
+    progress line once more: the parts written."""
     plan = run.plan
     mine = [i for i in range(len(plan)) if i % size == rank]
     todo = [i for i in mine if _needs_run(run.store, i, resume)]
-    total = len(run.table)
-    bar = Progress(
-        total,
-        done=total - sum(len(plan[i]) for i in todo) if size == 1 else 0,
-        enabled=progress,
-    )
     t0 = time.time()
+    if options.dask:  # the bar counts parts there: a task's result is one whole part
+        bar = Progress(len(plan), done=len(plan) - len(todo), enabled=progress, unit="parts")
+    else:
+        total = len(run.table)
+        bar = Progress(
+            total,
+            done=total - sum(len(plan[i]) for i in todo) if size == 1 else 0,
+            enabled=progress,
+        )
     try:
-        for n_done, i in enumerate(todo):
-            if stop_after is not None and n_done >= stop_after:
-                return None
-            interrupt.check()
-            run.write_part(i)
-            bar.advance(len(plan[i]))
+        if options.dask:
+            from jaxquad.runs.dask_executor import write_parts
+
+            finished = write_parts(run, todo, options.client, bar, stop_after)
+        else:
+            finished = _write_parts_here(run, todo, bar, stop_after)
     except KeyboardInterrupt:
         bar.show()
         raise
+    if not finished:
+        return None
     return time.time() - t0, sum(len(plan[i]) for i in todo)
+
+
+def _write_parts_here(run: _Run, todo: list[int], bar: Progress, stop_after: int | None) -> bool:
+    """Compute and write the parts ``todo`` in this process, in order; False when
+    ``stop_after`` parts were written first."""
+    for n_done, i in enumerate(todo):
+        if stop_after is not None and n_done >= stop_after:
+            return False
+        interrupt.check()
+        run.write_part(i)
+        bar.advance(len(run.plan[i]))
+    return True
 
 
 def _needs_run(store: Store, i: int, resume: bool) -> bool:

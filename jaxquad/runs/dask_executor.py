@@ -1,0 +1,121 @@
+"""A sweep's chunks as tasks on a Dask cluster (``executor="dask"``; imported only then).
+
+Each part of the plan that needs computing is one task, :func:`compute_chunk`: the worker
+simulates the chunk's rows (:func:`jaxquad.sweep.chunks.run_chunk`, on one device) and
+returns the part's table; the client writes each part through the sweep's store as results
+arrive (:func:`write_parts`), under the one lock it holds. So only the client needs OUT (no
+shared file system), the records and verification are the in-process runner's, and a worker
+killed mid-chunk leaves no file behind: the scheduler runs its task again on another worker
+(up to ``distributed.scheduler.allowed-failures`` worker deaths per task, default 3).
+
+The chunk plan, the rows and the seeds are the client's, so the table is the one-process
+run's, whichever worker computes which part and however often.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import uuid
+
+import pandas as pd
+from distributed import Client, LocalCluster, as_completed
+
+from jaxquad import interrupt
+from jaxquad.runs.executor import default_workers
+from jaxquad.spec.sweep import SweepSpec
+
+
+def compute_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int) -> pd.DataFrame:
+    """The task: one chunk of variant rows (padded to ``chunk`` variants) simulated on this
+    worker's first device; returns the part's result rows (one per row of ``rows``)."""
+    from jaxquad.sweep.chunks import run_chunk
+    from jaxquad.sweep.devices import batch_sharding
+
+    sharding, _ = batch_sharding(1)
+    return run_chunk(spec, rows, chunk, sharding)
+
+
+@contextlib.contextmanager
+def open_client(workers: int | None = None, scheduler: str | None = None):
+    """A Client for one run or study: connected to the scheduler at ``scheduler``, or to a
+    local cluster of ``workers`` processes (default one per core; one thread each: a chunk's
+    compiled call keeps its core busy), started now and closed on exit. Prints the dashboard
+    address on stderr."""
+    with contextlib.ExitStack() as stack:
+        if scheduler is not None:
+            client = stack.enter_context(Client(scheduler))
+            where = f"the scheduler at {scheduler}"
+        else:
+            n = workers or default_workers()
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0"
+                )
+            )
+            client = stack.enter_context(Client(cluster))
+            where = f"a local cluster of {n} worker processes"
+        print(f"jaxquad: Dask: {where}; {dashboard(client)}", file=sys.stderr, flush=True)
+        yield client
+
+
+def dashboard(client: Client) -> str:
+    """Where the cluster's dashboard is, in words (its pages need bokeh on the scheduler)."""
+    import importlib.util
+
+    if "dashboard" not in client.scheduler_info().get("services", {}):
+        return "no dashboard"
+    note = "" if importlib.util.find_spec("bokeh") else " (its pages need bokeh: pip install bokeh)"
+    return f"dashboard at {client.dashboard_link}{note}"
+
+
+def write_parts(run, todo: list[int], client: Client, bar, stop_after: int | None) -> bool:
+    """Compute the parts ``todo`` of ``run`` (:class:`jaxquad.runs.sweep._Run`) as tasks and
+    write each through ``run.store`` as it arrives, advancing ``bar`` by one part each.
+
+    Returns:
+        True when every part is written; False when ``stop_after`` parts were written first
+        (the tasks still running are cancelled).
+
+    Raises:
+        the task's error (or ``KilledWorker`` when its workers died too often), with a note:
+        the parts already written are kept and a resume continues from them.
+    """
+    token = uuid.uuid4().hex[:8]  # a study's sweeps may share a client: keys never collide
+    futures = {
+        client.submit(
+            compute_chunk,
+            run.spec,
+            run.table.iloc[run.plan[i]],
+            run.chunk,
+            key=f"jaxquad-{run.spec.name}-part-{i:05d}-{token}",
+            pure=False,
+        ): i
+        for i in todo
+    }
+    written = 0
+    try:
+        for future in as_completed(futures):
+            interrupt.check()
+            i = futures[future]
+            try:
+                part = future.result()
+            except Exception as exc:
+                exc.add_note(
+                    f"jaxquad: part {i} failed on the Dask cluster; the {written} parts "
+                    f"written meanwhile are kept in {run.store.parts}, and a resume runs "
+                    f"only the others ({run.store.naming.resume})"
+                )
+                raise
+            run.store.write_part(i, part)
+            future.release()
+            written += 1
+            bar.advance(1)
+            if stop_after is not None and written >= stop_after and written < len(todo):
+                return False
+        return True
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+
+
+__all__ = ["compute_chunk", "open_client", "write_parts", "dashboard"]
