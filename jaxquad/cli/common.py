@@ -1,8 +1,9 @@
 """What the sub-commands share, in one place: the exit statuses, the checks of output paths
 before anything runs (a file: ``--plot``, ``--trajectory``, ``stability-table --out``; a
 folder: every study's ``--out``), the ``--resume``/``--force`` flags of a study folder and
-the interruption that keeps it resumable, the multi-process layout of a sweep and the CPU
-devices of a sharded run."""
+the interruption that keeps it resumable, the multi-process layout of a sweep, the executor
+flags of every command built from sweeps (``--executor``, ``--workers``, ``--scheduler``) and
+the CPU devices of a sharded run."""
 
 from __future__ import annotations
 
@@ -120,3 +121,37 @@ def check_processes(args) -> None:
             f"{args.num_processes} processes need --coordinator HOST:PORT (without it every "
             "process would run the whole sweep)",
         )
+
+
+def add_executor_flags(p) -> None:
+    """``--executor``, ``--workers``, ``--scheduler``: where a study's sweeps compute their
+    chunks (:mod:`jaxquad.runs.executor`); the same on every command built from sweeps."""
+    p.add_argument(
+        "--executor",
+        default="local",
+        metavar="local|dask",
+        help="local: in this process; dask: each chunk a task on a Dask cluster "
+        "(pip install 'jaxquad[dask]')",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="with --executor dask: start a local cluster of N worker processes "
+        "(default: one per core)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="with --executor dask: use the running Dask scheduler at ADDRESS (tcp://HOST:8786)",
+    )
+
+
+def executor_from_args(args):
+    """The checked :class:`jaxquad.runs.executor.Executor` of the flags above (a ConfigError
+    naming the flag and its allowed values, before anything runs)."""
+    from jaxquad.runs.executor import executor_options
+    from jaxquad.store.manifest import CLI
+
+    return executor_options(args.executor, args.workers, args.scheduler, naming=CLI)

@@ -3,7 +3,14 @@ population; writes results.parquet and summary.md."""
 
 from __future__ import annotations
 
-from jaxquad.cli.common import add_folder_flags, check_output_folder, resumable, use_all_cores
+from jaxquad.cli.common import (
+    add_executor_flags,
+    add_folder_flags,
+    check_output_folder,
+    executor_from_args,
+    resumable,
+    use_all_cores,
+)
 
 NAME = "compare"
 
@@ -16,6 +23,7 @@ def add_parser(sub) -> None:
     cmp.add_argument("spec", help="comparison spec (sweeps/compare_controllers.toml)")
     cmp.add_argument("--out", default=None, help="output folder (default reports/compare)")
     add_folder_flags(cmp)
+    add_executor_flags(cmp)
 
 
 def prepare(args) -> None:
@@ -28,6 +36,7 @@ def run(args) -> int:
     from jaxquad.store.manifest import CLI
     from jaxquad.studies.compare import load_compare_spec
 
+    executor = executor_from_args(args)
     spec = load_compare_spec(args.spec)
     out = args.out or "reports/compare"
     check_output_folder(out)
@@ -40,6 +49,7 @@ def run(args) -> int:
             resume=args.resume,
             force=args.force,
             naming=CLI,
+            **executor.kwargs(),
         ),
     )
     print(f"{len(df)} flights of plants; wrote {out}/results.parquet and {out}/summary.md")

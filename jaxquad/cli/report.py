@@ -4,7 +4,13 @@ a study folder (``--resume``, ``--force``), the others are written whole."""
 from __future__ import annotations
 
 from jaxquad._xla.cache import cache_short_run
-from jaxquad.cli.common import add_folder_flags, check_output_folder, resumable
+from jaxquad.cli.common import (
+    add_executor_flags,
+    add_folder_flags,
+    check_output_folder,
+    executor_from_args,
+    resumable,
+)
 from jaxquad.errors import ConfigError
 
 NAME = "report"
@@ -16,6 +22,7 @@ def add_parser(sub) -> None:
     r.add_argument("which", choices=["paper", "stability", "helix", "realism"])
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
     add_folder_flags(r, "(realism only)")
+    add_executor_flags(r)
 
 
 def prepare(args) -> None:
@@ -30,6 +37,11 @@ def run(args) -> int:
         raise ConfigError(
             flag, f"only for jaxquad report realism (a study folder), not {args.which}"
         )
+    executor = executor_from_args(args)
+    if args.which != "realism" and executor.name != "local":
+        raise ConfigError(
+            "--executor", f"only for jaxquad report realism (built from sweeps), not {args.which}"
+        )
     if args.which == "helix":
         from jaxquad.reports.helix import write_helix_report
 
@@ -42,7 +54,9 @@ def run(args) -> int:
         out = args.out or "reports/realism"
         path = resumable(
             f"jaxquad report realism --out {out} --resume",
-            lambda: write_realism_report(out, resume=args.resume, force=args.force, naming=CLI),
+            lambda: write_realism_report(
+                out, resume=args.resume, force=args.force, naming=CLI, **executor.kwargs()
+            ),
         )
         print(f"wrote {path}")
         return 0

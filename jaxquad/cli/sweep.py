@@ -1,11 +1,17 @@
-"""``jaxquad sweep FILE``: a sweep spec into OUT (resume, force, devices, processes); a
-killed run prints the command that resumes it."""
+"""``jaxquad sweep FILE``: a sweep spec into OUT (resume, force, devices, processes, a Dask
+cluster); a killed run prints the command that resumes it."""
 
 from __future__ import annotations
 
 from jaxquad import interrupt
 from jaxquad._xla.cache import cache_short_run
-from jaxquad.cli.common import check_processes, use_all_cores
+from jaxquad.cli.common import (
+    add_executor_flags,
+    check_processes,
+    executor_from_args,
+    use_all_cores,
+)
+from jaxquad.errors import ConfigError
 
 NAME = "sweep"
 
@@ -33,6 +39,7 @@ def add_parser(sub) -> None:
     w.add_argument("--coordinator", help="jax.distributed coordinator HOST:PORT (multi-process)")
     w.add_argument("--num-processes", type=int, default=1, help="processes (multi-process)")
     w.add_argument("--process-id", type=int, default=0, help="this process (multi-process)")
+    add_executor_flags(w)
 
 
 def prepare(args) -> None:
@@ -48,6 +55,9 @@ def run(args) -> int:
     from jaxquad.store.manifest import CLI
 
     check_processes(args)
+    executor = executor_from_args(args)
+    if executor.dask:
+        _check_dask_layout(args)
     spec = load_spec(args.spec)
     cache_short_run(spec.n_variants * spec.settings.n_steps)
     if args.coordinator:
@@ -77,6 +87,7 @@ def run(args) -> int:
             allow_large=args.allow_large,
             csv=args.csv,
             naming=CLI,
+            **executor.kwargs(),
         )
     except KeyboardInterrupt:
         return interrupt.report(resume)
@@ -86,3 +97,21 @@ def run(args) -> int:
             f"wrote {out}/results.parquet and {out}/summary.md"
         )
     return 0
+
+
+def _check_dask_layout(args) -> None:
+    """Refuse what a Dask run cannot honour: a Dask worker runs each chunk on one device (the
+    cluster's workers are its parallelism), and the client is one process, not a
+    ``jax.distributed`` program."""
+    if args.devices is not None:
+        raise ConfigError(
+            "--devices",
+            "not with --executor dask: each Dask worker runs a chunk on one device; "
+            "scale with --workers N (a local cluster) or the cluster's workers",
+        )
+    if args.coordinator or args.num_processes > 1:
+        raise ConfigError(
+            "--coordinator",
+            "not with --executor dask: the Dask client is one process (jax.distributed is for "
+            "one program over several accelerators)",
+        )

@@ -12,6 +12,7 @@ import os
 import numpy as np
 import pandas as pd
 
+from jaxquad.runs.executor import executor_options, session
 from jaxquad.spec.sweep import parse_spec
 from jaxquad.store.folder import StudyFolder
 from jaxquad.store.manifest import PYTHON
@@ -71,6 +72,10 @@ def run_compare(
     resume: bool = False,
     force: bool = False,
     naming=None,
+    executor: str = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client=None,
 ) -> pd.DataFrame:
     """Tune, fly and report (module docstring); returns the merged table.
 
@@ -79,10 +84,13 @@ def run_compare(
             the same identity (:func:`compare_identity`). force: start over in an OUT holding
             another comparison (only jaxquad's files removed). naming: how errors name the
             folder and flags (:data:`jaxquad.store.manifest.CLI` from the command line).
+        executor, workers, scheduler, client: where the flights' sweeps compute their chunks
+            (:func:`jaxquad.runs.sweep.run_sweep`); one cluster serves every flight.
     """
     from jaxquad.reports.compare import write_report
 
     naming = naming or PYTHON
+    options = executor_options(executor, workers, scheduler, client, naming)
     # the population's keys, before anything runs: refused when no controller reads them
     pop = spec.population
     dataclasses.replace(
@@ -96,19 +104,21 @@ def run_compare(
             df = pd.read_parquet(folder.path("results.parquet"))
             progress(f"{out}: the table of a finished run of the same spec reused")
         else:
-            df = _tune_and_fly(spec, out, progress, flags)
+            df = _tune_and_fly(spec, out, progress, flags, options)
             folder.commit("results.parquet", lambda tmp: df.to_parquet(tmp, index=False))
         with folder.staged() as stage:
             write_report(spec, df, stage)
     return df
 
 
-def _tune_and_fly(spec: CompareSpec, out: str, progress, flags: dict) -> pd.DataFrame:
-    """Every controller tuned (or its finished tuning reused), then every flight flown: the
-    merged table."""
+def _tune_and_fly(spec: CompareSpec, out: str, progress, flags: dict, options) -> pd.DataFrame:
+    """Every controller tuned (or its finished tuning reused), then every flight flown (on
+    the executor ``options``, one cluster for them all): the merged table."""
     gains = {c: _tuned_gains(spec, c, out, progress, flags) for c in spec.controllers}
-    tables = [
-        _fly(spec, f, gains[f.controller] if f.tuned else None, out, progress, flags)
-        for f in spec.flights
-    ]
+    with session(options) as options:  # the cluster starts once the tunings are done
+        fly = {**flags, **options.kwargs()}
+        tables = [
+            _fly(spec, f, gains[f.controller] if f.tuned else None, out, progress, fly)
+            for f in spec.flights
+        ]
     return pd.concat(tables, ignore_index=True)

@@ -50,13 +50,29 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
             n = workers or default_workers()
             cluster = stack.enter_context(
                 LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0"
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=":0",  # a free port: another cluster may hold 8787
+                    env=_worker_env(),
                 )
             )
             client = stack.enter_context(Client(cluster))
             where = f"a local cluster of {n} worker processes"
         print(f"jaxquad: Dask: {where}; {dashboard(client)}", file=sys.stderr, flush=True)
         yield client
+
+
+def _worker_env() -> dict:
+    """This process's persistent compilation cache (:mod:`jaxquad._xla.cache`), for a local
+    cluster's workers: each compiles the sweep's shape once, and a later run loads it. (The
+    XLA flags, the cache's ISA cap among them, the workers inherit with the environment.)"""
+    import jax
+
+    path = jax.config.jax_compilation_cache_dir
+    if not path:
+        return {}
+    return {"JAX_COMPILATION_CACHE_DIR": path, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
 
 
 def dashboard(client: Client) -> str:

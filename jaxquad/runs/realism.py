@@ -25,6 +25,7 @@ import os
 
 import pandas as pd
 
+from jaxquad.runs.executor import LOCAL, Executor, executor_options, session
 from jaxquad.runs.sweep import run_sweep
 from jaxquad.spec.sweep import parse_spec
 from jaxquad.store.folder import StudyFolder
@@ -42,10 +43,12 @@ def wind_runs(
     resume: bool = False,
     force: bool = False,
     naming=None,
+    options: Executor = LOCAL,
 ) -> pd.DataFrame:
     """Run every configuration of :func:`~jaxquad.studies.realism.configurations` into
     ``out/<name>/``, each a sweep folder (``resume``, ``force``, ``naming``: as
-    :func:`~jaxquad.runs.sweep.run_sweep`).
+    :func:`~jaxquad.runs.sweep.run_sweep`; ``options``: where their chunks are computed,
+    :func:`jaxquad.runs.executor.executor_options`, one cluster for every configuration).
 
     Returns:
         every flight of every configuration, one row each: the sweep's columns, the
@@ -53,29 +56,35 @@ def wind_runs(
         ``not_converged``, ``folder``, ``tolerance`` and ``position_tolerance``.
     """
     tables = []
-    for config in configurations(spec_path, tuned_gains):
-        spec = parse_spec(config.raw, spec_path)
-        progress(f"wind study: {config.name}")
-        df = run_sweep(
-            spec,
-            out=os.path.join(out, config.name),
-            resume=resume,
-            force=force,
-            progress=False,
-            **({"naming": naming} if naming else {}),
-        )
-        tables.append(
-            df.assign(
-                **config.labels(),
-                not_converged=not_converged(
-                    df, spec.report.tolerance, spec.report.position_tolerance
-                ),
-                folder=config.name,
-                tolerance=spec.report.tolerance,
-                position_tolerance=spec.report.position_tolerance,
+    with session(options) as options:
+        for config in configurations(spec_path, tuned_gains):
+            tables.append(
+                _wind_run(config, out, spec_path, progress, resume, force, naming, options)
             )
-        )
     return pd.concat(tables, ignore_index=True)
+
+
+def _wind_run(config, out, spec_path, progress, resume, force, naming, options) -> pd.DataFrame:
+    """One configuration's sweep (``out/<name>/``) and its table with the labels of
+    :func:`wind_runs`."""
+    spec = parse_spec(config.raw, spec_path)
+    progress(f"wind study: {config.name}")
+    df = run_sweep(
+        spec,
+        out=os.path.join(out, config.name),
+        resume=resume,
+        force=force,
+        progress=False,
+        **({"naming": naming} if naming else {}),
+        **options.kwargs(),
+    )
+    return df.assign(
+        **config.labels(),
+        not_converged=not_converged(df, spec.report.tolerance, spec.report.position_tolerance),
+        folder=config.name,
+        tolerance=spec.report.tolerance,
+        position_tolerance=spec.report.position_tolerance,
+    )
 
 
 def fault_and_payload_runs(progress=print) -> tuple:
@@ -108,6 +117,10 @@ def write_realism_report(
     naming=None,
     spec_path: str = realism.SPEC,
     tuned_gains: str | None = None,
+    executor: str = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client=None,
 ) -> str:
     """Run the studies of :mod:`jaxquad.studies.realism` and write the report; returns the
     README's path.
@@ -118,10 +131,14 @@ def write_realism_report(
         force: start over in an OUT holding another run (only jaxquad's files removed).
         naming: how errors name the folder and flags. spec_path, tuned_gains: the wind
             study's spec and the tuned gains (default ``realism.TUNED_GAINS``).
+        executor, workers, scheduler, client: where the wind study's sweeps compute their
+            chunks (:func:`jaxquad.runs.sweep.run_sweep`); one cluster serves them all (the
+            fault and payload studies run in this process).
     """
     from jaxquad.reports.realism import REALISM_FILES, write_files
 
     naming = naming or PYTHON
+    options = executor_options(executor, workers, scheduler, client, naming)
     gains = realism.TUNED_GAINS if tuned_gains is None else tuned_gains
     runs = realism.configurations(spec_path, gains)
     folder = StudyFolder(
@@ -132,9 +149,7 @@ def write_realism_report(
         tuple(config.name for config in runs),
     )
     with folder.running(resume, force, list(REALISM_FILES)):
-        flights = wind_runs(
-            out, spec_path, gains, progress=progress, resume=resume, force=force, naming=naming
-        )
+        flights = wind_runs(out, spec_path, gains, progress, resume, force, naming, options=options)
         studies = fault_and_payload_runs(progress)
         with folder.staged() as stage:
             write_files(stage, flights, *studies, spec_path=spec_path)
