@@ -108,7 +108,10 @@ def executor_options(
 
 def dask_installed() -> bool:
     """Whether dask and distributed can be imported (found, not imported)."""
-    return all(importlib.util.find_spec(m) is not None for m in ("dask", "distributed"))
+    try:
+        return all(importlib.util.find_spec(m) is not None for m in ("dask", "distributed"))
+    except (ImportError, ValueError):  # a module set to None in sys.modules: blocked
+        return False
 
 
 def _flags(naming: Naming) -> dict:
