@@ -15,6 +15,7 @@ run's, whichever worker computes which part and however often.
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import uuid
 
@@ -22,7 +23,6 @@ import pandas as pd
 from distributed import Client, LocalCluster, as_completed
 
 from jaxquad import interrupt
-from jaxquad.runs.executor import default_workers
 from jaxquad.spec.sweep import SweepSpec
 
 
@@ -47,7 +47,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
             client = stack.enter_context(Client(scheduler))
             where = f"the scheduler at {scheduler}"
         else:
-            n = workers or default_workers()
+            n = workers or os.cpu_count() or 1
             cluster = stack.enter_context(
                 LocalCluster(
                     n_workers=n,

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
-import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -133,11 +132,6 @@ def session(options: Executor):
 
     with open_client(options.workers, options.scheduler) as client:
         yield Executor("dask", client=client)
-
-
-def default_workers() -> int:
-    """Workers of a local cluster when none are asked for: one per core."""
-    return os.cpu_count() or 1
 
 
 __all__ = ["EXECUTORS", "Executor", "LOCAL", "executor_options", "session", "dask_installed"]

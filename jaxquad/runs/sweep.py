@@ -92,18 +92,34 @@ def run_sweep(
     Raises:
         ConfigError: bad input, or an OUT that cannot be used safely (before any simulation).
     """
-    import jax
-
     options = executor_options(executor, workers, scheduler, client, naming)
     check_fits(spec, allow_large)
     spec.check_inert()
     run, ndev = _plan(spec, out or default_out(spec), devices, naming)
     outputs = (_report_files(spec) if report else []) + (["results.csv"] if csv else [])
+    return _execute(run, ndev, options, outputs, resume, force, progress, stop_after, report, csv)
+
+
+def _execute(
+    run: _Run,
+    ndev: int,
+    options: Executor,
+    outputs: list[str],
+    resume: bool,
+    force: bool,
+    progress: bool,
+    stop_after: int | None,
+    report: bool,
+    csv: bool,
+) -> pd.DataFrame | None:
+    """:func:`run_sweep` once its inputs are checked: OUT prepared under the lock, this
+    process's share written (here, or on the Dask cluster opened meanwhile), the parts merged
+    and the report drawn on process 0; the lock released however it ends."""
+    import jax
+
     rank, size = jax.process_index(), jax.process_count()
     if options.dask and size > 1:
-        raise ConfigError(
-            "executor", "dask runs in one client process, not under jax.distributed; use one"
-        )
+        raise ConfigError("executor", "dask runs in one client process, not under jax.distributed")
     try:
         if rank == 0:  # the coordinator's lock covers every process's share
             run.store.prepare(resume, force, outputs)
