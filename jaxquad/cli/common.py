@@ -155,3 +155,12 @@ def executor_from_args(args):
     from jaxquad.store.manifest import CLI
 
     return executor_options(args.executor, args.workers, args.scheduler, naming=CLI)
+
+
+def executor_flags(executor) -> str:
+    """The flags that select ``executor`` again, for a resume line (empty for local)."""
+    if not executor.dask:
+        return ""
+    more = [f"--workers {executor.workers}"] if executor.workers else []
+    more += [f"--scheduler {executor.scheduler}"] if executor.scheduler else []
+    return " ".join(["", "--executor dask", *more])

@@ -7,6 +7,7 @@ from jaxquad.cli.common import (
     add_executor_flags,
     add_folder_flags,
     check_output_folder,
+    executor_flags,
     executor_from_args,
     resumable,
     use_all_cores,
@@ -41,7 +42,7 @@ def run(args) -> int:
     out = args.out or "reports/compare"
     check_output_folder(out)
     df = resumable(
-        f"jaxquad compare {args.spec} --out {out} --resume",
+        f"jaxquad compare {args.spec} --out {out} --resume{executor_flags(executor)}",
         lambda: run_compare(
             spec,
             out,

@@ -8,6 +8,7 @@ from jaxquad.cli.common import (
     add_executor_flags,
     add_folder_flags,
     check_output_folder,
+    executor_flags,
     executor_from_args,
     resumable,
 )
@@ -53,7 +54,7 @@ def run(args) -> int:
 
         out = args.out or "reports/realism"
         path = resumable(
-            f"jaxquad report realism --out {out} --resume",
+            f"jaxquad report realism --out {out} --resume{executor_flags(executor)}",
             lambda: write_realism_report(
                 out, resume=args.resume, force=args.force, naming=CLI, **executor.kwargs()
             ),

@@ -8,6 +8,7 @@ from jaxquad._xla.cache import cache_short_run
 from jaxquad.cli.common import (
     add_executor_flags,
     check_processes,
+    executor_flags,
     executor_from_args,
     use_all_cores,
 )
@@ -73,7 +74,7 @@ def run(args) -> int:
     # (its temporary file removed), the finished parts stay, the lock is released
     resume = (
         f"jaxquad: interrupted; the finished parts are kept in {out}/parts. Resume with: "
-        f"jaxquad sweep {args.spec} --out {out} --resume"
+        f"jaxquad sweep {args.spec} --out {out} --resume{executor_flags(executor)}"
     )
     interrupt.on_interrupt(resume)
     try:

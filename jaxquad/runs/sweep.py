@@ -127,7 +127,7 @@ def _execute(
         with session(options) as options:  # the cluster starts once OUT is checked
             share = _run_share(run, rank, size, resume, progress, stop_after, options)
             if options.dask:  # quoted in the summary: the workers that computed the parts
-                ndev = len(options.client.scheduler_info()["workers"])
+                ndev = len(options.client.nthreads())
         if share is None:
             return None
         rss_chunks = peak_rss_mb()
