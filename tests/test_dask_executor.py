@@ -2,7 +2,7 @@
 killed mid-chunk, resume across executors, the flags' checks, dask never imported locally.
 
 One local cluster (two worker processes, one thread each) serves the module: each worker
-imports jax and compiles the tiny spec's shape once."""
+imports jax and compiles the sweep tests' 12-variant study (3 parts of chunk 5) once."""
 
 import os
 import signal
@@ -12,6 +12,7 @@ import textwrap
 
 import pandas as pd
 import pytest
+from test_sweep import SMALL, _same
 
 from jaxquad.cli import main
 from jaxquad.errors import ConfigError
@@ -22,26 +23,6 @@ from jaxquad.store.parts import Store
 distributed = pytest.importorskip("distributed")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-# 24 variants in chunks of 4: six parts, one compiled shape
-TINY = """
-T = 0.3
-dt = 1e-3
-chunk = 4
-seed = 5
-[grid]
-"gains.z.lambda" = [5.0, 20.0, 80.0]
-[montecarlo]
-samples = 8
-[montecarlo.fields]
-"plant.m" = { dist = "uniform", low = 0.7, high = 1.3, relative = true }
-"""
-
-
-def _same(a: pd.DataFrame, b: pd.DataFrame):
-    pd.testing.assert_frame_equal(
-        a.reset_index(drop=True), b.reset_index(drop=True), check_exact=True
-    )
 
 
 def _files(out) -> list[str]:
@@ -55,8 +36,8 @@ def _parts(out) -> list[str]:
 
 @pytest.fixture(scope="module")
 def spec(tmp_path_factory):
-    path = tmp_path_factory.mktemp("spec") / "tiny.toml"
-    path.write_text(textwrap.dedent(TINY))
+    path = tmp_path_factory.mktemp("spec") / "small.toml"
+    path.write_text(textwrap.dedent(SMALL))
     return load_spec(str(path))
 
 
@@ -73,7 +54,7 @@ def client():
 
 @pytest.fixture(scope="module")
 def local(spec, tmp_path_factory):
-    """The tiny spec run in this process: (its table, its OUT)."""
+    """The study run in this process: (its table, its OUT)."""
     out = str(tmp_path_factory.mktemp("local") / "out")
     return run_sweep(spec, out=out, progress=False, report=False), out
 
@@ -129,7 +110,7 @@ def test_a_client_passed_in_gives_the_in_process_table_and_files(
     _same(got, table)
     _same(pd.read_parquet(os.path.join(out, "results.parquet")), table)
     assert _files(out) == _files(local_out)
-    assert "6/6 parts" in capsys.readouterr().err  # the client's bar counts parts
+    assert "3/3 parts" in capsys.readouterr().err  # the client's bar counts parts
 
 
 def _slow_chunks(seconds):
