@@ -239,3 +239,59 @@ def test_dask_without_dask_installed_names_the_flag_and_the_extra(tmp_path, caps
     assert "--executor: dask needs the packages dask and distributed" in err
     assert "pip install 'jaxquad[dask]'" in err
     assert not out.exists()
+
+
+@pytest.fixture
+def one_cluster(monkeypatch):
+    """A stand-in for the cluster a study opens: counts the opens, yields a token client."""
+    import contextlib
+
+    import jaxquad.runs.dask_executor as dask_executor
+
+    opened = []
+
+    @contextlib.contextmanager
+    def open_client(workers, scheduler):
+        opened.append(workers)
+        yield "the client"
+
+    monkeypatch.setattr(dask_executor, "open_client", open_client)
+    return opened
+
+
+def test_the_realism_wind_study_opens_one_cluster_for_all_its_sweeps(monkeypatch, one_cluster):
+    import jaxquad.runs.realism as realism
+    from jaxquad.runs.executor import executor_options
+
+    seen = []
+    monkeypatch.setattr(realism, "configurations", lambda *args: ["a", "b", "c"])
+    monkeypatch.setattr(
+        realism, "_wind_run", lambda config, *args: seen.append(args[-1]) or pd.DataFrame()
+    )
+    realism.wind_runs("unused", options=executor_options("dask", workers=2))
+    assert one_cluster == [2]
+    assert [o.kwargs() for o in seen] == [
+        {"executor": "dask", "workers": None, "scheduler": None, "client": "the client"}
+    ] * 3
+
+
+def test_a_comparison_flies_every_flight_on_one_cluster(monkeypatch, one_cluster):
+    from types import SimpleNamespace
+
+    import jaxquad.runs.compare as compare
+    from jaxquad.runs.executor import executor_options
+
+    seen = []
+    monkeypatch.setattr(compare, "_tuned_gains", lambda spec, c, *args: f"{c}.toml")
+    monkeypatch.setattr(
+        compare,
+        "_fly",
+        lambda spec, f, gains, out, progress, flags: seen.append(flags) or pd.DataFrame(),
+    )
+    flights = [SimpleNamespace(controller=c, tuned=True) for c in ("smc", "pid")]
+    spec = SimpleNamespace(controllers=["smc", "pid"], flights=flights)
+    compare._tune_and_fly(spec, "unused", print, {"resume": True}, executor_options("dask"))
+    assert one_cluster == [None]  # a local cluster of the default size, opened once
+    assert [(f["resume"], f["executor"], f["client"]) for f in seen] == [
+        (True, "dask", "the client")
+    ] * 2
