@@ -25,7 +25,7 @@ import pandas as pd
 
 from jaxquad import interrupt
 from jaxquad.errors import ConfigError
-from jaxquad.runs.executor import Executor, executor_options, session
+from jaxquad.runs.executor import LOCAL, Executor, executor_options, session
 from jaxquad.spec.sampling import check_variant_table, variant_table
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.store.manifest import PYTHON, Naming
@@ -242,7 +242,7 @@ def _run_share(
     resume: bool,
     progress: bool,
     stop_after: int | None,
-    options: Executor,
+    options: Executor = LOCAL,
 ) -> tuple[float, int] | None:
     """Write this process's parts (``i % size == rank``) that need it, here or (``options``)
     as tasks on a Dask cluster; returns the wall time [s] they took and the variants they
