@@ -113,6 +113,18 @@ def test_a_client_passed_in_gives_the_in_process_table_and_files(
     assert "3/3 parts" in capsys.readouterr().err  # the client's bar counts parts
 
 
+def test_the_cli_on_a_running_scheduler_gives_the_in_process_table(
+    spec, client, local, tmp_path, capsys
+):
+    table, _ = local
+    out = str(tmp_path / "cli")
+    address = client.scheduler.address
+    flags = ["--executor", "dask", "--scheduler", address, "--no-progress"]
+    assert main(["sweep", spec.path, "--out", out, *flags]) == 0
+    assert f"jaxquad: Dask: the scheduler at {address}" in capsys.readouterr().err
+    _same(pd.read_parquet(os.path.join(out, "results.parquet")), table)
+
+
 def _slow_chunks(seconds):
     """A function for ``client.run``: each chunk task on that worker sleeps ``seconds``
     first (``seconds=None`` restores the task), so that a kill lands mid-chunk."""
