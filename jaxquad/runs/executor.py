@@ -93,7 +93,7 @@ def executor_options(
         raise ConfigError(
             flag[given[0]],
             f"give one of {flag['workers']} N (start a local cluster), {flag['scheduler']} "
-            f"ADDRESS (use a running one){', client= (an open Client)' if naming is PYTHON else ''}; "
+            f"ADDRESS (use a running one){'' if _cli(naming) else ', client (an open Client)'}; "
             f"not {' and '.join(flag[g] for g in given)}",
         )
     if scheduler is not None and not str(scheduler).strip():
@@ -115,8 +115,13 @@ def dask_installed() -> bool:
 
 def _flags(naming: Naming) -> dict:
     """How errors name each option: ``--workers`` on the command line, ``workers`` in Python."""
-    cli = naming.out.startswith("--")
+    cli = _cli(naming)
     return {k: f"--{k}" if cli else k for k in ("executor", "workers", "scheduler", "client")}
+
+
+def _cli(naming: Naming) -> bool:
+    """Whether errors name the command line's flags (:data:`jaxquad.store.manifest.CLI`)."""
+    return naming.out.startswith("--")
 
 
 @contextlib.contextmanager
