@@ -12,7 +12,7 @@ import numpy as np
 import optax
 import pandas as pd
 import pytest
-from tiny_tuning import tiny_tune_raw
+from tiny_tuning import interrupt_at, stand_in_comparison, tiny_tune_raw
 
 from jaxquad.errors import ConfigError
 from jaxquad.runs import tune as tuning
@@ -104,32 +104,8 @@ def test_cmaes_gradient_starts_at_cmaes_best_and_is_never_worse_on_the_training_
     assert polished.global_search["rollouts"][-1] == alone.rollouts == 30
 
 
-def _interrupt_at(step: int):
-    def progress(line):
-        if line.startswith(f"step {step:3d} "):
-            raise KeyboardInterrupt
-
-    return progress
-
-
-def _fake_compare(spec, result, devices=None, baselines=True, progress=None):
-    from jaxquad.spec.values import public_key
-
-    gains = dict(zip(map(public_key, spec.keys), map(float, result.gains)))
-    return tuning.Comparison(
-        labels=["initial gains", "tuned gains"],
-        gains={"initial gains": gains, "tuned gains": gains},
-        heldout_objective=[2.0, 1.0],
-        change_vs_initial=[0.0, -0.5],
-        rollouts=[0, result.rollouts],
-        stability_holds=None,
-        random_search_wall_s=0.0,
-        warnings=[],
-    )
-
-
 def test_multistart_history_has_a_row_per_iteration_and_start_and_resumes(tmp_path, monkeypatch):
-    monkeypatch.setattr(tuning, "compare", _fake_compare)
+    monkeypatch.setattr(tuning, "compare", stand_in_comparison)
     spec = _spec(method="multistart", starts=2, init_candidates=4, resample=True)
     kw = dict(steps=3, baselines="none", report=False)
     whole, _ = tuning.run_tuning(spec, str(tmp_path / "whole"), progress=None, **kw)
@@ -142,7 +118,7 @@ def test_multistart_history_has_a_row_per_iteration_and_start_and_resumes(tmp_pa
     np.testing.assert_allclose(table.iloc[0, 2:6], np.exp(initial_log_gains(spec)), rtol=1e-12)
     out = str(tmp_path / "cut")
     with pytest.raises(KeyboardInterrupt):  # killed in iteration 2, after 0 and 1 were saved
-        tuning.run_tuning(spec, out, progress=_interrupt_at(2), **kw)
+        tuning.run_tuning(spec, out, progress=interrupt_at(2), **kw)
     assert len(pd.read_parquet(f"{out}/history.parquet")) == 4
     lines = []
     resumed, _ = tuning.run_tuning(spec, out, progress=lines.append, resume=True, **kw)
@@ -157,8 +133,9 @@ def test_multistart_history_has_a_row_per_iteration_and_start_and_resumes(tmp_pa
     "options, key",
     [
         ({"method": "bfgs"}, "method"),
-        ({"method": "multistart", "backtrack": True}, "method"),
-        ({"method": "cmaes-gradient", "adversary": {"every": 2}}, "method"),
+        ({"method": "multistart", "backtrack": True}, "backtrack"),
+        ({"method": "cmaes-gradient", "adversary": {"every": 2}}, "adversary"),
+        ({"method": "tpe-cmaes", "backtrack": True}, "backtrack"),
         ({"starts": 0}, "starts"),
         ({"global_rollouts": 0}, "global_rollouts"),
         ({"sensitivities": "adjoint"}, "sensitivities"),
@@ -195,4 +172,8 @@ def test_tpe_cmaes_is_never_worse_than_its_own_tpe_half_and_spends_its_budget():
     assert value == pytest.approx(min(curve["objective"]), rel=1e-12)
     assert value <= alone.objective  # CMA-ES starts from TPE's best and keeps the best seen
     assert curve["objective"] == sorted(curve["objective"], reverse=True)  # best so far
-    assert result.rollouts == curve["rollouts"][-1] <= 60 and result.history == []
+    assert result.rollouts == curve["rollouts"][-1] <= 60
+    # a row per batch of the search: the best so far, its gains last the result's
+    assert [e["true_objective"] for e in result.history] == curve["objective"]
+    assert [e["step"] for e in result.history] == list(range(len(curve["objective"])))
+    np.testing.assert_allclose(result.history[-1]["gains"], result.gains, rtol=1e-12)

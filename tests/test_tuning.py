@@ -12,7 +12,7 @@ import numpy as np
 import optax
 import pandas as pd
 import pytest
-from tiny_tuning import tiny_tune_raw
+from tiny_tuning import interrupt_at, stand_in_comparison, tiny_tune_raw
 
 from jaxquad.errors import ConfigError
 from jaxquad.runs import tune as tuning
@@ -464,10 +464,12 @@ def test_tune_options_are_typed_and_keep_the_toml_defaults():
         "channels", "gains", "steps", "optimizer", "learning_rate", "clip", "resample",
         "statistic", "cvar_level", "eps_start", "eps_end", "patience", "min_improvement",
         "diverged_penalty", "random_search_box", "init_candidates", "stability_weight",
-        "gradient", "backtrack", "backtrack_factor", "chain", "adversary",
+        "gradient", "backtrack", "backtrack_factor", "chain", "adversary", "method", "starts",
+        "global_rollouts", "global_patience", "sensitivities",
     ]  # fmt: skip
     default = TuneOptions.from_table({})
     assert default == TuneOptions() and default.gradient is Gradient.SMOOTH
+    assert default.method == "tpe-cmaes" and default.starts == 8
     assert default.channels == ("z", "phi", "theta", "psi") and default.cvar_level == 0.8
     with pytest.raises(dataclasses.FrozenInstanceError):
         default.steps = 3
@@ -527,25 +529,9 @@ def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
 # same gains and history bit for bit: the real tuner on the tiny spec's shapes (here, to
 # share this file's compiled programs), the held-out comparison replaced by a stand-in
 # (the test above runs the real one).
-def _fake_compare(spec, result, devices=None, baselines=True, progress=None):
-    from jaxquad.spec.values import public_key
-
-    gains = dict(zip(map(public_key, spec.keys), map(float, result.gains)))
-    return tuning.Comparison(
-        labels=["initial gains", "tuned gains"],
-        gains={"initial gains": gains, "tuned gains": gains},
-        heldout_objective=[2.0, 1.0],
-        change_vs_initial=[0.0, -0.5],
-        rollouts=[0, result.rollouts],
-        stability_holds=None,
-        random_search_wall_s=0.0,
-        warnings=[],
-    )
-
-
 @pytest.fixture
 def no_compare(monkeypatch):
-    monkeypatch.setattr(tuning, "compare", _fake_compare)
+    monkeypatch.setattr(tuning, "compare", stand_in_comparison)
 
 
 def test_run_flags_are_checked_first_and_only_a_changed_value_changes_the_identity(tmp_path):
@@ -571,21 +557,13 @@ def test_run_flags_are_checked_first_and_only_a_changed_value_changes_the_identi
     assert cma not in (plain["spec_sha256"], tune_identity(spec, baselines=False)["spec_sha256"])
 
 
-def _interrupt_at(step: int):
-    def progress(line):
-        if line.startswith(f"step {step:3d} "):
-            raise KeyboardInterrupt
-
-    return progress
-
-
 def test_an_interrupted_tuning_resumes_to_the_same_gains_and_history(tmp_path, no_compare):
     spec = parse_tune_spec(tiny_tune_raw(backtrack=True, resample=True))
     kw = dict(steps=4, baselines="none", report=False)
     whole, _ = tuning.run_tuning(spec, str(tmp_path / "whole"), progress=None, **kw)
     out = str(tmp_path / "cut")
     with pytest.raises(KeyboardInterrupt):  # killed in iteration 2, after 0 and 1 were saved
-        tuning.run_tuning(spec, out, progress=_interrupt_at(2), **kw)
+        tuning.run_tuning(spec, out, progress=interrupt_at(2), **kw)
     manifest = json.load(open(os.path.join(out, "manifest.json")))
     assert {"history.parquet", "tune-state.npz"} <= set(manifest["files"])
     assert len(pd.read_parquet(os.path.join(out, "history.parquet"))) == 2

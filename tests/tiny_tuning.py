@@ -50,3 +50,32 @@ samples = 2
 [heldout]
 samples = 2
 """
+
+
+def stand_in_comparison(spec, result, devices=None, baselines=True, progress=None):
+    """A held-out comparison without the held-out runs (``compare``'s signature): the tests
+    of the tuning folder, whose real comparison another test runs."""
+    from jaxquad.runs import tune as tuning
+    from jaxquad.spec.values import public_key
+
+    gains = dict(zip(map(public_key, spec.keys), map(float, result.gains)))
+    return tuning.Comparison(
+        labels=["initial gains", "tuned gains"],
+        gains={"initial gains": gains, "tuned gains": gains},
+        heldout_objective=[2.0, 1.0],
+        change_vs_initial=[0.0, -0.5],
+        rollouts=[0, result.rollouts],
+        stability_holds=None,
+        random_search_wall_s=0.0,
+        warnings=[],
+    )
+
+
+def interrupt_at(step: int):
+    """A progress callback that raises KeyboardInterrupt at iteration ``step``'s line."""
+
+    def progress(line):
+        if line.startswith(f"step {step:3d} "):
+            raise KeyboardInterrupt
+
+    return progress

@@ -166,8 +166,9 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
         )
     lines.append(
         "* wall time: of finding each gain set (the tuner's optimisation; each search on the "
-        "training plants, compilation included where a batch shape was compiled first; "
-        "held-out scoring excluded)"
+        "training plants, compilation included where a batch shape was compiled first, "
+        "except the true-law batch of one population, compiled before the tuner's clock "
+        "starts and shared by every search; held-out scoring excluded)"
     )
     if comparison.stability_holds is not None:
         lines.append(
@@ -181,18 +182,20 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
 def _training_line(spec: TuneSpec, result: TuneResult) -> str:
     """The training bullet: the method, plants, optimiser, gradient, options in use, cost."""
     o = spec.options
-    cost = f"{result.rollouts} rollouts, {result.wall_s:.0f} s"
+    cost = f"{len(result.history)} batches, {result.rollouts} rollouts, {result.wall_s:.0f} s"
     if o.method is Method.CMAES:
         return (
             f"* method `cmaes`: CMA-ES alone on the {spec.sweep.samples} training plants "
-            f"(true law), at most {o.global_rollouts} rollouts, stopped after "
+            f"(true law), at most {o.global_rollouts} rollouts and {o.steps} batches of one "
+            f"population, stopped after "
             f"{o.global_patience} generations without a {o.min_improvement:g} relative "
             f"improvement; {cost}"
         )
     if o.method is Method.TPE_CMAES:
         return (
             f"* method `tpe-cmaes`: TPE (optuna) over the box for half of at most "
-            f"{o.global_rollouts} rollouts, then CMA-ES from TPE's best candidate (step "
+            f"{o.global_rollouts} rollouts and {o.steps} batches of one population, then "
+            f"CMA-ES from TPE's best candidate (step "
             f"ln({o.random_search_box:g})/8, stopped after {o.global_patience} generations "
             f"without a {o.min_improvement:g} relative improvement), both on the "
             f"{spec.sweep.samples} training plants, true law; {cost}"

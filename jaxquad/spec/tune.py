@@ -45,7 +45,7 @@ the training plants) plus::
     adversary = { every = 5, starts = 4, steps = 3, learning_rate = 0.1, keep = 2, pool = 4 }
     # how the gains are searched (jaxquad.tuning.methods): "tpe-cmaes" (the default: TPE
     # over the box for half of `global_rollouts`, then CMA-ES from its best; benchmarks/
-    # README.md, note 33), "cmaes" (CMA-ES alone), "gradient" (one start, the loop above),
+    # README.md, note 35), "cmaes" (CMA-ES alone), "gradient" (one start, the loop above),
     # "multistart" (`starts` gradient starts at once from a quasi-random screen of
     # `init_candidates` gain sets, default 8 per start) or "cmaes-gradient" (CMA-ES, then
     # its `starts` best candidates polished by the gradient); adversary and backtrack need

@@ -289,14 +289,8 @@ class TuneOptions:
         if raw["chain"] is not None:
             optax_chain(raw["chain"], name)  # errors name the transform and its arguments
         check_optimizer(raw, name)
-        if raw["method"] != Method.GRADIENT and (raw["adversary"] or raw["backtrack"]):
-            raise tune_error(
-                name,
-                "method",
-                f"value {raw['method']!r} is not combined with "
-                f"{'adversary' if raw['adversary'] else 'backtrack = true'}; allowed with "
-                'them: "gradient" (the single-start loop that implements them)',
-            )
+        if raw["method"] != Method.GRADIENT:
+            _check_gradient_only(raw, "method" in table, name)
         if raw["backtrack"] and raw["adversary"] is not None:
             raise tune_error(
                 name,
@@ -330,6 +324,20 @@ TUNE_DEFAULTS = {f.name: f.default for f in dataclasses.fields(TuneOptions)}
 
 def tune_error(name: str, key: str, message: str) -> ConfigError:
     return ConfigError(f"{name}: [tune] {key}", message)
+
+
+def _check_gradient_only(raw: dict, method_given: bool, name: str) -> None:
+    """Refuse ``adversary`` or ``backtrack = true`` with a method other than ``gradient``:
+    only the single-start loop reads them, elsewhere they would change nothing."""
+    for key, used in (("adversary", raw["adversary"] is not None), ("backtrack", raw["backtrack"])):
+        if used:
+            method = str(raw["method"]) + ("" if method_given else ", the default")
+            raise tune_error(
+                name,
+                key,
+                f'is read only by method = "gradient" (the single-start loop); the method '
+                f'here is {method!r}: set method = "gradient" or remove {key}',
+            )
 
 
 def _checks() -> dict:

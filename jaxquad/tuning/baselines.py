@@ -48,6 +48,7 @@ class SearchResult(NamedTuple):
         ranked: the gains of the best distinct candidates seen, best first (at most
             :data:`RANKED`; the starts a gradient polish begins from).
         ranked_objective: their training objectives, in the same order.
+        best_gains: the (G,) gains of the best candidate after each batch.
     """
 
     gains: np.ndarray
@@ -57,6 +58,7 @@ class SearchResult(NamedTuple):
     wall_s: list[float] = []
     ranked: list = []
     ranked_objective: list = []
+    best_gains: list = []
 
     def curve(self) -> dict:
         """The best training objective after each batch against the rollouts and the wall
@@ -91,6 +93,7 @@ class _Scorer:
         self.best_so_far: list[float] = []
         self.wall_s: list[float] = []
         self.kept: list[tuple[float, int, np.ndarray]] = []  # (value, order seen, offset)
+        self.best_gains: list[np.ndarray] = []
         self.t0 = time.time()
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -106,6 +109,7 @@ class _Scorer:
             self.best, self.best_x = float(values[i]), x[i].copy()
         self.best_so_far.append(self.best)
         self.wall_s.append(time.time() - self.t0)
+        self.best_gains.append(np.exp(self.log_g0 + (x[i] if self.best_x is None else self.best_x)))
         self._keep(x, values)
         return values
 
@@ -128,6 +132,7 @@ class _Scorer:
             wall_s=self.wall_s,
             ranked=[np.exp(self.log_g0 + k[2]) for k in self.kept],
             ranked_objective=[k[0] for k in self.kept],
+            best_gains=self.best_gains,
         )
 
 

@@ -49,11 +49,12 @@ def run_method(spec: TuneSpec, progress, devices, study=None):
     o = spec.options
     loop = ms.starts_loop(spec, devices, o.sensitivities)
     at = _restored(loop, study, progress)
-    global_curve = {}
     if at is None:
         at, global_curve = _first_position(spec, loop, progress, devices)
         if study is not None:
             study.record(at, None)
+    else:  # resumed: a search's curve is its history (a polish's search is not kept)
+        global_curve = {} if o.method.gradient_steps else _curve_of(at)
     starts = at.search
     steps = o.steps if o.method.gradient_steps else 0
     ms.timed_iterations(loop, starts, lambda k: _eps(o, k), steps, at, study, progress)
@@ -69,6 +70,15 @@ def run_method(spec: TuneSpec, progress, devices, study=None):
         marks=[list(m) for m in at.marks],
         global_search=global_curve,
     )
+
+
+def _curve_of(at: Position) -> dict:
+    """The best-so-far curve of a derivative-free method from its saved history."""
+    return {
+        "rollouts": [int(m[0]) for m in at.marks],
+        "wall_s": [float(m[1]) for m in at.marks],
+        "objective": [e["true_objective"] for e in at.history],
+    }
 
 
 def _restored(loop: ms.StartsLoop, study, progress) -> Position | None:
@@ -90,17 +100,32 @@ def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices):
     """The starts of a fresh run and the global search's curve: the position before the
     first gradient iteration (its rollouts and wall time those of the global phase)."""
     o = spec.options
+    if o.method is not Method.MULTISTART:
+        _compile_population(spec, devices)
     t0 = time.time()
-    curve = {}
+    curve, history, marks = {}, [], []
     if o.method is Method.MULTISTART:
         theta, rollouts = _screened_starts(spec, devices, progress)
     else:
-        theta, rollouts, curve = _global_starts(spec, devices, progress)
+        theta, rollouts, curve, (history, marks) = _global_starts(spec, devices, progress)
     starts = ms.initial_starts(loop.optimiser, theta, loop.dtype)
     wall = time.time() - t0
-    if not o.method.gradient_steps:  # nothing to polish: judged as the search judged it
+    at = Position(starts, rollouts, [], wall_s=wall)
+    if not o.method.gradient_steps:  # the search's batches are the iterations
         starts.best, starts.best_theta = np.array([min(curve["objective"])]), theta.copy()
-    return Position(starts, rollouts, [], wall_s=wall), curve
+        at.history, at.marks, at.next, at.done = history, marks, len(history), True
+    return at, curve
+
+
+def _compile_population(spec: TuneSpec, devices) -> None:
+    """Compile the true-law batch of one population on the training plants before the clock
+    starts: the baselines the tuner is compared with run the same batch shape after it and
+    find it compiled, so every row's wall time leaves this one compilation out alike."""
+    from jaxquad.tuning.baselines import population_size
+
+    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    g0 = np.exp(initial_log_gains(spec))
+    evaluate(spec, np.repeat(g0[None], population_size(len(g0)), axis=0), train, devices=devices)
 
 
 def _screened_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int]:
@@ -129,28 +154,64 @@ def _screened_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int
     return starts, n * spec.sweep.samples
 
 
-def _global_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int, dict]:
-    """(K, G) log-gains of the K best distinct candidates of the method's global search on
-    the training plants (K = 1 without gradient steps), its rollouts and its best-so-far
-    curve (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`)."""
+def _global_starts(spec: TuneSpec, devices, progress):
+    """The method's global search on the training plants: (K, G) log-gains of its K best
+    distinct candidates (K = 1 without gradient steps), its rollouts, its best-so-far curve
+    (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`) and one history entry per batch
+    (the best candidate so far; :func:`_search_history`)."""
     o = spec.options
     K = o.starts if o.method.gradient_steps else 1
     train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    budget = search_budget(spec)
     if o.method is Method.TPE_CMAES:
-        ranked, objective, rollouts, curve = _tpe_then_cmaes(spec, train, devices)
+        found = _tpe_then_cmaes(spec, budget, train, devices)
     else:
-        found = _cmaes(spec, o.global_rollouts, train, CMAES_SEED, devices)
-        ranked, objective, rollouts = found.ranked, found.objective, found.rollouts
-        curve = found.curve()
-    theta = np.log(np.asarray(ranked[:K], float))
+        found = _cmaes(spec, budget, train, CMAES_SEED, devices)
+    theta = np.log(np.asarray(found.ranked[:K], float))
     if len(theta) < K:  # fewer distinct candidates than starts: the best repeated
         theta = np.vstack([theta, np.repeat(theta[:1], K - len(theta), axis=0)])
     if progress:
         progress(
-            f"{o.method.value}: {rollouts} rollouts, best training objective {objective:.5g}"
+            f"{o.method.value}: {found.rollouts} rollouts, best training objective "
+            f"{found.objective:.5g}"
             + (f"; polishing its {K} best" if o.method.gradient_steps else "")
         )
-    return theta, rollouts, curve
+    return theta, found.rollouts, found.curve(), _search_history(found)
+
+
+def search_budget(spec: TuneSpec) -> int:
+    """The global search's rollouts: at most ``global_rollouts`` and, for the methods without
+    gradient steps (whose iterations are the search's batches), at most ``steps`` batches
+    of one population (:func:`~jaxquad.tuning.baselines.population_size`) on the training
+    plants."""
+    from jaxquad.tuning.baselines import population_size
+
+    o = spec.options
+    if o.method.gradient_steps:
+        return o.global_rollouts
+    batch = population_size(len(spec.keys)) * spec.sweep.samples
+    return max(spec.sweep.samples, min(o.global_rollouts, o.steps * batch))
+
+
+def _search_history(found) -> tuple[list, list]:
+    """One history entry per batch of a search (iteration = batch, start 0: the best
+    candidate so far, its training objective as both objective and true-law score, no
+    gradient) and the (rollouts, wall time) marks after each."""
+    curve = found.curve()
+    entries = [
+        {
+            "step": i,
+            "start": 0,
+            "objective": float(v),
+            "true_objective": float(v),
+            "grad_norm": math.nan,
+            "eps": math.nan,
+            "gains": np.asarray(g, float).tolist(),
+            "step_scale": 1.0,
+        }
+        for i, (v, g) in enumerate(zip(curve["objective"], found.best_gains))
+    ]
+    return entries, list(zip(curve["rollouts"], curve["wall_s"]))
 
 
 def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start):
@@ -171,21 +232,24 @@ def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start
     )
 
 
-def _tpe_then_cmaes(spec: TuneSpec, train: dict, devices):
-    """``tpe-cmaes``'s two searches: the ranked candidates of both (best first), the best
-    objective, the rollouts and the joined curve (CMA-ES's after TPE's)."""
-    from jaxquad.tuning.baselines import tpe_search
+def _tpe_then_cmaes(spec: TuneSpec, budget: int, train: dict, devices):
+    """``tpe-cmaes``'s two searches as one :class:`~jaxquad.tuning.baselines.SearchResult`:
+    TPE for half of ``budget``, then CMA-ES from TPE's best for the rest; the ranked
+    candidates of both (best first), the best of both, the batches of TPE then CMA-ES."""
+    from jaxquad.tuning.baselines import SearchResult, tpe_search
 
     o = spec.options
     P = spec.sweep.samples
-    half = max(P, o.global_rollouts // 2)
-    tpe = tpe_search(spec, half, train, seed=spec.sweep.seed + TPE_CMAES_SEEDS[0], devices=devices)
-    rest = o.global_rollouts - tpe.rollouts
-    if rest < P:  # no budget left for the local search
-        return tpe.ranked, tpe.objective, tpe.rollouts, tpe.curve()
+    tpe = tpe_search(
+        spec, max(P, budget // 2), train, seed=spec.sweep.seed + TPE_CMAES_SEEDS[0], devices=devices
+    )
+    if budget - tpe.rollouts < P:  # no budget left for the local search
+        return tpe
     x0 = np.log(tpe.gains) - initial_log_gains(spec)
     sigma = TPE_CMAES_SIGMA * math.log(o.random_search_box)
-    cma = _cmaes(spec, rest, train, TPE_CMAES_SEEDS[1], devices, mean=x0, sigma=sigma)
+    cma = _cmaes(
+        spec, budget - tpe.rollouts, train, TPE_CMAES_SEEDS[1], devices, mean=x0, sigma=sigma
+    )
     pairs = sorted(
         zip(
             [*tpe.ranked_objective, *cma.ranked_objective],
@@ -194,11 +258,14 @@ def _tpe_then_cmaes(spec: TuneSpec, train: dict, devices):
         ),
         key=lambda p: (p[0], p[1]),
     )
-    first, second = tpe.curve(), cma.curve()
-    curve = {
-        "rollouts": first["rollouts"] + [tpe.rollouts + r for r in second["rollouts"]],
-        "wall_s": first["wall_s"] + [first["wall_s"][-1] + w for w in second["wall_s"]],
-        "objective": first["objective"] + [min(tpe.objective, v) for v in second["objective"]],
-    }
-    best = min(tpe.objective, cma.objective)
-    return [p[2] for p in pairs], best, tpe.rollouts + cma.rollouts, curve
+    later = [cma.objective < tpe.objective and v < tpe.objective for v in cma.best_so_far]
+    return SearchResult(
+        gains=cma.gains if cma.objective < tpe.objective else tpe.gains,
+        objective=min(tpe.objective, cma.objective),
+        rollouts=tpe.rollouts + cma.rollouts,
+        best_so_far=tpe.best_so_far + [min(tpe.objective, v) for v in cma.best_so_far],
+        wall_s=tpe.wall_s + [tpe.wall_s[-1] + w for w in cma.wall_s],
+        ranked=[p[2] for p in pairs],
+        ranked_objective=[p[0] for p in pairs],
+        best_gains=tpe.best_gains + [g if m else tpe.gains for g, m in zip(cma.best_gains, later)],
+    )

@@ -14,7 +14,7 @@ Where the starts come from is the method's (:mod:`jaxquad.tuning.methods`): a qu
 screen of the box (``multistart``) or the best distinct candidates of a CMA-ES run
 (``cmaes-gradient``). The gradient is reverse mode (checkpointed scan) or forward-mode
 sensitivities (:func:`forward_value_and_grad`, one tangent per gain); which is faster at
-the tuner's batch is measured in ``benchmarks/tuner_cost.py`` (benchmarks/README.md, note 33).
+the tuner's batch is measured in ``benchmarks/tuner_cost.py`` (benchmarks/README.md, note 35).
 """
 
 from __future__ import annotations
