@@ -177,3 +177,24 @@ def test_tpe_cmaes_is_never_worse_than_its_own_tpe_half_and_spends_its_budget():
     assert [e["true_objective"] for e in result.history] == curve["objective"]
     assert [e["step"] for e in result.history] == list(range(len(curve["objective"])))
     np.testing.assert_allclose(result.history[-1]["gains"], result.gains, rtol=1e-12)
+
+
+def test_a_search_killed_before_it_was_saved_runs_again_to_the_same_gains(tmp_path, monkeypatch):
+    monkeypatch.setattr(tuning, "compare", stand_in_comparison)
+    spec = _spec(method="tpe-cmaes", global_rollouts=60)
+    kw = dict(baselines="none", report=False)
+    whole, _ = tuning.run_tuning(spec, str(tmp_path / "whole"), progress=None, **kw)
+
+    def killed(line):  # the search has finished, its position not yet saved
+        if line.startswith("tpe-cmaes: 60 rollouts"):
+            raise KeyboardInterrupt
+
+    out = str(tmp_path / "cut")
+    with pytest.raises(KeyboardInterrupt):
+        tuning.run_tuning(spec, out, progress=killed, **kw)
+    resumed, _ = tuning.run_tuning(spec, out, progress=None, resume=True, **kw)
+    np.testing.assert_array_equal(resumed.gains, whole.gains)
+    assert resumed.rollouts == whole.rollouts == 60
+    history = pd.read_parquet(f"{out}/history.parquet")
+    assert list(history["iteration"]) == list(range(len(whole.history)))
+    assert list(history["true_score"]) == [e["true_objective"] for e in whole.history]

@@ -255,7 +255,10 @@ def test_backtracking_retries_a_rejected_step_shorter_from_the_best_iterate():
     np.testing.assert_allclose(res.gains, res.history[int(np.argmin(trues))]["gains"], rtol=1e-12)
 
 
-@pytest.mark.parametrize("name, target", [("tune_equivalent", 0.5), ("tune_paper", 0.8)])
+# Targets: the reductions against Table I that the single-start gradient's gains (`--method
+# gradient` on these specs) reach in this check, -81.4 % and -98.6 %: the shipped gains,
+# found by the default method, must do at least as well.
+@pytest.mark.parametrize("name, target", [("tune_equivalent", 0.814), ("tune_paper", 0.986)])
 def test_shipped_tuned_gains_hold_in_the_independent_simulator(name, target):
     """The gains in reports/tuning/ flown by benchmarks/baseline_numpy.py (written from the
     spec, not from jaxquad) on plants neither the tuner nor its held-out set saw."""
@@ -509,7 +512,14 @@ def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
     from jaxquad.tuning.heldout import verdict
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = load_tune_spec(os.path.join(root, "sweeps", "tune_equivalent.toml"))
+    shipped = load_tune_spec(os.path.join(root, "sweeps", "tune_equivalent.toml"))
+    searched = verdict(shipped, np.array([1.0, 1.1, 0.5, 0.1]))  # its default method
+    assert 'try a larger global_rollouts (here 6400), method = "cmaes"' in searched[0]
+    assert "backtrack" not in searched[0] and "learning_rate" not in searched[0]
+    from jaxquad.spec.tune_options import Method
+
+    options = dataclasses.replace(shipped.options, method=Method.GRADIENT)
+    spec = dataclasses.replace(shipped, options=options)
     assert verdict(spec, np.array([1.0, 0.2, 0.5, 0.1])) == []
     worse = verdict(spec, np.array([1.0, 1.1, 0.5, 0.1]))
     assert len(worse) == 2

@@ -56,7 +56,8 @@ def convergence_figure(
         )
         ax[1].semilogy(g["wall_s"], g["objective"], lw=1.4, color=line[0].get_color())
     offset = g["rollouts"][-1] / per_iteration if g else 0.0
-    for start in sorted({e.get("start", 0) for e in h}):
+    searched = not spec.options.method.gradient_steps  # the history is the search's curve
+    for start in sorted({e.get("start", 0) for e in h} if not searched else ()):
         rows = [i for i, e in enumerate(h) if e.get("start", 0) == start]
         tag = f" (start {start})" if start else ""
         for x, a in (([offset + steps[i] for i in rows], ax[0]), ([wall[i] for i in rows], ax[1])):
@@ -88,7 +89,11 @@ def convergence_figure(
     for a in ax[:2]:
         a.set_ylabel(f"robust objective ({spec.options.statistic.value}), training plants")
     ax[0].legend(fontsize=7)
-    ax[2].semilogy(steps, [max(e["grad_norm"], 1e-12) for e in h], ".", ms=3)
+    if searched:
+        ax[2].text(0.5, 0.5, "no gradient:\nderivative-free method", ha="center", va="center")
+        ax[2].set_yticks([])
+    else:
+        ax[2].semilogy(steps, [max(e["grad_norm"], 1e-12) for e in h], ".", ms=3)
     ax[2].set_xlabel("iteration")
     ax[2].set_ylabel("gradient norm (log-gains)")
     for a in ax:

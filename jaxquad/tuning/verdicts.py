@@ -158,13 +158,17 @@ def verdict(spec: TuneSpec, values: np.ndarray) -> list[str]:
     initial, tuned, random_same = (float(v) for v in values[:3])
     o = spec.options
     hints = []
-    if o.gradient.value != "straight-through":
+    if not o.method.gradient_steps:  # a derivative-free search: its budget or the other one
+        other = "cmaes" if o.method != "cmaes" else "tpe-cmaes"
+        hints = [f"a larger global_rollouts (here {o.global_rollouts})", f'method = "{other}"']
+    elif o.gradient.value != "straight-through":
         hints.append('gradient = "straight-through"')
-    if not o.backtrack:
+    if o.method == "gradient" and not o.backtrack:
         hints.append("backtrack = true")
-    if not o.init_candidates:
+    if o.method == "gradient" and not o.init_candidates:
         hints.append("init_candidates = 32 (multi-start)")
-    hints.append("a smaller learning_rate or eps_end")
+    if o.method.gradient_steps:
+        hints.append("a smaller learning_rate or eps_end")
     advice = "; try " + ", ".join(hints) if hints else ""
     out = []
     if not tuned < initial:
