@@ -198,3 +198,10 @@ def test_a_search_killed_before_it_was_saved_runs_again_to_the_same_gains(tmp_pa
     history = pd.read_parquet(f"{out}/history.parquet")
     assert list(history["iteration"]) == list(range(len(whole.history)))
     assert list(history["true_score"]) == [e["true_objective"] for e in whole.history]
+
+
+@pytest.mark.parametrize("method", ["tpe-cmaes", "cmaes"])
+def test_steps_count_the_batches_of_a_derivative_free_method(method):
+    result = tune(_spec(method=method, steps=3, global_rollouts=10_000), progress=None)
+    assert [e["step"] for e in result.history] == [0, 1, 2]
+    assert result.rollouts == 3 * 8 * 3  # 3 batches of a population of 8 on 3 plants

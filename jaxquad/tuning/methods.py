@@ -162,9 +162,9 @@ def _global_starts(spec: TuneSpec, devices, progress):
     o = spec.options
     K = o.starts if o.method.gradient_steps else 1
     train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
-    budget = search_budget(spec)
+    budget, first = search_budget(spec)
     if o.method is Method.TPE_CMAES:
-        found = _tpe_then_cmaes(spec, budget, train, devices)
+        found = _tpe_then_cmaes(spec, budget, first, train, devices)
     else:
         found = _cmaes(spec, budget, train, CMAES_SEED, devices)
     theta = np.log(np.asarray(found.ranked[:K], float))
@@ -179,18 +179,23 @@ def _global_starts(spec: TuneSpec, devices, progress):
     return theta, found.rollouts, found.curve(), _search_history(found)
 
 
-def search_budget(spec: TuneSpec) -> int:
-    """The global search's rollouts: at most ``global_rollouts`` and, for the methods without
-    gradient steps (whose iterations are the search's batches), at most ``steps`` batches
-    of one population (:func:`~jaxquad.tuning.baselines.population_size`) on the training
-    plants."""
+def search_budget(spec: TuneSpec) -> tuple[int, int]:
+    """The global search's rollouts and the share of them ``tpe-cmaes`` gives TPE.
+
+    At most ``global_rollouts``; for the methods without gradient steps (whose iterations are
+    the search's batches) also at most ``steps`` batches of one population
+    (:func:`~jaxquad.tuning.baselines.population_size`) on the training plants. Where the
+    steps bind, the budget is exactly ``steps`` batches (TPE the first ceil(steps / 2) of
+    them), so that ``--steps N`` runs N iterations; else TPE gets half the rollouts."""
     from jaxquad.tuning.baselines import population_size
 
     o = spec.options
     if o.method.gradient_steps:
-        return o.global_rollouts
+        return o.global_rollouts, o.global_rollouts // 2
     batch = population_size(len(spec.keys)) * spec.sweep.samples
-    return max(spec.sweep.samples, min(o.global_rollouts, o.steps * batch))
+    if o.steps * batch < o.global_rollouts:
+        return o.steps * batch, -(-o.steps // 2) * batch
+    return o.global_rollouts, max(spec.sweep.samples, o.global_rollouts // 2)
 
 
 def _search_history(found) -> tuple[list, list]:
@@ -232,17 +237,16 @@ def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start
     )
 
 
-def _tpe_then_cmaes(spec: TuneSpec, budget: int, train: dict, devices):
+def _tpe_then_cmaes(spec: TuneSpec, budget: int, first: int, train: dict, devices):
     """``tpe-cmaes``'s two searches as one :class:`~jaxquad.tuning.baselines.SearchResult`:
-    TPE for half of ``budget``, then CMA-ES from TPE's best for the rest; the ranked
-    candidates of both (best first), the best of both, the batches of TPE then CMA-ES."""
+    TPE for ``first`` of the ``budget`` rollouts, then CMA-ES from TPE's best for the rest;
+    the ranked candidates of both (best first), the best of both, the batches of TPE then
+    CMA-ES."""
     from jaxquad.tuning.baselines import SearchResult, tpe_search
 
     o = spec.options
     P = spec.sweep.samples
-    tpe = tpe_search(
-        spec, max(P, budget // 2), train, seed=spec.sweep.seed + TPE_CMAES_SEEDS[0], devices=devices
-    )
+    tpe = tpe_search(spec, first, train, seed=spec.sweep.seed + TPE_CMAES_SEEDS[0], devices=devices)
     if budget - tpe.rollouts < P:  # no budget left for the local search
         return tpe
     x0 = np.log(tpe.gains) - initial_log_gains(spec)
