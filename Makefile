@@ -39,6 +39,8 @@ studies: $(STAMP)
 	$(JQ) tune sweeps/tune_equivalent.toml --force
 	$(JQ) tune sweeps/tune_paper.toml --force
 	$(JQ) tune sweeps/tune_minmax.toml --force
+	$(JQ) tune sweeps/tune_hold_wind.toml --force
+	$(JQ) tune sweeps/tune_smc_sat.toml --force
 	$(JQ) falsify sweeps/falsify_equivalent.toml --force
 	$(JQ) falsify sweeps/falsify_paper.toml --force
 	$(JQ) compare sweeps/compare_controllers.toml --force

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from tiny_tuning import COMPARE_TUNE as TUNE
-from tiny_tuning import tiny_tune_raw
+from tiny_tuning import stand_in_comparison, tiny_tune_raw
 
 from jaxquad.errors import ConfigError
 from jaxquad.runs import tune as tuning
@@ -52,16 +52,7 @@ class FakeTuner:
         return tuning.TuneResult(list(spec.keys), gains, history, rollouts=6, wall_s=0.5)
 
     def compare(self, spec, result, devices=None, baselines=True, progress=None):
-        return tuning.Comparison(
-            labels=["initial gains", "tuned gains"],
-            gains={"initial gains": {}, "tuned gains": {}},
-            heldout_objective=[2.0, 1.0],
-            change_vs_initial=[0.0, -0.5],
-            rollouts=[0, result.rollouts],
-            stability_holds=None,
-            random_search_wall_s=0.0,
-            warnings=[],
-        )
+        return stand_in_comparison(spec, result)
 
     def write_report(self, spec, result, comparison, out):
         Path(out, "convergence.png").write_bytes(b"png of " + result.gains.tobytes())
