@@ -38,37 +38,8 @@ from jaxquad.tuning.objective import (
     random_search,
     robust_statistic,
 )
+from jaxquad.tuning.result import TuneResult, eps_at
 from jaxquad.tuning.study import Position
-
-
-@dataclass
-class TuneResult:
-    """Outcome of :func:`tune`.
-
-    Attributes:
-        keys: canonical dotted keys of the tuned gains (``spec.keys``), G of them.
-        gains: (G,) the gains of the iterate with the best true-law objective.
-        history: one dict per iteration: step, objective (smooth law), true_objective,
-            grad_norm (log-gain units), eps, gains (list of G), step_scale.
-        rollouts: rollouts used (gradient and true-law ones, multi-start and adversary
-            rounds included).
-        wall_s: wall time of the optimisation [s] (compilation included).
-        rounds: the adversary's :class:`~jaxquad.tuning.adversary.Round` s (min-max tuning;
-            empty without ``[tune] adversary``).
-        marks: (rollouts, wall time [s]) so far after each history entry.
-        global_search: the global phase of ``cmaes`` and ``cmaes-gradient``: its best
-            training objective (true law) after each batch against rollouts and wall time
-            (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`); empty otherwise.
-    """
-
-    keys: list
-    gains: np.ndarray
-    history: list
-    rollouts: int
-    wall_s: float
-    rounds: list = dataclasses.field(default_factory=list)
-    marks: list = dataclasses.field(default_factory=list)
-    global_search: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclass
@@ -246,7 +217,7 @@ def _iteration(loop: _Loop, k: int, search: _Search, history: list):
     returns (gradient, whether it is finite, whether the iterate improved, rollouts spent)."""
     spec, opts, dtype, progress = loop.spec, loop.spec.options, loop.dtype, loop.progress
     b = spec.sweep.samples
-    eps = _eps(opts, k)
+    eps = eps_at(opts, k)
     plants = draw_plants(spec, b, spec.sweep.seed + 1000 + k) if opts.resample else loop.fixed
     if loop.game is not None:
         plants = loop.game.batch(plants)
@@ -289,12 +260,6 @@ def _round(loop: _Loop, k: int, theta, eps: float, plants: dict, per, entry, sea
     # the training set changed: the best iterate and patience restart on it
     search.best, search.reference, search.stale = math.inf, math.inf, 0
     return played.rollouts
-
-
-def _eps(opts: TuneOptions, k: int) -> float:
-    """The smooth-law width at iteration k: geometric from eps_start to eps_end."""
-    frac = k / max(opts.steps - 1, 1)
-    return opts.eps_start * (opts.eps_end / opts.eps_start) ** frac
 
 
 def _multi_start(spec: TuneSpec, fixed: dict, progress, devices) -> tuple[np.ndarray, int]:

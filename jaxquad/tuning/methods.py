@@ -29,6 +29,7 @@ from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Method
 from jaxquad.tuning import multistart as ms
 from jaxquad.tuning.objective import draw_plants, evaluate, initial_log_gains
+from jaxquad.tuning.result import TuneResult, eps_at
 from jaxquad.tuning.study import Position
 
 #: The seed offset of the methods' CMA-ES run (the 10x baseline's: the same search, so
@@ -44,8 +45,6 @@ def run_method(spec: TuneSpec, progress, devices, study=None):
     """Tune ``spec`` by its ``[tune] method`` (:func:`jaxquad.tuning.loop.tune` calls this
     for every method but ``gradient``); ``study`` as there (resumable after each iteration;
     a global search interrupted midway runs again, it is deterministic)."""
-    from jaxquad.tuning.loop import TuneResult, _eps
-
     o = spec.options
     loop = ms.starts_loop(spec, devices, o.sensitivities)
     at = _restored(loop, study, progress)
@@ -57,7 +56,7 @@ def run_method(spec: TuneSpec, progress, devices, study=None):
         global_curve = {} if o.method.gradient_steps else _curve_of(at)
     starts = at.search
     steps = o.steps if o.method.gradient_steps else 0
-    ms.timed_iterations(loop, starts, lambda k: _eps(o, k), steps, at, study, progress)
+    ms.timed_iterations(loop, starts, lambda k: eps_at(o, k), steps, at, study, progress)
     s, value, theta = ms.best_of(starts)
     if progress:
         progress(f"{o.method.value}: best true-law training objective {value:.5g} (start {s})")

@@ -1,0 +1,46 @@
+"""What a tuning returns (:class:`TuneResult`, data only) and the smooth law's width at each
+iteration (:func:`eps_at`): shared by every method (:mod:`jaxquad.tuning.loop`,
+:mod:`jaxquad.tuning.methods`)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class TuneResult:
+    """Outcome of :func:`tune`.
+
+    Attributes:
+        keys: canonical dotted keys of the tuned gains (``spec.keys``), G of them.
+        gains: (G,) the gains of the iterate with the best true-law objective.
+        history: one dict per iteration: step, objective (smooth law), true_objective,
+            grad_norm (log-gain units), eps, gains (list of G), step_scale.
+        rollouts: rollouts used (gradient and true-law ones, multi-start and adversary
+            rounds included).
+        wall_s: wall time of the optimisation [s] (compilation included).
+        rounds: the adversary's :class:`~jaxquad.tuning.adversary.Round` s (min-max tuning;
+            empty without ``[tune] adversary``).
+        marks: (rollouts, wall time [s]) so far after each history entry.
+        global_search: the global phase of ``cmaes`` and ``cmaes-gradient``: its best
+            training objective (true law) after each batch against rollouts and wall time
+            (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`); empty otherwise.
+    """
+
+    keys: list
+    gains: np.ndarray
+    history: list
+    rollouts: int
+    wall_s: float
+    rounds: list = dataclasses.field(default_factory=list)
+    marks: list = dataclasses.field(default_factory=list)
+    global_search: dict = dataclasses.field(default_factory=dict)
+
+
+def eps_at(opts, k: int) -> float:
+    """The smooth-law width at iteration k: geometric from eps_start to eps_end."""
+    frac = k / max(opts.steps - 1, 1)
+    return opts.eps_start * (opts.eps_end / opts.eps_start) ** frac
