@@ -147,9 +147,11 @@ def test_gradients_through_the_wind_match_finite_differences():
         p = with_values(Params(), {"wind.mean.z": x, "wind.turbulence.w20": 4.0})
         return rollout(jax.tree.map(jnp.float64, p), s, jax.random.PRNGKey(1)).metrics.z.ISE
 
-    g = float(jax.jit(jax.grad(f))(1.0))
+    # one compiled program gives the gradient and the two values of the difference quotient
+    value_and_grad = jax.jit(jax.value_and_grad(f))
+    g = float(value_and_grad(1.0)[1])
     step = 1e-5
-    fd = (float(f(1.0 + step)) - float(f(1.0 - step))) / (2 * step)
+    fd = (float(value_and_grad(1.0 + step)[0]) - float(value_and_grad(1.0 - step)[0])) / (2 * step)
     assert np.isfinite(g) and g == pytest.approx(fd, rel=1e-5)
 
 
