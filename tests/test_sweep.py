@@ -260,12 +260,11 @@ def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(tmp_path):
     done = [p for p in os.listdir(parts) if p.endswith(".parquet")]
     assert 1 <= len(done) < 10, done  # killed in the middle
     assert _cli(spec, "--out", out, "--resume").wait() == 0
-    full = str(tmp_path / "full")
-    assert _cli(spec, "--out", full).wait() == 0
-    _same(
-        pd.read_parquet(os.path.join(out, "results.parquet")),
-        pd.read_parquet(os.path.join(full, "results.parquet")),
+    # the uninterrupted run in this process: one process start and report fewer
+    full = run_sweep(
+        load_spec(spec), out=str(tmp_path / "full"), devices=1, progress=False, report=False
     )
+    _same(pd.read_parquet(os.path.join(out, "results.parquet")), full)
 
 
 def _free_port():
@@ -276,8 +275,10 @@ def _free_port():
 
 def test_two_processes_on_localhost_produce_the_same_table_as_one(tmp_path):
     spec = _write(tmp_path, SMALL)
-    one = str(tmp_path / "one")
-    assert _cli(spec, "--out", one).wait() == 0
+    # one process: this one, whose earlier tests compiled SMALL's program
+    one = run_sweep(
+        load_spec(spec), out=str(tmp_path / "one"), devices=1, progress=False, report=False
+    )
     two = str(tmp_path / "two")
     coord = f"127.0.0.1:{_free_port()}"
     procs = [
@@ -296,10 +297,7 @@ def test_two_processes_on_localhost_produce_the_same_table_as_one(tmp_path):
     ]
     codes = [p.wait(timeout=300) for p in procs]
     assert codes == [0, 0], [p.stderr.read() for p in procs]
-    _same(
-        pd.read_parquet(os.path.join(one, "results.parquet")),
-        pd.read_parquet(os.path.join(two, "results.parquet")),
-    )
+    _same(one, pd.read_parquet(os.path.join(two, "results.parquet")))
 
 
 def test_wilson_interval_closed_form():

@@ -14,9 +14,15 @@ from jaxquad.sim.settings import Settings
 BOUND = 0.15  # [m]: stated bound on |p_ref - p| after the 3 s transient (measured 0.085)
 
 
-@pytest.mark.parametrize("kind", ["helix", "oblique-helix", "oblique-helix-v"])
+HELIX = {
+    kind: Settings(reference=kind, T=8.0, x64=True, record_every=5)
+    for kind in ("helix", "oblique-helix", "oblique-helix-v")
+}
+
+
+@pytest.mark.parametrize("kind", list(HELIX))
 def test_helices_are_tracked_within_the_stated_bound_after_the_transient(kind):
-    r = simulate(Params(), Settings(reference=kind, T=8.0, x64=True, record_every=5))
+    r = simulate(Params(), HELIX[kind])
     tr = r.trajectory
     t = np.asarray(tr.t)
     err = np.sqrt(
@@ -50,9 +56,8 @@ def test_path_derivatives_come_from_autodiff():
 
 
 def test_a_path_that_needs_more_tilt_than_allowed_is_flagged():
-    steep = simulate(
-        with_values(Params(), {"outer.tilt_max": 0.1}), Settings(reference="helix", T=3.0, x64=True)
-    )
+    # the settings of the helix test above: its compiled program flies this one too
+    steep = simulate(with_values(Params(), {"outer.tilt_max": 0.1}), HELIX["helix"])
     assert bool(steep.tilt_limited) and float(steep.tilt_limited_time) > 1.0
     easy = simulate(Params(), Settings(reference="waypoints", T=3.0, x64=True))
     assert not bool(easy.tilt_limited) and float(easy.tilt_limited_time) == 0.0
