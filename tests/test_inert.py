@@ -34,7 +34,8 @@ def test_allow_inert_runs_and_lists_the_keys(capsys):
 
 
 def test_what_the_analysis_calls_inert_changes_nothing_when_flown():
-    settings = Settings(T=0.5, x64=True)
+    # SHORT's settings: the program the command line compiled above flies these runs
+    settings = Settings(T=0.3, x64=True)
     keys = ["plant.k1", "plant.k2", "model.k1", "model.k2", "gains.z.K", "ref.z"]
     assert inert_keys(keys + ["plant.k3", "gains.z.alpha"], [settings]) == keys
     base = simulate(Params(), settings).to_dict()
