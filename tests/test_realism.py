@@ -100,8 +100,9 @@ def test_a_steady_wind_drifts_the_level_vehicle_as_the_closed_form():
     # The wind enters only m ddx = ... - k1 (dx - W), which is linear in dx, and nothing the
     # controller sees (z and the angles) depends on x: so the windy run minus the still one
     # is exactly the response of m d/dt D = -k1 (D - W), D = W (1 - exp(-k1 t / m)).
-    W, T = 3.0, 2.0
-    s = dataclasses.replace(HOVER, T=T, wind=True)
+    # HOVER with the wind on: the windy program of the test above flies both runs
+    W, T = 3.0, HOVER.T
+    s = dataclasses.replace(HOVER, wind=True)
     windy = simulate(with_values(Params(), {"wind.mean.x": W}), s)
     still = simulate(Params(), s)
     for a, b in ((windy.final_state.z, still.final_state.z), (windy.metrics, still.metrics)):
