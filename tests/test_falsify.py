@@ -19,7 +19,8 @@ def _raw(**falsify):
         "T": 0.3,
         "x64": True,
         "seed": 4,
-        "falsify": {"budget": 24, "screen": 8, "starts": 2, "learning_rate": 0.2, **falsify},
+        # a budget of 16: every batch the methods score fits one 16-row compiled shape
+        "falsify": {"budget": 16, "screen": 8, "starts": 2, "learning_rate": 0.2, **falsify},
         "objective": {"z": {"ITAE": 1.0}, "phi": {"ITAE": 10.0}},
         "box": {
             "plant.m": {"low": 0.7, "high": 1.3, "relative": True},
@@ -71,7 +72,7 @@ def test_methods_spend_equal_budgets_and_the_worst_replays_alone(tmp_path):
     spec = parse_falsify_spec(_raw())
     df = falsify(spec, progress=lambda line: None)
     assert set(df["method"]) == {"montecarlo", "gradient", "cmaes"}
-    assert set(df["rollouts"]) == {24}
+    assert set(df["rollouts"]) == {16}
     # the box is respected and every kept row is scored with the true law
     assert df["plant.m"].between(0.35, 0.65).all()
     assert df["disturbance.fz.const"].between(-1.0, 1.0).all()
