@@ -62,7 +62,8 @@ def test_a_variant_gives_bit_identical_results_wherever_it_sits_in_the_batch(x64
 @pytest.mark.parametrize("x64", [True, False])
 def test_a_batch_run_in_chunks_equals_the_batch_in_one_call(x64):
     overrides = _eight_variants()
-    settings = Settings(T=0.3, dt=1e-3, x64=x64)  # the true law: bit for bit
+    # the true law: bit for bit; the settings of the test above, whose program flies both
+    settings = Settings(T=1.0, dt=1e-3, x64=x64)
     whole = simulate_batch(overrides, settings=settings)
     chunked = simulate_batch(overrides, settings=settings, chunk=3)  # 3 + 3 + 2 (padded)
     assert_trees_equal(chunked, whole)
