@@ -6,6 +6,7 @@ gain's boundedness, and the whole loop of smc and st-implicit against the numpy 
 import os
 import sys
 
+import jax
 import numpy as np
 import pytest
 import scipy.signal
@@ -44,9 +45,17 @@ def _channel_run(law, x0, T, n, disturbance=None):
     return xs, vs
 
 
+def _jitted(channel_law, g, T):
+    """``channel_law(sigma, w, g, T)`` jitted for fixed gains and sample time, as the loop
+    runs it: one call per sample instead of dozens of dispatched operations."""
+    return jax.jit(lambda x, w: channel_law(x, w, g, T))
+
+
 def _implicit(g, T):
+    step = _jitted(implicit_super_twisting, g, T)
+
     def law(x, w):
-        return implicit_super_twisting(np.float64(x), np.float64(0.0 if w is None else w), g, T)
+        return step(np.float64(x), np.float64(0.0 if w is None else w))
 
     return law
 
@@ -79,8 +88,9 @@ def test_implicit_law_reaches_zero_exactly_and_then_holds_its_input():
     assert 0 < first < 1000
     assert np.max(np.abs(xs[first:])) < 1e-15 and np.max(np.abs(np.diff(vs[first:]))) < 1e-12
     # the explicit law on the same channel never gets there: it chatters at the sample rate
+    explicit = _jitted(super_twisting, g, T)
     xe, ve = _channel_run(
-        lambda x, w: super_twisting(x, 0.0 if w is None else w, g, T), 0.5, T, 3000
+        lambda x, w: explicit(np.float64(x), np.float64(0.0 if w is None else w)), 0.5, T, 3000
     )
     assert np.min(np.abs(xe[first:])) > 1e-9 and np.sum(np.abs(np.diff(ve[first:]))) > 1.0
 
@@ -105,9 +115,10 @@ def test_conditioned_implicit_law_never_winds_up():
     L = A * w
     g = ChannelGains(lam=1.5 * np.sqrt(1.5 * L + L), alpha=1.5 * L, u_max=1.5)
     ws = []
+    step = _jitted(implicit_super_twisting, g, T)
 
     def law(x, state):
-        v, w_next = implicit_super_twisting(np.float64(x), np.float64(state or 0.0), g, T)
+        v, w_next = step(np.float64(x), np.float64(state or 0.0))
         ws.append(float(w_next))
         return v, w_next
 
@@ -167,10 +178,12 @@ def test_adaptive_gain_stays_bounded_and_stops_growing_once_sliding():
     )
     law = AdaptiveSuperTwisting()
     gains = []
+    # jitted as the loop runs it: one call per sample instead of ~30 dispatched operations
+    channel = jax.jit(lambda state, sigma: law.channel(state, sigma, g, T, TRUE_LAW))
 
     def run(x, state):
         state = state or AdaptiveState(np.float64(0.0), np.float64(g.lam))
-        v, nxt = law.channel(state, np.float64(x), g, T, TRUE_LAW)
+        v, nxt = channel(state, np.float64(x))
         gains.append(float(nxt.lam))
         return v, nxt
 
