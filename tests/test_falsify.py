@@ -77,7 +77,7 @@ def test_methods_spend_equal_budgets_and_the_worst_replays_alone(tmp_path):
     assert df["plant.m"].between(0.35, 0.65).all()
     assert df["disturbance.fz.const"].between(-1.0, 1.0).all()
     worst = df.loc[df["J"].idxmax()]
-    again = replay(spec, worst)
+    again = replay(spec, worst, record=True)  # recorded as the report replays it: one program
     J = float(np.asarray(score(again, spec.weights, spec.diverged_penalty, spec.sweep.settings.T)))
     assert J == pytest.approx(float(worst["J"]), rel=1e-6)
     path = write_report(spec, df, str(tmp_path / "out"))
