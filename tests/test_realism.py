@@ -100,8 +100,9 @@ def test_a_steady_wind_drifts_the_level_vehicle_as_the_closed_form():
     # The wind enters only m ddx = ... - k1 (dx - W), which is linear in dx, and nothing the
     # controller sees (z and the angles) depends on x: so the windy run minus the still one
     # is exactly the response of m d/dt D = -k1 (D - W), D = W (1 - exp(-k1 t / m)).
-    W, T = 3.0, 2.0
-    s = dataclasses.replace(HOVER, T=T, wind=True)
+    # HOVER with the wind on: the windy program of the test above flies both runs
+    W, T = 3.0, HOVER.T
+    s = dataclasses.replace(HOVER, wind=True)
     windy = simulate(with_values(Params(), {"wind.mean.x": W}), s)
     still = simulate(Params(), s)
     for a, b in ((windy.final_state.z, still.final_state.z), (windy.metrics, still.metrics)):
@@ -147,9 +148,11 @@ def test_gradients_through_the_wind_match_finite_differences():
         p = with_values(Params(), {"wind.mean.z": x, "wind.turbulence.w20": 4.0})
         return rollout(jax.tree.map(jnp.float64, p), s, jax.random.PRNGKey(1)).metrics.z.ISE
 
-    g = float(jax.jit(jax.grad(f))(1.0))
+    # one compiled program gives the gradient and the two values of the difference quotient
+    value_and_grad = jax.jit(jax.value_and_grad(f))
+    g = float(value_and_grad(1.0)[1])
     step = 1e-5
-    fd = (float(f(1.0 + step)) - float(f(1.0 - step))) / (2 * step)
+    fd = (float(value_and_grad(1.0 + step)[0]) - float(value_and_grad(1.0 - step)[0])) / (2 * step)
     assert np.isfinite(g) and g == pytest.approx(fd, rel=1e-5)
 
 

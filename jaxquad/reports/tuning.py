@@ -45,6 +45,41 @@ def convergence_figure(
     fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
     wall = _iteration_walls(result)
     per_iteration = 2 * spec.sweep.samples
+    _draw_tuner(spec, result, ax, steps, wall, per_iteration)
+    searched = not spec.options.method.gradient_steps  # the history is the search's curve
+    for label, c in (comparison.curves if comparison is not None else {}).items():
+        line = ax[0].semilogy(
+            [r / per_iteration for r in c["rollouts"]], c["objective"], lw=0.9, label=label
+        )
+        ax[1].semilogy(c["wall_s"], c["objective"], lw=0.9, color=line[0].get_color())
+    for i, r in enumerate(result.rounds):  # min-max: the training set changes after these
+        ax[0].axvline(
+            r.step + 0.5, color="grey", ls=":", lw=0.8, label="adversary round" if not i else None
+        )
+    ax[0].set_xlabel("iteration (global search, baselines: rollouts / 2 per training plant)")
+    ax[1].set_xlabel("wall time [s] (compilation included)")
+    for a in ax[:2]:
+        a.set_ylabel(f"robust objective ({spec.options.statistic.value}), training plants")
+    ax[0].legend(fontsize=7)
+    if searched:
+        ax[2].text(0.5, 0.5, "no gradient:\nderivative-free method", ha="center", va="center")
+        ax[2].set_yticks([])
+    else:
+        ax[2].semilogy(steps, [max(e["grad_norm"], 1e-12) for e in h], ".", ms=3)
+    ax[2].set_xlabel("iteration")
+    ax[2].set_ylabel("gradient norm (log-gains)")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle(f"tuning {spec.sweep.name}: {spec.sweep.settings.controller} law", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def _draw_tuner(spec: TuneSpec, result: TuneResult, ax, steps, wall, per_iteration) -> None:
+    """The tuner's curves on the objective panels: its global search (black) and, for a
+    method with gradient steps, every start's smooth-law and true-law objective after it."""
+    h = result.history
     g = result.global_search
     if g:  # the method's global phase, before its first gradient iteration
         line = ax[0].semilogy(
@@ -75,33 +110,6 @@ def convergence_figure(
                 color=first[0].get_color(),
                 label=None if start else "tuner, true law" + tag,
             )
-    for label, c in (comparison.curves if comparison is not None else {}).items():
-        line = ax[0].semilogy(
-            [r / per_iteration for r in c["rollouts"]], c["objective"], lw=0.9, label=label
-        )
-        ax[1].semilogy(c["wall_s"], c["objective"], lw=0.9, color=line[0].get_color())
-    for i, r in enumerate(result.rounds):  # min-max: the training set changes after these
-        ax[0].axvline(
-            r.step + 0.5, color="grey", ls=":", lw=0.8, label="adversary round" if not i else None
-        )
-    ax[0].set_xlabel("iteration (global search, baselines: rollouts / 2 per training plant)")
-    ax[1].set_xlabel("wall time [s] (compilation included)")
-    for a in ax[:2]:
-        a.set_ylabel(f"robust objective ({spec.options.statistic.value}), training plants")
-    ax[0].legend(fontsize=7)
-    if searched:
-        ax[2].text(0.5, 0.5, "no gradient:\nderivative-free method", ha="center", va="center")
-        ax[2].set_yticks([])
-    else:
-        ax[2].semilogy(steps, [max(e["grad_norm"], 1e-12) for e in h], ".", ms=3)
-    ax[2].set_xlabel("iteration")
-    ax[2].set_ylabel("gradient norm (log-gains)")
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.suptitle(f"tuning {spec.sweep.name}: {spec.sweep.settings.controller} law", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
 
 
 def _iteration_walls(result: TuneResult) -> list[float]:
