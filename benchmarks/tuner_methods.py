@@ -9,6 +9,11 @@ included). One process, rows one after another, so that the machine's noise is s
 
     python benchmarks/tuner_methods.py                                  # both shipped specs
     python benchmarks/tuner_methods.py --specs tune_paper --rollouts 6400 --methods cmaes tpe-cmaes
+
+``--equal-wall K``: instead, for K seeds of the searches, tpe-cmaes with
+``--rollouts`` against CMA-ES given the same wall time (the held-out comparison's
+"equal wall time" row), and the ratio of their held-out objectives (< 1: the default is
+better), with its geometric mean over specs and seeds.
 """
 
 from __future__ import annotations
@@ -29,10 +34,13 @@ def main() -> None:
     ap.add_argument("--rollouts", type=int, default=12_800)
     ap.add_argument("--methods", nargs="+", default=["cmaes", "tpe-cmaes", "cmaes-gradient", "tpe"])
     ap.add_argument("--steps", type=int, default=10, help="gradient iterations (polish)")
+    ap.add_argument("--equal-wall", type=int, default=0, metavar="K")
     args = ap.parse_args()
     from jaxquad.cli.common import use_all_cores
 
     use_all_cores()
+    if args.equal_wall:
+        return equal_wall(args.specs, args.rollouts, args.equal_wall)
     import numpy as np
 
     from jaxquad.spec.tune import load_tune_spec
@@ -75,6 +83,55 @@ def main() -> None:
                 f"{name:16s} {method:15s} {both[0]:9.5g} {both[1]:9.5g} {rollouts:8d} {wall:8.1f}",
                 flush=True,
             )
+
+
+def equal_wall(specs: list, rollouts: int, seeds: int) -> None:
+    """The ``--equal-wall`` rows (module docstring)."""
+    import math
+
+    import numpy as np
+
+    from jaxquad.spec.tune import load_tune_spec
+    from jaxquad.spec.tune_options import Method
+    from jaxquad.tuning import methods
+    from jaxquad.tuning.baselines import cmaes_search
+    from jaxquad.tuning.loop import tune
+    from jaxquad.tuning.objective import draw_plants, evaluate
+
+    print(
+        f"{'spec':16s} {'seed':>4s} {'tpe-cmaes':>10s} {'wall [s]':>8s} {'CMA-ES':>10s} "
+        f"{'rollouts':>8s} {'ratio':>6s}"
+    )
+    ratios = []
+    for name in specs:
+        spec0 = load_tune_spec(os.path.join(ROOT, "sweeps", f"{name}.toml"))
+        options = dataclasses.replace(
+            spec0.options, method=Method.TPE_CMAES, global_rollouts=rollouts
+        )
+        spec = dataclasses.replace(spec0, options=options)
+        train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+        held = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
+        for k in range(seeds):
+            methods.TPE_CMAES_SEEDS = (16 + 100 * k, 17 + 100 * k)
+            r = tune(spec, progress=None)
+            cma = cmaes_search(
+                spec,
+                100 * rollouts,
+                train,
+                seed=spec.sweep.seed + 14 + 100 * k,
+                wall_budget=r.wall_s,
+            )
+            a, b = evaluate(spec, np.stack([r.gains, cma.gains]), held)
+            ratios.append(a / b)
+            print(
+                f"{name:16s} {k:4d} {a:10.5g} {r.wall_s:8.1f} {b:10.5g} {cma.rollouts:8d} "
+                f"{a / b:6.3f}",
+                flush=True,
+            )
+    print(
+        f"geometric mean of the ratios: {math.exp(np.mean(np.log(ratios))):.3f} "
+        f"({len(ratios)} pairs; < 1: tpe-cmaes better at equal wall time)"
+    )
 
 
 if __name__ == "__main__":

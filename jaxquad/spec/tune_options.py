@@ -265,7 +265,7 @@ class TuneOptions:
     backtrack_factor: float = 0.5
     chain: tuple[dict[str, Any], ...] | None = None
     adversary: Adversary | None = None
-    method: Method = Method.TPE_CMAES
+    method: Method = Method.CMAES
     starts: int = 8
     global_rollouts: int = 12_800
     global_patience: int = 30
