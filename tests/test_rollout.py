@@ -8,7 +8,7 @@ from trees import assert_trees_equal
 from jaxquad.physics.param_keys import with_values
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import CHANNELS, as_array
-from jaxquad.sim.batch import simulate, simulate_batch
+from jaxquad.sim.batch import chunk_size, simulate, simulate_batch
 from jaxquad.sim.settings import Settings
 
 SHORT = Settings(T=1.0, dt=1e-3, x64=True)
@@ -61,11 +61,15 @@ def test_a_variant_gives_bit_identical_results_wherever_it_sits_in_the_batch(x64
 
 @pytest.mark.parametrize("x64", [True, False])
 def test_a_batch_run_in_chunks_equals_the_batch_in_one_call(x64):
-    overrides = _eight_variants()
-    # the true law: bit for bit; the settings of the test above, whose program flies both
+    # 40 variants (the eight, five times over, each copy its own noise key) in chunks of 16
+    # rows: three calls, the last one padded; a chunk is rounded up to 16 rows per device,
+    # so fewer variants than that would run in one call whatever the chunk
+    overrides = {k: np.tile(v, 5) for k, v in _eight_variants().items()}
+    assert chunk_size(40, 1, 16) == 16
+    # the true law: bit for bit; the settings of the test above
     settings = Settings(T=1.0, dt=1e-3, x64=x64)
     whole = simulate_batch(overrides, settings=settings)
-    chunked = simulate_batch(overrides, settings=settings, chunk=3)  # 3 + 3 + 2 (padded)
+    chunked = simulate_batch(overrides, settings=settings, chunk=16)  # 16 + 16 + 8 (padded)
     assert_trees_equal(chunked, whole)
 
 
