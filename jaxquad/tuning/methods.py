@@ -99,14 +99,15 @@ def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices):
     """The starts of a fresh run and the global search's curve: the position before the
     first gradient iteration (its rollouts and wall time those of the global phase)."""
     o = spec.options
+    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)  # the judged plants
     if o.method is not Method.MULTISTART:
-        _compile_population(spec, devices)
+        _compile_population(spec, train, devices)
     t0 = time.time()
     curve, history, marks = {}, [], []
     if o.method is Method.MULTISTART:
-        theta, rollouts = _screened_starts(spec, devices, progress)
+        theta, rollouts = _screened_starts(spec, train, devices, progress)
     else:
-        theta, rollouts, curve, (history, marks) = _global_starts(spec, devices, progress)
+        theta, rollouts, curve, (history, marks) = _global_starts(spec, train, devices, progress)
     starts = ms.initial_starts(loop.optimiser, theta, loop.dtype)
     wall = time.time() - t0
     at = Position(starts, rollouts, [], wall_s=wall)
@@ -116,18 +117,17 @@ def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices):
     return at, curve
 
 
-def _compile_population(spec: TuneSpec, devices) -> None:
+def _compile_population(spec: TuneSpec, train: dict, devices) -> None:
     """Compile the true-law batch of one population on the training plants before the clock
     starts: the baselines the tuner is compared with run the same batch shape after it and
     find it compiled, so every row's wall time leaves this one compilation out alike."""
     from jaxquad.tuning.baselines import population_size
 
-    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
     g0 = np.exp(initial_log_gains(spec))
     evaluate(spec, np.repeat(g0[None], population_size(len(g0)), axis=0), train, devices=devices)
 
 
-def _screened_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int]:
+def _screened_starts(spec: TuneSpec, train: dict, devices, progress) -> tuple[np.ndarray, int]:
     """(K, G) log-gains: the initial gains and the K - 1 best of a scrambled Sobol screen of
     the box (``init_candidates`` candidates, 0: 8 per start), true law, training plants."""
     from scipy.stats import qmc
@@ -141,7 +141,6 @@ def _screened_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int
         warnings.simplefilter("ignore", UserWarning)
         u = qmc.Sobol(len(g0), scramble=True, seed=spec.sweep.seed + 5).random(n)
     theta = g0 + box * (2.0 * u - 1.0)
-    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
     values = evaluate(spec, np.exp(theta), train, devices=devices)
     order = np.argsort(np.where(np.isfinite(values), values, np.inf), kind="stable")
     starts = np.vstack([g0[None], theta[order[: K - 1]]])
@@ -153,14 +152,13 @@ def _screened_starts(spec: TuneSpec, devices, progress) -> tuple[np.ndarray, int
     return starts, n * spec.sweep.samples
 
 
-def _global_starts(spec: TuneSpec, devices, progress):
+def _global_starts(spec: TuneSpec, train: dict, devices, progress):
     """The method's global search on the training plants: (K, G) log-gains of its K best
     distinct candidates (K = 1 without gradient steps), its rollouts, its best-so-far curve
     (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`) and one history entry per batch
     (the best candidate so far; :func:`_search_history`)."""
     o = spec.options
     K = o.starts if o.method.gradient_steps else 1
-    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
     budget, first = search_budget(spec)
     if o.method is Method.TPE_CMAES:
         found = _tpe_then_cmaes(spec, budget, first, train, devices)

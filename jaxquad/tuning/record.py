@@ -53,9 +53,9 @@ def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None) -> d
     return out
 
 
-#: The ``[tune]`` options added with the tuning methods, at the values that run the search
-#: every earlier version ran (one gradient start): left out of the identity at these
-#: values, so that a folder such a spec wrote keeps its identity.
+#: The ``[tune]`` method options at the single-start gradient's values: left out of the
+#: identity there, so that a gradient tuning's folder identity does not depend on options
+#: the gradient loop never reads.
 METHOD_OPTIONS = {
     "method": "gradient",
     "starts": 8,
