@@ -10,10 +10,13 @@ included). One process, rows one after another, so that the machine's noise is s
     python benchmarks/tuner_methods.py                                  # both shipped specs
     python benchmarks/tuner_methods.py --specs tune_paper --rollouts 6400 --methods cmaes tpe-cmaes
 
-``--equal-wall K``: instead, for K seeds of the searches, tpe-cmaes with
-``--rollouts`` against CMA-ES given the same wall time (the held-out comparison's
-"equal wall time" row), and the ratio of their held-out objectives (< 1: the default is
-better), with its geometric mean over specs and seeds.
+``--equal-wall K``: instead, for K seeds of the searches, the first of ``--methods``
+(a derivative-free method) with ``--rollouts`` against CMA-ES given the same wall time (the
+held-out comparison's "equal wall time" row), and the ratio of their held-out objectives
+(< 1: the method is better), with its geometric mean over specs and seeds::
+
+    python benchmarks/tuner_methods.py --equal-wall 3 --rollouts 6400 --methods sep-cmaes \
+        --specs tune_equivalent tune_paper tune_hold_wind tune_smc_sat
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ def main() -> None:
 
     use_all_cores()
     if args.equal_wall:
-        return equal_wall(args.specs, args.rollouts, args.equal_wall)
+        return equal_wall(args.specs, args.rollouts, args.equal_wall, args.methods[0])
     import numpy as np
 
     from jaxquad.spec.tune import load_tune_spec
@@ -85,7 +88,7 @@ def main() -> None:
             )
 
 
-def equal_wall(specs: list, rollouts: int, seeds: int) -> None:
+def equal_wall(specs: list, rollouts: int, seeds: int, method: str) -> None:
     """The ``--equal-wall`` rows (module docstring)."""
     import math
 
@@ -99,20 +102,21 @@ def equal_wall(specs: list, rollouts: int, seeds: int) -> None:
     from jaxquad.tuning.objective import draw_plants, evaluate
 
     print(
-        f"{'spec':16s} {'seed':>4s} {'tpe-cmaes':>10s} {'wall [s]':>8s} {'CMA-ES':>10s} "
+        f"{'spec':16s} {'seed':>4s} {method:>10s} {'wall [s]':>8s} {'CMA-ES':>10s} "
         f"{'rollouts':>8s} {'ratio':>6s}"
     )
     ratios = []
     for name in specs:
         spec0 = load_tune_spec(os.path.join(ROOT, "sweeps", f"{name}.toml"))
         options = dataclasses.replace(
-            spec0.options, method=Method.TPE_CMAES, global_rollouts=rollouts
+            spec0.options, method=Method(method), global_rollouts=rollouts
         )
         spec = dataclasses.replace(spec0, options=options)
         train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
         held = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
         for k in range(seeds):
             methods.TPE_CMAES_SEEDS = (16 + 100 * k, 17 + 100 * k)
+            methods.CMAES_SEED = 10 + 100 * k
             r = tune(spec, progress=None)
             cma = cmaes_search(
                 spec,
@@ -130,7 +134,8 @@ def equal_wall(specs: list, rollouts: int, seeds: int) -> None:
             )
     print(
         f"geometric mean of the ratios: {math.exp(np.mean(np.log(ratios))):.3f} "
-        f"({len(ratios)} pairs; < 1: tpe-cmaes better at equal wall time)"
+        f"({len(ratios)} pairs; < 1: {method} better at equal wall time); {method} better "
+        f"in {sum(r < 1 for r in ratios)} of {len(ratios)}"
     )
 
 

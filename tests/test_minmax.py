@@ -1,18 +1,20 @@
 """Min-max tuning ([tune] adversary): the option's checks, the box and the pool, and one
 tiny min-max run: its round's plants (inside the box, no better than their seeds, re-flown
-alone), its rollouts counted exactly, reproducible by seed, and compared with plain tuning
-(mean, CVaR) at the same budget."""
+alone), its rollouts counted exactly, reproducible by seed and resumable after a kill, and
+compared with plain tuning (mean, CVaR) at the same budget."""
 
 import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 import pytest
-from tiny_tuning import tiny_tune_raw
+from tiny_tuning import interrupt_at, stand_in_comparison, tiny_tune_raw
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.param_keys import get
 from jaxquad.reports.tuning import write_report
+from jaxquad.runs import tune as tuning
 from jaxquad.spec.tune import parse_tune_spec
 from jaxquad.tuning import adversary as minmax
 from jaxquad.tuning.adversary import Game, box
@@ -131,10 +133,20 @@ def test_a_tiny_min_max_run_is_reproducible_counts_every_rollout_and_is_compared
     assert np.all(again >= r.seed_J * (1 - 1e-12)) and again.max() > r.seed_J.max()
     distinct = np.unique(np.round((found - low[0]) / (high[0] - low[0]), 6))
     assert r.added == r.pool == min(1, len(distinct))  # keep = pool = 1
-    # reproducible by seed
-    b = tune(spec, progress=None)
+    # reproducible by seed, and resumable: killed in iteration 3 (0-2 and the round after 1
+    # saved), the resumed run ends where the uninterrupted one did, round and pool restored
+    monkeypatch.setattr(tuning, "compare", stand_in_comparison)
+    out, kw = str(tmp_path / "cut"), dict(baselines="none", report=False)
+    with pytest.raises(KeyboardInterrupt):
+        tuning.run_tuning(spec, out, progress=interrupt_at(3), **kw)
+    assert len(pd.read_parquet(f"{out}/history.parquet")) == 3
+    lines = []
+    b, _ = tuning.run_tuning(spec, out, progress=lines.append, resume=True, **kw)
+    assert lines[0] == "resumed after iteration 2 of 4" and lines[1].startswith("step   3 ")
     np.testing.assert_array_equal(a.gains, b.gains)
+    assert b.history == a.history and b.rollouts == a.rollouts and len(b.rounds) == 1
     np.testing.assert_array_equal(a.rounds[0].found_J, b.rounds[0].found_J)
+    np.testing.assert_array_equal(a.rounds[0].found["plant.m"], b.rounds[0].found["plant.m"])
     # compared with plain tuning (mean, CVaR) at the same budget: 6 iterations fit 36
     held = compare(spec, a, baselines=False)
     assert held.labels[1] == "tuned gains (min-max)"

@@ -200,7 +200,23 @@ def test_a_search_killed_before_it_was_saved_runs_again_to_the_same_gains(tmp_pa
     assert list(history["true_score"]) == [e["true_objective"] for e in whole.history]
 
 
-@pytest.mark.parametrize("method", ["tpe-cmaes", "cmaes"])
+def test_sep_cmaes_runs_the_separable_search_and_reports_its_best_candidate():
+    from jaxquad.tuning.baselines import cmaes_search
+    from jaxquad.tuning.methods import CMAES_SEED
+
+    spec = _spec(method="sep-cmaes", steps=4, global_rollouts=10_000)
+    result = tune(spec, progress=None)
+    train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
+    seed = spec.sweep.seed + CMAES_SEED
+    sep = cmaes_search(spec, 4 * 8 * 3, train, seed=seed, separable=True)
+    full = cmaes_search(spec, 4 * 8 * 3, train, seed=seed)
+    np.testing.assert_array_equal(result.gains, sep.gains)  # the separable search's best
+    assert not np.array_equal(sep.best_gains[-1], full.best_gains[-1])  # another search
+    value = float(evaluate(spec, result.gains[None], train)[0])  # scored again, true law
+    assert value == pytest.approx(sep.objective, rel=1e-12) == min(sep.best_so_far)
+
+
+@pytest.mark.parametrize("method", ["tpe-cmaes", "cmaes", "sep-cmaes"])
 def test_steps_count_the_batches_of_a_derivative_free_method(method):
     result = tune(_spec(method=method, steps=3, global_rollouts=10_000), progress=None)
     assert [e["step"] for e in result.history] == [0, 1, 2]

@@ -472,7 +472,7 @@ def test_tune_options_are_typed_and_keep_the_toml_defaults():
     ]  # fmt: skip
     default = TuneOptions.from_table({})
     assert default == TuneOptions() and default.gradient is Gradient.SMOOTH
-    assert default.method == "cmaes" and default.starts == 8
+    assert default.method == "sep-cmaes" and default.starts == 8
     assert default.channels == ("z", "phi", "theta", "psi") and default.cvar_level == 0.8
     with pytest.raises(dataclasses.FrozenInstanceError):
         default.steps = 3
@@ -514,7 +514,7 @@ def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     shipped = load_tune_spec(os.path.join(root, "sweeps", "tune_equivalent.toml"))
     searched = verdict(shipped, np.array([1.0, 1.1, 0.5, 0.1]))  # its default method
-    assert 'try a larger global_rollouts (here 6400), method = "tpe-cmaes"' in searched[0]
+    assert 'try a larger global_rollouts (here 6400), method = "cmaes"' in searched[0]
     assert "backtrack" not in searched[0] and "learning_rate" not in searched[0]
     from jaxquad.spec.tune_options import Method
 

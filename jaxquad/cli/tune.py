@@ -5,6 +5,7 @@ plants; writes history.parquet, gains.toml, summary.md and convergence.png (``--
 from __future__ import annotations
 
 from jaxquad.cli.common import add_folder_flags, check_output_folder, resumable, use_all_cores
+from jaxquad.spec.tune_options import Method
 
 NAME = "tune"
 
@@ -27,8 +28,9 @@ def add_parser(sub) -> None:
     t.add_argument(
         "--method",
         default=None,
-        help="how the gains are searched: gradient, multistart, cmaes, cmaes-gradient "
-        "(default: the spec's [tune] method)",
+        help="how the gains are searched: "
+        + ", ".join(m.value for m in Method)
+        + " (default: the spec's [tune] method)",
     )
     t.add_argument(
         "--baselines",

@@ -196,9 +196,10 @@ def _training_line(spec: TuneSpec, result: TuneResult) -> str:
     """The training bullet: the method, plants, optimiser, gradient, options in use, cost."""
     o = spec.options
     cost = f"{len(result.history)} batches, {result.rollouts} rollouts, {result.wall_s:.0f} s"
-    if o.method is Method.CMAES:
+    if o.method in (Method.CMAES, Method.SEP_CMAES):
+        name = "sep-CMA-ES (diagonal covariance)" if o.method is Method.SEP_CMAES else "CMA-ES"
         return (
-            f"* method `cmaes`: CMA-ES alone on the {spec.sweep.samples} training plants "
+            f"* method `{o.method.value}`: {name} alone on the {spec.sweep.samples} training plants "
             f"(true law), at most {o.global_rollouts} rollouts and {o.steps} batches of one "
             f"population, stopped after "
             f"{o.global_patience} generations without a {o.min_improvement:g} relative "

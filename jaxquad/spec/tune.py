@@ -43,14 +43,15 @@ the training plants) plus::
     # Monte Carlo field, the box being the fields' supports); the `keep` worst plants found
     # join a pool of at most `pool` adversarial plants that replace as many training plants
     adversary = { every = 5, starts = 4, steps = 3, learning_rate = 0.1, keep = 2, pool = 4 }
-    # how the gains are searched (jaxquad.tuning.methods): "cmaes" (the default: CMA-ES on
-    # the true law; benchmarks/README.md, note 35), "tpe-cmaes" (TPE over the box for half
+    # how the gains are searched (jaxquad.tuning.methods): "sep-cmaes" (the default:
+    # separable CMA-ES, a diagonal covariance, on the true law; benchmarks/README.md, note
+    # 36), "cmaes" (CMA-ES, full covariance), "tpe-cmaes" (TPE over the box for half
     # of `global_rollouts`, then CMA-ES from its best), "gradient" (one start, the loop above),
     # "multistart" (`starts` gradient starts at once from a quasi-random screen of
     # `init_candidates` gain sets, default 8 per start) or "cmaes-gradient" (CMA-ES, then
     # its `starts` best candidates polished by the gradient); adversary and backtrack need
     # "gradient"
-    method = "cmaes"
+    method = "sep-cmaes"
     starts = 8
     global_rollouts = 12800                     # at most; the global search stops earlier
     global_patience = 30                        #   after this many generations without a

@@ -78,6 +78,8 @@ class Method(enum.StrEnum):
     MULTISTART = "multistart"
     #: CMA-ES alone, ``global_rollouts`` rollouts (no gradient)
     CMAES = "cmaes"
+    #: separable CMA-ES (diagonal covariance) alone, ``global_rollouts`` rollouts
+    SEP_CMAES = "sep-cmaes"
     #: CMA-ES for ``global_rollouts``, then its ``starts`` best distinct candidates
     #: polished by the multi-start gradient
     CMAES_GRADIENT = "cmaes-gradient"
@@ -235,8 +237,9 @@ class TuneOptions:
         method: :class:`Method`, how the gains are searched (:mod:`jaxquad.tuning.methods`).
         starts: gradient starts tuned at once by ``multistart`` and ``cmaes-gradient``
             (one batch of starts x plants per step), integer >= 1.
-        global_rollouts: the rollouts of the global search of ``cmaes`` and
-            ``cmaes-gradient`` (CMA-ES on the training plants, true law), integer >= 1.
+        global_rollouts: the rollouts of the global search of ``sep-cmaes``, ``cmaes``,
+            ``tpe-cmaes`` and ``cmaes-gradient`` (on the training plants, true law),
+            integer >= 1.
         global_patience: the global search stops after this many generations without an
             improvement of ``min_improvement`` (relative), integer >= 1.
         sensitivities: how the multi-start gradient is propagated: ``reverse`` (the
@@ -265,7 +268,7 @@ class TuneOptions:
     backtrack_factor: float = 0.5
     chain: tuple[dict[str, Any], ...] | None = None
     adversary: Adversary | None = None
-    method: Method = Method.CMAES
+    method: Method = Method.SEP_CMAES
     starts: int = 8
     global_rollouts: int = 12_800
     global_patience: int = 30

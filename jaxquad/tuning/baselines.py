@@ -164,6 +164,7 @@ def cmaes_search(
     min_improvement: float = 0.0,
     mean: np.ndarray | None = None,
     sigma: float | None = None,
+    separable: bool = False,
 ) -> SearchResult:
     """CMA-ES over the log-gain offsets (module docstring) with at most ``rollouts_budget``
     rollouts on the training ``plants`` (true law; batches sharded over ``devices``, None:
@@ -172,13 +173,16 @@ def cmaes_search(
     machine); with ``patience``, after that many generations in which the best did not
     improve by ``min_improvement`` (relative) on the best at the last such improvement.
     ``mean``, ``sigma``: the search's start (a (G,) log-gain offset, default 0: the initial
-    gains) and step size (default ln(box) / 2)."""
-    from cmaes import CMA
+    gains) and step size (default ln(box) / 2). ``separable``: sep-CMA-ES (Ros & Hansen,
+    2008; ``cmaes.SepCMA``), which adapts a diagonal covariance only: fewer parameters to
+    learn from the same generations, so it gets further on nearly separable objectives, as
+    a sum of per-channel terms is (benchmarks/README.md, note 36)."""
+    from cmaes import CMA, SepCMA
 
     candidates = _candidates(rollouts_budget, plants)
     G = len(spec.keys)
     box = math.log(spec.options.random_search_box)
-    cma = CMA(
+    cma = (SepCMA if separable else CMA)(
         mean=np.zeros(G) if mean is None else np.clip(mean, -box, box),
         sigma=box / 2 if sigma is None else sigma,
         bounds=np.tile([-box, box], (G, 1)),

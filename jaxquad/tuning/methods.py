@@ -5,6 +5,8 @@
   the initial gains and the best of a quasi-random (scrambled Sobol) screen of the box;
 * ``cmaes``: CMA-ES alone on the training plants (:func:`~jaxquad.tuning.baselines.
   cmaes_search`, ``global_rollouts`` rollouts, the baseline's settings and seed);
+* ``sep-cmaes``: the same run with sep-CMA-ES, whose covariance is diagonal (fewer
+  parameters to adapt; ahead where the objective is nearly a sum over the channels);
 * ``cmaes-gradient``: that CMA-ES run, then its ``starts`` best distinct candidates polished
   by the multi-start gradient; the best candidate itself is start 0, so the result is never
   worse on the training plants than the CMA-ES run alone;
@@ -163,7 +165,8 @@ def _global_starts(spec: TuneSpec, train: dict, devices, progress):
     if o.method is Method.TPE_CMAES:
         found = _tpe_then_cmaes(spec, budget, first, train, devices)
     else:
-        found = _cmaes(spec, budget, train, CMAES_SEED, devices)
+        separable = o.method is Method.SEP_CMAES
+        found = _cmaes(spec, budget, train, CMAES_SEED, devices, separable=separable)
     theta = np.log(np.asarray(found.ranked[:K], float))
     if len(theta) < K:  # fewer distinct candidates than starts: the best repeated
         theta = np.vstack([theta, np.repeat(theta[:1], K - len(theta), axis=0)])
@@ -217,8 +220,8 @@ def _search_history(found) -> tuple[list, list]:
 
 
 def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start):
-    """The methods' CMA-ES run (``start``: its ``mean`` and ``sigma``), with the spec's
-    global patience."""
+    """The methods' CMA-ES run (``start``: its ``mean`` and ``sigma``, or ``separable``),
+    with the spec's global patience."""
     from jaxquad.tuning.baselines import cmaes_search
 
     o = spec.options
