@@ -80,9 +80,8 @@ def run_tuning(
             place of ``[montecarlo] samples`` (:mod:`jaxquad.spec.tune_run`; either enters
             the identity when it differs from the spec's).
         bar: draw the progress bar with its ETA on stderr (:class:`Progress`).
-        method: the search in place of ``[tune] method`` (``"sep-cmaes"``, ``"cmaes"``,
-            ``"tpe-cmaes"``, ``"gradient"``, ``"multistart"``, ``"cmaes-gradient"``; it enters
-            the identity when it differs).
+        method: the search in place of ``[tune] method`` (a ``Method`` value, e.g.
+            ``"sep-cmaes"``, ``"gradient"``; it enters the identity when it differs).
 
     Returns:
         The optimiser's :class:`TuneResult` and the held-out :class:`Comparison`.
