@@ -216,6 +216,24 @@ def test_sep_cmaes_runs_the_separable_search_and_reports_its_best_candidate():
     assert value == pytest.approx(sep.objective, rel=1e-12) == min(sep.best_so_far)
 
 
+def test_a_derivative_free_search_steps_the_progress_bar_once_per_batch(tmp_path, monkeypatch):
+    from jaxquad.sweep.progress import Progress
+
+    monkeypatch.setattr(tuning, "compare", stand_in_comparison)
+    steps, real = [], Progress.advance
+
+    def advance(bar, n):
+        steps.append((n, bar.done))
+        real(bar, n)
+
+    monkeypatch.setattr(Progress, "advance", advance)
+    spec = _spec(method="sep-cmaes", steps=3, global_rollouts=10_000)
+    kw = dict(baselines="none", report=False, bar=False)
+    result, _ = tuning.run_tuning(spec, str(tmp_path), progress=None, **kw)
+    # a step as each of the 3 batches ends, none left when the search's position is recorded
+    assert steps == [(1, 0), (1, 1), (1, 2), (0, 3)] and len(result.history) == 3
+
+
 @pytest.mark.parametrize("method", ["tpe-cmaes", "cmaes", "sep-cmaes"])
 def test_steps_count_the_batches_of_a_derivative_free_method(method):
     result = tune(_spec(method=method, steps=3, global_rollouts=10_000), progress=None)

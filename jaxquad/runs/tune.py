@@ -140,12 +140,17 @@ class FolderStudy:
         self.bar.done = self.bar.start_done = at.next
         return at
 
+    def batch_done(self) -> None:
+        """One batch of a derivative-free search has ended: one step of the bar (its
+        position is recorded once, when the search returns)."""
+        self.bar.advance(1)
+
     def record(self, at, game) -> None:
-        """Commit the position and the history after an iteration; one step of the bar."""
+        """Commit the position and the history after an iteration; the bar to its count."""
         self.folder.commit(STATE, lambda tmp: save_position(tmp, at, game))
         table = history_table(self.spec.keys, at)
         self.folder.commit(HISTORY, lambda tmp: table.to_parquet(tmp, index=False))
-        self.bar.advance(1)
+        self.bar.advance(max(at.next - self.bar.done, 0))
         if at.done and self.bar.done < self.bar.total:  # an early stop: the line as it ends
             self.bar.show()
         if at.done or at.next >= self.spec.options.steps:

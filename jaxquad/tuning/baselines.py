@@ -84,8 +84,9 @@ class _Scorer:
     """True-law training objectives of batches of log-gain offsets, in one fixed batch shape,
     keeping the best candidate seen."""
 
-    def __init__(self, spec: TuneSpec, plants: dict, size: int, devices):
+    def __init__(self, spec: TuneSpec, plants: dict, size: int, devices, on_batch=None):
         self.spec, self.plants, self.size, self.devices = spec, plants, size, devices
+        self.on_batch = on_batch  # called after every batch (a progress bar's step)
         self.log_g0 = initial_log_gains(spec)
         self.plants_n = len(next(iter(plants.values())))
         self.candidates = 0
@@ -111,6 +112,8 @@ class _Scorer:
         self.wall_s.append(time.time() - self.t0)
         self.best_gains.append(np.exp(self.log_g0 + (x[i] if self.best_x is None else self.best_x)))
         self._keep(x, values)
+        if self.on_batch is not None:
+            self.on_batch()
         return values
 
     def _keep(self, x: np.ndarray, values: np.ndarray) -> None:
@@ -165,6 +168,7 @@ def cmaes_search(
     mean: np.ndarray | None = None,
     sigma: float | None = None,
     separable: bool = False,
+    on_batch=None,
 ) -> SearchResult:
     """CMA-ES over the log-gain offsets (module docstring) with at most ``rollouts_budget``
     rollouts on the training ``plants`` (true law; batches sharded over ``devices``, None:
@@ -176,7 +180,8 @@ def cmaes_search(
     gains) and step size (default ln(box) / 2). ``separable``: sep-CMA-ES (Ros & Hansen,
     2008; ``cmaes.SepCMA``), which adapts a diagonal covariance only: fewer parameters to
     learn from the same generations, so it gets further on nearly separable objectives, as
-    a sum of per-channel terms is (benchmarks/README.md, note 36)."""
+    a sum of per-channel terms is (benchmarks/README.md, note 36). ``on_batch``: called
+    with no argument after every batch (a progress bar's step), or None."""
     from cmaes import CMA, SepCMA
 
     candidates = _candidates(rollouts_budget, plants)
@@ -190,7 +195,7 @@ def cmaes_search(
         seed=seed,
     )
     lam = cma.population_size
-    score = _Scorer(spec, plants, lam, devices)
+    score = _Scorer(spec, plants, lam, devices, on_batch)
     stale, reference = 0, math.inf
     while candidates - score.candidates >= lam:
         if wall_budget is not None and score.wall_s and score.wall_s[-1] >= wall_budget:
@@ -216,11 +221,12 @@ def tpe_search(
     plants: dict,
     seed: int,
     devices: int | None = None,
+    on_batch=None,
 ) -> SearchResult:
     """optuna's TPE over the log-gain offsets (module docstring) with at most
     ``rollouts_budget`` rollouts on the training ``plants`` (true law; batches sharded over
     ``devices``, None: all), in batches of :func:`population_size` trials asked together.
-    Deterministic for a given seed."""
+    Deterministic for a given seed. ``on_batch``: as :func:`cmaes_search`'s."""
     import optuna
 
     candidates = _candidates(rollouts_budget, plants)
@@ -229,7 +235,7 @@ def tpe_search(
     batch = population_size(G)
     names = [f"x{i}" for i in range(G)]
     space = {n: optuna.distributions.FloatDistribution(-box, box) for n in names}
-    score = _Scorer(spec, plants, batch, devices)
+    score = _Scorer(spec, plants, batch, devices, on_batch)
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:

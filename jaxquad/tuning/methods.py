@@ -51,7 +51,10 @@ def run_method(spec: TuneSpec, progress, devices, study=None):
     loop = ms.starts_loop(spec, devices, o.sensitivities)
     at = _restored(loop, study, progress)
     if at is None:
-        at, global_curve = _first_position(spec, loop, progress, devices)
+        # a derivative-free method's iterations are its search's batches: each one a step
+        # of the study's progress bar as it ends, not all of them when the search returns
+        on_batch = None if o.method.gradient_steps else getattr(study, "batch_done", None)
+        at, global_curve = _first_position(spec, loop, progress, devices, on_batch)
         if study is not None:
             study.record(at, None)
     else:  # resumed: a search's curve is its history (a polish's search is not kept)
@@ -97,9 +100,10 @@ def _restored(loop: ms.StartsLoop, study, progress) -> Position | None:
     return at
 
 
-def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices):
+def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices, on_batch=None):
     """The starts of a fresh run and the global search's curve: the position before the
-    first gradient iteration (its rollouts and wall time those of the global phase)."""
+    first gradient iteration (its rollouts and wall time those of the global phase);
+    ``on_batch``: called after every batch of the global search (None: not)."""
     o = spec.options
     train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)  # the judged plants
     if o.method is not Method.MULTISTART:
@@ -109,7 +113,9 @@ def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices):
     if o.method is Method.MULTISTART:
         theta, rollouts = _screened_starts(spec, train, devices, progress)
     else:
-        theta, rollouts, curve, (history, marks) = _global_starts(spec, train, devices, progress)
+        theta, rollouts, curve, (history, marks) = _global_starts(
+            spec, train, devices, progress, on_batch
+        )
     starts = ms.initial_starts(loop.optimiser, theta, loop.dtype)
     wall = time.time() - t0
     at = Position(starts, rollouts, [], wall_s=wall)
@@ -154,7 +160,7 @@ def _screened_starts(spec: TuneSpec, train: dict, devices, progress) -> tuple[np
     return starts, n * spec.sweep.samples
 
 
-def _global_starts(spec: TuneSpec, train: dict, devices, progress):
+def _global_starts(spec: TuneSpec, train: dict, devices, progress, on_batch=None):
     """The method's global search on the training plants: (K, G) log-gains of its K best
     distinct candidates (K = 1 without gradient steps), its rollouts, its best-so-far curve
     (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`) and one history entry per batch
@@ -163,10 +169,12 @@ def _global_starts(spec: TuneSpec, train: dict, devices, progress):
     K = o.starts if o.method.gradient_steps else 1
     budget, first = search_budget(spec)
     if o.method is Method.TPE_CMAES:
-        found = _tpe_then_cmaes(spec, budget, first, train, devices)
+        found = _tpe_then_cmaes(spec, budget, first, train, devices, on_batch)
     else:
         separable = o.method is Method.SEP_CMAES
-        found = _cmaes(spec, budget, train, CMAES_SEED, devices, separable=separable)
+        found = _cmaes(
+            spec, budget, train, CMAES_SEED, devices, separable=separable, on_batch=on_batch
+        )
     theta = np.log(np.asarray(found.ranked[:K], float))
     if len(theta) < K:  # fewer distinct candidates than starts: the best repeated
         theta = np.vstack([theta, np.repeat(theta[:1], K - len(theta), axis=0)])
@@ -237,7 +245,7 @@ def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start
     )
 
 
-def _tpe_then_cmaes(spec: TuneSpec, budget: int, first: int, train: dict, devices):
+def _tpe_then_cmaes(spec: TuneSpec, budget: int, first: int, train: dict, devices, on_batch):
     """``tpe-cmaes``'s two searches as one :class:`~jaxquad.tuning.baselines.SearchResult`:
     TPE for ``first`` of the ``budget`` rollouts, then CMA-ES from TPE's best for the rest;
     the ranked candidates of both (best first), the best of both, the batches of TPE then
@@ -246,13 +254,21 @@ def _tpe_then_cmaes(spec: TuneSpec, budget: int, first: int, train: dict, device
 
     o = spec.options
     P = spec.sweep.samples
-    tpe = tpe_search(spec, first, train, seed=spec.sweep.seed + TPE_CMAES_SEEDS[0], devices=devices)
+    seed = spec.sweep.seed + TPE_CMAES_SEEDS[0]
+    tpe = tpe_search(spec, first, train, seed=seed, devices=devices, on_batch=on_batch)
     if budget - tpe.rollouts < P:  # no budget left for the local search
         return tpe
     x0 = np.log(tpe.gains) - initial_log_gains(spec)
     sigma = TPE_CMAES_SIGMA * math.log(o.random_search_box)
     cma = _cmaes(
-        spec, budget - tpe.rollouts, train, TPE_CMAES_SEEDS[1], devices, mean=x0, sigma=sigma
+        spec,
+        budget - tpe.rollouts,
+        train,
+        TPE_CMAES_SEEDS[1],
+        devices,
+        mean=x0,
+        sigma=sigma,
+        on_batch=on_batch,
     )
     pairs = sorted(
         zip(
