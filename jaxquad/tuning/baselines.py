@@ -7,7 +7,8 @@ the spec's initial gains, in the box ``|x_i| <= ln(random_search_box)``, so gain
 objective on the training plants with the TRUE law
 (:func:`~jaxquad.tuning.objective.evaluate`); the result is the best candidate seen.
 
-* :func:`cmaes_search`: CMA-ES (the ``cmaes`` package), mean at the initial gains (x = 0),
+* :func:`cmaes_search`: CMA-ES (the ``cmaes`` package; or its separable variant, a
+  diagonal covariance), mean at the initial gains (x = 0),
   step size sigma0 = ln(box) / 2 (a quarter of the box's width), the box as bounds, its
   default population 4 + floor(3 ln G) for G gains;
 * :func:`tpe_search`: optuna's Tree-structured Parzen Estimator (multivariate, with the

@@ -228,8 +228,9 @@ def _search_history(found) -> tuple[list, list]:
 
 
 def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start):
-    """The methods' CMA-ES run (``start``: its ``mean`` and ``sigma``, or ``separable``),
-    with the spec's global patience."""
+    """The methods' CMA-ES run with the spec's global patience; ``start``: further keywords
+    of :func:`~jaxquad.tuning.baselines.cmaes_search` (``mean``, ``sigma``, ``separable``,
+    ``on_batch``)."""
     from jaxquad.tuning.baselines import cmaes_search
 
     o = spec.options
