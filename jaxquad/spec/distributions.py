@@ -12,6 +12,7 @@ import numpy as np
 from jaxquad.errors import ConfigError
 from jaxquad.physics.param_keys import get, with_values
 from jaxquad.physics.params import Params, validate
+from jaxquad.spec import portable
 from jaxquad.spec.values import is_number, spec_error
 
 DISTRIBUTIONS = {  # name -> required parameters
@@ -51,9 +52,9 @@ class Distribution:
         if self.dist == "normal":
             return stats.norm.ppf(u, loc=a["mean"], scale=a["std"])
         if self.dist == "lognormal":
-            return a["median"] * np.exp(a["sigma"] * stats.norm.ppf(u))
+            return a["median"] * portable.exp(a["sigma"] * stats.norm.ppf(u))
         lo, hi = (a["low"] - a["mean"]) / a["std"], (a["high"] - a["mean"]) / a["std"]
-        return stats.truncnorm.ppf(u, lo, hi, loc=a["mean"], scale=a["std"])
+        return a["mean"] + a["std"] * portable.truncnorm_ppf(u, lo, hi)
 
 
 def parse_distribution(

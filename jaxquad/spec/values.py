@@ -20,6 +20,7 @@ from jaxquad.errors import ConfigError
 from jaxquad.physics.param_base import public_name
 from jaxquad.physics.param_keys import canonical_key, with_values
 from jaxquad.physics.params import Params, validate
+from jaxquad.spec import portable
 
 #: Static settings that a grid axis may vary; each value compiles its own function.
 STATIC_AXES = ("settings.dt_ctrl", "settings.controller")
@@ -335,7 +336,7 @@ def axis_values(axis: Any, where: str, path: str) -> np.ndarray:
                 raise spec_error(
                     path, where, f"{what}num = {args[2]}; allowed: 1 <= num <= {MAX_AXIS}"
                 )
-            fn = np.linspace if kind == "linspace" else np.logspace
+            fn = np.linspace if kind == "linspace" else portable.logspace
             values = list(fn(float(args[0]), float(args[1]), args[2]))
         else:
             raise spec_error(

@@ -54,6 +54,7 @@ import numpy as np
 
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import CHANNELS
+from jaxquad.spec import portable
 from jaxquad.stability.a_posteriori import condition
 
 
@@ -136,8 +137,8 @@ def _paper_bounds(P, c, R, Dp, coef_p, gains, box: Box, q: float) -> dict:
     rate, ang, dzb, Wr = box.rate, box.angle, box.dz, box.Wr
     H, K_m, K_M, dK = {}, {}, {}, {}
     H["z"] = c["z"] * (R["z"][0] + dzb) + R["z"][1] + P["k3"] / P["m"] * dzb + P["g"]
-    K_m["z"], K_M["z"] = np.cos(ang) ** 2 / P["m"], 1.0 / P["m"]
-    dK["z"] = 2 * np.sin(ang) * rate / P["m"]
+    K_m["z"], K_M["z"] = portable.cos(ang) ** 2 / P["m"], 1.0 / P["m"]
+    dK["z"] = 2 * portable.sin(ang) * rate / P["m"]
     for ch, I in _INERTIA.items():
         H[ch] = c[ch] * (R[ch][0] + rate) + R[ch][1] + Dp[ch]
         K_m[ch] = K_M[ch] = 1.0 / P[I]

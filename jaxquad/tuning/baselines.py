@@ -32,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxquad.sim.batch import padded_rows
+from jaxquad.spec import portable
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.tuning.objective import evaluate, initial_log_gains
 
@@ -102,7 +103,7 @@ class _Scorer:
         """(k,) objectives of the (k, G) offsets (k <= size; non-finite ones as +inf)."""
         k = len(x)
         rows = padded_rows(k, max(self.size, k))
-        sets = np.exp(self.log_g0 + x[rows])
+        sets = portable.exp(self.log_g0 + x[rows])
         values = evaluate(self.spec, sets, self.plants, devices=self.devices)[:k]
         values = np.where(np.isfinite(values), values, np.inf)
         self.candidates += k
@@ -111,7 +112,9 @@ class _Scorer:
             self.best, self.best_x = float(values[i]), x[i].copy()
         self.best_so_far.append(self.best)
         self.wall_s.append(time.time() - self.t0)
-        self.best_gains.append(np.exp(self.log_g0 + (x[i] if self.best_x is None else self.best_x)))
+        self.best_gains.append(
+            portable.exp(self.log_g0 + (x[i] if self.best_x is None else self.best_x))
+        )
         self._keep(x, values)
         if self.on_batch is not None:
             self.on_batch()
@@ -129,12 +132,12 @@ class _Scorer:
     def result(self) -> SearchResult:
         x = np.zeros_like(self.log_g0) if self.best_x is None else self.best_x
         return SearchResult(
-            gains=np.exp(self.log_g0 + x),
+            gains=portable.exp(self.log_g0 + x),
             objective=self.best,
             rollouts=self.candidates * self.plants_n,
             best_so_far=self.best_so_far,
             wall_s=self.wall_s,
-            ranked=[np.exp(self.log_g0 + k[2]) for k in self.kept],
+            ranked=[portable.exp(self.log_g0 + k[2]) for k in self.kept],
             ranked_objective=[k[0] for k in self.kept],
             best_gains=self.best_gains,
         )

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad._xla.precision import float64
+from jaxquad.spec import portable
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Statistic
 from jaxquad.spec.values import public_key
@@ -165,7 +166,7 @@ def _random_searches(spec: TuneSpec, result: TuneResult, train: dict, n_same: in
     (rs10, _), rs10_wall = _timed(
         random_search, spec, 10 * n_same, train, seed=spec.sweep.seed + 8, devices=devices
     )
-    table_i = np.exp(initial_log_gains(spec))
+    table_i = portable.exp(initial_log_gains(spec))
     labels = [
         "initial (spec/Table I) gains",
         "tuned gains" + (" (min-max)" if spec.options.adversary is not None else ""),

@@ -24,6 +24,7 @@ import optax
 from jaxquad._xla import compiler
 from jaxquad._xla.kept import kept
 from jaxquad._xla.precision import float64
+from jaxquad.spec import portable
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Method, TuneOptions
@@ -160,7 +161,7 @@ def _tune(spec: TuneSpec, progress, devices: int | None, study=None) -> TuneResu
             break
     return TuneResult(
         keys=spec.keys,
-        gains=np.exp(np.asarray(search.best_theta, float)),
+        gains=portable.exp(np.asarray(search.best_theta, float)),
         history=at.history,
         rollouts=at.rollouts,
         wall_s=time.time() - t0,
@@ -273,10 +274,10 @@ def _multi_start(spec: TuneSpec, fixed: dict, progress, devices) -> tuple[np.nda
     # Global first, local next: the candidates and the initial gains compete on the
     # training plants with the true law; the gradient refines the winner.
     g, v = random_search(spec, n, fixed, seed=spec.sweep.seed + 5, devices=devices)
-    v0 = float(evaluate(spec, np.exp(start)[None], fixed, devices=devices)[0])
+    v0 = float(evaluate(spec, portable.exp(start)[None], fixed, devices=devices)[0])
     rollouts = (n + 1) * spec.sweep.samples
     if v < v0:
-        start = np.log(g)
+        start = portable.log(g)
     if progress:
         progress(
             f"multi-start: best of {n} candidates {v:.5g} vs initial "
@@ -295,7 +296,7 @@ def _entry(k: int, value, true_value: float, grad, eps: float, search: _Search):
         "true_objective": true_value,
         "grad_norm": gnorm,
         "eps": eps,
-        "gains": np.exp(np.asarray(search.theta)).tolist(),
+        "gains": portable.exp(np.asarray(search.theta)).tolist(),
         "step_scale": search.scale,
     }
     return entry, finite

@@ -27,6 +27,7 @@ import warnings
 
 import numpy as np
 
+from jaxquad.spec import portable
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Method
 from jaxquad.tuning import multistart as ms
@@ -67,7 +68,7 @@ def run_method(spec: TuneSpec, progress, devices, study=None):
         progress(f"{o.method.value}: best true-law training objective {value:.5g} (start {s})")
     return TuneResult(
         keys=spec.keys,
-        gains=np.exp(theta),
+        gains=portable.exp(theta),
         history=at.history,
         rollouts=at.rollouts,
         wall_s=at.wall_s,
@@ -131,7 +132,7 @@ def _compile_population(spec: TuneSpec, train: dict, devices) -> None:
     find it compiled, so every row's wall time leaves this one compilation out alike."""
     from jaxquad.tuning.baselines import population_size
 
-    g0 = np.exp(initial_log_gains(spec))
+    g0 = portable.exp(initial_log_gains(spec))
     evaluate(spec, np.repeat(g0[None], population_size(len(g0)), axis=0), train, devices=devices)
 
 
@@ -149,7 +150,7 @@ def _screened_starts(spec: TuneSpec, train: dict, devices, progress) -> tuple[np
         warnings.simplefilter("ignore", UserWarning)
         u = qmc.Sobol(len(g0), scramble=True, seed=spec.sweep.seed + 5).random(n)
     theta = g0 + box * (2.0 * u - 1.0)
-    values = evaluate(spec, np.exp(theta), train, devices=devices)
+    values = evaluate(spec, portable.exp(theta), train, devices=devices)
     order = np.argsort(np.where(np.isfinite(values), values, np.inf), kind="stable")
     starts = np.vstack([g0[None], theta[order[: K - 1]]])
     if progress:
@@ -175,7 +176,7 @@ def _global_starts(spec: TuneSpec, train: dict, devices, progress, on_batch=None
         found = _cmaes(
             spec, budget, train, CMAES_SEED, devices, separable=separable, on_batch=on_batch
         )
-    theta = np.log(np.asarray(found.ranked[:K], float))
+    theta = portable.log(np.asarray(found.ranked[:K], float))
     if len(theta) < K:  # fewer distinct candidates than starts: the best repeated
         theta = np.vstack([theta, np.repeat(theta[:1], K - len(theta), axis=0)])
     if progress:
@@ -259,7 +260,7 @@ def _tpe_then_cmaes(spec: TuneSpec, budget: int, first: int, train: dict, device
     tpe = tpe_search(spec, first, train, seed=seed, devices=devices, on_batch=on_batch)
     if budget - tpe.rollouts < P:  # no budget left for the local search
         return tpe
-    x0 = np.log(tpe.gains) - initial_log_gains(spec)
+    x0 = portable.log(tpe.gains) - initial_log_gains(spec)
     sigma = TPE_CMAES_SIGMA * math.log(o.random_search_box)
     cma = _cmaes(
         spec,

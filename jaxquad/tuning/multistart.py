@@ -32,6 +32,7 @@ import optax
 
 from jaxquad._xla import compiler
 from jaxquad._xla.kept import kept
+from jaxquad.spec import portable
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Gradient
@@ -203,7 +204,7 @@ def iterate(loop: StartsLoop, starts: Starts, k: int, eps: float) -> tuple[list,
             "true_objective": float(true[s]),
             "grad_norm": float(norms[s]) if finite[s] else math.inf,
             "eps": eps,
-            "gains": np.exp(np.asarray(starts.theta[s], float)).tolist(),
+            "gains": portable.exp(np.asarray(starts.theta[s], float)).tolist(),
             "step_scale": 1.0,
         }
         for s in range(K)

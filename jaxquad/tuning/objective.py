@@ -28,6 +28,7 @@ from jaxquad.physics.param_keys import get, with_values
 from jaxquad.physics.params import Params
 from jaxquad.sim.batch import cast, padded_rows, simulate_batch, variant_keys
 from jaxquad.sim.closed_loop import rollout
+from jaxquad.spec import portable
 from jaxquad.spec.sampling import variant_table
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Statistic
@@ -286,7 +287,7 @@ def draw_plants(spec: TuneSpec, samples: int, seed: int) -> dict:
 
 def initial_log_gains(spec: TuneSpec) -> np.ndarray:
     """(G,) natural logs of the spec's gains (``spec.keys`` order), where tuning starts."""
-    return np.log(np.array([float(get(spec.sweep.base, k)) for k in spec.keys]))
+    return portable.log(np.array([float(get(spec.sweep.base, k)) for k in spec.keys]))
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -369,9 +370,9 @@ def random_search(
     """Best of ``candidates`` gain sets drawn log-uniformly in [g0/box, g0*box] (true law;
     sharded over ``devices``, None: all). Returns the (G,) gains and their objective."""
     rng = np.random.default_rng(seed)
-    g0 = np.exp(initial_log_gains(spec))
+    g0 = portable.exp(initial_log_gains(spec))
     box = math.log(spec.options.random_search_box)
-    sets = g0 * np.exp(rng.uniform(-box, box, (candidates, len(g0))))
+    sets = g0 * portable.exp(rng.uniform(-box, box, (candidates, len(g0))))
     values = evaluate(spec, sets, plants, devices=devices)
     best = int(np.nanargmin(np.where(np.isfinite(values), values, np.inf)))
     return sets[best], float(values[best])

@@ -1,0 +1,66 @@
+"""Elementary functions of spec values that give the same float64 bits on every x86-64 CPU.
+
+numpy picks the kernels of ``exp``, ``log``, ``power``, ``sin`` and ``cos`` (so also
+``np.logspace``, and scipy code built on them such as ``stats.truncnorm.ppf``) when it is
+imported, by the CPU it finds: on an AVX-512 machine about 5 % of float64 results differ in
+the last bit from those of a machine without it, which calls the C library. A grid axis, a
+Monte Carlo sample or a tuner's start drawn from a spec must not depend on the machine (a
+committed table is reproduced to the last bit in a fresh clone:
+``tests/test_committed_reports.py``), so the spec layer computes them here, element by
+element with the C library's scalar functions: ~0.1 us an element, the same bits wherever
+that library is the same.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _each(fn, x) -> np.ndarray:
+    """``fn`` (a scalar function of float) applied to every element of ``x``; float64, x's
+    shape (a 0-d array for a scalar)."""
+    a = np.asarray(x, dtype=np.float64)
+    return np.asarray(np.frompyfunc(fn, 1, 1)(a), dtype=np.float64)
+
+
+def exp(x) -> np.ndarray:
+    """e^x, element by element; x's shape."""
+    return _each(math.exp, x)
+
+
+def log(x) -> np.ndarray:
+    """Natural logarithm, element by element (x > 0); x's shape."""
+    return _each(math.log, x)
+
+
+def cos(x) -> np.ndarray:
+    """Cosine of x [rad], element by element; x's shape."""
+    return _each(math.cos, x)
+
+
+def sin(x) -> np.ndarray:
+    """Sine of x [rad], element by element; x's shape."""
+    return _each(math.sin, x)
+
+
+def logspace(start: float, stop: float, num: int) -> np.ndarray:
+    """``np.logspace(start, stop, num)`` (10^start .. 10^stop, exponents evenly spaced) with
+    every power from the C library; (num,) float64."""
+    return _each(lambda e: math.pow(10.0, e), np.linspace(start, stop, num))
+
+
+def truncnorm_ppf(u, lo: float, hi: float) -> np.ndarray:
+    """Inverse CDF of the standard normal truncated to [lo, hi] at u in (0, 1); u's shape.
+
+    Phi^-1(Phi(lo) + u (Phi(hi) - Phi(lo))) with scipy's ``ndtr``/``ndtri`` (scalar C code,
+    no CPU dispatch) where that probability is at most 1/2, and the same from the upper tail's
+    masses (1 - Phi) where it is above: there 1 - Phi is small and keeps its digits."""
+    from scipy import special  # scipy on first use: a spec without this distribution skips it
+
+    u = np.asarray(u, dtype=np.float64)
+    p = special.ndtr(lo) + u * (special.ndtr(hi) - special.ndtr(lo))
+    q = special.ndtr(-hi) + (1.0 - u) * (special.ndtr(-lo) - special.ndtr(-hi))
+    x = np.where(p <= 0.5, special.ndtri(np.minimum(p, 0.5)), -special.ndtri(np.minimum(q, 0.5)))
+    return np.clip(x, lo, hi)
