@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jaxquad.spec import portable
+from jaxquad import portable
 
 # What the second process draws: the quick sweep's lambda axis, lognormal and truncated
 # normal samples, the tuner's log-gains round trip, and numpy's own exp of the same values.
 _DRAW = """
 import json, sys
 import numpy as np
-from jaxquad.spec import portable
+from jaxquad import portable
 from jaxquad.spec.distributions import Distribution
 u = np.random.default_rng(7).uniform(size=4000)
 x = np.linspace(-3.0, 3.0, 4000)

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
+from jaxquad import portable
 from jaxquad.errors import ConfigError
 from jaxquad.physics.param_keys import get, with_values
 from jaxquad.physics.params import Params, validate
-from jaxquad.spec import portable
 from jaxquad.spec.values import is_number, spec_error
 
 DISTRIBUTIONS = {  # name -> required parameters

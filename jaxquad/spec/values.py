@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from jaxquad import portable
 from jaxquad.errors import ConfigError
 from jaxquad.physics.param_base import public_name
 from jaxquad.physics.param_keys import canonical_key, with_values
 from jaxquad.physics.params import Params, validate
-from jaxquad.spec import portable
 
 #: Static settings that a grid axis may vary; each value compiles its own function.
 STATIC_AXES = ("settings.dt_ctrl", "settings.controller")

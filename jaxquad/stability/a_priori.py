@@ -52,9 +52,9 @@ from dataclasses import dataclass
 import jax
 import numpy as np
 
+from jaxquad import portable
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import CHANNELS
-from jaxquad.spec import portable
 from jaxquad.stability.a_posteriori import condition
 
 

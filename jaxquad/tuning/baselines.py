@@ -31,8 +31,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jaxquad import portable
 from jaxquad.sim.batch import padded_rows
-from jaxquad.spec import portable
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.tuning.objective import evaluate, initial_log_gains
 

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad import portable
 from jaxquad._xla.precision import float64
-from jaxquad.spec import portable
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Statistic
 from jaxquad.spec.values import public_key

@@ -21,10 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxquad import portable
 from jaxquad._xla import compiler
 from jaxquad._xla.kept import kept
 from jaxquad._xla.precision import float64
-from jaxquad.spec import portable
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Method, TuneOptions

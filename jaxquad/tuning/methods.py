@@ -27,7 +27,7 @@ import warnings
 
 import numpy as np
 
-from jaxquad.spec import portable
+from jaxquad import portable
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Method
 from jaxquad.tuning import multistart as ms

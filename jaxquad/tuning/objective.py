@@ -24,11 +24,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad import portable
 from jaxquad.physics.param_keys import get, with_values
 from jaxquad.physics.params import Params
 from jaxquad.sim.batch import cast, padded_rows, simulate_batch, variant_keys
 from jaxquad.sim.closed_loop import rollout
-from jaxquad.spec import portable
 from jaxquad.spec.sampling import variant_table
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Statistic

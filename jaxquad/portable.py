@@ -6,8 +6,8 @@ imported, by the CPU it finds: on an AVX-512 machine about 5 % of float64 result
 the last bit from those of a machine without it, which calls the C library. A grid axis, a
 Monte Carlo sample or a tuner's start drawn from a spec must not depend on the machine (a
 committed table is reproduced to the last bit in a fresh clone:
-``tests/test_committed_reports.py``), so the spec layer computes them here, element by
-element with the C library's scalar functions: ~0.1 us an element, the same bits wherever
+``tests/test_committed_reports.py``), so the spec layer, the tuner and the a-priori bounds
+compute them here, element by element with the C library's scalar functions: ~0.1 us an element, the same bits wherever
 that library is the same.
 """
 
