@@ -1,7 +1,8 @@
 """Every committed study folder was written by the current code from the current spec: its
 manifest's format and identity (the sha256 of the spec's content and of every input it
 reads) are what the spec gives today, so a spec edited without regenerating its report fails
-here; and the default sweep reproduces its committed table to the last bit."""
+here; and the default sweep reproduces its committed table to the last bit, provenance
+included."""
 
 import glob
 import json
@@ -98,3 +99,6 @@ def test_the_default_sweep_reproduces_its_committed_table(tmp_path):
     new = pd.read_parquet(out / "results.parquet")
     old = pd.read_parquet("reports/sweeps/quick/results.parquet")
     pd.testing.assert_frame_equal(new, old, check_exact=True)
+    # and its provenance (versions, settings, gains, spec): a table written by older code
+    # (its settings without a field added since) is stale even where its numbers agree
+    assert new.attrs == old.attrs

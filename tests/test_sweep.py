@@ -650,9 +650,17 @@ def test_resume_of_a_finished_sweep_says_it_simulated_nothing(tmp_path, capsys):
     out = str(tmp_path / "out")
     first = run_sweep(spec, out=out, devices=1, progress=False)
     assert "nothing simulated" not in capsys.readouterr().err
+    with open(os.path.join(out, "summary.md")) as fh:
+        ran = fh.read()
     again = run_sweep(spec, out=out, devices=1, progress=False, resume=True)
     assert "jaxquad: nothing simulated: every part" in capsys.readouterr().err
     pd.testing.assert_frame_equal(first, again)
+    with open(os.path.join(out, "summary.md")) as fh:
+        resumed = fh.read()
+    # the run that simulated quotes its wall time and memory; the resume says it ran nothing
+    assert "* wall time " in ran and "nothing simulated by this invocation" not in ran
+    assert "* wall time " not in resumed and "peak RSS" not in resumed
+    assert "* nothing simulated by this invocation: every part was already written" in resumed
 
 
 def test_the_progress_line_after_an_interrupt_counts_the_parts_written(capsys, monkeypatch):

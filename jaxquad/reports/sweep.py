@@ -66,6 +66,7 @@ def write_report(
     chunk: int | None = None,
     devices: int = 1,
     rss_chunks_mb: float | None = None,
+    simulated: bool = True,
 ) -> str:
     """Write ``summary.md`` and the figures into ``out``; returns the summary's path.
 
@@ -74,10 +75,12 @@ def write_report(
         elapsed: wall time [s] of the chunks this invocation ran (None: not reported).
         chunk, devices: as the run used them (quoted in the summary).
         rss_chunks_mb: peak resident memory [MB] while simulating (None: not reported).
+        simulated: False when this invocation ran no chunk (a resume of a finished sweep):
+            the summary says so instead of quoting a wall time and memory of no simulation.
     """
     index = spec.report.index
     heat = list(spec.report.heatmap_indices)
-    lines = _run_lines(spec, len(df), elapsed, chunk, devices, rss_chunks_mb)
+    lines = _run_lines(spec, len(df), elapsed, chunk, devices, rss_chunks_mb, simulated)
     lines += outcome_section(df, spec.report, spec.settings.T)
     lines += variant_lines(df, spec, index)
     if spec.grid and spec.mc:
@@ -112,6 +115,7 @@ def _run_lines(
     chunk: int | None,
     devices: int,
     rss_chunks_mb: float | None,
+    simulated: bool = True,
 ) -> list[str]:
     """The title and "What was run": spec, settings, variants, resources, varied values."""
     s = spec.settings
@@ -138,7 +142,12 @@ def _run_lines(
         ),
         f"* chunk {chunk}, devices {devices}, seed {spec.seed}",
     ]
-    if elapsed is not None:
+    if elapsed is not None and not simulated:
+        lines.append(
+            "* nothing simulated by this invocation: every part was already written and "
+            "verifies (a resume); the table was merged from them again"
+        )
+    elif elapsed is not None:
         import resource
 
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

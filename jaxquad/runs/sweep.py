@@ -155,7 +155,7 @@ def _merge_and_report(
         run.store.commit("results.csv", lambda tmp: results.to_csv(tmp, index=False))
     if report:
         with run.store.staged() as stage:
-            _write_report(run, results, stage, elapsed, devices, rss_chunks)
+            _write_report(run, results, stage, elapsed, devices, rss_chunks, simulated > 0)
     run.store.finish()
     if not simulated:
         print(
@@ -180,8 +180,10 @@ def _write_report(
     elapsed: float,
     devices: int,
     rss_chunks_mb: float,
+    simulated: bool,
 ) -> None:
-    """summary.md and the figures of the merged table, into ``folder``."""
+    """summary.md and the figures of the merged table, into ``folder`` (``simulated``: whether
+    this invocation ran any chunk)."""
     from jaxquad.reports.sweep import write_report
 
     write_report(
@@ -192,6 +194,7 @@ def _write_report(
         chunk=run.chunk,
         devices=devices,
         rss_chunks_mb=rss_chunks_mb,
+        simulated=simulated,
     )
 
 
