@@ -82,8 +82,13 @@ def test_a_tuning_writes_a_manifest_and_resume_reuses_only_what_verifies(tmp_pat
     assert all(manifest["files"][n] == _digest(Path(out, n)) for n in names)
     with pytest.raises(ConfigError, match="use resume=True to continue it or force=True"):
         tuning.run_tuning(spec, out, progress=None)  # no flags: refused
+    written = Path(out, "manifest.json").read_bytes()
     again, held = tuning.run_tuning(spec, out, progress=None, resume=True)
     assert fake.tunings == 1  # reused, not tuned again
+    # a finished study resumed leaves its manifest as it was, byte for byte (files in name
+    # order, however the run wrote them)
+    assert Path(out, "manifest.json").read_bytes() == written
+    assert list(manifest["files"]) == sorted(manifest["files"])
     np.testing.assert_array_equal(again.gains, result.gains)
     assert held.heldout_objective == [2.0, 1.0]
     tuning.run_tuning(spec, out, progress=None, force=True)

@@ -89,9 +89,11 @@ class StudyFolder:
     def manifest(self) -> dict:
         """The manifest's content."""
         out = {"format": self.format, "kind": self.kind, "identity": self.identity}
-        out["files"] = dict(self.files)
+        # sorted: a run and a resume of it (which lists the files it verified in name order)
+        # write the same bytes
+        out["files"] = dict(sorted(self.files.items()))
         if self.pending:
-            out["pending"] = dict(self.pending)
+            out["pending"] = dict(sorted(self.pending.items()))
         return out
 
     def old_identity(self, old: dict) -> dict:

@@ -111,9 +111,10 @@ class Store(StudyFolder):
             }
             for i, v in enumerate(self.plan)
         ]
-        out = {"format": FORMAT, **self.identity, "parts": parts, "files": dict(self.files)}
+        files = dict(sorted(self.files.items()))  # in name order, as a resume lists them
+        out = {"format": FORMAT, **self.identity, "parts": parts, "files": files}
         if self.pending:
-            out["pending"] = dict(self.pending)
+            out["pending"] = dict(sorted(self.pending.items()))
         return out
 
     def old_identity(self, old: dict) -> dict:
