@@ -25,30 +25,57 @@ def _each(fn, x) -> np.ndarray:
     return np.asarray(np.frompyfunc(fn, 1, 1)(a), dtype=np.float64)
 
 
+def _as_numpy(fn, overflow: float):
+    """``fn`` with numpy's answers where the math module raises instead: ``overflow`` for a
+    result too large for a float, NaN for an argument outside the domain (inf to a sine); a
+    diverging tuner's gains or a zero gain give inf or -inf as numpy did, never an error."""
+
+    def safe(v: float) -> float:
+        try:
+            return fn(v)
+        except OverflowError:
+            return overflow
+        except ValueError:
+            return math.nan
+
+    return safe
+
+
+def _log_scalar(v: float) -> float:
+    return -math.inf if v == 0.0 else math.log(v)  # numpy's log(0); log(v < 0) is NaN below
+
+
+_EXP = _as_numpy(math.exp, math.inf)
+_LOG = _as_numpy(_log_scalar, math.nan)
+_COS = _as_numpy(math.cos, math.nan)
+_SIN = _as_numpy(math.sin, math.nan)
+_POW10 = _as_numpy(lambda e: math.pow(10.0, e), math.inf)
+
+
 def exp(x) -> np.ndarray:
-    """e^x, element by element; x's shape."""
-    return _each(math.exp, x)
+    """e^x, element by element (inf past float64's range, as numpy); x's shape."""
+    return _each(_EXP, x)
 
 
 def log(x) -> np.ndarray:
-    """Natural logarithm, element by element (x > 0); x's shape."""
-    return _each(math.log, x)
+    """Natural logarithm, element by element (-inf at 0, NaN below it, as numpy); x's shape."""
+    return _each(_LOG, x)
 
 
 def cos(x) -> np.ndarray:
-    """Cosine of x [rad], element by element; x's shape."""
-    return _each(math.cos, x)
+    """Cosine of x [rad], element by element (NaN at +-inf, as numpy); x's shape."""
+    return _each(_COS, x)
 
 
 def sin(x) -> np.ndarray:
-    """Sine of x [rad], element by element; x's shape."""
-    return _each(math.sin, x)
+    """Sine of x [rad], element by element (NaN at +-inf, as numpy); x's shape."""
+    return _each(_SIN, x)
 
 
 def logspace(start: float, stop: float, num: int) -> np.ndarray:
     """``np.logspace(start, stop, num)`` (10^start .. 10^stop, exponents evenly spaced) with
-    every power from the C library; (num,) float64."""
-    return _each(lambda e: math.pow(10.0, e), np.linspace(start, stop, num))
+    every power from the C library (inf past float64's range); (num,) float64."""
+    return _each(_POW10, np.linspace(start, stop, num))
 
 
 def truncnorm_ppf(u, lo: float, hi: float) -> np.ndarray:

@@ -8,6 +8,7 @@ must agree, while numpy's own ``exp`` shows that the switch took effect. On a CP
 AVX-512 there is nothing to turn off and the second check is skipped."""
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -94,3 +95,16 @@ def test_the_elementwise_functions_keep_shape_and_agree_with_numpy_to_an_ulp():
         np.testing.assert_allclose(got, ref(x), rtol=2.3e-16, atol=1e-300)
     assert portable.log(np.e * np.ones(3)).tolist() == [1.0, 1.0, 1.0]
     assert portable.exp(0.0).shape == () and portable.exp([]).shape == (0,)
+
+
+def test_out_of_range_and_non_finite_values_give_numpys_answers_not_errors():
+    # a diverging gradient step's log-gains, a zero gain, an infinite angle: what numpy gives
+    x = np.array([1000.0, -1000.0, np.inf, -np.inf, np.nan])
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(portable.exp(x), np.exp(x))
+        for v in [0.0, -1.0, np.inf, np.nan, 1e-320]:
+            np.testing.assert_array_equal(portable.log(v), np.log(v))
+        nonfinite = np.array([np.inf, -np.inf, np.nan])
+        for fn, ref in [(portable.sin, np.sin), (portable.cos, np.cos)]:
+            np.testing.assert_array_equal(fn(nonfinite), ref(nonfinite))
+        assert portable.logspace(300.0, 400.0, 3).tolist() == [1e300, math.inf, math.inf]
