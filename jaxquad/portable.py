@@ -78,16 +78,35 @@ def logspace(start: float, stop: float, num: int) -> np.ndarray:
     return _each(_POW10, np.linspace(start, stop, num))
 
 
+def _log1p_scalar(v: float) -> float:
+    return -math.inf if v == -1.0 else math.log1p(v)
+
+
+_LOG1P = _as_numpy(_log1p_scalar, math.inf)
+
+
 def truncnorm_ppf(u, lo: float, hi: float) -> np.ndarray:
     """Inverse CDF of the standard normal truncated to [lo, hi] at u in (0, 1); u's shape.
 
-    Phi^-1(Phi(lo) + u (Phi(hi) - Phi(lo))) with scipy's ``ndtr``/``ndtri`` (scalar C code,
-    no CPU dispatch) where that probability is at most 1/2, and the same from the upper tail's
-    masses (1 - Phi) where it is above: there 1 - Phi is small and keeps its digits."""
+    In logarithms, so that a window tens of standard deviations out keeps its digits where
+    Phi itself would underflow: with a = log Phi(lo), b = log Phi(hi), the CDF's value is
+    p = Phi(hi) (1 - (1 - u)(1 - e^(a - b))) and x = Phi^-1(p), from scipy's ``log_ndtr`` and
+    ``ndtri_exp`` (scalar C code, no CPU dispatch) where p <= 1/2; above, the same from the
+    upper tail's masses 1 - Phi (the window mirrored), which are then the small ones."""
     from scipy import special  # scipy on first use: a spec without this distribution skips it
 
     u = np.asarray(u, dtype=np.float64)
-    p = special.ndtr(lo) + u * (special.ndtr(hi) - special.ndtr(lo))
-    q = special.ndtr(-hi) + (1.0 - u) * (special.ndtr(-lo) - special.ndtr(-hi))
-    x = np.where(p <= 0.5, special.ndtri(np.minimum(p, 0.5)), -special.ndtri(np.minimum(q, 0.5)))
+
+    def lower_tail(v, a: float, b: float) -> np.ndarray:
+        """log of Phi(b') (1 - v (1 - e^(a' - b'))) for log-CDFs a' <= b' of a window."""
+        return b + _each(_LOG1P, -v * -math.expm1(a - b))
+
+    log_p = lower_tail(1.0 - u, float(special.log_ndtr(lo)), float(special.log_ndtr(hi)))
+    log_q = lower_tail(u, float(special.log_ndtr(-hi)), float(special.log_ndtr(-lo)))
+    below = log_p <= math.log(0.5)
+    x = np.where(
+        below,
+        special.ndtri_exp(np.where(below, log_p, math.log(0.5))),
+        -special.ndtri_exp(np.where(below, math.log(0.5), log_q)),
+    )
     return np.clip(x, lo, hi)

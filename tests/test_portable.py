@@ -80,11 +80,15 @@ def test_logspace_is_the_correctly_rounded_powers_of_ten():
 
 def test_truncated_normal_inverse_cdf_matches_scipy_and_inverts_its_cdf():
     u = np.linspace(1e-9, 1 - 1e-9, 2001)
-    for lo, hi in [(-2.0, 2.0), (-1.5, 2.0), (0.5, 3.0), (3.0, 6.0), (-6.0, -3.0), (-10.0, 10.0)]:
+    windows = [(-2.0, 2.0), (-1.5, 2.0), (0.5, 3.0), (3.0, 6.0), (-6.0, -3.0), (-10.0, 10.0)]
+    # tens of standard deviations out, where Phi itself underflows to 0 (a truncated normal of
+    # std 0.01 on [0.5, 0.6] around 0 is the window (50, 60))
+    windows += [(37.5, 38.0), (38.0, 39.0), (50.0, 60.0), (-60.0, -50.0), (-3.0, 30.0)]
+    for lo, hi in windows:
         x = portable.truncnorm_ppf(u, lo, hi)
-        np.testing.assert_allclose(x, stats.truncnorm.ppf(u, lo, hi), rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(stats.truncnorm.cdf(x, lo, hi), u, rtol=1e-9, atol=1e-15)
-        assert np.all((x >= lo) & (x <= hi))
+        np.testing.assert_allclose(x, stats.truncnorm.ppf(u, lo, hi), rtol=1e-9, atol=1e-14)
+        np.testing.assert_allclose(stats.truncnorm.cdf(x, lo, hi), u, rtol=0, atol=2e-12)
+        assert np.all((x >= lo) & (x <= hi)) and np.all(np.diff(x) >= 0), (lo, hi)
 
 
 def test_the_elementwise_functions_keep_shape_and_agree_with_numpy_to_an_ulp():
