@@ -1,4 +1,5 @@
-"""Elementary functions of spec values that give the same float64 bits on every x86-64 CPU.
+"""Elementary functions of spec values with the same float64 bits on every CPU (given the same
+C library and scipy build).
 
 numpy picks the kernels of ``exp``, ``log``, ``power``, ``sin`` and ``cos`` (so also
 ``np.logspace``, and scipy code built on them such as ``stats.truncnorm.ppf``) when it is

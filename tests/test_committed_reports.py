@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+VERSIONS = ("jax", "jaxquad")  # provenance keys that name the software, not the study
 
 
 def _manifest(folder: str) -> dict:
@@ -99,6 +100,11 @@ def test_the_default_sweep_reproduces_its_committed_table(tmp_path):
     new = pd.read_parquet(out / "results.parquet")
     old = pd.read_parquet("reports/sweeps/quick/results.parquet")
     pd.testing.assert_frame_equal(new, old, check_exact=True)
-    # and its provenance (versions, settings, gains, spec): a table written by older code
-    # (its settings without a field added since) is stale even where its numbers agree
-    assert new.attrs == old.attrs
+
+    # and its provenance (settings, gains, spec): a table written by older code (its settings
+    # without a field added since) is stale even where its numbers agree. The versions say
+    # what wrote it, not what it holds: another jax release is judged by the numbers above.
+    def provenance(df):
+        return {k: v for k, v in json.loads(df.attrs["jaxquad"]).items() if k not in VERSIONS}
+
+    assert provenance(new) == provenance(old)

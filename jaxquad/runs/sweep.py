@@ -134,30 +134,39 @@ def _execute(
         barrier("jaxquad-parts-written")
         if rank != 0:
             return None
-        return _merge_and_report(run, share, ndev * size, rss_chunks, report, csv)
+        return _merge_and_report(run, share, ndev, size, rss_chunks, report, csv)
     finally:
         run.store.lock.release()
 
 
 def _merge_and_report(
-    run: _Run, share: tuple[float, int], devices: int, rss_chunks: float, report: bool, csv: bool
+    run: _Run,
+    share: tuple[float, int],
+    ndev: int,
+    processes: int,
+    rss_chunks: float,
+    report: bool,
+    csv: bool,
 ) -> pd.DataFrame:
     """Process 0, after every share is written: the parts of other processes (or changed
     meanwhile) written, the merge into ``results.parquet`` (and ``results.csv``), the report
     drawn in a staging folder (each file recorded before it appears), the manifest finished;
-    returns the merged table."""
+    returns the merged table. ``ndev``: devices per process, ``processes``: how many."""
     elapsed, simulated = share
     for i in range(len(run.plan)):  # parts of other processes, or changed meanwhile
         if _needs_run(run.store, i, resume=True):
             run.write_part(i)
+            simulated += len(run.plan[i])
+    # what other processes simulated is not known here: only a lone process says "nothing"
+    ran = simulated > 0 or processes > 1
     results, _ = run.store.merge(provenance(run.spec))
     if csv:
         run.store.commit("results.csv", lambda tmp: results.to_csv(tmp, index=False))
     if report:
         with run.store.staged() as stage:
-            _write_report(run, results, stage, elapsed, devices, rss_chunks, simulated > 0)
+            _write_report(run, results, stage, elapsed, ndev * processes, rss_chunks, ran)
     run.store.finish()
-    if not simulated:
+    if not ran:
         print(
             "jaxquad: nothing simulated: every part of this run was already written and "
             "verifies; the table was merged again and the report redrawn",
