@@ -8,8 +8,8 @@ the last bit from those of a machine without it, which calls the C library. A gr
 Monte Carlo sample or a tuner's start drawn from a spec must not depend on the machine (a
 committed table is reproduced to the last bit in a fresh clone:
 ``tests/test_committed_reports.py``), so the spec layer, the tuner and the a-priori bounds
-compute them here, element by element with the C library's scalar functions: ~0.1 us an element, the same bits wherever
-that library is the same.
+compute them here, element by element with the C library's scalar functions: ~0.1 us an
+element, the same bits wherever that library is the same.
 """
 
 from __future__ import annotations
@@ -26,31 +26,29 @@ def _each(fn, x) -> np.ndarray:
     return np.asarray(np.frompyfunc(fn, 1, 1)(a), dtype=np.float64)
 
 
-def _as_numpy(fn, overflow: float):
-    """``fn`` with numpy's answers where the math module raises instead: ``overflow`` for a
-    result too large for a float, NaN for an argument outside the domain (inf to a sine); a
-    diverging tuner's gains or a zero gain give inf or -inf as numpy did, never an error."""
+def _as_numpy(fn, pole: float | None = None):
+    """``fn`` with numpy's answers where the math module raises instead: inf for a result too
+    large for a float, -inf at ``pole`` (log's 0, log1p's -1) and NaN for another
+    argument outside the domain (inf to a sine); a diverging tuner's gains or a zero gain
+    give inf or -inf as numpy did, never an error."""
 
     def safe(v: float) -> float:
         try:
             return fn(v)
         except OverflowError:
-            return overflow
+            return math.inf
         except ValueError:
-            return math.nan
+            return -math.inf if v == pole else math.nan
 
     return safe
 
 
-def _log_scalar(v: float) -> float:
-    return -math.inf if v == 0.0 else math.log(v)  # numpy's log(0); log(v < 0) is NaN below
-
-
-_EXP = _as_numpy(math.exp, math.inf)
-_LOG = _as_numpy(_log_scalar, math.nan)
-_COS = _as_numpy(math.cos, math.nan)
-_SIN = _as_numpy(math.sin, math.nan)
-_POW10 = _as_numpy(lambda e: math.pow(10.0, e), math.inf)
+_EXP = _as_numpy(math.exp)
+_LOG = _as_numpy(math.log, pole=0.0)
+_LOG1P = _as_numpy(math.log1p, pole=-1.0)
+_COS = _as_numpy(math.cos)
+_SIN = _as_numpy(math.sin)
+_POW10 = _as_numpy(lambda e: math.pow(10.0, e))
 
 
 def exp(x) -> np.ndarray:
@@ -79,13 +77,6 @@ def logspace(start: float, stop: float, num: int) -> np.ndarray:
     return _each(_POW10, np.linspace(start, stop, num))
 
 
-def _log1p_scalar(v: float) -> float:
-    return -math.inf if v == -1.0 else math.log1p(v)
-
-
-_LOG1P = _as_numpy(_log1p_scalar, math.inf)
-
-
 def truncnorm_ppf(u, lo: float, hi: float) -> np.ndarray:
     """Inverse CDF of the standard normal truncated to [lo, hi] at u in (0, 1); u's shape.
 
@@ -100,7 +91,7 @@ def truncnorm_ppf(u, lo: float, hi: float) -> np.ndarray:
 
     def lower_tail(v, a: float, b: float) -> np.ndarray:
         """log of Phi(b') (1 - v (1 - e^(a' - b'))) for log-CDFs a' <= b' of a window."""
-        return b + _each(_LOG1P, -v * -math.expm1(a - b))
+        return b + _each(_LOG1P, v * math.expm1(a - b))
 
     log_p = lower_tail(1.0 - u, float(special.log_ndtr(lo)), float(special.log_ndtr(hi)))
     log_q = lower_tail(u, float(special.log_ndtr(-hi)), float(special.log_ndtr(-lo)))
