@@ -5,11 +5,16 @@ ln(1 - confidence) / ln(1 - risk), and the planner's size as the smallest that c
 import math
 
 import pytest
-from scipy.stats import beta
+from scipy.stats import beta, norm
 
 from jaxquad.cli import main
 from jaxquad.errors import ConfigError
-from jaxquad.studies.certify import clopper_pearson_upper, samples_needed
+from jaxquad.studies.certify import (
+    clopper_pearson_upper,
+    samples_for_half_width,
+    samples_needed,
+    wilson_half_width,
+)
 
 
 @pytest.mark.parametrize("k, n", [(0, 10), (0, 4600), (1, 100), (3, 1000), (17, 250), (99, 100)])
@@ -50,3 +55,36 @@ def test_plan_cli_and_its_bad_input(capsys):
         assert err.out == "" and len(err.err.strip().splitlines()) == 1
     with pytest.raises(ConfigError, match="failures"):
         clopper_pearson_upper(5, 3)
+
+
+@pytest.mark.parametrize("h, p", [(0.05, None), (0.02, 0.1), (0.1, 0.3), (0.01, 0.5), (0.03, 0.0)])
+@pytest.mark.parametrize("confidence", [0.9, 0.95])
+def test_the_half_width_plan_is_the_smallest_n_whose_wilson_interval_is_that_narrow(
+    h, p, confidence
+):
+    n = samples_for_half_width(h, p, confidence)
+    rate = 0.5 if p is None else p
+    z = norm.ppf(0.5 + confidence / 2)
+
+    def half(m):  # the Wilson score interval's half-width, written out
+        return z * math.sqrt(rate * (1 - rate) / m + z * z / (4 * m * m)) / (1 + z * z / m)
+
+    assert half(n) <= h < half(n - 1)
+    assert wilson_half_width(n, rate, confidence) == pytest.approx(half(n), rel=1e-12)
+    if 0.05 < rate < 0.95 and h <= 0.05:  # away from 0 and 1: near the normal approximation
+        assert n == pytest.approx(z * z * rate * (1 - rate) / h**2, rel=0.05)
+
+
+def test_the_half_width_plan_cli_and_its_bad_input(capsys):
+    assert main(["plan", "--half-width", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert f": {samples_for_half_width(0.05):_} (normal approximation" in out
+    for bad, field in (
+        (["--half-width", "0"], "half_width"),
+        (["--half-width", "0.7"], "half_width"),
+        (["--half-width", "0.05", "--rate", "1.5"], "rate"),
+        (["--half-width", "0.05", "--confidence", "0"], "confidence"),
+    ):
+        assert main(["plan", *bad]) == 2
+        err = capsys.readouterr()
+        assert err.out == "" and field.replace("_", "-") in err.err.replace("_", "-")

@@ -118,4 +118,24 @@ def test_a_batch_result_as_a_frame_has_one_row_per_variant_and_its_verdict():
     assert len(frame) == 3
     np.testing.assert_array_equal(frame["z.ISE"], np.asarray(batch.metrics.z.ISE))
     expect = judge({k: frame[k] for k in frame.columns})["converged"]
-    assert list(frame["converged"]) == list(expect) and set(frame["lost"]) == {""}
+    assert list(frame["converged"]) == list(expect) and set(frame["lost"]) == {None}
+    # the varied leaf comes first, at the values flown; the outcome columns agree
+    assert frame.columns[0] == "plant.m" and list(frame["plant.m"]) == list(masses)
+    assert list(frame["outcome"]) == ["converged" if c else "unsettled" for c in expect]
+    assert frame["t_lost"].isna().all()
+
+
+def test_one_vehicle_as_a_dict_carries_its_outcome_and_a_lost_axis_with_its_time():
+    from jaxquad import Params, Settings, simulate, with_values
+
+    calm = simulate(settings=Settings(T=0.3)).to_dict()
+    assert calm["outcome"] in ("converged", "unsettled") and calm["lost"] is None
+    assert calm["converged"] == (calm["outcome"] == "converged") and calm["t_lost"] is None
+    flight = simulate(
+        with_values(Params(), {"wind.mean.x": 15.0}),
+        settings=Settings(T=1.0, reference="helix"),
+    )
+    windy = flight.to_dict(position_tolerance=0.3)
+    frame = flight._replace(trajectory=None).to_frame(position_tolerance=0.3)
+    assert windy["outcome"] == "lost" and windy["lost"] == "x" and not windy["converged"]
+    assert windy["t_lost"] == pytest.approx(float(frame["t_lost"].iloc[0])) and windy["t_lost"] > 0

@@ -12,6 +12,7 @@ import time
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.stats import beta
 
 from jaxquad.errors import ConfigError
 from jaxquad.reports.sweep_stats import wilson_interval
@@ -446,10 +447,21 @@ def test_a_study_that_varies_one_key_gets_line_plots_not_a_crash(tmp_path, text)
     assert not any(f.startswith("heatmap_") for f in files)
     summary = open(os.path.join(out, "summary.md")).read()
     assert "Figures over `" in summary and "pools" not in summary
-    # no failure in n variants: the exact bound 1 - 0.01^(1/n) (Clopper-Pearson, k = 0)
-    n = len(df)
+    n, k = len(df), int((~df["converged"]).sum())
     assert int(df["diverged"].sum()) == 0
-    assert f"with 99 % confidence, P(failure) <= {1 - 0.01 ** (1 / n):.3g}" in summary
+    if text is ONE_AXIS:
+        # a grid is chosen values, not draws: counts, and why no certificate
+        assert "no interval and no certificate" in summary
+        assert "with 99 % confidence" not in summary
+    else:
+        # k of n Monte Carlo draws not converged: the exact one-sided Clopper-Pearson bound
+        # beta.ppf(0.99, k + 1, n - k)
+        # (1 - 0.01^(1/n) at k = 0; 1 at k = n)
+        bound = 1.0 if k == n else beta.ppf(0.99, k + 1, n - k)
+        if k == 0:
+            bound = 1 - 0.01 ** (1 / n)
+        assert f"with 99 % confidence, P(not converged) <= {bound:.3g}" in summary
+        assert "no interval and no certificate" not in summary
 
 
 def test_a_heatmap_over_two_of_three_axes_says_what_it_pools(tmp_path):

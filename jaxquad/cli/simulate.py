@@ -20,7 +20,7 @@ from jaxquad.control.registry import CONTROLLERS, check_gain_keys
 from jaxquad.errors import ConfigError
 from jaxquad.references.gust_rejection import GUST_REFERENCES, RECOVERY_BAND
 from jaxquad.references.registry import check_reference_keys
-from jaxquad.sim.convergence import TOLERANCE, judge
+from jaxquad.sim.convergence import TOLERANCE
 from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
 
 NAME = "simulate"
@@ -301,11 +301,7 @@ def output_dict(args, result, settings: Settings, overrides: dict, inert: list) 
 
     from jaxquad.physics.param_base import public_name
 
-    out = result.to_dict()
-    verdict = judge(result.columns(), args.tolerance, settings.position_tolerance)
-    out["converged"] = bool(verdict["converged"])
-    out["lost"] = str(verdict["lost"]) or None
-    out["t_lost"] = None if out["lost"] is None else float(verdict["t_lost"])
+    out = result.to_dict(args.tolerance, settings.position_tolerance)
     out["tolerance"] = args.tolerance
     out["settings"] = dataclasses.asdict(settings)
     if args.vehicle != "paper":  # recorded only off the default, so paper output is as it was

@@ -94,8 +94,9 @@ def run(args) -> int:
         return interrupt.report(resume)
     if df is not None:
         print(
-            f"{len(df)} variants in {time.time() - t0:.1f} s; {int(df['diverged'].sum())} diverged; "
-            f"wrote {out}/results.parquet and {out}/summary.md"
+            f"{len(df)} variants in {time.time() - t0:.1f} s; "
+            f"{int((~df['converged'].astype(bool)).sum())} not converged, of which "
+            f"{int(df['diverged'].sum())} diverged; wrote {out}/results.parquet and {out}/summary.md"
         )
     return 0
 

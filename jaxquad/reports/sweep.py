@@ -81,17 +81,19 @@ def write_report(
     index = spec.report.index
     heat = list(spec.report.heatmap_indices)
     lines = _run_lines(spec, len(df), elapsed, chunk, devices, rss_chunks_mb, simulated)
-    lines += outcome_section(df, spec.report, spec.settings.T)
+    lines += outcome_section(df, spec)
     lines += variant_lines(df, spec, index)
     if spec.grid and spec.mc:
         cells = cell_table(df, spec, index)
         cells.to_csv(os.path.join(out, "cells.csv"), index=False)
         lines += [
-            f"## Per grid cell: `{index}` over the Monte Carlo plants",
+            f"## Per grid cell: outcome and `{index}` over the Monte Carlo plants",
             "",
-            "(all cells in `cells.csv`)",
+            "Not converged: the cell's share with its 95 % Wilson interval and the one-sided "
+            "99 % Clopper-Pearson bound over the cell's draws; the index over its "
+            "non-diverged draws (all cells, every outcome counted, in `cells.csv`).",
             "",
-            md_table(cells.head(40)),
+            md_table(_cells_shown(cells, spec).head(40)),
             "",
         ]
     lines += stability_lines(df)
@@ -106,6 +108,19 @@ def write_report(
     with open(path, "w") as fh:
         fh.write("\n".join(lines))
     return path
+
+
+def _cells_shown(cells: pd.DataFrame, spec: SweepSpec) -> pd.DataFrame:
+    """The per-cell table as the summary shows it: grid values, n, not converged with its
+    interval and bound, and the index statistics."""
+    axes = [public_key(k) for k in spec.grid]
+    shown = cells[[*axes, "n", "not_converged"]].copy()
+    shown["share"] = cells["share_not_converged"].map(lambda v: f"{v:.1%}")
+    shown["95 % interval"] = [
+        f"[{lo:.1%}, {hi:.1%}]" for lo, hi in zip(cells["ci95_lo"], cells["ci95_hi"])
+    ]
+    shown["99 % bound"] = cells["bound99"].map(lambda v: f"{v:.3g}")
+    return pd.concat([shown, cells[["mean", "p95", "worst"]]], axis=1)
 
 
 def _run_lines(

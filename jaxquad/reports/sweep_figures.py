@@ -139,44 +139,109 @@ def _ticks(ax, xs, ys):
     ax.set_yticks(np.arange(len(ys))[::step_y] + 0.5, [fmt(v) for v in ys[::step_y]], fontsize=7)
 
 
+#: How the failure map abbreviates the outcome that dominates a cell's failures.
+FAILURE_LETTERS = {"diverged": "D", "lost": "L", "unsettled": "U"}
+#: The Monte Carlo failure scatter's marker per outcome.
+_OUTCOME_STYLE = {
+    "converged": dict(s=3, c="tab:blue", marker="o"),
+    "unsettled": dict(s=8, c="tab:purple", marker="+"),
+    "lost": dict(s=8, c="tab:orange", marker="^"),
+    "diverged": dict(s=8, c="tab:red", marker="x"),
+}
+
+
+def failure_cells(df: pd.DataFrame, spec: SweepSpec, ax_x: str, ax_y: str) -> pd.DataFrame:
+    """The failure map's data over two grid axes: one row per cell with ``ax_x``, ``ax_y``,
+    ``n``, ``share`` (of its variants that did not converge) and ``dominant`` (the failure
+    outcome most of them had, ties in :data:`FAILURE_LETTERS` order; "" when all converged)."""
+    from jaxquad.reports.sweep_outcome import with_outcomes
+
+    d = with_outcomes(df, spec.report)
+    rows = []
+    for (y, x), g in d.groupby([ax_y, ax_x], sort=True):
+        counts = g["outcome"].value_counts()
+        failed = {o: int(counts.get(o, 0)) for o in FAILURE_LETTERS}
+        top = max(failed, key=failed.get)
+        rows.append(
+            {
+                ax_x: x,
+                ax_y: y,
+                "n": len(g),
+                "share": 1.0 - int(counts.get("converged", 0)) / len(g),
+                "dominant": top if failed[top] else "",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
 def failure_map(df: pd.DataFrame, spec: SweepSpec, path: str) -> None:
-    """Failure rate over the two report axes (grid) or diverged variants in a scatter (MC);
-    over one report axis, the failure share against the varied value."""
+    """Where it fails, every outcome counted: over two grid axes, the share of each cell's
+    variants that did NOT converge, with the outcome that dominates written in the cell;
+    over a Monte Carlo field, every variant coloured by its outcome; over one report axis,
+    the share not converged and the share diverged against the varied value."""
     if len(spec.report.axes) < 2:
         return _failure_line(df, spec, path)
     ax_x, ax_y = [public_key(a) for a in spec.report.axes[:2]]
     fig, ax = plt.subplots(figsize=(7, 5.2))
     grid_axes = [public_key(k) for k in spec.grid]
     if ax_x in grid_axes and ax_y in grid_axes:
-        rate = df.groupby([ax_y, ax_x])["diverged"].mean().unstack()
+        cells = failure_cells(df, spec, ax_x, ax_y)
+        share = cells.pivot(index=ax_y, columns=ax_x, values="share")
         mesh = ax.pcolormesh(
-            np.arange(rate.shape[1] + 1),
-            np.arange(rate.shape[0] + 1),
-            rate.to_numpy(float),
+            np.arange(share.shape[1] + 1),
+            np.arange(share.shape[0] + 1),
+            share.to_numpy(float),
             cmap="Reds",
             vmin=0,
             vmax=1,
         )
-        fig.colorbar(mesh, ax=ax, label="failure rate")
-        _ticks(ax, rate.columns.to_numpy(), rate.index.to_numpy())
-    else:
-        bad = df["diverged"].astype(bool)
-        ax.scatter(df.loc[~bad, ax_x], df.loc[~bad, ax_y], s=3, c="tab:blue", label="tracked")
-        ax.scatter(
-            df.loc[bad, ax_x],
-            df.loc[bad, ax_y],
-            s=8,
-            c="tab:red",
-            marker="x",
-            label=f"diverged ({int(bad.sum())})",
+        fig.colorbar(mesh, ax=ax, label="share not converged")
+        _ticks(ax, share.columns.to_numpy(), share.index.to_numpy())
+        _dominant_text(ax, cells, share, ax_x, ax_y)
+        title = (
+            "share NOT converged per cell (every outcome counted)\nletter: the outcome most "
+            "of its failures had (D diverged, L lost, U unsettled)"
         )
-        ax.legend(fontsize=8)
+    else:
+        _outcome_scatter(ax, df, spec, ax_x, ax_y)
+        title = "every variant by outcome"
     ax.set_xlabel(axis_label(ax_x, spec.settings.controller))
     ax.set_ylabel(axis_label(ax_y, spec.settings.controller))
-    ax.set_title(f"{spec.name}: where it fails", fontsize=10)
+    note = _pooled_note(spec, exclude=(ax_x, ax_y))
+    ax.set_title(f"{spec.name}: {title}" + (f"\n{note}" if note else ""), fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def _dominant_text(ax, cells: pd.DataFrame, share: pd.DataFrame, ax_x: str, ax_y: str):
+    """Each failing cell's dominant outcome's letter and, over more than one variant, its
+    share, e.g. ``L 60%``."""
+    xs, ys = list(share.columns), list(share.index)
+    for _, c in cells.iterrows():
+        if not c["dominant"]:
+            continue
+        ax.text(
+            xs.index(c[ax_x]) + 0.5,
+            ys.index(c[ax_y]) + 0.5,
+            FAILURE_LETTERS[c["dominant"]] + (f" {c['share']:.0%}" if c["n"] > 1 else ""),
+            ha="center",
+            va="center",
+            fontsize=6,
+            color="white" if c["share"] > 0.6 else "black",
+        )
+
+
+def _outcome_scatter(ax, df: pd.DataFrame, spec: SweepSpec, ax_x: str, ax_y: str) -> None:
+    """Every variant at its two values, marked by its outcome, with each outcome's count."""
+    from jaxquad.reports.sweep_outcome import with_outcomes
+
+    d = with_outcomes(df, spec.report)
+    for outcome, style in _OUTCOME_STYLE.items():
+        g = d.loc[d["outcome"] == outcome]
+        if len(g):
+            ax.scatter(g[ax_x], g[ax_y], label=f"{outcome} ({len(g)})", **style)
+    ax.legend(fontsize=8)
 
 
 def ecdf(df: pd.DataFrame, spec: SweepSpec, indices: list[str], path: str) -> None:
@@ -241,8 +306,8 @@ def _pooled_note(spec: SweepSpec, exclude=()) -> str:
     return f"pooled over: {', '.join(pooled)}" if pooled else ""
 
 
-def _line_cells(df: pd.DataFrame, spec: SweepSpec, index: str, axis: str):
-    """(values (n,), per-cell statistic (n,), failure share (n,)) of ``index`` over one
+def _line_cells(df: pd.DataFrame, spec: SweepSpec, index: str, axis: str, flag="diverged"):
+    """(values (n,), per-cell statistic (n,), share of ``flag`` (n,)) of ``index`` over one
     axis: its grid values, or 12 equal-width bins of a Monte Carlo field."""
     d = df.copy()
     if spec.grid and axis in [public_key(k) for k in spec.grid]:
@@ -254,7 +319,7 @@ def _line_cells(df: pd.DataFrame, spec: SweepSpec, index: str, axis: str):
         alive = g.loc[~g["diverged"].astype(bool), index]
         xs.append(x if isinstance(x, str) else float(x))
         stat.append(cell_statistic(alive, spec.report.statistic))
-        fail.append(float(g["diverged"].mean()))
+        fail.append(float(g[flag].astype(bool).mean()))
     names = np.asarray(xs, dtype=object if xs and isinstance(xs[0], str) else float)
     return names, np.asarray(stat), np.asarray(fail)
 
@@ -299,18 +364,30 @@ def line_plot(df: pd.DataFrame, spec: SweepSpec, index: str, path: str) -> None:
 
 
 def _failure_line(df: pd.DataFrame, spec: SweepSpec, path: str) -> None:
-    """The share of variants that diverged against the one report axis."""
+    """The share of variants that did not converge, and the share that diverged (one of its
+    parts), against the one report axis."""
+    from jaxquad.reports.sweep_outcome import with_outcomes
+
     axis = public_key(spec.report.axes[0])
-    names, _, fail = _line_cells(df, spec, spec.report.index, axis)
+    d = with_outcomes(df, spec.report)
+    d = d.assign(**{"#failed": ~d["converged"].astype(bool)})
+    names, _, diverged = _line_cells(d, spec, spec.report.index, axis)
+    _, _, failed = _line_cells(d, spec, spec.report.index, axis, flag="#failed")
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    ax.plot(_positions(names), fail, "x-", color="tab:red")
+    ax.plot(_positions(names), failed, "o-", color="tab:red", label="not converged")
+    ax.plot(_positions(names), diverged, "x--", color="0.3", label="of which diverged")
     ax.set_ylim(-0.02, 1.02)
     _x_scale(ax, names)
     ax.set_xlabel(axis_label(axis, spec.settings.controller))
-    ax.set_ylabel("failure rate")
+    ax.set_ylabel("share of variants")
+    ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     note = _pooled_note(spec)
-    ax.set_title(f"{spec.name}: where it fails" + (f"\n{note}" if note else ""), fontsize=10)
+    ax.set_title(
+        f"{spec.name}: share NOT converged (every outcome) and share diverged"
+        + (f"\n{note}" if note else ""),
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)

@@ -8,37 +8,35 @@ import pandas as pd
 
 from jaxquad.physics.state import CHANNELS
 from jaxquad.reports.markdown import md_table
-from jaxquad.reports.sweep_stats import outcome_lines, wilson_interval, worst_variants
+from jaxquad.reports.sweep_edges import edge_lines
+from jaxquad.reports.sweep_outcome import headline_lines, with_outcomes
+from jaxquad.reports.sweep_stats import outcome_lines, worst_variants
 from jaxquad.sim.convergence import outcomes
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
-from jaxquad.studies.certify import clopper_pearson_upper
 
 
-def outcome_section(df: pd.DataFrame, report, T: float) -> list[str]:
-    """ "Outcome": diverged share with its 95 % Wilson interval and certificate, then
+def outcome_section(df: pd.DataFrame, spec: SweepSpec) -> list[str]:
+    """ "Outcome": the share not converged, by outcome, with what the sample allows
+    (:func:`jaxquad.reports.sweep_outcome.headline_lines`: an interval and certificate over
+    draws, per cell over a grid crossed with Monte Carlo, none over a grid), then
     :func:`outcome_lines` (lost, converged, unsettled, tilt-limited)."""
-    n = len(df)
-    fails = int(df["diverged"].sum())
-    lo, hi = wilson_interval(fails, n)
-    bound = clopper_pearson_upper(fails, n, 0.99)
-    lines = [
-        "",
-        "## Outcome",
-        "",
-        f"* diverged: {fails} of {n} = {fails / n:.2%} (95 % Wilson interval [{lo:.2%}, {hi:.2%}])",
-        f"* certificate: with 99 % confidence, P(failure) <= {bound:.3g} (exact one-sided "
-        "Clopper-Pearson bound; `jaxquad plan` gives the samples a target needs)",
-    ]
-    counted = outcomes(df, report.tolerance, report.position_tolerance, T)
-    return lines + outcome_lines(counted, report.tolerance, report.position_tolerance) + [""]
+    report = spec.report
+    counted = outcomes(df, report.tolerance, report.position_tolerance, spec.settings.T)
+    return (
+        ["", "## Outcome", ""]
+        + headline_lines(df, spec)
+        + outcome_lines(counted, report.tolerance, report.position_tolerance)
+        + [""]
+    )
 
 
 def variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
     """The best and worst variants by ``index``, and the statistics of every index."""
     varied = [public_key(k) for k in spec.varied]
+    df = with_outcomes(df, spec.report)
     alive = df.loc[~df["diverged"].astype(bool)]
-    show = ["variant", *varied, index, "diverged", "t_diverged"]
+    show = ["variant", *varied, index, "outcome", "t_diverged"]
     lines = []
     if len(alive):
         lines += [
@@ -55,6 +53,8 @@ def variant_lines(df: pd.DataFrame, spec: SweepSpec, index: str) -> list[str]:
         md_table(worst[show]),
         "",
     ]
+    best = alive.loc[alive[index].idxmin()] if alive[index].notna().any() else None
+    lines += edge_lines(df, spec, index, best, worst.iloc[0] if len(worst) else None)
     stat_cols = _statistics_columns(alive)
     stats = alive[stat_cols].describe(percentiles=[0.05, 0.5, 0.95]).T
     stats = stats[["mean", "std", "min", "5%", "50%", "95%", "max"]].reset_index(names="index")

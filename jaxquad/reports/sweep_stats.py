@@ -93,22 +93,28 @@ def cell_statistic(values: pd.Series, statistic: str) -> float:
 
 
 def cell_table(df: pd.DataFrame, spec: SweepSpec, index: str) -> pd.DataFrame:
-    """Per grid cell: the grid values and mean, p95, worst and failure rate of ``index``."""
-    axes = [public_key(k) for k in spec.grid]
+    """Per grid cell of a grid crossed with Monte Carlo: the grid values, how its draws
+    ended with the share not converged, its 95 % Wilson interval and 99 % bound
+    (:func:`jaxquad.reports.sweep_outcome.cell_rates`), and the mean, p95 and worst of
+    ``index`` over the cell's non-diverged variants."""
+    from jaxquad.reports.sweep_outcome import cell_rates
+
+    rates = cell_rates(df, spec).set_index("cell")
     rows = []
     for cell, g in df.groupby("cell", sort=True):
         alive = g.loc[~g["diverged"].astype(bool), index]
-        row = {a: g[a].iloc[0] for a in axes}
+        row = rates.loc[cell].to_dict() if cell in rates.index else {}
         row.update(
             cell=cell,
-            n=len(g),
-            failure_rate=float(g["diverged"].mean()),
             mean=alive.mean(),
             p95=alive.quantile(0.95) if len(alive) else np.nan,
             worst=alive.max() if len(alive) else np.nan,
         )
         rows.append(row)
-    return pd.DataFrame(rows)
+    axes = [public_key(k) for k in spec.grid]
+    first = [*axes, "cell"]
+    out = pd.DataFrame(rows)
+    return out[first + [c for c in out if c not in first]]
 
 
 def sobol_table(df: pd.DataFrame, spec: SweepSpec, indices: list[str]) -> pd.DataFrame:

@@ -341,7 +341,8 @@ def simulate_batch(
             ``params`` (as :func:`simulate`).
 
     Returns:
-        A :class:`Result` whose leaves have shape (N,).
+        A :class:`Result` whose leaves have shape (N,), its ``varied`` the overrides
+        (``to_frame()`` starts with their columns).
     """
     params = _base_params(params, vehicle)
     settings = Settings() if settings is None else settings
@@ -365,7 +366,9 @@ def simulate_batch(
         base, seed_key = cast(params, settings), jax.random.PRNGKey(seed)
         result = _run_chunks(base, overrides, settings, seed_key, index, sharding, chunk)
         result = _rerun_guarded(result, base, overrides, settings, seed_key, index)
-        return to_host(result) if settings.x64 else result
+        result = to_host(result) if settings.x64 else result
+    # the varied values ride along for Result.to_frame (host arrays, after every tree op)
+    return result._replace(varied=overrides)
 
 
 #: Most bytes the recorded trajectories of one call may take (Settings.record_every).

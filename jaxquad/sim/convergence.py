@@ -61,6 +61,42 @@ def judge(columns: Mapping, tolerance: float = TOLERANCE, position_tolerance: fl
     return {"converged": ok, "lost": lost, "t_lost": t_lost}
 
 
+#: Every flight ends as exactly one of these (the ``outcome`` column of every table).
+OUTCOMES = ("converged", "diverged", "lost", "unsettled")
+
+
+def outcome_columns(
+    columns: Mapping, tolerance: float = TOLERANCE, position_tolerance: float = 0.5
+) -> dict[str, np.ndarray]:
+    """The four outcome columns every table jaxquad writes carries, one entry per flight.
+
+    Args: as :func:`judge`.
+
+    Returns:
+        dict of arrays: ``outcome`` (one of :data:`OUTCOMES`), ``converged`` (bool),
+        ``lost`` (the axis that left the position tolerance first, ``"x"``, ``"y"`` or
+        ``"z"``, or None: not lost, or not a position reference) and ``t_lost`` [s] (the
+        last time that axis was within it; NaN when not lost). Their counts are the
+        counts of :func:`outcomes` at the same tolerances.
+    """
+    verdict = judge(columns, tolerance, position_tolerance)
+    diverged = np.asarray(columns["diverged"], bool)
+    lost = verdict["lost"] != ""
+    outcome = np.where(
+        diverged,
+        "diverged",
+        np.where(lost, "lost", np.where(verdict["converged"], "converged", "unsettled")),
+    ).astype(object)
+    axis = verdict["lost"].copy()
+    axis[~lost] = None
+    return {
+        "outcome": outcome,
+        "converged": verdict["converged"],
+        "lost": axis,
+        "t_lost": verdict["t_lost"],
+    }
+
+
 def outcomes(
     columns: Mapping,
     tolerance: float = TOLERANCE,

@@ -68,7 +68,9 @@ class Result(NamedTuple):
         ``hold`` also: gust_rejection, the peak deviation [m], recovery time [s] and gust
         start t_gust [s] of :mod:`jaxquad.references.gust_rejection` (NaN recovery time: not
         recovered). final_rotors: the rotor speeds at the end [rad/s] (in ``--json``, not in
-        the tables).
+        the tables). varied: set by :func:`~jaxquad.sim.batch.simulate_batch`, the values
+        of the leaves it varied (``{dotted key: (N,) array}``; :meth:`to_frame`'s first
+        columns); None for one vehicle.
     """
 
     metrics: Channels
@@ -89,6 +91,7 @@ class Result(NamedTuple):
     step_response: Channels | None = None  # step references: StepIndices per channel
     gust_rejection: GustIndices | None = None  # hold: peak deviation, recovery time, t_gust
     final_rotors: Rotors | None = None  # rotor speeds at T (or frozen at failure) [rad/s]
+    varied: dict | None = None  # simulate_batch: {dotted key: (N,) values} it varied
 
     def stability_columns(self, gains, q: float = 0.5) -> dict[str, np.ndarray]:
         """Condition (3.4) per channel: ``z.cond_holds``, ``z.C``, ``z.lambda_margin``, ...
@@ -111,8 +114,23 @@ class Result(NamedTuple):
                 out[f"{ch}.{k}"] = v
         return out
 
-    def to_dict(self) -> dict:
-        """The ``--json`` layout: plain Python numbers (one vehicle only)."""
+    def to_dict(self, tolerance: float | None = None, position_tolerance: float = 0.5) -> dict:
+        """The ``--json`` layout: plain Python numbers (one vehicle only), with the verdict
+        of :func:`jaxquad.sim.convergence.outcome_columns`: ``outcome``, ``converged``,
+        ``lost`` (the axis, or None) and ``t_lost`` [s] (None when not lost).
+
+        Args:
+            tolerance: final channel error [m, rad] of a converged flight (None: the
+                default :data:`jaxquad.sim.convergence.TOLERANCE`). position_tolerance:
+                final position error [m] (position references).
+        """
+        from jaxquad.sim.convergence import TOLERANCE, outcome_columns
+
+        verdict = outcome_columns(
+            self.columns(), TOLERANCE if tolerance is None else tolerance, position_tolerance
+        )
+        lost = np.asarray(verdict["lost"]).reshape(-1)[0]
+        t_lost = float(np.asarray(verdict["t_lost"]).reshape(-1)[0])
         metrics = {
             ch: {name: float(getattr(getattr(self.metrics, ch), name)) for name in ix.INDEX_NAMES}
             for ch in CHANNELS
@@ -130,6 +148,10 @@ class Result(NamedTuple):
             "diverged": bool(self.diverged),
             "t_diverged": None if math.isnan(t_div) else t_div,
             "reason": failure_message(int(self.reason), int(self.nonfinite)),
+            "outcome": str(np.asarray(verdict["outcome"]).reshape(-1)[0]),
+            "converged": bool(np.asarray(verdict["converged"]).reshape(-1)[0]),
+            "lost": None if lost is None else str(lost),
+            "t_lost": None if math.isnan(t_lost) else t_lost,
             "final_error": {ch: float(getattr(self.final_error, ch)) for ch in CHANNELS},
             **self._position_dict(),
             **(
@@ -161,19 +183,35 @@ class Result(NamedTuple):
             "within": {ax: float(v) for ax, v in zip(("x", "y", "z"), self.within)},
         }
 
-    def to_frame(self):
+    def to_frame(
+        self,
+        varied: dict | None = None,
+        tolerance: float | None = None,
+        position_tolerance: float = 0.5,
+    ):
         """The result as a pandas DataFrame, one row per variant (one row for one vehicle):
-        the columns of :meth:`columns` (``z.ISE``, ..., ``diverged``, ``t_diverged``,
-        ``reason`` as the failure's code) and ``converged``, ``lost``, ``t_lost`` judged by
-        :func:`jaxquad.sim.convergence.judge` with its default tolerances."""
+        the varied leaves' values first (public dotted keys, e.g. ``plant.m``), then the
+        columns of :meth:`columns` (``z.ISE``, ..., ``diverged``, ``t_diverged``, ``reason``
+        as the failure's code) and the outcome columns ``outcome``, ``converged``, ``lost``,
+        ``t_lost`` of :func:`jaxquad.sim.convergence.outcome_columns`.
+
+        Args:
+            varied: ``{dotted key: (N,) values}`` the batch varied (None: the ones
+                :func:`jaxquad.sim.batch.simulate_batch` recorded on the result, if any).
+            tolerance, position_tolerance: as :meth:`to_dict`.
+        """
         import pandas as pd
 
-        from jaxquad.sim.convergence import judge
+        from jaxquad.physics.param_base import public_name
+        from jaxquad.sim.convergence import TOLERANCE, outcome_columns
 
         cols = {k: np.atleast_1d(np.asarray(v)) for k, v in self.columns().items()}
-        n = max(len(v) for v in cols.values())
-        frame = pd.DataFrame({k: np.broadcast_to(v, (n,)) for k, v in cols.items()})
-        for name, v in judge(frame).items():
+        varied = self.varied if varied is None else varied
+        values = {public_name(k): np.atleast_1d(np.asarray(v)) for k, v in (varied or {}).items()}
+        n = max(len(v) for v in [*cols.values(), *values.values()])
+        frame = pd.DataFrame({k: np.broadcast_to(v, (n,)) for k, v in {**values, **cols}.items()})
+        tol = TOLERANCE if tolerance is None else tolerance
+        for name, v in outcome_columns(frame, tol, position_tolerance).items():
             frame[name] = v
         return frame
 

@@ -8,6 +8,10 @@ closed form ceil(ln(1 - c) / ln(1 - risk)).
 
 The bound is computed from the binomial tail by root finding (scipy.stats.binom), so that the
 tests can check it against the beta-quantile form, beta.ppf(c, k + 1, n - k).
+
+:func:`samples_for_half_width` sizes an estimate instead of a certificate: the fewest samples
+whose two-sided Wilson score interval (the sweep reports' interval) at an anticipated rate p
+has a half-width of at most h, about z^2 p (1 - p) / h^2 (the normal approximation).
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from __future__ import annotations
 import math
 
 from scipy.optimize import brentq
-from scipy.stats import binom
+from scipy.stats import binom, norm
 
 from jaxquad.errors import ConfigError
 
@@ -74,6 +78,71 @@ def samples_needed(risk: float, confidence: float = 0.99, failures: int = 0) -> 
     while hi - lo > 1:
         mid = (lo + hi) // 2
         if certifies(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+#: Narrowest half-width :func:`samples_for_half_width` plans for: about 1e12 samples at 95 %.
+MIN_HALF_WIDTH = 1e-6
+#: Widest: half the unit interval (any n >= 1 meets it).
+MAX_HALF_WIDTH = 0.5
+
+
+def z_two_sided(confidence: float) -> float:
+    """z of a two-sided interval: the standard normal's (1 + confidence) / 2 quantile."""
+    return float(norm.ppf(0.5 + confidence / 2))
+
+
+def normal_samples(half_width: float, rate: float | None = None, confidence: float = 0.95):
+    """The normal approximation's sample size z^2 p (1 - p) / h^2 (a float, not rounded;
+    ``rate`` None: p = 0.5), which :func:`samples_for_half_width` approaches for small h."""
+    p = 0.5 if rate is None else rate
+    z = z_two_sided(confidence)
+    return z * z * p * (1 - p) / half_width**2
+
+
+def wilson_half_width(n: int, rate: float, confidence: float = 0.95) -> float:
+    """Half-width of the two-sided Wilson score interval of a binomial rate observed as
+    ``rate`` (a fraction in [0, 1]) in ``n`` >= 1 samples at ``confidence``:
+    ``z sqrt(p (1 - p) / n + z^2 / (4 n^2)) / (1 + z^2 / n)``, z the standard normal's
+    (1 + confidence) / 2 quantile. Falls strictly with n for every p, largest at p = 0.5."""
+    z = z_two_sided(confidence)
+    p = rate
+    return z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+
+
+def samples_for_half_width(
+    half_width: float, rate: float | None = None, confidence: float = 0.95
+) -> int:
+    """The fewest samples n whose two-sided Wilson interval (:func:`wilson_half_width`) at
+    ``confidence`` has a half-width <= ``half_width`` (a fraction, in [:data:`MIN_HALF_WIDTH`,
+    :data:`MAX_HALF_WIDTH`]) when the observed rate is ``rate`` (in [0, 1]; None: the worst
+    case 0.5, so n serves any rate). Found by bisection over n (the half-width falls with n);
+    near z^2 p (1 - p) / h^2 for small h and p away from 0 and 1."""
+    _check(confidence)
+    if not (
+        isinstance(half_width, (int, float)) and MIN_HALF_WIDTH <= half_width <= MAX_HALF_WIDTH
+    ):
+        raise ConfigError(
+            "half_width",
+            f"value {half_width!r} is out of range; allowed: {MIN_HALF_WIDTH:g} <= half_width "
+            f"<= {MAX_HALF_WIDTH:g}",
+        )
+    p = 0.5 if rate is None else rate
+    if not (isinstance(p, (int, float)) and 0 <= p <= 1):
+        raise ConfigError("rate", f"value {rate!r} is out of range; allowed: 0 <= rate <= 1")
+
+    def meets(n: int) -> bool:
+        return wilson_half_width(n, p, confidence) <= half_width
+
+    lo, hi = 0, 1  # meets(lo) is false (or lo = 0), meets(hi) is true after the doubling
+    while not meets(hi):
+        lo, hi = hi, 2 * hi
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if meets(mid):
             hi = mid
         else:
             lo = mid

@@ -14,6 +14,7 @@ import pandas as pd
 from jaxquad.physics.param_keys import get, with_values
 from jaxquad.sim import failure
 from jaxquad.sim.batch import padded_rows, simulate_batch
+from jaxquad.sim.convergence import outcome_columns
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
 
@@ -76,6 +77,7 @@ def run_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int, sharding=None) ->
     cols["reason"] = np.array(
         [failure.label(c, m) for c, m in zip(cols["reason"], cols.pop("nonfinite"))]
     )
+    cols.update(outcome_columns(cols, spec.report.tolerance, spec.report.position_tolerance))
     out = rows.rename(columns={k: public_key(k) for k in spec.varied}).reset_index(drop=True)
     out["seed"] = spec.seed
     return pd.concat([out, pd.DataFrame(cols)], axis=1)
