@@ -1,7 +1,9 @@
 """jaxquad compare: the spec's checks, one tiny end-to-end run (tuned alike, flown on one
 population, resumable), and the verdicts read against hand-made tables."""
 
+import json
 import os
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -10,9 +12,8 @@ from tiny_tuning import COMPARE_TUNE as TUNE
 
 from jaxquad.errors import ConfigError
 from jaxquad.physics.state import CHANNELS
-from jaxquad.reports.compare import flight_table
-from jaxquad.reports.compare_verdicts import verdict_a, verdict_c
-from jaxquad.runs.compare import run_compare
+from jaxquad.runs.compare import run_compare, with_outcomes
+from jaxquad.sim.convergence import outcomes
 from jaxquad.studies.compare import parse_compare_spec
 
 
@@ -64,7 +65,17 @@ def test_a_tiny_comparison_tunes_flies_and_resumes(tmp_path):
     # the same plants in every flight and sample time
     for _, g in df.groupby(["flight", "settings.dt_ctrl"]):
         np.testing.assert_array_equal(g["plant.m"].to_numpy(), df["plant.m"].to_numpy()[:4])
-    assert {"summary.md", "table.csv", "pareto_chattering.png", "ecdf.png"} <= set(os.listdir(out))
+    written = set(os.listdir(out))
+    assert {"summary.md", "table.csv", "verdicts.json", "pareto_chattering.png"} <= written
+    assert json.loads(open(os.path.join(out, "verdicts.json")).read()) == []  # nothing judged
+    # the outcome columns, at the population's tolerances, are what table.csv counts
+    table = pd.read_csv(os.path.join(out, "table.csv"))
+    for (flight, dt), g in df.groupby(["flight", "settings.dt_ctrl"]):
+        r = table[(table["flight"] == flight) & np.isclose(table["dt_ctrl_ms"], 1e3 * dt)]
+        for name in ("converged", "unsettled"):
+            assert (g["outcome"] == name).mean() == pytest.approx(float(r[name].iloc[0]))
+        assert (g["outcome"] == "diverged").mean() == pytest.approx(float(r.failure_rate.iloc[0]))
+        assert (g["converged"] == (g["outcome"] == "converged")).all()
     assert os.path.exists(os.path.join(out, "tuned", "smc-sat", "gains.toml"))
     with pytest.raises(ConfigError, match="already holds files of this spec; use resume=True"):
         run_compare(spec, out, progress=lines.append)  # the same flags as every study
@@ -73,55 +84,26 @@ def test_a_tiny_comparison_tunes_flies_and_resumes(tmp_path):
     pd.testing.assert_frame_equal(again, df)
 
 
-def _table(rows):
-    """A results table with the given per-flight constant indices (four plants each)."""
-    out = []
-    for flight, controller, dt, itae, tv, effort, hz in rows:
-        for _ in range(4):
-            r = {
-                "flight": flight,
-                "controller": controller,
-                "gains": "tuned",
-                "settings.dt_ctrl": dt,
-                "diverged": False,
-                "peak_rpm": 6000.0,
-            }
-            for ch in CHANNELS:
-                r.update(
-                    {
-                        f"{ch}.ITAE": itae,
-                        f"{ch}.chattering": tv,
-                        f"{ch}.effort": effort,
-                        f"{ch}.chatter_hz": hz,
-                        f"{ch}.final_error": 0.0,
-                    }
-                )
-            out.append(r)
-    return pd.DataFrame(out)
-
-
-def test_verdicts_follow_the_numbers():
-    t = flight_table(
-        _table(
-            [
-                ("st-equivalent-tuned", "st-equivalent", 1e-3, 1.0, 10.0, 5.0, 3.0),
-                ("smc-tuned", "smc", 1e-3, 1.1, 100.0, 6.0, 400.0),
-                ("st-equivalent-table1", "st-equivalent", 1e-3, 1.0, 10.0, 5.0, 500.0),
-                ("st-implicit-table1", "st-implicit", 1e-3, 1.0, 1.0, 5.0, 0.5),
-            ]
-        )
+def test_the_outcome_columns_are_the_summarys_counts():
+    # converged, unsettled (an attitude error left), diverged; judged at the population's
+    # tolerance, here 0.1 rad: a final error of 0.07 converged, not at the default 0.05
+    errors, diverged = [0.0, 0.07, 0.3, np.nan], [False, False, False, True]
+    df = pd.DataFrame(
+        {
+            "flight": "smc-tuned",
+            "controller": "smc",
+            "gains": "tuned",
+            "settings.dt_ctrl": 1e-3,
+            "diverged": diverged,
+            **{f"{ch}.final_error": errors for ch in CHANNELS},
+        }
     )
-    (a,) = verdict_a(t)
-    assert "chattering (summed medians) st/smc = 0.1" in a and "**holds**" in a
-    t2 = flight_table(
-        _table(
-            [
-                ("st-equivalent-tuned", "st-equivalent", 1e-3, 3.0, 10.0, 5.0, 3.0),
-                ("smc-tuned", "smc", 1e-3, 1.0, 100.0, 6.0, 400.0),
-            ]
-        )
-    )
-    (a2,) = verdict_a(t2)  # tracking three times worse
-    assert "super-twisting tracks worse" in a2 and "**does not hold as stated**" in a2
-    (c,) = verdict_c(t)
-    assert "chattering implicit/explicit = 0.1" in c and "0.5 Hz vs 500 Hz" in c
+    report = SimpleNamespace(tolerance=0.1, position_tolerance=0.5)
+    spec = SimpleNamespace(population=SimpleNamespace(report=report))
+    out = with_outcomes(df, spec)
+    assert list(out["outcome"]) == ["converged", "converged", "unsettled", "diverged"]
+    assert list(out["converged"]) == [True, True, False, False]
+    assert list(out["lost"]) == [None] * 4 and out["t_lost"].isna().all()
+    counted = outcomes(df, 0.1, 0.5)
+    for name in ("converged", "diverged", "lost", "unsettled"):
+        assert (out["outcome"] == name).sum() == counted[name]

@@ -1,73 +1,154 @@
-"""The comparison report's verdicts are computed: tables built to flip each verdict flip its
-text, and a claim whose flights were not flown is not judged (no empty heading)."""
+"""The comparison report's verdicts are paired comparisons over the plants: per-plant tables
+built so that an interval covers 1 say `not distinguishable`, and tables built so that it does
+not flip the verdict and its sentence; a claim whose flights were not flown is not judged
+(no empty heading); the rows of verdicts.json have the contract's shape."""
 
+import json
+import math
 from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 
+from jaxquad.paired import VERDICTS
 from jaxquad.physics.state import CHANNELS
-from jaxquad.reports.compare_verdicts import chatter_frequency_lines, verdict_a, verdict_b
+from jaxquad.reports.compare import flight_table, write_verdicts
+from jaxquad.reports.compare_paired import Plants
+from jaxquad.reports.compare_verdicts import (
+    chatter_frequency_lines,
+    verdict_a,
+    verdict_b,
+    verdict_c,
+)
 from jaxquad.reports.compare_verdicts import verdicts as _verdicts
 
-
-def _row(flight, dt_ms=1.0, itae=0.01, effort=1.0, chatter=10.0, hz=200.0, fail=0.0, p95=None):
-    row = {
-        "flight": flight,
-        "controller": flight.rsplit("-", 1)[0],
-        "gains": "tuned",
-        "dt_ctrl_ms": dt_ms,
-        "n": 1000,
-        "failure_rate": fail,
-        "failure_lo": max(fail - 0.01, 0.0),
-        "failure_hi": fail + 0.01,
-        "peak_rpm.p95": 500.0,
-    }
-    for ch in CHANNELS:
-        row |= {
-            f"{ch}.ITAE.median": itae,
-            f"{ch}.ITAE.p95": itae * 2 if p95 is None else p95,
-            f"{ch}.effort.median": effort,
-            f"{ch}.chattering.median": chatter,
-            f"{ch}.chatter_hz.median": hz,
-        }
-    return row
+N = 60  # plants per flight: intervals narrow enough to flip, each bootstrap fast
+BASE = np.random.default_rng(7).lognormal(0.0, 0.3, size=(len(CHANNELS), N))  # per plant
 
 
-def _table(*rows):
-    return pd.DataFrame(list(rows))
+def _noise(sigma, seed=1):
+    """Per-plant, per-channel factors around 1: a flight that differs by plant noise."""
+    return np.random.default_rng(seed).lognormal(0.0, sigma, size=(len(CHANNELS), N))
 
 
-def test_claim_a_holds_or_not_by_the_numbers():
-    holds = _table(
-        _row("st-equivalent-tuned", chatter=5.0, effort=0.9), _row("smc-tuned", chatter=10.0)
+def _flight(flight, dt=1e-3, itae=1.0, chatter=1.0, effort=1.0, fail=None, diverged=None):
+    """One flight's rows: per-channel per-plant ITAE, chattering, effort (scalars or (4, N)
+    factors on BASE); ``fail``: plants that end unsettled; ``diverged``: plants that
+    diverged (their indices NaN, as a failed rollout's)."""
+    fail = np.zeros(N, bool) if fail is None else fail
+    diverged = np.zeros(N, bool) if diverged is None else diverged
+    rows = {"sample": np.arange(N), "diverged": diverged, "peak_rpm": 6000.0}
+    for i, ch in enumerate(CHANNELS):
+        for name, factor in (("ITAE", itae), ("chattering", chatter), ("effort", effort)):
+            v = BASE[i] * np.broadcast_to(factor, BASE.shape)[i]
+            rows[f"{ch}.{name}"] = np.where(diverged, np.nan, v)
+        rows[f"{ch}.chatter_hz"] = 200.0
+        rows[f"{ch}.final_error"] = np.where(fail, 1.0, 0.0)
+    # the plants in reverse: the table's order need not be the plants'
+    df = pd.DataFrame(rows).iloc[::-1].reset_index(drop=True)
+    df.insert(0, "settings.dt_ctrl", dt)
+    df.insert(0, "gains", "tuned")
+    df.insert(0, "controller", flight.rsplit("-", 1)[0])
+    df.insert(0, "flight", flight)
+    return df
+
+
+def _plants(*flights):
+    return Plants(pd.concat(flights, ignore_index=True))
+
+
+def test_claim_a_holds_only_when_each_part_is_shown():
+    smc = _flight("smc-tuned")
+    holds = _plants(
+        _flight("st-equivalent-tuned", chatter=0.5 * _noise(0.05), effort=0.8, itae=1.0), smc
     )
-    assert verdict_a(holds)[0].endswith("**holds**")
-    more_effort = _table(
-        _row("st-equivalent-tuned", chatter=5.0, effort=1.2), _row("smc-tuned", chatter=10.0)
+    (line,), rows = verdict_a(holds)
+    assert "chattering (summed medians) st/smc = 0.50" in line and line.endswith("**holds**")
+    assert [r["verdict"] for r in rows] == ["better", "better", "not distinguishable"]
+    # chattering equal up to plant-to-plant noise: the interval covers 1
+    same = _plants(_flight("st-equivalent-tuned", chatter=_noise(0.3), effort=0.8), smc)
+    (line,), rows = verdict_a(same)
+    assert (
+        rows[0]["verdict"] == "not distinguishable" and rows[0]["ci95"][0] < 1 < rows[0]["ci95"][1]
     )
-    line = verdict_a(more_effort)[0]
-    assert "effort 1.2 (higher)" in line and line.endswith("**does not hold as stated**")
-    worse_tracking = _table(
-        _row("st-equivalent-tuned", chatter=5.0, effort=0.9, itae=0.1), _row("smc-tuned")
-    )
-    assert "super-twisting tracks worse" in verdict_a(worse_tracking)[0]
+    assert "over 60 plants): not distinguishable; effort" in line
+    assert line.endswith("**does not hold as stated**")
+    # three times the tracking error: worse, and not at equal tracking
+    worse = _plants(_flight("st-equivalent-tuned", chatter=0.5, effort=0.8, itae=3.0), smc)
+    (line,), rows = verdict_a(worse)
+    assert rows[2]["verdict"] == "worse" and "super-twisting tracks worse" in line
+    assert line.endswith("**does not hold as stated**")
 
 
-def test_claim_b_lists_the_laws_that_are_more_robust_and_none_when_none_is():
-    t = _table(_row("pid-tuned", fail=0.2, p95=1.0), _row("smc-tuned", fail=0.0, p95=0.1))
-    assert "more robust" in verdict_b(t)[0] and verdict_b(t)[0].endswith("smc (0.00%, 0.4)")
-    t = _table(_row("pid-tuned", fail=0.0, p95=0.1), _row("smc-tuned", fail=0.2, p95=1.0))
-    assert verdict_b(t)[0].endswith(": none")
+def test_the_ratio_is_the_statistic_recomputed_independently():
+    st = _flight("st-equivalent-tuned", chatter=0.5 * _noise(0.2), effort=0.8)
+    smc = _flight("smc-tuned")
+    _, rows = verdict_a(_plants(st, smc))
+    cols = [f"{ch}.chattering" for ch in CHANNELS]
+    expected = st[cols].median().sum() / smc[cols].median().sum()
+    assert math.isclose(rows[0]["ratio"], expected, rel_tol=1e-12)
+    lo, hi = rows[0]["ci95"]
+    assert lo <= rows[0]["ratio"] <= hi
+
+
+def test_claim_b_is_more_robust_not_distinguishable_or_less_robust_by_the_pairs():
+    failing = np.arange(N) < 20
+    pid = _flight("pid-tuned", fail=failing, diverged=np.arange(N) < 10, itae=3.0)
+    lines, rows = verdict_b(_plants(pid, _flight("smc-tuned")))
+    assert "pid does not converge on 33.33% of the plants (diverged 16.67%)" in lines[0]
+    assert "p95 of summed ITAE inf" in lines[0]  # diverged flights' ITAE counts as inf
+    assert lines[0].endswith("against pid, more robust: smc")
+    assert lines[1].endswith("**more robust**")
+    assert [r["verdict"] for r in rows] == ["better", "better"]
+    assert rows[0]["ratio"] == 0.0 and rows[1]["ratio"] == 0.0  # 0 failures, finite / inf
+    # the same failures and the same cost up to noise: not distinguishable
+    twin = _flight("smc-tuned", fail=failing, itae=_noise(0.2))
+    calm = _flight("pid-tuned", fail=failing)
+    lines, rows = verdict_b(_plants(calm, twin))
+    assert [r["verdict"] for r in rows] == ["not distinguishable"] * 2
+    assert lines[1].endswith("**not distinguishable**")
+    assert "more robust: none; not distinguishable: smc" in lines[0]
+    # failing on more plants than pid, at equal cost: less robust
+    lines, rows = verdict_b(_plants(calm, _flight("smc-tuned", fail=np.arange(N) < 45)))
+    assert rows[0]["verdict"] == "worse" and lines[1].endswith("**less robust**")
+
+
+def test_claim_c_says_what_its_verdicts_say():
+    exp = _flight("st-equivalent-tuned")
+    (line,), rows = verdict_c(_plants(_flight("st-implicit-tuned", chatter=0.3), exp))
+    assert "the implicit law **chatters less** and **tracks neither better nor worse" in line
+    assert {r["candidate"] for r in rows} == {"st-implicit-tuned"}
+    (line,), _ = verdict_c(_plants(_flight("st-implicit-tuned", chatter=_noise(0.3)), exp))
+    assert "**chatters neither less nor more (not distinguishable)**" in line
+    (line,), _ = verdict_c(_plants(_flight("st-implicit-tuned", chatter=3.0, itae=0.5), exp))
+    assert "**chatters more** and **tracks better**" in line
+
+
+def test_verdicts_json_rows_have_the_contracts_shape(tmp_path):
+    pid = _flight("pid-tuned", fail=np.arange(N) < 20, diverged=np.arange(N) < 10)
+    df = pd.concat([_flight("st-equivalent-tuned"), _flight("smc-tuned", chatter=2.0), pid])
+    spec = _spec(["st-equivalent", "smc", "pid"])
+    lines, rows = _verdicts(spec, Plants(df), flight_table(df))
+    assert {r["verdict_id"] for r in rows} == {"a", "b"} and len(rows) == 3 + 2 * 2
+    path = tmp_path / "verdicts.json"
+    write_verdicts(rows, str(path))
+    back = json.loads(path.read_text())
+    for r in back:
+        assert {"baseline", "statistic", "ratio", "ci95", "verdict"} <= set(r)
+        assert len(r["ci95"]) == 2 and r["ci95"][0] <= r["ci95"][1] and r["verdict"] in VERDICTS
+    assert back[0]["baseline"] == "smc-tuned" and back[0]["candidate"] == "st-equivalent-tuned"
+    assert back[0]["statistic"] == "summed median chattering" and back[0]["verdict"] == "better"
 
 
 def test_the_chatter_frequency_sentence_follows_the_table():
-    near = chatter_frequency_lines(_table(_row("a-tuned", hz=480.0), _row("b-tuned", hz=450.0)))
+    def table(*hz, dt_ms=1.0):
+        return pd.DataFrame({"dt_ctrl_ms": dt_ms, "phi.chatter_hz.median": list(hz)})
+
+    near = chatter_frequency_lines(table(480.0, 450.0))
     assert "between 450 and 480 Hz; 2 of 2 within 20% of half the sampling rate (500 Hz)" in near[0]
-    far = chatter_frequency_lines(_table(_row("a-tuned", hz=230.0), _row("b-tuned", hz=220.0)))
-    assert "0 of 2 within" in far[0]
+    assert "0 of 2 within" in chatter_frequency_lines(table(230.0, 220.0))[0]
     # a sample time of 5 ms has its own half rate
-    five = chatter_frequency_lines(_table(_row("a-tuned", dt_ms=5.0, hz=95.0)))
+    five = chatter_frequency_lines(table(95.0, dt_ms=5.0))
     assert "1 of 1 within 20% of half the sampling rate (100 Hz)" in five[0]
 
 
@@ -81,20 +162,24 @@ def _spec(controllers, table_one=()):
 
 
 def test_a_claim_is_judged_only_when_its_flights_were_flown():
-    t = _table(_row("st-equivalent-tuned"), _row("pid-tuned", fail=0.1))
-    text = "\n".join(_verdicts(_spec(["st-equivalent", "pid"]), t))
+    df = pd.concat([_flight("st-equivalent-tuned"), _flight("pid-tuned")])
+    lines, _ = _verdicts(_spec(["st-equivalent", "pid"]), Plants(df), flight_table(df))
+    text = "\n".join(lines)
     assert "(a) *Super-twisting" not in text and "(c) *The implicit" not in text
     assert "(b) *Sliding mode is more robust" in text
     assert "not judged" in text and "(a) needs smc-tuned" in text
     assert "(c) needs st-implicit-tuned" in text
     # pid alone: nothing to compare it with
-    text = "\n".join(_verdicts(_spec(["pid"]), _table(_row("pid-tuned"))))
+    df = _flight("pid-tuned")
+    lines, rows = _verdicts(_spec(["pid"]), Plants(df), flight_table(df))
+    text = "\n".join(lines)
     assert "(b) needs a tuned sliding-mode flight" in text and "(b) *Sliding" not in text
+    assert rows == []
 
 
 def test_verdicts_never_print_a_heading_without_lines():
-    t = _table(*[_row(f) for f in ("st-equivalent-tuned", "smc-tuned", "pid-tuned")])
-    lines = _verdicts(_spec(["st-equivalent", "smc", "pid"]), t)
+    df = pd.concat([_flight(f) for f in ("st-equivalent-tuned", "smc-tuned", "pid-tuned")])
+    lines, _ = _verdicts(_spec(["st-equivalent", "smc", "pid"]), Plants(df), flight_table(df))
     for i, line in enumerate(lines):
         if line.startswith("* (") and line.endswith(":"):
             assert lines[i + 1].startswith("  * "), lines

@@ -1,14 +1,17 @@
 """jaxquad falsify: the spec's checks, the surrogate gradient against central differences,
-equal rollout budgets, and the worst case replayed alone to the same score."""
+equal rollout budgets over repeated runs, the outcome columns, the methods' paired verdicts
+over the runs, and the worst case replayed alone to the same score."""
 
 import os
 
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 import pytest
 
 from jaxquad.errors import ConfigError
-from jaxquad.reports.falsify import replay, write_report
+from jaxquad.reports.falsify import _verdict, replay, write_report
+from jaxquad.sim.convergence import outcomes
 from jaxquad.studies.falsify import _gradient_function, falsify, score
 from jaxquad.studies.falsify_spec import parse_falsify_spec
 
@@ -20,7 +23,14 @@ def _raw(**falsify):
         "x64": True,
         "seed": 4,
         # a budget of 16: every batch the methods score fits one 16-row compiled shape
-        "falsify": {"budget": 16, "screen": 8, "starts": 2, "learning_rate": 0.2, **falsify},
+        "falsify": {
+            "budget": 16,
+            "screen": 8,
+            "starts": 2,
+            "learning_rate": 0.2,
+            "repeats": 2,
+            **falsify,
+        },
         "objective": {"z": {"ITAE": 1.0}, "phi": {"ITAE": 10.0}},
         "box": {
             "plant.m": {"low": 0.7, "high": 1.3, "relative": True},
@@ -36,6 +46,7 @@ def _raw(**falsify):
         ({"falsify": {"starts": 9}}, "starts: value 9 exceeds screen = 8"),
         ({"falsify": {"eps": -1.0}}, r"eps: value -1.0 is out of range"),
         ({"falsify": {"speed": 1}}, "speed: unknown key"),
+        ({"falsify": {"repeats": 0}}, "repeats: value 0"),
         ({"box": {}}, r"\[box\]"),
         ({"box": {"plant.m": {"low": 0.5, "hi": 2}}}, r"\[box\] plant.m: a table"),
         ({"objective": {}}, r"\[objective\]: empty"),
@@ -72,7 +83,17 @@ def test_methods_spend_equal_budgets_and_the_worst_replays_alone(tmp_path):
     spec = parse_falsify_spec(_raw())
     df = falsify(spec, progress=lambda line: None)
     assert set(df["method"]) == {"montecarlo", "gradient", "cmaes"}
-    assert set(df["rollouts"]) == {16}
+    assert set(df["rollouts"]) == {16}  # every run of every method
+    assert df.groupby("method")["repeat"].unique().map(list).to_dict() == {
+        m: [0, 1] for m in ("montecarlo", "gradient", "cmaes")
+    }
+    # the outcome columns are what the summary counts, per method
+    for _, g in df.groupby("method"):
+        counted = outcomes(g, spec.sweep.report.tolerance, spec.sweep.report.position_tolerance)
+        for name in ("converged", "diverged", "lost", "unsettled"):
+            assert (g["outcome"] == name).sum() == counted[name]
+        assert (g["converged"] == (g["outcome"] == "converged")).all()
+        assert g["lost"].isna().all() and g["t_lost"].isna().all()  # attitude: never lost
     # the box is respected and every kept row is scored with the true law
     assert df["plant.m"].between(0.35, 0.65).all()
     assert df["disturbance.fz.const"].between(-1.0, 1.0).all()
@@ -83,6 +104,7 @@ def test_methods_spend_equal_budgets_and_the_worst_replays_alone(tmp_path):
     path = write_report(spec, df, str(tmp_path / "out"))
     text = open(path).read()
     assert "jaxquad simulate --controller st-equivalent" in text
+    assert "2 run(s) of each" in text and "over 2 paired runs" in text
     assert {"worst.parquet", "worst.png", "summary.md"} <= set(os.listdir(tmp_path / "out"))
 
 
@@ -99,3 +121,29 @@ def test_a_gust_box_runs_with_the_wind_on_and_its_gradient_is_finite():
     grad_fn, dtype = _gradient_function(spec)
     J, g = grad_fn(jnp.asarray([[0.2, 0.5], [0.9, 0.1]], dtype))
     assert np.all(np.isfinite(np.asarray(g))) and np.any(np.asarray(g) != 0)
+
+
+def _runs(gradient, montecarlo, cmaes=None):
+    """A falsify table with one kept row per run: each run's worst J per method."""
+    rows = [("gradient", r, j) for r, j in enumerate(gradient)]
+    rows += [("montecarlo", r, j) for r, j in enumerate(montecarlo)]
+    rows += [("cmaes", r, j) for r, j in enumerate(cmaes or [])]
+    return pd.DataFrame(rows, columns=["method", "repeat", "J"])
+
+
+def test_the_gradient_against_monte_carlo_is_judged_over_the_runs():
+    noise = np.random.default_rng(3).normal(0.0, 0.01, size=8)
+    mc = 0.7 + noise
+    (line,) = _verdict(_runs(1.2 * mc, mc))
+    assert "8 run(s) of each" in line and "over 8 paired runs" in line
+    assert "in 8 of 8 runs" in line and line.endswith("**better: it finds worse cases**")
+    # as often above as below, by as much as the runs vary: the interval covers 1
+    (line,) = _verdict(_runs(mc + np.where(np.arange(8) % 2 == 0, 0.05, -0.05), mc))
+    assert "in 4 of 8 runs" in line and line.endswith("**not distinguishable**")
+    (line,) = _verdict(_runs(0.8 * mc, mc))
+    assert line.endswith("**worse: it finds milder worst cases**")
+    # one run: no interval, never a verdict either way
+    (line,) = _verdict(_runs([0.9], [0.7]))
+    assert "one run: no interval" in line and line.endswith("**not distinguishable**")
+    lines = _verdict(_runs(mc, mc, cmaes=list(1.5 * mc)))
+    assert lines[-1].startswith("* CMA-ES against the gradient") and "better" in lines[-1]

@@ -1,12 +1,16 @@
 """The comparison report (``jaxquad compare``): tables per controller and sample time, Pareto
-plots, overlaid ECDFs, and a verdict on each claim computed from the table.
+plots, overlaid ECDFs, and a verdict on each claim, each a paired comparison of the flights'
+per-plant values (:mod:`jaxquad.reports.compare_verdicts`), with its rows in
+``verdicts.json``.
 
-Statistics are over the variants that did not diverge (the failure rate, with its 95 %
-Wilson interval, counts the others); every number in the verdicts is read from the tables.
+The tables' statistics are over the variants that did not diverge (the failure rate, with its
+95 % Wilson interval, counts the others); the verdicts count a diverged flight's indices as
+infinite.
 """
 
 from __future__ import annotations
 
+import json
 import os
 
 import matplotlib
@@ -18,7 +22,8 @@ import pandas as pd  # noqa: E402
 
 from jaxquad.physics.presets import vehicle_lines
 from jaxquad.physics.state import CHANNELS  # noqa: E402
-from jaxquad.reports.compare_verdicts import verdicts  # noqa: E402
+from jaxquad.reports.compare_paired import Plants  # noqa: E402
+from jaxquad.reports.compare_verdicts import method_line, verdicts  # noqa: E402
 from jaxquad.reports.sweep_stats import wilson_interval  # noqa: E402
 from jaxquad.sim.convergence import TOLERANCE, outcomes, position_columns  # noqa: E402
 
@@ -196,14 +201,26 @@ def _ecdfs(df: pd.DataFrame, path: str) -> None:
     plt.close(fig)
 
 
-#: Each claim, the flights its verdict needs (all flown at every sample time) and the
-#: function that judges it.
+def write_verdicts(rows: list[dict], path: str) -> None:
+    """``verdicts.json``: a list of ``{baseline, statistic, ratio, ci95: [lo, hi], verdict,
+    candidate, verdict_id, dt_ctrl_ms, plants}`` (an infinite ratio or bound as JSON's
+    ``Infinity``, as Python's json writes and reads it)."""
+    with open(path, "w") as fh:
+        json.dump(rows, fh, indent=1)
+        fh.write("\n")
+
+
 def write_report(spec, df: pd.DataFrame, out: str) -> str:
-    """``summary.md``, ``pareto_chattering.png``, ``pareto_effort.png``, ``ecdf.png`` and
-    ``table.csv`` (the per-flight statistics) in ``out``; returns the summary's path."""
+    """``summary.md``, ``verdicts.json`` (every paired comparison of the verdicts),
+    ``pareto_chattering.png``, ``pareto_effort.png``, ``ecdf.png`` and ``table.csv`` (the
+    per-flight statistics) in ``out``; returns the summary's path."""
     pop = spec.population
-    t = flight_table(df, pop.report.tolerance, pop.report.position_tolerance, pop.settings.T)
+    tol, ptol = pop.report.tolerance, pop.report.position_tolerance
+    t = flight_table(df, tol, ptol, pop.settings.T)
     t.to_csv(os.path.join(out, "table.csv"), index=False)
+    plants = Plants(df, tol, ptol)
+    judged, rows = verdicts(spec, plants, t)
+    write_verdicts(rows, os.path.join(out, "verdicts.json"))
     _pareto(t, "chattering", os.path.join(out, "pareto_chattering.png"))
     _pareto(t, "effort", os.path.join(out, "pareto_effort.png"))
     _ecdfs(df, os.path.join(out, "ecdf.png"))
@@ -226,9 +243,11 @@ def write_report(spec, df: pd.DataFrame, out: str) -> str:
         f"`{pop.settings.reference}`, {'float64' if pop.settings.x64 else 'float32'}",
         f"* flights: {', '.join(f.label for f in spec.flights)}",
         "",
-        "## Verdicts (computed from the tables below)",
+        "## Verdicts (paired comparisons over the plants)",
         "",
-        *verdicts(spec, t),
+        method_line(plants),
+        "",
+        *judged,
         "",
         "## Tables",
         "",

@@ -1,6 +1,13 @@
-"""The comparison report's verdicts: each claim judged from the per-flight table of
-:func:`jaxquad.reports.compare.flight_table`, only when the flights it needs were flown,
-every number stated.
+"""The comparison report's verdicts: each claim judged by paired comparisons of the flights
+it needs (:class:`jaxquad.reports.compare_paired.Plants`: the same plants in every flight),
+only when those flights were flown, every number stated.
+
+Each comparison is :func:`jaxquad.paired.paired_ratio` of the statistic the claim is about,
+candidate / reference over the same plants, with its 95 % paired bootstrap interval and a
+verdict of exactly one of ``better`` (the interval wholly below 1: a lower cost or failure
+share), ``worse`` (wholly above 1) or ``not distinguishable``; each sentence follows its
+verdicts. Every verdict function returns ``(lines, rows)``: the summary's lines and the rows
+of ``verdicts.json`` (:func:`jaxquad.reports.compare_paired.row`).
 """
 
 from __future__ import annotations
@@ -8,85 +15,138 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from jaxquad import paired
 from jaxquad.physics.state import CHANNELS
+from jaxquad.reports.compare_paired import (
+    RESAMPLES,
+    Plants,
+    ci,
+    quantile,
+    row,
+    summed_median,
+)
 
-#: Tracking is "equal" when the median ITAE is within this factor.
+#: Tracking is "equal" when the 95 % interval of the summed median ITAE ratio lies within
+#: [1 / EQUAL_TRACKING, EQUAL_TRACKING].
 EQUAL_TRACKING = 1.25
 
 
-def _row(t: pd.DataFrame, flight: str, dt_ms: float):
-    hit = t[(t["flight"] == flight) & np.isclose(t["dt_ctrl_ms"], dt_ms)]
-    return None if hit.empty else hit.iloc[0]
+def _dts(plants: Plants, *flights: str) -> list[float]:
+    """The sample times [ms] at which every one of ``flights`` was flown, ascending."""
+    dts = plants.sample_times(flights[0])
+    return [dt for dt in dts if all(plants.has(f, dt) for f in flights)]
 
 
-def _tracking(r) -> float:
-    """A flight's tracking in one number: its median ITAE summed over the four channels
-    (dominated by z, whose errors are largest; the tables give every channel)."""
-    return float(sum(r[f"{c}.ITAE.median"] for c in CHANNELS))
+def _cost(plants: Plants, index: str, summed: bool = False):
+    return lambda flight, dt: plants.cost(flight, dt, index, summed)
 
 
-def verdict_a(t: pd.DataFrame) -> list[str]:
+def _medians(plants: Plants, candidate: str, reference: str, dt: float, index: str):
+    """Paired ratio of the summed medians of ``<ch>.<index>`` (diverged: inf)."""
+    return plants.pair(
+        candidate,
+        reference,
+        dt,
+        _cost(plants, index),
+        summed_median,
+        f"summed median {index}",
+    )
+
+
+def _tracking_words(track: paired.Paired) -> tuple[bool, str]:
+    """Whether tracking is equal (the interval within the band) and how to say it."""
+    lo, hi = track.ci95
+    if 1 / EQUAL_TRACKING <= lo and hi <= EQUAL_TRACKING:
+        return True, f"equal within {EQUAL_TRACKING}x: the interval lies inside the band"
+    if track.verdict == "better":
+        return False, "super-twisting tracks better"
+    if track.verdict == "worse":
+        return False, "super-twisting tracks worse"
+    return False, f"not shown equal within {EQUAL_TRACKING}x, nor better or worse"
+
+
+def verdict_a(plants: Plants) -> tuple[list[str], list[dict]]:
     """(a) super-twisting reduces chattering and effort against first-order SMC at equal
-    tracking: st-equivalent against smc, both tuned, at each sample time. Each part of the
-    claim is judged on its own; "at equal tracking" holds only when the median ITAEs are
-    within :data:`EQUAL_TRACKING`, else the tracking ratio says which way it leans."""
-    lines = []
-    for dt in sorted(t["dt_ctrl_ms"].unique()):
-        st, smc = _row(t, "st-equivalent-tuned", dt), _row(t, "smc-tuned", dt)
-        if st is None or smc is None:
-            continue
-        tv = sum(st[f"{c}.chattering.median"] for c in CHANNELS) / sum(
-            smc[f"{c}.chattering.median"] for c in CHANNELS
-        )
-        eff = sum(st[f"{c}.effort.median"] for c in CHANNELS) / sum(
-            smc[f"{c}.effort.median"] for c in CHANNELS
-        )
-        track = _tracking(st) / _tracking(smc)
-        equal = 1 / EQUAL_TRACKING <= track <= EQUAL_TRACKING
-        holds = tv < 1 and eff <= 1 and equal
-        tracking = (
-            f"equal within {EQUAL_TRACKING}x"
-            if equal
-            else ("super-twisting tracks better" if track < 1 else "super-twisting tracks worse")
-        )
+    tracking: st-equivalent against smc, both tuned, at each sample time. It holds when the
+    summed median chattering and effort are both ``better`` (st/smc below 1 with 95 %
+    confidence) and the summed median ITAE ratio's interval lies within
+    [1 / :data:`EQUAL_TRACKING`, :data:`EQUAL_TRACKING`]."""
+    lines, rows = [], []
+    st, smc = "st-equivalent-tuned", "smc-tuned"
+    for dt in _dts(plants, st, smc):
+        tv = _medians(plants, st, smc, dt, "chattering")
+        eff = _medians(plants, st, smc, dt, "effort")
+        track = _medians(plants, st, smc, dt, "ITAE")
+        equal, tracking = _tracking_words(track)
+        holds = tv.verdict == "better" and eff.verdict == "better" and equal
         lines.append(
-            f"  * dt = {dt:g} ms: chattering (summed medians) st/smc = {tv:.3g} "
-            f"({'lower' if tv < 1 else 'not lower'}), effort {eff:.3g} "
-            f"({'lower' if eff <= 1 else 'higher'}), tracking (summed median ITAE) {track:.3g} "
-            f"({tracking}): **{'holds' if holds else 'does not hold as stated'}**"
+            f"  * dt = {dt:g} ms: chattering (summed medians) st/smc = {ci(tv)}; effort "
+            f"{ci(eff)}; tracking (summed median ITAE) {ci(track)} ({tracking}): "
+            f"**{'holds' if holds else 'does not hold as stated'}**"
         )
-    return lines
+        rows += [row(p, st, "a", dt) for p in (tv, eff, track)]
+    return lines, rows
 
 
-def verdict_b(t: pd.DataFrame) -> list[str]:
-    """(b) sliding mode is more robust than PID under parameter uncertainty: failure rates
-    and p95 tracking of the tuned sliding-mode laws against the tuned PID."""
-    lines = []
-    sliding = [f for f in t["flight"].unique() if f.endswith("-tuned") and f != "pid-tuned"]
-    for dt in sorted(t["dt_ctrl_ms"].unique()):
-        pid = _row(t, "pid-tuned", dt)
-        if pid is None:
-            continue
-        pid_p95 = sum(pid[f"{c}.ITAE.p95"] for c in CHANNELS)
-        better = []
+def _robustness(fail: paired.Paired, p95: paired.Paired) -> str:
+    """more robust (neither comparison worse, one better), less robust (the mirror), not
+    distinguishable (both), or mixed (one better, one worse)."""
+    found = {fail.verdict, p95.verdict}
+    if "better" in found and "worse" not in found:
+        return "more robust"
+    if "worse" in found and "better" not in found:
+        return "less robust"
+    return "not distinguishable" if found == {"not distinguishable"} else "mixed"
+
+
+def verdict_b(plants: Plants) -> tuple[list[str], list[dict]]:
+    """(b) sliding mode is more robust than PID under parameter uncertainty: each tuned
+    sliding-mode law against the tuned PID, paired on the share of plants not converged
+    (:func:`jaxquad.paired.failure_rate`) and the p95 of the ITAE summed over the channels
+    (a diverged flight's: inf). More robust: neither worse and at least one better."""
+    lines, rows = [], []
+    pid = "pid-tuned"
+    sliding = [f for f in plants.flights() if f.endswith("-tuned") and f != pid]
+    itae = _cost(plants, "ITAE", summed=True)
+    for dt in _dts(plants, pid):
+        fails = plants.not_converged(pid, dt)
+        pid_p95 = float(quantile(0.95)(itae(pid, dt)))
+        judged, sub = {}, []
         for f in sliding:
-            r = _row(t, f, dt)
-            p95 = sum(r[f"{c}.ITAE.p95"] for c in CHANNELS)
-            if r.failure_hi < pid.failure_lo or (
-                r.failure_rate <= pid.failure_rate and p95 < pid_p95
-            ):
-                better.append(f"{f.removesuffix('-tuned')} ({r.failure_rate:.2%}, {p95:.3g})")
-        lines.append(
-            f"  * dt = {dt:g} ms: pid fails {pid.failure_rate:.2%}, summed p95 ITAE "
-            f"{pid_p95:.3g}; more robust (no more failures and lower p95 ITAE, or fewer "
-            f"failures beyond the intervals): {', '.join(better) or 'none'}"
+            if not plants.has(f, dt):
+                continue
+            fail = plants.pair(
+                f, pid, dt, plants.not_converged, paired.failure_rate, "not-converged share"
+            )
+            p95 = plants.pair(f, pid, dt, itae, quantile(0.95), "p95 of summed ITAE")
+            name = f.removesuffix("-tuned")
+            judged[name] = _robustness(fail, p95)
+            sub.append(
+                f"    * {name}: not-converged share {name}/pid = {ci(fail)}; p95 of summed "
+                f"ITAE {name}/pid = {ci(p95)}: **{judged[name]}**"
+            )
+            rows += [row(p, f, "b", dt) for p in (fail, p95)]
+        if not sub:
+            continue
+        groups = "; ".join(
+            f"{word}: {', '.join(n for n, w in judged.items() if w == word) or 'none'}"
+            for word in ("more robust", "not distinguishable", "mixed", "less robust")
+            if word in judged.values() or word == "more robust"
         )
-    return lines
+        p95_text = f"{pid_p95:.3g}" if np.isfinite(pid_p95) else "inf"
+        lines.append(
+            f"  * dt = {dt:g} ms: pid does not converge on {fails.mean():.2%} of the plants "
+            f"(diverged {plants.diverged(pid, dt).mean():.2%}), p95 of summed ITAE "
+            f"{p95_text}; against pid, {groups}"
+        )
+        lines += sub
+    return lines, rows
 
 
 def noise_free_lines(dt_ctrl, T: float) -> list[str]:
     """The same comparison on the nominal vehicle without noise or disturbance, Table I
-    gains: what the sampled laws do by themselves."""
+    gains: what the sampled laws do by themselves (one deterministic flight each: no
+    interval)."""
     from jaxquad import Params, Settings, simulate
 
     lines = []
@@ -100,9 +160,10 @@ def noise_free_lines(dt_ctrl, T: float) -> list[str]:
         )
         hz = [float(m[k].phi.chatter_hz) for k in ("st-implicit", "st-equivalent")]
         lines.append(
-            f"  * nominal vehicle, no noise or disturbance, Table I gains, dt = {1e3 * dt:g} ms: "
-            f"chattering implicit/explicit = {tv:.3g}; phi chatter frequency {hz[0]:.3g} Hz vs "
-            f"{hz[1]:.3g} Hz (half the sampling rate: {0.5 / dt:g} Hz)"
+            f"  * nominal vehicle, no noise or disturbance, Table I gains, dt = {1e3 * dt:g} ms "
+            f"(one deterministic flight each, no interval): chattering implicit/explicit = "
+            f"{tv:.3g}; phi chatter frequency {hz[0]:.3g} Hz vs {hz[1]:.3g} Hz (half the "
+            f"sampling rate: {0.5 / dt:g} Hz)"
         )
     return lines
 
@@ -132,29 +193,39 @@ def chatter_frequency_lines(t: pd.DataFrame) -> list[str]:
     return lines
 
 
-def verdict_c(t: pd.DataFrame) -> list[str]:
+_CHATTERS = {
+    "better": "chatters less",
+    "worse": "chatters more",
+    "not distinguishable": "chatters neither less nor more (not distinguishable)",
+}
+_TRACKS = {
+    "better": "tracks better",
+    "worse": "tracks worse",
+    "not distinguishable": "tracks neither better nor worse (not distinguishable)",
+}
+
+
+def verdict_c(plants: Plants) -> tuple[list[str], list[dict]]:
     """(c) the implicit law removes the sampling-rate chattering of the explicit one, and at
-    what cost in tracking."""
-    lines = []
+    what cost in tracking: st-implicit against st-equivalent with the same gains (Table I,
+    tuned), paired on the summed median chattering and the summed median ITAE."""
+    lines, rows = [], []
     for gains in ("table1", "tuned"):
-        for dt in sorted(t["dt_ctrl_ms"].unique()):
-            imp = _row(t, f"st-implicit-{gains}", dt)
-            exp = _row(t, f"st-equivalent-{gains}", dt)
-            if imp is None or exp is None:
-                continue
-            tv = sum(imp[f"{c}.chattering.median"] for c in CHANNELS) / sum(
-                exp[f"{c}.chattering.median"] for c in CHANNELS
-            )
-            nyquist = 500.0 / dt
-            hz_i, hz_e = imp["phi.chatter_hz.median"], exp["phi.chatter_hz.median"]
-            track = _tracking(imp) / _tracking(exp)
+        imp, exp = f"st-implicit-{gains}", f"st-equivalent-{gains}"
+        for dt in _dts(plants, imp, exp):
+            tv = _medians(plants, imp, exp, dt, "chattering")
+            track = _medians(plants, imp, exp, dt, "ITAE")
+            hz_i, hz_e = (plants.median(f, dt, "phi.chatter_hz") for f in (imp, exp))
             lines.append(
                 f"  * {'Table I' if gains == 'table1' else 'tuned'} gains, dt = {dt:g} ms: "
-                f"chattering implicit/explicit = {tv:.3g}; phi chatter frequency {hz_i:.3g} Hz "
-                f"vs {hz_e:.3g} Hz (half the sampling rate: {nyquist:g} Hz); tracking "
-                f"(summed median ITAE) implicit/explicit = {track:.3g}"
+                f"chattering (summed medians) implicit/explicit = {ci(tv)}; tracking (summed "
+                f"median ITAE) implicit/explicit = {ci(track)}; median phi chatter frequency "
+                f"{hz_i:.3g} Hz vs {hz_e:.3g} Hz (half the sampling rate: {500.0 / dt:g} Hz): "
+                f"the implicit law **{_CHATTERS[tv.verdict]}** and "
+                f"**{_TRACKS[track.verdict]}**"
             )
-    return lines
+            rows += [row(p, imp, "c", dt) for p in (tv, track)]
+    return lines, rows
 
 
 CLAIMS = (
@@ -177,22 +248,39 @@ CLAIMS = (
 )
 
 
-def verdicts(spec, t: pd.DataFrame) -> list[str]:
+def method_line(plants: Plants) -> str:
+    """How every ratio below is judged (the numbers it names are the table's)."""
+    n = plants.sizes()
+    return (
+        "Each ratio is candidate / reference of one statistic on the same "
+        f"{' or '.join(f'{k:_}' for k in n)} plants, with its 95 % paired percentile-bootstrap "
+        f"interval over the plants (`scipy.stats.bootstrap`, paired, "
+        f"{RESAMPLES} resamples, the statistic recomputed in each): **better** when the "
+        "interval lies below 1 (a lower cost or failure share), **worse** above 1, else "
+        "**not distinguishable**. A diverged flight's indices count as infinite; a failure "
+        "is a flight that did not converge (diverged, lost or unsettled). Every ratio: "
+        "`verdicts.json`."
+    )
+
+
+def verdicts(spec, plants: Plants, t: pd.DataFrame) -> tuple[list[str], list[dict]]:
     """Each claim whose flights were run, judged; the others named with what they need.
     (b) also needs a sliding-mode flight besides pid; (c) is judged on the tuned pair and,
-    where both were flown with Table I gains, on that pair too."""
+    where both were flown with Table I gains, on that pair too. Returns the summary's lines
+    and the rows of ``verdicts.json``."""
     flown = set(t["flight"])
     sliding = {f for f in flown if f.endswith("-tuned") and f != "pid-tuned"}
-    lines, skipped = [], []
+    lines, rows, skipped = [], [], []
     for claim, needs, judge in CLAIMS:
         missing = [f for f in needs if f not in flown]
         if claim.startswith("(b)") and not sliding:
             missing.append("a tuned sliding-mode flight")
-        body = judge(t) if not missing else []
+        body, found = judge(plants) if not missing else ([], [])
         if not body:
             skipped.append(f"{claim.split(' ', 1)[0]} needs {', '.join(missing or needs)}")
             continue
         lines += [f"* {claim}:", *body]
+        rows += found
         if claim.startswith("(c)"):
             named = set(spec.controllers) | set(spec.table_one)
             if {"st-implicit", "st-equivalent"} <= named:
@@ -200,4 +288,4 @@ def verdicts(spec, t: pd.DataFrame) -> list[str]:
             lines += chatter_frequency_lines(t)
     if skipped:
         lines.append("* not judged (the spec does not fly what they need): " + "; ".join(skipped))
-    return lines
+    return lines, rows

@@ -1,5 +1,8 @@
 """The falsification report (``jaxquad falsify``): ``worst.parquet``, ``summary.md`` comparing
-the methods at equal rollouts, the replay line of the worst variant and its trajectory."""
+the methods at equal rollouts over their repeated runs (paired run by run:
+:func:`jaxquad.paired.paired_ratio` of the mean over the runs of each run's worst J, with its
+95 % bootstrap interval over the runs), the replay line of the worst variant and its
+trajectory."""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ import os
 import numpy as np
 import pandas as pd
 
+from jaxquad import paired
 from jaxquad.physics.param_base import public_name
 from jaxquad.physics.param_keys import canonical_key, with_values
 from jaxquad.physics.presets import vehicle_lines
@@ -40,8 +44,9 @@ def replay(spec, row: pd.Series, record: bool = False):
 
 
 def _method_lines(df: pd.DataFrame, report, T: float) -> list[str]:
-    """Per method: its rollouts, worst J, and how its kept variants ended
-    (:func:`~jaxquad.sim.convergence.outcomes` with the spec's ``[report]`` tolerances)."""
+    """Per method: its rollouts (per run), worst J (over its runs), and how the kept variants
+    of its runs ended (:func:`~jaxquad.sim.convergence.outcomes` with the spec's ``[report]``
+    tolerances)."""
     position = position_columns(df)
     ends = ["diverged", *(["lost"] if position else []), "converged", "unsettled"]
     lines = [
@@ -57,7 +62,8 @@ def _method_lines(df: pd.DataFrame, report, T: float) -> list[str]:
         )
     return lines + [
         "",
-        "(Counts of the kept variants: diverged = failed; "
+        "(Rollouts: per run; worst J: over the runs. Counts of the kept variants of every "
+        "run: diverged = failed; "
         + ("lost = flew to the end off the path by the position tolerance; " if position else "")
         + f"converged = every |final error| < {report.tolerance:g}"
         + (f" and every final |p_ref - p| < {report.position_tolerance:g} m" if position else "")
@@ -72,8 +78,9 @@ def _trace_lines(df: pd.DataFrame) -> list[str]:
         return []
     lines = [
         "",
-        "Gradient ascent, mean over the starts (surrogate J: the smooth law the gradient "
-        "comes from, at the iterate the step starts from; true J: the iterate after it):",
+        "Gradient ascent of the first run (repeat 0), mean over the starts (surrogate J: the "
+        "smooth law the gradient comes from, at the iterate the step starts from; true J: the "
+        "iterate after it):",
         "",
         "| step | surrogate J | true J | worst true J so far | starts without a finite gradient |",
         "|---|---|---|---|---|",
@@ -86,18 +93,74 @@ def _trace_lines(df: pd.DataFrame) -> list[str]:
     return lines
 
 
-def _verdict(df: pd.DataFrame) -> list[str]:
-    worst = df.groupby("method")["J"].max()
-    if "gradient" not in worst or "montecarlo" not in worst:
-        return []
-    g, mc = worst["gradient"], worst["montecarlo"]
+def run_worst(df: pd.DataFrame) -> pd.DataFrame:
+    """Each run's worst J: one row per run (``repeat``), one column per method."""
+    return df.groupby(["repeat", "method"])["J"].max().unstack("method").sort_index()
+
+
+def compare_runs(df: pd.DataFrame, candidate: str, reference: str) -> paired.Paired | None:
+    """The candidate method's mean over the runs of each run's worst J over the reference's,
+    paired run by run (:func:`jaxquad.paired.paired_ratio`, higher is better: a worse case
+    found); None unless both ran in every run."""
+    worst = run_worst(df)
+    if candidate not in worst or reference not in worst:
+        return None
+    pair = worst[[candidate, reference]].dropna()
+    return paired.paired_ratio(
+        pair[candidate].to_numpy(),
+        pair[reference].to_numpy(),
+        paired.mean,
+        "mean over runs of the worst J",
+        baseline=reference,
+        higher_is_better=True,
+    )
+
+
+#: What a verdict of the candidate against the reference says (higher J: a worse case).
+_FOUND = {
+    "better": "**better: it finds worse cases**",
+    "worse": "**worse: it finds milder worst cases**",
+    "not distinguishable": "**not distinguishable**",
+}
+
+
+def _runs_text(p: paired.Paired, runs: int, wins: int, a: str, b: str) -> str:
+    lo, hi = p.ci95
+    interval = (
+        f"95 % CI {lo:.4g}-{hi:.4g} over {runs} paired runs" if runs > 1 else "one run: no interval"
+    )
+    return (
+        f"ratio {p.ratio:.4g} ({interval}; {a}'s worst above {b}'s in {wins} of {runs} runs): "
+        + _FOUND[p.verdict]
+    )
+
+
+def _runs_lines(df: pd.DataFrame) -> list[str]:
+    """Each run's worst J per method (the runs the verdicts compare), with their median."""
+    worst = run_worst(df)
     lines = [
-        f"* gradient vs Monte Carlo worst-of-N at equal rollouts: {g:.6g} vs {mc:.6g} "
-        + (
-            f"(**the gradient found a strictly worse case**, {g / mc:.3g}x)"
-            if g > mc
-            else "(**the gradient did not find a worse case**)"
-        )
+        "| method | runs | each run's worst J | median |",
+        "|---|---|---|---|",
+    ]
+    for method in dict.fromkeys(df["method"]):
+        runs = worst[method].dropna()
+        each = ", ".join(f"{v:.5g}" for v in runs)
+        lines.append(f"| {method} | {len(runs)} | {each} | {runs.median():.6g} |")
+    return lines
+
+
+def _verdict(df: pd.DataFrame) -> list[str]:
+    p = compare_runs(df, "gradient", "montecarlo")
+    if p is None:
+        return []
+    worst = run_worst(df)
+    g, mc = worst["gradient"], worst["montecarlo"]
+    runs, wins = len(worst), int((g > mc).sum())
+    lines = [
+        f"* gradient vs Monte Carlo worst-of-N at equal rollouts, {runs} run(s) of each (run r "
+        "of both from one random stream: the gradient's screen is the first samples of the "
+        f"Monte Carlo run's): mean of the runs' worst J {g.mean():.6g} vs {mc.mean():.6g}, "
+        + _runs_text(p, runs, wins, "the gradient", "Monte Carlo")
     ]
     climb = _climb(df.attrs.get("gradient_trace") or [])
     if climb:
@@ -110,12 +173,13 @@ def _verdict(df: pd.DataFrame) -> list[str]:
             "of the starts at every step (those starts held still): through this loop the "
             "gradient method has nothing to follow; the derivative-free methods do"
         )
-    if "cmaes" in worst:
-        c = worst["cmaes"]
+    c = compare_runs(df, "cmaes", "gradient")
+    if c is not None:
+        cm = worst["cmaes"]
         lines.append(
-            f"* CMA-ES at the same budget: {c:.6g} ("
-            + ("above" if c > g else "below or equal to")
-            + " the gradient's)"
+            f"* CMA-ES against the gradient at the same budget: mean of the runs' worst J "
+            f"{cm.mean():.6g} vs {g.mean():.6g}, "
+            + _runs_text(c, runs, int((cm > g).sum()), "CMA-ES", "the gradient")
         )
     return lines
 
@@ -130,7 +194,8 @@ def _climb(trace: list) -> str:
     first, last = steps[0], steps[-1]
     s0, s1, w0, w1 = first["surrogate"], last["surrogate"], first["worst"], last["worst"]
     line = (
-        f"* the ascent (mean over its starts) took the surrogate J from {s0:.5g} to {s1:.5g} "
+        f"* the first run's (repeat 0) ascent (mean over its starts) took the surrogate J "
+        f"from {s0:.5g} to {s1:.5g} "
         f"and the worst true J from {w0:.5g} to {w1:.5g}"
     )
     if s1 > s0 and not w1 > w0:
@@ -153,7 +218,9 @@ def write_report(spec, df: pd.DataFrame, out: str) -> str:
 
 def draw_report(spec, df: pd.DataFrame, out: str) -> str:
     """``summary.md`` and ``worst.png`` of the table ``df`` (as ``worst.parquet``) in ``out``;
-    returns the summary's path."""
+    returns the summary's path. A table without a ``repeat`` column is one run."""
+    if "repeat" not in df:
+        df = df.assign(repeat=0)
     best = df.loc[df["J"].idxmax()]
     again = replay(spec, best, record=True)
     plot_rollout(
@@ -171,6 +238,8 @@ def draw_report(spec, df: pd.DataFrame, out: str) -> str:
         "## Worst found, at equal rollouts",
         "",
         *_method_lines(df, spec.sweep.report, spec.sweep.settings.T),
+        "",
+        *_runs_lines(df),
         "",
         *_verdict(df),
         *_trace_lines(df),
@@ -211,6 +280,8 @@ def _searched_lines(spec) -> list[str]:
         f"{spec.learning_rate:g} in box units, surrogate width eps = {spec.eps:g}; one step of "
         "one start = a gradient rollout + its true-law score); CMA-ES: `cmaes`, popsize "
         f"{max(spec.starts, 4)}",
+        f"* runs: {spec.repeats} of every method (`[falsify] repeats`), each with its own "
+        "random stream; the methods are compared over the runs",
         "",
     ]
 
@@ -232,7 +303,9 @@ def _worst_lines(spec, best: pd.Series, again) -> list[str]:
 
 def _kept_columns(spec, df: pd.DataFrame) -> list[str]:
     """The columns of the table of every kept variant."""
-    wanted = ["method", "rank", "J", *[public_name(k) for k in spec.keys], "diverged", "t_diverged"]
+    keys = [public_name(k) for k in spec.keys]
+    lost = ["lost", "t_lost"] if position_columns(df) else []
+    wanted = ["method", "repeat", "rank", "J", *keys, "outcome", *lost, "t_diverged"]
     return [c for c in wanted if c in df]
 
 

@@ -2,7 +2,8 @@
 :mod:`jaxquad.studies.compare`): :func:`run_compare` tunes every controller alike
 (``OUT/tuned/<controller>/``, tuning folders), flies every flight on the population at every
 sample time (``OUT/flights/<label>/``, sweep folders), merges the flights into
-``OUT/results.parquet`` and draws the report (:mod:`jaxquad.reports.compare`)."""
+``OUT/results.parquet`` (with the outcome columns at the population's tolerances:
+:func:`with_outcomes`) and draws the report (:mod:`jaxquad.reports.compare`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.runs.executor import executor_options, session
+from jaxquad.sim.convergence import outcome_columns
 from jaxquad.spec.sweep import parse_spec
 from jaxquad.store.folder import StudyFolder
 from jaxquad.store.manifest import PYTHON
@@ -65,6 +67,16 @@ def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, pr
     return df
 
 
+def with_outcomes(df: pd.DataFrame, spec: CompareSpec) -> pd.DataFrame:
+    """The table with ``outcome``, ``converged``, ``lost`` and ``t_lost``
+    (:func:`~jaxquad.sim.convergence.outcome_columns`) judged at the population's
+    ``[report]`` tolerances, those the summary counts with (replacing any a flight's sweep
+    wrote, and filling them into a table of a run that predates them)."""
+    report = spec.population.report
+    cols = outcome_columns(df, report.tolerance, report.position_tolerance)
+    return df.assign(**cols)
+
+
 def run_compare(
     spec: CompareSpec,
     out: str | None = None,
@@ -101,10 +113,10 @@ def run_compare(
     flags = {"resume": resume, "force": force, "naming": naming}
     with folder.running(resume, force, list(COMPARE_FILES)):
         if "results.parquet" in folder.files:  # resume of a finished run: redraw only
-            df = pd.read_parquet(folder.path("results.parquet"))
+            df = with_outcomes(pd.read_parquet(folder.path("results.parquet")), spec)
             progress(f"{out}: the table of a finished run of the same spec reused")
         else:
-            df = _tune_and_fly(spec, out, progress, flags, options)
+            df = with_outcomes(_tune_and_fly(spec, out, progress, flags, options), spec)
             folder.commit("results.parquet", lambda tmp: df.to_parquet(tmp, index=False))
         with folder.staged() as stage:
             write_report(spec, df, stage)

@@ -45,6 +45,7 @@ COMPARE_KEYS = ("controllers", "dt_ctrl", "tune", "table_one")
 COMPARE_FILES = (
     "results.parquet",
     "summary.md",
+    "verdicts.json",
     "table.csv",
     "pareto_chattering.png",
     "pareto_effort.png",

@@ -14,8 +14,14 @@ budget, every candidate scored with the TRUE law:
 * ``cmaes``: CMA-ES (the ``cmaes`` package) on the box coordinates, popsize ``starts``,
   ``budget`` evaluations.
 
-:func:`falsify` returns a DataFrame of every method's best variants (the box values, every
-index, J, method, rollouts); :func:`jaxquad.runs.falsify.run_falsify` writes its folder.
+Every method runs ``repeats`` times (:func:`run_seed`): run r of the Monte Carlo and the
+gradient method draw from one random stream, so the gradient's screen is the first
+``screen`` samples of that Monte Carlo run's (common random numbers: the two are compared run
+by run, paired); CMA-ES's run r has seed ``seed + r``.
+
+:func:`falsify` returns a DataFrame of every run's best variants (the box values, every
+index, the outcome columns, J, method, repeat, rollouts);
+:func:`jaxquad.runs.falsify.run_falsify` writes its folder.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from jaxquad._xla.precision import float64
 from jaxquad.physics.param_keys import with_values
 from jaxquad.sim.batch import cast, fold_in_each, simulate_batch
 from jaxquad.sim.closed_loop import rollout
+from jaxquad.sim.convergence import outcome_columns
 from jaxquad.spec.values import public_key
 from jaxquad.studies.falsify_spec import METHODS, FalsifySpec, check_methods
 from jaxquad.tuning.ascent import projected_ascent
@@ -174,7 +181,9 @@ def _gradient(spec: FalsifySpec, rng, scorer: _Scorer, progress, trace: list):
     return np.concatenate(seen_u), np.concatenate(seen_J)
 
 
-def _cmaes(spec: FalsifySpec, scorer: _Scorer, progress) -> tuple[np.ndarray, np.ndarray]:
+def _cmaes(
+    spec: FalsifySpec, scorer: _Scorer, progress, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
     from cmaes import CMA
 
     d = len(spec.keys)
@@ -183,7 +192,7 @@ def _cmaes(spec: FalsifySpec, scorer: _Scorer, progress) -> tuple[np.ndarray, np
         sigma=0.3,
         bounds=np.tile([0.0, 1.0], (d, 1)),
         population_size=max(spec.starts, 4),
-        seed=spec.sweep.seed,
+        seed=seed,
     )
     seen_u, seen_J = [], []
     left = spec.budget
@@ -202,36 +211,60 @@ def _cmaes(spec: FalsifySpec, scorer: _Scorer, progress) -> tuple[np.ndarray, np
     return np.concatenate(seen_u), np.concatenate(seen_J)
 
 
+#: Run r's random stream is ``seed + STREAM * r`` (far apart from the spec's own seed uses).
+STREAM = 1000
+
+
+def run_seed(spec: FalsifySpec, repeat: int) -> int:
+    """The seed of run ``repeat``: the Monte Carlo and the gradient method's random stream
+    (shared: common random numbers), and CMA-ES's ``seed + repeat``."""
+    return spec.sweep.seed + STREAM * repeat
+
+
 def falsify(spec: FalsifySpec, methods=METHODS, progress=print) -> pd.DataFrame:
-    """Run the methods at the spec's budget and return every method's ``keep`` worst
-    variants, re-scored with the true law: columns method, rank, rollouts, J, the box's
-    public keys and every index of the run (``z.ITAE``, ..., ``diverged``, ``t_diverged``)."""
+    """Run every method ``repeats`` times at the spec's budget and return each run's
+    ``keep`` worst variants, re-scored with the true law: columns method, repeat, rank,
+    rollouts (of that run), J, the box's public keys, every index of the run (``z.ITAE``,
+    ..., ``diverged``, ``t_diverged``) and the outcome columns (``outcome``, ``converged``,
+    ``lost``, ``t_lost``: :func:`~jaxquad.sim.convergence.outcome_columns` at the spec's
+    ``[report]`` tolerances). ``attrs["gradient_trace"]``: the first run's ascent."""
     frames, trace = [], []
     check_methods(list(methods), "methods")
     spec.sweep.check_inert()
     for method in methods:
-        rng = np.random.default_rng(spec.sweep.seed + METHODS.index(method))
-        scorer = _Scorer(spec)
-        if method == "montecarlo":
-            u, J = _montecarlo(spec, rng, scorer)
-        elif method == "gradient":
-            u, J = _gradient(spec, rng, scorer, progress, trace)
-        else:
-            u, J = _cmaes(spec, scorer, progress)
-        spent = scorer.rollouts
-        top = np.argsort(-J)[: spec.keep]
-        J_again, result = _Scorer(spec)(u[top])
-        table = pd.DataFrame({public_key(k): v for k, v in spec.values(u[top]).items()})
-        cols = pd.DataFrame(result.columns())
-        frame = pd.concat([table, cols.drop(columns=[c for c in cols if c in table])], axis=1)
-        frame.insert(0, "J", J_again)
-        frame.insert(0, "rollouts", spent)
-        frame.insert(0, "rank", np.arange(1, len(top) + 1))
-        frame.insert(0, "method", method)
-        frames.append(frame)
-        progress(f"{method}: {spent} rollouts, worst J {J_again.max():.6g}")
+        for repeat in range(spec.repeats):
+            frames.append(_run(spec, method, repeat, progress, trace if repeat == 0 else []))
     out = pd.concat(frames, ignore_index=True)
     out.attrs["gradient_trace"] = (
         trace  # (the surrogate's J is that of the iterate before its step)
     )
     return out
+
+
+def _run(spec: FalsifySpec, method: str, repeat: int, progress, trace: list) -> pd.DataFrame:
+    """One run of one method: its ``keep`` worst variants, re-scored (see :func:`falsify`)."""
+    rng = np.random.default_rng(run_seed(spec, repeat))
+    scorer = _Scorer(spec)
+    if method == "montecarlo":
+        u, J = _montecarlo(spec, rng, scorer)
+    elif method == "gradient":
+        u, J = _gradient(spec, rng, scorer, progress, trace)
+    else:
+        u, J = _cmaes(spec, scorer, progress, seed=spec.sweep.seed + repeat)
+    spent = scorer.rollouts
+    top = np.argsort(-J)[: spec.keep]
+    J_again, result = _Scorer(spec)(u[top])
+    table = pd.DataFrame({public_key(k): v for k, v in spec.values(u[top]).items()})
+    cols = result.columns()
+    report = spec.sweep.report
+    cols = pd.DataFrame(
+        {**cols, **outcome_columns(cols, report.tolerance, report.position_tolerance)}
+    )
+    frame = pd.concat([table, cols.drop(columns=[c for c in cols if c in table])], axis=1)
+    frame.insert(0, "J", J_again)
+    frame.insert(0, "rollouts", spent)
+    frame.insert(0, "rank", np.arange(1, len(top) + 1))
+    frame.insert(0, "repeat", repeat)
+    frame.insert(0, "method", method)
+    progress(f"{method} repeat {repeat}: {spent} rollouts, worst J {J_again.max():.6g}")
+    return frame

@@ -10,7 +10,9 @@ index to maximise (``[objective.<ch>]`` tables as in a tuning spec), the box::
 
 and ``[falsify]``: ``budget`` (rollouts each method may spend), ``screen`` (the Monte Carlo
 screen that seeds the gradient method), ``starts``, ``learning_rate`` (in box units, [0, 1]
-per leaf), ``eps`` (the surrogate's width for the gradient), ``diverged_penalty``.
+per leaf), ``eps`` (the surrogate's width for the gradient), ``diverged_penalty``, ``keep`` (the worst
+variants each run keeps) and ``repeats`` (independent runs of every method, each with its
+own random stream: the comparison of the methods is over these runs).
 
 The methods and their score: :mod:`jaxquad.studies.falsify`; ``jaxquad falsify``'s folder:
 :mod:`jaxquad.runs.falsify`.
@@ -45,6 +47,7 @@ FALSIFY_DEFAULTS = {
     "eps": 1e-3,
     "diverged_penalty": 100.0,
     "keep": 5,
+    "repeats": 5,
 }
 
 
@@ -66,6 +69,7 @@ class FalsifySpec:
     eps: float
     diverged_penalty: float
     keep: int
+    repeats: int
 
     def values(self, u: np.ndarray) -> dict:
         """Box coordinates u (..., d) in [0, 1] -> {dotted key: values}."""
@@ -140,7 +144,7 @@ def parse_falsify_spec(raw: dict, path: str = "falsify.toml") -> FalsifySpec:
 
 def _check_options(opts: dict, name: str) -> None:
     integer(opts["budget"], name, "[falsify] budget", 1, MAX_BUDGET)
-    for key in ("screen", "starts", "keep"):
+    for key in ("screen", "starts", "keep", "repeats"):
         integer(opts[key], name, f"[falsify] {key}", 1, MAX_BUDGET)
     for key in ("learning_rate", "eps", "diverged_penalty"):
         positive(opts[key], name, f"[falsify] {key}")
