@@ -658,6 +658,8 @@ def test_sigterm_after_results_parquet_appears_then_resume_exits_0(tmp_path):
 
 
 def test_resume_of_a_finished_sweep_says_it_simulated_nothing(tmp_path, capsys):
+    from jaxquad.cli.sweep import done_line
+
     spec = load_spec(_write(tmp_path, ONE_AXIS))
     out = str(tmp_path / "out")
     first = run_sweep(spec, out=out, devices=1, progress=False)
@@ -667,6 +669,15 @@ def test_resume_of_a_finished_sweep_says_it_simulated_nothing(tmp_path, capsys):
     again = run_sweep(spec, out=out, devices=1, progress=False, resume=True)
     assert "jaxquad: nothing simulated: every part" in capsys.readouterr().err
     pd.testing.assert_frame_equal(first, again)
+    # the closing message counts what each invocation flew
+    assert (first.attrs["simulated_variants"], again.attrs["simulated_variants"]) == (3, 0)
+    assert done_line(first, 1.0).startswith("3 variants in 1.0 s; ")
+    assert done_line(again, 1.0).startswith("3 variants, nothing simulated")
+    part = first.copy()
+    part.attrs["simulated_variants"] = 1
+    assert done_line(part, 2.0).startswith(
+        "3 variants: 1 simulated in 2.0 s, 2 reused from parts already written; "
+    )
     with open(os.path.join(out, "summary.md")) as fh:
         resumed = fh.read()
     # the run that simulated quotes its wall time and memory; the resume says it ran nothing

@@ -21,7 +21,7 @@ from jaxquad.errors import ConfigError
 from jaxquad.references.gust_rejection import GUST_REFERENCES, RECOVERY_BAND
 from jaxquad.references.registry import check_reference_keys
 from jaxquad.sim.convergence import TOLERANCE
-from jaxquad.sim.settings import AERO_MOMENTS, LAWS, REFERENCES, Settings
+from jaxquad.sim.settings import AERO_MOMENTS, LAWS, RATES, REFERENCES, Settings
 
 NAME = "simulate"
 
@@ -61,6 +61,26 @@ def _add_flight_flags(s) -> None:
         "--aero-moment", choices=AERO_MOMENTS, default="signed", help="form of the drag moment"
     )
     s.add_argument("--x64", action="store_true", help="float64 (default float32)")
+    s.add_argument(
+        "--rates",
+        choices=RATES,
+        default="measured",
+        help="the channel rates the controller sees: measured, or from a differentiator of "
+        "the sensed angles (needs a sensor.* key)",
+    )
+    s.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the random parts (measurement noise, turbulence), integer 0..2^32-1",
+    )
+    s.add_argument(
+        "--variant",
+        type=int,
+        default=0,
+        help="draw the random parts of this variant of --seed (a sweep row's `variant`), so "
+        "one row of a sweep with that seed replays alone",
+    )
 
 
 def _add_value_flags(s) -> None:
@@ -191,8 +211,8 @@ def run(args) -> int:
     _check_outputs(args)
     params, overrides, inert = params_from_args(args, settings)
     settings = _recording(args, settings)
-    result = simulate(params, settings)
-    out = output_dict(args, result, settings, overrides, inert)
+    result = simulate(params, settings, seed=args.seed, variant=args.variant)
+    out = output_dict(args, result, settings, overrides, inert, params)
     if args.plot:
         _write_plot(args, result, out, settings)
     if args.trajectory:
@@ -218,6 +238,7 @@ def settings_from_args(args) -> Settings:
         start=args.start,
         position_tolerance=args.position_tolerance,
         recovery_band=recovery_band(args.recovery_band, args.reference),
+        rates=args.rates,
     )
 
 
@@ -293,17 +314,26 @@ def _recording(args, settings: Settings) -> Settings:
     return settings
 
 
-def output_dict(args, result, settings: Settings, overrides: dict, inert: list) -> dict:
+def output_dict(
+    args, result, settings: Settings, overrides: dict, inert: list, params=None
+) -> dict:
     """What ``jaxquad simulate`` prints (as JSON, or as the table): the result's indices,
-    the verdict (converged, lost and when), the tolerance, the settings, the overrides, the
-    inert keys and the gains file."""
+    the verdict (converged, lost and when), the tolerance, the settings as run (with the
+    optional parts the parameters switched on, :func:`~jaxquad.sim.features.with_features`:
+    the object :func:`~jaxquad.sim.batch.simulate` flew), the seed and variant, the
+    overrides, the inert keys and the gains file."""
     import dataclasses
 
     from jaxquad.physics.param_base import public_name
+    from jaxquad.sim.features import with_features
+
+    if params is not None:
+        settings = with_features(params, settings)
 
     out = result.to_dict(args.tolerance, settings.position_tolerance)
     out["tolerance"] = args.tolerance
     out["settings"] = dataclasses.asdict(settings)
+    out["seed"], out["variant"] = args.seed, args.variant
     if args.vehicle != "paper":  # recorded only off the default, so paper output is as it was
         out["vehicle"] = args.vehicle
     out["overrides"] = {public_name(k): v for k, v in overrides.items()}

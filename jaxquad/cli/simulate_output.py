@@ -56,15 +56,16 @@ def format_table(out: dict, settings: Settings) -> str:
             f"(final error {out['position_error'][out['lost']]:.3g} m)"
         )
     elif not out["converged"]:
-        status = (
-            f"did not diverge but did NOT CONVERGE: a final error at or above the tolerance "
-            f"{out['tolerance']:g}"
-        )
+        status = f"did not diverge but did NOT CONVERGE: {_unsettled(out)}"
     else:
-        status = f"converged (every final error below {out['tolerance']:g})"
+        status = f"converged (every final error below {out['tolerance']:g}{_worst_position(out)})"
+    position_error = out.get("position_error", {})
     for ax, m in out.get("position_metrics", {}).items():
+        final = position_error.get(ax)
         lines.append(
-            f"{ax:<8}" + "".join(f"{m[n]:>13.5g}" if n in m else f"{'-':>13}" for n in names)
+            f"{ax:<8}"
+            + "".join(f"{m[n]:>13.5g}" if n in m else f"{'-':>13}" for n in names)
+            + (f"{final:>13.4g}" if final is not None else "")
         )
     if "tilt_limited" in out:
         lines.append(
@@ -86,4 +87,30 @@ def _gust_line(g: dict, band: float, diverged: bool) -> str:
     return (
         f"gust rejection from t = {g['t_gust']:.4g} s: peak deviation "
         f"{g['peak_deviation']:.4g} m, {back}"
+    )
+
+
+def _unsettled(out: dict) -> str:
+    """The channels whose |final error| is at or above the tolerance, each with its final
+    error, e.g. ``theta final error 1.08 (tolerance 0.05)``."""
+    tol = out["tolerance"]
+    over = [
+        f"{ch} final error {e:.3g}"
+        for ch, e in out["final_error"].items()
+        if not abs(e) < tol  # NaN counts as over
+    ]
+    return (", ".join(over) or "a final error at or above the tolerance") + f" (tolerance {tol:g})"
+
+
+def _worst_position(out: dict) -> str:
+    """Position references: ``; worst final position error 0.4 m in x (tolerance 0.5 m)``;
+    "" for an angle reference."""
+    errors = out.get("position_error")
+    if not errors:
+        return ""
+    axis = max(errors, key=lambda ax: abs(errors[ax]))
+    tolerance = out["settings"]["position_tolerance"]
+    return (
+        f"; worst final position error {abs(errors[axis]):.3g} m in {axis} "
+        f"(tolerance {tolerance:g} m)"
     )

@@ -94,11 +94,28 @@ def run(args) -> int:
         return interrupt.report(resume)
     if df is not None:
         print(
-            f"{len(df)} variants in {time.time() - t0:.1f} s; "
-            f"{int((~df['converged'].astype(bool)).sum())} not converged, of which "
-            f"{int(df['diverged'].sum())} diverged; wrote {out}/results.parquet and {out}/summary.md"
+            f"{done_line(df, time.time() - t0)}; wrote {out}/results.parquet and {out}/summary.md"
         )
     return 0
+
+
+def done_line(df, seconds: float) -> str:
+    """What a finished sweep did, counted: the variants simulated by this invocation apart
+    from those reused from parts already written (``df.attrs["simulated_variants"]``; None
+    when other processes flew a share), then how many did not converge."""
+    n = len(df)
+    simulated = df.attrs.get("simulated_variants")
+    if simulated == 0:
+        work = f"{n} variants, nothing simulated (every part already written)"
+    elif simulated is None or simulated == n:
+        work = f"{n} variants in {seconds:.1f} s"
+    else:
+        work = (
+            f"{n} variants: {simulated} simulated in {seconds:.1f} s, {n - simulated} reused "
+            "from parts already written"
+        )
+    failed = int((~df["converged"].astype(bool)).sum())
+    return f"{work}; {failed} not converged, of which {int(df['diverged'].sum())} diverged"
 
 
 def _check_dask_layout(args) -> None:

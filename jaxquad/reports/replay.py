@@ -4,7 +4,7 @@
 the N worst (diverged first, earliest first, then the largest index) are simulated again with
 their own values and PRNG key (the same results as in the table) and drawn as
 ``replay_best_<i>.png`` and ``replay_worst_<i>.png``; ``summary.md`` lists them with the
-``jaxquad simulate`` line that replays each (angle and position references, without noise).
+``jaxquad simulate`` line that replays each.
 """
 
 from __future__ import annotations
@@ -16,10 +16,9 @@ import jax
 import numpy as np
 import pandas as pd
 
-from jaxquad.physics.param_keys import canonical_key
-from jaxquad.references.gust_rejection import GUST_REFERENCES
-from jaxquad.references.registry import POSITION_REFERENCES
+from jaxquad.physics.param_keys import with_values
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
+from jaxquad.reports.simulate_line import simulate_line
 from jaxquad.reports.sweep_stats import worst_variants
 from jaxquad.sim.batch import simulate_batch
 from jaxquad.spec.sweep import SweepSpec
@@ -64,27 +63,21 @@ def replay(spec: SweepSpec, row: pd.Series):
 
 
 def command_line(spec: SweepSpec, row: pd.Series) -> str:
-    """The ``jaxquad simulate`` line that runs the variant of ``row`` (without noise keys),
-    judged with the report's tolerances (so its exit status says what the table does)."""
+    """The ``jaxquad simulate`` line that flies the variant of ``row`` again, alone
+    (:func:`~jaxquad.reports.simulate_line.simulate_line`: the spec's vehicle, every leaf
+    that differs from it, the settings with the row's static axes, its seed and variant
+    where the run draws noise or turbulence), judged with the report's tolerances (so its
+    exit status says what the table does)."""
     s = spec.settings_for({k: row[k] for k in spec.varied if k in STATIC_AXES})
-    parts = [
-        f"jaxquad simulate --controller {s.controller} --reference {s.reference} --T {s.T:g} --dt {s.dt:g}",
-        f"--dt-ctrl {s.dt_ctrl:g}" + (" --x64" if s.x64 else ""),
-        f"--tolerance {spec.report.tolerance:g}"
-        + (
-            f" --position-tolerance {spec.report.position_tolerance:g}"
-            if s.reference in POSITION_REFERENCES
-            else ""
-        )
-        + (
-            f" --recovery-band {spec.report.recovery_band:g}"
-            if s.reference in GUST_REFERENCES
-            else ""
-        ),
-    ]
-    values = {**spec.fixed, **{k: row[public_key(k)] for k in spec.varied if k not in STATIC_AXES}}
-    parts += [f"--set {public_key(canonical_key(k))}={float(v)!r}" for k, v in values.items()]
-    return " ".join(parts)
+    values = {k: float(row[public_key(k)]) for k in spec.varied if k not in STATIC_AXES}
+    return simulate_line(
+        s,
+        with_values(spec.base, values),
+        spec.vehicle,
+        spec.report.tolerance,
+        seed=spec.seed,
+        variant=int(row["variant"]),
+    )
 
 
 def write_replays(df: pd.DataFrame, spec: SweepSpec, out: str) -> list[str]:

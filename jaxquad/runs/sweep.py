@@ -166,6 +166,8 @@ def _merge_and_report(
         with run.store.staged() as stage:
             _write_report(run, results, stage, elapsed, ndev * processes, rss_chunks, ran)
     run.store.finish()
+    # what this invocation flew, for messages that must not count reused parts as work
+    results.attrs["simulated_variants"] = simulated if processes == 1 else None
     if not ran:
         print(
             "jaxquad: nothing simulated: every part of this run was already written and "

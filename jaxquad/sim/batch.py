@@ -76,6 +76,7 @@ def simulate(
     settings: Settings | None = None,
     seed: int = 0,
     vehicle: str | None = None,
+    variant: int = 0,
 ) -> Result:
     """Validate, compile (once per settings) and run one vehicle.
 
@@ -83,7 +84,10 @@ def simulate(
         params: parameter tree; defaults to the paper's vehicle and Table I gains (or to
             the preset ``vehicle``).
         settings: static settings; defaults to :class:`Settings()`.
-        seed: measurement-noise seed (the run is variant 0 of that seed).
+        seed: measurement-noise seed (the run is variant ``variant`` of that seed).
+        variant: the variant index whose random parts (noise, turbulence) this run draws:
+            ``fold_in(PRNGKey(seed), variant)``, as variant ``variant`` of a sweep with that
+            seed (so one sweep row replays alone).
         vehicle: a preset's name (:data:`jaxquad.physics.presets.VEHICLES`) whose
             parameters fly, instead of ``params``; to change a preset, pass
             ``with_values(vehicle_params(NAME), {...})`` as ``params``.
@@ -98,12 +102,20 @@ def simulate(
     params = _base_params(params, vehicle)
     settings = Settings() if settings is None else settings
     check_seed(seed)
+    if (
+        not isinstance(variant, (int, np.integer))
+        or isinstance(variant, bool)
+        or not (0 <= variant < 2**32)
+    ):
+        raise ConfigError(
+            "variant", f"value {variant!r} is out of range; allowed: integer 0..{2**32 - 1}"
+        )
     validate(params, np.float64 if settings.x64 else np.float32)
     check_trajectory_memory(1, settings)
     check_horizon(params, settings)
     settings = with_features(params, settings)
     with float64(settings.x64):
-        params, key = cast(params, settings), variant_keys(seed, [0])[0]
+        params, key = cast(params, settings), variant_keys(seed, [variant])[0]
         result = _rollout_one(params, settings, key)
         if _went_nonfinite(result).any():
             result = _rollout_one(params, _guarded(settings), key)
