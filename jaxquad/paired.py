@@ -6,8 +6,8 @@ The resampling is :func:`scipy.stats.bootstrap` with ``paired=True`` (a resample
 each with both its values, so what the two sets share on a plant cancels) and
 ``vectorized=True``; the statistic is recomputed in every resample, and the seed is fixed
 (:data:`SEED`), so a report reproduces to the last digit. A statistic is a function
-``f(x, axis)`` reducing the plant axis: :func:`mean`, :func:`cvar`, :func:`quantile` and
-:func:`failure_rate` below, or any numpy reduction that takes ``axis``.
+``f(x, axis)`` reducing the plant axis: :func:`mean`, :func:`cvar`, :func:`quantile`, :func:`worst`
+and :func:`failure_rate` below, or any numpy reduction that takes ``axis``.
 
 A root module (as :mod:`jaxquad.portable`): the tuner (:mod:`jaxquad.tuning`), the studies
 and the reports all judge comparisons with it, and it imports nothing of jaxquad.
@@ -202,9 +202,25 @@ def quantile(q: float, summed: bool = False) -> Statistic:
 
     def f(x, axis=-1):
         x = np.asarray(x)
-        return np.quantile(x.sum(axis=0) if summed else x, q, axis=axis)
+        return _linear_quantile(x.sum(axis=0) if summed else x, q, axis)
 
     return f
+
+
+def _linear_quantile(x: np.ndarray, q: float, axis: int) -> np.ndarray:
+    """numpy's default (linear) quantile, with infinite costs kept infinite: numpy's lerp
+    gives NaN for inf - inf and for 0 * inf, even at an exact order statistic."""
+    s = np.sort(np.moveaxis(x, axis, -1), axis=-1)
+    h = (s.shape[-1] - 1) * q
+    lo = int(math.floor(h))
+    a, b, frac = s[..., lo], s[..., min(lo + 1, s.shape[-1] - 1)], h - lo
+    with np.errstate(invalid="ignore"):
+        return np.where((frac == 0) | (a == b), a, a + frac * (b - a))
+
+
+def worst(x, axis=-1):
+    """The largest value over the plants (the worst plant's cost)."""
+    return np.max(x, axis=axis)
 
 
 def failure_rate(x, axis=-1):

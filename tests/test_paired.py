@@ -97,3 +97,21 @@ def test_infinite_costs_and_bad_input():
 )
 def test_the_verdict_of_an_interval(lo, hi, higher, verdict):
     assert judge(lo, hi, higher) == verdict and verdict in paired.VERDICTS
+
+
+def test_a_quantile_between_two_infinite_costs_is_infinite_and_the_worst_plant_counts():
+    x = np.array([1.0, 2.0, 3.0, np.inf, np.inf])
+    assert paired.quantile(0.95)(x) == np.inf and paired.quantile(0.5)(x) == 3.0
+    assert paired.worst(x[:3]) == 3.0
+    y = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    p = paired_ratio(x, y, quantile(0.95), "p95")
+    assert p.ratio == math.inf
+
+
+@pytest.mark.parametrize("q", [0.0, 0.25, 0.5, 0.9, 0.95, 1.0])
+def test_the_quantile_equals_numpys_on_finite_costs(q):
+    x = np.random.default_rng(9).lognormal(size=(3, 7, 41))
+    np.testing.assert_allclose(quantile(q)(x, axis=-1), np.quantile(x, q, axis=-1), rtol=1e-12)
+    np.testing.assert_allclose(
+        quantile(q, summed=True)(x, axis=-1), np.quantile(x.sum(axis=0), q, axis=-1), rtol=1e-12
+    )
