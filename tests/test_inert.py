@@ -87,3 +87,31 @@ def test_a_sweep_of_an_inert_key_is_refused_before_its_folder_exists(tmp_path):
     with pytest.raises(ConfigError, match=r"\[grid\] plant.k1: does not affect"):
         run_sweep(spec, out=str(tmp_path / "out"), progress=False)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--set", "sensor.latency=0"],
+        ["--set", "noise.z=0"],
+        ["--set", "disturbance.fz.amp=0"],
+        ["--set", "payload.m=0"],
+        ["--reference", "helix", "--set", "wind.mean.x=0"],
+    ],
+    ids=["latency", "noise", "disturbance", "payload", "helix-wind"],
+)
+def test_a_key_at_the_value_that_switches_its_part_off_is_not_inert(args, capsys):
+    # each key acts at other values: judged for the key with its part on, not for its value
+    status = main(["simulate", "--T", "0.05", "--json", *args])
+    err = capsys.readouterr().err
+    assert "does not affect" not in err and status in (0, 4)
+
+
+def test_an_inert_key_gets_its_own_reason():
+    from jaxquad.sim.inert import message, reason
+    from jaxquad.sim.settings import Settings
+
+    angle = [Settings()]
+    assert "horizontal motion (x, y) only" in reason("plant.k1", angle)
+    assert "horizontal" not in reason("plant.k1", [Settings(reference="helix")])
+    assert "horizontal" not in message(angle, key="gains.z.c")

@@ -58,9 +58,25 @@ def live_leaves(settings: Settings) -> frozenset[str]:
 
 def inert_keys(keys, settings_list) -> list[str]:
     """The canonical keys among ``keys`` that no run under any of ``settings_list`` (one
-    per value of a study's static axes) records anything of, in the order given."""
-    live = frozenset().union(*(live_leaves(s) for s in settings_list))
-    return [k for k in keys if k not in live]
+    per value of a study's static axes) records anything of, at any value, in the order
+    given. Each key is judged with its own optional part switched on
+    (:func:`own_part`), so a key set to the value that switches its part off (a latency
+    of 0, a noise or gust amplitude of 0, a payload of 0 kg) is not inert for that: other
+    values of it act."""
+    out = []
+    for k in keys:
+        live = frozenset().union(*(live_leaves(own_part(k, s)) for s in settings_list))
+        if k not in live:
+            out.append(k)
+    return out
+
+
+def own_part(key: str, settings: Settings) -> Settings:
+    """``settings`` with the optional part ``key`` belongs to switched on (a latency key
+    with a delay line of one sample, so the line exists to be read)."""
+    from jaxquad.sim.features import features_for_keys
+
+    return features_for_keys([key], settings, latency=1 if key.endswith("latency") else 0)
 
 
 def describe(settings_list) -> str:
@@ -74,13 +90,33 @@ def describe(settings_list) -> str:
     return text + (f", parts on: {', '.join(parts)}" if parts else "")
 
 
-def message(settings_list, allow: str = "--allow-inert") -> str:
-    """Why a key is refused as inert (after its name)."""
+#: Keys that act on the horizontal motion only (x, y drag and wind, horizontal pushes).
+_HORIZONTAL = ("plant.k1", "plant.k2", "aero.c_Dx", "aero.c_Dy", "wind.", "disturbance.fx",
+               "disturbance.fy")  # fmt: skip
+
+
+def reason(key: str, settings_list) -> str:
+    """Why ``key`` (canonical) cannot change what the runs record, in words of its own."""
+    from jaxquad.references.registry import POSITION_REFERENCES
+
+    angle = settings_list[0].reference not in POSITION_REFERENCES
+    if angle and key.startswith(_HORIZONTAL):
+        return (
+            "it acts on the horizontal motion (x, y) only, which an angle reference does not "
+            "track or record"
+        )
     return (
-        f"does not affect any recorded output with {describe(settings_list)}: nothing the run "
-        "records depends on it (found from the traced loop; e.g. horizontal drag acts only on "
-        "x, y, which an angle reference does not track); allowed: keys the run reads, or "
-        f"{allow} to run anyway"
+        "no recorded output depends on it at any value, with its part switched on (found "
+        "from the traced loop)"
+    )
+
+
+def message(settings_list, allow: str = "--allow-inert", key: str | None = None) -> str:
+    """Why a key is refused as inert (after its name): ``key``'s own reason (:func:`reason`)."""
+    why = reason(key, settings_list) if key else "nothing the run records depends on it"
+    return (
+        f"does not affect any recorded output with {describe(settings_list)}: {why}; "
+        f"allowed: keys the run reads, or {allow} to run anyway"
     )
 
 
@@ -89,7 +125,7 @@ def check_inert(keys, settings_list, allow: str = "--allow-inert") -> None:
     (``allow``: how the caller's user runs it anyway)."""
     inert = inert_keys(keys, settings_list)
     if inert:
-        raise ConfigError(public_name(inert[0]), message(settings_list, allow))
+        raise ConfigError(public_name(inert[0]), message(settings_list, allow, inert[0]))
 
 
-__all__ = ["check_inert", "describe", "inert_keys", "live_leaves", "message"]
+__all__ = ["check_inert", "describe", "inert_keys", "live_leaves", "message", "own_part", "reason"]

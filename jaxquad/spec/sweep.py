@@ -185,7 +185,9 @@ class SweepSpec:
                 else ("[montecarlo.fields]")
             )
             raise spec_error(
-                self.path, f"{where} {public_key(k)}", message(self._runs(), "allow_inert = true")
+                self.path,
+                f"{where} {public_key(k)}",
+                message(self._runs(), "allow_inert = true", k),
             )
         return inert
 
