@@ -438,6 +438,12 @@ def test_a_dead_rotor_drives_a_channel_out_of_bounds_and_a_healthy_one_none():
     assert healthy["first channel out of bounds"] == "none" and not healthy["diverged"]
     assert dead["first channel out of bounds"] in ("z", "phi", "theta", "psi")
     assert 1.0 <= dead["t out [s]"] <= 2.0 and dead["vehicle"] == "paper"
+    # the outcome columns every table carries, consistent with the flight's own verdict
+    for _, row in table.iterrows():
+        assert row["outcome"] in ("converged", "diverged", "unsettled")  # attitude: never lost
+        assert (row["outcome"] == "diverged") == row["diverged"]
+        assert row["converged"] == (row["outcome"] == "converged")
+        assert row["lost"] is None and np.isnan(row["t_lost"])
 
 
 def test_bad_realism_values_on_the_command_line_are_one_line_errors(capsys):
@@ -543,3 +549,75 @@ def test_the_payload_scales_with_the_vehicle():
     assert table["vehicle"].tolist() == ["crazyflie"] and not table["diverged"].any()
     assert PAYLOAD_ARM * 0.5 == pytest.approx(0.1)  # the paper's 0.1 m below the centre
     assert list(trajs) == [("crazyflie", "st-equivalent", pytest.approx(0.012))]
+
+
+def _wilson_closed_form(k, n, z=1.959963984540054):
+    """The Wilson score interval written out (Wilson 1927), independent of scipy."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+def _cells(failures, n=40, latencies=(0, 5, 10, 20)):
+    """One configuration and wind condition: ``failures[i]`` of ``n`` plants not converged
+    at latency i."""
+    import pandas as pd
+
+    rows = [(lat, p, p < k) for lat, k in zip(latencies, failures, strict=True) for p in range(n)]
+    df = pd.DataFrame(rows, columns=["sensor.latency", "sample", "not_converged"])
+    return df.assign(
+        **{"wind.mean.x": 0.0, "wind.turbulence.w20": 0.0},
+        vehicle="v",
+        aero=False,
+        reference="hold",
+        controller="c",
+    )
+
+
+def test_each_cells_wilson_interval_and_the_boundarys_interval_follow_the_closed_form():
+    from jaxquad.studies.realism_tables import (
+        BOUNDARY,
+        INTERVAL_HI,
+        INTERVAL_LO,
+        cell_table,
+        failure_boundary,
+    )
+
+    # 14/40 and 26/40 have 50 % inside their intervals; 5/40 and 38/40 do not
+    failures = (5, 14, 26, 38)
+    cells = cell_table(_cells(failures))
+    for (_, row), k in zip(cells.iterrows(), failures):
+        lo, hi = _wilson_closed_form(k, 40)
+        assert row["plants"] == 40 and row["not converged"] == k
+        assert row["wilson lo"] == pytest.approx(lo, abs=1e-12)
+        assert row["wilson hi"] == pytest.approx(hi, abs=1e-12)
+    inside = [lo <= 0.5 <= hi for lo, hi in (_wilson_closed_form(k, 40) for k in failures)]
+    assert inside == [False, True, True, False]
+    b = failure_boundary(_cells(failures)).iloc[0]
+    assert (b[BOUNDARY], b[INTERVAL_LO], b[INTERVAL_HI], b["plants"]) == (10.0, 5.0, 10.0, 40)
+    # a sharp step: no cell's interval holds 50 %, the boundary has no interval
+    b = failure_boundary(_cells((0, 0, 40, 40))).iloc[0]
+    assert b[BOUNDARY] == 10.0 and np.isnan(b[INTERVAL_LO]) and np.isnan(b[INTERVAL_HI])
+    # 4 plants: 2 of 4 at latency 5 and 3 of 4 at 10 both hold 50 %
+    b = failure_boundary(_cells((0, 2, 3, 4), n=4)).iloc[0]
+    assert (b[BOUNDARY], b[INTERVAL_LO], b[INTERVAL_HI]) == (5.0, 5.0, 10.0)
+
+
+def test_two_boundaries_differ_only_where_their_ranges_do_not_overlap():
+    from jaxquad.studies.realism_tables import (
+        BOUNDARY,
+        INTERVAL_HI,
+        INTERVAL_LO,
+        compare_boundaries,
+    )
+
+    def row(point, lo=np.nan, hi=np.nan):
+        return {BOUNDARY: point, INTERVAL_LO: lo, INTERVAL_HI: hi}
+
+    assert compare_boundaries(row(40.0, 20.0, 40.0), row(5.0, 0.0, 10.0)) == "lower"
+    assert compare_boundaries(row(5.0, 0.0, 10.0), row(40.0, 20.0, 40.0)) == "higher"
+    assert compare_boundaries(row(40.0, 10.0, 40.0), row(5.0, 0.0, 10.0)) == "not distinguishable"
+    assert compare_boundaries(row(20.0), row(10.0)) == "lower"  # sharp steps on the grid
+    assert compare_boundaries(row(np.nan), row(np.nan)) == "not distinguishable"
+    assert compare_boundaries(row(np.nan, 40.0, 40.0), row(10.0)) == "lower"

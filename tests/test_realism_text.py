@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.reports import realism_text as rt
-from jaxquad.studies.realism_tables import BOUNDARY, LATENCY, MEAN, W20
+from jaxquad.studies.realism_tables import BOUNDARY, INTERVAL_HI, INTERVAL_LO, LATENCY, MEAN, W20
 
 CFG = {"vehicle": "crazyflie", "aero": True, "reference": "hold", "controller": "pid"}
 
@@ -29,27 +29,57 @@ def _effects(mean, w20, latency, **cfg):
     return pd.DataFrame(rows)
 
 
-def test_the_factor_with_the_largest_main_effect_sets_the_boundary_or_two_are_comparable():
-    text = "\n".join(rt.factor_lines(_effects(0.1, 0.05, 0.9)))
-    assert "latency sets the boundary (largest main effect, more than 0.1 above the next)" in text
-    assert "for 1 of 1 configurations: crazyflie (aero), hold, pid (latency: share not" in text
-    assert "0.00 at 0 samples to 0.90 at 40 samples; mean wind 0.10, turbulence (w20) 0.05)" in text
-    text = "\n".join(rt.factor_lines(_effects(0.8, 0.05, 0.2)))
-    assert "mean wind sets the boundary" in text and "0.80 at 9 m/s" in text
-    text = "\n".join(rt.factor_lines(_effects(0.7, 0.05, 0.75)))
-    assert "mean wind and latency are comparable (main effects within 0.1" in text
+def _plants(rule, n=40, **cfg):
+    """One configuration's flights over two mean winds, one w20, two latencies and ``n``
+    plants, each not converged where ``rule(mean wind, latency, plant)``."""
+    rows = [
+        (m, 0.0, lat, p, bool(rule(m, lat, p)))
+        for m in (0.0, 9.0)
+        for lat in (0, 40)
+        for p in range(n)
+    ]
+    df = pd.DataFrame(rows, columns=[MEAN, W20, LATENCY, "sample", "not_converged"])
+    return df.assign(**{**CFG, **cfg})
+
+
+def _factor_text(flights):
+    from jaxquad.studies.realism_paired import effects_paired, ranking
+
+    effects = effects_paired(flights)
+    return "\n".join(rt.factor_lines(effects, ranking(flights, effects)))
+
+
+def test_what_sets_the_boundary_follows_the_paired_verdicts():
+    # every plant fails at 40 samples and none at 0: latency's effect is 1, mean wind's 0
+    text = _factor_text(_plants(lambda m, lat, p: lat == 40))
+    assert "latency sets the boundary (its main effect distinguishably larger than the" in text
+    assert (
+        "for 1 of 1 configurations: crazyflie (aero), hold, pid (latency raises the share" in text
+    )
+    assert (
+        "(1.00 at 40 samples against 0.00 at 0 samples; ratio inf (95 % CI inf-inf over 40" in text
+    )
+    assert "mean wind does not distinguishably change the share not converged" in text
+    assert "latency's main effect against mean wind's: ratio inf" in text
+    # the same plants fail wherever they fly: no factor distinguishably changes the share
+    text = _factor_text(_plants(lambda m, lat, p: p % 2 == 0))
+    assert "no factor distinguishably changes the share not converged for 1 of 1" in text
+    assert "sets the boundary" not in text and "raises" not in text
+    # half the plants feel the latency, the other half the mean wind: the two effects are
+    # equal (0.5 each), each distinguishable from none, not from each other
+    rule = lambda m, lat, p: (lat == 40 and p % 2 == 0) or (m == 9.0 and p % 2 == 1)  # noqa: E731
+    text = _factor_text(_plants(rule))
+    assert (
+        "mean wind and latency are comparable (the larger main effect not distinguishable" in text
+    )
+    assert "latency raises the share not converged" in text
+    assert "mean wind raises the share not converged" in text
     assert "sets the boundary" not in text
-    text = "\n".join(rt.factor_lines(_effects(0.02, 0.0, 0.05)))
-    assert "no factor changes the share not converged by 0.1 or more for 1 of 1" in text
-    both = pd.concat([_effects(0.1, 0.0, 0.9), _effects(0.9, 0.0, 0.1, controller="smc")])
-    text = "\n".join(rt.factor_lines(both))
-    assert "latency sets the boundary" in text and "for 1 of 2 configurations" in text
-    assert "mean wind sets the boundary" in text and "crazyflie (aero), hold, smc" in text
-    # a pair is one verdict whichever of the two is larger
-    both = pd.concat([_effects(0.7, 0.0, 0.75), _effects(0.75, 0.0, 0.7, controller="smc")])
-    lines = rt.factor_lines(both)
-    assert len(lines) == 1 and "mean wind and latency are comparable" in lines[0]
-    assert "for 2 of 2 configurations" in lines[0]
+    # a weak latency effect on few plants is not distinguishable from resampling them
+    text = _factor_text(_plants(lambda m, lat, p: lat == 40 and p == 0 or p == 1, n=8))
+    assert "no factor distinguishably changes the share not converged" in text
+    text = _factor_text(_plants(lambda m, lat, p: lat == 40 and p < 6 or p == 7, n=8))
+    assert "latency sets the boundary" in text
 
 
 def test_the_headline_gives_each_factors_smallest_and_largest_main_effect():
@@ -62,7 +92,9 @@ def test_the_headline_gives_each_factors_smallest_and_largest_main_effect():
     )
 
 
-def _boundary(values, vehicle="crazyflie", aero=True, controller="pid", w20=0.0):
+def _boundary(values, vehicle="crazyflie", aero=True, controller="pid", w20=0.0, interval=None):
+    """Boundary rows over three mean winds; ``interval``: (lo, hi) per row, default none."""
+    interval = interval or [(np.nan, np.nan)] * len(values)
     return pd.DataFrame(
         [
             {
@@ -73,24 +105,33 @@ def _boundary(values, vehicle="crazyflie", aero=True, controller="pid", w20=0.0)
                 MEAN: m,
                 W20: w20,
                 BOUNDARY: b,
+                INTERVAL_LO: lo,
+                INTERVAL_HI: hi,
+                "plants": 40,
             }
-            for m, b in zip((0.0, 3.0, 9.0), values)
+            for m, b, (lo, hi) in zip((0.0, 3.0, 9.0), values, interval)
         ]
     )
 
 
-def test_the_mean_wind_lowers_raises_or_does_not_move_the_boundary_by_the_table():
+def test_the_mean_wind_lowers_raises_or_does_not_move_the_boundary_by_its_intervals():
     text = "\n".join(rt.wind_boundary_lines(_boundary([20.0, 10.0, 5.0])))
     assert "a mean wind of 9 m/s lowers the boundary for 1 of 1" in text
-    assert "crazyflie (aero), hold, pid: 20 samples at 0 m/s, 5 samples at 9 m/s" in text
-    assert "(over the mean winds: 20, 10, 5)" in text
+    assert "crazyflie (aero), hold, pid: 20 samples (no cell's interval contains 50 %) at 0" in text
+    assert "(over the mean winds: 20 [-], 10 [-], 5 [-])" in text
     text = "\n".join(rt.wind_boundary_lines(_boundary([5.0, 10.0, np.nan])))
-    assert "raises the boundary" in text and "none within the grid at 9 m/s" in text
+    assert "raises the boundary" in text and "none within the grid (no cell's" in text
     text = "\n".join(rt.wind_boundary_lines(_boundary([20.0, 5.0, 20.0])))
-    assert "does not move the boundary for 1 of 1" in text and "lowers" not in text
+    assert "does not distinguishably move the boundary for 1 of 1" in text and "lowers" not in text
+    # the same points, but the intervals overlap: not distinguishable
+    wide = [(5.0, 20.0), (5.0, 10.0), (5.0, 10.0)]
+    text = "\n".join(rt.wind_boundary_lines(_boundary([20.0, 10.0, 5.0], interval=wide)))
+    assert "does not distinguishably move the boundary for 1 of 1" in text
+    assert "20 samples (interval 5-20) at 0 m/s, 5 samples (interval 5-10) at 9 m/s" in text
+    assert "(over the mean winds: 20 [5-20], 10 [5-10], 5 [5-10])" in text
     # only the smallest w20 is read
     both = pd.concat([_boundary([20.0, 20.0, 20.0]), _boundary([0.0, 0.0, 0.0], w20=6.0)])
-    assert "does not move" in "\n".join(rt.wind_boundary_lines(both))
+    assert "does not distinguishably move" in "\n".join(rt.wind_boundary_lines(both))
 
 
 def _gust(peak_off, peak_on, controller="pid"):
@@ -113,18 +154,55 @@ def _gust(peak_off, peak_on, controller="pid"):
     return pd.DataFrame(rows)
 
 
-def test_the_aerodynamics_lines_count_the_wind_conditions_and_compare_the_peaks():
+def _aero_flights(rule_off, rule_on, peak_off=0.2, peak_on=0.3, n=40):
+    """paper, hold, pid without and with aerodynamics on the same ``n`` plants."""
+    frames = []
+    for aero, rule, peak in ((False, rule_off, peak_off), (True, rule_on, peak_on)):
+        df = _plants(rule, n=n, vehicle="paper", aero=aero)
+        df[W20] = 0.0
+        frames.append(df.assign(**{"pos.peak_deviation": peak + 0.01 * df["sample"]}))
+    return pd.concat(frames, ignore_index=True)
+
+
+def _aero_text(flights, boundary):
+    from jaxquad.studies.realism_paired import aero_paired
+
+    return "\n".join(rt.aero_lines(boundary, aero_paired(flights)))
+
+
+def test_the_aerodynamics_lines_follow_the_paired_verdicts_and_the_boundaries_intervals():
     off = _boundary([20.0, 20.0, 10.0], vehicle="paper", aero=False)
     on = _boundary([10.0, 20.0, np.nan], vehicle="paper", aero=True)
-    text = "\n".join(rt.aero_lines(pd.concat([off, on]), _gust(0.2, 0.3)))
-    assert "Over 1 configurations of `paper` flown with and without aerodynamics and 3" in text
-    assert "with them is lower in 1, higher in 1, the same in 1." in text
-    assert "paper, hold, pid: lower in 1, higher in 1, same in 1; median peak deviation" in text
-    assert "in still air 0.2 m without, 0.3 m with (1.5x)." in text
-    on = _boundary([5.0, 5.0, 5.0], vehicle="paper", aero=True)
-    text = "\n".join(rt.aero_lines(pd.concat([off, on]), _gust(0.3, 0.3)))
-    assert "lower in 3, higher in 0, the same in 0" in text and "(1x)" in text
-    assert rt.aero_lines(off, _gust(0.2, 0.3)) == []  # nothing flown with aerodynamics
+    bounds = pd.concat([off, on])
+    # with them every plant fails also at latency 0: distinguishably higher
+    worse = _aero_flights(lambda m, lat, p: lat == 40, lambda m, lat, p: True)
+    text = _aero_text(worse, bounds)
+    assert "Over 1 configurations of `paper` flown with and without aerodynamics on the" in text
+    assert (
+        "share not converged over the grid is 0 lower with them, 1 higher with them, 0 not" in text
+    )
+    assert "the boundary with them is lower in 1, higher in 1 and not distinguishable" in text
+    assert (
+        "paper, hold, pid: the share not converged over the grid is higher with them (1.00" in text
+    )
+    assert "with, 0.50 without; ratio 2 (95 % CI 2-2 over 40 plants): worse)" in text
+    assert "the median peak deviation after the gust in still air is higher with them" in text
+    # the same flights with and without: not distinguishable, and the peaks equal
+    same = _aero_flights(lambda m, lat, p: lat == 40, lambda m, lat, p: lat == 40, 0.2, 0.2)
+    text = _aero_text(same, bounds)
+    assert "is not distinguishably changed by them (0.50 with, 0.50 without; ratio 1" in text
+    assert "0 lower with them, 0 higher with them, 1 not distinguishable" in text
+    assert "higher with them (" not in text
+    # fewer plants fail with them: better
+    better = _aero_flights(lambda m, lat, p: True, lambda m, lat, p: lat == 40, 0.3, 0.2)
+    text = _aero_text(better, bounds)
+    assert "over the grid is lower with them (0.50 with, 1.00 without" in text
+    assert "gust in still air is lower with them" in text
+    # overlapping intervals: not distinguishable, whatever the points
+    on = _boundary([10.0, 20.0, 5.0], vehicle="paper", aero=True, interval=[(10.0, 20.0)] * 3)
+    text = _aero_text(same, pd.concat([off, on]))
+    assert "lower in 0, higher in 0 and not distinguishable (intervals overlapping) in 3" in text
+    assert rt.aero_lines(off, pd.DataFrame(columns=["comparison"])) == []  # none with them
 
 
 def _calm(converged):
@@ -231,7 +309,15 @@ def test_the_payload_line_says_which_hover_thrust_carries_the_new_mass():
 
 
 def _falsified(g, mc, trace):
-    df = pd.DataFrame({"method": ["gradient", "montecarlo"], "J": [g, mc]})
+    """A falsify table of one run per pair of worst J (``g``, ``mc``: each run's)."""
+    g, mc = np.atleast_1d(g), np.atleast_1d(mc)
+    df = pd.DataFrame(
+        {
+            "method": ["gradient", "montecarlo"] * len(g),
+            "J": np.ravel(np.column_stack([g, mc])),
+            "repeat": np.repeat(np.arange(len(g)), 2),
+        }
+    )
     df.attrs["gradient_trace"] = trace
     return df
 
@@ -244,23 +330,29 @@ def test_the_falsify_verdict_and_the_ascent_sentence_follow_the_data():
         {"step": 1, "surrogate": 1.0, "true": 2.0, "worst": 2.0, "nonfinite": 0},
         {"step": 5, "surrogate": 3.0, "true": 1.5, "worst": 2.0, "nonfinite": 0},
     ]
+    # one run: a ratio and no interval, so no verdict either way
     text = "\n".join(_verdict(_falsified(2.0, 2.5, climbs_surrogate)))
-    assert "(**the gradient did not find a worse case**)" in text
+    assert "ratio 0.8 (one run: no interval;" in text and "**not distinguishable**" in text
     assert "from 1 to 3 and the worst true J from 2 to 2: it climbed the smooth law's" in text
+    # six runs, the gradient's worst above Monte Carlo's in every one: better
     climbs_true = [dict(climbs_surrogate[1]), dict(climbs_surrogate[2], worst=4.0)]
-    text = "\n".join(_verdict(_falsified(4.0, 2.5, climbs_true)))
-    assert "**the gradient found a strictly worse case**, 1.6x" in text
+    g = [4.0, 4.1, 3.9, 4.2, 4.0, 3.8]
+    mc = [2.5, 2.4, 2.6, 2.5, 2.3, 2.7]
+    text = "\n".join(_verdict(_falsified(g, mc, climbs_true)))
+    assert "6 run(s) of each" in text and "**better: it finds worse cases**" in text
     assert "climbed the smooth law's" not in text
+    # runs that split: the interval covers 1
+    text = "\n".join(_verdict(_falsified(g, [4.1, 4.0, 4.0, 4.1, 3.9, 3.9], climbs_true)))
+    assert "**not distinguishable**" in text
 
 
 def test_the_readme_is_assembled_from_the_tables_of_hand_made_flights():
-    from jaxquad.reports.realism import _readme
-    from jaxquad.studies import realism_tables as tables
+    from jaxquad.reports.realism import _readme, compute_tables
 
-    cells = [(m, 0.0, lat) for m in (0.0, 9.0) for lat in (0, 20) for _ in range(2)]
+    cells = [(m, 0.0, lat, p) for m in (0.0, 9.0) for lat in (0, 20) for p in range(2)]
     frames = []
     for aero, bad in ((False, [0, 0, 1, 1, 0, 1, 1, 1]), (True, [1, 0, 1, 1, 1, 1, 1, 1])):
-        df = pd.DataFrame(cells, columns=[MEAN, W20, LATENCY])
+        df = pd.DataFrame(cells, columns=[MEAN, W20, LATENCY, "sample"])
         df["not_converged"] = np.array(bad, bool)
         df["diverged"] = df["not_converged"]
         for ch in ("z", "phi", "theta", "psi"):
@@ -279,13 +371,7 @@ def test_the_readme_is_assembled_from_the_tables_of_hand_made_flights():
             )
         )
     flights = pd.concat(frames, ignore_index=True)
-    computed = {
-        "boundary": tables.failure_boundary(flights),
-        "effects": tables.main_effects(flights),
-        "gust": tables.gust_table(flights),
-        "outcomes": tables.outcome_table(flights),
-        "calm": tables.calm_cell(flights),
-    }
+    computed = compute_tables(flights)
     raw = {"T": 4.0, "dt": 1e-3, "fixed": {"wind.gust.x.amp": 3.0, "wind.gust.x.start": 1.0}}
     text = _readme(flights, computed, _faults({0.0}), _payload(1.0), raw, "spec.toml")
     assert "`spec.toml` flown for 2 configurations" in text
@@ -293,8 +379,14 @@ def test_the_readme_is_assembled_from_the_tables_of_hand_made_flights():
     assert "ended more than 2 m from its reference" in text
     assert "1 of 2 configurations do not fly their calm cell" in text
     assert "paper (aero), hold, pid (1 of 2 converged; 1 diverged" in text
-    assert "| paper, hold, pid | 20 | 0 |" in text and "| paper (aero), hold, pid | 0 | 0 |" in text
-    assert "latency sets the boundary" in text  # paper: latency 0.75 against mean wind 0.25
-    assert "paper, hold, pid: lower in 1, higher in 0, same in 1; median peak" in text
-    assert "0.2 m without, 0.3 m with (1.5x)" in text
+    # 2 plants: 1 of 2 holds 50 % in its interval, 2 of 2 does too (Wilson [0.34, 1])
+    assert "| paper, hold, pid | 20 [0-20] | 0 [0-20] |" in text
+    assert "| paper (aero), hold, pid | 0 [0-20] | 0 [0-20] |" in text
+    assert "n = 2 plants in every cell" in text
+    # paper: latency 0.75 against mean wind 0.25, but two plants cannot tell them apart
+    assert "mean wind and latency are comparable (the larger main effect not" in text
+    assert "no factor distinguishably changes the share not converged for 1 of 2 " in text
+    assert "paper, hold, pid: the share not converged over the grid is" in text
+    assert "the median peak deviation after the gust in still air is higher with them (0.3" in text
+    assert "the boundary lower in 0, higher in 0, not distinguishable in 2 wind" in text
     assert "crazyflie: pid flies down to 0.5" in text and "every controller carries it" in text

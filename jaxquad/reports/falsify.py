@@ -94,7 +94,10 @@ def _trace_lines(df: pd.DataFrame) -> list[str]:
 
 
 def run_worst(df: pd.DataFrame) -> pd.DataFrame:
-    """Each run's worst J: one row per run (``repeat``), one column per method."""
+    """Each run's worst J: one row per run (``repeat``; a table without it, written before
+    repeats existed, is one run), one column per method."""
+    if "repeat" not in df:
+        df = df.assign(repeat=0)
     return df.groupby(["repeat", "method"])["J"].max().unstack("method").sort_index()
 
 

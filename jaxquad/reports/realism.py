@@ -19,33 +19,42 @@ from jaxquad.reports import realism_text as text  # noqa: E402
 from jaxquad.reports.markdown import md_table  # noqa: E402
 from jaxquad.spec.values import read_toml  # noqa: E402
 from jaxquad.studies import realism_faults as rf  # noqa: E402
+from jaxquad.studies import realism_paired as rp  # noqa: E402
 from jaxquad.studies import realism_tables as rt  # noqa: E402
 from jaxquad.studies.realism import PAPER_AERO  # noqa: E402
 from jaxquad.studies.realism_tables import BOUNDARY, CONFIG, LATENCY, MEAN, W20  # noqa: E402
 
 #: The top-level files of the report (besides one sweep folder per configuration).
 REALISM_FILES = (
+    "aero.csv",
     "boundary.csv",
     "boundary.png",
+    "cells.csv",
     "effects.csv",
     "gust.csv",
     "faults.csv",
     "faults.png",
     "payload.csv",
     "payload.png",
+    "ranking.csv",
     "README.md",
 )
 
 
 def _boundary_panel(ax, rows: pd.DataFrame, top: float) -> None:
     """One airframe and reference: controllers x wind conditions, each cell the boundary."""
-    rows = rows.assign(wind=[f"{m:g}/{w:g}" for m, w in zip(rows[MEAN], rows[W20])])
+    rows = rows.assign(
+        wind=[f"{m:g}/{w:g}" for m, w in zip(rows[MEAN], rows[W20])],
+        cell=[text.boundary_cell(r).replace(" [", "\n[") for _, r in rows.iterrows()],
+    )
     grid = rows.pivot(index="controller", columns="wind", values=BOUNDARY)
-    grid = grid.loc[list(dict.fromkeys(rows["controller"])), list(dict.fromkeys(rows["wind"]))]
+    order = list(dict.fromkeys(rows["controller"])), list(dict.fromkeys(rows["wind"]))
+    grid = grid.loc[order[0], order[1]]
+    cells = rows.pivot(index="controller", columns="wind", values="cell").loc[order[0], order[1]]
     values = grid.to_numpy(float)
     ax.imshow(np.where(np.isnan(values), top, values), cmap="RdYlGn", vmin=0, vmax=top)
-    for (i, j), v in np.ndenumerate(values):
-        ax.text(j, i, "none" if np.isnan(v) else f"{v:g}", ha="center", va="center", fontsize=6)
+    for (i, j), label in np.ndenumerate(cells.to_numpy()):
+        ax.text(j, i, label, ha="center", va="center", fontsize=5)
     ax.set_xticks(range(grid.shape[1]), list(grid.columns), rotation=90, fontsize=6)
     ax.set_yticks(range(grid.shape[0]), list(grid.index), fontsize=7)
 
@@ -69,7 +78,8 @@ def _boundary_figure(boundary: pd.DataFrame, path: str) -> None:
         ax.set_xlabel("mean wind / w20 [m/s]", fontsize=7)
     fig.suptitle(
         "failure boundary: first sensor latency [control samples] with half the plants not "
-        "converged (none: not within the grid)",
+        "converged (none: not within the grid); [interval]: the latencies whose 95 % Wilson "
+        "interval contains 50 % (-: none)",
         fontsize=9,
     )
     fig.tight_layout()
@@ -135,14 +145,8 @@ def write_files(
 ) -> None:
     """The report's top-level files into ``stage`` (``flights``: every wind-study flight,
     as :func:`jaxquad.runs.realism.wind_runs` returns them)."""
-    tables = {
-        "boundary": rt.failure_boundary(flights),
-        "effects": rt.main_effects(flights),
-        "gust": rt.gust_table(flights),
-        "outcomes": rt.outcome_table(flights),
-        "calm": rt.calm_cell(flights),
-    }
-    for name in ("boundary", "effects", "gust"):
+    tables = compute_tables(flights)
+    for name in ("aero", "boundary", "cells", "effects", "gust", "ranking"):
         tables[name].to_csv(os.path.join(stage, f"{name}.csv"), index=False)
     _boundary_figure(tables["boundary"], os.path.join(stage, "boundary.png"))
     faults.to_csv(os.path.join(stage, "faults.csv"), index=False)
@@ -150,6 +154,22 @@ def write_files(
     _fault_figures(stage, faults, fault_trajs, payload, payload_trajs)
     with open(os.path.join(stage, "README.md"), "w") as fh:
         fh.write(_readme(flights, tables, faults, payload, read_toml(spec_path), spec_path))
+
+
+def compute_tables(flights: pd.DataFrame) -> dict:
+    """Every table of the report, from the wind study's flights: boundary, cells, effects
+    (paired), ranking, aero (paired), gust, outcomes, calm."""
+    effects = rp.effects_paired(flights)
+    return {
+        "boundary": rt.failure_boundary(flights),
+        "cells": rt.cell_table(flights),
+        "effects": effects,
+        "ranking": rp.ranking(flights, effects),
+        "aero": rp.aero_paired(flights),
+        "gust": rt.gust_table(flights),
+        "outcomes": rt.outcome_table(flights),
+        "calm": rt.calm_cell(flights),
+    }
 
 
 def _labelled(df: pd.DataFrame) -> pd.DataFrame:
@@ -161,12 +181,14 @@ def _labelled(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def _boundary_pivot(boundary: pd.DataFrame) -> pd.DataFrame:
-    """Configurations x wind conditions ("mean/w20"), each cell the boundary."""
+    """Configurations x wind conditions ("mean/w20"), each cell the boundary and its
+    interval (:func:`jaxquad.reports.realism_text.boundary_cell`)."""
     b = boundary.assign(
         configuration=[text.label(r) for _, r in boundary.iterrows()],
         wind=[f"{m:g}/{w:g}" for m, w in zip(boundary[MEAN], boundary[W20])],
+        cell=[text.boundary_cell(r) for _, r in boundary.iterrows()],
     )
-    grid = b.pivot(index="configuration", columns="wind", values=BOUNDARY)
+    grid = b.pivot(index="configuration", columns="wind", values="cell")
     grid = grid.loc[list(dict.fromkeys(b["configuration"])), list(dict.fromkeys(b["wind"]))]
     return grid.reset_index()
 
@@ -177,6 +199,12 @@ def _effects_pivot(effects: pd.DataFrame) -> pd.DataFrame:
     grid = e.pivot(index="configuration", columns="factor", values="effect")
     grid = grid.loc[list(dict.fromkeys(e["configuration"])), rt.FACTORS]
     return grid.rename(columns=text.NAMES).reset_index()
+
+
+def _cell_sizes(cells: pd.DataFrame) -> str:
+    """``n = 40 plants in every cell`` (or the range)."""
+    lo, hi = int(cells["plants"].min()), int(cells["plants"].max())
+    return f"n = {lo} plants in every cell" if lo == hi else f"n = {lo} to {hi} plants a cell"
 
 
 def _levels(flights: pd.DataFrame, factor: str) -> str:
@@ -200,7 +228,9 @@ def _what_ran(flights: pd.DataFrame, raw: dict, spec_path: str) -> list[str]:
         f"{_levels(flights, LATENCY)} control samples of {raw.get('dt', 1e-3):g} s",
         f"* a 1-cosine gust on x of {gust[0]:g} m/s from t = {gust[1]:g} s for {gust[2]:g} s; "
         f"T = {raw.get('T')} s; {plants} "
-        "Monte Carlo plants per cell (mass and inertias, `[montecarlo]` of the spec)",
+        f"Monte Carlo plants per cell (mass and inertias, `[montecarlo]` of the spec, sampler "
+        f"`{raw.get('montecarlo', {}).get('sampler', 'random')}`), the same plants in every "
+        "cell and configuration",
         "* `paper (aero)`: the paper's vehicle with the AscTec Hummingbird's RotorPy "
         "coefficients (the published airframe nearest it in mass, 0.5 kg): "
         + ", ".join(f"`{k}` = {v:g}" for k, v in PAPER_AERO.items())
@@ -236,7 +266,12 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
         "### Failure boundary",
         "",
         "Smallest latency [control samples] at which half of a cell's plants do not converge, "
-        "per wind condition (mean wind / w20, m/s; nan: none within the grid; `boundary.csv`):",
+        "per wind condition (mean wind / w20, m/s; none: not within the grid), and in brackets "
+        "its interval: the latencies whose cell's 95 % Wilson interval of the share not "
+        "converged contains 50 % (-: no cell's does, the grid brackets the boundary). The "
+        "shares are over each cell's Monte Carlo draws, independent plants; "
+        f"{_cell_sizes(tables['cells'])} (`boundary.csv`; every cell's count and interval: "
+        "`cells.csv`):",
         "",
         md_table(_boundary_pivot(tables["boundary"])),
         "",
@@ -247,16 +282,23 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
         "### What sets the boundary",
         "",
         "Main effects: the range of the share of plants not converged over each factor's "
-        "values, averaged over the other factors (`effects.csv` has the shares' ends):",
+        "values, averaged over the other factors (`effects.csv` has the shares' ends and each "
+        "effect's paired comparison: the share at the highest end against the lowest, a 95 % "
+        "bootstrap interval over the plants, which fly every cell; `ranking.csv`: the largest "
+        "effect against the next, paired alike):",
         "",
         md_table(_effects_pivot(tables["effects"])),
         "",
         *text.headline_lines(tables["effects"]),
-        *text.factor_lines(tables["effects"]),
+        *text.factor_lines(tables["effects"], tables["ranking"]),
         "",
         "### What the aerodynamics change on the paper's vehicle",
         "",
-        *text.aero_lines(tables["boundary"], tables["gust"]),
+        "The same plants flown with and without the Hummingbird's coefficients: each "
+        "comparison paired over them (`aero.csv`: ratio with / without, its 95 % bootstrap "
+        "interval and verdict):",
+        "",
+        *text.aero_lines(tables["boundary"], tables["aero"]),
         "",
         "### Gust rejection (hold, smallest latency)",
         "",

@@ -8,11 +8,19 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from jaxquad.studies.realism_tables import BOUNDARY, CONFIG, FACTORS, LATENCY, MEAN, W20
+from jaxquad.studies.realism_paired import as_paired
+from jaxquad.studies.realism_tables import (
+    BOUNDARY,
+    CONFIG,
+    FACTORS,
+    INTERVAL_HI,
+    INTERVAL_LO,
+    LATENCY,
+    MEAN,
+    W20,
+    compare_boundaries,
+)
 
-#: Two main effects within this many (share of plants) are called comparable; a factor
-#: whose effect is below it does not set the boundary.
-MARGIN = 0.1
 #: A payload's hover thrust "carries the new mass" when change / (dm g) is this close to 1.
 THRUST_MATCH = 0.02
 NAMES = {MEAN: "mean wind", W20: "turbulence (w20)", LATENCY: "latency"}
@@ -73,47 +81,59 @@ def calm_lines(calm: pd.DataFrame) -> list[str]:
     return lines
 
 
-def _verdict(rows: pd.DataFrame, margin: float) -> tuple[tuple, str]:
-    """(verdict key, description) of one configuration's main effects."""
-    rows = rows.sort_values("effect", ascending=False, kind="stable")
-    top, second = rows.iloc[0], rows.iloc[1]
-    detail = (
-        f"{NAMES[top['factor']]}: share not converged {top['lowest']:.2f} at "
-        f"{_value(top['factor'], top['lowest at'])} to {top['highest']:.2f} at "
-        f"{_value(top['factor'], top['highest at'])}; "
-        + ", ".join(f"{NAMES[r['factor']]} {r['effect']:.2f}" for _, r in rows.iloc[1:].iterrows())
+def _effect_text(e) -> str:
+    """One factor's main effect and its paired verdict, in words."""
+    f = e["factor"]
+    ends = (
+        f"{e['highest']:.2f} at {_value(f, e['highest at'])} against {e['lowest']:.2f} at "
+        f"{_value(f, e['lowest at'])}"
     )
-    if top["effect"] < margin:
-        return ("none",), f"{top['lowest']:.2f} to {top['highest']:.2f} over every factor"
-    if top["effect"] - second["effect"] <= margin:
-        pair = sorted((top["factor"], second["factor"]), key=FACTORS.index)
-        return ("comparable", *pair), detail
-    return ("sets", top["factor"]), detail
+    moves = "raises" if e["verdict"] == "worse" else "does not distinguishably change"
+    return f"{NAMES[f]} {moves} the share not converged ({ends}; {as_paired(e).text()})"
 
 
-def factor_lines(effects: pd.DataFrame, margin: float = MARGIN) -> list[str]:
-    """What sets the boundary, per configuration: the factor with the largest main effect
-    (range of the share not converged over its values, :func:`main_effects`), or two
-    comparable ones (within ``margin``), or none (every effect below ``margin``)."""
+def _ranked(rank, rows: pd.DataFrame) -> tuple[tuple, str]:
+    """(verdict key, description) of one configuration: its factors' paired main effects
+    (:func:`~jaxquad.studies.realism_paired.effects_paired`) and its largest against the
+    next (:func:`~jaxquad.studies.realism_paired.ranking`)."""
+    rows = rows.sort_values("effect", ascending=False, kind="stable")
+    detail = "; ".join(_effect_text(r) for _, r in rows.iterrows())
+    if rows.iloc[0]["verdict"] == "not distinguishable":
+        return ("none",), detail
+    against = f"{NAMES[rank['factor']]}'s main effect against {NAMES[rank['against']]}'s: "
+    detail += f"; {against}{as_paired(rank).text()}"
+    if rank["verdict"] == "better":
+        return ("sets", rank["factor"]), detail
+    pair = sorted((rank["factor"], rank["against"]), key=FACTORS.index)
+    return ("comparable", *pair), detail
+
+
+def factor_lines(effects: pd.DataFrame, ranking: pd.DataFrame) -> list[str]:
+    """What sets the boundary, per configuration, as its paired comparisons say
+    (:mod:`jaxquad.studies.realism_paired`): the factor whose main effect is
+    distinguishably larger than the next's (verdict ``better``); two whose effects cannot be
+    told apart (``not distinguishable``); or none, when even the largest effect is not
+    distinguishable from resampling the plants."""
+    ranks = {tuple(r[c] for c in CONFIG): r for _, r in ranking.iterrows()}
     groups: dict[tuple, list[str]] = {}
-    for name, rows in _configs(effects):
-        key, detail = _verdict(rows, margin)
-        groups.setdefault(key, []).append(f"{name} ({detail})")
+    for key, rows in effects.groupby(CONFIG, sort=False):
+        verdict, detail = _ranked(ranks[key], rows)
+        groups.setdefault(verdict, []).append(f"{label(rows.iloc[0])} ({detail})")
     n = effects.groupby(CONFIG, sort=False).ngroups
     lines = []
     for key, items in groups.items():
         if key[0] == "sets":
             head = (
-                f"{NAMES[key[1]]} sets the boundary (largest main effect, more than "
-                f"{margin:g} above the next)"
+                f"{NAMES[key[1]]} sets the boundary (its main effect distinguishably larger "
+                "than the next, paired over the plants)"
             )
         elif key[0] == "comparable":
             head = (
-                f"{NAMES[key[1]]} and {NAMES[key[2]]} are comparable (main effects within "
-                f"{margin:g} of each other, above the third)"
+                f"{NAMES[key[1]]} and {NAMES[key[2]]} are comparable (the larger main effect "
+                "not distinguishable from the other, paired over the plants)"
             )
         else:
-            head = f"no factor changes the share not converged by {margin:g} or more"
+            head = "no factor distinguishably changes the share not converged"
         lines.append(f"* {head} for {len(items)} of {n} configurations: " + "; ".join(items))
     return lines
 
@@ -139,27 +159,51 @@ def headline_lines(effects: pd.DataFrame) -> list[str]:
     ]
 
 
-def _key(v: float) -> float:
-    """A boundary for comparison: none within the grid is above every latency."""
-    return np.inf if not np.isfinite(v) else float(v)
+def boundary_text(row) -> str:
+    """A boundary and its interval: ``20 samples (interval 10-20)``; ``none within the grid``;
+    ``(no cell's interval contains 50 %)`` where the grid brackets it sharply."""
+    lo, hi = row[INTERVAL_LO], row[INTERVAL_HI]
+    if not np.isfinite(lo):
+        interval = "no cell's interval contains 50 %"
+    else:
+        interval = f"interval {lo:g}" + (f"-{hi:g}" if hi != lo else "")
+    return f"{_samples(row[BOUNDARY])} ({interval})"
+
+
+def boundary_cell(row) -> str:
+    """A boundary table's cell: ``20 [10-20]``, ``20 [-]`` (no cell's interval contains
+    50 %), ``none [40]`` (beyond the grid; 40's interval contains 50 %)."""
+    b, lo, hi = row[BOUNDARY], row[INTERVAL_LO], row[INTERVAL_HI]
+    point = "none" if not np.isfinite(b) else f"{b:g}"
+    if not np.isfinite(lo):
+        return f"{point} [-]"
+    return f"{point} [{lo:g}" + (f"-{hi:g}]" if hi != lo else "]")
+
+
+#: How a boundary moves (:func:`~jaxquad.studies.realism_tables.compare_boundaries`), in words.
+MOVES = {
+    "lower": "lowers",
+    "higher": "raises",
+    "not distinguishable": "does not distinguishably move",
+}
 
 
 def wind_boundary_lines(boundary: pd.DataFrame) -> list[str]:
-    """How the boundary moves with the mean wind, at the smallest turbulence intensity: its
-    value in the weakest against the strongest mean wind, per configuration."""
-    groups: dict[str, list[str]] = {"lowers": [], "raises": [], "does not move": []}
+    """How the boundary moves with the mean wind, at the smallest turbulence intensity: in
+    the strongest against the weakest mean wind, per configuration, lower or higher only
+    where their intervals do not overlap
+    (:func:`~jaxquad.studies.realism_tables.compare_boundaries`)."""
+    groups: dict[str, list[str]] = {v: [] for v in MOVES.values()}
     w20, strong = boundary[W20].min(), boundary[MEAN].max()
     for name, rows in _configs(boundary[boundary[W20] == w20]):
         rows = rows.sort_values(MEAN)
-        b = rows[BOUNDARY].to_numpy(float)
-        series = ", ".join("none" if not np.isfinite(v) else f"{v:g}" for v in b)
+        weak, high = rows.iloc[0], rows.iloc[-1]
+        series = ", ".join(boundary_cell(r) for _, r in rows.iterrows())
         text = (
-            f"{name}: {_samples(b[0])} at {_value(MEAN, rows[MEAN].iloc[0])}, {_samples(b[-1])} "
-            f"at {_value(MEAN, rows[MEAN].iloc[-1])} (over the mean winds: {series})"
+            f"{name}: {boundary_text(weak)} at {_value(MEAN, weak[MEAN])}, "
+            f"{boundary_text(high)} at {_value(MEAN, high[MEAN])} (over the mean winds: {series})"
         )
-        move = _key(b[-1]) - _key(b[0])
-        verdict = "lowers" if move < 0 else "raises" if move > 0 else "does not move"
-        groups[verdict].append(text)
+        groups[MOVES[compare_boundaries(weak, high)]].append(text)
     n = sum(len(v) for v in groups.values())
     return [
         f"* at w20 = {w20:g} m/s, a mean wind of {strong:g} m/s {verdict} the boundary for "
@@ -169,52 +213,67 @@ def wind_boundary_lines(boundary: pd.DataFrame) -> list[str]:
     ]
 
 
-def _compare(without: np.ndarray, with_: np.ndarray) -> tuple[int, int, int]:
-    keyed = np.vectorize(_key)
-    a, b = keyed(without), keyed(with_)
-    return int(np.sum(b < a)), int(np.sum(b > a)), int(np.sum(b == a))
+#: The paired verdict of "with aerodynamics against without", in words.
+AERO_WORDS = {"better": "lower with them", "worse": "higher with them"}
 
 
-def aero_lines(boundary: pd.DataFrame, gust: pd.DataFrame, vehicle: str = "paper") -> list[str]:
-    """What the aerodynamics change on ``vehicle``: per reference and controller flown with
-    and without them, in how many wind conditions the boundary is lower, higher, the same,
-    and (hold) the median peak deviation after the gust in still air, without against with."""
+def _aero_item(row, what: str, unit: str = "") -> str:
+    word = AERO_WORDS.get(row["verdict"], "not distinguishably changed by them")
+    fmt = (lambda v: f"{v:.3g}{unit}") if unit else (lambda v: f"{v:.2f}")
+    return (
+        f"{what} {word} ({fmt(row['with'])} with, {fmt(row['without'])} without; "
+        f"{as_paired(row).text()})"
+    )
+
+
+def aero_lines(boundary: pd.DataFrame, pairs: pd.DataFrame, vehicle: str = "paper") -> list[str]:
+    """What the aerodynamics change on ``vehicle``, from the paired comparisons over its plants
+    (:func:`~jaxquad.studies.realism_paired.aero_paired`: the share not converged over the
+    grid and, hold, the still-air median peak deviation after the gust), and in how many wind
+    conditions the boundary with them is lower, higher or not distinguishable (their
+    intervals overlap), per reference and controller and over all of them."""
     b = boundary[boundary["vehicle"] == vehicle]
-    pairs = []
+    counts = {}
     for (ref, ctrl), rows in b.groupby(["reference", "controller"], sort=False):
         off = rows[~rows["aero"].astype(bool)].sort_values([MEAN, W20])
         on = rows[rows["aero"].astype(bool)].sort_values([MEAN, W20])
         if len(off) and len(off) == len(on):
-            pairs.append((ref, ctrl, _compare(off[BOUNDARY].to_numpy(), on[BOUNDARY].to_numpy())))
-    if not pairs:
+            moves = [
+                compare_boundaries(a, c) for (_, a), (_, c) in zip(off.iterrows(), on.iterrows())
+            ]
+            counts[(ref, ctrl)] = [moves.count(m) for m in MOVES]
+    if not counts:
         return []
-    total = np.sum([p[2] for p in pairs], axis=0)
-    lines = [
-        f"* Over {len(pairs)} configurations of `{vehicle}` flown with and without "
-        f"aerodynamics and {int(total.sum())} (configuration, wind condition) pairs, the "
-        f"boundary with them is lower in {total[0]}, higher in {total[1]}, the same in {total[2]}."
-    ]
-    for ref, ctrl, (lower, higher, same) in pairs:
-        text = f"* {vehicle}, {ref}, {ctrl}: lower in {lower}, higher in {higher}, same in {same}"
-        peak = _peaks(gust, vehicle, ref, ctrl)
-        lines.append(text + (peak or "") + ".")
-    return lines
-
-
-def _peaks(gust: pd.DataFrame, vehicle: str, ref: str, ctrl: str) -> str | None:
-    """The still-air median peak deviation without and with aerodynamics, in words."""
-    col = "still air: peak deviation [m]"
-    g = gust[(gust["vehicle"] == vehicle) & (gust["reference"] == ref)]
-    g = g[g["controller"] == ctrl]
-    off, on = g[~g["aero"].astype(bool)], g[g["aero"].astype(bool)]
-    if not len(off) or not len(on):
-        return None
-    a, b = float(off[col].iloc[0]), float(on[col].iloc[0])
-    ratio = f" ({b / a:.3g}x)" if a > 0 else ""
-    return (
-        f"; median peak deviation after the gust in still air {a:.3g} m without, "
-        f"{b:.3g} m with{ratio}"
+    total = np.sum(list(counts.values()), axis=0)
+    shares = pairs[pairs["comparison"] == "share"]
+    verdicts = [AERO_WORDS.get(v, "not distinguishable") for v in shares["verdict"]]
+    tally = ", ".join(
+        f"{verdicts.count(w)} {w}" for w in (*AERO_WORDS.values(), "not distinguishable")
     )
+    lines = [
+        f"* Over {len(counts)} configurations of `{vehicle}` flown with and without "
+        f"aerodynamics on the same plants, the share not converged over the grid is {tally} "
+        f"(paired over the plants); over {int(total.sum())} (configuration, wind condition) "
+        f"pairs the boundary with them is lower in {total[0]}, higher in {total[1]} and not "
+        f"distinguishable (intervals overlapping) in {total[2]}."
+    ]
+    for (ref, ctrl), (lower, higher, same) in counts.items():
+        mine = pairs[(pairs["reference"] == ref) & (pairs["controller"] == ctrl)]
+        parts = []
+        for _, r in mine.iterrows():
+            if r["comparison"] == "share":
+                parts.append(_aero_item(r, "the share not converged over the grid is"))
+            else:
+                parts.append(
+                    _aero_item(r, "the median peak deviation after the gust in still air is", " m")
+                )
+        text = f"* {vehicle}, {ref}, {ctrl}: " + "; ".join(parts)
+        text += (
+            f"{'; ' if parts else ''}the boundary lower in {lower}, higher in {higher}, "
+            f"not distinguishable in {same} wind conditions."
+        )
+        lines.append(text)
+    return lines
 
 
 def _gust_item(r) -> str:

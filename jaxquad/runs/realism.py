@@ -7,7 +7,11 @@ Writes to the output folder (default ``reports/realism/``):
 * one sweep folder per configuration (``<airframe>_<reference>_<controller>/``: results,
   summary.md, the heatmaps over mean wind x latency, the failure map);
 * ``boundary.png`` and ``boundary.csv``: per configuration and wind condition, the smallest
-  latency at which half of the plants do not converge; ``effects.csv``, ``gust.csv``;
+  latency at which half of the plants do not converge, with its interval (the latencies whose
+  cells' 95 % Wilson intervals contain 50 %); ``cells.csv``: every cell's count of plants
+  not converged, its n and Wilson interval; ``effects.csv`` and ``ranking.csv``: the main
+  effects and the largest against the next, ``aero.csv``: with aerodynamics against without,
+  each paired over the plants (:mod:`jaxquad.studies.realism_paired`); ``gust.csv``;
 * ``faults.png``, ``faults.csv``: one rotor's thrust cut at t_f, first channel out of bounds
   and time to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients
   (each on every vehicle of :data:`jaxquad.studies.realism_faults.VEHICLES`);
@@ -25,6 +29,7 @@ import os
 
 import pandas as pd
 
+from jaxquad.runs import realism_pool
 from jaxquad.runs.executor import LOCAL, Executor, executor_options, session
 from jaxquad.runs.sweep import run_sweep
 from jaxquad.spec.sweep import parse_spec
@@ -49,19 +54,29 @@ def wind_runs(
     ``out/<name>/``, each a sweep folder (``resume``, ``force``, ``naming``: as
     :func:`~jaxquad.runs.sweep.run_sweep`; ``options``: where their chunks are computed,
     :func:`jaxquad.runs.executor.executor_options`, one cluster for every configuration).
+    In this process's executor the configurations are flown on every core, in groups that
+    share compiled programs (:mod:`jaxquad.runs.realism_pool`).
 
     Returns:
         every flight of every configuration, one row each: the sweep's columns, the
         configuration's (:meth:`~jaxquad.studies.realism.Configuration.labels`),
         ``not_converged``, ``folder``, ``tolerance`` and ``position_tolerance``.
     """
-    tables = []
+    configs = configurations(spec_path, tuned_gains)
     with session(options) as options:
-        for config in configurations(spec_path, tuned_gains):
-            tables.append(
+        if options.dask:  # the cluster computes the chunks: one configuration at a time
+            tables = [
                 _wind_run(config, out, spec_path, progress, resume, force, naming, options)
-            )
+                for config in configs
+            ]
+        else:  # every core: groups of configurations that share compiled programs
+            args = (out, spec_path, _quiet, resume, force, naming, options)
+            tables = realism_pool.fly(_wind_run, configs, spec_path, args, progress)
     return pd.concat(tables, ignore_index=True)
+
+
+def _quiet(message: str) -> None:
+    """The progress of a configuration flown in a worker (the parent says what finished)."""
 
 
 def _wind_run(config, out, spec_path, progress, resume, force, naming, options) -> pd.DataFrame:

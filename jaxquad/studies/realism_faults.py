@@ -38,6 +38,17 @@ FAULT_ROTOR, FAULT_T, FAULT_T_END = 1, 2.0, 6.0
 #: below the centre as a share of the arm, the step's time and the flight's end [s].
 PAYLOAD_SHARE, PAYLOAD_ARM = (0.4, -0.4), 0.2
 PAYLOAD_T, PAYLOAD_T_END = 3.0, 8.0
+#: The outcome columns every table jaxquad writes carries (one flight per row here).
+OUTCOME_COLUMNS = ("outcome", "converged", "lost", "t_lost")
+
+
+def _outcome(result) -> dict:
+    """One flight's outcome columns (:meth:`jaxquad.sim.result.Result.to_dict`, at the default
+    tolerance; an attitude or hover reference is never lost), t_lost NaN when not lost."""
+    d = result.to_dict()
+    row = {k: d[k] for k in OUTCOME_COLUMNS}
+    row["t_lost"] = np.nan if row["t_lost"] is None else float(row["t_lost"])
+    return row
 
 
 def inputs() -> dict:
@@ -77,7 +88,8 @@ def rotor_faults(
 
     Returns:
         (table: vehicle, controller, fraction, first channel out of bounds, t out [s],
-        diverged, t_diverged [s], reason; trajectories by (vehicle, controller, fraction)).
+        diverged, t_diverged [s], reason and :data:`OUTCOME_COLUMNS`; trajectories by
+        (vehicle, controller, fraction)).
     """
     rows, trajs = [], {}
     base = vehicle_params(vehicle)
@@ -97,6 +109,7 @@ def rotor_faults(
                     "diverged": bool(r.diverged),
                     "t_diverged [s]": float(r.t_diverged),
                     "reason": Reason(int(r.reason)).label,
+                    **_outcome(r),
                 }
             )
             trajs[(vehicle, name, fr)] = r.trajectory
@@ -137,8 +150,8 @@ def payload_steps(
 
     Returns:
         (table: vehicle, controller, dm [kg], peak z error after the step [m], settling time
-        to 1 cm [s], thrust before and after [N], their difference over dm g, diverged;
-        trajectories by (vehicle, controller, dm)).
+        to 1 cm [s], thrust before and after [N], their difference over dm g, diverged,
+        :data:`OUTCOME_COLUMNS`; trajectories by (vehicle, controller, dm)).
     """
     rows, trajs = [], {}
     base = vehicle_params(vehicle)
@@ -152,6 +165,6 @@ def payload_steps(
             values.update({"payload.Ixx": di, "payload.Iyy": di})
             r = simulate(with_values(base, values), dataclasses.replace(s, payload=True))
             row = _payload_row(r.trajectory, dm, g, t_step, T, bool(r.diverged))
-            rows.append({"vehicle": vehicle, "controller": name, **row})
+            rows.append({"vehicle": vehicle, "controller": name, **row, **_outcome(r)})
             trajs[(vehicle, name, dm)] = r.trajectory
     return pd.DataFrame(rows), trajs

@@ -3,8 +3,13 @@ the configuration's columns :data:`CONFIG`, the factors :data:`FACTORS`, ``diver
 ``not_converged`` and the tolerances it was judged with, as
 :func:`jaxquad.runs.realism.wind_runs` returns it).
 
+* :func:`cell_table`: per configuration and cell (wind condition x latency), how many
+  plants flew it, how many did not converge, their share and its 95 % Wilson interval over
+  the cell's Monte Carlo draws (the plants are independent draws: the spec's sampler is
+  ``random``), and how the flights ended;
 * :func:`failure_boundary`: per configuration and wind condition (mean wind, Dryden
-  intensity), the smallest latency at which at least half of the plants do not converge;
+  intensity), the smallest latency at which at least half of the plants do not converge,
+  with its interval: the latencies whose cells' 95 % Wilson intervals contain 50 %;
 * :func:`main_effects`: per configuration and factor, the share of plants not converged at
   each of the factor's values (averaged over the other factors: the grid is balanced) and
   its range, the factor's main effect;
@@ -17,8 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
-from jaxquad.sim.convergence import judge, outcomes
+from jaxquad.sim.convergence import OUTCOMES, judge, outcomes
 
 #: The columns that name a configuration.
 CONFIG = ["vehicle", "aero", "reference", "controller"]
@@ -31,6 +37,23 @@ FACTORS = [MEAN, W20, LATENCY]
 BOUNDARY = f"first {LATENCY} not converged"
 #: The share of a cell's plants at which the cell counts as failed.
 HALF = 0.5
+#: The boundary's interval: the smallest and largest latency whose cell's 95 % Wilson
+#: interval contains :data:`HALF` (NaN: no cell's does, the grid brackets it sharply).
+INTERVAL_LO, INTERVAL_HI = "interval lo", "interval hi"
+#: The confidence of every interval of the study.
+CONFIDENCE = 0.95
+#: A flight's plant: its Monte Carlo draw, the same number in every cell and configuration
+#: (the variant table's ``sample``), so comparisons over plants are paired.
+PLANT = "sample"
+
+
+def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """The Wilson score interval of ``k`` failures in ``n`` independent draws (scipy's
+    :meth:`~scipy.stats._result_classes.BinomTestResult.proportion_ci`); (0, 1) for n = 0."""
+    if n == 0:
+        return (0.0, 1.0)
+    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def not_converged(df: pd.DataFrame, tolerance: float, position_tolerance: float) -> pd.Series:
@@ -39,20 +62,78 @@ def not_converged(df: pd.DataFrame, tolerance: float, position_tolerance: float)
     return pd.Series(~judge(df, tolerance, position_tolerance)["converged"], index=df.index)
 
 
-def failure_boundary(flights: pd.DataFrame) -> pd.DataFrame:
-    """Per configuration and wind condition: :data:`BOUNDARY`, the smallest latency at which
-    at least :data:`HALF` of the cell's plants do not converge (NaN: none within the grid).
+def cell_table(flights: pd.DataFrame) -> pd.DataFrame:
+    """Per configuration and cell (mean wind, w20, latency): ``plants`` (n, the cell's Monte
+    Carlo draws), ``not converged`` (k), ``share`` (k / n), ``wilson lo`` and ``wilson hi``
+    (:func:`wilson`), and the count of each outcome (:data:`~jaxquad.sim.convergence.OUTCOMES`,
+    judged as the sweeps' summaries judge them).
 
     Returns:
-        columns CONFIG + WIND + [BOUNDARY], one row per configuration and wind condition.
+        columns CONFIG + FACTORS + the above, one row per configuration and cell.
     """
-    cells = flights.groupby([*CONFIG, *WIND, LATENCY], sort=False)["not_converged"].mean()
+    keys = [*CONFIG, *FACTORS]
     rows = []
-    for key, group in cells.reset_index().groupby([*CONFIG, *WIND], sort=False):
-        bad = group[group["not_converged"] >= HALF]
+    for key, df in flights.groupby(keys, sort=False):
+        n, k = len(df), int(df["not_converged"].sum())
+        lo, hi = wilson(k, n)
+        row = {**dict(zip(keys, key)), "plants": n, "not converged": k, "share": k / n}
+        row.update({"wilson lo": lo, "wilson hi": hi})
+        if "outcome" in df:
+            row.update({end: int((df["outcome"] == end).sum()) for end in OUTCOMES})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def failure_boundary(flights: pd.DataFrame) -> pd.DataFrame:
+    """Per configuration and wind condition: :data:`BOUNDARY`, the smallest latency at which
+    at least :data:`HALF` of the cell's plants do not converge (NaN: none within the grid),
+    and its interval (:data:`INTERVAL_LO`, :data:`INTERVAL_HI`: the smallest and largest
+    latency whose cell's 95 % Wilson interval contains :data:`HALF`; NaN where none does),
+    with ``plants``, the fewest draws of its cells.
+
+    Returns:
+        columns CONFIG + WIND + [BOUNDARY, INTERVAL_LO, INTERVAL_HI, "plants"], one row per
+        configuration and wind condition.
+    """
+    cells = cell_table(flights)
+    rows = []
+    for key, group in cells.groupby([*CONFIG, *WIND], sort=False):
+        bad = group[group["share"] >= HALF]
         first = float(bad[LATENCY].min()) if len(bad) else np.nan
-        rows.append({**dict(zip([*CONFIG, *WIND], key)), BOUNDARY: first})
-    return pd.DataFrame(rows, columns=[*CONFIG, *WIND, BOUNDARY])
+        inside = group[(group["wilson lo"] <= HALF) & (group["wilson hi"] >= HALF)][LATENCY]
+        lo, hi = (float(inside.min()), float(inside.max())) if len(inside) else (np.nan, np.nan)
+        rows.append(
+            {
+                **dict(zip([*CONFIG, *WIND], key)),
+                BOUNDARY: first,
+                INTERVAL_LO: lo,
+                INTERVAL_HI: hi,
+                "plants": int(group["plants"].min()),
+            }
+        )
+    return pd.DataFrame(
+        rows, columns=[*CONFIG, *WIND, BOUNDARY, INTERVAL_LO, INTERVAL_HI, "plants"]
+    )
+
+
+def boundary_range(row) -> tuple[float, float]:
+    """The latencies a boundary row does not tell apart from its point: from the smallest to
+    the largest of the point and its interval; a boundary beyond the grid (NaN) is inf."""
+    point = np.inf if not np.isfinite(row[BOUNDARY]) else float(row[BOUNDARY])
+    ends = [point] + [float(row[c]) for c in (INTERVAL_LO, INTERVAL_HI) if np.isfinite(row[c])]
+    return min(ends), max(ends)
+
+
+def compare_boundaries(a, b) -> str:
+    """``lower``, ``higher`` or ``not distinguishable``: boundary row ``b`` against ``a``,
+    lower (higher) only when its whole range (:func:`boundary_range`) lies below (above)
+    ``a``'s; two boundaries beyond the grid are not distinguishable."""
+    (alo, ahi), (blo, bhi) = boundary_range(a), boundary_range(b)
+    if bhi < alo:
+        return "lower"
+    if blo > ahi:
+        return "higher"
+    return "not distinguishable"
 
 
 def main_effects(flights: pd.DataFrame) -> pd.DataFrame:
