@@ -666,7 +666,12 @@ def test_resume_of_a_finished_sweep_says_it_simulated_nothing(tmp_path, capsys):
     assert "nothing simulated" not in capsys.readouterr().err
     with open(os.path.join(out, "summary.md")) as fh:
         ran = fh.read()
-    again = run_sweep(spec, out=out, devices=1, progress=False, resume=True)
+    # a finished folder that verifies: nothing rewritten (tests/test_resume_verifies.py)
+    kept = run_sweep(spec, out=out, devices=1, progress=False, resume=True)
+    assert "nothing simulated and nothing rewritten" in capsys.readouterr().err
+    assert kept.attrs["rewritten"] is False and open(os.path.join(out, "summary.md")).read() == ran
+    # asked to redraw: the table merged again and a summary that says it simulated nothing
+    again = run_sweep(spec, out=out, devices=1, progress=False, resume=True, redraw=True)
     assert "jaxquad: nothing simulated: every part" in capsys.readouterr().err
     pd.testing.assert_frame_equal(first, again)
     # the closing message counts what each invocation flew

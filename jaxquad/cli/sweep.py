@@ -23,6 +23,12 @@ def add_parser(sub) -> None:
     w.add_argument("spec", metavar="FILE", help="sweep spec (TOML), e.g. sweeps/quick.toml")
     w.add_argument("--out", help="output folder (default reports/sweeps/<spec name>)")
     w.add_argument("--resume", action="store_true", help="continue a killed run of the same spec")
+    w.add_argument(
+        "--redraw",
+        action="store_true",
+        help="with --resume of a finished folder: merge the table and draw the report again "
+        "(without it such a resume verifies the folder and rewrites nothing)",
+    )
     w.add_argument("--force", action="store_true", help="overwrite an OUT holding another spec")
     w.add_argument(
         "--devices",
@@ -82,6 +88,7 @@ def run(args) -> int:
             spec,
             out=out,
             resume=args.resume,
+            redraw=args.redraw,
             force=args.force,
             devices=args.devices,
             progress=not args.no_progress,
@@ -93,9 +100,12 @@ def run(args) -> int:
     except KeyboardInterrupt:
         return interrupt.report(resume)
     if df is not None:
-        print(
-            f"{done_line(df, time.time() - t0)}; wrote {out}/results.parquet and {out}/summary.md"
+        wrote = (
+            f"verified {out}, nothing rewritten"
+            if df.attrs.get("rewritten") is False
+            else f"wrote {out}/results.parquet and {out}/summary.md"
         )
+        print(f"{done_line(df, time.time() - t0)}; {wrote}")
     return 0
 
 

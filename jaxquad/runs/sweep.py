@@ -29,7 +29,7 @@ from jaxquad.runs.executor import LOCAL, Executor, executor_options, session
 from jaxquad.spec.sampling import check_variant_table, variant_table
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.store.manifest import PYTHON, Naming
-from jaxquad.store.parts import Store, part_name
+from jaxquad.store.parts import RESULTS, Store, part_name
 from jaxquad.store.provenance import provenance
 from jaxquad.sweep.chunks import chunk_plan, run_chunk
 from jaxquad.sweep.devices import barrier, batch_sharding
@@ -58,6 +58,7 @@ def run_sweep(
     workers: int | None = None,
     scheduler: str | None = None,
     client: Any = None,
+    redraw: bool = False,
 ) -> pd.DataFrame | None:
     """Run (or resume) a sweep and return its results table.
 
@@ -83,6 +84,9 @@ def run_sweep(
             default when neither scheduler nor client is given: one per core).
         scheduler: under ``"dask"``, the address of a running scheduler (``HOST:8786``).
         client: under ``"dask"``, an open ``dask.distributed.Client`` (left open).
+        redraw: with ``resume`` of a finished folder whose files all verify, merge the
+            table and draw the report again (without it, such a resume rewrites nothing
+            and returns the committed table).
 
     Returns:
         The merged table (one row per variant; varied values under their dotted names,
@@ -97,7 +101,9 @@ def run_sweep(
     spec.check_inert()
     run, ndev = _plan(spec, out or default_out(spec), devices, naming)
     outputs = (_report_files(spec) if report else []) + (["results.csv"] if csv else [])
-    return _execute(run, ndev, options, outputs, resume, force, progress, stop_after, report, csv)
+    return _execute(
+        run, ndev, options, outputs, resume, force, progress, stop_after, report, csv, redraw
+    )
 
 
 def _execute(
@@ -111,6 +117,7 @@ def _execute(
     stop_after: int | None,
     report: bool,
     csv: bool,
+    redraw: bool = False,
 ) -> pd.DataFrame | None:
     """:func:`run_sweep` once its inputs are checked: OUT prepared under the lock, this
     process's share written (here, or on the Dask cluster opened meanwhile), the parts merged
@@ -121,8 +128,11 @@ def _execute(
     if options.dask and size > 1:
         raise ConfigError("executor", "dask runs in one client process, not under jax.distributed")
     try:
+        finished = False
         if rank == 0:  # the coordinator's lock covers every process's share
-            run.store.prepare(resume, force, outputs)
+            finished = run.store.prepare(resume, force, outputs) and RESULTS in run.store.files
+        if finished and size == 1 and not redraw and _complete(run):
+            return _committed_table(run)
         barrier("jaxquad-prepared")
         with session(options) as options:  # the cluster starts once OUT is checked
             share = _run_share(run, rank, size, resume, progress, stop_after, options)
@@ -175,6 +185,25 @@ def _merge_and_report(
             file=sys.stderr,
         )
     return results
+
+
+def _complete(run: _Run) -> bool:
+    """Every part of a finished folder verifies against its record (nothing to fly)."""
+    return not any(_needs_run(run.store, i, resume=True) for i in range(len(run.plan)))
+
+
+def _committed_table(run: _Run) -> pd.DataFrame:
+    """A resume of a finished folder whose files all verify: its table as written, and
+    nothing in the folder rewritten (``--redraw`` draws the report again)."""
+    table = pd.read_parquet(run.store.path(RESULTS))
+    table.attrs["simulated_variants"] = 0
+    table.attrs["rewritten"] = False
+    print(
+        "jaxquad: nothing simulated and nothing rewritten: the folder is complete and every "
+        "file verifies (--redraw merges the table and draws the report again)",
+        file=sys.stderr,
+    )
+    return table
 
 
 def _report_files(spec: SweepSpec) -> list[str]:

@@ -86,6 +86,8 @@ class Store(StudyFolder):
         self.plan = plan
         self.parts = os.path.join(out, "parts")
         self.parts_sha: dict = {}
+        # the hashes the manifest recorded at the last merge (a resume verifies against them)
+        self.merged_sha: dict = {}
 
     # ------------------------------------------------------------------ paths
     def part(self, i: int) -> str:
@@ -148,13 +150,20 @@ class Store(StudyFolder):
             or rec.get("variants_sha256") != variants_digest(want)
         ):
             return "its record belongs to another plan"
-        if sha256_file(self.part(i)) != rec.get("sha256"):
+        sha = sha256_file(self.part(i))
+        if sha != rec.get("sha256"):
             return "checksum mismatch (the file changed after it was written)"
+        if i in self.merged_sha and sha != self.merged_sha[i]:
+            return (
+                "checksum mismatch against the manifest (the part and its record changed "
+                "after they were merged)"
+            )
         return None
 
     def write_part(self, i: int, df: pd.DataFrame) -> None:
         """Write part i: table to a temporary name, record (with its sha256), then rename."""
         v = self.plan[i]
+        self.merged_sha.pop(i, None)  # flown again: verified against its new record
 
         def write(tmp):
             df.to_parquet(tmp, index=False)
@@ -184,8 +193,35 @@ class Store(StudyFolder):
     # ------------------------------------------------------------------ preparing OUT
     def prepare(self, resume: bool, force: bool, outputs: list[str]) -> bool:
         """:meth:`StudyFolder.prepare` with ``results.parquet`` and the parts; ``outputs``:
-        the other files the run will write (the report, results.csv)."""
+        the other files the run will write (the report, results.csv). On ``resume`` the
+        part hashes the manifest recorded when the parts were merged are kept: a part is
+        then verified against them too (:meth:`verify_part`), and the manifest rewritten
+        with them is the one that was there."""
+        if resume:
+            self.parts_sha = self._merged_hashes()
+            self.merged_sha = dict(self.parts_sha)
         return super().prepare(resume, force, [RESULTS, *outputs])
+
+    def _merged_hashes(self) -> dict[int, str]:
+        """{part index: sha256} the old manifest recorded for the parts of this plan (an
+        unreadable or foreign manifest records none; :meth:`prepare` judges it)."""
+        try:
+            with open(self.path(MANIFEST)) as fh:
+                old = json.load(fh)
+        except (OSError, ValueError):
+            return {}
+        parts = old.get("parts") if isinstance(old, dict) else None
+        if not isinstance(parts, list) or len(parts) != len(self.plan):
+            return {}
+        out = {}
+        for i, entry in enumerate(parts):
+            sha = entry.get("sha256") if isinstance(entry, dict) else None
+            same_plan = isinstance(entry, dict) and entry.get("variants_sha256") == (
+                variants_digest(self.plan[i])
+            )
+            if isinstance(sha, str) and same_plan:
+                out[i] = sha
+        return out
 
     def setup(self) -> None:
         try:
