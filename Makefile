@@ -33,18 +33,18 @@ report: $(STAMP)
 # the tunings before the realism report, which flies reports/tuning/tune_equivalent/gains.toml
 JQ := $(VENV)/bin/jaxquad
 studies: $(STAMP)
-	$(JQ) sweep sweeps/quick.toml --force --no-progress
-	$(JQ) sweep sweeps/mass_drag_mc.toml --force --no-progress
-	$(JQ) sweep sweeps/mass_drag_sobol.toml --force --no-progress
-	$(JQ) tune sweeps/tune_equivalent.toml --force
-	$(JQ) tune sweeps/tune_paper.toml --force
-	$(JQ) tune sweeps/tune_minmax.toml --force
-	$(JQ) tune sweeps/tune_hold_wind.toml --force
-	$(JQ) tune sweeps/tune_smc_sat.toml --force
-	$(JQ) falsify sweeps/falsify_equivalent.toml --force
-	$(JQ) falsify sweeps/falsify_paper.toml --force
-	$(JQ) compare sweeps/compare_controllers.toml --force
-	$(JQ) report realism --force
+	$(JQ) sweep sweeps/quick.toml --out reports/sweeps/quick --force --no-progress
+	$(JQ) sweep sweeps/mass_drag_mc.toml --out reports/sweeps/mass_drag_mc --force --no-progress
+	$(JQ) sweep sweeps/mass_drag_sobol.toml --out reports/sweeps/mass_drag_sobol --force --no-progress
+	$(JQ) tune sweeps/tune_equivalent.toml --out reports/tuning/tune_equivalent --force
+	$(JQ) tune sweeps/tune_paper.toml --out reports/tuning/tune_paper --force
+	$(JQ) tune sweeps/tune_minmax.toml --out reports/tuning/tune_minmax --force
+	$(JQ) tune sweeps/tune_hold_wind.toml --out reports/tuning/tune_hold_wind --force
+	$(JQ) tune sweeps/tune_smc_sat.toml --out reports/tuning/tune_smc_sat --force
+	$(JQ) falsify sweeps/falsify_equivalent.toml --out reports/falsify/falsify_equivalent --force
+	$(JQ) falsify sweeps/falsify_paper.toml --out reports/falsify/falsify_paper --force
+	$(JQ) compare sweeps/compare_controllers.toml --out reports/compare --force
+	$(JQ) report realism --out reports/realism --force
 
 bench: $(STAMP)
 	$(PY) benchmarks/throughput.py

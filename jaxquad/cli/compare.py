@@ -12,6 +12,7 @@ from jaxquad.cli.common import (
     resumable,
     use_all_cores,
 )
+from jaxquad.runs.folders import default_folder
 
 NAME = "compare"
 
@@ -22,7 +23,9 @@ def add_parser(sub) -> None:
         NAME, help="tune every controller alike and fly all on one held-out population"
     )
     cmp.add_argument("spec", help="comparison spec (sweeps/compare_controllers.toml)")
-    cmp.add_argument("--out", default=None, help="output folder (default reports/compare)")
+    cmp.add_argument(
+        "--out", default=None, help="output folder (default runs/compare, git-ignored)"
+    )
     add_folder_flags(cmp)
     add_executor_flags(cmp)
 
@@ -39,7 +42,7 @@ def run(args) -> int:
 
     executor = executor_from_args(args)
     spec = load_compare_spec(args.spec)
-    out = args.out or "reports/compare"
+    out = args.out or default_folder("compare")
     check_output_folder(out)
     df = resumable(
         f"jaxquad compare {args.spec} --out {out} --resume{executor_flags(executor)}",

@@ -12,7 +12,9 @@ def add_parser(sub) -> None:
     """``jaxquad falsify FILE``: search a box of leaves for the worst variant."""
     fz = sub.add_parser(NAME, help="search a box of leaves for the worst variant")
     fz.add_argument("spec", help="falsification spec (sweeps/falsify_*.toml)")
-    fz.add_argument("--out", default=None, help="output folder (default reports/falsify/<name>)")
+    fz.add_argument(
+        "--out", default=None, help="output folder (default runs/falsify/<name>, git-ignored)"
+    )
     add_folder_flags(fz)
     fz.add_argument(
         "--methods", default="montecarlo,gradient,cmaes", help="comma-separated methods to run"

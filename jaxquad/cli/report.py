@@ -13,6 +13,7 @@ from jaxquad.cli.common import (
     resumable,
 )
 from jaxquad.errors import ConfigError
+from jaxquad.runs.folders import default_folder
 
 NAME = "report"
 
@@ -32,7 +33,8 @@ def prepare(args) -> None:
 
 
 def run(args) -> int:
-    check_output_folder(args.out or f"reports/{args.which}")
+    default = default_folder("realism") if args.which == "realism" else f"reports/{args.which}"
+    check_output_folder(args.out or default)
     if args.which != "realism" and (args.resume or args.force):
         flag = "--resume" if args.resume else "--force"
         raise ConfigError(
@@ -52,7 +54,7 @@ def run(args) -> int:
         from jaxquad.runs.realism import write_realism_report
         from jaxquad.store.manifest import CLI
 
-        out = args.out or "reports/realism"
+        out = args.out or default_folder("realism")
         path = resumable(
             f"jaxquad report realism --out {out} --resume{executor_flags(executor)}",
             lambda: write_realism_report(

@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
     """``jaxquad sweep FILE``: a sweep spec into OUT (resume, force, devices, processes)."""
     w = sub.add_parser(NAME, help="run a sweep spec: results.parquet, summary.md, heatmaps")
     w.add_argument("spec", metavar="FILE", help="sweep spec (TOML), e.g. sweeps/quick.toml")
-    w.add_argument("--out", help="output folder (default reports/sweeps/<spec name>)")
+    w.add_argument("--out", help="output folder (default runs/sweeps/<spec name>, git-ignored)")
     w.add_argument("--resume", action="store_true", help="continue a killed run of the same spec")
     w.add_argument(
         "--redraw",

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.runs.executor import executor_options, session
+from jaxquad.runs.folders import default_folder
 from jaxquad.sim.convergence import outcome_columns
 from jaxquad.spec.sweep import parse_spec
 from jaxquad.store.folder import StudyFolder
@@ -92,7 +93,7 @@ def run_compare(
     """Tune, fly and report (module docstring); returns the merged table.
 
     Args:
-        out: output folder (default ``reports/compare``). resume: continue a killed run of
+        out: output folder (default ``runs/compare``). resume: continue a killed run of
             the same identity (:func:`compare_identity`). force: start over in an OUT holding
             another comparison (only jaxquad's files removed). naming: how errors name the
             folder and flags (:data:`jaxquad.store.manifest.CLI` from the command line).
@@ -108,7 +109,7 @@ def run_compare(
     dataclasses.replace(
         pop, grid={"settings.controller": np.array(spec.controllers, dtype=object)}
     ).check_inert()
-    out = out or os.path.join("reports", "compare")
+    out = out or default_folder("compare")
     folder = StudyFolder(out, "compare", compare_identity(spec), naming, ("tuned", "flights"))
     flags = {"resume": resume, "force": force, "naming": naming}
     with folder.running(resume, force, list(COMPARE_FILES)):

@@ -7,10 +7,9 @@ spec, methods and inputs is reused and the report redrawn.
 
 from __future__ import annotations
 
-import os
-
 import pandas as pd
 
+from jaxquad.runs.folders import default_folder
 from jaxquad.studies.falsify import falsify
 from jaxquad.studies.falsify_spec import METHODS, FalsifySpec, falsify_identity
 
@@ -19,8 +18,8 @@ FALSIFY_FILES = ("worst.parquet", "summary.md", "worst.png")
 
 
 def default_out(spec: FalsifySpec) -> str:
-    """``reports/falsify/<spec name>``."""
-    return os.path.join("reports", "falsify", spec.name)
+    """``runs/falsify/<spec name>`` (:mod:`jaxquad.runs.folders`: never a committed folder)."""
+    return default_folder("falsify", spec.name)
 
 
 def run_falsify(
@@ -36,7 +35,7 @@ def run_falsify(
     table of ``worst.parquet``.
 
     Args:
-        out: output folder (default ``reports/falsify/<name>``). resume: reuse the table of a
+        out: output folder (default ``runs/falsify/<name>``). resume: reuse the table of a
             finished run of the same identity (:func:`falsify_identity`) and redraw the
             report. force: start over in an OUT holding another run (only jaxquad's files
             removed). naming: how errors name the folder and flags.

@@ -14,7 +14,6 @@ process writes every part as it arrives; the parts, and so the resume, are the s
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -26,6 +25,7 @@ import pandas as pd
 from jaxquad import interrupt
 from jaxquad.errors import ConfigError
 from jaxquad.runs.executor import LOCAL, Executor, executor_options, session
+from jaxquad.runs.folders import default_folder
 from jaxquad.spec.sampling import check_variant_table, variant_table
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.store.manifest import PYTHON, Naming
@@ -38,8 +38,8 @@ from jaxquad.sweep.progress import Progress
 
 
 def default_out(spec: SweepSpec) -> str:
-    """``reports/sweeps/<spec name>``."""
-    return os.path.join("reports", "sweeps", spec.name)
+    """``runs/sweeps/<spec name>`` (:mod:`jaxquad.runs.folders`: never a committed folder)."""
+    return default_folder("sweeps", spec.name)
 
 
 def run_sweep(
@@ -64,7 +64,7 @@ def run_sweep(
 
     Args:
         spec: a validated spec (:func:`jaxquad.spec.sweep.load_spec`).
-        out: output folder (default ``reports/sweeps/<name>``); see :mod:`jaxquad.store.parts`
+        out: output folder (default ``runs/sweeps/<name>``); see :mod:`jaxquad.store.parts`
             for what jaxquad writes there and what it will never touch.
         resume: continue from the parts already written (verified; a part that fails
             verification is run again). force: start over in an OUT holding another run
