@@ -147,3 +147,24 @@ def test_the_gradient_against_monte_carlo_is_judged_over_the_runs():
     assert "one run: no interval" in line and line.endswith("**not distinguishable**")
     lines = _verdict(_runs(mc, mc, cmaes=list(1.5 * mc)))
     assert lines[-1].startswith("* CMA-ES against the gradient") and "better" in lines[-1]
+
+
+def test_the_printed_replay_line_of_a_crazyflie_falsification_flies_its_worst_row(tmp_path, capsys):
+    import json
+    import shlex
+
+    from jaxquad.cli import main
+
+    raw = {**_raw(repeats=1), "vehicle": "crazyflie", "falsify": {**_raw()["falsify"]}}
+    raw["falsify"]["repeats"] = 1
+    spec = parse_falsify_spec(raw)
+    df = falsify(spec, methods=["montecarlo"], progress=lambda line: None)
+    text = open(write_report(spec, df, str(tmp_path / "out"))).read()
+    line = text.split("```\n")[1].strip()
+    assert line.startswith("jaxquad simulate --vehicle crazyflie ")
+    worst = df.loc[df["J"].idxmax()]
+    capsys.readouterr()
+    main([*shlex.split(line)[1:], "--json"])
+    got = json.loads(capsys.readouterr().out)["metrics"]
+    for ch, name in (("z", "ITAE"), ("phi", "ITAE"), ("z", "ISE")):
+        assert got[ch][name] == pytest.approx(float(worst[f"{ch}.{name}"]), rel=1e-6)

@@ -14,24 +14,28 @@ import pandas as pd
 
 from jaxquad import paired
 from jaxquad.physics.param_base import public_name
-from jaxquad.physics.param_keys import canonical_key, with_values
+from jaxquad.physics.param_keys import with_values
 from jaxquad.physics.presets import vehicle_lines
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
+from jaxquad.reports.simulate_line import simulate_line
 from jaxquad.sim.batch import simulate
 from jaxquad.sim.convergence import outcomes, position_columns
 from jaxquad.store.io import write_parquet
 
 
 def replay_line(spec, row: pd.Series) -> str:
-    """The ``jaxquad simulate`` line that flies the variant of ``row`` again."""
-    s = spec.sweep.settings
-    parts = [
-        f"jaxquad simulate --controller {s.controller} --reference {s.reference} "
-        f"--T {s.T:g} --dt {s.dt:g} --dt-ctrl {s.dt_ctrl:g}" + (" --x64" if s.x64 else "")
-    ]
-    values = {**spec.sweep.fixed, **{k: row[public_name(k)] for k in spec.keys}}
-    parts += [f"--set {public_name(canonical_key(k))}={float(v)!r}" for k, v in values.items()]
-    return " ".join(parts)
+    """The ``jaxquad simulate`` line that flies the variant of ``row`` again, alone: the
+    spec's vehicle, every leaf that differs from it and the settings' flags
+    (:func:`~jaxquad.reports.simulate_line.simulate_line`), judged with the report's
+    tolerance."""
+    values = {k: float(row[public_name(k)]) for k in spec.keys}
+    return simulate_line(
+        spec.sweep.settings,
+        with_values(spec.sweep.base, values),
+        spec.sweep.vehicle,
+        spec.sweep.report.tolerance,
+        seed=spec.sweep.seed,
+    )
 
 
 def replay(spec, row: pd.Series, record: bool = False):
