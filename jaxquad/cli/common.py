@@ -20,13 +20,19 @@ EXIT_NOT_CONVERGED = 4
 # 130, interrupted (Ctrl-C or SIGTERM): jaxquad.interrupt.EXIT_INTERRUPTED
 
 
-def check_output_file(path: str, flag: str) -> None:
+def check_output_file(path: str, flag: str, formats: tuple[str, ...] | None = None) -> None:
     """Refuse an output file that cannot be written, before anything runs: an empty name, a
-    folder, a missing or read-only parent folder."""
+    name whose extension is not one of ``formats`` (None: any), a folder, a missing or
+    read-only parent folder."""
     import os
 
     if not path:
         raise ConfigError(flag, "empty file name")
+    ext = os.path.splitext(path)[1].lstrip(".").lower()
+    if formats is not None and ext not in formats:
+        raise ConfigError(
+            flag, f"{path}: format {ext or '(none)'!r} is not one of {', '.join(formats)}"
+        )
     parent = os.path.dirname(os.path.abspath(path))
     if os.path.isdir(path):
         raise ConfigError(flag, f"{path} is a folder, not a file")

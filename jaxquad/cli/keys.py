@@ -39,7 +39,14 @@ def run(args) -> int:
         table = describe_keys(args.prefix, vehicle_params(args.vehicle))
     if table.empty:
         raise ConfigError(
-            "keys", f"no key starts with {args.prefix!r}; try plant, gains, ref, settings"
+            "keys",
+            f"no key starts with {_cut(args.prefix)}; try plant, gains, ref, settings",
         )
     print(table.to_csv(index=False) if args.csv else format_keys(table))
     return 0
+
+
+def _cut(text: str) -> str:
+    """``repr(text)`` cut to 60 characters: an error stays one short line."""
+    shown = repr(text)
+    return shown if len(shown) < 60 else shown[:57] + "..."

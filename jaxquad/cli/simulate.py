@@ -256,11 +256,15 @@ def recovery_band(value: float | None, reference: str) -> float:
     return value
 
 
+#: The figure formats ``--plot`` writes (matplotlib's raster and vector backends' common ones).
+PLOT_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg", "eps", "ps", "tif", "tiff", "webp")
+
+
 def _check_outputs(args) -> None:
     """Refuse a ``--plot`` or ``--trajectory`` that cannot be written and an empty
     ``--gains``, before anything runs."""
     if args.plot is not None:
-        check_output_file(args.plot, "--plot")
+        check_output_file(args.plot, "--plot", PLOT_FORMATS)
     if args.trajectory is not None:
         check_output_file(args.trajectory, "--trajectory")
         if not args.trajectory.endswith((".csv", ".parquet")):

@@ -65,6 +65,8 @@ def run(args) -> int:
     executor = executor_from_args(args)
     if executor.dask:
         _check_dask_layout(args)
+    if args.coordinator:
+        check_coordinator(args.coordinator, args.num_processes, args.process_id)
     spec = load_spec(args.spec)
     cache_short_run(spec.n_variants * spec.settings.n_steps)
     if args.coordinator:
@@ -107,6 +109,23 @@ def run(args) -> int:
         )
         print(f"{done_line(df, time.time() - t0)}; {wrote}")
     return 0
+
+
+def check_coordinator(address: str, processes: int, process_id: int) -> None:
+    """``--coordinator HOST:PORT`` with a port in 1..65535, ``--num-processes`` at least 1
+    and ``--process-id`` in 0..processes - 1, before jax.distributed starts."""
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ConfigError(
+            "--coordinator", f"value {address!r} is not HOST:PORT with a port in 1..65535"
+        )
+    if processes < 1:
+        raise ConfigError("--num-processes", f"value {processes} is out of range; allowed: >= 1")
+    if not 0 <= process_id < processes:
+        raise ConfigError(
+            "--process-id",
+            f"value {process_id} is out of range; allowed: 0..{processes - 1} (--num-processes)",
+        )
 
 
 def done_line(df, seconds: float) -> str:

@@ -234,7 +234,8 @@ def _parse_report(raw: dict, varied: list, settings: Settings, path: str):
 
 def _name_and_description(raw: dict, path: str) -> tuple[str, str]:
     """The spec's ``name`` (default: the file's stem) and ``description``, checked."""
-    name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
+    # an absent name is the file's stem; a given one, even "", is checked as given
+    name = raw["name"] if "name" in raw else os.path.splitext(os.path.basename(path))[0]
     check_name(name, path)
     description = raw.get("description", "")
     if not isinstance(description, str) or len(description) > 2000:

@@ -58,7 +58,9 @@ def aside_name(path: str) -> str:
 
 
 def blocked_error(out: str, n: Naming, blockers: list[tuple[str, str]]) -> StoreError:
-    """One error naming every file in the way, with one line that moves them aside."""
+    """One error naming every file in the way (each once, with its first reason), with one
+    line that moves them aside."""
+    blockers = list({p: (p, why) for p, why in reversed(blockers)}.values())[::-1]
     aside = f"{out.rstrip(os.sep)}.moved-aside"
     paths = [p for p, _ in blockers]
     mv = f"mkdir -p {shlex.quote(aside)} && mv {' '.join(map(shlex.quote, paths))} " + (

@@ -124,7 +124,14 @@ def parse_falsify_spec(raw: dict, path: str = "falsify.toml") -> FalsifySpec:
             "turbulence makes the worst case a property of one random draw; allowed: the mean "
             "wind and gusts (wind.mean.*, wind.gust.*)",
         )
-    sweep = parse_spec({**raw, "montecarlo": {"samples": 1, "fields": fields}}, path)
+    try:  # the box is parsed as Monte Carlo fields: its errors name the section it is
+        sweep = parse_spec({**raw, "montecarlo": {"samples": 1, "fields": fields}}, path)
+    except ConfigError as exc:
+        if "[montecarlo" not in str(exc):
+            raise
+        field = exc.field.replace("[montecarlo.fields]", "[box]")
+        message = str(exc)[len(exc.field) + 2 :].replace("[montecarlo.fields]", "[box]")
+        raise ConfigError(field, message) from None
     weights = parse_weights(objective, raw.get("reference"), name)
     keys = tuple(d.key for d in sweep.mc)
     scale = [float(np.asarray(get(sweep.base, d.key))) if d.relative else 1.0 for d in sweep.mc]

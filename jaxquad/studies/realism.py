@@ -18,6 +18,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from jaxquad.errors import ConfigError
 from jaxquad.physics.presets import HUMMINGBIRD, check_vehicle
 from jaxquad.spec.values import read_toml
 from jaxquad.studies import realism_faults
@@ -104,10 +105,27 @@ def _configuration(raw: dict, airframe: Airframe, reference: str, controller: st
     return Configuration(airframe, reference, controller, spec)
 
 
+#: The grid axes the report's tables are over (canonical keys, as the spec writes them).
+WIND_AXES = ("wind.mean.x", "wind.turbulence.w20", "sensor.latency")
+
+
+def check_wind_axes(raw: dict, spec_path: str) -> None:
+    """Refuse a wind spec without the report's three grid axes, before anything flies."""
+    grid = raw.get("grid") if isinstance(raw.get("grid"), dict) else {}
+    missing = [k for k in WIND_AXES if k not in grid]
+    if missing:
+        raise ConfigError(
+            f"{spec_path}: [grid]",
+            f"the realism report's tables are over {', '.join(WIND_AXES)}; missing: "
+            f"{', '.join(missing)}",
+        )
+
+
 def configurations(spec_path: str = SPEC, tuned_gains: str | None = TUNED_GAINS) -> list:
     """Every :class:`Configuration` of the wind study, in the report's order (airframe,
     reference, controller); the tuned gains only where ``tuned_gains`` exists."""
     raw = read_toml(spec_path)
+    check_wind_axes(raw, spec_path)
     runs = []
     for airframe in AIRFRAMES:
         for reference in REFERENCES:
