@@ -64,6 +64,9 @@ def test_every_replay_line_of_a_crazyflie_hold_reproduces_its_row(tmp_path, caps
         if line.startswith(("* best 1:", "* worst 1:"))
     ]
     assert len(lines) == 2
+    # "What was run" names the parts the keys switched on: the resolved settings
+    summary = open(os.path.join(out, "summary.md")).read()
+    assert "* parts of the loop on: noise, wind, turbulence" in summary
     for line in lines:
         assert "--vehicle crazyflie" in line and "--seed 7 --variant" in line
         variant = int(line.split("--variant ")[1].split()[0])

@@ -156,6 +156,7 @@ def _run_lines(
             else ""
         ),
         f"* chunk {chunk}, devices {devices}, seed {spec.seed}",
+        *_parts_line(s),
     ]
     if elapsed is not None and not simulated:
         lines.append(
@@ -179,6 +180,18 @@ def _run_lines(
     lines += _varied_lines(spec)
     lines += _provenance_lines(spec)
     return lines
+
+
+def _parts_line(settings) -> list[str]:
+    """The optional parts of the loop the run flew with (the resolved settings: those the
+    study's keys switch on), with the delay line's length; none for the plain loop."""
+    from jaxquad.sim.features import FEATURES
+
+    on = [name for name in FEATURES if getattr(settings, name)]
+    if not on:
+        return []
+    buffer = f" (delay line {settings.latency_buffer} samples)" if settings.latency_buffer else ""
+    return [f"* parts of the loop on: {', '.join(on)}{buffer}"]
 
 
 def _varied_lines(spec: SweepSpec) -> list[str]:
