@@ -42,11 +42,11 @@ def test_the_readme_verification_of_the_committed_sweep_leaves_git_status_clean(
     before = _git_status()
     if before is None:
         pytest.skip("not a git checkout")
-    readme = open(os.path.join(ROOT, "README.md")).read()
-    command = "jaxquad sweep\nsweeps/quick.toml --out reports/sweeps/quick --resume"
+    readme = " ".join(open(os.path.join(ROOT, "README.md")).read().split())
+    command = "jaxquad sweep sweeps/quick.toml --out reports/sweeps/quick --resume"
     assert command in readme
     monkeypatch.chdir(ROOT)
-    args = command.replace("\n", " ").split()[1:]
+    args = command.split()[1:]
     assert main([*args, "--no-progress"]) == 0
     assert _git_status() == before
     assert "/runs/" in open(os.path.join(ROOT, ".gitignore")).read().split()
