@@ -17,6 +17,7 @@ import pandas as pd  # noqa: E402
 
 from jaxquad.reports import realism_text as text  # noqa: E402
 from jaxquad.reports.markdown import md_table  # noqa: E402
+from jaxquad.reports.realism_limits import MODEL_LIMITS  # noqa: E402
 from jaxquad.spec.values import read_toml  # noqa: E402
 from jaxquad.studies import realism_faults as rf  # noqa: E402
 from jaxquad.studies import realism_paired as rp  # noqa: E402
@@ -252,8 +253,8 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
     lines = [
         "# Flight realism: wind x sensor delay on three airframes, rotor faults, payload",
         "",
-        "Regenerate with `jaxquad report realism` (`--force` over an older run). Every "
-        "sentence below is computed from the tables beside it.",
+        "Regenerate with `jaxquad report realism --out reports/realism` (`--force` over an "
+        "older run). Every sentence below is computed from the tables beside it.",
         "",
         f"## Wind x turbulence x sensor delay (`{spec_path}`)",
         "",
@@ -263,6 +264,43 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
         "",
         *text.calm_lines(tables["calm"]),
         "",
+        *_boundary_and_effects(tables),
+        "### What the aerodynamics change on the paper's vehicle",
+        "",
+        "The same plants flown with and without the Hummingbird's coefficients: each "
+        "comparison paired over them (`aero.csv`: ratio with / without, its 95 % bootstrap "
+        "interval and verdict):",
+        "",
+        *text.aero_lines(tables["boundary"], tables["aero"]),
+        "",
+        "### Gust rejection (hold, smallest latency)",
+        "",
+        "Median peak deviation after the gust and median recovery time to the recovery band "
+        "of the recovered flights; not recovered: recovery time NaN (`gust.csv`):",
+        "",
+        md_table(_labelled(tables["gust"])),
+        "",
+        *text.gust_lines(tables["gust"]),
+        "",
+        "### How the flights ended",
+        "",
+        "Shares over each configuration's grid (tilt-limited: flights that reached the tilt "
+        "limit):",
+        "",
+        md_table(_labelled(tables["outcomes"])),
+        "",
+        "### What the model leaves out",
+        "",
+        *[f"* {limit}" for limit in MODEL_LIMITS],
+        "",
+        *_fault_section(faults, payload),
+    ]
+    return "\n".join(lines)
+
+
+def _boundary_and_effects(tables: dict) -> list[str]:
+    """The README's failure boundary (with its intervals) and what sets it (main effects)."""
+    return [
         "### Failure boundary",
         "",
         "Smallest latency [control samples] at which half of a cell's plants do not converge, "
@@ -292,37 +330,7 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
         *text.headline_lines(tables["effects"]),
         *text.factor_lines(tables["effects"], tables["ranking"]),
         "",
-        "### What the aerodynamics change on the paper's vehicle",
-        "",
-        "The same plants flown with and without the Hummingbird's coefficients: each "
-        "comparison paired over them (`aero.csv`: ratio with / without, its 95 % bootstrap "
-        "interval and verdict):",
-        "",
-        *text.aero_lines(tables["boundary"], tables["aero"]),
-        "",
-        "### Gust rejection (hold, smallest latency)",
-        "",
-        "Median peak deviation after the gust and median recovery time to the recovery band "
-        "of the recovered flights; not recovered: recovery time NaN (`gust.csv`):",
-        "",
-        md_table(_labelled(tables["gust"])),
-        "",
-        *text.gust_lines(tables["gust"]),
-        "",
-        "### How the flights ended",
-        "",
-        "Shares over each configuration's grid (tilt-limited: flights that reached the tilt "
-        "limit):",
-        "",
-        md_table(_labelled(tables["outcomes"])),
-        "",
-        "### What the model leaves out",
-        "",
-        *[f"* {limit}" for limit in text.MODEL_LIMITS],
-        "",
-        *_fault_section(faults, payload),
     ]
-    return "\n".join(lines)
 
 
 def _fault_section(faults: pd.DataFrame, payload: pd.DataFrame) -> list[str]:

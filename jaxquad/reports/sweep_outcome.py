@@ -27,7 +27,7 @@ import pandas as pd
 from jaxquad.sim.convergence import OUTCOMES, outcome_columns
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
-from jaxquad.studies.certify import clopper_pearson_upper
+from jaxquad.studies.certify import clopper_pearson_upper, wilson_interval
 
 #: Confidence of the one-sided Clopper-Pearson certificate a summary prints.
 CERTIFICATE_CONFIDENCE = 0.99
@@ -91,8 +91,6 @@ def rate_row(outcome: pd.Series) -> dict:
     """Counts of each outcome, the share not converged, its 95 % Wilson interval and the
     one-sided Clopper-Pearson bound at :data:`CERTIFICATE_CONFIDENCE`, of one set of
     flights (``outcome``: their outcome labels)."""
-    from jaxquad.reports.sweep_stats import wilson_interval
-
     n = len(outcome)
     counts = {o: int((outcome == o).sum()) for o in OUTCOMES}
     k = n - counts["converged"]

@@ -3,14 +3,13 @@ statistics and Sobol sensitivity indices (pandas in, pandas or floats out)."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pandas as pd
 
 from jaxquad.sim.convergence import judge
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
+from jaxquad.studies.certify import wilson_interval  # noqa: F401 (the reports import it here)
 
 
 def worst_variants(df: pd.DataFrame, index: str, n: int) -> pd.DataFrame:
@@ -23,16 +22,6 @@ def worst_variants(df: pd.DataFrame, index: str, n: int) -> pd.DataFrame:
     return pd.concat(
         [df.loc[diverged].sort_values("t_diverged"), unreached, alive.nlargest(n, index)]
     ).head(n)
-
-
-def wilson_interval(failures: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = failures / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def converged(df: pd.DataFrame, tolerance: float, position_tolerance: float = 0.5) -> pd.Series:

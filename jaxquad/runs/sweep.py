@@ -66,12 +66,11 @@ def run_sweep(
         spec: a validated spec (:func:`jaxquad.spec.sweep.load_spec`).
         out: output folder (default ``runs/sweeps/<name>``); see :mod:`jaxquad.store.parts`
             for what jaxquad writes there and what it will never touch.
-        resume: continue from the parts already written (verified; a part that fails
-            verification is run again). force: start over in an OUT holding another run
-            (only files jaxquad wrote are removed).
-        devices: local devices to shard each chunk over (None: all). The chunks do not
-            depend on it, so a run may be resumed with another device count. (A Dask worker
-            runs each chunk on one device: the cluster's parallelism is its workers.)
+        resume: continue from the verified parts (a part that fails is run again); of a
+            finished folder, rewrite nothing unless ``redraw``. force: start over in an OUT
+            holding another run (only files jaxquad wrote are removed).
+        devices: local devices to shard each chunk over (None: all; a Dask worker uses
+            one). The chunks do not depend on it: a resume may use another count.
         progress: draw the progress line on stderr. report: write summary.md and figures.
         stop_after: stop after this many chunks (tests of resume); returns None then.
         allow_large: run a study whose tables would take more than half of this machine's
@@ -84,9 +83,7 @@ def run_sweep(
             default when neither scheduler nor client is given: one per core).
         scheduler: under ``"dask"``, the address of a running scheduler (``HOST:8786``).
         client: under ``"dask"``, an open ``dask.distributed.Client`` (left open).
-        redraw: with ``resume`` of a finished folder whose files all verify, merge the
-            table and draw the report again (without it, such a resume rewrites nothing
-            and returns the committed table).
+        redraw: with ``resume`` of a finished folder, merge and draw the report again.
 
     Returns:
         The merged table (one row per variant; varied values under their dotted names,

@@ -90,6 +90,16 @@ MIN_HALF_WIDTH = 1e-6
 MAX_HALF_WIDTH = 0.5
 
 
+def wilson_interval(failures: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = failures / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def z_two_sided(confidence: float) -> float:
     """z of a two-sided interval: the standard normal's (1 + confidence) / 2 quantile."""
     return float(norm.ppf(0.5 + confidence / 2))
