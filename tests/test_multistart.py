@@ -15,6 +15,7 @@ import pytest
 from tiny_tuning import interrupt_at, stand_in_comparison, tiny_tune_raw
 
 from jaxquad.errors import ConfigError
+from jaxquad.paired import Paired, judge
 from jaxquad.runs import tune as tuning
 from jaxquad.spec.tune import parse_tune_spec
 from jaxquad.tuning import multistart as ms
@@ -146,17 +147,37 @@ def test_bad_method_options_name_the_key(options, key):
         _spec(**options)
 
 
-def test_the_equal_wall_time_target_is_computed_from_its_numbers():
-    rows = [("CMA-ES, 100 rollouts", 1.0, 5.0), ("TPE (optuna), 1000 rollouts", 0.9, 50.0)]
-    met = wall_time_target(0.93, 10.0, rows)  # 3.3 % above the best; the faster one is worse
-    assert met.startswith("Target met") and "within 5%" in met and "TPE (optuna)" in met
-    assert "no baseline that took less wall time is better" in met
-    far = wall_time_target(0.96, 10.0, rows)  # 6.7 % above the best
+def _pair(lo: float, hi: float, ratio: float) -> Paired:
+    """A hand-made paired comparison tuned / baseline over 64 plants, its verdict judged."""
+    return Paired("baseline", "mean", ratio, (lo, hi), judge(lo, hi), 64)
+
+
+def test_the_equal_wall_time_target_is_decided_by_its_paired_verdicts():
+    covers = _pair(0.97, 1.1, 1.033)  # 3.3 % above the best, the interval covers 1
+    rows = [
+        ("CMA-ES, 100 rollouts", 1.0, 5.0, _pair(0.9, 0.96, 0.93)),
+        ("TPE, 1000", 0.9, 50.0, covers),
+    ]
+    met = wall_time_target(0.93, 10.0, rows)  # the faster one is worse than the tuned gains
+    assert met.startswith("Target met") and "not distinguishable from the best baseline" in met
+    assert "TPE, 1000 (0.9, 50.0 s)" in met and "1.1 over 64 plants): not distinguishable" in met
+    assert "no baseline that took less wall time is better (paired)" in met
+    # worse than the best (an interval above 1): within 5 % by its ratio, or not
+    near = [rows[0], ("TPE, 1000", 0.9, 50.0, _pair(1.01, 1.05, 1.033))]
+    assert wall_time_target(0.93, 10.0, near).startswith("Target met")
+    assert "are worse than the best" in wall_time_target(0.93, 10.0, near)
+    assert "): worse, within 5% of it by the ratio" in wall_time_target(0.93, 10.0, near)
+    far = wall_time_target(0.96, 10.0, [rows[0], ("TPE, 1000", 0.9, 50.0, _pair(1.03, 1.1, 1.067))])
     assert far.startswith("Target not met") and "not within 5%" in far
-    faster = wall_time_target(0.93, 10.0, [("CMA-ES, 100 rollouts", 0.92, 5.0), rows[1]])
+    # a faster baseline the tuned gains are worse than (paired) fails the target; one whose
+    # interval covers 1 does not, though its point value is lower
+    quick = ("CMA-ES, 100 rollouts", 0.92, 5.0, _pair(1.005, 1.02, 1.011))
+    faster = wall_time_target(0.93, 10.0, [quick, rows[1]])
     assert faster.startswith("Target not met") and "CMA-ES, 100 rollouts 0.92 in 5.0 s" in faster
-    slower = wall_time_target(0.93, 10.0, [("CMA-ES, 100 rollouts", 0.92, 11.0), rows[1]])
-    assert slower.startswith("Target met")
+    noisy = ("CMA-ES, 100 rollouts", 0.92, 5.0, _pair(0.99, 1.03, 1.011))
+    assert wall_time_target(0.93, 10.0, [noisy, rows[1]]).startswith("Target met")
+    slower = (quick[0], 0.92, 11.0, quick[3])
+    assert wall_time_target(0.93, 10.0, [slower, rows[1]]).startswith("Target met")
 
 
 def test_tpe_cmaes_is_never_worse_than_its_own_tpe_half_and_spends_its_budget():
@@ -214,6 +235,12 @@ def test_sep_cmaes_runs_the_separable_search_and_reports_its_best_candidate():
     assert not np.array_equal(sep.best_gains[-1], full.best_gains[-1])  # another search
     value = float(evaluate(spec, result.gains[None], train)[0])  # scored again, true law
     assert value == pytest.approx(sep.objective, rel=1e-12) == min(sep.best_so_far)
+    # another seed of the method (jaxquad tune --seeds): the search's seed shifted, the
+    # training plants the same
+    other = tune(spec, progress=None, seed_shift=1000)
+    shifted = cmaes_search(spec, 4 * 8 * 3, train, seed=seed + 1000, separable=True)
+    np.testing.assert_array_equal(other.gains, shifted.gains)
+    assert not np.array_equal(other.gains, result.gains)
 
 
 def test_a_derivative_free_search_steps_the_progress_bar_once_per_batch(tmp_path, monkeypatch):

@@ -1,12 +1,14 @@
 """The tuner's derivative-free baselines (CMA-ES, TPE) on a cheap objective, and the sentence
 answering the target against CMA-ES. Nothing here runs a rollout: the true-law evaluation is
-replaced by a quadratic of the log-gain offsets (tests/test_tuning.py flies them)."""
+replaced by a quadratic of the log-gain offsets (tests/test_tuning.py flies them); the
+target's paired comparisons are hand-made."""
 
 import math
 
 import numpy as np
 import pytest
 
+from jaxquad.paired import Paired, judge
 from jaxquad.spec.tune import parse_tune_spec
 from jaxquad.tuning import baselines as tune_baselines
 from jaxquad.tuning.baselines import cmaes_search, population_size, tpe_search
@@ -109,33 +111,39 @@ def test_a_budget_below_one_candidate_is_refused(calls):
         cmaes_search(spec, 2, plants, seed=0)
 
 
-def test_the_target_sentence_on_hand_made_numbers():
-    cma = [(0.05, 1280), (0.03, 3840), (0.02, 12800)]  # same budget, 3x, 10x
-    met = cmaes_target(0.025, 1280, cma)
-    # judged at 3x, the fewest rollouts that are at least three times the tuner's
+def _pair(lo: float, hi: float, ratio: float) -> Paired:
+    """A hand-made paired comparison tuned / CMA-ES over 64 plants, its verdict judged."""
+    return Paired("CMA-ES", "mean", ratio, (lo, hi), judge(lo, hi), 64)
+
+
+def test_the_target_sentence_is_decided_by_the_paired_verdict():
+    better, covers, worse = _pair(0.7, 0.9, 0.8), _pair(0.99, 1.01, 1.002), _pair(1.1, 1.3, 1.2)
+    cma = [(0.05, 1280, better), (0.03, 3840, covers), (0.02, 12800, worse)]  # 1x, 3x, 10x
+    # judged at 3x, the fewest rollouts that are at least three times the tuner's: +0.2 %
+    # whose interval covers 1 is not ranked, it is not distinguishable, and the target met
+    met = cmaes_target(0.03006, 1280, cma)
     assert met.startswith("Target met: with 1280 rollouts (1/3 of CMA-ES's 3840) the tuned gains")
-    assert "0.025 vs 0.03 (-16.7% relative to CMA-ES)" in met
-    assert "With 1280 rollouts CMA-ES reached 0.05; the tuned gains (1280 rollouts) are better" in (
-        met
-    )
-    assert (
-        "With 12800 rollouts CMA-ES reached 0.02; the tuned gains (1280 rollouts) are worse (+25.0%)"
-        in (met)
-    )
-    short = cmaes_target(0.036, 1280, cma)
+    assert "reach CMA-ES's held-out objective (not distinguishable from it)" in met
+    assert "(95 % CI 0.99-1.01 over 64 plants): not distinguishable" in met
+    assert "+0.2%" not in met
+    assert "With 1280 rollouts CMA-ES reached 0.05; the tuned gains (1280 rollouts) " in met
+    assert "against it: ratio 0.8 (95 % CI 0.7-0.9 over 64 plants): better" in met
+    assert "With 12800 rollouts CMA-ES reached 0.02;" in met and "1.3 over 64 plants): worse" in met
+    # the same numbers with an interval above 1 at 3x: not met; below 1: met, beaten
+    short = cmaes_target(0.036, 1280, [(0.03, 3840, worse)])
     assert short.startswith("Target not met: with 1280 rollouts (1/3 of CMA-ES's 3840)")
-    assert "0.036 vs 0.03, +20.0% relative to CMA-ES" in short
-    # equal counts as reached
-    assert cmaes_target(0.03, 1280, cma).startswith("Target met")
+    assert "fall short of CMA-ES's held-out objective: 0.036 vs 0.03, paired ratio 1.2" in short
+    beat = cmaes_target(0.025, 1280, [(0.03, 3840, better)])
+    assert beat.startswith("Target met") and "beat CMA-ES's held-out objective" in beat
     # without a 3x run, the next larger one judges; 3839 is not three times 1280
-    only = [(0.02, 3839), (0.04, 12800)]
+    only = [(0.02, 3839, worse), (0.04, 12800, covers)]
     assert cmaes_target(0.03, 1280, only).startswith(
         "Target met: with 1280 rollouts (1/10 of CMA-ES's 12800)"
     )
     # a run that produced no finite objective judges nothing
-    assert cmaes_target(0.03, 1280, [(math.inf, 3840), (0.04, 12800)]).startswith(
+    assert cmaes_target(0.03, 1280, [(math.inf, 3840, worse), (0.04, 12800, better)]).startswith(
         "Target met: with 1280 rollouts (1/10"
     )
-    none = cmaes_target(0.04, 1280, [(0.02, 1280)])
+    none = cmaes_target(0.04, 1280, [(0.02, 1280, worse)])
     assert none.startswith("No CMA-ES run had at least three times the tuner's 1280 rollouts")
-    assert "are worse (+100.0%)" in none
+    assert "against it: ratio 1.2 (95 % CI 1.1-1.3 over 64 plants): worse" in none

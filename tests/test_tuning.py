@@ -23,8 +23,10 @@ from jaxquad.tuning.loop import tune
 from jaxquad.tuning.objective import (
     draw_plants,
     evaluate,
+    evaluate_per_plant,
     initial_log_gains,
     make_objective,
+    random_search,
     stability_deficit,
 )
 from jaxquad.tuning.record import tune_identity
@@ -128,7 +130,7 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
 
     spec = _spec()
     lines = []
-    a, held = run_tuning(spec, str(tmp_path), progress=lines.append)
+    a, held = run_tuning(spec, str(tmp_path), progress=lines.append, seeds=2)
     b = tune(spec, progress=None)
     np.testing.assert_array_equal(a.gains, b.gains)
     plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
@@ -142,6 +144,7 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
         "gains.toml",
         "history.parquet",
         "manifest.json",
+        "sensitivity.png",
         "summary.md",
         "tune-state.npz",
         "tuning.json",
@@ -191,6 +194,36 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     cma = held.curves[f"CMA-ES, {same} rollouts"]
     assert cma["rollouts"][-1] == same and len(cma["wall_s"]) == len(cma["objective"])
     assert set(held.curves) == set(held.labels[4:])
+    # paired: the tuned gains against every other set on the same held-out plants, the
+    # point ratio that of the two reported held-out objectives
+    per = np.asarray(held.heldout_per_plant)
+    np.testing.assert_allclose(per, evaluate_per_plant(spec, sets, heldout), rtol=1e-12)
+    others = [lab for lab in held.labels if lab != "tuned gains"]
+    data = json.loads((tmp_path / "tuning.json").read_text())["comparison"]["paired"]
+    assert [row["baseline"] for row in data] == others and data == held.paired
+    for row in data:
+        assert set(row) == {"baseline", "statistic", "ratio", "ci95", "verdict"}
+        assert row["statistic"] == "mean" and len(row["ci95"]) == 2
+        j = held.labels.index(row["baseline"])
+        v = held.heldout_objective
+        assert row["ratio"] == pytest.approx(v[1] / v[j], rel=1e-12)
+        lo, hi = row["ci95"]
+        want = "better" if hi < 1 else "worse" if lo > 1 else "not distinguishable"
+        assert lo <= row["ratio"] <= hi and row["verdict"] == want
+        assert f"| {row['baseline']} | {row['ratio']:.4g} | {lo:.4g}-{hi:.4g} |" in summary
+    # --seeds 2: every search twice, the row the first seed; the second seed of random
+    # search at the tuner's budget found again independently
+    assert held.seeds == 2 and set(held.seed_spread) == set(held.labels[2:])  # gradient: no draw
+    for lab, values in held.seed_spread.items():
+        assert len(values) == 2 and values[0] == held.heldout_objective[held.labels.index(lab)]
+    from jaxquad.tuning.heldout import SEED_STRIDE
+
+    g, _ = random_search(spec, same // 3, plants, seed=spec.sweep.seed + 7 + SEED_STRIDE)
+    again = evaluate(spec, g[None], heldout)[0]
+    assert held.seed_spread[held.labels[2]][1] == pytest.approx(again, rel=1e-12)
+    spread = held.seed_spread[held.labels[2]]
+    assert f"| 2 seeds: {min(spread):.5g}-{max(spread):.5g} (median" in summary
+    assert "| - |" in summary.split("| tuned gains |")[1].split("\n")[0]  # deterministic
 
 
 def test_bad_tuning_specs_name_the_key():
@@ -503,6 +536,13 @@ def test_the_engine_does_not_import_matplotlib():
     assert proc.stdout.strip() == "False", proc.stderr
 
 
+def _pair(lo: float, hi: float, ratio: float):
+    """A hand-made paired comparison tuned / other over 64 plants, its verdict judged."""
+    from jaxquad.paired import Paired, judge
+
+    return Paired("other", "mean", ratio, (lo, hi), judge(lo, hi), 64)
+
+
 def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
     import os
 
@@ -511,26 +551,30 @@ def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
     from jaxquad.spec.tune import load_tune_spec
     from jaxquad.tuning.heldout import verdict
 
+    better, covers, worse = _pair(0.1, 0.5, 0.2), _pair(0.95, 1.05, 1.01), _pair(1.05, 1.2, 1.1)
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     shipped = load_tune_spec(os.path.join(root, "sweeps", "tune_equivalent.toml"))
-    searched = verdict(shipped, np.array([1.0, 1.1, 0.5, 0.1]))  # its default method
+    searched = verdict(shipped, np.array([1.0, 1.1, 0.5, 0.1]), (worse, worse))  # its method
     assert 'try a larger global_rollouts (here 6400), method = "cmaes"' in searched[0]
     assert "backtrack" not in searched[0] and "learning_rate" not in searched[0]
     from jaxquad.spec.tune_options import Method
 
     options = dataclasses.replace(shipped.options, method=Method.GRADIENT)
     spec = dataclasses.replace(shipped, options=options)
-    assert verdict(spec, np.array([1.0, 0.2, 0.5, 0.1])) == []
-    worse = verdict(spec, np.array([1.0, 1.1, 0.5, 0.1]))
-    assert len(worse) == 2
-    assert (
-        worse[0].startswith("The tuner did not improve on the initial gains")
-        and "+10.0%" in worse[0]
-    )
-    assert 'try gradient = "straight-through"' in worse[0]
-    assert worse[1].startswith("Random search with the same rollout budget did better")
-    beaten = verdict(spec, np.array([1.0, 0.6, 0.5, 0.1]))
+    assert verdict(spec, np.array([1.0, 0.2, 0.5, 0.1]), (better, better)) == []
+    worse_both = verdict(spec, np.array([1.0, 1.1, 0.5, 0.1]), (worse, worse))
+    assert len(worse_both) == 2
+    assert worse_both[0].startswith("The tuner did not improve on the initial gains")
+    assert "are worse than them" in worse_both[0] and "+10.0%" in worse_both[0]
+    assert 'try gradient = "straight-through"' in worse_both[0]
+    assert worse_both[1].startswith("Random search with the same rollout budget did better")
+    beaten = verdict(spec, np.array([1.0, 0.6, 0.5, 0.1]), (better, worse))
     assert len(beaten) == 1 and "backtrack = true" in beaten[0]
+    # the same numbers whose intervals cover 1: not distinguishable, never ranked
+    noise = verdict(spec, np.array([1.0, 0.998, 0.997, 0.1]), (covers, covers))
+    assert "are not distinguishable from them" in noise[0] and "did better" not in noise[1]
+    assert noise[1].startswith("The tuned gains are not distinguishable from random search")
+    assert "(95 % CI 0.95-1.05 over 64 plants): not distinguishable" in noise[1]
 
 
 # ------------------------------------------------------------------ tuning as a study
@@ -563,6 +607,12 @@ def test_run_flags_are_checked_first_and_only_a_changed_value_changes_the_identi
     three = tune_identity(spec, flags=run_flags(spec, steps=3))
     assert three["spec_sha256"] != plain["spec_sha256"] and three["flags"] == {"steps": 3}
     assert "flags" not in plain
+    # --seeds: another run only when not 1
+    assert tune_identity(spec, seeds=1) == plain
+    two = tune_identity(spec, seeds=2)
+    assert two["flags"] == {"seeds": 2} and two["spec_sha256"] != plain["spec_sha256"]
+    with pytest.raises(ConfigError, match="^seeds=: value 0 is out of range"):
+        tuning.run_tuning(spec, str(tmp_path / "out"), progress=None, seeds=0)
     cma = tune_identity(spec, baselines="cmaes")["spec_sha256"]
     assert cma not in (plain["spec_sha256"], tune_identity(spec, baselines=False)["spec_sha256"])
 
@@ -644,3 +694,6 @@ def test_the_command_line_tune_writes_the_history_with_its_flags(tmp_path, no_co
     assert "history.parquet" in manifest["files"] and (out / "convergence.png").exists()
     assert main(["tune", str(path), "--steps", "0", "--out", str(tmp_path / "x")]) == 2
     assert "--steps: value 0 is out of range" in capsys.readouterr().err
+    assert main(["tune", str(path), "--seeds", "0", "--out", str(tmp_path / "y")]) == 2
+    assert "--seeds: value 0 is out of range; allowed: integer 1 .. 100" in capsys.readouterr().err
+    assert not (tmp_path / "y").exists()  # refused before OUT was touched

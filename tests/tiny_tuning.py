@@ -52,7 +52,9 @@ samples = 2
 """
 
 
-def stand_in_comparison(spec, result, devices=None, baselines=True, progress=None):
+def stand_in_comparison(
+    spec, result, devices=None, baselines=True, progress=None, seeds=1, sensitivity=True
+):
     """A held-out comparison without the held-out runs (``compare``'s signature): the tests
     of the tuning folder, whose real comparison another test runs."""
     from jaxquad.runs import tune as tuning

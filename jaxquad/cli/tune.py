@@ -1,6 +1,7 @@
 """``jaxquad tune FILE``: gains tuned with optax through the rollout, scored on held-out
-plants; writes history.parquet, gains.toml, summary.md and convergence.png (``--steps``,
-``--plants``, ``--baselines``: :mod:`jaxquad.spec.tune_run`)."""
+plants; writes history.parquet, gains.toml, tuning.json, summary.md, convergence.png and
+sensitivity.png (``--steps``, ``--plants``, ``--baselines``: :mod:`jaxquad.spec.tune_run`;
+``--seeds``: seeds of every stochastic search, :func:`jaxquad.runs.tune.run_tuning`)."""
 
 from __future__ import annotations
 
@@ -40,6 +41,13 @@ def add_parser(sub) -> None:
         "TPE; the default)",
     )
     t.add_argument(
+        "--seeds",
+        type=int,
+        default=1,
+        help="seeds of every stochastic search (random search, CMA-ES, TPE, and the tuner's "
+        "method when it draws at random); the summary gives their spread (default 1)",
+    )
+    t.add_argument(
         "--no-progress",
         action="store_true",
         help="no progress bar on stderr, no line per iteration",
@@ -61,7 +69,8 @@ def _run_flags(args) -> str:
     """The run flags given, as the resume line must repeat them (they are the identity's)."""
     names = ("steps", "plants", "method")
     out = "".join(f" --{k} {getattr(args, k)}" for k in names if getattr(args, k))
-    return out + (f" --baselines {args.baselines}" if args.baselines != "all" else "")
+    out += f" --baselines {args.baselines}" if args.baselines != "all" else ""
+    return out + (f" --seeds {args.seeds}" if args.seeds != 1 else "")
 
 
 def run(args) -> int:
@@ -87,14 +96,21 @@ def run(args) -> int:
             plants=args.plants,
             bar=not args.no_progress,
             method=args.method,
+            seeds=args.seeds,
         ),
     )
     for lab, v, r in zip(held.labels, held.heldout_objective, held.change_vs_initial):
         print(f"held-out {lab}: {v:.5g} ({r:+.1%} vs initial)")
+    for row in held.paired:
+        lo, hi = row["ci95"]
+        print(
+            f"paired, tuned gains / {row['baseline']}: {row['statistic']} ratio "
+            f"{row['ratio']:.4g} (95 % CI {lo:.4g}-{hi:.4g}): {row['verdict']}"
+        )
     for target in (held.wall_target, held.target):
         if target:
             print(target)
     for warning in held.warnings:
         print(f"WARNING: {warning}")
-    print(f"wrote {out}/history.parquet, {out}/gains.toml, {out}/summary.md, {out}/convergence.png")
+    print(f"wrote {out}/history.parquet, {out}/gains.toml, {out}/tuning.json and the report")
     return 0

@@ -1,4 +1,6 @@
-"""A tuning run's report: ``summary.md`` and ``convergence.png``.
+"""A tuning run's report: ``summary.md``, ``convergence.png`` and ``sensitivity.png``
+(:mod:`jaxquad.reports.tuning_sensitivity`; the paired comparisons' lines:
+:mod:`jaxquad.reports.tuning_paired`).
 
 Everything here reads the tuner's data (:class:`~jaxquad.tuning.loop.TuneResult` and the
 held-out :class:`~jaxquad.tuning.heldout.Comparison`), so a notebook can redraw it from a
@@ -14,7 +16,18 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from jaxquad.physics.presets import vehicle_lines
+from jaxquad.physics.presets import vehicle_lines  # noqa: E402
+from jaxquad.reports.tuning_paired import (  # noqa: E402
+    paired_lines,
+    seeds_cell,
+    seeds_note,
+    verdict_line,
+)
+from jaxquad.reports.tuning_sensitivity import (  # noqa: E402
+    FIGURE,
+    sensitivity_figure,
+    sensitivity_lines,
+)
 from jaxquad.spec.tune import TuneSpec  # noqa: E402
 from jaxquad.spec.tune_options import Method  # noqa: E402
 from jaxquad.spec.values import public_key  # noqa: E402
@@ -22,13 +35,19 @@ from jaxquad.tuning.baselines import population_size  # noqa: E402
 from jaxquad.tuning.heldout import Comparison  # noqa: E402
 from jaxquad.tuning.loop import TuneResult  # noqa: E402
 
-#: The files :func:`write_report` writes in OUT.
+#: The files :func:`write_report` writes in OUT (and :data:`FIGURE`, ``sensitivity.png``,
+#: where the comparison holds the tuned gains' scans).
 REPORT_FILES = ("summary.md", "convergence.png")
 
 
 def write_report(spec: TuneSpec, result: TuneResult, comparison: Comparison, out: str) -> None:
-    """Write ``OUT/convergence.png`` and ``OUT/summary.md`` (OUT must exist)."""
+    """Write ``OUT/convergence.png``, ``OUT/sensitivity.png`` (with the scans) and
+    ``OUT/summary.md`` (OUT must exist)."""
     convergence_figure(spec, result, os.path.join(out, "convergence.png"), comparison)
+    if comparison.sensitivity:
+        sensitivity_figure(
+            comparison.sensitivity, os.path.join(out, FIGURE), f"tuning {spec.sweep.name}"
+        )
     write_summary(spec, result, comparison, os.path.join(out, "summary.md"))
 
 
@@ -122,7 +141,8 @@ def _iteration_walls(result: TuneResult) -> list[float]:
 
 
 def write_summary(spec: TuneSpec, result: TuneResult, comparison: Comparison, path: str) -> None:
-    """``summary.md``: the setup, the held-out table and the gains of every set."""
+    """``summary.md``: the setup, the held-out table, the paired comparisons and the
+    sentences they decide, what the plants do not pin down, and the gains of every set."""
     lines = [
         f"# Tuning `{spec.sweep.name}`",
         "",
@@ -134,9 +154,12 @@ def write_summary(spec: TuneSpec, result: TuneResult, comparison: Comparison, pa
         "",
         *_heldout_table(comparison),
         "",
+        *([seeds_note(comparison), ""] if comparison.seed_spread else []),
+        *paired_lines(comparison),
         *_target_lines(comparison),
         *_verdict_lines(comparison),
         *_minmax_lines(spec, comparison),
+        *sensitivity_lines(comparison.sensitivity, spec.options.random_search_box),
         "## Gains",
         "",
         *_gains_table(spec, comparison),
@@ -175,7 +198,12 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
             f"plants, true law: CMA-ES (`cmaes`, mean at the initial gains, sigma0 = "
             f"ln({o.random_search_box:g})/2, population {lam}) and TPE (`optuna`, multivariate, "
             f"constant liar, {lam} trials asked per batch); one batched evaluation per "
-            "population; one run (one seed) per row"
+            "population; "
+            + (
+                "one run (one seed) per row"
+                if comparison.seeds == 1
+                else f"{comparison.seeds} seeds per search, the row the first"
+            )
         )
     lines.append(
         "* wall time: of finding each gain set (the tuner's optimisation; each search on the "
@@ -264,13 +292,10 @@ def _gradient_line(spec: TuneSpec, result: TuneResult) -> str:
 
 
 def _verdict_lines(comparison: Comparison) -> list[str]:
-    """The plain statement of whether the tuning paid off (and what to change if not)."""
+    """The plain statement of whether the tuning paid off (and what to change if not), as
+    the paired comparisons decided it (:func:`~jaxquad.tuning.verdicts.verdict`)."""
     if not comparison.warnings:
-        return [
-            "Verdict: the tuned gains beat the initial gains and random search with the same "
-            "rollout budget on the held-out plants (true law).",
-            "",
-        ]
+        return [verdict_line(comparison), ""]
     return [f"**Warning**: {w}" for w in comparison.warnings] + [""]
 
 
@@ -310,11 +335,15 @@ def _heldout_table(comparison: Comparison) -> list[str]:
     """Held-out objective, change against the initial gains (negative: better), rollouts and
     wall time per gain set (and the (3.4) share)."""
     holds = comparison.stability_holds
+    seeded = bool(comparison.seed_spread)
     wall = comparison.wall_s or [float("nan")] * len(comparison.labels)
     lines = [
         "| gains | held-out robust objective | change vs initial | rollouts | wall time [s] |"
+        + (" seeds |" if seeded else "")
         + (" (3.4) holds |" if holds is not None else ""),
-        "|---|---|---|---|---|" + ("---|" if holds is not None else ""),
+        "|---|---|---|---|---|"
+        + ("---|" if seeded else "")
+        + ("---|" if holds is not None else ""),
     ]
     rows = zip(
         comparison.labels,
@@ -326,6 +355,7 @@ def _heldout_table(comparison: Comparison) -> list[str]:
     for i, (lab, v, r, n, w) in enumerate(rows):
         lines.append(
             f"| {lab} | {v:.5g} | {r:+.1%} | {n} | {'-' if i == 0 else f'{w:.1f}'} |"
+            + (f" {seeds_cell(comparison, lab)} |" if seeded else "")
             + (f" {holds[i]:.0%} |" if holds is not None else "")
         )
     return lines

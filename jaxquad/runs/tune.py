@@ -2,8 +2,8 @@
 history and the loop's position committed after every iteration, :class:`FolderStudy`),
 compare on held-out plants with the true law (:func:`jaxquad.tuning.heldout.compare`), and
 write OUT: ``history.parquet``, ``tune-state.npz``, ``gains.toml`` (:func:`jaxquad.tuning.gains_file.write_gains_toml`), ``tuning.json``
-(:mod:`jaxquad.tuning.record`) and the report (``summary.md``, ``convergence.png``:
-:func:`jaxquad.reports.tuning.write_report`)."""
+(:mod:`jaxquad.tuning.record`) and the report (``summary.md``, ``convergence.png``,
+``sensitivity.png``: :func:`jaxquad.reports.tuning.write_report`)."""
 
 from __future__ import annotations
 
@@ -30,8 +30,18 @@ def default_out(spec: TuneSpec) -> str:
 TUNE_FILES = ("gains.toml", "tuning.json")
 
 
-#: The report's files (:data:`jaxquad.reports.tuning.REPORT_FILES`).
+#: The report's files (:data:`jaxquad.reports.tuning.REPORT_FILES`); ``sensitivity.png``
+#: too where the comparison holds the tuned gains' scans (:func:`report_names`).
 REPORT_NAMES = ("summary.md", "convergence.png")
+SENSITIVITY = "sensitivity.png"
+#: Most seeds of every stochastic search (``--seeds``; each one repeats every search).
+MAX_SEEDS = 100
+
+
+def report_names(comparison: Comparison) -> tuple[str, ...]:
+    """The report files drawn for ``comparison``: :data:`REPORT_NAMES`, and
+    :data:`SENSITIVITY` where it holds the scans."""
+    return REPORT_NAMES + ((SENSITIVITY,) if comparison.sensitivity else ())
 
 
 #: Written after every iteration: the history table and the loop's saved position
@@ -53,12 +63,13 @@ def run_tuning(
     plants: int | None = None,
     bar: bool = True,
     method: str | None = None,
+    seeds: int = 1,
 ) -> tuple[TuneResult, Comparison]:
     """Tune, compare on held-out plants with the true law, and write OUT as ``jaxquad tune``
     does: ``history.parquet`` and ``tune-state.npz`` after every iteration, then
-    ``gains.toml``, ``tuning.json`` and (``report``) ``summary.md`` and ``convergence.png``,
-    under the rules of every study folder (:mod:`jaxquad.store.folder`: lock, manifest, no
-    user file touched).
+    ``gains.toml``, ``tuning.json`` and (``report``) the report (:data:`REPORT_NAMES`), under
+    the rules of every study folder (:mod:`jaxquad.store.folder`: lock, manifest, no user
+    file touched).
 
     Args:
         spec: a validated tuning spec (:func:`~jaxquad.spec.tune.load_tune_spec`).
@@ -82,28 +93,49 @@ def run_tuning(
         bar: draw the progress bar with its ETA on stderr (:class:`Progress`).
         method: the search in place of ``[tune] method`` (a ``Method`` value, e.g.
             ``"sep-cmaes"``, ``"gradient"``; it enters the identity when it differs).
+        seeds: seeds of every stochastic search (:func:`compare`; in the identity if not 1).
 
     Returns:
         The optimiser's :class:`TuneResult` and the held-out :class:`Comparison`.
     """
-    from jaxquad.store.folder import StudyFolder
     from jaxquad.store.manifest import CLI, PYTHON
 
     naming = naming or PYTHON
     flags = run_flags(spec, steps, plants, baselines, cli=naming == CLI, method=method)
-    spec.sweep.check_inert()  # before OUT is touched: a key that changes nothing is refused
-    out = out or default_out(spec)
-    folder = StudyFolder(out, "tune", tune_identity(spec, flags=flags), naming)
-    outputs = [HISTORY, STATE, *TUNE_FILES, *(REPORT_NAMES if report else ())]
+    folder = _study_folder(spec, out, flags, _checked_seeds(seeds, naming == CLI), naming)
+    outputs = [HISTORY, STATE, *TUNE_FILES, *(REPORT_NAMES + (SENSITIVITY,) if report else ())]
     with folder.running(resume, force, outputs):
-        return _in_folder(
-            folder, apply_flags(spec, flags), flags.baselines, report, progress, devices, bar
+        run = (apply_flags(spec, flags), flags.baselines, seeds)
+        return _in_folder(folder, run, report, progress, devices, bar)
+
+
+def _study_folder(spec: TuneSpec, out: str | None, flags, seeds: int, naming):
+    """The run's study folder (not yet prepared), after the spec's last check."""
+    from jaxquad.store.folder import StudyFolder
+
+    spec.sweep.check_inert()  # before OUT is touched: a key that changes nothing is refused
+    identity = tune_identity(spec, flags=flags, seeds=seeds)
+    return StudyFolder(out or default_out(spec), "tune", identity, naming)
+
+
+def _checked_seeds(seeds, cli: bool) -> int:
+    """``seeds`` if an integer 1 .. :data:`MAX_SEEDS`, else a ConfigError naming the flag."""
+    from jaxquad.errors import ConfigError
+
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+        raise ConfigError(
+            "--seeds" if cli else "seeds=",
+            f"value {seeds!r} is out of range; allowed: integer 1 .. {MAX_SEEDS} (seeds of "
+            "every stochastic search)",
         )
+    return seeds
 
 
-def _in_folder(folder, spec: TuneSpec, baselines: str, report: bool, progress, devices, bar):
+def _in_folder(folder, run: tuple, report: bool, progress, devices, bar):
     """The run in its prepared folder: a finished tuning reused, else tuned (resumed from
-    its saved position where there is one) and compared; the report drawn if missing."""
+    its saved position where there is one) and compared; the report drawn if missing.
+    ``run``: (the spec with the run flags applied, the baselines, the seeds)."""
+    spec, baselines, seeds = run
     reused = all(name in folder.files for name in TUNE_FILES)
     if reused:
         result, comparison = load_tuning(folder.path("tuning.json"))
@@ -111,8 +143,8 @@ def _in_folder(folder, spec: TuneSpec, baselines: str, report: bool, progress, d
             progress(f"{folder.out}: a finished tuning of the same spec reused")
     else:
         study = FolderStudy(folder, spec, progress, bar)
-        result, comparison = _tune_and_compare(spec, folder, study, devices, baselines)
-    if report and not (reused and all(n in folder.files for n in REPORT_NAMES)):
+        result, comparison = _tune_and_compare(spec, folder, study, devices, baselines, seeds)
+    if report and not (reused and all(n in folder.files for n in report_names(comparison))):
         from jaxquad.reports.tuning import write_report
 
         with folder.staged() as stage:
@@ -157,7 +189,7 @@ class FolderStudy:
             self.bar.close()
 
 
-def _tune_and_compare(spec: TuneSpec, folder, study: FolderStudy, devices, baselines):
+def _tune_and_compare(spec: TuneSpec, folder, study: FolderStudy, devices, baselines, seeds=1):
     """Tune (resumable: ``study``), commit ``gains.toml``, compare on the held-out plants,
     commit ``tuning.json``; returns the result and the comparison."""
     progress = study.progress
@@ -184,7 +216,11 @@ def _tune_and_compare(spec: TuneSpec, folder, study: FolderStudy, devices, basel
             controller=spec.settings.controller,
         ),
     )
-    comparison = compare(spec, result, devices=devices, baselines=baselines, progress=progress)
+    # seeds only when asked for: a stand-in comparison (the folder's tests) need not take it
+    more = {"seeds": seeds} if seeds != 1 else {}
+    comparison = compare(
+        spec, result, devices=devices, baselines=baselines, progress=progress, **more
+    )
     folder.commit("tuning.json", lambda tmp: save_tuning(tmp, result, comparison))
     return result, comparison
 

@@ -4,9 +4,15 @@ gains, the tuned gains, and random search (the tuner's rollouts and 10x), CMA-ES
 cost grows with the square of its trials, so 10x of a CMA-ES-sized budget would take
 longer than every other row together) (with ``[tune] adversary``, also plain
 tuning with the mean and with CVaR at the same rollouts: :func:`plain_tuning`), into a
-:class:`Comparison` (data) with its plain sentences: :func:`verdict`, :func:`cmaes_target`
+:class:`Comparison` (data, :mod:`jaxquad.tuning.comparison`) with its plain sentences: :func:`verdict`, :func:`cmaes_target`
 (does the tuner reach CMA-ES's held-out objective with at most a third of its rollouts?),
-:func:`minmax_verdict`.
+:func:`minmax_verdict`, each decided by a paired comparison over the held-out plants
+(:mod:`jaxquad.tuning.pairs`; every set flies the same plants in one batch). With
+``seeds`` > 1 every stochastic search (random search, CMA-ES, TPE, and the tuner itself
+when its method draws at random) runs that many seeds, all scored in the same batch: the
+table's rows are the first seed's, :attr:`Comparison.seed_spread` holds every seed's
+held-out objective. The tuned gains' 1-D scans across the box
+(:mod:`jaxquad.tuning.sensitivity`) close the comparison.
 """
 
 from __future__ import annotations
@@ -21,9 +27,10 @@ import numpy as np
 from jaxquad import portable
 from jaxquad._xla.precision import float64
 from jaxquad.spec.tune import TuneSpec
-from jaxquad.spec.tune_options import Statistic
-from jaxquad.spec.values import public_key
+from jaxquad.spec.tune_options import Method, Statistic
 from jaxquad.tuning import baselines as tune_baselines
+from jaxquad.tuning import sensitivity as tune_sensitivity
+from jaxquad.tuning.comparison import SEARCH_ROWS, Comparison, judged
 from jaxquad.tuning.loop import TuneResult, _tune
 from jaxquad.tuning.objective import (
     draw_plants,
@@ -33,7 +40,12 @@ from jaxquad.tuning.objective import (
     robust_statistic,
     stability_share,
 )
-from jaxquad.tuning.verdicts import cmaes_target, minmax_verdict, verdict, wall_time_target
+from jaxquad.tuning.verdicts import (  # noqa: F401  (this module's sentences, re-exported)
+    cmaes_target,
+    minmax_verdict,
+    verdict,
+    wall_time_target,
+)
 
 #: The baselines beside random search (:mod:`jaxquad.tuning.baselines`): label prefix,
 #: search function name, (budget as a multiple of the tuner's, seed offset) per run. CMA-ES
@@ -45,56 +57,9 @@ BASELINES = (
 #: The CMA-ES run given the tuner's wall time instead of a rollout budget (seed offset 14):
 #: the comparison at equal wall time; its rollouts are whatever that time bought.
 EQUAL_WALL_SEED = 14
-
-
-@dataclass(frozen=True)
-class Comparison:
-    """Gain sets scored on the held-out plants with the TRUE law (:func:`compare`).
-
-    Attributes (one entry per gain set, in ``labels`` order):
-        labels: initial gains, tuned gains, random search (same budget), random search (10x),
-            then (with baselines) CMA-ES at the same budget, 3x, 10x and the tuner's wall
-            time, and TPE at the same budget and 3x.
-        gains: ``{label: {public gain key: value}}``.
-        heldout_objective: robust objective on the held-out plants (objective units).
-        change_vs_initial: objective / objective of the initial gains - 1 (a fraction;
-            negative: lower, i.e. better, than the initial gains: -0.814 is "-81.4 %").
-        rollouts: rollouts each set cost (0 for the initial gains).
-        stability_holds: share of held-out plants on which (3.4) holds in every tuned channel,
-            or None (computed only when ``stability_weight`` > 0).
-        random_search_wall_s: wall time of both random searches [s].
-        warnings: :func:`verdict`'s statements.
-        wall_s: wall time of finding each set [s] (0 for the initial gains; the tuner's
-            ``wall_s``; each search's on the training plants, compilation included where it
-            compiled a batch shape first; the held-out scoring excluded).
-        target: :func:`cmaes_target`'s sentence (empty without the baselines).
-        heldout_mean, heldout_cvar, heldout_worst: the mean, the CVaR at ``cvar_level`` and
-            the largest per-plant J over the held-out plants (true law), per gain set.
-        minmax: with ``[tune] adversary``, :func:`minmax_verdict`'s sentence (the rows
-            "plain tuning (mean)" and "plain tuning (CVaR)" then close ``labels``).
-        curves: ``{label: {"rollouts": [...], "wall_s": [...], "objective": [...]}}`` of
-            every CMA-ES and TPE run: its best training objective (true law) after each
-            batch, against its rollouts and wall time so far (the convergence figure).
-        wall_target: :func:`~jaxquad.tuning.verdicts.wall_time_target`'s sentence (empty
-            without the baselines).
-    """
-
-    labels: list[str]
-    gains: dict[str, dict[str, float]]
-    heldout_objective: list[float]
-    change_vs_initial: list[float]
-    rollouts: list[int]
-    stability_holds: list[float] | None
-    random_search_wall_s: float
-    warnings: list[str]
-    wall_s: list[float] = dataclasses.field(default_factory=list)
-    target: str = ""
-    heldout_mean: list[float] = dataclasses.field(default_factory=list)
-    heldout_cvar: list[float] = dataclasses.field(default_factory=list)
-    heldout_worst: list[float] = dataclasses.field(default_factory=list)
-    minmax: str = ""
-    curves: dict = dataclasses.field(default_factory=dict)
-    wall_target: str = ""
+#: Seed k of a stochastic search (``seeds`` > 1) adds k times this to each of its seeds
+#: (k = 0: the run the table shows, the seeds above).
+SEED_STRIDE = 1000
 
 
 def compare(
@@ -103,15 +68,27 @@ def compare(
     devices: int | None = None,
     baselines: bool | str = True,
     progress=None,
+    seeds: int = 1,
+    sensitivity: bool = True,
 ) -> Comparison:
     """Score the initial gains, ``result``'s gains and random search with the same and with
     10x its rollouts (best on the training plants) on the held-out plants, true law; with
     ``baselines`` (True or ``"all"``; ``"cmaes"``: CMA-ES only; False or ``"none"``: neither),
     also CMA-ES (at 1x, 3x, 10x and the tuner's wall time) and TPE (1x and 3x)
     (:mod:`jaxquad.tuning.baselines`); every batch split over ``devices`` local devices
-    (None: all). ``progress``: called with one line per baseline search (None: silent)."""
+    (None: all). ``progress``: called with one line per baseline search (None: silent).
+    ``seeds``: seeds of every stochastic search (the tuner's too, when
+    :func:`stochastic_tuner`); ``sensitivity``: also scan the tuned gains across the box."""
     with float64(spec.settings.x64):
-        return _compare(spec, result, devices, baselines, progress)
+        return _compare(spec, result, devices, baselines, progress, seeds, sensitivity)
+
+
+def stochastic_tuner(spec: TuneSpec) -> bool:
+    """Whether the tuner's method draws at random (a global search, a scrambled screen, a
+    multi-start's random candidates), so that another seed may find other gains; the
+    plain gradient from the initial gains is deterministic."""
+    o = spec.options
+    return o.method is not Method.GRADIENT or o.init_candidates > 0
 
 
 def _timed(f, *args, **kwargs):
@@ -138,33 +115,77 @@ class _Sets:
 
 
 def _compare(
-    spec: TuneSpec, result: TuneResult, devices: int | None, baselines=True, progress=None
+    spec: TuneSpec,
+    result: TuneResult,
+    devices: int | None,
+    baselines=True,
+    progress=None,
+    seeds: int = 1,
+    sensitivity: bool = True,
 ) -> Comparison:
     b = spec.sweep.samples
     train = draw_plants(spec, b, spec.sweep.seed)
     heldout = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
     n_same = max(1, result.rollouts // b)  # candidates for the same rollout budget
     sets, searches_wall = _random_searches(spec, result, train, n_same, devices)
+    only = "CMA-ES" if baselines == "cmaes" else None
     if baselines not in (False, "none"):
-        only = "CMA-ES" if baselines == "cmaes" else None
         _baselines(spec, sets, train, n_same * b, devices, progress, only)
     iterations = [len(result.history)]  # min-max's, then the plain runs'
     if spec.options.adversary is not None:
         iterations += _plain_runs(spec, sets, result.rollouts, devices, progress)
-    return _scored(spec, result, sets, heldout, searches_wall, iterations, devices)
+    stochastic = _stochastic_rows(spec, sets)
+    others = {i: [] for i in stochastic}  # row -> its gains of seeds 1 .. seeds - 1
+    for k in range(1, seeds):
+        _other_seed(
+            spec, result, sets, train, n_same, devices, progress, baselines, only, k, others
+        )
+    scan = tune_sensitivity.scan(spec, result.gains, heldout, devices) if sensitivity else None
+    return _scored(
+        spec, result, sets, heldout, searches_wall, iterations, devices, (seeds, others), scan
+    )
 
 
-def _random_searches(spec: TuneSpec, result: TuneResult, train: dict, n_same: int, devices):
+def _stochastic_rows(spec: TuneSpec, sets: _Sets) -> list[int]:
+    """The rows of ``sets`` that are one seed of a stochastic search: every random search,
+    CMA-ES and TPE row, and the tuned gains when :func:`stochastic_tuner`."""
+    rows = [i for i, lab in enumerate(sets.labels) if lab.startswith(SEARCH_ROWS)]
+    return ([1] if stochastic_tuner(spec) else []) + rows
+
+
+def _other_seed(
+    spec, result, sets, train, n_same, devices, progress, baselines, only, k: int, others
+):
+    """Seed ``k`` of every stochastic row (its seeds shifted by k x :data:`SEED_STRIDE`):
+    the same searches, the tuner run again when stochastic, their gains into ``others``
+    (row -> list)."""
+    shift = k * SEED_STRIDE
+    again, _ = _random_searches(spec, result, train, n_same, devices, shift)
+    if baselines not in (False, "none"):
+        _baselines(spec, again, train, n_same * spec.sweep.samples, devices, None, only, shift)
+    if 1 in others:
+        from jaxquad.tuning.loop import tune
+
+        tuned = tune(spec, progress=None, devices=devices, seed_shift=shift)
+        again.gains[1] = tuned.gains
+    for i in others:  # the same rows in the same order, seed 0's plain runs excepted
+        others[i].append(again.gains[i])
+    if progress:
+        progress(f"seed {k + 1} of every stochastic search done ({len(others)} rows)")
+
+
+def _random_searches(
+    spec: TuneSpec, result: TuneResult, train: dict, n_same: int, devices, shift: int = 0
+):
     """The initial gains, the tuned gains and random search with the same and with 10x the
-    tuner's rollouts (best on the training plants); returns them and the searches' wall
-    time [s]."""
+    tuner's rollouts (best on the training plants; seeds shifted by ``shift``); returns them
+    and the searches' wall time [s]."""
     b = spec.sweep.samples
     budgets = (n_same * b, 10 * n_same * b)
-    (rs1, _), rs1_wall = _timed(
-        random_search, spec, n_same, train, seed=spec.sweep.seed + 7, devices=devices
-    )
+    seed = spec.sweep.seed + shift
+    (rs1, _), rs1_wall = _timed(random_search, spec, n_same, train, seed=seed + 7, devices=devices)
     (rs10, _), rs10_wall = _timed(
-        random_search, spec, 10 * n_same, train, seed=spec.sweep.seed + 8, devices=devices
+        random_search, spec, 10 * n_same, train, seed=seed + 8, devices=devices
     )
     table_i = portable.exp(initial_log_gains(spec))
     labels = [
@@ -183,10 +204,17 @@ def _random_searches(spec: TuneSpec, result: TuneResult, train: dict, n_same: in
 
 
 def _baselines(
-    spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices, progress, only=None
+    spec: TuneSpec,
+    sets: _Sets,
+    train: dict,
+    budget1: int,
+    devices,
+    progress,
+    only=None,
+    shift: int = 0,
 ):
     """CMA-ES and TPE at multiples of the tuner's budget (:data:`BASELINES`; ``only``: the
-    one of that name), into ``sets``."""
+    one of that name; seeds shifted by ``shift``), into ``sets``."""
     for name, function, runs in BASELINES:
         if only is not None and name != only:
             continue
@@ -194,7 +222,7 @@ def _baselines(
         for times, offset in runs:
             budget = times * budget1
             found, seconds = _timed(
-                search, spec, budget, train, seed=spec.sweep.seed + offset, devices=devices
+                search, spec, budget, train, seed=spec.sweep.seed + offset + shift, devices=devices
             )
             label = f"{name}, {budget} rollouts"
             if progress:
@@ -202,10 +230,12 @@ def _baselines(
             sets.add(label, found.gains, found.rollouts, seconds)
             sets.curves[label] = found.curve()
         if name == "CMA-ES":
-            _equal_wall(spec, sets, train, budget1, devices, progress)
+            _equal_wall(spec, sets, train, budget1, devices, progress, shift)
 
 
-def _equal_wall(spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices, progress):
+def _equal_wall(
+    spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices, progress, shift: int = 0
+):
     """CMA-ES for the tuner's wall time (``sets.wall[1]``; at most 100x its rollouts)."""
     wall = sets.wall[1]
     found, seconds = _timed(
@@ -213,7 +243,7 @@ def _equal_wall(spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices,
         spec,
         100 * budget1,
         train,
-        seed=spec.sweep.seed + EQUAL_WALL_SEED,
+        seed=spec.sweep.seed + EQUAL_WALL_SEED + shift,
         devices=devices,
         wall_budget=wall,
     )
@@ -246,54 +276,41 @@ def _scored(
     searches_wall: float,
     iterations: list,
     devices,
+    seeded: tuple[int, dict] = (1, {}),
+    scan=None,
 ) -> Comparison:
-    """Every set on the held-out plants with the true law, as a :class:`Comparison`."""
-    labels, rollouts = sets.labels, sets.rollouts
+    """Every set (and every other seed's, ``seeded``: (seeds, row -> gains of seeds 1 ..))
+    on the held-out plants with the true law, in one batch, as a :class:`Comparison`."""
+    seeds, others = seeded
     gains = np.stack(sets.gains)
-    per = evaluate_per_plant(spec, gains, heldout, devices=devices)
+    extra = [g for i in others for g in others[i]]
+    per = evaluate_per_plant(
+        spec, np.vstack([gains, *extra]) if extra else gains, heldout, devices=devices
+    )
     o = spec.options
     values = np.array(
         [float(robust_statistic(jnp.asarray(row), o.statistic, o.cvar_level)) for row in per]
     )
-    cvar = [float(robust_statistic(jnp.asarray(row), "cvar", o.cvar_level)) for row in per]
+    S = len(sets.labels)
+    spread, at = {}, S
+    for i in others:
+        spread[sets.labels[i]] = [float(values[i]), *map(float, values[at : at + len(others[i])])]
+        at += len(others[i])
     holds = None
     if spec.options.stability_weight > 0:
         holds = stability_share(spec, gains, heldout, devices).tolist()
-    cma = [(float(v), r) for lab, v, r in zip(labels, values, rollouts) if lab.startswith("CMA")]
-    return Comparison(
-        labels=labels,
-        gains={
-            lab: dict(zip([public_key(k) for k in spec.keys], map(float, g)))
-            for lab, g in zip(labels, gains)
-        },
-        heldout_objective=values.tolist(),
-        change_vs_initial=(values / values[0] - 1).tolist(),
-        rollouts=rollouts,
-        stability_holds=holds,
-        random_search_wall_s=searches_wall,
-        warnings=verdict(spec, values),
-        wall_s=sets.wall,
-        target=cmaes_target(float(values[1]), result.rollouts, cma) if cma else "",
-        heldout_mean=per.mean(axis=1).tolist(),
-        heldout_cvar=cvar,
-        heldout_worst=per.max(axis=1).tolist(),
-        minmax="" if o.adversary is None else minmax_verdict(spec, per, rollouts, iterations),
-        curves=sets.curves,
-        wall_target=_wall_target(labels, values, sets.wall),
+    return judged(
+        spec,
+        result,
+        sets,
+        per[:S],
+        holds=holds,
+        searches_wall=searches_wall,
+        iterations=iterations,
+        seeds=seeds,
+        spread=spread,
+        scan=scan,
     )
-
-
-def _wall_target(labels: list, values: np.ndarray, wall: list) -> str:
-    """:func:`wall_time_target` of the tuned gains (row 1) against every search baseline
-    (random search, CMA-ES, TPE; not min-max's plain runs); empty without CMA-ES."""
-    rows = [
-        (lab, float(v), float(w))
-        for lab, v, w in zip(labels[2:], values[2:], wall[2:])
-        if lab.startswith(("random search", "CMA-ES", "TPE"))
-    ]
-    if not any(lab.startswith("CMA-ES") for lab, _, _ in rows):
-        return ""
-    return wall_time_target(float(values[1]), float(wall[1]), rows)
 
 
 def plain_tuning(spec: TuneSpec, budget: int, statistic: str, devices=None) -> TuneResult:

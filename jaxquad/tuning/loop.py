@@ -67,6 +67,7 @@ def tune(
     steps: int | None = None,
     plants: int | None = None,
     study=None,
+    seed_shift: int = 0,
 ) -> TuneResult:
     """Run the optimiser (see the module docstring). Deterministic for a fixed spec seed.
 
@@ -77,7 +78,10 @@ def tune(
     object with ``restore(templates, make_search, game)`` (the
     :class:`~jaxquad.tuning.study.Position` an interrupted run saved, or None) and
     ``record(position, game)`` (called after every iteration): a resumable tuning
-    (:mod:`jaxquad.runs.tune` writes it into the study folder).
+    (:mod:`jaxquad.runs.tune` writes it into the study folder). ``seed_shift``: added to
+    the seed of every random draw of the search (a multi-start's candidates, a global
+    search's), not to the plants': another seed of the same method (``jaxquad tune
+    --seeds``; 0: the spec's run).
 
     Each iteration takes one gradient step on the smooth-law objective and evaluates the
     current gains with the TRUE law on the same plants; the result is the iterate with the
@@ -94,8 +98,8 @@ def tune(
         if spec.options.method is not Method.GRADIENT:
             from jaxquad.tuning.methods import run_method
 
-            return run_method(spec, progress, devices, study)
-        return _tune(spec, progress, devices, study)
+            return run_method(spec, progress, devices, study, seed_shift)
+        return _tune(spec, progress, devices, study, seed_shift)
 
 
 def compiled_objectives(spec: TuneSpec, smooth, true, devices: int | None):
@@ -135,7 +139,9 @@ class _Loop:
     progress: Any
 
 
-def _tune(spec: TuneSpec, progress, devices: int | None, study=None) -> TuneResult:
+def _tune(
+    spec: TuneSpec, progress, devices: int | None, study=None, seed_shift: int = 0
+) -> TuneResult:
     opts = spec.options
     loop = _prepare(spec, progress, devices)
     t0 = time.time()
@@ -144,7 +150,7 @@ def _tune(spec: TuneSpec, progress, devices: int | None, study=None) -> TuneResu
     # that accepting or rejecting a step is not decided by the draw of the plants.
     loop.fixed = fixed
     loop.judge = {key: jnp.asarray(v, loop.dtype) for key, v in fixed.items()}
-    at = _restored(loop, study) or _started(loop, fixed, devices)
+    at = _restored(loop, study) or _started(loop, fixed, devices, seed_shift)
     t0 -= at.wall_s  # a resumed run's wall time counts its earlier sessions'
     search = at.search
     for k in range(at.next, at.next if at.done else opts.steps):
@@ -170,9 +176,9 @@ def _tune(spec: TuneSpec, progress, devices: int | None, study=None) -> TuneResu
     )
 
 
-def _started(loop: _Loop, fixed: dict, devices) -> Position:
+def _started(loop: _Loop, fixed: dict, devices, seed_shift: int = 0) -> Position:
     """A fresh run's position: the multi-start's (or the initial) gains, no iteration."""
-    start, rollouts = _multi_start(loop.spec, fixed, loop.progress, devices)
+    start, rollouts = _multi_start(loop.spec, fixed, loop.progress, devices, seed_shift)
     theta = jnp.asarray(start, loop.dtype)
     state = loop.optimiser.init(theta)
     return Position(_Search(theta, state, best_theta=theta, best_state=state), rollouts, [])
@@ -263,7 +269,9 @@ def _round(loop: _Loop, k: int, theta, eps: float, plants: dict, per, entry, sea
     return played.rollouts
 
 
-def _multi_start(spec: TuneSpec, fixed: dict, progress, devices) -> tuple[np.ndarray, int]:
+def _multi_start(
+    spec: TuneSpec, fixed: dict, progress, devices, seed_shift: int = 0
+) -> tuple[np.ndarray, int]:
     """The (G,) log-gains the gradient starts from and the rollouts spent choosing them:
     the initial gains, or (``init_candidates`` > 0) the best of that many random candidates
     if it beats them on the training plants ``fixed`` (true law)."""
@@ -273,7 +281,7 @@ def _multi_start(spec: TuneSpec, fixed: dict, progress, devices) -> tuple[np.nda
         return start, 0
     # Global first, local next: the candidates and the initial gains compete on the
     # training plants with the true law; the gradient refines the winner.
-    g, v = random_search(spec, n, fixed, seed=spec.sweep.seed + 5, devices=devices)
+    g, v = random_search(spec, n, fixed, seed=spec.sweep.seed + 5 + seed_shift, devices=devices)
     v0 = float(evaluate(spec, portable.exp(start)[None], fixed, devices=devices)[0])
     rollouts = (n + 1) * spec.sweep.samples
     if v < v0:

@@ -44,10 +44,13 @@ TPE_CMAES_SEEDS = (16, 17)
 TPE_CMAES_SIGMA = 1 / 8
 
 
-def run_method(spec: TuneSpec, progress, devices, study=None):
+def run_method(spec: TuneSpec, progress, devices, study=None, seed_shift: int = 0):
     """Tune ``spec`` by its ``[tune] method`` (:func:`jaxquad.tuning.loop.tune` calls this
     for every method but ``gradient``); ``study`` as there (resumable after each iteration;
-    a global search interrupted midway runs again, it is deterministic)."""
+    a global search interrupted midway runs again, it is deterministic). ``seed_shift``:
+    added to the seed of every random draw of the search (the Sobol screen, CMA-ES, TPE),
+    not to the training plants': another seed of the same method (``jaxquad tune
+    --seeds``)."""
     o = spec.options
     loop = ms.starts_loop(spec, devices, o.sensitivities)
     at = _restored(loop, study, progress)
@@ -55,7 +58,7 @@ def run_method(spec: TuneSpec, progress, devices, study=None):
         # a derivative-free method's iterations are its search's batches: each one a step
         # of the study's progress bar as it ends, not all of them when the search returns
         on_batch = None if o.method.gradient_steps else getattr(study, "batch_done", None)
-        at, global_curve = _first_position(spec, loop, progress, devices, on_batch)
+        at, global_curve = _first_position(spec, loop, progress, devices, on_batch, seed_shift)
         if study is not None:
             study.record(at, None)
     else:  # resumed: a search's curve is its history (a polish's search is not kept)
@@ -101,10 +104,13 @@ def _restored(loop: ms.StartsLoop, study, progress) -> Position | None:
     return at
 
 
-def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices, on_batch=None):
+def _first_position(
+    spec: TuneSpec, loop: ms.StartsLoop, progress, devices, on_batch=None, seed_shift: int = 0
+):
     """The starts of a fresh run and the global search's curve: the position before the
     first gradient iteration (its rollouts and wall time those of the global phase);
-    ``on_batch``: called after every batch of the global search (None: not)."""
+    ``on_batch``: called after every batch of the global search (None: not);
+    ``seed_shift``: :func:`run_method`'s."""
     o = spec.options
     train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)  # the judged plants
     if o.method is not Method.MULTISTART:
@@ -112,10 +118,10 @@ def _first_position(spec: TuneSpec, loop: ms.StartsLoop, progress, devices, on_b
     t0 = time.time()
     curve, history, marks = {}, [], []
     if o.method is Method.MULTISTART:
-        theta, rollouts = _screened_starts(spec, train, devices, progress)
+        theta, rollouts = _screened_starts(spec, train, devices, progress, seed_shift)
     else:
         theta, rollouts, curve, (history, marks) = _global_starts(
-            spec, train, devices, progress, on_batch
+            spec, train, devices, progress, on_batch, seed_shift
         )
     starts = ms.initial_starts(loop.optimiser, theta, loop.dtype)
     wall = time.time() - t0
@@ -136,7 +142,9 @@ def _compile_population(spec: TuneSpec, train: dict, devices) -> None:
     evaluate(spec, np.repeat(g0[None], population_size(len(g0)), axis=0), train, devices=devices)
 
 
-def _screened_starts(spec: TuneSpec, train: dict, devices, progress) -> tuple[np.ndarray, int]:
+def _screened_starts(
+    spec: TuneSpec, train: dict, devices, progress, seed_shift: int = 0
+) -> tuple[np.ndarray, int]:
     """(K, G) log-gains: the initial gains and the K - 1 best of a scrambled Sobol screen of
     the box (``init_candidates`` candidates, 0: 8 per start), true law, training plants."""
     from scipy.stats import qmc
@@ -148,7 +156,8 @@ def _screened_starts(spec: TuneSpec, train: dict, devices, progress) -> tuple[np
     box = math.log(o.random_search_box)
     with warnings.catch_warnings():  # a screen of any size, not only a power of 2
         warnings.simplefilter("ignore", UserWarning)
-        u = qmc.Sobol(len(g0), scramble=True, seed=spec.sweep.seed + 5).random(n)
+        u = qmc.Sobol(len(g0), scramble=True, seed=spec.sweep.seed + 5 + seed_shift)
+        u = u.random(n)
     theta = g0 + box * (2.0 * u - 1.0)
     values = evaluate(spec, portable.exp(theta), train, devices=devices)
     order = np.argsort(np.where(np.isfinite(values), values, np.inf), kind="stable")
@@ -161,7 +170,9 @@ def _screened_starts(spec: TuneSpec, train: dict, devices, progress) -> tuple[np
     return starts, n * spec.sweep.samples
 
 
-def _global_starts(spec: TuneSpec, train: dict, devices, progress, on_batch=None):
+def _global_starts(
+    spec: TuneSpec, train: dict, devices, progress, on_batch=None, seed_shift: int = 0
+):
     """The method's global search on the training plants: (K, G) log-gains of its K best
     distinct candidates (K = 1 without gradient steps), its rollouts, its best-so-far curve
     (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`) and one history entry per batch
@@ -170,11 +181,17 @@ def _global_starts(spec: TuneSpec, train: dict, devices, progress, on_batch=None
     K = o.starts if o.method.gradient_steps else 1
     budget, first = search_budget(spec)
     if o.method is Method.TPE_CMAES:
-        found = _tpe_then_cmaes(spec, budget, first, train, devices, on_batch)
+        found = _tpe_then_cmaes(spec, budget, first, train, devices, on_batch, seed_shift)
     else:
         separable = o.method is Method.SEP_CMAES
         found = _cmaes(
-            spec, budget, train, CMAES_SEED, devices, separable=separable, on_batch=on_batch
+            spec,
+            budget,
+            train,
+            CMAES_SEED + seed_shift,
+            devices,
+            separable=separable,
+            on_batch=on_batch,
         )
     theta = portable.log(np.asarray(found.ranked[:K], float))
     if len(theta) < K:  # fewer distinct candidates than starts: the best repeated
@@ -247,7 +264,9 @@ def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start
     )
 
 
-def _tpe_then_cmaes(spec: TuneSpec, budget: int, first: int, train: dict, devices, on_batch):
+def _tpe_then_cmaes(
+    spec: TuneSpec, budget: int, first: int, train: dict, devices, on_batch, seed_shift=0
+):
     """``tpe-cmaes``'s two searches as one :class:`~jaxquad.tuning.baselines.SearchResult`:
     TPE for ``first`` of the ``budget`` rollouts, then CMA-ES from TPE's best for the rest;
     the ranked candidates of both (best first), the best of both, the batches of TPE then
@@ -256,7 +275,7 @@ def _tpe_then_cmaes(spec: TuneSpec, budget: int, first: int, train: dict, device
 
     o = spec.options
     P = spec.sweep.samples
-    seed = spec.sweep.seed + TPE_CMAES_SEEDS[0]
+    seed = spec.sweep.seed + TPE_CMAES_SEEDS[0] + seed_shift
     tpe = tpe_search(spec, first, train, seed=seed, devices=devices, on_batch=on_batch)
     if budget - tpe.rollouts < P:  # no budget left for the local search
         return tpe
@@ -266,7 +285,7 @@ def _tpe_then_cmaes(spec: TuneSpec, budget: int, first: int, train: dict, device
         spec,
         budget - tpe.rollouts,
         train,
-        TPE_CMAES_SEEDS[1],
+        TPE_CMAES_SEEDS[1] + seed_shift,
         devices,
         mean=x0,
         sigma=sigma,

@@ -16,7 +16,7 @@ from jaxquad.tuning.loop import TuneResult
 from jaxquad.tuning.study import json_default
 
 
-def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None) -> dict:
+def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None, seeds: int = 1) -> dict:
     """What a tuning folder's run is: the spec's content with its controller, every file it
     reads (the training plants' parameters resolved, gains_file included), the options, the
     objective, the held-out plants, the baselines, the run flags and jaxquad's version (the
@@ -26,13 +26,16 @@ def tune_identity(spec: TuneSpec, baselines: bool | str = True, flags=None) -> d
     ``baselines``: True / ``"all"``, False / ``"none"`` or ``"cmaes"``; ``flags``: a
     :class:`~jaxquad.spec.tune_run.RunFlags`. Only the flags whose value differs from the
     spec's enter the digest (and the identity's ``flags``), so a run without them keeps the
-    identity it had before the flags existed, and ``--steps 3`` is another run."""
+    identity it had before the flags existed, and ``--steps 3`` is another run; ``seeds``
+    (``--seeds``, the seeds of every stochastic search) likewise enters only when not 1."""
     from jaxquad.spec.tune_run import run_flags
     from jaxquad.store.manifest import digest
 
     if flags is None:
         flags = run_flags(spec, baselines=baselines)
     changed = flags.identity(spec)
+    if seeds != 1:
+        changed = {**changed, "seeds": int(seeds)}
     parts = [
         spec.sweep.digest(),
         options_identity(spec.options),
