@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
     """``jaxquad tune FILE``: gains tuned with optax through the rollout."""
     t = sub.add_parser(NAME, help="tune gains with optax through the rollout")
     t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
-    t.add_argument("--out", help="output folder (default reports/tuning/<spec name>)")
+    t.add_argument("--out", help="output folder (default runs/tuning/<spec name>, git-ignored)")
     add_folder_flags(t)
     t.add_argument(
         "--steps", type=int, default=None, help="iterations (default: the spec's [tune] steps)"

@@ -7,8 +7,7 @@ write OUT: ``history.parquet``, ``tune-state.npz``, ``gains.toml`` (:func:`jaxqu
 
 from __future__ import annotations
 
-import os
-
+from jaxquad.runs.folders import default_folder
 from jaxquad.spec.tune import TuneSpec, load_tune_spec
 from jaxquad.spec.tune_run import apply_flags, run_flags
 from jaxquad.store.provenance import package_version
@@ -21,8 +20,8 @@ from jaxquad.tuning.study import history_table, load_position, save_position
 
 
 def default_out(spec: TuneSpec) -> str:
-    """``reports/tuning/<spec name>``."""
-    return os.path.join("reports", "tuning", spec.sweep.name)
+    """``runs/tuning/<spec name>`` (:mod:`jaxquad.runs.folders`: never a committed folder)."""
+    return default_folder("tuning", spec.sweep.name)
 
 
 #: What ``jaxquad tune`` writes besides the report: the gains and the run's data (the
@@ -73,7 +72,7 @@ def run_tuning(
 
     Args:
         spec: a validated tuning spec (:func:`~jaxquad.spec.tune.load_tune_spec`).
-        out: output folder (default ``reports/tuning/<spec name>``), created if missing.
+        out: output folder (default ``runs/tuning/<spec name>``), created if missing.
         progress: called with one line per event (None: silent).
         devices: local devices every batch of rollouts is split over (None: all).
         report: also write the summary and the figure (:mod:`jaxquad.reports.tuning`).
