@@ -6,12 +6,12 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint report studies bench bench-crazyflow clean
+.PHONY: demo test lint docs examples report studies bench bench-crazyflow clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test,bench,dask]"
+	$(PY) -m pip install -q -e ".[test,bench,dask,docs]"
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -25,6 +25,30 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+
+# the documentation site, built into site/ (git-ignored); --strict: a broken link, a missing
+# figure or an API reference that does not resolve fails the build
+DOCS_STAMP := $(VENV)/.installed-docs
+$(DOCS_STAMP): $(STAMP)
+	$(PY) -m pip install -q -e ".[docs]"
+	touch $@
+
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
+
+# the examples under examples/ (jupytext percent-format scripts), run as scripts: small
+# sizes into runs/examples (CI). The site's rendered output is the full size:
+#   make examples EXAMPLES_SMALL=0 EXAMPLES_OUT=docs/examples/output
+EXAMPLES := robustness_heatmap tune_and_fly gradient_check
+EXAMPLES_SMALL ?= 1
+EXAMPLES_OUT ?= runs/examples
+examples: $(STAMP)
+	mkdir -p $(EXAMPLES_OUT)
+	for e in $(EXAMPLES); do \
+	  JAXQUAD_EXAMPLE_SMALL=$(EXAMPLES_SMALL) JAXQUAD_EXAMPLE_OUT=$(EXAMPLES_OUT) MPLBACKEND=Agg \
+	    $(PY) examples/$$e.py > $(EXAMPLES_OUT)/$$e.txt || { cat $(EXAMPLES_OUT)/$$e.txt; exit 1; }; \
+	  echo "examples/$$e.py:"; cat $(EXAMPLES_OUT)/$$e.txt; \
+	done
 
 report: $(STAMP)
 	$(VENV)/bin/jaxquad report paper
