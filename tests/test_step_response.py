@@ -106,11 +106,20 @@ def test_the_sweep_summary_gives_statistics_of_the_step_indices():
     df = pd.DataFrame(
         {**cols, "peak_rpm": 1.0, "variant": [0, 1, 2], "diverged": False, "t_diverged": np.nan}
     )
-    plain = "\n".join(_variant_lines(df, SimpleNamespace(varied=()), "z.ITAE"))
+    # a stand-in spec: nothing varied, the report's tolerances (the outcome columns)
+    spec = SimpleNamespace(
+        varied=(),
+        grid={},
+        fixed={},
+        base=Params(),
+        report=SimpleNamespace(tolerance=0.05, position_tolerance=0.5),
+    )
+    df = df.assign(**{f"{ch}.final_error": 0.0 for ch in ("z", "phi", "theta", "psi")})
+    plain = "\n".join(_variant_lines(df, spec, "z.ITAE"))
     assert "z.settling_time" not in plain
     df["z.overshoot"] = [5.0, 10.0, 15.0]
     df["z.settling_time"] = [0.5, np.nan, 1.5]
-    text = "\n".join(_variant_lines(df, SimpleNamespace(varied=()), "z.ITAE"))
+    text = "\n".join(_variant_lines(df, spec, "z.ITAE"))
     assert "| z.overshoot | 10 |" in text
     assert "| z.settling_time | 1 |" in text  # the mean of the two that settled
     assert "`z.settling_time`: not reached in 1 of 3 flown variants" in text
