@@ -72,12 +72,18 @@ def samples_needed(risk: float, confidence: float = 0.99, failures: int = 0) -> 
     lo = max(1, math.ceil(math.log(alpha) / math.log1p(-risk)))
     if certifies(max(lo, failures + 1)):
         return max(lo, failures + 1)
-    hi = max(lo, failures + 1)
-    while not certifies(hi):
-        hi *= 2
+    return smallest_meeting(certifies, lo, max(lo, failures + 1))
+
+
+def smallest_meeting(meets, lo: int, hi: int) -> int:
+    """The smallest n > ``lo`` with ``meets(n)``, for a ``meets`` false up to some n and true
+    from there on (``meets(lo)`` false or ``lo`` a lower bound): ``hi`` doubled until it
+    meets, then bisection."""
+    while not meets(hi):
+        lo, hi = hi, 2 * hi
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if certifies(mid):
+        if meets(mid):
             hi = mid
         else:
             lo = mid
@@ -147,13 +153,4 @@ def samples_for_half_width(
     def meets(n: int) -> bool:
         return wilson_half_width(n, p, confidence) <= half_width
 
-    lo, hi = 0, 1  # meets(lo) is false (or lo = 0), meets(hi) is true after the doubling
-    while not meets(hi):
-        lo, hi = hi, 2 * hi
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if meets(mid):
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    return smallest_meeting(meets, 0, 1)
