@@ -43,3 +43,19 @@ def test_a_converged_position_flight_gives_its_worst_position_error_and_x_y_fina
     assert "worst final position error 0.3 m in y" in closer
     angle = format_table(_out([0.0] * 4, True), Settings())
     assert angle.endswith("converged (every final error below 0.05)")
+
+
+def test_the_json_settings_are_the_ones_that_flew(capsys):
+    import json
+
+    from jaxquad.cli import main
+
+    args = ["simulate", "--vehicle", "crazyflie", "--reference", "hold", "--T", "0.1", "--json"]
+    main([*args, "--set", "wind.mean.x=6", "--set", "sensor.latency=20"])
+    out = json.loads(capsys.readouterr().out)
+    settings = out["settings"]
+    assert settings["wind"] and settings["sensing"] and settings["latency_buffer"] == 20
+    assert (out["seed"], out["variant"]) == (0, 0)
+    main(args)
+    plain = json.loads(capsys.readouterr().out)["settings"]
+    assert not plain["wind"] and not plain["sensing"] and plain["latency_buffer"] == 0
