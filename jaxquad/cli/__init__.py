@@ -41,48 +41,71 @@ import signal
 import sys
 import threading
 
-# The imports below take seconds (jax, numpy). A KeyboardInterrupt raised inside one can
-# leave a C extension half initialised (numpy then fails with a RecursionError) or be
-# dropped by a gc callback, so SIGINT and SIGTERM are only recorded while they run.
-_during_imports: list = []
-_handlers = (
-    {
-        s: signal.signal(s, lambda signum, frame: _during_imports.append(signum))
-        for s in (signal.SIGINT, signal.SIGTERM)
-    }
-    if threading.current_thread() is threading.main_thread()
-    else {}
-)
-from jaxquad import interrupt  # noqa: E402
-from jaxquad.cli import (  # noqa: E402
-    compare,
-    falsify,
-    keys,
-    plan,
-    report,
-    simulate,
-    stability_table,
-    sweep,
-    tune,
-    vehicles,
-)
-from jaxquad.cli.common import (  # noqa: E402, F401 (EXIT_*: the exit statuses, here too)
+from jaxquad import interrupt
+from jaxquad.cli.common import (  # noqa: F401 (EXIT_*: the exit statuses, here too)
     EXIT_BAD_INPUT,
     EXIT_DIVERGED,
     EXIT_NOT_CONVERGED,
     check_out_flag,
 )
-from jaxquad.errors import ConfigError  # noqa: E402
+from jaxquad.errors import ConfigError
 
-for _sig, _handler in _handlers.items():
-    signal.signal(_sig, _handler)
-if _during_imports:
-    print("\njaxquad: interrupted", file=sys.stderr)
-    sys.exit(interrupt.EXIT_INTERRUPTED)
+#: The sub-commands, in the order of ``jaxquad --help``: ``{name: module}``; a new one is
+#: a module + one entry here and in :data:`HELP`.
+COMMANDS = {
+    "simulate": "simulate",
+    "sweep": "sweep",
+    "tune": "tune",
+    "compare": "compare",
+    "falsify": "falsify",
+    "plan": "plan",
+    "keys": "keys",
+    "vehicles": "vehicles",
+    "stability-table": "stability_table",
+    "report": "report",
+}
+#: Each sub-command's one-line help, its module's own (a test holds them equal): here so that
+#: ``jaxquad --help`` lists them without importing one (they import jax).
+HELP = {
+    "simulate": "simulate one vehicle and print its indices",
+    "sweep": "run a sweep spec: results.parquet, summary.md, heatmaps",
+    "tune": "tune gains on training plants (default: sep-CMA-ES on the true law; --method gradient: optax through the rollout), judged on held-out plants",
+    "compare": "tune every controller alike and fly all on one held-out population",
+    "falsify": "search a box of leaves for the worst variant",
+    "plan": "Monte Carlo samples needed to certify a failure probability or to estimate a rate",
+    "keys": "list the settable keys (--set, specs) with units and ranges",
+    "vehicles": "list the vehicle presets (--vehicle, vehicle = in specs)",
+    "stability-table": "regenerate the worst-case contraction table (jaxquad/data/worst_case_r.csv)",
+    "report": "regenerate a report: paper, stability, helix into reports/<which>; realism (a study of ~15 min on 2 cores) into runs/realism unless --out",
+}
 
-#: The sub-commands, in the order of ``jaxquad --help``: a new one is a module + one entry.
-COMMANDS = (simulate, sweep, tune, compare, falsify, plan, keys, vehicles, stability_table, report)
-_BY_NAME = {command.NAME: command for command in COMMANDS}
+
+def command_module(name: str):
+    """The module of sub-command ``name``, imported now. Its imports take seconds (jax,
+    numpy): a KeyboardInterrupt raised inside one can leave a C extension half initialised
+    (numpy then fails with a RecursionError) or be dropped by a gc callback, so SIGINT and
+    SIGTERM are only recorded while they run, and reported after."""
+    import importlib
+
+    module = f"jaxquad.cli.{COMMANDS[name]}"
+    if module in sys.modules:
+        return sys.modules[module]
+    seen: list = []
+    handlers = (
+        {s: signal.signal(s, lambda signum, frame: seen.append(signum)) for s in _SIGNALS}
+        if threading.current_thread() is threading.main_thread()
+        else {}
+    )
+    try:
+        return importlib.import_module(module)
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+        if seen:
+            raise KeyboardInterrupt
+
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class _DefaultsOnce(argparse.ArgumentDefaultsHelpFormatter):
@@ -107,19 +130,32 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _version() -> str:
-    from jaxquad.store.provenance import package_version
+    from importlib import metadata
 
-    return package_version("jaxquad")
+    try:
+        return metadata.version("jaxquad")
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``jaxquad`` parser: each module of :data:`COMMANDS` adds its sub-command."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``jaxquad`` parser: each sub-command's module adds its parser; with ``only``, that
+    one's alone (the others listed by name and help, their modules not imported: ``""`` for
+    none, as ``jaxquad --help`` needs)."""
     p = _Parser(prog="jaxquad", description="Quadrotor super-twisting SMC batch simulator.")
     p.add_argument("--version", action="version", version=f"jaxquad {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for command in COMMANDS:
-        command.add_parser(sub)
+    for name in COMMANDS:
+        if only is None or name == only:
+            command_module(name).add_parser(sub)
+        else:
+            sub.add_parser(name, help=command_help(name))
     return p
+
+
+def command_help(name: str) -> str:
+    """The one-line help of sub-command ``name`` (:data:`HELP`)."""
+    return HELP[name]
 
 
 def main(argv=None) -> int:
@@ -146,6 +182,10 @@ def main(argv=None) -> int:
     if interrupt.received() is not None:  # a KeyboardInterrupt that some code swallowed
         return _interrupted(program)
     return status
+
+
+#: Flags ``jaxquad`` answers without a sub-command's module.
+_TOP_FLAGS = {"-h", "--help", "--version"}
 
 
 def _interrupted(program: bool) -> int:
@@ -178,8 +218,12 @@ def _silence_stdout() -> None:
 
 
 def _run(argv) -> int:
-    args = build_parser().parse_args(argv)
-    command = _BY_NAME[args.command]
+    words = sys.argv[1:] if argv is None else list(argv)
+    named = next((w for w in words if not w.startswith("-")), None)
+    # only the chosen sub-command's module is imported; --help and --version none
+    only = named if named in COMMANDS else ("" if set(words) <= _TOP_FLAGS else None)
+    args = build_parser(only).parse_args(argv)
+    command = command_module(args.command)
     prepare = getattr(command, "prepare", None)
     if prepare is not None:
         prepare(args)

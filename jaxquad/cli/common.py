@@ -28,11 +28,6 @@ def check_output_file(path: str, flag: str, formats: tuple[str, ...] | None = No
 
     if not path:
         raise ConfigError(flag, "empty file name")
-    ext = os.path.splitext(path)[1].lstrip(".").lower()
-    if formats is not None and ext not in formats:
-        raise ConfigError(
-            flag, f"{path}: format {ext or '(none)'!r} is not one of {', '.join(formats)}"
-        )
     parent = os.path.dirname(os.path.abspath(path))
     if os.path.isdir(path):
         raise ConfigError(flag, f"{path} is a folder, not a file")
@@ -40,6 +35,11 @@ def check_output_file(path: str, flag: str, formats: tuple[str, ...] | None = No
         raise ConfigError(flag, f"{path}: the folder {parent} does not exist")
     if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
         raise ConfigError(flag, f"{path}: not writable")
+    ext = os.path.splitext(path)[1].lstrip(".").lower()
+    if formats is not None and ext not in formats:
+        raise ConfigError(
+            flag, f"{path}: format {ext or '(none)'!r} is not one of {', '.join(formats)}"
+        )
 
 
 def check_output_folder(path: str, flag: str = "--out") -> None:

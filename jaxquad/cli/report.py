@@ -20,7 +20,10 @@ NAME = "report"
 
 def add_parser(sub) -> None:
     """``jaxquad report paper|stability|helix|realism``: regenerate a report folder."""
-    r = sub.add_parser(NAME, help="regenerate a report under reports/")
+    r = sub.add_parser(
+        NAME,
+        help="regenerate a report: paper, stability, helix into reports/<which>; realism (a study of ~15 min on 2 cores) into runs/realism unless --out",
+    )
     r.add_argument("which", choices=["paper", "stability", "helix", "realism"])
     r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
     add_folder_flags(r, "(realism only)")

@@ -13,7 +13,10 @@ NAME = "tune"
 
 def add_parser(sub) -> None:
     """``jaxquad tune FILE``: gains tuned with optax through the rollout."""
-    t = sub.add_parser(NAME, help="tune gains with optax through the rollout")
+    t = sub.add_parser(
+        NAME,
+        help="tune gains on training plants (default: sep-CMA-ES on the true law; --method gradient: optax through the rollout), judged on held-out plants",
+    )
     t.add_argument("spec", metavar="FILE", help="tuning spec, e.g. sweeps/tune_equivalent.toml")
     t.add_argument("--out", help="output folder (default runs/tuning/<spec name>, git-ignored)")
     add_folder_flags(t)
