@@ -18,14 +18,34 @@ from jaxquad.runs.folders import default_folder
 NAME = "report"
 
 
+HELP = (
+    "regenerate a report: paper, stability, helix into reports/<which>; realism (a study of "
+    "~15 min on 2 cores) into runs/realism unless --out"
+)
+DESCRIPTION = (
+    "paper: the paper's figures; stability: condition (3.4) mapped over gain and parameter "
+    "grids; helix: the position references' figures. realism: a study folder: sweeps/realism_wind.toml (mean wind x turbulence x "
+    "sensor latency, 40 Monte Carlo plants per cell) flown by 26 configurations (paper, paper "
+    "with aerodynamics, crazyflie; hold and helix; st-equivalent, st-implicit, smc, pid and "
+    "the tuned gains of reports/tuning/tune_equivalent), then rotor faults and payload steps; "
+    "14.5 minutes measured on 2 shared cores; writes runs/realism unless --out (make studies: "
+    "reports/realism); --resume continues a killed run, --force starts over."
+)
+
+
 def add_parser(sub) -> None:
     """``jaxquad report paper|stability|helix|realism``: regenerate a report folder."""
     r = sub.add_parser(
         NAME,
-        help="regenerate a report: paper, stability, helix into reports/<which>; realism (a study of ~15 min on 2 cores) into runs/realism unless --out",
+        help=HELP,
+        description=DESCRIPTION,
     )
     r.add_argument("which", choices=["paper", "stability", "helix", "realism"])
-    r.add_argument("--out", default=None, help="output folder (default reports/<which>)")
+    r.add_argument(
+        "--out",
+        default=None,
+        help="output folder (default reports/<which>; realism: runs/realism, git-ignored)",
+    )
     add_folder_flags(r, "(realism only)")
     add_executor_flags(r)
 
