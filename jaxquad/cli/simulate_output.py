@@ -93,13 +93,11 @@ def _gust_line(g: dict, band: float, diverged: bool) -> str:
 def _unsettled(out: dict) -> str:
     """The channels whose |final error| is at or above the tolerance, each with its final
     error, e.g. ``theta final error 1.08 (tolerance 0.05)``."""
+    from jaxquad.sim.convergence import over_tolerance
+
     tol = out["tolerance"]
-    over = [
-        f"{ch} final error {e:.3g}"
-        for ch, e in out["final_error"].items()
-        if not abs(e) < tol  # NaN counts as over
-    ]
-    return (", ".join(over) or "a final error at or above the tolerance") + f" (tolerance {tol:g})"
+    over = over_tolerance(out["final_error"], tol)
+    return (over or "a final error at or above the tolerance") + f" (tolerance {tol:g})"
 
 
 def _worst_position(out: dict) -> str:

@@ -12,6 +12,7 @@ import pandas as pd
 
 from jaxquad.physics.param_keys import get
 from jaxquad.physics.state import CHANNELS
+from jaxquad.sim.convergence import over_tolerance
 from jaxquad.spec.sweep import SweepSpec
 from jaxquad.spec.values import public_key
 
@@ -108,12 +109,8 @@ def _unsettled_channels(row: pd.Series, spec: SweepSpec) -> str:
     if row.get("outcome") == "lost":
         return f"lost in {row['lost']} at t = {row['t_lost']:.3g} s"
     tol = spec.report.tolerance
-    over = [
-        f"{ch} final error {row[f'{ch}.final_error']:.3g}"
-        for ch in CHANNELS
-        if f"{ch}.final_error" in row.index and not abs(row[f"{ch}.final_error"]) < tol
-    ]
-    return ", ".join(over or ["diverged"]) + f" (tolerance {tol:g})"
+    finals = {ch: row[f"{ch}.final_error"] for ch in CHANNELS if f"{ch}.final_error" in row}
+    return (over_tolerance(finals, tol) or "diverged") + f" (tolerance {tol:g})"
 
 
 def _best_converged(df: pd.DataFrame, index: str) -> str:

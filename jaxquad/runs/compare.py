@@ -15,7 +15,6 @@ import pandas as pd
 
 from jaxquad.runs.executor import executor_options, session
 from jaxquad.runs.folders import default_folder
-from jaxquad.sim.convergence import outcome_columns
 from jaxquad.spec.sweep import parse_spec
 from jaxquad.store.folder import StudyFolder
 from jaxquad.store.manifest import PYTHON
@@ -73,9 +72,10 @@ def with_outcomes(df: pd.DataFrame, spec: CompareSpec) -> pd.DataFrame:
     (:func:`~jaxquad.sim.convergence.outcome_columns`) judged at the population's
     ``[report]`` tolerances, those the summary counts with (replacing any a flight's sweep
     wrote, and filling them into a table of a run that predates them)."""
-    report = spec.population.report
-    cols = outcome_columns(df, report.tolerance, report.position_tolerance)
-    return df.assign(**cols)
+    from jaxquad.reports.sweep_outcome import with_outcomes as judged
+
+    stale = [c for c in ("outcome", "converged", "lost", "t_lost") if c in df]
+    return judged(df.drop(columns=stale), spec.population.report)
 
 
 def run_compare(

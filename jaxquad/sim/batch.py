@@ -34,12 +34,11 @@ def cast(tree, settings: Settings):
     return jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
 
 
-def check_seed(seed) -> None:
-    """Refuse a seed JAX would truncate: keys keep 32 bits (2**32 repeats seed 0's noise)."""
+def check_seed(seed, name: str = "seed") -> None:
+    """Refuse a seed (or a variant index, ``name``) JAX would truncate: keys keep 32 bits
+    (2**32 repeats seed 0's noise)."""
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or not 0 <= seed < 2**32:
-        raise ConfigError(
-            "seed", f"value {seed!r} is out of range; allowed: integer 0..{2**32 - 1}"
-        )
+        raise ConfigError(name, f"value {seed!r} is out of range; allowed: integer 0..{2**32 - 1}")
 
 
 def variant_keys(seed: int, index) -> jax.Array:
@@ -102,14 +101,7 @@ def simulate(
     params = _base_params(params, vehicle)
     settings = Settings() if settings is None else settings
     check_seed(seed)
-    if (
-        not isinstance(variant, (int, np.integer))
-        or isinstance(variant, bool)
-        or not (0 <= variant < 2**32)
-    ):
-        raise ConfigError(
-            "variant", f"value {variant!r} is out of range; allowed: integer 0..{2**32 - 1}"
-        )
+    check_seed(variant, "variant")
     validate(params, np.float64 if settings.x64 else np.float32)
     check_trajectory_memory(1, settings)
     check_horizon(params, settings)

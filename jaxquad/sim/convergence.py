@@ -65,6 +65,15 @@ def judge(columns: Mapping, tolerance: float = TOLERANCE, position_tolerance: fl
 OUTCOMES = ("converged", "diverged", "lost", "unsettled")
 
 
+def over_tolerance(final_error: Mapping, tolerance: float = TOLERANCE) -> str:
+    """The channels whose |final error| is at or above ``tolerance`` (NaN counts as over),
+    each with its final error, e.g. ``theta final error 1.08, psi final error -0.083``
+    ("" when none is): what an unsettled flight's verdict names."""
+    return ", ".join(
+        f"{ch} final error {e:.3g}" for ch, e in final_error.items() if not abs(e) < tolerance
+    )
+
+
 def outcome_columns(
     columns: Mapping, tolerance: float = TOLERANCE, position_tolerance: float = 0.5
 ) -> dict[str, np.ndarray]:
