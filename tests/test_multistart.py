@@ -40,8 +40,9 @@ def test_starts_gradient_is_each_starts_own_forward_equals_reverse_and_differenc
     theta, eps = _thetas(spec), jnp.asarray(0.05)
     reverse, _ = ms.compiled_starts(spec, smooth, spec.settings, None, "reverse")
     forward, _ = ms.compiled_starts(spec, smooth, spec.settings, None, "forward")
-    values, grad = reverse(theta, plants, eps)
-    f_values, f_grad = forward(theta, plants, eps)
+    values, grad, masked = reverse(theta, plants, eps)
+    f_values, f_grad, f_masked = forward(theta, plants, eps)
+    assert masked.tolist() == f_masked.tolist() == [0, 0]  # nothing diverged
     single = jax.jit(jax.value_and_grad(make_objective(spec, smooth)))
     for k in range(theta.shape[0]):  # each start as if it were tuned alone
         v, g = single(theta[k], plants, eps)
@@ -67,6 +68,7 @@ def test_every_start_has_its_own_optimiser_and_a_non_finite_gradient_stays():
         jnp.float64,
         {},
         False,
+        None,
     )
     theta = np.array([[0.0, 1.0, 2.0, 3.0], [1.0, 1.0, 1.0, 1.0], [2.0, 0.0, 0.0, 2.0]])
     grads = [np.array([3.0, -4.0, 0.0, 0.0]), np.array([0.1, 0.2, 0.3, 0.4]), np.zeros(4)]
@@ -87,7 +89,7 @@ def test_every_start_has_its_own_optimiser_and_a_non_finite_gradient_stays():
     np.testing.assert_array_equal(np.asarray(starts.theta[2]), theta[2])
 
 
-def test_cmaes_gradient_starts_at_cmaes_best_and_is_never_worse_on_the_training_plants():
+def test_cmaes_gradient_starts_at_cmaes_result_and_is_never_worse_on_the_validation_plants():
     common = dict(steps=2, starts=2, global_rollouts=30)
     alone = tune(_spec(method="cmaes", **common), progress=None)
     polished = tune(_spec(method="cmaes-gradient", **common), progress=None)
@@ -98,11 +100,21 @@ def test_cmaes_gradient_starts_at_cmaes_best_and_is_never_worse_on_the_training_
     assert (first["step"], first["start"]) == (0, 0)
     np.testing.assert_allclose(first["gains"], alone.gains, rtol=1e-12)
     assert first["true_objective"] == pytest.approx(cma, rel=1e-10)  # the batch's own path
-    best = min(e["true_objective"] for e in polished.history)
-    assert best <= cma
-    assert float(evaluate(spec, polished.gains[None], train)[0]) == pytest.approx(best, rel=1e-10)
-    assert polished.rollouts == alone.rollouts + 2 * 2 * 2 * spec.sweep.samples
-    assert polished.global_search["rollouts"][-1] == alone.rollouts == 30
+    # start 0 is CMA-ES's result, scored at iteration 0: the polish can only improve on it
+    # where the result is chosen, on the validation plants
+    cma_val = min(e["val_score"] for e in alone.history)  # its result
+    assert first["val_score"] == pytest.approx(cma_val, rel=1e-10)
+    best = min(e["val_score"] for e in polished.history)
+    assert best <= cma_val
+    validation = draw_plants(spec, spec.options.validation_plants, spec.validation_seed)
+    again = float(evaluate(spec, polished.gains[None], validation)[0])
+    assert again == pytest.approx(best, rel=1e-10)
+    # CMA-ES's 30 candidate rollouts plus one validation batch per new best; then every
+    # iteration of each start: gradient and true law on the training plants, and validation
+    V, P = spec.options.validation_plants, spec.sweep.samples
+    assert (alone.rollouts - 30) % V == 0 and alone.rollouts > 30
+    assert polished.rollouts == alone.rollouts + 2 * 2 * (2 * P + V)
+    assert polished.global_search["rollouts"][-1] == alone.rollouts
 
 
 def test_multistart_history_has_a_row_per_iteration_and_start_and_resumes(tmp_path, monkeypatch):
@@ -183,21 +195,32 @@ def test_the_equal_wall_time_target_is_decided_by_its_paired_verdicts():
 def test_tpe_cmaes_is_never_worse_than_its_own_tpe_half_and_spends_its_budget():
     from jaxquad.tuning.baselines import tpe_search
     from jaxquad.tuning.methods import TPE_CMAES_SEEDS
+    from jaxquad.tuning.validation import Validation
 
     spec = _spec(method="tpe-cmaes", global_rollouts=60)
     result = tune(spec, progress=None)
     train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
-    alone = tpe_search(spec, 30, train, seed=spec.sweep.seed + TPE_CMAES_SEEDS[0])
-    value = float(evaluate(spec, result.gains[None], train)[0])
+    seed = spec.sweep.seed + TPE_CMAES_SEEDS[0]
+    alone = tpe_search(spec, 30, train, seed=seed, validation=Validation(spec))
     curve = result.global_search
-    assert value == pytest.approx(min(curve["objective"]), rel=1e-12)
-    assert value <= alone.objective  # CMA-ES starts from TPE's best and keeps the best seen
+    # the result is the candidate of least val_score over both halves; TPE's half is
+    # the same search as TPE alone, so the result is never worse there
+    chosen = min(e["val_score"] for e in result.history)
+    assert chosen <= alone.val_score
+    np.testing.assert_allclose(
+        [e for e in result.history if e["val_score"] == chosen][0]["gains"],
+        result.gains,
+        rtol=1e-12,
+    )
     assert curve["objective"] == sorted(curve["objective"], reverse=True)  # best so far
-    assert result.rollouts == curve["rollouts"][-1] <= 60
-    # a row per batch of the search: the best so far, its gains last the result's
+    # 60 rollouts of the searches on the training plants, plus a validation batch for
+    # every new best (counted: the rollouts are what was flown)
+    V = spec.options.validation_plants
+    assert result.rollouts == curve["rollouts"][-1]
+    assert 60 < result.rollouts <= 60 + V * len(curve["objective"])  # one batch at most each
+    # a row per batch of the search: the best so far on the training plants
     assert [e["true_objective"] for e in result.history] == curve["objective"]
     assert [e["step"] for e in result.history] == list(range(len(curve["objective"])))
-    np.testing.assert_allclose(result.history[-1]["gains"], result.gains, rtol=1e-12)
 
 
 def test_a_search_killed_before_it_was_saved_runs_again_to_the_same_gains(tmp_path, monkeypatch):
@@ -207,7 +230,7 @@ def test_a_search_killed_before_it_was_saved_runs_again_to_the_same_gains(tmp_pa
     whole, _ = tuning.run_tuning(spec, str(tmp_path / "whole"), progress=None, **kw)
 
     def killed(line):  # the search has finished, its position not yet saved
-        if line.startswith("tpe-cmaes: 60 rollouts"):
+        if line.startswith("tpe-cmaes: ") and "rollouts, chosen on" in line:
             raise KeyboardInterrupt
 
     out = str(tmp_path / "cut")
@@ -215,7 +238,7 @@ def test_a_search_killed_before_it_was_saved_runs_again_to_the_same_gains(tmp_pa
         tuning.run_tuning(spec, out, progress=killed, **kw)
     resumed, _ = tuning.run_tuning(spec, out, progress=None, resume=True, **kw)
     np.testing.assert_array_equal(resumed.gains, whole.gains)
-    assert resumed.rollouts == whole.rollouts == 60
+    assert resumed.rollouts == whole.rollouts > 60  # 60 on training, the rest validation
     history = pd.read_parquet(f"{out}/history.parquet")
     assert list(history["iteration"]) == list(range(len(whole.history)))
     assert list(history["true_score"]) == [e["true_objective"] for e in whole.history]
@@ -262,7 +285,15 @@ def test_a_derivative_free_search_steps_the_progress_bar_once_per_batch(tmp_path
 
 
 @pytest.mark.parametrize("method", ["tpe-cmaes", "cmaes", "sep-cmaes"])
-def test_steps_count_the_batches_of_a_derivative_free_method(method):
-    result = tune(_spec(method=method, steps=3, global_rollouts=10_000), progress=None)
+def test_steps_count_the_batches_of_a_derivative_free_method(method, monkeypatch):
+    from jaxquad.tuning.validation import Validation
+
+    scored = []  # the gain sets scored on the validation plants
+    score = Validation.score
+    monkeypatch.setattr(Validation, "score", lambda v, g: scored.append(len(g)) or score(v, g))
+    spec = _spec(method=method, steps=3, global_rollouts=10_000)
+    result = tune(spec, progress=None)
     assert [e["step"] for e in result.history] == [0, 1, 2]
-    assert result.rollouts == 3 * 8 * 3  # 3 batches of a population of 8 on 3 plants
+    # 3 batches of a population of 8 on 3 plants, and each new best on the validation plants
+    assert 1 <= sum(scored) <= 3 * (2 if method == "tpe-cmaes" else 1)
+    assert result.rollouts == 3 * 8 * 3 + sum(scored) * spec.options.validation_plants

@@ -136,7 +136,8 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
     before, after = evaluate(spec, np.stack([np.exp(initial_log_gains(spec)), a.gains]), plants)
     assert after < before
-    assert a.rollouts == 2 * spec.sweep.samples * len(a.history)
+    # each iteration: the gradient and the true law on the training plants, then validation
+    assert a.rollouts == (2 * spec.sweep.samples + spec.options.validation_plants) * len(a.history)
     # the folder jaxquad tune writes, from the Python API
     assert sorted(os.listdir(tmp_path)) == [
         ".jaxquad.lock",
@@ -170,7 +171,12 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
         f"TPE (optuna), {same} rollouts",
         f"TPE (optuna), {3 * same} rollouts",
     ]
-    assert held.rollouts[4:] == [same, 3 * same, ten, equal, same, 3 * same]
+    # each search's budget on the training plants, and a validation batch per new best
+    V = spec.options.validation_plants
+    budgets = np.array([same, 3 * same, ten, same, 3 * same])
+    extra = np.array(held.rollouts[4:7] + held.rollouts[8:10]) - budgets
+    assert (extra >= V).all() and (extra % V == 0).all(), extra
+    assert held.rollouts[7] == equal
     assert len(held.wall_s) == 10 and held.wall_s[1] == a.wall_s and min(held.wall_s[2:]) > 0
     # CMA-ES given the tuner's wall time stops at the first generation past it
     cma_equal = held.curves[held.labels[7]]
@@ -501,7 +507,8 @@ def test_tune_options_are_typed_and_keep_the_toml_defaults():
         "statistic", "cvar_level", "eps_start", "eps_end", "patience", "min_improvement",
         "diverged_penalty", "random_search_box", "init_candidates", "stability_weight",
         "gradient", "backtrack", "backtrack_factor", "chain", "adversary", "method", "starts",
-        "global_rollouts", "global_patience", "sensitivities",
+        "global_rollouts", "global_patience", "sensitivities", "validation_plants",
+        "validation_seed",
     ]  # fmt: skip
     default = TuneOptions.from_table({})
     assert default == TuneOptions() and default.gradient is Gradient.SMOOTH
@@ -687,7 +694,9 @@ def test_the_command_line_tune_writes_the_history_with_its_flags(tmp_path, no_co
         "gains.phi.lambda",
         "gains.phi.alpha",
     ]
-    assert list(table["rollouts"]) == [6 * (k + 1) for k in range(3)]  # 2 x 3 plants a step
+    # 2 x 3 training plants and 3 validation plants a step
+    assert list(table["rollouts"]) == [9 * (k + 1) for k in range(3)]
+    assert table["val_score"].notna().all() and (table["masked"] == 0).all()
     assert {"objective", "true_score", "wall_s"} <= set(table.columns)
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["identity"]["flags"] == {"steps": 3, "plants": 3}

@@ -186,6 +186,9 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
         f"* objective per plant: {objective} + {o.diverged_penalty:g}*diverged; over plants: "
         f"{o.statistic.value}" + (f" at level {o.cvar_level:g}" if o.cvar else ""),
         _training_line(spec, result),
+        f"* result chosen on {o.validation_plants} validation plants (seed "
+        f"{spec.validation_seed}, neither training nor held-out plants, TRUE law): the "
+        "candidate of least `val_score` (`history.parquet`), the early stop counted on it",
         f"* held-out: {spec.heldout_samples} plants (seed {spec.heldout_seed}), TRUE law; random "
         f"search: log-uniform in [g/{o.random_search_box:g}, g*{o.random_search_box:g}] "
         f"around the initial gains, best on the training plants, "
@@ -194,8 +197,8 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
     if any(lab.startswith("CMA-ES") for lab in comparison.labels):
         lam = population_size(len(spec.keys))
         lines.append(
-            f"* baselines in the same box and log-gain offsets, best candidate on the training "
-            f"plants, true law: CMA-ES (`cmaes`, mean at the initial gains, sigma0 = "
+            f"* baselines in the same box and log-gain offsets, true law on the training "
+            f"plants, each result chosen on the validation plants as the tuner's: CMA-ES (`cmaes`, mean at the initial gains, sigma0 = "
             f"ln({o.random_search_box:g})/2, population {lam}) and TPE (`optuna`, multivariate, "
             f"constant liar, {lam} trials asked per batch); one batched evaluation per "
             "population; "
@@ -284,6 +287,11 @@ def _gradient_line(spec: TuneSpec, result: TuneResult) -> str:
             f"worst found join a pool of at most {a.pool} ({len(result.rounds)} rounds, "
             f"{sum(r.rollouts for r in result.rounds)} rollouts)"
         )
+    masked = sum(e.get("masked") or 0 for e in result.history)
+    extras += (
+        f", {masked} plant gradients masked over {len(result.history)} steps x starts "
+        "(diverged or not finite; `masked` in `history.parquet`)"
+    )
     return (
         f"training: {spec.sweep.samples} plants per step "
         f"({'resampled' if o.resample else 'fixed'}), {optimiser}, gradient "

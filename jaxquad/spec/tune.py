@@ -57,6 +57,9 @@ the training plants) plus::
     global_patience = 30                        #   after this many generations without a
                                                 #   relative improvement of min_improvement
     sensitivities = "reverse"                   # or "forward" (one tangent per tuned gain)
+    validation_plants = 32                      # the fixed batch every method chooses its
+    validation_seed = 14                        #   result and stops early on (default seed:
+                                                #   the spec's seed + 2)
 
     [objective.z]                               # weights per channel and index
     ITAE = 1.0
@@ -119,6 +122,11 @@ class TuneSpec:
         return st
 
     @property
+    def validation_seed(self) -> int:
+        """The validation plants' seed (:func:`validation_seed`)."""
+        return validation_seed(self.options, self.sweep.seed)
+
+    @property
     def keys(self) -> list[str]:
         """Canonical dotted keys of the tuned gains, e.g. ``gains.z.lam``: channel major."""
         return [
@@ -170,6 +178,7 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
         check_seed(heldout_seed)
     except ConfigError as exc:
         raise ConfigError(f"{name}: [heldout] seed", str(exc).split(": ", 1)[1]) from None
+    _check_validation_seed(options, sweep, heldout_seed, name)
     return TuneSpec(
         sweep=sweep,
         options=options,
@@ -177,6 +186,36 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
         heldout_samples=heldout_samples,
         heldout_seed=heldout_seed,
     )
+
+
+def validation_seed(options: TuneOptions, training_seed: int) -> int:
+    """The seed of the validation plants: ``[tune] validation_seed``, or the training seed
+    + 2 (the held-out plants' default is + 1, resampled training plants' + 1000 + k)."""
+    if options.validation_seed is not None:
+        return options.validation_seed
+    return (training_seed + 2) % 2**32
+
+
+def _check_validation_seed(options: TuneOptions, sweep: SweepSpec, heldout: int, name: str):
+    """The validation plants must be other plants than every training batch and the
+    held-out one: their seed differs from the training seed, the held-out seed and (with
+    ``resample``) every step's seed + 1000 + k."""
+    seed = validation_seed(options, sweep.seed)
+    taken = {sweep.seed: "the training plants' seed", heldout: "the [heldout] seed"}
+    if options.resample:
+        first = sweep.seed + 1000
+        if first <= seed < first + options.steps:
+            taken[seed] = f"the seed of step {seed - first}'s resampled training plants"
+    if seed in taken:
+        raise ConfigError(
+            f"{name}: [tune] validation_seed",
+            f"value {seed} is {taken[seed]}; the validation plants must be other plants: "
+            "choose another seed",
+        )
+    try:
+        check_seed(seed)
+    except ConfigError as exc:
+        raise ConfigError(f"{name}: [tune] validation_seed", str(exc).split(": ", 1)[1]) from None
 
 
 def _check_box(sweep: SweepSpec, name: str) -> None:

@@ -37,6 +37,8 @@ MAX_INIT_CANDIDATES = 100_000
 
 #: Most gradient starts at once (each costs a batch of the training plants per step).
 MAX_STARTS = 1024
+#: Most validation plants (rolled out with every candidate the selection judges).
+MAX_VALIDATION_PLANTS = 100_000
 #: Most rollouts of a global search (a typo beyond this, not a budget).
 MAX_GLOBAL_ROLLOUTS = 100_000_000
 
@@ -238,12 +240,19 @@ class TuneOptions:
         starts: gradient starts tuned at once by ``multistart`` and ``cmaes-gradient``
             (one batch of starts x plants per step), integer >= 1.
         global_rollouts: the rollouts of the global search of ``sep-cmaes``, ``cmaes``,
-            ``tpe-cmaes`` and ``cmaes-gradient`` (on the training plants, true law),
-            integer >= 1.
+            ``tpe-cmaes`` and ``cmaes-gradient`` (on the training plants, true law; the
+            validation plants' scores of its new bests come on top and are counted in the
+            run's rollouts), integer >= 1.
         global_patience: the global search stops after this many generations without an
             improvement of ``min_improvement`` (relative), integer >= 1.
         sensitivities: how the multi-start gradient is propagated: ``reverse`` (the
             checkpointed scan's adjoint) or ``forward`` (one tangent per tuned gain).
+        validation_plants: plants of the fixed validation batch every method chooses its
+            result and decides its early stop on (:mod:`jaxquad.tuning.validation`),
+            integer >= 1.
+        validation_seed: their seed, or None: the spec's seed + 2 (the held-out plants'
+            default is seed + 1, resampled training plants' seed + 1000 + k); it must differ
+            from every training and held-out seed (:func:`jaxquad.spec.tune.parse_tune_spec`).
     """
 
     channels: tuple[str, ...] = tuple(CHANNELS)
@@ -273,6 +282,8 @@ class TuneOptions:
     global_rollouts: int = 12_800
     global_patience: int = 30
     sensitivities: str = "reverse"
+    validation_plants: int = 32
+    validation_seed: int | None = None
 
     @classmethod
     def from_table(cls, table: dict, name: str = "tune.toml") -> TuneOptions:
@@ -374,6 +385,8 @@ def _checks() -> dict:
         "global_rollouts": lambda v, n, w: integer(v, n, w, 1, MAX_GLOBAL_ROLLOUTS),
         "global_patience": lambda v, n, w: integer(v, n, w, 1),
         "sensitivities": lambda v, n, w: choice(v, ["reverse", "forward"], n, w),
+        "validation_plants": lambda v, n, w: integer(v, n, w, 1, MAX_VALIDATION_PLANTS),
+        "validation_seed": lambda v, n, w: None if v is None else integer(v, n, w, 0, 2**32 - 1),
     }
 
 

@@ -5,7 +5,11 @@ Both search the parameterisation random search samples from
 the spec's initial gains, in the box ``|x_i| <= ln(random_search_box)``, so gains lie in
 ``[g0/box, g0*box]``. Every candidate is scored as random search scores it: the robust
 objective on the training plants with the TRUE law
-(:func:`~jaxquad.tuning.objective.evaluate`); the result is the best candidate seen.
+(:func:`~jaxquad.tuning.objective.evaluate`). Given a ``validation``
+(:class:`~jaxquad.tuning.validation.Validation`), every new best on the training plants is
+also scored on the validation plants, the result is the one of least ``val_score`` and the
+patience counts on it; without one, the result is the best candidate seen on the training
+plants.
 
 * :func:`cmaes_search`: CMA-ES (the ``cmaes`` package; or its separable variant, a
   diagonal covariance), mean at the initial gains (x = 0),
@@ -51,6 +55,10 @@ class SearchResult(NamedTuple):
             :data:`RANKED`; the starts a gradient polish begins from).
         ranked_objective: their training objectives, in the same order.
         best_gains: the (G,) gains of the best candidate after each batch.
+        val_scores: the ``val_score`` of that candidate after each batch (empty without a
+            validation batch).
+        val_score: the result's ``val_score`` (NaN without a validation batch).
+        val_rollouts: the rollouts of ``rollouts`` spent on the validation plants.
     """
 
     gains: np.ndarray
@@ -61,6 +69,9 @@ class SearchResult(NamedTuple):
     ranked: list = []
     ranked_objective: list = []
     best_gains: list = []
+    val_scores: list = []
+    val_score: float = math.nan
+    val_rollouts: int = 0
 
     def curve(self) -> dict:
         """The best training objective after each batch against the rollouts and the wall
@@ -86,9 +97,16 @@ class _Scorer:
     """True-law training objectives of batches of log-gain offsets, in one fixed batch shape,
     keeping the best candidate seen."""
 
-    def __init__(self, spec: TuneSpec, plants: dict, size: int, devices, on_batch=None):
+    def __init__(
+        self, spec: TuneSpec, plants: dict, size: int, devices, on_batch=None, validation=None
+    ):
         self.spec, self.plants, self.size, self.devices = spec, plants, size, devices
         self.on_batch = on_batch  # called after every batch (a progress bar's step)
+        self.validation = validation
+        self.val_now = math.inf  # val_score of the current training best
+        self.val_best, self.val_x, self.val_train = math.inf, None, math.inf
+        self.val_scores: list[float] = []
+        self.val_rollouts = 0
         self.log_g0 = initial_log_gains(spec)
         self.plants_n = len(next(iter(plants.values())))
         self.candidates = 0
@@ -110,7 +128,11 @@ class _Scorer:
         i = int(np.argmin(values))
         if values[i] < self.best:
             self.best, self.best_x = float(values[i]), x[i].copy()
+            if self.validation is not None:
+                self._validate()
         self.best_so_far.append(self.best)
+        if self.validation is not None:
+            self.val_scores.append(self.val_now)
         self.wall_s.append(time.time() - self.t0)
         self.best_gains.append(
             portable.exp(self.log_g0 + (x[i] if self.best_x is None else self.best_x))
@@ -119,6 +141,21 @@ class _Scorer:
         if self.on_batch is not None:
             self.on_batch()
         return values
+
+    def _validate(self) -> None:
+        """Score the new training best on the validation plants; keep it if it is the best
+        there."""
+        gains = portable.exp(self.log_g0 + self.best_x)
+        self.val_now = float(self.validation.score(gains[None])[0])
+        self.val_rollouts += self.spec.options.validation_plants
+        if self.val_now < self.val_best:
+            self.val_best, self.val_x, self.val_train = self.val_now, self.best_x, self.best
+
+    @property
+    def selected(self) -> float:
+        """What chooses the result and counts the patience: the best ``val_score`` with a
+        validation batch, else the best training objective."""
+        return self.best if self.validation is None else self.val_best
 
     def _keep(self, x: np.ndarray, values: np.ndarray) -> None:
         """Fold a batch into the :data:`RANKED` best distinct candidates (finite only)."""
@@ -130,16 +167,23 @@ class _Scorer:
         self.kept = sorted(self.kept, key=lambda k: (k[0], k[1]))[:RANKED]
 
     def result(self) -> SearchResult:
-        x = np.zeros_like(self.log_g0) if self.best_x is None else self.best_x
+        x, objective = self.best_x, self.best
+        if self.validation is not None and self.val_x is not None:
+            x, objective = self.val_x, self.val_train
+        x = np.zeros_like(self.log_g0) if x is None else x
+        validated = self.validation is not None
         return SearchResult(
             gains=portable.exp(self.log_g0 + x),
-            objective=self.best,
-            rollouts=self.candidates * self.plants_n,
+            objective=objective,
+            rollouts=self.candidates * self.plants_n + self.val_rollouts,
             best_so_far=self.best_so_far,
             wall_s=self.wall_s,
             ranked=[portable.exp(self.log_g0 + k[2]) for k in self.kept],
             ranked_objective=[k[0] for k in self.kept],
             best_gains=self.best_gains,
+            val_scores=self.val_scores,
+            val_score=self.val_best if validated else math.nan,
+            val_rollouts=self.val_rollouts,
         )
 
 
@@ -173,6 +217,7 @@ def cmaes_search(
     sigma: float | None = None,
     separable: bool = False,
     on_batch=None,
+    validation=None,
 ) -> SearchResult:
     """CMA-ES over the log-gain offsets (module docstring) with at most ``rollouts_budget``
     rollouts on the training ``plants`` (true law; batches sharded over ``devices``, None:
@@ -185,7 +230,9 @@ def cmaes_search(
     2008; ``cmaes.SepCMA``), which adapts a diagonal covariance only: fewer parameters to
     learn from the same generations, so it gets further on nearly separable objectives, as
     a sum of per-channel terms is (benchmarks/README.md, note 36). ``on_batch``: called
-    with no argument after every batch (a progress bar's step), or None."""
+    with no argument after every batch (a progress bar's step), or None. ``validation``:
+    the :class:`~jaxquad.tuning.validation.Validation` that chooses the result and counts
+    the patience (module docstring), or None."""
     from cmaes import CMA, SepCMA
 
     candidates = _candidates(rollouts_budget, plants)
@@ -199,7 +246,7 @@ def cmaes_search(
         seed=seed,
     )
     lam = cma.population_size
-    score = _Scorer(spec, plants, lam, devices, on_batch)
+    score = _Scorer(spec, plants, lam, devices, on_batch, validation)
     stale, reference = 0, math.inf
     while candidates - score.candidates >= lam:
         if wall_budget is not None and score.wall_s and score.wall_s[-1] >= wall_budget:
@@ -209,8 +256,8 @@ def cmaes_search(
         x = np.array([cma.ask() for _ in range(lam)])
         values = _ranked(score(x), spec.options.diverged_penalty)
         cma.tell(list(zip(x, values)))
-        if score.best < reference * (1 - min_improvement):
-            stale, reference = 0, score.best
+        if score.selected < reference * (1 - min_improvement):
+            stale, reference = 0, score.selected
         else:
             stale += 1
     left = candidates - score.candidates
@@ -226,11 +273,12 @@ def tpe_search(
     seed: int,
     devices: int | None = None,
     on_batch=None,
+    validation=None,
 ) -> SearchResult:
     """optuna's TPE over the log-gain offsets (module docstring) with at most
     ``rollouts_budget`` rollouts on the training ``plants`` (true law; batches sharded over
     ``devices``, None: all), in batches of :func:`population_size` trials asked together.
-    Deterministic for a given seed. ``on_batch``: as :func:`cmaes_search`'s."""
+    Deterministic for a given seed. ``on_batch``, ``validation``: as :func:`cmaes_search`'s."""
     import optuna
 
     candidates = _candidates(rollouts_budget, plants)
@@ -239,7 +287,7 @@ def tpe_search(
     batch = population_size(G)
     names = [f"x{i}" for i in range(G)]
     space = {n: optuna.distributions.FloatDistribution(-box, box) for n in names}
-    score = _Scorer(spec, plants, batch, devices, on_batch)
+    score = _Scorer(spec, plants, batch, devices, on_batch, validation)
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:

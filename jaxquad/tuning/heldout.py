@@ -222,7 +222,13 @@ def _baselines(
         for times, offset in runs:
             budget = times * budget1
             found, seconds = _timed(
-                search, spec, budget, train, seed=spec.sweep.seed + offset + shift, devices=devices
+                search,
+                spec,
+                budget,
+                train,
+                seed=spec.sweep.seed + offset + shift,
+                devices=devices,
+                validation=_validation(spec, devices),
             )
             label = f"{name}, {budget} rollouts"
             if progress:
@@ -246,12 +252,22 @@ def _equal_wall(
         seed=spec.sweep.seed + EQUAL_WALL_SEED + shift,
         devices=devices,
         wall_budget=wall,
+        validation=_validation(spec, devices),
     )
     label = f"CMA-ES, equal wall time ({found.rollouts} rollouts)"
     if progress:
         progress(f"{label}: training objective {found.objective:.5g}, {seconds:.0f} s")
     sets.add(label, found.gains, found.rollouts, seconds)
     sets.curves[label] = found.curve()
+
+
+def _validation(spec: TuneSpec, devices):
+    """The validation plants of ``spec`` (:class:`~jaxquad.tuning.validation.Validation`):
+    every baseline chooses its result on them, as the tuner does, so that no row is the
+    luckiest candidate on its own training plants."""
+    from jaxquad.tuning.validation import Validation
+
+    return Validation(spec, devices)
 
 
 def _plain_runs(spec: TuneSpec, sets: _Sets, budget: int, devices, progress) -> list[int]:

@@ -16,7 +16,6 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
@@ -27,37 +26,22 @@ from jaxquad._xla.kept import kept
 from jaxquad._xla.precision import float64
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec
-from jaxquad.spec.tune_options import Method, TuneOptions
+from jaxquad.spec.tune_options import Gradient, Method, TuneOptions
 from jaxquad.spec.values import public_key
+from jaxquad.tuning import masked
 from jaxquad.tuning.objective import (
     draw_plants,
     evaluate,
     initial_log_gains,
-    make_objective,
     make_per_plant,
     objective_key,
     random_search,
     robust_statistic,
 )
 from jaxquad.tuning.result import TuneResult, eps_at
+from jaxquad.tuning.search_state import Search, advance, judge, out_of_patience
 from jaxquad.tuning.study import Position
-
-
-@dataclass
-class _Search:
-    """The optimiser's state between iterations: the iterate, the best one so far, the
-    patience count and, for backtracking, the step that left the best iterate."""
-
-    theta: Any  # (G,) log-gains
-    state: Any  # optax state at theta
-    best: float = math.inf  # best true-law objective so far
-    best_theta: Any = None
-    stale: int = 0  # iterations since the last significant improvement
-    skipped: int = 0  # steps skipped for a non-finite gradient
-    scale: float = 1.0  # step-length factor (backtracking)
-    best_state: Any = None  # optax state and gradient at the best iterate (backtracking)
-    best_grad: Any = None
-    reference: float = math.inf  # the value at the last significant improvement (patience)
+from jaxquad.tuning.validation import Validation
 
 
 def tune(
@@ -83,10 +67,13 @@ def tune(
     search's), not to the plants': another seed of the same method (``jaxquad tune
     --seeds``; 0: the spec's run).
 
-    Each iteration takes one gradient step on the smooth-law objective and evaluates the
-    current gains with the TRUE law on the same plants; the result is the iterate with the
-    best true-law objective (the smooth law steers, the true law decides). Both rollouts of
-    an iteration count towards ``rollouts`` (the random-search budget). With ``[tune]
+    Each iteration takes one gradient step on the smooth-law objective (plants that
+    diverged or whose gradient is not finite masked: :mod:`jaxquad.tuning.masked`),
+    evaluates the current gains with the TRUE law on the same plants (``true_score``) and on
+    the fixed validation plants (``val_score``, :mod:`jaxquad.tuning.validation`); the
+    result is the iterate of least ``val_score``, and patience counts on it (the smooth law
+    steers, the true law on plants nobody trains on decides). Every rollout of an
+    iteration counts towards ``rollouts`` (the random-search budget). With ``[tune]
     adversary``, falsification rounds feed the worst plants found back into the training
     batch (:mod:`jaxquad.tuning.adversary`; their rollouts count too).
     """
@@ -104,15 +91,16 @@ def tune(
 
 def compiled_objectives(spec: TuneSpec, smooth, true, devices: int | None):
     """``(value_and_grad, true_per_plant)``: the jitted smooth-law objective with its
-    gradient and the true law's per-plant J (:func:`make_objective`, :func:`make_per_plant`).
+    gradient and the plants it masked (:func:`jaxquad.tuning.masked.single_start`) and the
+    true law's per-plant J (:func:`make_per_plant`).
 
     Each is a fresh closure, which jit would compile again (~7 s on 2 cores) every time a
     spec with the same objective is tuned (a notebook's re-run, a reproducibility check,
     plain tuning beside min-max): they are kept by :func:`objective_key`, everything of the
     spec and settings they read."""
     vg = kept(
-        ("value_and_grad", objective_key(spec, smooth, devices, statistic=True)),
-        lambda: compiler.jit(jax.value_and_grad(make_objective(spec, smooth, devices))),
+        ("masked_value_and_grad", objective_key(spec, smooth, devices, statistic=True)),
+        lambda: compiler.jit(masked.single_start(spec, smooth, devices)),
     )
     per = kept(
         ("per_plant", objective_key(spec, true, devices)),
@@ -137,6 +125,7 @@ class _Loop:
     judge: dict
     rows: Any
     progress: Any
+    validation: Any = None  # jaxquad.tuning.validation.Validation
 
 
 def _tune(
@@ -146,8 +135,8 @@ def _tune(
     loop = _prepare(spec, progress, devices)
     t0 = time.time()
     fixed = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
-    # With backtracking the true law judges every iterate on the same (fixed) plants, so
-    # that accepting or rejecting a step is not decided by the draw of the plants.
+    # With backtracking the true law scores every iterate on the same (fixed) training
+    # plants (``true_score``); the steps are accepted on the validation plants.
     loop.fixed = fixed
     loop.judge = {key: jnp.asarray(v, loop.dtype) for key, v in fixed.items()}
     at = _restored(loop, study) or _started(loop, fixed, devices, seed_shift)
@@ -156,9 +145,9 @@ def _tune(
     for k in range(at.next, at.next if at.done else opts.steps):
         grad, finite, improved, spent = _iteration(loop, k, search, at.history)
         at.rollouts += spent
-        at.done = _out_of_patience(search, opts, progress)
+        at.done = out_of_patience(search, opts, progress)
         if not at.done:
-            _advance(search, grad, finite, improved, loop.optimiser, opts, progress, k)
+            advance(search, grad, finite, improved, loop.optimiser, opts, progress, k)
         at.next, at.wall_s = k + 1, time.time() - t0
         at.marks.append((at.rollouts, at.wall_s))
         if study is not None:
@@ -181,7 +170,7 @@ def _started(loop: _Loop, fixed: dict, devices, seed_shift: int = 0) -> Position
     start, rollouts = _multi_start(loop.spec, fixed, loop.progress, devices, seed_shift)
     theta = jnp.asarray(start, loop.dtype)
     state = loop.optimiser.init(theta)
-    return Position(_Search(theta, state, best_theta=theta, best_state=state), rollouts, [])
+    return Position(Search(theta, state, best_theta=theta, best_state=state), rollouts, [])
 
 
 def _restored(loop: _Loop, study) -> Position | None:
@@ -192,7 +181,7 @@ def _restored(loop: _Loop, study) -> Position | None:
     state = loop.optimiser.init(theta)
     templates = {"theta": theta, "best_theta": theta, "best_grad": theta}
     templates.update(state=state, best_state=state)
-    at = study.restore(templates, _Search, loop.game)
+    at = study.restore(templates, Search, loop.game)
     if at is not None and loop.progress:
         loop.progress(f"resumed after iteration {at.next - 1} of {loop.spec.options.steps}")
     return at
@@ -214,11 +203,21 @@ def _prepare(spec: TuneSpec, progress, devices: int | None) -> _Loop:
     optimiser = build_optimiser(opts)
     rows = jnp.arange(spec.sweep.samples)
     return _Loop(
-        spec, value_and_grad, true_per_plant, game, optimiser, dtype, {}, {}, rows, progress
+        spec,
+        value_and_grad,
+        true_per_plant,
+        game,
+        optimiser,
+        dtype,
+        {},
+        {},
+        rows,
+        progress,
+        Validation(spec, devices),
     )
 
 
-def _iteration(loop: _Loop, k: int, search: _Search, history: list):
+def _iteration(loop: _Loop, k: int, search: Search, history: list):
     """Iteration k: the smooth-law gradient and the true-law objective at the iterate, its
     history entry, the best and patience updated, and the adversary's round when due;
     returns (gradient, whether it is finite, whether the iterate improved, rollouts spent)."""
@@ -233,28 +232,42 @@ def _iteration(loop: _Loop, k: int, search: _Search, history: list):
     # the batch's split, a sharding the first call did not see, which would compile
     # both functions a second time)
     theta = jnp.asarray(np.asarray(search.theta), dtype)
-    value, grad = loop.value_and_grad(theta, plants, jnp.asarray(eps, dtype))
-    # (the variant indices given: the adversary's scores of as many starts then reuse
-    # this compiled function)
-    per = loop.true_per_plant(
-        theta, loop.judge if opts.backtrack else plants, jnp.asarray(eps, dtype), loop.rows
-    )
-    true_value = float(robust_statistic(per, opts.statistic, opts.cvar_level))
-    spent = 2 * b
+    value, grad, masked = loop.value_and_grad(theta, plants, jnp.asarray(eps, dtype))
+    spent = b + opts.validation_plants
+    if _value_is_true_score(opts, loop.game):
+        per, true_value = None, float(value)
+    else:
+        # (the variant indices given: the adversary's scores of as many starts then reuse
+        # this compiled function)
+        per = loop.true_per_plant(
+            theta, loop.judge if opts.backtrack else plants, jnp.asarray(eps, dtype), loop.rows
+        )
+        true_value = float(robust_statistic(per, opts.statistic, opts.cvar_level))
+        spent += b
+    val = float(loop.validation.score(portable.exp(np.asarray(theta, float)))[0])
     entry, finite = _entry(k, value, true_value, grad, eps, search)
+    entry.update(val_score=val, masked=int(masked))
     history.append(entry)
     if progress:
         progress(_step_line(spec, entry))
-    improved = _judge(search, true_value, finite, opts)
+    improved = judge(search, val, finite, opts)
     if loop.game is not None and loop.game.due(k):
         spent += _round(loop, k, theta, eps, plants, per, entry, search)
     return grad, finite, improved, spent
 
 
+def _value_is_true_score(opts: TuneOptions, game) -> bool:
+    """Whether the gradient's own forward pass is the true law on the plants the true
+    score is taken on: straight-through (the true law forward) on fixed training plants,
+    and no adversary (whose rounds read every plant's J). Then no second rollout is spent
+    on the score."""
+    return opts.gradient is Gradient.STRAIGHT_THROUGH and not opts.resample and game is None
+
+
 def _round(loop: _Loop, k: int, theta, eps: float, plants: dict, per, entry, search) -> int:
     """The adversary's falsification round after iteration k (recorded in its history
-    entry); the training set changes, so the best iterate and patience restart on it.
-    Returns the round's rollouts."""
+    entry); the training set changes, so patience restarts (the best iterate stands: it is
+    chosen on the fixed validation plants). Returns the round's rollouts."""
     game = loop.game
     played = game.round(k, theta, jnp.asarray(eps, loop.dtype), plants, np.asarray(per))
     entry["adversary"] = {
@@ -264,8 +277,8 @@ def _round(loop: _Loop, k: int, theta, eps: float, plants: dict, per, entry, sea
     }
     if loop.progress:
         loop.progress(game.line(played))
-    # the training set changed: the best iterate and patience restart on it
-    search.best, search.reference, search.stale = math.inf, math.inf, 0
+    # the training set changed: patience restarts
+    search.reference, search.stale = math.inf, 0
     return played.rollouts
 
 
@@ -294,7 +307,7 @@ def _multi_start(
     return start, rollouts
 
 
-def _entry(k: int, value, true_value: float, grad, eps: float, search: _Search):
+def _entry(k: int, value, true_value: float, grad, eps: float, search: Search):
     """The history entry of iteration k, and whether its gradient and value are finite."""
     gnorm = float(optax.tree.norm(grad))
     finite = math.isfinite(gnorm) and math.isfinite(float(value))
@@ -315,65 +328,7 @@ def _step_line(spec: TuneSpec, entry: dict) -> str:
     gains = ", ".join(f"{public_key(key)[6:]}={g:.4g}" for key, g in zip(spec.keys, entry["gains"]))
     return (
         f"step {entry['step']:3d}  smooth {entry['objective']:.5g}  "
-        f"true {entry['true_objective']:.5g}  |grad| {entry['grad_norm']:.3g}  "
+        f"true {entry['true_objective']:.5g}  val {entry['val_score']:.5g}  "
+        f"|grad| {entry['grad_norm']:.3g}  masked {entry['masked']}  "
         f"eps {entry['eps']:.3g}  {gains}"
-    )
-
-
-def _judge(search: _Search, true_value: float, finite: bool, opts: TuneOptions) -> bool:
-    """Fold the current iterate's true objective into the best and the patience count;
-    returns whether it improved on the best."""
-    improved = math.isfinite(true_value) and true_value < search.best
-    # patience counts steps since the last improvement of min_improvement over the value
-    # at the previous such improvement, so many small gains add up
-    if math.isfinite(true_value) and true_value < search.reference * (1 - opts.min_improvement):
-        search.stale, search.reference = 0, true_value
-    else:
-        search.stale += 1
-    if improved:
-        search.best, search.best_theta = true_value, search.theta
-        if opts.backtrack and not finite:
-            # no usable step from here yet: the next finite gradient anchors the retries
-            search.best_state, search.best_grad = search.state, None
-    return improved
-
-
-def _out_of_patience(search: _Search, opts: TuneOptions, progress) -> bool:
-    """Whether to stop early: ``patience`` iterations without a significant improvement."""
-    if search.stale < opts.patience:
-        return False
-    if progress:
-        progress(
-            f"early stop: no true-law improvement of {opts.min_improvement:.0e} "
-            f"in {search.stale} steps"
-        )
-    return True
-
-
-def _advance(search: _Search, grad, finite, improved, optimiser, opts, progress, k) -> None:
-    """Move to the next iterate: retry from the best one shorter (backtracking, not
-    improved), stay (non-finite gradient: the step is skipped), or take the optax step."""
-    if opts.backtrack and not improved and search.best_grad is not None:
-        # Undo: retry the step from the best iterate, shorter.
-        search.scale *= opts.backtrack_factor
-        search.theta, search.state, grad = search.best_theta, search.best_state, search.best_grad
-        if progress:
-            progress(
-                f"step {k:3d}: true objective not improved, back to the best iterate, "
-                f"step scale {search.scale:.3g}"
-            )
-    elif not finite:  # non-finite guard: skip the step, keep the optimiser state
-        search.skipped += 1
-        if progress:
-            progress(f"step {k:3d}: non-finite gradient, step skipped ({search.skipped} so far)")
-        return
-    elif opts.backtrack:
-        search.best_state, search.best_grad = search.state, grad
-        search.scale = min(1.0, search.scale / math.sqrt(opts.backtrack_factor))
-    # optax multiplies its int32 step count into floats, which strict promotion (the
-    # test suite's) refuses; everything of jaxquad's own stays strict
-    with jax.numpy_dtype_promotion("standard"):
-        updates, search.state = optimiser.update(grad, search.state, search.theta)
-    search.theta = optax.apply_updates(
-        search.theta, jax.tree.map(lambda u, s=search.scale: s * u, updates)
     )

@@ -15,7 +15,8 @@
   for the rest: TPE's global exploration, CMA-ES's local convergence.
 
 Every method judges its candidates with the TRUE law on the fixed training plants (the
-plants every baseline is judged on) and returns a :class:`~jaxquad.tuning.loop.TuneResult`
+plants every baseline is judged on), chooses its result and stops early on the fixed
+validation plants (:mod:`jaxquad.tuning.validation`) and returns a :class:`~jaxquad.tuning.loop.TuneResult`
 whose rollouts and wall time cover every phase (the global search's included).
 """
 
@@ -68,7 +69,7 @@ def run_method(spec: TuneSpec, progress, devices, study=None, seed_shift: int = 
     ms.timed_iterations(loop, starts, lambda k: eps_at(o, k), steps, at, study, progress)
     s, value, theta = ms.best_of(starts)
     if progress:
-        progress(f"{o.method.value}: best true-law training objective {value:.5g} (start {s})")
+        progress(f"{o.method.value}: chosen on the validation plants, {value:.5g} (start {s})")
     return TuneResult(
         keys=spec.keys,
         gains=portable.exp(theta),
@@ -120,14 +121,14 @@ def _first_position(
     if o.method is Method.MULTISTART:
         theta, rollouts = _screened_starts(spec, train, devices, progress, seed_shift)
     else:
-        theta, rollouts, curve, (history, marks) = _global_starts(
-            spec, train, devices, progress, on_batch, seed_shift
+        theta, rollouts, curve, (history, marks), chosen_val = _global_starts(
+            spec, train, devices, progress, loop.validation, on_batch, seed_shift
         )
     starts = ms.initial_starts(loop.optimiser, theta, loop.dtype)
     wall = time.time() - t0
     at = Position(starts, rollouts, [], wall_s=wall)
     if not o.method.gradient_steps:  # the search's batches are the iterations
-        starts.best, starts.best_theta = np.array([min(curve["objective"])]), theta.copy()
+        starts.best, starts.best_theta = np.array([chosen_val]), theta.copy()
         at.history, at.marks, at.next, at.done = history, marks, len(history), True
     return at, curve
 
@@ -171,17 +172,26 @@ def _screened_starts(
 
 
 def _global_starts(
-    spec: TuneSpec, train: dict, devices, progress, on_batch=None, seed_shift: int = 0
+    spec: TuneSpec,
+    train: dict,
+    devices,
+    progress,
+    validation,
+    on_batch=None,
+    seed_shift: int = 0,
 ):
-    """The method's global search on the training plants: (K, G) log-gains of its K best
-    distinct candidates (K = 1 without gradient steps), its rollouts, its best-so-far curve
-    (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`) and one history entry per batch
-    (the best candidate so far; :func:`_search_history`)."""
+    """The method's global search on the training plants, its result chosen on the
+    ``validation`` plants: (K, G) log-gains of the result and the K - 1 best distinct other
+    candidates (K = 1 without gradient steps), its rollouts, its best-so-far curve
+    (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`), one history entry per batch
+    (the best candidate so far; :func:`_search_history`) and the result's ``val_score``."""
     o = spec.options
     K = o.starts if o.method.gradient_steps else 1
     budget, first = search_budget(spec)
     if o.method is Method.TPE_CMAES:
-        found = _tpe_then_cmaes(spec, budget, first, train, devices, on_batch, seed_shift)
+        found = _tpe_then_cmaes(
+            spec, budget, first, train, devices, on_batch, seed_shift, validation
+        )
     else:
         separable = o.method is Method.SEP_CMAES
         found = _cmaes(
@@ -192,17 +202,20 @@ def _global_starts(
             devices,
             separable=separable,
             on_batch=on_batch,
+            validation=validation,
         )
-    theta = portable.log(np.asarray(found.ranked[:K], float))
+    # the result (the least val_score) first, then the best distinct others on training
+    others = [g for g in found.ranked if not np.array_equal(g, found.gains)]
+    theta = portable.log(np.asarray([found.gains, *others][:K], float))
     if len(theta) < K:  # fewer distinct candidates than starts: the best repeated
         theta = np.vstack([theta, np.repeat(theta[:1], K - len(theta), axis=0)])
     if progress:
         progress(
-            f"{o.method.value}: {found.rollouts} rollouts, best training objective "
-            f"{found.objective:.5g}"
+            f"{o.method.value}: {found.rollouts} rollouts, chosen on the validation plants "
+            f"{found.val_score:.5g} (training objective {found.objective:.5g})"
             + (f"; polishing its {K} best" if o.method.gradient_steps else "")
         )
-    return theta, found.rollouts, found.curve(), _search_history(found)
+    return theta, found.rollouts, found.curve(), _search_history(found), found.val_score
 
 
 def search_budget(spec: TuneSpec) -> tuple[int, int]:
@@ -226,8 +239,9 @@ def search_budget(spec: TuneSpec) -> tuple[int, int]:
 
 def _search_history(found) -> tuple[list, list]:
     """One history entry per batch of a search (iteration = batch, start 0: the best
-    candidate so far, its training objective as both objective and true-law score, no
-    gradient) and the (rollouts, wall time) marks after each."""
+    candidate on the training plants so far, its training objective as both objective and
+    true-law score, its ``val_score``, no gradient) and the (rollouts, wall time) marks
+    after each."""
     curve = found.curve()
     entries = [
         {
@@ -239,8 +253,10 @@ def _search_history(found) -> tuple[list, list]:
             "eps": math.nan,
             "gains": np.asarray(g, float).tolist(),
             "step_scale": 1.0,
+            "val_score": float(val),
+            "masked": None,
         }
-        for i, (v, g) in enumerate(zip(curve["objective"], found.best_gains))
+        for i, (v, g, val) in enumerate(zip(curve["objective"], found.best_gains, found.val_scores))
     ]
     return entries, list(zip(curve["rollouts"], curve["wall_s"]))
 
@@ -248,7 +264,7 @@ def _search_history(found) -> tuple[list, list]:
 def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start):
     """The methods' CMA-ES run with the spec's global patience; ``start``: further keywords
     of :func:`~jaxquad.tuning.baselines.cmaes_search` (``mean``, ``sigma``, ``separable``,
-    ``on_batch``)."""
+    ``on_batch``, ``validation``)."""
     from jaxquad.tuning.baselines import cmaes_search
 
     o = spec.options
@@ -265,31 +281,43 @@ def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start
 
 
 def _tpe_then_cmaes(
-    spec: TuneSpec, budget: int, first: int, train: dict, devices, on_batch, seed_shift=0
+    spec: TuneSpec,
+    budget: int,
+    first: int,
+    train: dict,
+    devices,
+    on_batch,
+    seed_shift=0,
+    validation=None,
 ):
     """``tpe-cmaes``'s two searches as one :class:`~jaxquad.tuning.baselines.SearchResult`:
-    TPE for ``first`` of the ``budget`` rollouts, then CMA-ES from TPE's best for the rest;
-    the ranked candidates of both (best first), the best of both, the batches of TPE then
-    CMA-ES."""
+    TPE for ``first`` of the ``budget`` rollouts, then CMA-ES from TPE's result for the
+    rest; the ranked candidates of both (best first), the result of least ``val_score`` of
+    the two, the batches of TPE then CMA-ES."""
     from jaxquad.tuning.baselines import SearchResult, tpe_search
 
     o = spec.options
     P = spec.sweep.samples
     seed = spec.sweep.seed + TPE_CMAES_SEEDS[0] + seed_shift
-    tpe = tpe_search(spec, first, train, seed=seed, devices=devices, on_batch=on_batch)
-    if budget - tpe.rollouts < P:  # no budget left for the local search
+    tpe = tpe_search(
+        spec, first, train, seed=seed, devices=devices, on_batch=on_batch, validation=validation
+    )
+    # the budget is the searches' on the training plants; validation comes on top
+    left = budget - (tpe.rollouts - tpe.val_rollouts)
+    if left < P:  # no budget left for the local search
         return tpe
     x0 = portable.log(tpe.gains) - initial_log_gains(spec)
     sigma = TPE_CMAES_SIGMA * math.log(o.random_search_box)
     cma = _cmaes(
         spec,
-        budget - tpe.rollouts,
+        left,
         train,
         TPE_CMAES_SEEDS[1] + seed_shift,
         devices,
         mean=x0,
         sigma=sigma,
         on_batch=on_batch,
+        validation=validation,
     )
     pairs = sorted(
         zip(
@@ -299,14 +327,19 @@ def _tpe_then_cmaes(
         ),
         key=lambda p: (p[0], p[1]),
     )
-    later = [cma.objective < tpe.objective and v < tpe.objective for v in cma.best_so_far]
+    # (each batch's entry is its own search's candidate with its val_score: the least of
+    # them all is the result)
+    cma_won = cma.val_score < tpe.val_score
     return SearchResult(
-        gains=cma.gains if cma.objective < tpe.objective else tpe.gains,
-        objective=min(tpe.objective, cma.objective),
+        gains=cma.gains if cma_won else tpe.gains,
+        objective=cma.objective if cma_won else tpe.objective,
         rollouts=tpe.rollouts + cma.rollouts,
         best_so_far=tpe.best_so_far + [min(tpe.objective, v) for v in cma.best_so_far],
         wall_s=tpe.wall_s + [tpe.wall_s[-1] + w for w in cma.wall_s],
         ranked=[p[2] for p in pairs],
         ranked_objective=[p[0] for p in pairs],
-        best_gains=tpe.best_gains + [g if m else tpe.gains for g, m in zip(cma.best_gains, later)],
+        best_gains=tpe.best_gains + cma.best_gains,
+        val_scores=tpe.val_scores + cma.val_scores,
+        val_score=min(tpe.val_score, cma.val_score),
+        val_rollouts=tpe.val_rollouts + cma.val_rollouts,
     )

@@ -4,16 +4,17 @@ Every start is its own tuning (its own iterate, optax state, best iterate), but 
 share one compiled program: each iteration rolls the K starts out on the same P training
 plants as K*P rows of one batch (start-major), takes the gradient of every start's robust
 objective, and moves each start with its own optimiser state (optax's update, vmapped over
-the starts). Every iterate is judged with the TRUE law on the fixed training plants (the
-plants the derivative-free baselines are judged on); the result is the best (start,
-iteration) so judged. With ``[tune] gradient = "straight-through"`` and ``resample =
+the starts). Every iterate is scored with the TRUE law on the fixed training plants
+(``true_score``) and on the fixed validation plants (``val_score``,
+:mod:`jaxquad.tuning.validation`); the result is the (start, iteration) of least
+``val_score``, and patience counts on it. With ``[tune] gradient = "straight-through"`` and ``resample =
 false`` the gradient's own forward pass is the true law on those plants, so no second
 rollout is spent judging.
 
 Where the starts come from is the method's (:mod:`jaxquad.tuning.methods`): a quasi-random
 screen of the box (``multistart``) or the best distinct candidates of a CMA-ES run
 (``cmaes-gradient``). The gradient is reverse mode (checkpointed scan) or forward-mode
-sensitivities (:func:`forward_value_and_grad`, one tangent per gain); which is faster at
+sensitivities (:func:`jaxquad.tuning.masked.forward_rows`, one tangent per gain); which is faster at
 the tuner's batch is measured in ``benchmarks/tuner_cost.py`` (benchmarks/README.md, note 35).
 """
 
@@ -36,7 +37,9 @@ from jaxquad._xla.kept import kept
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Gradient
+from jaxquad.tuning import masked
 from jaxquad.tuning.objective import draw_plants, make_per_row, objective_key, robust_statistic
+from jaxquad.tuning.validation import Validation
 
 
 def make_starts_objective(spec: TuneSpec, settings, devices: int | None = None):
@@ -61,53 +64,17 @@ def make_starts_objective(spec: TuneSpec, settings, devices: int | None = None):
     return objective
 
 
-def reverse_value_and_grad(objective):
-    """``g(log_gains, plants, eps) -> ((K,) values, (K, G) gradients)`` by reverse mode: the
-    gradient of the starts' sum is every start's own gradient (the starts do not interact)."""
-
-    def total(log_gains, plants, eps):
-        values = objective(log_gains, plants, eps)
-        return jnp.sum(values), values
-
-    vg = jax.value_and_grad(total, has_aux=True)
-
-    def value_and_grad(log_gains, plants, eps):
-        (_, values), grad = vg(log_gains, plants, eps)
-        return values, grad
-
-    return value_and_grad
-
-
-def forward_value_and_grad(objective):
-    """As :func:`reverse_value_and_grad`, by forward-mode sensitivities: G Jacobian-vector
-    products (one per gain, the same direction in every start, vmapped), each giving every
-    start's derivative in that gain; no checkpointing, no stored trajectory."""
-
-    def value_and_grad(log_gains, plants, eps):
-        G = log_gains.shape[1]
-
-        def along(direction):
-            tangent = jnp.broadcast_to(direction, log_gains.shape)
-            return jax.jvp(lambda x: objective(x, plants, eps), (log_gains,), (tangent,))
-
-        values, slopes = jax.vmap(along)(jnp.eye(G, dtype=log_gains.dtype))
-        return values[0], slopes.T
-
-    return value_and_grad
-
-
-#: ``[tune] sensitivities``: how the gradient is propagated.
-MODES = {"reverse": reverse_value_and_grad, "forward": forward_value_and_grad}
-
-
 def compiled_starts(spec: TuneSpec, smooth, true, devices, mode: str = "reverse"):
     """``(value_and_grad, true_objective)`` jitted, kept by what they compute (as the
-    single-start tuner's :func:`~jaxquad.tuning.loop.compiled_objectives`)."""
+    single-start tuner's :func:`~jaxquad.tuning.loop.compiled_objectives`): the K starts'
+    smooth-law objectives, gradients and plants masked
+    (:func:`jaxquad.tuning.masked.many_starts`), and their true-law objectives."""
     if mode == "forward":  # no checkpointed scan: nothing is stored for a backward pass
-        smooth = dataclasses.replace(smooth, checkpoint_every=0)
+        # (nor truncated: a truncation window is the backward pass's)
+        smooth = dataclasses.replace(smooth, checkpoint_every=0, truncate_gradient=False)
     vg = kept(
-        ("starts_grad", mode, objective_key(spec, smooth, devices, statistic=True)),
-        lambda: compiler.jit(MODES[mode](make_starts_objective(spec, smooth, devices))),
+        ("starts_masked_grad", mode, objective_key(spec, smooth, devices, statistic=True)),
+        lambda: compiler.jit(masked.many_starts(spec, smooth, devices, mode)),
     )
     per = kept(
         ("starts_true", objective_key(spec, true, devices, statistic=True)),
@@ -123,7 +90,7 @@ class Starts:
     Attributes:
         theta: (K, G) log-gains of the current iterates.
         state: the optax state of every start (leaves with a leading K axis).
-        best: (K,) best true-law objective of each start so far (inf: none yet).
+        best: (K,) least ``val_score`` of each start so far (inf: none yet).
         best_theta: (K, G) the log-gains that gave it.
         stale: iterations since the best over all starts improved by ``min_improvement``.
         reference: the overall best at the last such improvement (patience).
@@ -156,6 +123,7 @@ class StartsLoop:
     dtype: Any
     judge: dict  # the fixed training plants, on the devices
     reuse_value: bool  # the gradient's forward pass is the true law on the judge plants
+    validation: Any  # jaxquad.tuning.validation.Validation: what chooses the result
 
 
 def starts_loop(spec: TuneSpec, devices, mode: str = "reverse") -> StartsLoop:
@@ -168,7 +136,8 @@ def starts_loop(spec: TuneSpec, devices, mode: str = "reverse") -> StartsLoop:
     fixed = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
     judge = {k: jnp.asarray(v, dtype) for k, v in fixed.items()}
     reuse = o.gradient is Gradient.STRAIGHT_THROUGH and not o.resample
-    return StartsLoop(spec, vg, per, build_optimiser(o), dtype, judge, reuse)
+    validation = Validation(spec, devices)
+    return StartsLoop(spec, vg, per, build_optimiser(o), dtype, judge, reuse, validation)
 
 
 def iterate(loop: StartsLoop, starts: Starts, k: int, eps: float) -> tuple[list, int]:
@@ -185,7 +154,7 @@ def iterate(loop: StartsLoop, starts: Starts, k: int, eps: float) -> tuple[list,
     # the first call did not see, which would compile the program a second time
     theta = jnp.asarray(np.asarray(starts.theta), loop.dtype)
     e = jnp.asarray(eps, loop.dtype)
-    values, grad = loop.value_and_grad(theta, plants, e)
+    values, grad, masked_plants = loop.value_and_grad(theta, plants, e)
     K = theta.shape[0]
     spent = K * P
     if loop.reuse_value:
@@ -194,6 +163,9 @@ def iterate(loop: StartsLoop, starts: Starts, k: int, eps: float) -> tuple[list,
         true = loop.true_objective(theta, loop.judge, e)
         spent += K * P
     values, grad, true = np.asarray(values), np.asarray(grad), np.asarray(true, float)
+    masked_plants = np.asarray(masked_plants)
+    val = loop.validation.score(portable.exp(np.asarray(starts.theta, float)))
+    spent += K * o.validation_plants
     finite = np.isfinite(grad).all(axis=1) & np.isfinite(values)
     norms = np.sqrt(np.sum(np.where(np.isfinite(grad), grad, 0.0) ** 2, axis=1))
     entries = [
@@ -202,15 +174,17 @@ def iterate(loop: StartsLoop, starts: Starts, k: int, eps: float) -> tuple[list,
             "start": s,
             "objective": float(values[s]),
             "true_objective": float(true[s]),
+            "val_score": float(val[s]),
             "grad_norm": float(norms[s]) if finite[s] else math.inf,
             "eps": eps,
             "gains": portable.exp(np.asarray(starts.theta[s], float)).tolist(),
             "step_scale": 1.0,
+            "masked": int(masked_plants[s]),
         }
         for s in range(K)
     ]
-    better = np.isfinite(true) & (true < starts.best)
-    starts.best = np.where(better, true, starts.best)
+    better = np.isfinite(val) & (val < starts.best)
+    starts.best = np.where(better, val, starts.best)
     starts.best_theta = np.where(
         better[:, None], np.asarray(starts.theta, float), starts.best_theta
     )
@@ -245,15 +219,15 @@ def _step(loop: StartsLoop, starts: Starts, theta, grad: np.ndarray, finite: np.
 
 
 def _step_line(k: int, entries: list) -> str:
-    """The progress line of iteration k: every start's true-law objective, the best marked."""
-    true = [e["true_objective"] for e in entries]
-    best = int(np.nanargmin(np.where(np.isfinite(true), true, np.inf)))
-    listed = "  ".join(f"{'*' if s == best else ''}{v:.5g}" for s, v in enumerate(true))
-    return f"step {k:3d}  true per start: {listed}  (* best: start {best})"
+    """The progress line of iteration k: every start's ``val_score``, the best marked."""
+    val = [e["val_score"] for e in entries]
+    best = int(np.nanargmin(np.where(np.isfinite(val), val, np.inf)))
+    listed = "  ".join(f"{'*' if s == best else ''}{v:.5g}" for s, v in enumerate(val))
+    return f"step {k:3d}  validation per start: {listed}  (* best: start {best})"
 
 
 def best_of(starts: Starts) -> tuple[int, float, np.ndarray]:
-    """(start, true-law objective, (G,) log-gains) of the best iterate judged so far."""
+    """(start, ``val_score``, (G,) log-gains) of the best iterate judged so far."""
     s = int(np.argmin(starts.best))
     return s, float(starts.best[s]), np.asarray(starts.best_theta[s], float)
 

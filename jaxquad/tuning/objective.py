@@ -114,7 +114,9 @@ def stability_deficit(acc, gains, q: float):
 def penalised_objective(result, params: Params, spec: TuneSpec):
     """J of one plant (elementwise over a batch): :func:`plant_objective` plus, when
     ``stability_weight`` > 0, that weight times the (3.4) deficit summed over the tuned
-    channels."""
+    channels. A plant that diverged keeps its value with a zero gradient: its indices up to
+    the failure and its penalty say how bad it was, not which way the gains should move
+    (:mod:`jaxquad.tuning.masked` masks what is left non-finite)."""
     opts = spec.options
     j = plant_objective(result, spec.weights, opts.diverged_penalty, spec.settings.T)
     if opts.stability_weight > 0:
@@ -128,7 +130,7 @@ def penalised_objective(result, params: Params, spec: TuneSpec):
             stability_deficit(getattr(result.stability, ch), getattr(params.gains, ch), q)
             for ch in opts.channels
         )
-    return j
+    return jnp.where(result.diverged, jax.lax.stop_gradient(j), j)
 
 
 def objective_key(spec: TuneSpec, settings, devices: int | None, statistic: bool = False) -> str:
@@ -209,16 +211,17 @@ def make_per_plant(spec: TuneSpec, settings, devices: int | None = None):
     return objective
 
 
-def make_per_row(spec: TuneSpec, settings, devices: int | None = None):
+def make_per_row(spec: TuneSpec, settings, devices: int | None = None, with_diverged: bool = False):
     """``f(row_log_gains, plant_overrides, eps, index=None) -> (B,)``: the J of every row, each
     with its own gains: ``row_log_gains`` (B, G) (``spec.keys`` order), the plants'
     ``plant_overrides`` (dotted key -> (B,)), ``index`` their variant indices (None: 0 ..
     B - 1). Pure and differentiable; the B rows are split over ``devices`` local devices
-    (None: all; never more than B), the last row repeated as padding and dropped."""
+    (None: all; never more than B), the last row repeated as padding and dropped.
+    ``with_diverged``: return ``(J, diverged)``, both (B,) (the masked gradient's rows,
+    :mod:`jaxquad.tuning.masked`)."""
     most = batch_sharding(devices)[1]  # validates ``devices``
-    per_row = functools.cache(
-        functools.partial(_split_over_devices, _one_device_objectives(spec, settings))
-    )
+    one_device = _one_device_objectives(spec, settings, with_diverged)
+    per_row = functools.cache(functools.partial(_split_over_devices, one_device))
 
     def objective(row_log_gains, plant_overrides, eps, index=None):
         n = len(next(iter(plant_overrides.values())))
@@ -229,15 +232,16 @@ def make_per_row(spec: TuneSpec, settings, devices: int | None = None):
             ov = {k: jnp.asarray(v)[rows] for k, v in plant_overrides.items()}
             gains = gains[rows]
         index = rows if index is None else jnp.asarray(index)[rows]
-        return per_row(ndev)(ov, variant_keys(spec.sweep.seed, index), gains, eps)[:n]
+        out = per_row(ndev)(ov, variant_keys(spec.sweep.seed, index), gains, eps)
+        return jax.tree.map(lambda v: v[:n], out)
 
     return objective
 
 
-def _one_device_objectives(spec: TuneSpec, settings):
+def _one_device_objectives(spec: TuneSpec, settings, with_diverged: bool = False):
     """``f(ov, variant_keys, row_log_gains, eps) -> (B,)`` per-row J of the B plants of ``ov``
     (dotted key -> (B,)), each with its (G,) row of the (B, G) log-gains, vmapped on one
-    device."""
+    device; ``with_diverged``: ``(J, diverged)``."""
     base = cast(spec.sweep.base, settings)
     keys = spec.keys
 
@@ -246,7 +250,9 @@ def _one_device_objectives(spec: TuneSpec, settings):
         values.update(ov)
         values["eps"] = eps
         params = with_values(base, values)
-        return penalised_objective(rollout(params, settings, key), params, spec)
+        result = rollout(params, settings, key)
+        j = penalised_objective(result, params, spec)
+        return (j, result.diverged) if with_diverged else j
 
     return jax.vmap(one, in_axes=(0, 0, 0, None))
 

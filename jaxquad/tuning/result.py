@@ -16,9 +16,12 @@ class TuneResult:
 
     Attributes:
         keys: canonical dotted keys of the tuned gains (``spec.keys``), G of them.
-        gains: (G,) the gains of the iterate with the best true-law objective.
-        history: one dict per iteration: step, objective (smooth law), true_objective,
-            grad_norm (log-gain units), eps, gains (list of G), step_scale.
+        gains: (G,) the gains of the iterate of least ``val_score`` (true law, the fixed
+            validation plants: :mod:`jaxquad.tuning.validation`).
+        history: one dict per iteration: step, objective (smooth law), true_objective
+            (training plants), val_score, grad_norm (log-gain units), masked (plants whose
+            gradient was masked; None without a gradient), eps, gains (list of G),
+            step_scale.
         rollouts: rollouts used (gradient and true-law ones, multi-start and adversary
             rounds included).
         wall_s: wall time of the optimisation [s] (compilation included).

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,7 +32,17 @@ from jaxquad.spec.values import public_key
 FORMAT = "jaxquad-tune-state/1"
 #: The first columns of ``history.parquet`` (then ``gains.<ch>.<name>``, then the rest).
 HEAD = ("iteration", "start")
-TAIL = ("objective", "true_score", "rollouts", "wall_s", "grad_norm", "eps", "step_scale")
+TAIL = (
+    "objective",
+    "true_score",
+    "val_score",
+    "rollouts",
+    "wall_s",
+    "grad_norm",
+    "masked",
+    "eps",
+    "step_scale",
+)
 
 
 @dataclass
@@ -39,7 +50,7 @@ class Position:
     """Where a tuning stands after ``next`` iterations.
 
     Attributes:
-        search: the loop's optimiser state (:class:`jaxquad.tuning.loop._Search`).
+        search: the loop's optimiser state (:class:`jaxquad.tuning.search_state.Search`).
         rollouts: rollouts spent so far (the multi-start's included).
         history: the loop's history entries (:class:`~jaxquad.tuning.loop.TuneResult`).
         next: the iteration to run next (iterations done).
@@ -144,10 +155,12 @@ def load_position(path: str, templates: dict, make_search, game=None) -> Positio
 
 def history_table(keys: list, position: Position) -> pd.DataFrame:
     """One row per iteration and start: ``iteration``, ``start`` (0 .. K - 1; 0: one start),
-    the gains of
-    the iterate as ``gains.<ch>.<name>`` (public names), ``objective`` (training objective,
-    smooth law), ``true_score`` (the iterate's true-law objective), ``rollouts`` and
-    ``wall_s`` (cumulative), ``grad_norm`` (log-gain units), ``eps``, ``step_scale``."""
+    the gains of the iterate as ``gains.<ch>.<name>`` (public names), ``objective``
+    (training objective, smooth law), ``true_score`` (the iterate's true-law objective on
+    the training plants), ``val_score`` (on the validation plants: the result is the row of
+    least ``val_score``), ``rollouts`` and ``wall_s`` (cumulative), ``grad_norm`` (log-gain
+    units), ``masked`` (training plants whose gradient was masked: diverged or not finite;
+    null where no gradient was taken), ``eps``, ``step_scale``."""
     names = [public_key(k) for k in keys]
     rows = []
     for e, (rollouts, wall) in zip(position.history, position.marks):
@@ -156,6 +169,8 @@ def history_table(keys: list, position: Position) -> pd.DataFrame:
         row.update(
             objective=float(e["objective"]),
             true_score=float(e["true_objective"]),
+            val_score=float(e.get("val_score", math.nan)),
+            masked=e.get("masked"),
             rollouts=int(rollouts),
             wall_s=float(wall),
             grad_norm=float(e["grad_norm"]),
@@ -164,4 +179,5 @@ def history_table(keys: list, position: Position) -> pd.DataFrame:
         )
         rows.append(row)
     columns = [*HEAD, *names, *TAIL]
-    return pd.DataFrame(rows, columns=columns).astype({"iteration": "int64", "start": "int64"})
+    types = {"iteration": "int64", "start": "int64", "masked": "Int64"}
+    return pd.DataFrame(rows, columns=columns).astype(types)
