@@ -50,7 +50,9 @@ def reference_wrench(s, w, air, l, c):
 
 
 def _wrench(s, w, air, l, a):
-    force, moment = aerodynamics.wrench(State(*s), Rotors(*w), tuple(air), l, Aero(*a))
+    # frame 0: the "+" of GEOMETRY (the X frame's: tests/test_x_frame.py)
+    hm = aerodynamics.hub_moments(Rotors(*w), 0.0, l)
+    force, moment = aerodynamics.wrench(State(*s), hm, tuple(air), Aero(*a))
     return jnp.array([*force, *moment])
 
 

@@ -28,21 +28,25 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from jaxquad.physics.keys import describe_keys, format_keys
-    from jaxquad.physics.presets import check_vehicle, vehicle_params
-    from jaxquad.sim.settings_keys import describe_settings
+    from jaxquad.cli.catalogue import load
+    from jaxquad.key_table import csv_rows, format_rows
 
-    check_vehicle(args.vehicle, "--vehicle")
+    catalogue = load()  # the committed tables: no engine imported (jaxquad.cli.catalogue)
+    vehicles = [v["name"] for v in catalogue["vehicles"]]
+    if args.vehicle not in vehicles:
+        raise ConfigError(
+            "--vehicle", f"unknown vehicle {args.vehicle!r}; allowed: {', '.join(vehicles)}"
+        )
     if args.prefix == "settings":
-        table = describe_settings()
+        rows = catalogue["settings"]
     else:
-        table = describe_keys(args.prefix, vehicle_params(args.vehicle))
-    if table.empty:
+        rows = [r for r in catalogue["keys"][args.vehicle] if r["key"].startswith(args.prefix)]
+    if not rows:
         raise ConfigError(
             "keys",
             f"no key starts with {_cut(args.prefix)}; try plant, gains, ref, settings",
         )
-    print(table.to_csv(index=False) if args.csv else format_keys(table))
+    print(csv_rows(rows) if args.csv else format_rows(rows))
     return 0
 
 

@@ -16,9 +16,10 @@ def add_parser(sub) -> None:
     v.add_argument(
         "--json",
         action="store_true",
-        help="print a JSON list, one object per preset: name, title, source, frame, arm [m], "
-        "hover_w [rad/s], notes, and plant, model, aero (every leaf, SI units), gains (per channel, "
-        'every gain); an infinite value (plant.w_max = no limit) is the string "inf"',
+        help='print a JSON list, one object per preset: name, title, source, frame ("+" or '
+        '"x", the rotor layout flown: plant.frame), arm [m], hover_w [rad/s], notes, and '
+        "plant, model, aero (every leaf, SI units; plant.frame 0 = '+', 1 = 'x'), gains (per "
+        'channel, every gain); an infinite value (plant.w_max = no limit) is the string "inf"',
     )
 
 
@@ -32,6 +33,7 @@ def describe(name: str) -> dict:
     """One preset as the object ``--json`` prints (see the flag's help)."""
     import dataclasses
 
+    from jaxquad.physics.frame import frame_name
     from jaxquad.physics.param_base import public_name
     from jaxquad.physics.presets import VEHICLES, vehicle_params
     from jaxquad.physics.state import CHANNELS
@@ -48,7 +50,7 @@ def describe(name: str) -> dict:
         "name": v.name,
         "title": v.title,
         "source": v.source,
-        "frame": v.frame,
+        "frame": frame_name(p.plant.frame),
         "arm": v.arm,
         "hover_w": hover_speed(p.plant),
         "notes": list(v.notes),
@@ -65,12 +67,12 @@ def hover_speed(plant) -> float:
 
 
 def format_table(objects: list[dict]) -> str:
-    """The presets as text: name, mass, arm (and the '+' arm l flown), hover and largest
-    rotor speed, motor time constant, then the title and source indented."""
+    """The presets as text: name, mass, arm, hover and largest rotor speed, motor time
+    constant, frame, then the title and source indented."""
     import textwrap
 
     head = (
-        f"{'name':<12} {'m [kg]':>7} {'arm [m]':>8} {'l [m]':>7} {'hover w':>8} "
+        f"{'name':<12} {'m [kg]':>7} {'arm [m]':>8} {'hover w':>8} "
         f"{'w_max':>7} {'tau [s]':>8}  frame"
     )
     lines = [head, "-" * len(head)]
@@ -78,21 +80,24 @@ def format_table(objects: list[dict]) -> str:
         p = o["plant"]
         w_max = p["w_max"] if isinstance(p["w_max"], str) else f"{p['w_max']:g}"
         lines.append(
-            f"{o['name']:<12} {p['m']:>7g} {o['arm']:>8g} {p['l']:>7.4g} "
+            f"{o['name']:<12} {p['m']:>7g} {p['l']:>8g} "
             f"{o['hover_w']:>8.4g} {w_max:>7} {p['tau_motor']:>8g}  {o['frame']}"
         )
         text = f"{o['title']}. Source: {o['source']}"
         lines += textwrap.wrap(text, 96, initial_indent="    ", subsequent_indent="    ")
     lines += [
-        "rotor speeds in rad/s; l: the '+' arm flown (sqrt(2) arm for an X frame);",
+        "rotor speeds in rad/s; arm: centre to each rotor (plant.l); frame: '+' rotors on",
+        "the body axes, 'x' on the diagonals (plant.frame);",
         "every value and how it was derived: docs/vehicles.md; all leaves: --json",
     ]
     return "\n".join(lines)
 
 
 def run(args) -> int:
-    from jaxquad.physics.presets import VEHICLES
+    from jaxquad.cli.catalogue import load
 
-    objects = [describe(name) for name in VEHICLES]
+    # the committed objects (jaxquad.cli.catalogue: describe() of every preset, kept equal
+    # to the code by a test), so that printing them imports no engine
+    objects = load()["vehicles"]
     print(json.dumps(objects, allow_nan=False) if args.json else format_table(objects))
     return 0

@@ -31,6 +31,9 @@ class Aero:
             -w_i k_z (the axial component of its hub's airspeed).
         k_flap: blade-flapping moment [N m/(m/s)/(rad/s)]: rotor i adds the body moment
             -k_flap w_i (v_i x e3), v_i its hub's airspeed.
+        k_h: translational lift [N s^2/m^2]: rotor i's thrust grows by
+            k_h (v_ix^2 + v_iy^2), the square of its hub's in-plane airspeed (RotorPy's
+            form: independent of the rotor's speed and efficiency).
     """
 
     c_Dx: Any = 0.0
@@ -39,12 +42,13 @@ class Aero:
     k_d: Any = 0.0
     k_z: Any = 0.0
     k_flap: Any = 0.0
+    k_h: Any = 0.0
 
 
 def uses_aero(params) -> bool:
     """True when any aerodynamic coefficient is non-zero (concrete values)."""
     a = params.aero
-    coefficients = (a.c_Dx, a.c_Dy, a.c_Dz, a.k_d, a.k_z, a.k_flap)
+    coefficients = (a.c_Dx, a.c_Dy, a.c_Dz, a.k_d, a.k_z, a.k_flap, a.k_h)
     return any(np.any(np.asarray(v) != 0) for v in coefficients)
 
 
@@ -55,6 +59,7 @@ _KEYS = {
     "k_d": ("N/(m/s)/(rad/s)", "rotor drag (H-force): in-plane, per rotor speed and hub airspeed"),
     "k_z": ("N/(m/s)/(rad/s)", "induced drag: along the rotor axis, per rotor speed and airspeed"),
     "k_flap": ("N m/(m/s)/(rad/s)", "blade-flapping moment, per rotor speed and in-plane airspeed"),
+    "k_h": ("N s^2/m^2", "translational lift: each rotor's thrust + k_h (its in-plane airspeed)^2"),
 }
 
 AERO = Part(

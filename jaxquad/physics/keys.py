@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from jaxquad.key_table import WIDTH, format_rows
 from jaxquad.physics.param_base import leaf_paths, public_name
 from jaxquad.physics.param_keys import get
 from jaxquad.physics.params import PART_OF, Params, allowed_range
@@ -26,6 +27,11 @@ _VEHICLE = {
     **{f"k{i}": ("N s/m", f"translational drag along {a}") for i, a in zip((1, 2, 3), "xyz")},
     **{f"k{i}": ("N m s^2", f"aerodynamic friction about {a}") for i, a in zip((4, 5, 6), "xyz")},
     "g": ("m/s^2", "gravity"),
+    "frame": (
+        "-",
+        'rotor layout: 0 = "+" (rotors on the body axes), 1 = "x" (on the diagonals, at 45 '
+        'degrees); --set and specs also take the names "+" and "x"',
+    ),
     "w_max": ("rad/s", "rotor speed limit (inf: none)"),
     "tau_motor": ("s", "first-order motor time constant (0: no lag); of a rising speed"),
     "tau_fall": ("s", "motor time constant of a falling speed (-1: = tau_motor)"),
@@ -134,34 +140,7 @@ def describe_keys(prefix: str = "", params: Params | None = None) -> pd.DataFram
     return pd.DataFrame(rows, columns=["key", "default", "unit", "allowed", "meaning"])
 
 
-#: Columns of a terminal ``jaxquad keys`` fits in.
-WIDTH = 100
-
-
 def format_keys(table: pd.DataFrame, width: int = WIDTH) -> str:
-    """:func:`describe_keys` (or :func:`jaxquad.sim.settings_keys.describe_settings`) as text that fits ``width``
-    columns: per key one line of key, default (shortest form: 0.5, inf), unit and allowed
-    range, then its meaning indented and wrapped."""
-    import textwrap
-
-    def shown(v) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        return f"{v:g}" if isinstance(v, float) else str(v)
-
-    keys = [str(k) for k in table["key"]]
-    defaults = [shown(v) for v in table["default"]]
-    kw = max(map(len, keys + ["key"]))
-    dw = max(map(len, defaults + ["default"]))
-    uw = max(map(len, [*map(str, table["unit"]), "unit"]))
-    head = f"{'key':<{kw}}  {'default':>{dw}}  {'unit':<{uw}}  allowed"
-    lines = [head[:width], "-" * min(len(head) + 12, width)]
-    for key, default, (_, row) in zip(keys, defaults, table.iterrows()):
-        line = f"{key:<{kw}}  {default:>{dw}}  {row['unit']:<{uw}}  {row['allowed']}"
-        lines += textwrap.wrap(
-            line, width, subsequent_indent=" " * (kw + 2), break_on_hyphens=False
-        )
-        lines += textwrap.wrap(
-            str(row["meaning"]), width, initial_indent="    ", subsequent_indent="    "
-        )
-    return "\n".join(lines)
+    """:func:`describe_keys` (or :func:`jaxquad.sim.settings_keys.describe_settings`) as text
+    that fits ``width`` columns (:func:`jaxquad.key_table.format_rows`)."""
+    return format_rows(table.to_dict("records"), width)

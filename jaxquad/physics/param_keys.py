@@ -16,6 +16,7 @@ import dataclasses
 from typing import Any
 
 from jaxquad.errors import ConfigError
+from jaxquad.physics.frame import frame_value, is_frame_key
 from jaxquad.physics.param_base import ALIASES, PUBLIC, public_name
 from jaxquad.physics.params import Gains, Params
 from jaxquad.physics.state import CHANNELS
@@ -94,10 +95,13 @@ def with_values(params: Params, values: dict[str, Any]) -> Params:
 
 
 def parse_value(key: str, text: str) -> float:
-    """Parse the VALUE of a ``KEY=VALUE`` override: a float, or ``inf``."""
+    """Parse the VALUE of a ``KEY=VALUE`` override: a float, or ``inf``; for a rotor layout
+    (``plant.frame``, ``model.frame``) also its name, ``+`` or ``x``."""
     try:
         return float(text)
     except ValueError:
+        if is_frame_key(key):
+            return frame_value(key, text)
         raise ConfigError(key, f"value {text!r} is not a number") from None
 
 

@@ -3,7 +3,8 @@
 Leaves can be swept by ``vmap`` (give a leaf shape ``(N,)``) and differentiated. The tree::
 
     Params
-      plant  : Plant         the true vehicle (Table II) plus actuator knobs (w_max, tau_motor)
+      plant  : Plant         the true vehicle (Table II, its rotor layout) plus actuator knobs
+                             (w_max, tau_motor)
       model  : Model         the nominal vehicle the controller was designed with (Table II)
       gains  : Gains         per channel z, phi, theta, psi: ChannelGains(lam, alpha, c, u_max)
       ref    : RefParams     set-points of the ``hover`` and ``step`` references
@@ -47,6 +48,8 @@ from jaxquad.environment.wind_params import WIND, Wind
 from jaxquad.errors import ConfigError
 from jaxquad.physics.actuation_params import FAULT, PAYLOAD, Payload, RotorFault
 from jaxquad.physics.aero_params import AERO, Aero
+from jaxquad.physics.frame import ALLOWED as FRAME_VALUES
+from jaxquad.physics.frame import PLUS, X
 from jaxquad.physics.param_base import (
     FINITE,
     NON_NEGATIVE,
@@ -222,6 +225,7 @@ _RANGES: dict[str, Range] = {
     "wn": POSITIVE,
     "zeta": POSITIVE,
     "leg_T": POSITIVE,
+    "frame": Range(lambda v: (v == PLUS) | (v == X), FRAME_VALUES),
 }
 #: Ranges of the vehicle's leaves that only the plant has.
 _PATH_RANGES: dict[str, Range] = {

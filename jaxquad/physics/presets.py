@@ -10,18 +10,15 @@ without a preset is unchanged.
 The numbers, their sources, how each was derived and what the mapping onto jaxquad's model
 leaves out are in ``docs/vehicles.md``; the essentials:
 
-* jaxquad's mixer is a "+" (``u2 = l (F4 - F2)``, ``u3 = l (F3 - F1)``, SPEC 3). The
-  Crazyflie and the Hummingbird are X frames with rotors at distance ``arm`` from the centre
-  on the diagonals. A preset flies them as a "+" with ``l = sqrt(2) * arm``: a pure roll or
-  pitch torque then needs the same change of thrust per rotor (X: all four rotors change by
-  tau / (2 sqrt(2) arm); "+": two rotors by tau / (2 l)) and the largest pure roll or pitch
-  torque is the same (sqrt(2) arm F_max). Left out: how a roll and a pitch torque together
-  share rotors (on the X frame they add on one rotor), and which axes a single rotor's fault
-  disturbs.
+* The Crazyflie and the Hummingbird are X frames: ``plant.frame`` and ``model.frame`` are
+  ``"x"`` (:mod:`jaxquad.physics.frame`), the rotors on the diagonals at the source's arm
+  ``l = arm`` (RotorPy's ``d``, its ``rotor_pos``), and the mixer spreads a roll or pitch
+  torque over all four rotors. ``paper`` stays ``"+"``.
 * RotorPy gives parasitic drag only as quadratic coefficients (c_Dx.. [N/(m/s)^2]) and no
   rotational friction, so the presets' linear drag k1..k6 are 0, not invented; the
   airspeed-dependent aerodynamics belong to ``aero.*`` leaves, set in each preset's
-  :attr:`Vehicle.aero` (RotorPy's values for both presets).
+  :attr:`Vehicle.aero` (RotorPy's values for both presets, the Hummingbird's translational
+  lift k_h included).
 * Gains: the equivalent-control laws act on the normalised loop (units of dsigma), so the
   super-twisting gains of Table I do not depend on mass or inertia; flown on both presets
   they converge unchanged. What does change is the actuator: a motor time constant tau
@@ -34,11 +31,11 @@ leaves out are in ``docs/vehicles.md``; the essentials:
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from jaxquad.errors import ConfigError
+from jaxquad.physics.frame import FRAMES
 from jaxquad.physics.param_keys import with_values
 from jaxquad.physics.params import Params
 from jaxquad.physics.state import CHANNELS
@@ -58,9 +55,9 @@ class Vehicle:
         name: what ``--vehicle`` and ``vehicle = "..."`` take.
         title: the airframe in a few words.
         source: authors, title, table or file, year: where the numbers come from.
-        frame: ``"+"`` or ``"x"``: the source's rotor layout (``"x"``: flown as the "+" of
-            arm ``l = sqrt(2) * arm``).
-        arm: the source's distance from the centre to a rotor axis [m].
+        frame: ``"+"`` or ``"x"``: the source's rotor layout, flown as it is (set on
+            ``plant.frame`` and ``model.frame``).
+        arm: the source's distance from the centre to a rotor axis [m] (``l``).
         vehicle: values of the model's leaves (names of :class:`Model`: ``m``, ``l``, ...,
             SI units), set on ``plant.*`` and ``model.*`` alike.
         plant: actuator leaves of the true vehicle only (``w_max`` [rad/s], ``tau_motor``
@@ -89,6 +86,7 @@ class Vehicle:
         out = {}
         for group in ("plant", "model"):
             out.update({f"{group}.{k}": float(v) for k, v in self.vehicle.items()})
+            out[f"{group}.frame"] = FRAMES[self.frame]
         out.update({f"plant.{k}": float(v) for k, v in self.plant.items()})
         out.update({k: float(v) for k, v in self.gains.items()})
         out.update({k: float(v) for k, v in self.aero.items()})
@@ -113,8 +111,6 @@ def lag_scaled_gains(tau_motor: float) -> dict[str, float]:
     return {f"gains.{ch}.{g}": v for ch in CHANNELS for g, v in per_channel.items()}
 
 
-SQRT2 = math.sqrt(2.0)
-
 _ROTORPY = (
     "Folk, Paulos & Kumar, 'RotorPy: A Python-based Multirotor Simulator with Aerodynamics "
     "for Education and Research' (arXiv 2306.04485, 2023), file "
@@ -136,7 +132,7 @@ CRAZYFLIE = Vehicle(
     arm=_CF_ARM,
     vehicle={
         "m": 0.03,  # mass [kg]
-        "l": SQRT2 * _CF_ARM,  # equivalent "+" arm [m]
+        "l": _CF_ARM,  # arm d [m], centre to each rotor (X frame)
         "Ixx": 1.43e-5,  # [kg m^2]
         "Iyy": 1.43e-5,
         "Izz": 2.89e-5,
@@ -149,11 +145,10 @@ CRAZYFLIE = Vehicle(
     plant={"w_max": 2500.0, "tau_motor": _CF_TAU},
     gains=lag_scaled_gains(_CF_TAU),
     # RotorPy's crazyflie_params.py (the version with tau_m = 0.072 s): c_Dx = c_Dy = c_Dz =
-    # 0, k_d = 10.2506e-7, k_z = 7.553e-7 (cited to Förster 2015), k_flap = 0
+    # 0, k_d = 10.2506e-7, k_z = 7.553e-7 (cited to Förster 2015), k_h = 0, k_flap = 0
     aero={"aero.k_d": 10.2506e-7, "aero.k_z": 7.553e-7},
     notes=(
-        "l = sqrt(2) * 0.043 m = 0.0608 m: the '+' arm with the X frame's roll/pitch "
-        "torque per rotor-thrust change and largest roll/pitch torque",
+        "frame 'x', l = d = 0.043 m: RotorPy's rotor_pos, d (+-1/sqrt 2, +-1/sqrt 2, 0)",
         "b = k_eta = 2.3e-8 N s^2 (RotorPy: inferred from 14.5 g thrust at 2500 rad/s)",
         "d = k_m = 7.8e-10 N m s^2 (yaw moment coefficient)",
         "Jr = 0: the source gives no rotor inertia, so the gyroscopic term is left out "
@@ -180,7 +175,7 @@ HUMMINGBIRD = Vehicle(
     arm=_HB_ARM,
     vehicle={
         "m": 0.5,
-        "l": SQRT2 * _HB_ARM,
+        "l": _HB_ARM,
         "Ixx": 3.65e-3,
         "Iyy": 3.68e-3,
         "Izz": 7.03e-3,
@@ -193,16 +188,18 @@ HUMMINGBIRD = Vehicle(
     plant={"w_max": 1500.0, "tau_motor": _HB_TAU},
     gains=lag_scaled_gains(_HB_TAU),
     # RotorPy's hummingbird_params.py: c_Dx = c_Dy = 0.5e-2, c_Dz = 1e-2 N/(m/s)^2,
-    # k_d = 1.19e-4, k_z = 2.32e-4, k_flap = 0 (rotor_radius = 0.10 m)
+    # k_d = 1.19e-4, k_z = 2.32e-4, k_flap = 0 (rotor_radius = 0.10 m); k_h = 3.39e-3
+    # N/(m/s)^2 in the version that lists it (its older commits ce0fac1, 4d7fca1 have none)
     aero={
         "aero.c_Dx": 0.5e-2,
         "aero.c_Dy": 0.5e-2,
         "aero.c_Dz": 1e-2,
         "aero.k_d": 1.19e-4,
         "aero.k_z": 2.32e-4,
+        "aero.k_h": 3.39e-3,
     },
     notes=(
-        "l = sqrt(2) * 0.17 m = 0.2404 m: the '+' arm of the X frame (as for crazyflie)",
+        "frame 'x', l = d = 0.17 m: RotorPy's rotor_pos, d (+-1/sqrt 2, +-1/sqrt 2, 0)",
         "b = k_eta = 5.57e-6 N s^2; d = k_m = 1.36e-7 N m s^2",
         "Jr = 0: the source gives no rotor inertia",
         "k1..k3 = 0: the source's parasitic drag is quadratic (c_Dx = c_Dy = 0.005, "

@@ -18,10 +18,14 @@ class Model:
     """Physical constants of a quadrotor (SPEC 4, Table II). SI units throughout.
 
     Attributes:
-        m: mass [kg]. l: arm length [m]. Ixx, Iyy, Izz: principal inertias [kg m^2].
+        m: mass [kg]. l: arm length [m], centre of mass to each rotor's hub (for either
+        frame). Ixx, Iyy, Izz: principal inertias [kg m^2].
         Jr: rotor inertia [kg m^2]. b: lift coefficient [N s^2]. d: rotor drag coefficient
         [N m s^2]. k1, k2, k3: translational drag [N s/m] (eq 2.15). k4, k5, k6: rotational
         aerodynamic friction [N m s^2] (eq 2.10). g: gravity [m/s^2].
+        frame: the rotor layout, 0 = ``"+"`` (rotors on the body axes, the paper's) or
+            1 = ``"x"`` (on the diagonals); :mod:`jaxquad.physics.frame`. The model's is
+            the mixer's, the plant's the one the rotors act through.
     """
 
     m: Any = 0.5
@@ -39,6 +43,7 @@ class Model:
     k5: Any = 5.56e-4
     k6: Any = 5.56e-4
     g: Any = 9.81
+    frame: Any = 0.0
 
 
 @pytree

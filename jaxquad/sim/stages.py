@@ -108,9 +108,15 @@ def wrench_function(loop: Loop, env_state, params: Params, rotors: Rotors | None
     if rotors is None:
         raise ValueError("wrench_function: Settings.aero needs the rotor speeds")
     air = air_velocity(env, env_state)
+    # once: every RK4 stage reads the rotors' moments, which do not change over the step
+    # (XLA would otherwise recompute the rotor chain in each stage's fusion); l2, of the
+    # parameters alone, keeps their (weak) type
+    plant = params.plant
+    hm = aerodynamics.hub_moments(rotors, plant.frame, plant.l)
+    hm = hm._replace(**{k: once(v) for k, v in hm._asdict().items() if k != "l2"})
 
     def total(t, s):
-        force, moment = aerodynamics.wrench(s, rotors, air, params.plant.l, params.aero)
+        force, moment = aerodynamics.wrench(s, hm, air, params.aero)
         w = Wrench(*force, *moment)
         return w if env_wrench is None else Wrench(*map(jnp.add, env_wrench(t, s), w))
 

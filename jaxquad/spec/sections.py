@@ -56,7 +56,7 @@ SETTINGS_KEYS = (
 
 
 #: Leaves that take whole numbers only: a grid axis or [fixed], never a Monte Carlo field.
-WHOLE_NUMBER_KEYS = ("latency", "period", "rotor")
+WHOLE_NUMBER_KEYS = ("latency", "period", "rotor", "frame")
 
 
 TOP_KEYS = {
@@ -144,6 +144,7 @@ def parse_fixed(raw: dict, base: Params, path: str, dtype) -> tuple[dict, Params
     fixed = {}
     for key, value in section(raw, "fixed", path).items():
         ckey = leaf_key(key, path, "[fixed]")
+        value = _frame_names(ckey, value, path, f"[fixed] {key}")
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             raise spec_error(path, f"[fixed] {key}", f"value {value!r} is not a number")
         fixed[ckey] = float(value)
@@ -153,6 +154,23 @@ def parse_fixed(raw: dict, base: Params, path: str, dtype) -> tuple[dict, Params
     except ConfigError as exc:
         raise spec_error(path, f"[fixed] {public_key(exc.field)}", reason(exc)) from None
     return fixed, base
+
+
+def _frame_names(key: str, value, path: str, where: str):
+    """A rotor layout's value, or a list of them, with the names ``"+"``, ``"x"`` as their
+    leaf values (:func:`jaxquad.physics.frame.frame_value`); any other key's as given."""
+    from jaxquad.physics.frame import frame_value, is_frame_key
+
+    if not is_frame_key(key):
+        return value
+    try:
+        if isinstance(value, list):
+            return [frame_value(key, v) for v in value]
+        if isinstance(value, dict) and isinstance(value.get("values"), list):
+            return {**value, "values": [frame_value(key, v) for v in value["values"]]}
+        return frame_value(key, value)
+    except ConfigError as exc:
+        raise spec_error(path, where, reason(exc)) from None
 
 
 def parse_grid(axes: dict, settings: Settings, base: Params, path: str) -> dict:
@@ -175,6 +193,7 @@ def parse_grid(axes: dict, settings: Settings, base: Params, path: str) -> dict:
                     raise spec_error(path, where, reason(exc)) from None
             continue
         ckey = leaf_key(key, path, "[grid]")
+        axis = _frame_names(ckey, axis, path, where)
         grid[ckey] = axis_values(axis, where, path)
         check_leaf_values(base, ckey, grid[ckey], where, path, run_dtype(settings))
     return grid

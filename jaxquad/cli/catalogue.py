@@ -1,0 +1,65 @@
+"""What ``jaxquad keys`` and ``jaxquad vehicles`` print, read without JAX: the committed
+catalogue ``jaxquad/data/catalogue.json``, made from the live parameter tree.
+
+Those commands only print tables; importing the engine to make them costs seconds (JAX,
+pandas). So the tables are built once from the code (:func:`build`: every settable key with
+its default under each vehicle preset, the spec's settings and static axes, every preset's
+``--json`` object) and committed; the commands read the file (:func:`load`) and format it
+with :mod:`jaxquad.key_table`, importing neither JAX nor pandas nor matplotlib. ``tests/test_catalogue.py`` builds the
+catalogue again and fails when the committed one differs, so it cannot drift from the code;
+after a change to a key, a range, a default or a preset, write it anew with::
+
+    python -m jaxquad.cli.catalogue
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+#: The committed catalogue, beside the package's other data.
+PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "data", "catalogue.json")
+
+
+def load(path: str = PATH) -> dict:
+    """The catalogue: ``{"vehicles": [preset objects], "keys": {vehicle: [key rows]},
+    "settings": [key rows]}``; a key row maps :data:`jaxquad.key_table.COLUMNS` to values (a default is a
+    float, a bool or a string; an infinite one is ``inf``, as JSON's ``Infinity``)."""
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def build() -> dict:
+    """The catalogue from the code (imports the engine): what :func:`load` returns."""
+    from jaxquad.cli.vehicles import describe
+    from jaxquad.physics.keys import describe_keys
+    from jaxquad.physics.presets import VEHICLES, vehicle_params
+    from jaxquad.sim.settings_keys import describe_settings
+
+    def rows(table) -> list[dict]:
+        return [
+            {c: (v.item() if hasattr(v, "item") else v) for c, v in r.items()}
+            for r in table.to_dict("records")
+        ]
+
+    return {
+        "vehicles": [describe(name) for name in VEHICLES],
+        "keys": {name: rows(describe_keys("", vehicle_params(name))) for name in VEHICLES},
+        "settings": rows(describe_settings()),
+    }
+
+
+def text(catalogue: dict) -> str:
+    """The catalogue as the committed file holds it (sorted, indented: a readable diff)."""
+    return json.dumps(catalogue, indent=1, sort_keys=True) + "\n"
+
+
+def main() -> None:
+    """Write the catalogue built from the code to :data:`PATH`."""
+    with open(PATH, "w", encoding="utf-8") as fh:
+        fh.write(text(build()))
+    print(f"wrote {PATH}")
+
+
+if __name__ == "__main__":
+    main()
