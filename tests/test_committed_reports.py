@@ -74,7 +74,7 @@ def test_the_comparison_and_its_tunings_match_their_specs():
     spec = load_compare_spec("sweeps/compare_controllers.toml")
     assert _study_sha("reports/compare") == compare_identity(spec)["spec_sha256"]
     for c in spec.controllers:
-        want = tune_identity(tuning_spec(spec.tune_path, c), baselines=False)
+        want = tune_identity(tuning_spec(spec, c), baselines=False)
         assert _study_sha(f"reports/compare/tuned/{c}") == want["spec_sha256"], c
 
 

@@ -14,13 +14,16 @@ from jaxquad.paired import VERDICTS
 from jaxquad.physics.state import CHANNELS
 from jaxquad.reports.compare import flight_table, write_verdicts
 from jaxquad.reports.compare_paired import Plants
+from jaxquad.reports.compare_tuning import header, tuning_lines
 from jaxquad.reports.compare_verdicts import (
     chatter_frequency_lines,
+    method_line,
     verdict_a,
     verdict_b,
     verdict_c,
 )
 from jaxquad.reports.compare_verdicts import verdicts as _verdicts
+from jaxquad.studies.compare import CompareSpec, Tuning
 
 N = 60  # plants per flight: intervals narrow enough to flip, each bootstrap fast
 BASE = np.random.default_rng(7).lognormal(0.0, 0.3, size=(len(CHANNELS), N))  # per plant
@@ -152,12 +155,35 @@ def test_the_chatter_frequency_sentence_follows_the_table():
     assert "1 of 1 within 20% of half the sampling rate (100 Hz)" in five[0]
 
 
-def _spec(controllers, table_one=()):
-    return SimpleNamespace(
+def _tuning(channels=tuple(CHANNELS), statistic="cvar", level=0.8):
+    weights = {ch: {"ITAE": 10.0, "chattering": 1e-2} for ch in channels}
+    return Tuning(
+        channels=tuple(channels),
+        weights=weights,
+        statistic=statistic,
+        cvar_level=level,
+        stability_weight=0.0,
+        samples=16,
+        seed=41,
+        heldout_samples=64,
+        heldout_seed=4141,
+        dt_ctrl=1e-3,
+        T=0.2,
+    )
+
+
+def _spec(controllers, table_one=(), tuning=None):
+    """A comparison spec of these controllers (its population a stand-in: T and seed)."""
+    return CompareSpec(
+        name="c",
+        path="c.toml",
+        population=SimpleNamespace(settings=SimpleNamespace(T=0.2), seed=2031),
+        raw={},
         controllers=tuple(controllers),
-        table_one=tuple(table_one),
         dt_ctrl=(1e-3,),
-        population=SimpleNamespace(settings=SimpleNamespace(T=0.2)),
+        tune_path="tune.toml",
+        table_one=tuple(table_one),
+        tuning=tuning or _tuning(),
     )
 
 
@@ -196,3 +222,87 @@ def test_the_helix_report_says_what_its_literal_runs_did():
     assert "flew to the end" not in both
     (one,) = literal_lines({"helix-literal": down, "oblique-helix-literal": flew})
     assert "1 of 2 diverged" in one and "`oblique-helix-literal` flew to the end" in one
+
+
+def test_the_verdicts_sum_only_the_tuned_channels():
+    # pid's z as smc's up to plant noise, its phi 100 times worse: summed over the four
+    # channels smc is better; over z alone, the one tuned, not distinguishable
+    phi_worse = np.ones((len(CHANNELS), N))
+    phi_worse[CHANNELS.index("phi")] = 100.0
+    df = pd.concat([_flight("pid-tuned", itae=phi_worse), _flight("smc-tuned", itae=_noise(0.2))])
+    _, every = verdict_b(Plants(df))
+    assert every[1]["statistic"] == "p95 of summed ITAE" and every[1]["verdict"] == "better"
+    only_z = Plants(df, channels=("z",))
+    _, rows = verdict_b(only_z)
+    assert rows[1]["verdict"] == "not distinguishable"
+    # the ratio over z alone: z's p95 ratio, by numpy
+    by = {f: g.sort_values("sample")["z.ITAE"].to_numpy() for f, g in df.groupby("flight")}
+    expected = np.quantile(by["smc-tuned"], 0.95) / np.quantile(by["pid-tuned"], 0.95)
+    assert math.isclose(rows[1]["ratio"], expected, rel_tol=1e-12)
+    assert "over the tuned channels (z; the others, at their default gains, are in no verdict" in (
+        method_line(only_z)
+    )
+    assert "over the tuned channels (z, phi, theta, psi: all four, " in method_line(Plants(df))
+
+
+def _J(df, weights):
+    """Per-plant J of a flight's rows in plant order, by hand."""
+    g = df.sort_values("sample")
+    return sum(
+        w * g[f"{ch}.{t}"].to_numpy() for ch, terms in weights.items() for t, w in terms.items()
+    )
+
+
+def test_did_tuning_help_follows_the_paired_objective():
+    spec = _spec(["pid"])
+    default = _flight("pid-default")
+    better = _flight("pid-tuned", itae=0.5 * _noise(0.05), chatter=0.5)
+    (line,), rows = tuning_lines(spec, _plants(better, default))
+    assert line.startswith(
+        "* pid (tuned against its default gains, `pid-default`): dt = 1 ms: CVaR 0.8 of J "
+        "tuned/default = 0.49"
+    )
+    assert line.endswith("tuning **helped at 1 ms**")
+    assert [(r["verdict_id"], r["candidate"], r["baseline"]) for r in rows] == [
+        ("tuning", "pid-tuned", "pid-default")
+    ] * 2
+    # the ratio is the CVaR of J recomputed here: the mean of the worst 20 % of the plants
+    weights, k = spec.tuning.weights, math.ceil(0.2 * N)
+    cvar = [np.sort(_J(f, weights))[-k:].mean() for f in (better, default)]
+    assert math.isclose(rows[0]["ratio"], cvar[0] / cvar[1], rel_tol=1e-12)
+    (line,), _ = tuning_lines(spec, _plants(_flight("pid-tuned", itae=3.0), default))
+    assert line.endswith("tuning **hurt at 1 ms**")
+    same = _flight("pid-tuned", itae=_noise(0.3), chatter=_noise(0.3))
+    (line,), rows = tuning_lines(spec, _plants(same, default))
+    assert rows[0]["ci95"][0] < 1 < rows[0]["ci95"][1]
+    assert line.endswith("tuning **made no distinguishable difference at 1 ms**")
+    # a plant diverged under the tuned gains: its J infinite, and more plants not converged
+    lost = _flight("pid-tuned", itae=0.5, diverged=np.arange(N) < 20)
+    (line,), rows = tuning_lines(spec, _plants(lost, default))
+    assert rows[0]["ratio"] == math.inf and [r["verdict"] for r in rows] == ["worse"] * 2
+    assert "not-converged share tuned/default = inf" in line and line.endswith("**hurt at 1 ms**")
+
+
+def test_did_tuning_help_weighs_what_the_tuning_weighed_and_says_each_sample_time():
+    # tuned on z alone: a phi 100 times worse weighs nothing; at 2 ms z is worse
+    spec = _spec(["smc"], table_one=["smc"], tuning=_tuning(channels=("z",), statistic="mean"))
+    phi_worse = np.full((len(CHANNELS), N), 0.5)
+    phi_worse[CHANNELS.index("phi")] = 100.0
+    flights = [
+        _flight("smc-tuned", itae=phi_worse, chatter=0.5),
+        _flight("smc-tuned", dt=2e-3, itae=2.0),
+        _flight("smc-table1"),
+        _flight("smc-table1", dt=2e-3),
+    ]
+    (line,), rows = tuning_lines(spec, _plants(*flights))
+    assert line.startswith("* smc (tuned against its Table I gains, `smc-table1`): dt = 1 ms:")
+    assert "mean of J tuned/default = 0.5 " in line
+    assert line.endswith("tuning **helped at 1 ms; hurt at 2 ms**")
+    means = [_J(f, spec.tuning.weights).mean() for f in (flights[0], flights[2])]
+    assert math.isclose(rows[0]["ratio"], means[0] / means[1], rel_tol=1e-12)
+    assert [r["dt_ctrl_ms"] for r in rows] == [1.0, 1.0, 2.0, 2.0]
+    assert "the tuning's objective, mean of J" in header(spec)
+    assert "CVaR 0.8 of J" in header(_spec(["smc"]))
+    # no untuned flight of pid: no line for it
+    lines, _ = tuning_lines(_spec(["pid", "smc"], ["smc"]), _plants(*flights, _flight("pid-tuned")))
+    assert [line.split(" (")[0] for line in lines] == ["* smc"]

@@ -1,5 +1,5 @@
 """Vehicle presets: their numbers against the sources (typed here again from RotorPy's
-parameter files), the X-frame mapping, where a preset is chosen (CLI, specs, API), that user
+parameter files), the X frame's mixer and its "+" equivalent, where a preset is chosen (CLI, specs, API), that user
 keys override it, that ``paper`` is the default tree, and one short Crazyflie flight."""
 
 import json
@@ -39,7 +39,7 @@ def test_presets_carry_their_sources_numbers_on_plant_and_model(name, src):
             src["Izz"],
         )
         assert (tree.b, tree.d) == (src["k_eta"], src["k_m"])
-        assert tree.l == pytest.approx(math.sqrt(2) * src["d"], rel=1e-15)
+        assert tree.l == src["d"] and tree.frame == 1.0  # the X frame as built
         assert tree.g == 9.81
         # not in the source: left out, never Table II's values
         assert tree.Jr == 0 and all(getattr(tree, f"k{i}") == 0 for i in range(1, 7))
@@ -57,10 +57,13 @@ def test_crazyflie_thrust_coefficient_matches_rotorpy_note_and_hover_speed():
     assert 4 * p.b * p.w_max**2 / (p.m * p.g) == pytest.approx(1.954, abs=1e-3)
 
 
-def test_the_plus_arm_asks_of_each_rotor_what_the_x_frame_does():
+def test_the_preset_mixes_as_the_x_frame_and_its_plus_equivalent_asks_the_same_of_a_rotor():
     """A pure roll or pitch torque tau: the X frame (rotors at d(+-1/sqrt2, +-1/sqrt2))
-    changes every rotor by tau/(2 sqrt(2) d) (least-norm allocation); jaxquad's "+" mixer
-    with the preset's l changes two rotors by the same amount."""
+    changes every rotor by tau/(2 sqrt(2) d) (least-norm allocation), which is what the
+    preset's mixer does; a "+" mixer with l = sqrt(2) d changes two rotors by the same
+    amount."""
+    import dataclasses
+
     from jaxquad.physics.mixer import forces_from_inputs
     from jaxquad.physics.state import Channels
 
@@ -69,13 +72,16 @@ def test_the_plus_arm_asks_of_each_rotor_what_the_x_frame_does():
     # rows: thrust, roll (sum y F), pitch (-sum x F), yaw (alternating)
     alloc = np.array([np.ones(4), pos[:, 1], -pos[:, 0], [1, -1, 1, -1]])
     model = vehicle_params("crazyflie").model
+    plus = dataclasses.replace(model, frame=0.0, l=math.sqrt(2) * d)
     tau = 1e-4
     for axis in (1, 2):
         x_frame = np.linalg.lstsq(alloc, tau * np.eye(4)[axis], rcond=None)[0]
         u = Channels(0.0, tau if axis == 1 else 0.0, tau if axis == 2 else 0.0, 0.0)
-        plus = np.array([float(f) for f in forces_from_inputs(u, model)])
-        assert np.max(np.abs(plus)) == pytest.approx(np.max(np.abs(x_frame)), rel=1e-12)
-        assert np.count_nonzero(np.abs(plus) > 1e-12) == 2
+        ours = np.array([float(f) for f in forces_from_inputs(u, model)])
+        np.testing.assert_allclose(ours, x_frame, rtol=1e-12, atol=1e-18)
+        plus_f = np.array([float(f) for f in forces_from_inputs(u, plus)])
+        assert np.max(np.abs(plus_f)) == pytest.approx(np.max(np.abs(x_frame)), rel=1e-12)
+        assert np.count_nonzero(np.abs(plus_f) > 1e-12) == 2
 
 
 def test_paper_is_the_default_tree_leaf_for_leaf_and_lists_what_it_is():
@@ -207,11 +213,12 @@ def test_a_crazyflie_holds_its_point_at_the_hover_rotor_speed_and_feels_the_wind
         assert ise[1] != ise[0], ch
 
 
-def test_a_comparison_and_its_tuning_spec_must_fly_the_same_vehicle(tmp_path):
+def test_a_comparisons_tunings_fly_the_populations_vehicle(tmp_path):
     import shutil
 
+    from jaxquad.physics.param_keys import get
     from jaxquad.spec.values import read_toml
-    from jaxquad.studies.compare import parse_compare_spec
+    from jaxquad.studies.compare import parse_compare_spec, tuning_spec
 
     root = Path(__file__).resolve().parents[1] / "sweeps"
     shutil.copy(root / "compare_tune.toml", tmp_path)
@@ -219,11 +226,13 @@ def test_a_comparison_and_its_tuning_spec_must_fly_the_same_vehicle(tmp_path):
     raw = {**raw, "vehicle": "crazyflie"}
     raw["compare"] = {**raw["compare"], "controllers": ["st-equivalent"], "table_one": []}
     path = str(tmp_path / "c.toml")
-    with pytest.raises(ConfigError, match="c.toml: vehicle: the population flies 'crazyflie', "):
-        parse_compare_spec(raw, path)
+    tuned = tuning_spec(parse_compare_spec(raw, path), "st-equivalent").sweep
+    assert tuned.vehicle == "crazyflie" and float(get(tuned.base, "model.m")) == 0.03
+    # the tuning spec says how to tune, never on which vehicle
     tune = tmp_path / "compare_tune.toml"
     tune.write_text('vehicle = "crazyflie"\n' + tune.read_text())
-    assert parse_compare_spec(raw, path).population.vehicle == "crazyflie"
+    with pytest.raises(ConfigError, match="compare_tune.toml: vehicle: set by the comparison's"):
+        parse_compare_spec(raw, path)
 
 
 def test_a_specs_identity_holds_its_non_default_leaves_only():

@@ -187,15 +187,11 @@ def test_the_methods_are_a_non_empty_list_of_distinct_methods(methods, text):
 
 # ----------------------------------------------------------------------------- comparison
 def _compare_raw(tmp_path, **compare) -> dict:
-    tune = tiny_tune_raw()
-    tune.pop("law")
-    lines = []  # the tiny tuning spec as TOML, by hand (no TOML writer in the stdlib)
-    for k in ("reference", "T", "dt", "seed"):
-        lines.append(f"{k} = {tune[k]!r}".replace("'", '"'))
-    lines += ["x64 = true", "[tune]", "steps = 1", "[objective.z]", "ITAE = 1.0", "[montecarlo]",
-              "samples = 2", "[montecarlo.fields]",
-              '"plant.m" = { dist = "uniform", low = 0.9, high = 1.1, relative = true }',
-              "[heldout]", "samples = 2"]  # fmt: skip
+    # a tiny tuning spec as TOML, by hand (no TOML writer in the stdlib): how to tune only,
+    # the plants and settings are the comparison's population's (seeds 13, 14, 15, 1013 +
+    # k: not the population's 5)
+    lines = ["seed = 13", "x64 = true", "[tune]", "steps = 1", "[objective.z]", "ITAE = 1.0",
+             "[montecarlo]", "samples = 2", "[heldout]", "samples = 2"]  # fmt: skip
     (tmp_path / "tune.toml").write_text("\n".join(lines) + "\n")
     table = {"controllers": ["smc-sat"], "dt_ctrl": [1e-3, 2e-3], "tune": "tune.toml", **compare}
     return {
@@ -342,10 +338,23 @@ def test_a_sweep_whose_drawn_table_fails_at_one_sample_time_never_creates_its_fo
 
 
 # ----------------------------------------------------------------------------- the shipped specs
+def _comparison_of(path: str) -> str | None:
+    """The shipped comparison spec whose ``[compare] tune`` is ``path``: such a tuning spec
+    says how to tune, its plants are the comparison's, so it loads through the comparison."""
+    for spec in glob.glob(os.path.join(os.path.dirname(path), "*.toml")):
+        tune = read_toml(spec).get("compare", {}).get("tune")
+        if tune and os.path.samefile(os.path.join(os.path.dirname(spec), tune), path):
+            return spec
+    return None
+
+
 def _loader(path: str):
     raw = read_toml(path)
     if "compare" in raw:
         return load_compare_spec
+    comparison = _comparison_of(path)
+    if comparison:
+        return lambda _: load_compare_spec(comparison)
     if "box" in raw:
         return load_falsify_spec
     if "tune" in raw or "objective" in raw:

@@ -217,7 +217,7 @@ def test_compare_records_its_files_and_refuses_a_planted_gains_file(tmp_path, fa
     df = run_compare(spec, str(out), progress=lambda line: None)
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["kind"] == "compare" and set(manifest["files"]) == set(COMPARE_FILES)
-    assert len(df) == 2 and fake.tunings == 1
+    assert len(df) == 2 * 2 and fake.tunings == 1  # (tuned, default) x plants
 
 
 def test_compare_after_an_edited_tuning_spec_is_refused_on_resume_and_retuned_on_force(

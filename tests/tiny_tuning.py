@@ -21,6 +21,7 @@ def tiny_tune_raw(steps: int = 6, **tune) -> dict:
             "eps_start": 0.05,
             "eps_end": 0.01,
             "patience": 6,
+            "validation_plants": 3,  # the training batch's shape: its programs shared
             **tune,
         },
         "objective": {"z": {"ITAE": 1.0, "ISE": 1.0}, "phi": {"ITAE": 10.0}},
@@ -32,21 +33,24 @@ def tiny_tune_raw(steps: int = 6, **tune) -> dict:
     }
 
 
-#: The tiny tuning spec (TOML text) the comparison tests give every controller.
+#: The tiny tuning spec (TOML text) the comparison tests give every controller: how to tune
+#: only (the plants, reference and horizon are the comparison's population's); its seeds
+#: (13, held out 14, validation 15, resampled 1013 + k) are not the populations' 5. One
+#: generation of sep-CMA-ES (true law only: no gradient program to compile) on z's two gains
+#: and one plant, so that its random searches (10x its 6 rollouts) and its held-out scoring
+#: fit one compiled batch shape (64 rows on 4 devices).
 COMPARE_TUNE = """
-reference = "attitude"
-T = 0.2
-dt = 1e-3
-seed = 3
+seed = 13
 [tune]
-method = "gradient"
+method = "sep-cmaes"
+channels = ["z"]
+global_rollouts = 6
 steps = 1
+validation_plants = 2
 [objective.z]
 ITAE = 1.0
 [montecarlo]
-samples = 2
-[montecarlo.fields]
-"plant.m" = { dist = "uniform", low = 0.9, high = 1.1, relative = true }
+samples = 1
 [heldout]
 samples = 2
 """

@@ -104,13 +104,20 @@ def spec_kind(raw: dict) -> str:
 def shipped_specs(kind: str) -> list[tuple[str, str]]:
     """The specs of ``kind`` under ``sweeps/``: (file name, TOML text), sorted by name."""
     folder = os.path.join(ROOT, "sweeps")
-    found = []
-    for name in sorted(os.listdir(folder)):
-        if name.endswith(".toml"):
-            text = open(os.path.join(folder, name), encoding="utf-8").read()
-            if spec_kind(tomllib.loads(text)) == kind:
-                found.append((name, text))
-    return found
+    texts = {
+        name: open(os.path.join(folder, name), encoding="utf-8").read()
+        for name in sorted(os.listdir(folder))
+        if name.endswith(".toml")
+    }
+    raws = {name: tomllib.loads(text) for name, text in texts.items()}
+    # a comparison's tuning spec (its [compare] tune) says how to tune, on the comparison's
+    # plants: it belongs to the comparison's page
+    of_comparisons = {raw["compare"].get("tune") for raw in raws.values() if "compare" in raw}
+    return [
+        (name, texts[name])
+        for name, raw in raws.items()
+        if ("compare" if name in of_comparisons else spec_kind(raw)) == kind
+    ]
 
 
 def _shipped_section(kind: str) -> str:
@@ -229,7 +236,7 @@ def tune_page() -> str:
 
 
 def compare_page() -> str:
-    from jaxquad.studies.compare import COMPARE_FILES, COMPARE_KEYS
+    from jaxquad.studies.compare import COMPARE_FILES, COMPARE_KEYS, TUNING_KEYS, TUNING_MC_KEYS
 
     body = [
         "# Comparison specs",
@@ -242,7 +249,9 @@ def compare_page() -> str:
         "## Every key",
         "",
         f"`[compare]`: {_code_list(COMPARE_KEYS)}; the rest as in a [sweep spec](sweep.md) "
-        "without `[grid]`.",
+        "without `[grid]`. Its tuning spec (`[compare] tune`), a [tuning spec](tune.md) that "
+        f"gives only {_code_list(TUNING_KEYS)} (`[montecarlo]`: "
+        f"{_code_list(TUNING_MC_KEYS)}).",
         "",
         f"What `OUT` holds besides `tuned/` and `flights/`: {_code_list(COMPARE_FILES)}.",
         "",

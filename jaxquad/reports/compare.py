@@ -1,7 +1,8 @@
 """The comparison report (``jaxquad compare``): tables per controller and sample time, Pareto
-plots, overlaid ECDFs, and a verdict on each claim, each a paired comparison of the flights'
-per-plant values (:mod:`jaxquad.reports.compare_verdicts`), with its rows in
-``verdicts.json``.
+plots, overlaid ECDFs, a verdict on each claim and, per controller, whether tuning helped,
+each a paired comparison of the flights' per-plant values
+(:mod:`jaxquad.reports.compare_verdicts`, :mod:`jaxquad.reports.compare_tuning`), with its
+rows in ``verdicts.json``.
 
 The tables' statistics are over the variants that did not diverge (the failure rate, with its
 95 % Wilson interval, counts the others); the verdicts count a diverged flight's indices as
@@ -23,6 +24,7 @@ import pandas as pd  # noqa: E402
 from jaxquad.physics.presets import vehicle_lines
 from jaxquad.physics.state import CHANNELS  # noqa: E402
 from jaxquad.reports.compare_paired import Plants  # noqa: E402
+from jaxquad.reports.compare_tuning import header, tuning_lines  # noqa: E402
 from jaxquad.reports.compare_verdicts import method_line, verdicts  # noqa: E402
 from jaxquad.reports.sweep_stats import wilson_interval  # noqa: E402
 from jaxquad.sim.convergence import TOLERANCE, outcomes, position_columns  # noqa: E402
@@ -153,7 +155,8 @@ def _pareto(t: pd.DataFrame, what: str, path: str) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
     markers = {1.0: "o", 2.0: "s", 5.0: "^"}
     flights = list(dict.fromkeys(t["flight"]))
-    colours = plt.cm.tab10(np.linspace(0, 1, max(len(flights), 2)))
+    palette = plt.cm.tab10 if len(flights) <= 10 else plt.cm.tab20
+    colours = palette(np.linspace(0, 1, max(len(flights), 2)))
     for ax, ch in zip(axes, ("z", "phi")):
         for colour, f in zip(colours, flights):
             for _, r in t[t["flight"] == f].iterrows():
@@ -203,11 +206,28 @@ def _ecdfs(df: pd.DataFrame, path: str) -> None:
 
 def write_verdicts(rows: list[dict], path: str) -> None:
     """``verdicts.json``: a list of ``{baseline, statistic, ratio, ci95: [lo, hi], verdict,
-    candidate, verdict_id, dt_ctrl_ms, plants}`` (an infinite ratio or bound as JSON's
+    candidate, verdict_id, dt_ctrl_ms, plants}`` (``verdict_id``: the claim, ``a``, ``b``,
+    ``c``, or ``tuning`` for did tuning help; an infinite ratio or bound as JSON's
     ``Infinity``, as Python's json writes and reads it)."""
     with open(path, "w") as fh:
         json.dump(rows, fh, indent=1)
         fh.write("\n")
+
+
+def tuning_run_lines(spec) -> list[str]:
+    """How every controller was tuned: on which plants (the population's distributions,
+    seeds against the population's), at which sample time, which channels."""
+    t, pop = spec.tuning, spec.population
+    flown = ", ".join(f"{1e3 * d:g}" for d in spec.dt_ctrl)
+    return [
+        f"* tuning: every controller tuned by `{os.path.basename(spec.tune_path)}` (same "
+        "objective, optimiser and budget; `tuned/<controller>/summary.md`) on training plants "
+        f"drawn from this population's distributions and fixed values ({t.samples:_} per "
+        f"batch, seed {t.seed}; its held-out plants {t.heldout_samples:_}, seed "
+        f"{t.heldout_seed}; the population's seed {pop.seed}), T = {t.T:g} s, at dt_ctrl = "
+        f"{1e3 * t.dt_ctrl:g} ms (the first of the sample times, flown at {flown} ms)",
+        f"* tuned channels: {', '.join(t.channels)}; every verdict sums these channels only",
+    ]
 
 
 def write_report(spec, df: pd.DataFrame, out: str) -> str:
@@ -218,9 +238,10 @@ def write_report(spec, df: pd.DataFrame, out: str) -> str:
     tol, ptol = pop.report.tolerance, pop.report.position_tolerance
     t = flight_table(df, tol, ptol, pop.settings.T)
     t.to_csv(os.path.join(out, "table.csv"), index=False)
-    plants = Plants(df, tol, ptol)
+    plants = Plants(df, tol, ptol, spec.tuning.channels)
     judged, rows = verdicts(spec, plants, t)
-    write_verdicts(rows, os.path.join(out, "verdicts.json"))
+    helped, helped_rows = tuning_lines(spec, plants)
+    write_verdicts(rows + helped_rows, os.path.join(out, "verdicts.json"))
     _pareto(t, "chattering", os.path.join(out, "pareto_chattering.png"))
     _pareto(t, "effort", os.path.join(out, "pareto_effort.png"))
     _ecdfs(df, os.path.join(out, "ecdf.png"))
@@ -232,8 +253,7 @@ def write_report(spec, df: pd.DataFrame, out: str) -> str:
         "## What was run",
         "",
         *vehicle_lines(pop.vehicle),
-        f"* tuning: every controller tuned by `{os.path.basename(spec.tune_path)}` (same "
-        "training plants, objective, optimiser and budget; `tuned/<controller>/summary.md`)",
+        *tuning_run_lines(spec),
         f"* held-out population: {pop.samples:_} plants ({pop.sampler}), "
         + ", ".join(f"`{d.key}`" for d in pop.mc)
         + "; fixed "
@@ -248,6 +268,12 @@ def write_report(spec, df: pd.DataFrame, out: str) -> str:
         method_line(plants),
         "",
         *judged,
+        "",
+        "## Did tuning help? (paired comparisons over the plants)",
+        "",
+        header(spec),
+        "",
+        *(helped or ["* no controller was flown both tuned and with its default gains"]),
         "",
         "## Tables",
         "",

@@ -56,14 +56,24 @@ class Plants:
             plant), ``diverged`` and the indices.
         tolerance, position_tolerance: the population's ``[report]`` tolerances [m, rad],
             m (what "converged" means, as the summary counts it).
+        channels: the channels a cost sums (:meth:`cost`): the tuned ones, so that no
+            verdict rests on a channel the tuning left at its defaults.
     """
 
     def __init__(
-        self, df: pd.DataFrame, tolerance: float = TOLERANCE, position_tolerance: float = 0.5
+        self,
+        df: pd.DataFrame,
+        tolerance: float = TOLERANCE,
+        position_tolerance: float = 0.5,
+        channels: tuple[str, ...] = tuple(CHANNELS),
     ):
+        unknown = [ch for ch in channels if ch not in CHANNELS]
+        if unknown or not channels:
+            raise ValueError(f"channels {channels!r}: allowed a non-empty subset of {CHANNELS}")
         self.df = df
         self.tolerance = tolerance
         self.position_tolerance = position_tolerance
+        self.channels = tuple(channels)
         self._groups = {}
         for (flight, dt), g in df.groupby(["flight", "settings.dt_ctrl"], sort=False):
             key = (flight, round(1e3 * float(dt), 9))
@@ -98,13 +108,35 @@ class Plants:
         return self._group(flight, dt_ms)["sample"].to_numpy()
 
     def cost(self, flight: str, dt_ms: float, index: str, summed: bool = False) -> np.ndarray:
-        """Per-plant ``<ch>.<index>`` of every channel, (C, n) (C = 4, in CHANNELS order),
-        or (n,) summed over the channels when ``summed``; inf where the flight diverged or
+        """Per-plant ``<ch>.<index>`` of every channel of :attr:`channels`, (C, n) (in their
+        order), or (n,) summed over them when ``summed``; inf where the flight diverged or
         the index is not finite."""
         g = self._group(flight, dt_ms)
-        x = np.stack([g[f"{ch}.{index}"].to_numpy(float) for ch in CHANNELS])
+        x = np.stack([g[f"{ch}.{index}"].to_numpy(float) for ch in self.channels])
         x = np.where(g["diverged"].to_numpy(bool) | ~np.isfinite(x), np.inf, x)
         return x.sum(axis=0) if summed else x
+
+    def objective(self, flight: str, dt_ms: float, weights: dict, horizon: float) -> np.ndarray:
+        """Per-plant J = sum_ch sum_term w[ch][term] * ``<ch>.<term>`` of the tuning's
+        ``[objective]`` weights (:func:`jaxquad.tuning.objective.weighted_indices`: a NaN
+        step-response or gust-rejection time, never reached, counts as ``horizon`` [s]),
+        (n,); inf where the flight diverged or a weighted index is not finite (the tuner
+        adds its diverged penalty instead: the table holds no index of a diverged flight)."""
+        from jaxquad.references import gust_rejection as gust
+        from jaxquad.references.step_response import STEP_INDICES
+
+        g = self._group(flight, dt_ms)
+        total = np.zeros(len(g))
+        for ch, terms in weights.items():
+            for term, w in terms.items():
+                if w == 0:  # an index that does not count, even where not finite
+                    continue
+                v = g[f"{ch}.{term}"].to_numpy(float)
+                if ch == gust.CHANNEL or term in STEP_INDICES:
+                    v = np.where(np.isnan(v), horizon, v)
+                total = total + w * v
+        bad = g["diverged"].to_numpy(bool) | ~np.isfinite(total)
+        return np.where(bad, np.inf, total)
 
     def not_converged(self, flight: str, dt_ms: float) -> np.ndarray:
         """Per-plant 1.0 where the flight did not converge (diverged, lost or unsettled),

@@ -2,8 +2,9 @@
 it needs (:class:`jaxquad.reports.compare_paired.Plants`: the same plants in every flight),
 only when those flights were flown, every number stated.
 
-Each comparison is :func:`jaxquad.paired.paired_ratio` of the statistic the claim is about,
-candidate / reference over the same plants, with its 95 % paired bootstrap interval and a
+Each comparison is :func:`jaxquad.paired.paired_ratio` of the statistic the claim is about
+(its sums over the tuned channels only, :attr:`Plants.channels`), candidate / reference over
+the same plants, with its 95 % paired bootstrap interval and a
 verdict of exactly one of ``better`` (the interval wholly below 1: a lower cost or failure
 share), ``worse`` (wholly above 1) or ``not distinguishable``; each sentence follows its
 verdicts. Every verdict function returns ``(lines, rows)``: the summary's lines and the rows
@@ -102,8 +103,9 @@ def _robustness(fail: paired.Paired, p95: paired.Paired) -> str:
 def verdict_b(plants: Plants) -> tuple[list[str], list[dict]]:
     """(b) sliding mode is more robust than PID under parameter uncertainty: each tuned
     sliding-mode law against the tuned PID, paired on the share of plants not converged
-    (:func:`jaxquad.paired.failure_rate`) and the p95 of the ITAE summed over the channels
-    (a diverged flight's: inf). More robust: neither worse and at least one better."""
+    (:func:`jaxquad.paired.failure_rate`) and the p95 of the ITAE summed over the tuned
+    channels (:attr:`Plants.channels`; a diverged flight's: inf). More robust: neither worse
+    and at least one better."""
     lines, rows = [], []
     pid = "pid-tuned"
     sliding = [f for f in plants.flights() if f.endswith("-tuned") and f != pid]
@@ -143,10 +145,10 @@ def verdict_b(plants: Plants) -> tuple[list[str], list[dict]]:
     return lines, rows
 
 
-def noise_free_lines(dt_ctrl, T: float) -> list[str]:
+def noise_free_lines(dt_ctrl, T: float, channels=tuple(CHANNELS)) -> list[str]:
     """The same comparison on the nominal vehicle without noise or disturbance, Table I
     gains: what the sampled laws do by themselves (one deterministic flight each: no
-    interval)."""
+    interval), the chattering summed over ``channels``."""
     from jaxquad import Params, Settings, simulate
 
     lines = []
@@ -155,8 +157,8 @@ def noise_free_lines(dt_ctrl, T: float) -> list[str]:
             c: simulate(Params(), Settings(controller=c, T=T, dt=1e-3, dt_ctrl=dt)).metrics
             for c in ("st-implicit", "st-equivalent")
         }
-        tv = sum(float(getattr(m["st-implicit"], c).chattering) for c in CHANNELS) / sum(
-            float(getattr(m["st-equivalent"], c).chattering) for c in CHANNELS
+        tv = sum(float(getattr(m["st-implicit"], c).chattering) for c in channels) / sum(
+            float(getattr(m["st-equivalent"], c).chattering) for c in channels
         )
         hz = [float(m[k].phi.chatter_hz) for k in ("st-implicit", "st-equivalent")]
         lines.append(
@@ -251,7 +253,11 @@ CLAIMS = (
 def method_line(plants: Plants) -> str:
     """How every ratio below is judged (the numbers it names are the table's)."""
     n = plants.sizes()
+    every = set(plants.channels) == set(CHANNELS)
+    others = "all four" if every else "the others, at their default gains, are in no verdict"
     return (
+        f"Every sum and summed median is over the tuned channels ({', '.join(plants.channels)}"
+        f"{': ' if every else '; '}{others}, the tuning spec's `[tune] channels`). "
         "Each ratio is candidate / reference of one statistic on the same "
         f"{' or '.join(f'{k:_}' for k in n)} plants, with its 95 % paired percentile-bootstrap "
         f"interval over the plants (`scipy.stats.bootstrap`, paired, "
@@ -284,7 +290,8 @@ def verdicts(spec, plants: Plants, t: pd.DataFrame) -> tuple[list[str], list[dic
         if claim.startswith("(c)"):
             named = set(spec.controllers) | set(spec.table_one)
             if {"st-implicit", "st-equivalent"} <= named:
-                lines += noise_free_lines(spec.dt_ctrl, spec.population.settings.T)
+                T = spec.population.settings.T
+                lines += noise_free_lines(spec.dt_ctrl, T, plants.channels)
             lines += chatter_frequency_lines(t)
     if skipped:
         lines.append("* not judged (the spec does not fly what they need): " + "; ".join(skipped))

@@ -1,7 +1,7 @@
 """``jaxquad compare``'s folder (the spec, its identity and the layout of OUT:
-:mod:`jaxquad.studies.compare`): :func:`run_compare` tunes every controller alike
-(``OUT/tuned/<controller>/``, tuning folders), flies every flight on the population at every
-sample time (``OUT/flights/<label>/``, sweep folders), merges the flights into
+:mod:`jaxquad.studies.compare`): :func:`run_compare` tunes every controller alike on plants
+of the population (``OUT/tuned/<controller>/``, tuning folders), flies every flight on the
+population at every sample time (``OUT/flights/<label>/``, sweep folders), merges the flights into
 ``OUT/results.parquet`` (with the outcome columns at the population's tolerances:
 :func:`with_outcomes`) and draws the report (:mod:`jaxquad.reports.compare`)."""
 
@@ -33,10 +33,10 @@ def _tuned_gains(spec: CompareSpec, controller: str, out: str, progress, flags: 
     from jaxquad.runs.tune import run_tuning
 
     folder = os.path.join(out, "tuned", controller)
-    progress(f"{controller}: {spec.tune_path} -> {folder}")
+    progress(f"{controller}: {spec.tune_path} on the population's plants -> {folder}")
     # no CMA-ES/TPE baselines here: the controllers are compared, not the tuner
     run_tuning(
-        tuning_spec(spec.tune_path, controller),
+        tuning_spec(spec, controller),
         out=folder,
         progress=progress,
         baselines=False,
@@ -46,7 +46,8 @@ def _tuned_gains(spec: CompareSpec, controller: str, out: str, progress, flags: 
 
 
 def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, progress, flags):
-    """One flight: the population at every sample time under one gain set (a sweep)."""
+    """One flight: the population at every sample time under one gain set (a sweep; no
+    ``gains_file``: the controller's default gains)."""
     from jaxquad.runs.sweep import run_sweep
 
     raw = {
@@ -61,7 +62,7 @@ def _fly(spec: CompareSpec, flight: Flight, gains_file: str | None, out: str, pr
     folder = os.path.join(out, "flights", flight.label)
     progress(f"{flight.label}: flying {sweep.n_variants:_} variants")
     df = run_sweep(sweep, out=folder, devices=None, progress=False, report=False, **flags)
-    df.insert(0, "gains", "tuned" if flight.tuned else "Table I")
+    df.insert(0, "gains", flight.gains)
     df.insert(0, "controller", flight.controller)
     df.insert(0, "flight", flight.label)
     return df
