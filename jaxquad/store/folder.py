@@ -349,7 +349,10 @@ class StudyFolder:
         except OSError as exc:
             raise io_error(stage, exc) from None
         try:
-            yield stage
+            try:
+                yield stage
+            except OSError as exc:  # a writer's disk full, read-only, ...: name the file
+                raise io_error(exc.filename or os.path.join(self.out, "(report)"), exc) from None
             names = sorted(n for n in os.listdir(stage) if os.path.isfile(os.path.join(stage, n)))
             for name in names:
                 self._check_writable(name)
