@@ -117,10 +117,12 @@ def test_a_tiny_min_max_run_is_reproducible_counts_every_rollout_and_is_compared
     with monkeypatch.context() as m:
         m.setattr(minmax, "projected_ascent", counting)
         a = tune(spec, progress=lines.append)
-    # 4 iterations of 3 plants (gradient + true law) and one round (after iteration 1, none
-    # after the last) of 3 starts x 2 steps x (gradient + true score), counted exactly
+    # 4 iterations of 3 plants (gradient + true law) and 3 validation plants, and one round
+    # (after iteration 1, none after the last) of 3 starts x 2 steps x (gradient + true
+    # score), counted exactly
     assert len(a.history) == 4 and len(a.rounds) == 1 and a.rounds[0].step == 1
-    assert a.rollouts == 2 * 3 * 4 + sum(counted) and sum(counted) == 3 * 2 * 2
+    assert spec.options.validation_plants == 3
+    assert a.rollouts == (2 * 3 + 3) * 4 + sum(counted) and sum(counted) == 3 * 2 * 2
     assert any(line.startswith("adversary after step   1") for line in lines)
     # the round's plants: inside the box, re-flown alone (simulate_batch, true law) under
     # the round's gains they score what the round says, and no better than their seeds
@@ -147,12 +149,13 @@ def test_a_tiny_min_max_run_is_reproducible_counts_every_rollout_and_is_compared
     assert b.history == a.history and b.rollouts == a.rollouts and len(b.rounds) == 1
     np.testing.assert_array_equal(a.rounds[0].found_J, b.rounds[0].found_J)
     np.testing.assert_array_equal(a.rounds[0].found["plant.m"], b.rounds[0].found["plant.m"])
-    # compared with plain tuning (mean, CVaR) at the same budget: 6 iterations fit 36
+    # compared with plain tuning (mean, CVaR) at the same budget: of the min-max run's 48
+    # rollouts, 5 iterations of 9 fit 45
     held = compare(spec, a, baselines=False)
     assert held.labels[1] == "tuned gains (min-max)"
     assert held.labels[-2:] == [
-        "plain tuning (mean), 36 rollouts",
-        "plain tuning (CVaR 0.8), 36 rollouts",
+        "plain tuning (mean), 45 rollouts",
+        "plain tuning (CVaR 0.8), 45 rollouts",
     ]
     heldout = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
     sets = np.array([list(held.gains[lab].values()) for lab in held.labels])

@@ -331,13 +331,17 @@ def _scored(
 
 def plain_tuning(spec: TuneSpec, budget: int, statistic: str, devices=None) -> TuneResult:
     """Plain robust tuning (no adversary) of ``spec`` with ``statistic`` (mean or cvar) and as
-    many iterations as fit ``budget`` rollouts (2 B an iteration, after the multi-start's);
-    it may stop earlier on patience, as any run of the tuner."""
+    many iterations as fit ``budget`` rollouts (an iteration: the gradient's B, the true
+    score's B unless the gradient's forward pass is it, the validation plants; after the
+    multi-start's); it may stop earlier on patience, as any run of the tuner."""
+    from jaxquad.tuning.loop import iteration_rollouts
+
     o = spec.options
     b = spec.sweep.samples
     start = (o.init_candidates + 1) * b if o.init_candidates else 0
-    steps = max(1, round((budget - start) / (2 * b)))
-    options = dataclasses.replace(o, adversary=None, statistic=Statistic(statistic), steps=steps)
+    options = dataclasses.replace(o, adversary=None, statistic=Statistic(statistic))
+    steps = max(1, round((budget - start) / iteration_rollouts(options, b)))
+    options = dataclasses.replace(options, steps=steps)
     return _tune(dataclasses.replace(spec, options=options), None, devices)
 
 

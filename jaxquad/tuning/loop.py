@@ -256,6 +256,13 @@ def _iteration(loop: _Loop, k: int, search: Search, history: list):
     return grad, finite, improved, spent
 
 
+def iteration_rollouts(opts: TuneOptions, plants: int) -> int:
+    """Rollouts of one iteration without an adversary's round: the gradient's ``plants``,
+    the true score's (unless the gradient's forward pass is it) and the validation's."""
+    true = 0 if _value_is_true_score(opts, None) else plants
+    return plants + true + opts.validation_plants
+
+
 def _value_is_true_score(opts: TuneOptions, game) -> bool:
     """Whether the gradient's own forward pass is the true law on the plants the true
     score is taken on: straight-through (the true law forward) on fixed training plants,
