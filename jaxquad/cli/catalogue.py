@@ -50,8 +50,9 @@ def build() -> dict:
 
 
 def text(catalogue: dict) -> str:
-    """The catalogue as the committed file holds it (sorted, indented: a readable diff)."""
-    return json.dumps(catalogue, indent=1, sort_keys=True) + "\n"
+    """The catalogue as the committed file holds it (indented, in the code's order: a
+    readable diff, and --json's leaves in the tree's order)."""
+    return json.dumps(catalogue, indent=1) + "\n"
 
 
 def main() -> None:
