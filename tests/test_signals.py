@@ -88,25 +88,21 @@ def test_a_long_horizon_sweep_stops_within_seconds_on_sigterm(tmp_path):
 
 
 def test_an_interrupted_sweep_resumes(tmp_path):
+    from jaxquad.cli import main
+
     out = tmp_path / "out"
     spec = _spec(tmp_path, 0.5, [0.5, 0.55, 0.6] * 10)
     proc = _start("sweep", spec, "--out", str(out), "--no-progress")
     _wait_for(out / "manifest.json", proc)
     took, status, err = _stop(proc, signal.SIGINT)
     assert status == 130 and "Traceback" not in err and "--resume" in err, err
-    done = subprocess.run(
-        [sys.executable, "-m", "jaxquad.cli", "sweep", spec, "--out", str(out), "--resume"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 0, done.stderr
+    # the resume in this process (the command line's code path, one process start fewer)
+    assert main(["sweep", spec, "--out", str(out), "--resume", "--no-progress"]) == 0
     assert (out / "results.parquet").exists()
 
 
 def test_ctrl_c_during_the_imports_is_no_traceback():
-    proc = _start("keys")
+    proc = _start("simulate")  # imports jax first (keys and vehicles print without it)
     time.sleep(0.3)  # importing jax
     took, status, err = _stop(proc, signal.SIGINT)
     assert status == 130 and "Traceback" not in err and "interrupted" in err, err

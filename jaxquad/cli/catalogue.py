@@ -15,6 +15,7 @@ after a change to a key, a range, a default or a preset, write it anew with::
 from __future__ import annotations
 
 import json
+import math
 import os
 
 #: The committed catalogue, beside the package's other data.
@@ -31,7 +32,6 @@ def load(path: str = PATH) -> dict:
 
 def build() -> dict:
     """The catalogue from the code (imports the engine): what :func:`load` returns."""
-    from jaxquad.cli.vehicles import describe
     from jaxquad.physics.keys import describe_keys
     from jaxquad.physics.presets import VEHICLES, vehicle_params
     from jaxquad.sim.settings_keys import describe_settings
@@ -47,6 +47,49 @@ def build() -> dict:
         "keys": {name: rows(describe_keys("", vehicle_params(name))) for name in VEHICLES},
         "settings": rows(describe_settings()),
     }
+
+
+def _number(v: float):
+    """A JSON number, or the string ``"inf"`` (``-inf``) for an infinite one."""
+    v = float(v)
+    return v if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+
+
+def describe(name: str) -> dict:
+    """One preset as the object ``--json`` prints (see the flag's help)."""
+    import dataclasses
+
+    from jaxquad.physics.frame import frame_name
+    from jaxquad.physics.param_base import public_name
+    from jaxquad.physics.presets import VEHICLES, vehicle_params
+    from jaxquad.physics.state import CHANNELS
+
+    v = VEHICLES[name]
+    p = vehicle_params(name)
+    gains = {
+        ch: {
+            public_name(k): _number(x) for k, x in dataclasses.asdict(getattr(p.gains, ch)).items()
+        }
+        for ch in CHANNELS
+    }
+    return {
+        "name": v.name,
+        "title": v.title,
+        "source": v.source,
+        "frame": frame_name(p.plant.frame),
+        "arm": v.arm,
+        "hover_w": hover_speed(p.plant),
+        "notes": list(v.notes),
+        "plant": {k: _number(x) for k, x in dataclasses.asdict(p.plant).items()},
+        "model": {k: _number(x) for k, x in dataclasses.asdict(p.model).items()},
+        "aero": {k: _number(x) for k, x in dataclasses.asdict(p.aero).items()},
+        "gains": gains,
+    }
+
+
+def hover_speed(plant) -> float:
+    """Each rotor's speed in hover, sqrt(m g / (4 b)) [rad/s]."""
+    return math.sqrt(float(plant.m) * float(plant.g) / (4.0 * float(plant.b)))
 
 
 def text(catalogue: dict) -> str:

@@ -5,7 +5,8 @@ and gain leaf."""
 from __future__ import annotations
 
 import json
-import math
+
+from jaxquad.cli.catalogue import describe, hover_speed  # noqa: F401  (the preset objects)
 
 NAME = "vehicles"
 
@@ -21,49 +22,6 @@ def add_parser(sub) -> None:
         "plant, model, aero (every leaf, SI units; plant.frame 0 = '+', 1 = 'x'), gains (per "
         'channel, every gain); an infinite value (plant.w_max = no limit) is the string "inf"',
     )
-
-
-def _number(v: float):
-    """A JSON number, or the string ``"inf"`` (``-inf``) for an infinite one."""
-    v = float(v)
-    return v if math.isfinite(v) else ("inf" if v > 0 else "-inf")
-
-
-def describe(name: str) -> dict:
-    """One preset as the object ``--json`` prints (see the flag's help)."""
-    import dataclasses
-
-    from jaxquad.physics.frame import frame_name
-    from jaxquad.physics.param_base import public_name
-    from jaxquad.physics.presets import VEHICLES, vehicle_params
-    from jaxquad.physics.state import CHANNELS
-
-    v = VEHICLES[name]
-    p = vehicle_params(name)
-    gains = {
-        ch: {
-            public_name(k): _number(x) for k, x in dataclasses.asdict(getattr(p.gains, ch)).items()
-        }
-        for ch in CHANNELS
-    }
-    return {
-        "name": v.name,
-        "title": v.title,
-        "source": v.source,
-        "frame": frame_name(p.plant.frame),
-        "arm": v.arm,
-        "hover_w": hover_speed(p.plant),
-        "notes": list(v.notes),
-        "plant": {k: _number(x) for k, x in dataclasses.asdict(p.plant).items()},
-        "model": {k: _number(x) for k, x in dataclasses.asdict(p.model).items()},
-        "aero": {k: _number(x) for k, x in dataclasses.asdict(p.aero).items()},
-        "gains": gains,
-    }
-
-
-def hover_speed(plant) -> float:
-    """Each rotor's speed in hover, sqrt(m g / (4 b)) [rad/s]."""
-    return math.sqrt(float(plant.m) * float(plant.g) / (4.0 * float(plant.b)))
 
 
 def format_table(objects: list[dict]) -> str:

@@ -190,7 +190,7 @@ def _global_starts(
     budget, first = search_budget(spec)
     if o.method is Method.TPE_CMAES:
         found = _tpe_then_cmaes(
-            spec, budget, first, train, devices, on_batch, seed_shift, validation
+            spec, budget, first, train, devices, on_batch, seed_shift, validation=validation
         )
     else:
         separable = o.method is Method.SEP_CMAES
@@ -280,28 +280,17 @@ def _cmaes(spec: TuneSpec, budget: int, train: dict, seed: int, devices, **start
     )
 
 
-def _tpe_then_cmaes(
-    spec: TuneSpec,
-    budget: int,
-    first: int,
-    train: dict,
-    devices,
-    on_batch,
-    seed_shift=0,
-    validation=None,
-):
+def _tpe_then_cmaes(spec: TuneSpec, budget, first, train, devices, on_batch, seed_shift=0, **val):
     """``tpe-cmaes``'s two searches as one :class:`~jaxquad.tuning.baselines.SearchResult`:
     TPE for ``first`` of the ``budget`` rollouts, then CMA-ES from TPE's result for the
     rest; the ranked candidates of both (best first), the result of least ``val_score`` of
-    the two, the batches of TPE then CMA-ES."""
+    the two, the batches of TPE then CMA-ES; ``val``: ``validation=``, as the searches'."""
     from jaxquad.tuning.baselines import SearchResult, tpe_search
 
     o = spec.options
     P = spec.sweep.samples
     seed = spec.sweep.seed + TPE_CMAES_SEEDS[0] + seed_shift
-    tpe = tpe_search(
-        spec, first, train, seed=seed, devices=devices, on_batch=on_batch, validation=validation
-    )
+    tpe = tpe_search(spec, first, train, seed=seed, devices=devices, on_batch=on_batch, **val)
     # the budget is the searches' on the training plants; validation comes on top
     left = budget - (tpe.rollouts - tpe.val_rollouts)
     if left < P:  # no budget left for the local search
@@ -317,7 +306,7 @@ def _tpe_then_cmaes(
         mean=x0,
         sigma=sigma,
         on_batch=on_batch,
-        validation=validation,
+        **val,
     )
     pairs = sorted(
         zip(
