@@ -164,16 +164,13 @@ def test_trajectory_file_holds_every_control_sample(tmp_path, capsys):
     import numpy as np
     import pandas as pd
 
+    # (FAST's flight, recorded: the program the plot test above compiles)
     for name in ("tr.csv", "tr.parquet"):
         path = tmp_path / name
-        assert (
-            main(
-                ["simulate", "--T", "0.05", "--x64", "--tolerance", "1", "--trajectory", str(path)]
-            )
-            == 0
-        )
+        assert main(["simulate", *FAST, "--trajectory", str(path)]) == 0
         frame = pd.read_csv(path) if name.endswith(".csv") else pd.read_parquet(path)
-        assert len(frame) == 50 and {"t", "z", "u.z", "sigma.phi", "w4"} <= set(frame)
+        # T / dt = 0.5 s / 1 ms control samples
+        assert len(frame) == 500 and {"t", "z", "u.z", "sigma.phi", "w4"} <= set(frame)
         # the attitude reference (eq 3.17) recorded at each sample time
         np.testing.assert_allclose(frame["r.z"], 0.5 + frame["t"], rtol=0, atol=1e-12)
         np.testing.assert_allclose(frame["r.phi"], 0.174 * np.sin(frame["t"]), atol=1e-12)

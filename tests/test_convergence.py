@@ -131,9 +131,10 @@ def test_one_vehicle_as_a_dict_carries_its_outcome_and_a_lost_axis_with_its_time
     calm = simulate(settings=Settings(T=0.3)).to_dict()
     assert calm["outcome"] in ("converged", "unsettled") and calm["lost"] is None
     assert calm["converged"] == (calm["outcome"] == "converged") and calm["t_lost"] is None
+    # (the first test's windy helix, 5 s: its compiled program)
     flight = simulate(
         with_values(Params(), {"wind.mean.x": 15.0}),
-        settings=Settings(T=1.0, reference="helix"),
+        settings=Settings(T=5.0, reference="helix"),
     )
     windy = flight.to_dict(position_tolerance=0.3)
     frame = flight._replace(trajectory=None).to_frame(position_tolerance=0.3)

@@ -87,13 +87,19 @@ def test_the_local_runner_imports_neither_dask_nor_distributed(quick_local):
     assert proc.stdout.strip().endswith("distributed imported: False"), proc.stdout
 
 
-def test_quick_toml_on_two_dask_workers_equals_the_in_process_run(quick_local, tmp_path):
+def test_quick_toml_on_two_dask_workers_equals_the_in_process_run(
+    quick_local, tmp_path, monkeypatch, capsys
+):
     local_out, _ = quick_local
     out = str(tmp_path / "dask")
-    proc = _quick_cli(out, "--executor", "dask", "--workers", "2")
-    assert proc.returncode == 0, proc.stderr
-    assert "local cluster of 2 worker processes" in proc.stderr
-    assert "dashboard" in proc.stderr
+    # the command line in this process (a process start fewer): the cluster it opens is its
+    # own, its worker processes compile the study
+    monkeypatch.chdir(ROOT)
+    flags = ["--out", out, "--no-progress", "--executor", "dask", "--workers", "2"]
+    assert main(["sweep", "sweeps/quick.toml", *flags]) == 0
+    err = capsys.readouterr().err
+    assert "local cluster of 2 worker processes" in err
+    assert "dashboard" in err
     _same(
         pd.read_parquet(os.path.join(local_out, "results.parquet")),
         pd.read_parquet(os.path.join(out, "results.parquet")),

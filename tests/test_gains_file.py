@@ -86,14 +86,20 @@ def test_a_sweep_refuses_a_gains_file_its_controller_does_not_read(tmp_path):
     assert spec.base.gains.z.lam == pytest.approx(1.1 * Params().gains.z.lam)
 
 
-def test_tune_writes_the_tuned_controllers_gains_and_simulate_flies_them(tmp_path, capsys):
+def test_tune_writes_the_tuned_controllers_gains_and_simulate_flies_them(
+    tmp_path, capsys, monkeypatch
+):
     """The whole path for a controller outside the super-twisting family: tune smc's K,
     write OUT/gains.toml, fly it with --gains: the same flight as the tuned values."""
-    from tiny_tuning import tiny_tune_raw
+    from tiny_tuning import stand_in_comparison, tiny_tune_raw
 
+    from jaxquad.runs import tune as tuning
     from jaxquad.runs.tune import run_tuning
     from jaxquad.spec.tune import parse_tune_spec
 
+    # gains.toml is committed before the held-out comparison, which nothing here reads
+    # (tests/test_tuning.py runs the real one)
+    monkeypatch.setattr(tuning, "compare", stand_in_comparison)
     raw = tiny_tune_raw(steps=2)
     raw.pop("law")
     raw["controller"] = "smc"

@@ -7,6 +7,8 @@ whose numpy has its AVX-512 kernels turned off (``NPY_DISABLE_CPU_FEATURES``): t
 must agree, while numpy's own ``exp`` shows that the switch took effect. On a CPU without
 AVX-512 there is nothing to turn off and the second check is skipped."""
 
+import contextlib
+import io
 import json
 import math
 import os
@@ -52,6 +54,14 @@ def _draw(env_extra: dict) -> dict:
     return json.loads(done.stdout)
 
 
+def _draw_here() -> dict:
+    """The same draws in this process, whose numpy dispatches to this CPU's kernels."""
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        exec(_DRAW, {})
+    return json.loads(printed.getvalue())
+
+
 def _avx512_kernels() -> list[str]:
     """numpy's dispatch targets on this CPU that belong to AVX-512 (empty without it)."""
     from numpy._core import _multiarray_umath as um
@@ -64,7 +74,7 @@ def test_drawn_values_are_the_same_bits_without_numpys_avx512_kernels():
     kernels = _avx512_kernels()
     if not kernels:
         pytest.skip("this CPU has no AVX-512 kernels for numpy to turn off")
-    here, there = _draw({}), _draw({"NPY_DISABLE_CPU_FEATURES": " ".join(kernels)})
+    here, there = _draw_here(), _draw({"NPY_DISABLE_CPU_FEATURES": " ".join(kernels)})
     assert here.pop("numpy_exp") != there.pop("numpy_exp"), "the switch changed nothing"
     assert here == there
 

@@ -260,11 +260,13 @@ def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(tmp_path):
     proc.wait()
     done = [p for p in os.listdir(parts) if p.endswith(".parquet")]
     assert 1 <= len(done) < 10, done  # killed in the middle
-    assert _cli(spec, "--out", out, "--resume").wait() == 0
-    # the uninterrupted run in this process: one process start and report fewer
+    # the resume and the uninterrupted run in this process, on one device as the killed
+    # one ran: one compiled program for both (a process start and a compilation fewer)
+    resumed = run_sweep(load_spec(spec), out=out, resume=True, devices=1, progress=False)
     full = run_sweep(
         load_spec(spec), out=str(tmp_path / "full"), devices=1, progress=False, report=False
     )
+    _same(resumed, full)
     _same(pd.read_parquet(os.path.join(out, "results.parquet")), full)
 
 
@@ -309,6 +311,8 @@ def test_wilson_interval_closed_form():
 
 
 def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(tmp_path):
+    # (T = 0.3 s: at 1 ms the batch and the single run are the programs ONE_FIELD's sweep
+    # and its replay's simulate line compile)
     from jaxquad.physics.param_keys import with_values
     from jaxquad.physics.params import Params
     from jaxquad.sim.batch import simulate
@@ -318,7 +322,7 @@ def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(
         _write(
             tmp_path,
             """
-        T = 0.2
+        T = 0.3
         dt = 1e-3
         chunk = 4
         [grid]
@@ -332,7 +336,7 @@ def test_controller_sample_time_axis_compiles_per_value_and_matches_single_runs(
     for _, row in df.iterrows():
         single = simulate(
             with_values(Params(), {"plant.m": row["plant.m"]}),
-            Settings(T=0.2, dt=1e-3, dt_ctrl=row["settings.dt_ctrl"]),
+            Settings(T=0.3, dt=1e-3, dt_ctrl=row["settings.dt_ctrl"]),
         )
         assert float(single.metrics.z.ISE) == pytest.approx(row["z.ISE"], rel=1e-5)
     assert df.loc[0, "z.ISE"] != df.loc[1, "z.ISE"]  # same mass, other sample time
@@ -573,7 +577,8 @@ def test_replays_reproduce_the_table_and_their_command_lines_rerun_the_variant(t
 
 
 # ----------------------------------------------------------------------------- report phase
-REPORTED = SMALL.replace("T = 0.3", "T = 0.05")
+#: (SMALL itself: the report phase's tests fly the program the first tests compiled)
+REPORTED = SMALL
 
 
 def _interrupt_after(monkeypatch, stage: str):
@@ -650,8 +655,11 @@ def test_sigterm_after_results_parquet_appears_then_resume_exits_0(tmp_path):
         time.sleep(0.005)
     proc.send_signal(signal.SIGTERM)
     proc.wait()
-    resumed = _cli(spec, "--out", out, "--resume")
-    assert resumed.wait() == 0, resumed.stderr.read()
+    # the resume through the command line's code path, in this process (a process start
+    # fewer): its exit status is main's return value
+    from jaxquad.cli import main
+
+    assert main(["sweep", spec, "--out", out, "--resume", "--no-progress"]) == 0
     with open(os.path.join(out, "manifest.json")) as fh:
         files = json.load(fh)["files"]
     assert {"results.parquet", "summary.md"} <= set(files) and len(pd.read_parquet(results)) == 12
