@@ -180,7 +180,9 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     assert len(held.wall_s) == 10 and held.wall_s[1] == a.wall_s and min(held.wall_s[2:]) > 0
     # CMA-ES given the tuner's wall time stops at the first generation past it
     cma_equal = held.curves[held.labels[7]]
-    assert cma_equal["wall_s"][-1] >= a.wall_s or equal == 100 * same
+    # (or it spent its whole budget of 100x the tuner's on the training plants, with the
+    # validation batches on top)
+    assert cma_equal["wall_s"][-1] >= a.wall_s or equal >= 100 * same
     assert all(w < a.wall_s for w in cma_equal["wall_s"][:-1])
     assert held.wall_target.startswith("Target") and held.wall_target in summary
     assert held.random_search_wall_s == pytest.approx(held.wall_s[2] + held.wall_s[3])
@@ -194,11 +196,15 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     train = evaluate(spec, sets, plants)
     assert np.all(train[4:] <= train[0]), train
     assert held.target.startswith("Target") and held.target in summary
-    assert f"(1/3 of CMA-ES's {3 * same})" in held.target  # judged at 3x
+    # judged at 3x: the CMA-ES row budgeted 3x the tuner's, with what it spent (its
+    # validation batches included)
+    assert held.labels[5] == f"CMA-ES, {3 * same} rollouts"
+    assert f" of CMA-ES's {held.rollouts[5]})" in held.target
     assert "| rollouts | wall time [s] |" in summary and "| CMA-ES, " in summary
     # the convergence figure's baselines: best training objective against rollouts, wall time
     cma = held.curves[f"CMA-ES, {same} rollouts"]
-    assert cma["rollouts"][-1] == same and len(cma["wall_s"]) == len(cma["objective"])
+    assert cma["rollouts"][-1] == held.rollouts[4]  # its budget and validation batches
+    assert len(cma["wall_s"]) == len(cma["objective"])
     assert set(held.curves) == set(held.labels[4:])
     # paired: the tuned gains against every other set on the same held-out plants, the
     # point ratio that of the two reported held-out objectives
