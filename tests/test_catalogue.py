@@ -1,13 +1,10 @@
 """``jaxquad keys`` and ``jaxquad vehicles`` print the committed catalogue without the engine:
 the catalogue equals the one built from the code, the commands print what the live tables
-print, and they import neither JAX, pandas nor matplotlib (on the import graph, in a
-subprocess)."""
+print (that they import neither JAX, pandas nor matplotlib: tests/test_cli_lazy.py)."""
 
 import contextlib
 import io
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -49,17 +46,3 @@ def test_keys_settings_and_vehicles_print_the_live_objects():
     assert _printed(["keys", "settings", "--csv"]) == table.to_csv(index=False) + "\n"
     printed = json.loads(_printed(["vehicles", "--json"]))
     assert printed == [describe(name) for name in VEHICLES]
-
-
-@pytest.mark.parametrize(
-    "args", [["keys"], ["keys", "aero", "--vehicle", "hummingbird"], ["vehicles", "--json"]]
-)
-def test_keys_and_vehicles_import_neither_jax_nor_pandas_nor_matplotlib(args):
-    code = (
-        "import sys\nfrom jaxquad.cli import main\n"
-        f"main({args!r})\n"
-        "heavy = sorted(m for m in ('jax', 'matplotlib', 'pandas') if m in sys.modules)\n"
-        "print('HEAVY', heavy)\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert "HEAVY []" in out.stdout, out.stdout[-300:]

@@ -1,4 +1,4 @@
-"""``jaxquad --help``, ``--version`` and ``plan`` answer without importing JAX or matplotlib
+"""``jaxquad --help``, ``--version``, ``plan``, ``keys`` and ``vehicles`` answer without importing JAX or matplotlib
 (checked on the import graph in a subprocess, not by a timing), and the help ``--help``
 lists is each sub-command's own."""
 
@@ -13,7 +13,16 @@ from jaxquad.cli import COMMANDS, HELP
 
 
 @pytest.mark.parametrize(
-    "args", [["--version"], ["--help"], ["plan", "--risk", "0.01"], ["plan", "--help"]]
+    "args",
+    [
+        ["--version"],
+        ["--help"],
+        ["plan", "--risk", "0.01"],
+        ["plan", "--help"],
+        ["keys"],
+        ["keys", "aero", "--vehicle", "hummingbird"],
+        ["vehicles", "--json"],
+    ],
 )
 def test_help_version_and_plan_import_neither_jax_nor_matplotlib(args):
     code = (
