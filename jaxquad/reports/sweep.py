@@ -67,20 +67,23 @@ def write_report(
     devices: int = 1,
     rss_chunks_mb: float | None = None,
     simulated: bool = True,
+    dask: bool = False,
 ) -> str:
     """Write ``summary.md`` and the figures into ``out``; returns the summary's path.
 
     Args:
         df: the results table (one row per variant, as ``results.parquet``).
         elapsed: wall time [s] of the chunks this invocation ran (None: not reported).
-        chunk, devices: as the run used them (quoted in the summary).
+        chunk, devices: as the run used them (quoted in the summary). dask: ``devices`` is
+            the number of Dask workers that returned parts (one device each; a worker
+            restarted at a new address counts again), and the summary says so.
         rss_chunks_mb: peak resident memory [MB] while simulating (None: not reported).
         simulated: False when this invocation ran no chunk (a resume of a finished sweep):
             the summary says so instead of quoting a wall time and memory of no simulation.
     """
     index = spec.report.index
     heat = list(spec.report.heatmap_indices)
-    lines = _run_lines(spec, len(df), elapsed, chunk, devices, rss_chunks_mb, simulated)
+    lines = _run_lines(spec, len(df), elapsed, chunk, devices, rss_chunks_mb, simulated, dask)
     lines += outcome_section(df, spec)
     lines += variant_lines(df, spec, index)
     if spec.grid and spec.mc:
@@ -123,6 +126,10 @@ def _cells_shown(cells: pd.DataFrame, spec: SweepSpec) -> pd.DataFrame:
     return pd.concat([shown, cells[["mean", "p95", "worst"]]], axis=1)
 
 
+# a Dask run's device count: workers that left or restarted mid-run count, idle ones do not
+_DASK_DEVICES = " (Dask workers that returned parts, one device each)"
+
+
 def _run_lines(
     spec: SweepSpec,
     n: int,
@@ -131,6 +138,7 @@ def _run_lines(
     devices: int,
     rss_chunks_mb: float | None,
     simulated: bool = True,
+    dask: bool = False,
 ) -> list[str]:
     """The title and "What was run": spec, settings, variants, resources, varied values."""
     s = spec.settings
@@ -155,7 +163,7 @@ def _run_lines(
             if spec.grid and spec.mc
             else ""
         ),
-        f"* chunk {chunk}, devices {devices}, seed {spec.seed}",
+        f"* chunk {chunk}, devices {devices}{_DASK_DEVICES if dask else ''}, seed {spec.seed}",
         *_parts_line(s),
     ]
     if elapsed is not None and not simulated:

@@ -1,9 +1,12 @@
 """A sweep's chunks as tasks on a Dask cluster (``executor="dask"``; imported only then).
 
-Each part of the plan that needs computing is one task, :func:`compute_chunk`: the worker
-simulates the chunk's rows (:func:`jaxquad.sweep.chunks.run_chunk`, on one device) and
-returns the part's table; the client writes each part through the sweep's store as results
-arrive (:func:`write_parts`), under the one lock it holds. So only the client needs OUT (no
+Each part of the plan that needs computing is one task: the worker simulates the chunk's
+rows (:func:`compute_chunk`: :func:`jaxquad.sweep.chunks.run_chunk` on one device) and
+returns the part's table with its own address; the client writes each part through the
+sweep's store as results arrive (:func:`write_parts`), under the one lock it holds, and
+records which worker returned it. The summary's device count is the number of distinct
+workers that returned parts: a worker that left or restarted mid-run (a new address) still
+counts, which the cluster's size at the end would miss. So only the client needs OUT (no
 shared file system), the records and verification are the in-process runner's, and a worker
 killed mid-chunk leaves no file behind: the scheduler runs its task again on another worker
 (up to ``distributed.scheduler.allowed-failures`` worker deaths per task, default 3).
@@ -34,6 +37,14 @@ def compute_chunk(spec: SweepSpec, rows: pd.DataFrame, chunk: int) -> pd.DataFra
 
     sharding, _ = batch_sharding(1)
     return run_chunk(spec, rows, chunk, sharding)
+
+
+def _part_task(spec: SweepSpec, rows: pd.DataFrame, chunk: int) -> tuple[pd.DataFrame, str]:
+    """The task submitted per part: :func:`compute_chunk`'s table and the address of the
+    worker that computed it (a worker restarted under a nanny comes back at a new one)."""
+    from distributed import get_worker
+
+    return compute_chunk(spec, rows, chunk), get_worker().address
 
 
 @contextlib.contextmanager
@@ -85,9 +96,17 @@ def dashboard(client: Client) -> str:
     return f"dashboard at {client.dashboard_link}{note}"
 
 
-def write_parts(run, todo: list[int], client: Client, bar, stop_after: int | None) -> bool:
+def write_parts(
+    run,
+    todo: list[int],
+    client: Client,
+    bar,
+    stop_after: int | None,
+    computed_by: dict[int, str] | None = None,
+) -> bool:
     """Compute the parts ``todo`` of ``run`` (:class:`jaxquad.runs.sweep._Run`) as tasks and
-    write each through ``run.store`` as it arrives, advancing ``bar`` by one part each.
+    write each through ``run.store`` as it arrives, advancing ``bar`` by one part each; for
+    each part written, ``computed_by[part] = address`` of the worker whose result it is.
 
     Returns:
         True when every part is written; False when ``stop_after`` parts were written first
@@ -100,7 +119,7 @@ def write_parts(run, todo: list[int], client: Client, bar, stop_after: int | Non
     token = uuid.uuid4().hex[:8]  # a study's sweeps may share a client: keys never collide
     futures = {
         client.submit(
-            compute_chunk,
+            _part_task,
             run.spec,
             run.table.iloc[run.plan[i]],
             run.chunk,
@@ -115,7 +134,7 @@ def write_parts(run, todo: list[int], client: Client, bar, stop_after: int | Non
             interrupt.check()
             i = futures[future]
             try:
-                part = future.result()
+                part, worker = future.result()
             except Exception as exc:
                 exc.add_note(
                     f"jaxquad: part {i} failed on the Dask cluster; the {written} parts "
@@ -124,6 +143,8 @@ def write_parts(run, todo: list[int], client: Client, bar, stop_after: int | Non
                 )
                 raise
             run.store.write_part(i, part)
+            if computed_by is not None:
+                computed_by[i] = worker
             future.release()
             written += 1
             bar.advance(1)

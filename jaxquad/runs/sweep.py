@@ -131,17 +131,18 @@ def _execute(
         if finished and size == 1 and not redraw and _complete(run):
             return _committed_table(run)
         barrier("jaxquad-prepared")
+        computed_by: dict[int, str] = {}  # part -> the Dask worker that returned it
         with session(options) as options:  # the cluster starts once OUT is checked
-            share = _run_share(run, rank, size, resume, progress, stop_after, options)
-            if options.dask:  # quoted in the summary: the workers that computed the parts
-                ndev = len(options.client.nthreads())
+            share = _run_share(run, rank, size, resume, progress, stop_after, options, computed_by)
+        if options.dask:  # one device each; the cluster's size at the end misses restarts
+            ndev = len(set(computed_by.values()))
         if share is None:
             return None
         rss_chunks = peak_rss_mb()
         barrier("jaxquad-parts-written")
         if rank != 0:
             return None
-        return _merge_and_report(run, share, ndev, size, rss_chunks, report, csv)
+        return _merge_and_report(run, share, ndev, size, rss_chunks, report, csv, options.dask)
     finally:
         run.store.lock.release()
 
@@ -154,11 +155,13 @@ def _merge_and_report(
     rss_chunks: float,
     report: bool,
     csv: bool,
+    dask: bool = False,
 ) -> pd.DataFrame:
     """Process 0, after every share is written: the parts of other processes (or changed
     meanwhile) written, the merge into ``results.parquet`` (and ``results.csv``), the report
     drawn in a staging folder (each file recorded before it appears), the manifest finished;
-    returns the merged table. ``ndev``: devices per process, ``processes``: how many."""
+    returns the merged table. ``ndev``: devices per process (``dask``: the Dask workers that
+    returned parts), ``processes``: how many."""
     elapsed, simulated = share
     for i in range(len(run.plan)):  # parts of other processes, or changed meanwhile
         if _needs_run(run.store, i, resume=True):
@@ -171,7 +174,7 @@ def _merge_and_report(
         run.store.commit("results.csv", lambda tmp: results.to_csv(tmp, index=False))
     if report:
         with run.store.staged() as stage:
-            _write_report(run, results, stage, elapsed, ndev * processes, rss_chunks, ran)
+            _write_report(run, results, stage, elapsed, ndev * processes, rss_chunks, ran, dask)
     run.store.finish()
     # what this invocation flew, for messages that must not count reused parts as work
     results.attrs["simulated_variants"] = simulated if processes == 1 else None
@@ -218,9 +221,11 @@ def _write_report(
     devices: int,
     rss_chunks_mb: float,
     simulated: bool,
+    dask: bool = False,
 ) -> None:
     """summary.md and the figures of the merged table, into ``folder`` (``simulated``: whether
-    this invocation ran any chunk)."""
+    this invocation ran any chunk; ``dask``: ``devices`` counts the workers that returned
+    parts)."""
     from jaxquad.reports.sweep import write_report
 
     write_report(
@@ -232,6 +237,7 @@ def _write_report(
         devices=devices,
         rss_chunks_mb=rss_chunks_mb,
         simulated=simulated,
+        dask=dask,
     )
 
 
@@ -283,11 +289,12 @@ def _run_share(
     progress: bool,
     stop_after: int | None,
     options: Executor = LOCAL,
+    computed_by: dict[int, str] | None = None,
 ) -> tuple[float, int] | None:
     """Write this process's parts (``i % size == rank``) that need it, here or (``options``)
-    as tasks on a Dask cluster; returns the wall time [s] they took and the variants they
-    hold, or None when ``stop_after`` parts were written first. An interruption shows the
-    progress line once more: the parts written."""
+    as tasks on a Dask cluster (``computed_by`` filled with part -> worker address); returns
+    the wall time [s] they took and the variants they hold, or None when ``stop_after`` parts
+    were written first. An interruption shows the progress line once more: the parts written."""
     plan = run.plan
     mine = [i for i in range(len(plan)) if i % size == rank]
     todo = [i for i in mine if _needs_run(run.store, i, resume)]
@@ -305,7 +312,7 @@ def _run_share(
         if options.dask:
             from jaxquad.runs.dask_executor import write_parts
 
-            finished = write_parts(run, todo, options.client, bar, stop_after)
+            finished = write_parts(run, todo, options.client, bar, stop_after, computed_by)
         else:
             finished = _write_parts_here(run, todo, bar, stop_after)
     except KeyboardInterrupt:
