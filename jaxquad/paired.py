@@ -226,3 +226,52 @@ def worst(x, axis=-1):
 def failure_rate(x, axis=-1):
     """The share of plants whose value is non-zero (a 0/1 failure indicator)."""
     return np.mean(np.asarray(x) != 0, axis=axis)
+
+
+def sign_test(candidate, reference, higher_is_better: bool = False, level: float = 0.95) -> dict:
+    """The two-sided exact sign test of paired values: how often the candidate is the better
+    of a pair, against a fair coin (:func:`scipy.stats.binomtest`, p = 1/2), ties dropped.
+
+    Valid at any n (it is exact, not an asymptotic or resampling interval), for independent
+    pairs, whatever the distribution of their differences. Its smallest two-sided p over n
+    untied pairs is 2 / 2**n, so below ``needed`` untied pairs (6 at ``level`` 0.95) no result
+    can be decisive; :func:`paired_ratio`'s percentile bootstrap has no such floor and at a
+    handful of pairs calls verdicts this test could never establish.
+
+    Args:
+        candidate, reference: values of shape (n,), pair i of one with pair i of the other;
+            never NaN (inf allowed: it compares).
+        higher_is_better: larger values are the better ones (default: lower is better).
+        level: the confidence a verdict needs (a verdict where p < 1 - level).
+
+    Returns:
+        ``{"test", "better", "worse", "ties", "untied", "p", "needed", "verdict"}``: the
+        test's name, the counts of pairs where the candidate is better, worse, equal, the
+        untied count, the two-sided p (1 with no untied pair), the fewest untied pairs that
+        can reach ``level`` and ``better`` / ``worse`` / ``not distinguishable``.
+    """
+    c, r = _checked(candidate, "candidate"), _checked(reference, "reference")
+    if c.ndim != 1 or c.shape != r.shape:
+        raise ValueError(f"candidate {c.shape} and reference {r.shape}: not one (n,) of pairs")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level: value {level!r} is out of range; allowed: 0 < level < 1")
+    above, below = int(np.sum(c > r)), int(np.sum(c < r))
+    better, worse = (above, below) if higher_is_better else (below, above)
+    untied = better + worse
+    p = float(stats.binomtest(better, untied).pvalue) if untied else 1.0
+    needed = 1
+    while stats.binomtest(needed, needed).pvalue >= 1.0 - level:
+        needed += 1
+    verdict = VERDICTS[2]
+    if p < 1.0 - level:
+        verdict = VERDICTS[0] if better > worse else VERDICTS[1]
+    return {
+        "test": "two-sided exact sign test",
+        "better": better,
+        "worse": worse,
+        "ties": len(c) - untied,
+        "untied": untied,
+        "p": p,
+        "needed": needed,
+        "verdict": verdict,
+    }

@@ -1,8 +1,19 @@
 """The falsification report (``jaxquad falsify``): ``worst.parquet``, ``summary.md`` comparing
-the methods at equal rollouts over their repeated runs (paired run by run:
-:func:`jaxquad.paired.paired_ratio` of the mean over the runs of each run's worst J, with its
-95 % bootstrap interval over the runs), the replay line of the worst variant and its
-trajectory."""
+the methods at equal rollouts over their repeated runs, the replay line of the worst variant
+and its trajectory.
+
+Two methods are compared run by run (run r of one against run r of the other) on each run's
+worst J. The verdict is the two-sided exact sign test of those pairs
+(:func:`jaxquad.paired.sign_test`, :func:`compare_runs` says why that test); the ratio of the
+means over the runs, with its percentile-bootstrap interval
+(:func:`jaxquad.paired.paired_ratio`), is printed as a description of the size of the
+difference only: at the handful of runs a falsification makes, the bootstrap interval is too
+narrow and its verdict is not used.
+
+Where the worst variant replayed alone does not score the table's J, the summary measures
+why: the flight is flown again with its box values moved by one unit in the last place
+(:func:`jaxquad.studies.falsify.nudged_scores`) and the spread of those J is printed beside
+the two."""
 
 from __future__ import annotations
 
@@ -12,10 +23,17 @@ import os
 import numpy as np
 import pandas as pd
 
-from jaxquad import paired
 from jaxquad.physics.param_base import public_name
 from jaxquad.physics.param_keys import with_values
 from jaxquad.physics.presets import vehicle_lines
+from jaxquad.reports.falsify_runs import (  # noqa: F401 (the verdicts, re-exported)
+    _NEEDED,
+    RunComparison,
+    _runs_lines,
+    _verdict,
+    compare_runs,
+    run_worst,
+)
 from jaxquad.reports.plotting import failure_of, plot_rollout, record_every_for
 from jaxquad.reports.simulate_line import simulate_line
 from jaxquad.sim.batch import simulate
@@ -97,119 +115,6 @@ def _trace_lines(df: pd.DataFrame) -> list[str]:
     return lines
 
 
-def run_worst(df: pd.DataFrame) -> pd.DataFrame:
-    """Each run's worst J: one row per run (``repeat``; a table without it, written before
-    repeats existed, is one run), one column per method."""
-    if "repeat" not in df:
-        df = df.assign(repeat=0)
-    return df.groupby(["repeat", "method"])["J"].max().unstack("method").sort_index()
-
-
-def compare_runs(df: pd.DataFrame, candidate: str, reference: str) -> paired.Paired | None:
-    """The candidate method's mean over the runs of each run's worst J over the reference's,
-    paired run by run (:func:`jaxquad.paired.paired_ratio`, higher is better: a worse case
-    found); None unless both ran in every run."""
-    worst = run_worst(df)
-    if candidate not in worst or reference not in worst:
-        return None
-    pair = worst[[candidate, reference]].dropna()
-    return paired.paired_ratio(
-        pair[candidate].to_numpy(),
-        pair[reference].to_numpy(),
-        paired.mean,
-        "mean over runs of the worst J",
-        baseline=reference,
-        higher_is_better=True,
-    )
-
-
-#: What a verdict of the candidate against the reference says (higher J: a worse case).
-_FOUND = {
-    "better": "**better: it finds worse cases**",
-    "worse": "**worse: it finds milder worst cases**",
-    "not distinguishable": "**not distinguishable**",
-}
-
-
-def _runs_text(p: paired.Paired, runs: int, wins: int, a: str, b: str) -> str:
-    lo, hi = p.ci95
-    interval = (
-        f"95 % CI {lo:.4g}-{hi:.4g} over {runs} paired runs" if runs > 1 else "one run: no interval"
-    )
-    return (
-        f"ratio {p.ratio:.4g} ({interval}; {a}'s worst above {b}'s in {wins} of {runs} runs): "
-        + _FOUND[p.verdict]
-    )
-
-
-def _runs_lines(df: pd.DataFrame) -> list[str]:
-    """Each run's worst J per method (the runs the verdicts compare), with their median."""
-    worst = run_worst(df)
-    lines = [
-        "| method | runs | each run's worst J | median |",
-        "|---|---|---|---|",
-    ]
-    for method in dict.fromkeys(df["method"]):
-        runs = worst[method].dropna()
-        each = ", ".join(f"{v:.5g}" for v in runs)
-        lines.append(f"| {method} | {len(runs)} | {each} | {runs.median():.6g} |")
-    return lines
-
-
-def _verdict(df: pd.DataFrame) -> list[str]:
-    p = compare_runs(df, "gradient", "montecarlo")
-    if p is None:
-        return []
-    worst = run_worst(df)
-    g, mc = worst["gradient"], worst["montecarlo"]
-    runs, wins = len(worst), int((g > mc).sum())
-    lines = [
-        f"* gradient vs Monte Carlo worst-of-N at equal rollouts, {runs} run(s) of each (run r "
-        "of both from one random stream: the gradient's screen is the first samples of the "
-        f"Monte Carlo run's): mean of the runs' worst J {g.mean():.6g} vs {mc.mean():.6g}, "
-        + _runs_text(p, runs, wins, "the gradient", "Monte Carlo")
-    ]
-    climb = _climb(df.attrs.get("gradient_trace") or [])
-    if climb:
-        lines.append(climb)
-    trace = df.attrs.get("gradient_trace") or []
-    steps = [r for r in trace if r["step"] > 0]
-    if steps and all(r.get("nonfinite", 0) > 0 for r in steps):
-        lines.append(
-            f"* the surrogate's gradient was not finite for {max(r['nonfinite'] for r in steps)} "
-            "of the starts at every step (those starts held still): through this loop the "
-            "gradient method has nothing to follow; the derivative-free methods do"
-        )
-    c = compare_runs(df, "cmaes", "gradient")
-    if c is not None:
-        cm = worst["cmaes"]
-        lines.append(
-            f"* CMA-ES against the gradient at the same budget: mean of the runs' worst J "
-            f"{cm.mean():.6g} vs {g.mean():.6g}, "
-            + _runs_text(c, runs, int((cm > g).sum()), "CMA-ES", "the gradient")
-        )
-    return lines
-
-
-def _climb(trace: list) -> str:
-    """What the ascent did, from its trace: the surrogate's J and the worst true J from the
-    first to the last step with a finite surrogate J, and (computed) whether it climbed the surrogate but not the true
-    law. Empty without a trace."""
-    steps = [r for r in trace if np.isfinite(r["surrogate"])]  # step 0 has no surrogate J
-    if len(steps) < 2:
-        return ""
-    first, last = steps[0], steps[-1]
-    s0, s1, w0, w1 = first["surrogate"], last["surrogate"], first["worst"], last["worst"]
-    line = (
-        f"* the first run's (repeat 0) ascent (mean over its starts) took the surrogate J "
-        f"from {s0:.5g} to {s1:.5g} "
-        f"and the worst true J from {w0:.5g} to {w1:.5g}"
-    )
-    if s1 > s0 and not w1 > w0:
-        line += ": it climbed the smooth law's objective, not the true law's"
-    return line
-
-
 #: The files :func:`draw_report` writes.
 REPORT_FILES = ("summary.md", "worst.png")
 
@@ -230,12 +135,11 @@ def draw_report(spec, df: pd.DataFrame, out: str) -> str:
         df = df.assign(repeat=0)
     best = df.loc[df["J"].idxmax()]
     again = replay(spec, best, record=True)
-    plot_rollout(
-        again.trajectory,
-        os.path.join(out, "worst.png"),
-        f"{spec.name}: worst variant ({best['method']}), J = {best['J']:.4g}",
-        failure=failure_of(best),
-    )
+    alone = float(_replay_score(spec, again))
+    title = f"{spec.name}: worst variant ({best['method']}), J = {best['J']:.4g}"
+    if not _agrees(alone, float(best["J"])):  # the figure is the replay's flight
+        title += f" (this flight, alone: {alone:.4g})"
+    plot_rollout(again.trajectory, os.path.join(out, "worst.png"), title, failure=failure_of(best))
     lines = [
         f"# Falsification `{spec.name}`",
         "",
@@ -251,7 +155,7 @@ def draw_report(spec, df: pd.DataFrame, out: str) -> str:
         *_verdict(df),
         *_trace_lines(df),
         "",
-        *_worst_lines(spec, best, again),
+        *_worst_lines(spec, best, alone),
         "## Every kept variant",
         "",
         _md(df[_kept_columns(spec, df)]),
@@ -288,24 +192,81 @@ def _searched_lines(spec) -> list[str]:
         "one start = a gradient rollout + its true-law score); CMA-ES: `cmaes`, popsize "
         f"{max(spec.starts, 4)}",
         f"* runs: {spec.repeats} of every method (`[falsify] repeats`), each with its own "
-        "random stream; the methods are compared over the runs",
+        "random stream; the methods are compared over the runs, run r of one against run r "
+        "of the other, by the two-sided exact sign test of each run's worst J (ties dropped; "
+        f"a verdict where p < 0.05, which needs {_NEEDED} or more runs that differ)",
         "",
     ]
 
 
-def _worst_lines(spec, best: pd.Series, again) -> list[str]:
-    """The section on the worst variant: its replay line and its score replayed alone."""
-    return [
+#: Relative difference of the replay's J from the table's within which the two agree (a
+#: smooth flight's batch and single programs agree to ~1e-12, docs/conventions.md).
+REPLAY_RTOL = 1e-6
+#: Flights of the worst variant, each box value moved by one ulp, that measure a disagreement.
+NUDGES = 8
+
+
+def _agrees(alone: float, table: float) -> bool:
+    return abs(alone - table) <= REPLAY_RTOL * max(abs(table), abs(alone))
+
+
+def _worst_lines(spec, best: pd.Series, alone: float) -> list[str]:
+    """The section on the worst variant: its replay line, its score replayed alone and,
+    where that is not the table's, the spread of its J under 1-ulp moves of its box values
+    (:func:`replay_note`)."""
+    table = float(best["J"])
+    lines = [
         f"## The worst variant ({best['method']})",
         "",
         "```",
         replay_line(spec, best),
         "```",
         "",
-        f"Replayed alone it scores J = {float(_replay_score(spec, again)):.6g} (table: "
-        f"{best['J']:.6g}); trajectory: `worst.png`.",
+        f"Replayed alone it scores J = {alone:.6g} (table: {table:.6g}); trajectory: `worst.png`.",
         "",
     ]
+    if _agrees(alone, table):
+        return lines
+    from jaxquad.studies.falsify import nudged_scores
+
+    nudged = nudged_scores(spec, {k: float(best[public_name(k)]) for k in spec.keys}, NUDGES)
+    return lines + [replay_note(table, alone, nudged), ""]
+
+
+def replay_note(table: float, alone: float, nudged) -> str:
+    """Why the replay's J (``alone``) is not the table's (``table``), from ``nudged``: the J
+    of flights of the same variant in one batch, each box value moved by one ulp
+    (:func:`jaxquad.studies.falsify.nudged_scores`)."""
+    nudged = np.asarray(nudged, float)
+    lo, med, hi = float(nudged.min()), float(np.median(nudged)), float(nudged.max())
+    k = len(nudged)
+    text = (
+        f"The table's rows are flown in a batch and the line alone: two compiled programs "
+        f'whose results differ in the last bit (docs/conventions.md, "Batch equals loop"). '
+        f"{k} flights of this variant in one batch, each box value moved by one unit in the "
+        f"last place, score J = {lo:.6g} to {hi:.6g} (median {med:.6g})"
+    )
+    if hi - lo <= REPLAY_RTOL * max(abs(hi), abs(lo)):
+        return text + (
+            f": they agree to {REPLAY_RTOL:g}, so rounding does not move this flight's J and "
+            "the replay's difference from the table is not explained here"
+        )
+    where = (
+        "above every one of them"
+        if table > hi
+        else "below every one of them"
+        if table < lo
+        else "within them"
+    )
+    inside = "within" if lo <= alone <= hi else "outside"
+    return text + (
+        f": this flight amplifies a 1-ulp difference into {(hi - lo) / max(abs(hi), abs(lo)):.2g} "
+        f"of J (the spread over the largest), so its J is not known to the table's digits: "
+        f"rounding alone moves it across at least that spread. The table's "
+        f"{table:.6g} lies {where}, the replay's {alone:.6g} {inside}"
+        + ("; a search that keeps the largest J keeps the luckiest rounding" if table > hi else "")
+        + "."
+    )
 
 
 def _kept_columns(spec, df: pd.DataFrame) -> list[str]:
@@ -317,9 +278,13 @@ def _kept_columns(spec, df: pd.DataFrame) -> list[str]:
 
 
 def _replay_score(spec, result):
+    """J of a replayed result, in the run's precision (as the table's)."""
+    from jaxquad._xla.precision import float64
     from jaxquad.studies.falsify import score
 
-    return np.asarray(score(result, spec.weights, spec.diverged_penalty, spec.sweep.settings.T))
+    s = spec.sweep.settings
+    with float64(s.x64):
+        return np.asarray(score(result, spec.weights, spec.diverged_penalty, s.T))
 
 
 def _md(df: pd.DataFrame) -> str:

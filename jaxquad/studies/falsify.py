@@ -53,26 +53,45 @@ def score(result, weights: dict, penalty: float, T: float):
     return jnp.where(result.diverged, 0.0, weighted_indices(result, weights, T)) + penalty * soon
 
 
+def true_scores(spec: FalsifySpec, values: dict) -> tuple[np.ndarray, object]:
+    """J (N,) of N variants flown in one batch with the true law (``values``: dotted box key
+    -> (N,) values) and their rollout result; J in the run's precision (float64 under
+    ``x64``: jnp outside :func:`~jaxquad._xla.precision.float64` would round it to float32)."""
+    s = spec.sweep.settings
+    values = {k: np.asarray(v) for k, v in values.items()}
+    result = simulate_batch(values, spec.sweep.base, s, seed=spec.sweep.seed)
+    with float64(s.x64):
+        J = np.asarray(score(result, spec.weights, spec.diverged_penalty, s.T))
+    return np.where(np.isfinite(J), J, spec.diverged_penalty * 2.0), result
+
+
+def nudged_scores(spec: FalsifySpec, values: dict, n: int = 8, seed: int = 0) -> np.ndarray:
+    """J (n,) of ``n`` flights of one variant (``values``: dotted box key -> its value), in
+    one batch as the table's rows are flown, each with every box value moved by one unit in
+    the last place of the run's precision, up or down (drawn with ``seed``; clipped to the
+    box). Their spread is the part of the variant's J that rounding decides: none for a
+    smooth flight, all its digits for one that amplifies a 1-ulp difference."""
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"n: value {n!r} is out of range; allowed: integer >= 1")
+    dtype = np.float64 if spec.sweep.settings.x64 else np.float32
+    x = np.array([values[k] for k in spec.keys], dtype)
+    up = np.random.default_rng(seed).integers(0, 2, size=(n, len(x))).astype(bool)
+    moved = np.where(up, np.nextafter(x, dtype(np.inf)), np.nextafter(x, dtype(-np.inf)))
+    moved = np.clip(moved, spec.low.astype(dtype), spec.high.astype(dtype))
+    return true_scores(spec, {k: moved[:, i] for i, k in enumerate(spec.keys)})[0]
+
+
 class _Scorer:
     """True-law scores of batches of box points, counting the rollouts spent."""
 
     def __init__(self, spec: FalsifySpec):
         self.spec = spec
         self.rollouts = 0
-        s = spec.sweep.settings
-        self.settings = s
 
     def __call__(self, u: np.ndarray) -> tuple[np.ndarray, object]:
         u = np.clip(np.atleast_2d(u), 0.0, 1.0)
         self.rollouts += len(u)
-        values = {k: np.asarray(v) for k, v in self.spec.values(u).items()}
-        result = simulate_batch(
-            values, self.spec.sweep.base, self.settings, seed=self.spec.sweep.seed
-        )
-        J = np.asarray(
-            score(result, self.spec.weights, self.spec.diverged_penalty, self.settings.T)
-        )
-        return np.where(np.isfinite(J), J, self.spec.diverged_penalty * 2.0), result
+        return true_scores(self.spec, self.spec.values(u))
 
 
 def _gradient_function(spec: FalsifySpec):
