@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 
 from jaxquad.reports import realism_text as rt
+from jaxquad.reports.realism_gust import gust_lines
 from jaxquad.studies.realism_tables import BOUNDARY, INTERVAL_HI, INTERVAL_LO, LATENCY, MEAN, W20
 
 CFG = {"vehicle": "crazyflie", "aero": True, "reference": "hold", "controller": "pid"}
@@ -235,23 +236,64 @@ def test_the_calm_cell_line_names_the_configurations_that_do_not_fly_it():
     assert "the other 1 converged with every plant there" in text and "Every one" not in text
 
 
-def test_the_gust_lines_name_the_smallest_and_largest_peak():
+def _gust_pairs(verdict="better"):
+    """gust_paired rows for :func:`_gust`'s tables (pid and smc on ``paper`` and ``paper
+    (aero)``), every one with ``verdict``; the ends as the tables give them."""
+    ends = {
+        (False, "peak"): ("pid", "smc"),
+        (True, "peak"): ("smc", "pid"),
+        (False, "not recovered"): ("pid", "smc"),
+        (True, "not recovered"): ("pid", "smc"),
+    }
+    hi = 0.9 if verdict == "better" else 1.1
+    return pd.DataFrame(
+        [
+            {
+                "vehicle": "paper",
+                "aero": aero,
+                "comparison": comparison,
+                "candidate": a,
+                "against": b,
+                "statistic": comparison,
+                "baseline": b,
+                "ratio": 0.5,
+                "ci95 lo": 0.4,
+                "ci95 hi": hi,
+                "verdict": verdict,
+                "plants": 40,
+            }
+            for (aero, comparison), (a, b) in ends.items()
+        ]
+    )
+
+
+def test_the_gust_lines_name_the_smallest_and_largest_peak_only_when_paired_apart():
     g = pd.concat([_gust(0.2, 0.3), _gust(0.4, 0.1, controller="smc")])
-    text = "\n".join(rt.gust_lines(g))
+    pairs = _gust_pairs()
+    text = "\n".join(gust_lines(g, pairs))
     assert "* paper: smallest peak deviation after the gust in still air pid 0.2 m" in text
-    assert "largest smc 0.4 m (recovered in 1.5 s, median; not recovered 0%)" in text
+    assert "largest smc 0.4 m (recovered in 1.5 s, median; not recovered 0%); paired over" in text
+    assert "pid against smc: ratio 0.5 (95 % CI 0.4-0.9 over 40 plants): better." in text
     assert "* paper (aero): smallest peak deviation after the gust in still air smc 0.1 m" in text
     assert "the share not recovered goes from 25% (pid) to 25% (smc)" not in text
-    assert "Over every wind condition 25% did not recover, for each controller." in text
+    assert "Over every wind condition 25% did not recover, for each controller (pid against" in text
     assert (
         "Over every wind condition the share not recovered goes from 50% (pid) to 50%" not in text
     )
     g.loc[(g.controller == "smc") & ~g.aero, "every wind: not recovered"] = 0.75
-    assert "goes from 50% (pid) to 75% (smc)." in "\n".join(rt.gust_lines(g))
+    assert "goes from 50% (pid) to 75% (smc); paired over the plants" in "\n".join(
+        gust_lines(g, pairs)
+    )
     g.loc[g.controller == "smc", "still air: recovery [s]"] = np.nan
-    assert "never recovered" in "\n".join(rt.gust_lines(g))
+    assert "never recovered" in "\n".join(gust_lines(g, pairs))
     g.loc[g.controller == "smc", "still air: recovery [s]"] = 0.0
-    assert "largest smc 0.4 m (never left the recovery band" in "\n".join(rt.gust_lines(g))
+    assert "largest smc 0.4 m (never left the recovery band" in "\n".join(gust_lines(g, pairs))
+    # the same points, their intervals covering 1: named against each other, not ranked
+    text = "\n".join(gust_lines(g, _gust_pairs("not distinguishable")))
+    assert "smallest" not in text and "largest" not in text and "goes from" not in text
+    assert "* paper: peak deviation after the gust in still air pid 0.2 m (" in text
+    assert "against smc 0.4 m (never left the recovery band, median; not recovered 0%): not" in text
+    assert "the share not recovered, 50% (pid) against 75% (smc), is not distinguishable" in text
 
 
 def _faults(fractions_out, controller="pid"):

@@ -2,7 +2,8 @@
 wind study's failure boundary, main effects and gust rejection, the fault and payload
 figures and tables, and the README, drawn from the studies' data
 (:mod:`jaxquad.studies.realism_tables`, :mod:`jaxquad.studies.realism_faults`); its
-sentences: :mod:`jaxquad.reports.realism_text`."""
+sentences: :mod:`jaxquad.reports.realism_text` (gust rejection's:
+:mod:`jaxquad.reports.realism_gust`)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import pandas as pd  # noqa: E402
 
 from jaxquad.reports import realism_text as text  # noqa: E402
 from jaxquad.reports.markdown import md_table  # noqa: E402
+from jaxquad.reports.realism_gust import gust_lines  # noqa: E402
 from jaxquad.reports.realism_limits import MODEL_LIMITS  # noqa: E402
 from jaxquad.spec.values import read_toml  # noqa: E402
 from jaxquad.studies import realism_faults as rf  # noqa: E402
@@ -33,6 +35,7 @@ REALISM_FILES = (
     "cells.csv",
     "effects.csv",
     "gust.csv",
+    "gust_paired.csv",
     "faults.csv",
     "faults.png",
     "payload.csv",
@@ -147,7 +150,7 @@ def write_files(
     """The report's top-level files into ``stage`` (``flights``: every wind-study flight,
     as :func:`jaxquad.runs.realism.wind_runs` returns them)."""
     tables = compute_tables(flights)
-    for name in ("aero", "boundary", "cells", "effects", "gust", "ranking"):
+    for name in ("aero", "boundary", "cells", "effects", "gust", "gust_paired", "ranking"):
         tables[name].to_csv(os.path.join(stage, f"{name}.csv"), index=False)
     _boundary_figure(tables["boundary"], os.path.join(stage, "boundary.png"))
     faults.to_csv(os.path.join(stage, "faults.csv"), index=False)
@@ -159,7 +162,8 @@ def write_files(
 
 def compute_tables(flights: pd.DataFrame) -> dict:
     """Every table of the report, from the wind study's flights: boundary, cells, effects
-    (paired), ranking, aero (paired), gust, outcomes, calm."""
+    (paired), ranking, aero (paired), gust, gust_paired (its paired comparisons), outcomes,
+    calm."""
     effects = rp.effects_paired(flights)
     return {
         "boundary": rt.failure_boundary(flights),
@@ -168,6 +172,7 @@ def compute_tables(flights: pd.DataFrame) -> dict:
         "ranking": rp.ranking(flights, effects),
         "aero": rp.aero_paired(flights),
         "gust": rt.gust_table(flights),
+        "gust_paired": rp.gust_paired(flights),
         "outcomes": rt.outcome_table(flights),
         "calm": rt.calm_cell(flights),
     }
@@ -276,11 +281,16 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
         "### Gust rejection (hold, smallest latency)",
         "",
         "Median peak deviation after the gust and median recovery time to the recovery band "
-        "of the recovered flights; not recovered: recovery time NaN (`gust.csv`):",
+        "of the recovered flights; not recovered: recovery time NaN (`gust.csv`). Per airframe, "
+        "the controller with the smallest still-air median peak deviation against the one with "
+        "the largest, and the one with the smallest share not recovered over every wind "
+        "condition against the one with the largest, each paired over the plants "
+        "(`gust_paired.csv`: ratio of the medians, or of the shares, its 95 % bootstrap "
+        "interval and verdict):",
         "",
         md_table(_labelled(tables["gust"])),
         "",
-        *text.gust_lines(tables["gust"]),
+        *gust_lines(tables["gust"], tables["gust_paired"]),
         "",
         "### How the flights ended",
         "",

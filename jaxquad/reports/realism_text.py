@@ -1,6 +1,7 @@
 """The realism report's sentences, each computed from a table of
 :mod:`jaxquad.studies.realism_tables` or :mod:`jaxquad.studies.realism_faults` and stating
-its numbers (``tests/test_realism_text.py`` flips each with hand-made tables). Only
+its numbers (``tests/test_realism_text.py`` flips each with hand-made tables; the gust
+rejection's: :mod:`jaxquad.reports.realism_gust`). Only
 :data:`jaxquad.reports.realism_limits.MODEL_LIMITS` is fixed text: what the model leaves
 out, not a conclusion."""
 
@@ -273,52 +274,6 @@ def aero_lines(boundary: pd.DataFrame, pairs: pd.DataFrame, vehicle: str = "pape
             f"{'; ' if parts else ''}the boundary lower in {lower}, higher in {higher}, "
             f"not distinguishable in {same} wind conditions."
         )
-        lines.append(text)
-    return lines
-
-
-def _gust_item(r) -> str:
-    rec = r["still air: recovery [s]"]
-    recovered = (
-        "never recovered"
-        if not np.isfinite(rec)
-        else "never left the recovery band"
-        if rec == 0
-        else f"recovered in {rec:.3g} s"
-    )
-    return (
-        f"{r['controller']} {r['still air: peak deviation [m]']:.3g} m ({recovered}, median; "
-        f"not recovered {r['still air: not recovered']:.0%})"
-    )
-
-
-def gust_lines(gust: pd.DataFrame) -> list[str]:
-    """Hold's gust rejection per airframe (:func:`~jaxquad.studies.realism_tables.gust_table`):
-    the controllers with the smallest and largest still-air median peak deviation, and the
-    range of the share not recovered over every wind condition."""
-    lines = []
-    col = "still air: peak deviation [m]"
-    for (vehicle, aero), g in gust.groupby(["vehicle", "aero"], sort=False):
-        g = g.sort_values(col, kind="stable").reset_index(drop=True)
-        best, worst = g.iloc[0], g.iloc[-1]
-        share = g["every wind: not recovered"]
-        text = (
-            f"* {airframe(vehicle, aero)}: smallest peak deviation after the gust in still "
-            f"air {_gust_item(best)}"
-        )
-        if len(g) > 1:
-            text += f"; largest {_gust_item(worst)}"
-        lo, hi = g.loc[share.idxmin()], g.loc[share.idxmax()]
-        if share.min() == share.max():
-            text += (
-                f". Over every wind condition {share.min():.0%} did not recover, for each "
-                "controller."
-            )
-        else:
-            text += (
-                ". Over every wind condition the share not recovered goes from "
-                f"{share.min():.0%} ({lo['controller']}) to {share.max():.0%} ({hi['controller']})."
-            )
         lines.append(text)
     return lines
 

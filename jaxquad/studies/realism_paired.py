@@ -11,7 +11,11 @@ plants, each with all its flights:
   the other factors' cells) and :func:`ranking`: the largest main effect against the next;
 * :func:`aero_paired`: the paper's vehicle with aerodynamics against without, per reference and
   controller: the share not converged over the grid, and (hold) the median peak deviation
-  after the gust in still air at the smallest latency.
+  after the gust in still air at the smallest latency;
+* :func:`gust_paired`: per airframe, the hold controllers' gust rejection at the smallest
+  latency (:func:`~jaxquad.studies.realism_tables.gust_table`'s rows): the controller with the
+  smallest still-air median peak deviation against the one with the largest, and the one with
+  the smallest share not recovered over every wind condition against the one with the largest.
 
 The tables' columns :data:`PAIRED` are :meth:`jaxquad.paired.Paired.as_dict`'s with the
 interval in two columns and the plants' count.
@@ -23,12 +27,29 @@ import numpy as np
 import pandas as pd
 
 from jaxquad import paired
-from jaxquad.studies.realism_tables import CONFIG, LATENCY, MEAN, PLANT, W20, main_effects
+from jaxquad.studies.realism_tables import (
+    CONFIG,
+    LATENCY,
+    MEAN,
+    PLANT,
+    W20,
+    hold_at_smallest_latency,
+    main_effects,
+)
 
 #: The paired columns of every table here.
 PAIRED = ["statistic", "baseline", "ratio", "ci95 lo", "ci95 hi", "verdict", "plants"]
 SHARE = "share not converged"
 PEAK = "pos.peak_deviation"
+RECOVERY = "pos.recovery_time"
+#: :func:`gust_paired`'s comparisons (its ``comparison`` column) and their statistics' names.
+GUST_PEAK, GUST_SHARE = "peak", "not recovered"
+GUST_STATISTICS = {
+    GUST_PEAK: "median peak deviation after the gust in still air [m]",
+    GUST_SHARE: "share not recovered over every wind condition",
+}
+#: :func:`gust_paired`'s columns.
+GUST_PAIRED = ["vehicle", "aero", "comparison", "candidate", "against", "value", "against value"]
 
 
 def _row(p: paired.Paired) -> dict:
@@ -195,3 +216,70 @@ def _still(df: pd.DataFrame) -> pd.DataFrame:
     for factor in (MEAN, W20, LATENCY):
         df = df[df[factor] == df[factor].min()]
     return df
+
+
+def _gust_pair(candidate: pd.Series, against: pd.Series, statistic, name: str, baseline: str):
+    """``candidate`` against ``against`` (per-plant values) over the plants both have a finite
+    value for: :data:`PAIRED` and the two statistics on those plants."""
+    both = pd.concat([candidate.rename("c"), against.rename("a")], axis=1).dropna()
+    both = both[np.isfinite(both).all(axis=1)]
+    if not len(both):
+        return None  # no plant to pair (every peak of one of them not finite)
+    c, a = both["c"].to_numpy(), both["a"].to_numpy()
+    p = paired.paired_ratio(c, a, statistic, name, baseline)
+    return {**_row(p), "value": float(statistic(c)), "against value": float(statistic(a))}
+
+
+def gust_paired(flights: pd.DataFrame) -> pd.DataFrame:
+    """Per airframe (vehicle, aero) of the hold flights at the smallest latency, two paired
+    comparisons of its controllers over the plants they all fly:
+
+    * ``comparison`` = :data:`GUST_PEAK`: the controller whose still-air (smallest mean wind
+      and w20) median peak deviation over its flights is the smallest (``candidate``) against
+      the one whose is the largest (``against``); each plant's peak deviation [m] (plants
+      whose peak is not finite on either dropped), statistic the median over plants, so
+      ``ratio`` = candidate's median / against's;
+    * ``comparison`` = :data:`GUST_SHARE`: the controller with the smallest share not recovered
+      (recovery time NaN) over every wind condition against the one with the largest; each
+      plant's share over the wind conditions, statistic the mean over plants, so ``ratio`` =
+      the ratio of the two shares (not their difference).
+
+    The ends are chosen from the medians and shares over all of each controller's flights
+    (:func:`~jaxquad.studies.realism_tables.gust_table`'s numbers); ``value`` and ``against
+    value`` are the statistics on the paired plants. Verdict ``better``: the candidate's is
+    distinguishably smaller; ``not distinguishable``: resampling the plants cannot tell the
+    two apart. An airframe flown by one controller has no row.
+
+    Returns:
+        columns :data:`GUST_PAIRED` + :data:`PAIRED`, two rows per airframe (no ``peak`` row
+        where fewer than two controllers have a finite still-air peak on a common plant).
+    """
+    hold = hold_at_smallest_latency(flights)
+    rows = []
+    for (vehicle, aero), df in hold.groupby(["vehicle", "aero"], sort=False):
+        if df["controller"].nunique() < 2:
+            continue
+        key = {"vehicle": vehicle, "aero": aero}
+        still = df[(df[MEAN] == df[MEAN].min()) & (df[W20] == df[W20].min())]
+        by = still.groupby("controller", sort=False)
+        medians = by[PEAK].median().dropna()  # a controller with no finite peak: no median
+        if len(medians) > 1:
+            peaks = {c: _per_plant(g, PEAK, "median") for c, g in by}
+            rows.append(_gust_row(key, GUST_PEAK, medians, peaks, paired.quantile(0.5)))
+        by = df.assign(lost=df[RECOVERY].astype(float).isna()).groupby("controller", sort=False)
+        shares = {c: _per_plant(g, "lost", "mean") for c, g in by}
+        rows.append(_gust_row(key, GUST_SHARE, by["lost"].mean(), shares, paired.mean))
+    return pd.DataFrame([r for r in rows if r], columns=[*GUST_PAIRED, *PAIRED])
+
+
+def _gust_row(key: dict, comparison: str, per_controller: pd.Series, per_plant: dict, statistic):
+    """One row of :func:`gust_paired`: the controller with the smallest of ``per_controller``
+    against the one with the largest, paired over their ``per_plant`` values (controller ->
+    Series by plant); None where they share no plant with finite values."""
+    ranked = per_controller.sort_values(kind="stable")  # ties keep the table's order
+    cand, against = ranked.index[0], ranked.index[-1]
+    name = GUST_STATISTICS[comparison]
+    pair = _gust_pair(per_plant[cand], per_plant[against], statistic, name, against)
+    if pair is None:
+        return None
+    return {**key, "comparison": comparison, "candidate": cand, "against": against, **pair}

@@ -206,11 +206,17 @@ def _gust_stats(df: pd.DataFrame, prefix: str) -> dict:
     }
 
 
+def hold_at_smallest_latency(flights: pd.DataFrame) -> pd.DataFrame:
+    """The hold flights at the study's smallest latency: the gust table's flights."""
+    return flights[(flights["reference"] == "hold") & (flights[LATENCY] == flights[LATENCY].min())]
+
+
 def gust_table(flights: pd.DataFrame) -> pd.DataFrame:
     """The hold flights' gust rejection at the smallest latency, per configuration: in still
     air (the gust alone) and over every wind condition (median ``pos.peak_deviation``,
-    median ``pos.recovery_time`` of the recovered, share not recovered: NaN)."""
-    hold = flights[(flights["reference"] == "hold") & (flights[LATENCY] == flights[LATENCY].min())]
+    median ``pos.recovery_time`` of the recovered, share not recovered: NaN). Their paired
+    comparisons: :func:`jaxquad.studies.realism_paired.gust_paired`."""
+    hold = hold_at_smallest_latency(flights)
     rows = []
     for key, df in hold.groupby(CONFIG, sort=False):
         still = df[(df[MEAN] == df[MEAN].min()) & (df[W20] == df[W20].min())]
