@@ -22,7 +22,8 @@ from jaxquad.spec.sweep import parse_spec
 T, DT, BAND = 4.0, 1e-3, gr.RECOVERY_BAND
 #: Four flights of one compiled shape: still air on the point; ref.x = 1 from 1 m away
 #: (init.x = -1: the start is on the point plus the offset); a 1-cosine gust on x from
-#: t = 0.5 s; a steady 2 m/s wind (a steady offset beyond the band: never recovers).
+#: t = 0.5 s; a steady 2 m/s wind (under the PD outer loop flown here, a steady offset
+#: beyond the band: never recovers; the integral loops: tests/test_outer_loops.py).
 FLIGHTS = {
     "ref.x": [0.0, 1.0, 0.0, 0.0],
     "init.x": [0.0, -1.0, 0.0, 0.0],
@@ -37,7 +38,8 @@ FLIGHTS = {
 def flights():
     ov = {k: np.asarray(v) for k, v in FLIGHTS.items()}
     # dt_ctrl = dt and record_every = 1: the trajectory holds every plant step's state
-    return simulate_batch(ov, settings=Settings(reference="hold", T=T, x64=True, record_every=1))
+    settings = Settings(reference="hold", outer="pd", T=T, x64=True, record_every=1)
+    return simulate_batch(ov, settings=settings)
 
 
 def _from_trajectory(result, i, t_gust):

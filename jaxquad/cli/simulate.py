@@ -11,7 +11,6 @@ outputs need, the run, :func:`output_dict` (indices, verdict, provenance), the f
 from __future__ import annotations
 
 import math
-import sys
 
 from jaxquad._xla.cache import cache_short_run
 from jaxquad.cli.common import EXIT_DIVERGED, EXIT_NOT_CONVERGED, check_output_file
@@ -19,6 +18,7 @@ from jaxquad.cli.simulate_output import format_table, strict_json
 from jaxquad.control.registry import CONTROLLERS, check_gain_keys
 from jaxquad.errors import ConfigError
 from jaxquad.references.gust_rejection import GUST_REFERENCES, RECOVERY_BAND
+from jaxquad.references.outer_loop import OUTER_LOOPS
 from jaxquad.references.registry import check_reference_keys
 from jaxquad.sim.convergence import TOLERANCE
 from jaxquad.sim.settings import AERO_MOMENTS, LAWS, RATES, REFERENCES, Settings
@@ -119,7 +119,15 @@ def _add_output_flags(s) -> None:
 
 
 def _add_position_flags(s) -> None:
-    """Position references only: the yaw set-point and the start."""
+    """Position references only: the outer loop, the yaw set-point and the start."""
+    s.add_argument(
+        "--outer",
+        choices=tuple(OUTER_LOOPS),
+        default=None,
+        help=f"position references: the outer loop (default {Settings.outer}: PD with an "
+        "integral of the position error and anti-windup; pd: no integral, a steady wind "
+        "leaves an offset; st: super-twisting; jaxquad.references.outer_loop)",
+    )
     s.add_argument(
         "--yaw",
         choices=["constant", "path"],
@@ -163,44 +171,6 @@ def _add_verdict_flags(s) -> None:
     )
 
 
-def load_gains_file(path: str, controller: str | None = None, base=None, vehicle=None):
-    """Read a gains TOML file into :class:`~jaxquad.physics.params.Gains` (the gains it does
-    not name from ``base``, default Table I and the controllers' defaults); warn on stderr when
-    its ``[tuned_for]`` controller is not ``controller`` (gains of one law mean little under
-    another; files written before the controller family say ``law = "equivalent"``) or its
-    vehicle (``paper`` when it names none) is not ``vehicle``."""
-    from jaxquad.control.registry import LAW_ALIASES, check_gain_keys
-    from jaxquad.physics.param_keys import gains_from_mapping
-    from jaxquad.spec.values import read_toml
-
-    table = read_toml(path)
-    tuned_for = table.get("tuned_for")
-    if isinstance(tuned_for, dict):
-        tuned = tuned_for.get("controller", tuned_for.get("law"))
-        for what, was, now in (
-            ("controller", LAW_ALIASES.get(tuned, tuned), controller),
-            ("vehicle", tuned_for.get("vehicle", "paper"), vehicle),
-        ):
-            if None not in (was, now) and was != now:
-                print(
-                    f"jaxquad: warning: {path} was tuned for the {was!r} {what}; running {now!r}",
-                    file=sys.stderr,
-                )
-    gains = gains_from_mapping(table, base)
-    if controller is not None:
-        entries = table.get("gains", table)
-        check_gain_keys(
-            [
-                f"gains.{ch}.{name}"
-                for ch, names in entries.items()
-                if ch != "tuned_for" and isinstance(names, dict)
-                for name in names
-            ],
-            controller,
-        )
-    return gains
-
-
 def run(args) -> int:
     """``jaxquad simulate``: check everything, fly, print; the exit status is the verdict."""
     from jaxquad.sim.batch import simulate
@@ -236,10 +206,27 @@ def settings_from_args(args) -> Settings:
         x64=args.x64,
         yaw=args.yaw,
         start=args.start,
+        outer=_outer(args),
         position_tolerance=args.position_tolerance,
         recovery_band=recovery_band(args.recovery_band, args.reference),
         rates=args.rates,
     )
+
+
+def _outer(args) -> str:
+    """``--outer``: the default when not given; refused for an angle reference (no outer
+    loop flies it)."""
+    from jaxquad.references.registry import POSITION_REFERENCES
+
+    if args.outer is None:
+        return Settings.outer
+    if args.reference not in POSITION_REFERENCES:
+        raise ConfigError(
+            "--outer",
+            f"not read by reference {args.reference!r}: the outer loop flies only position "
+            f"references ({', '.join(POSITION_REFERENCES)})",
+        )
+    return args.outer
 
 
 def recovery_band(value: float | None, reference: str) -> float:
@@ -278,17 +265,20 @@ def params_from_args(args, settings: Settings):
     gains file (over the preset's gains), then the ``--set`` overrides (checked against the reference and the controller); a key
     that changes no recorded output is refused, or with ``--allow-inert`` listed in
     ``inert``."""
-    import dataclasses
 
-    from jaxquad.physics.param_keys import parse_assignments, with_values
+    from jaxquad.cli.gains_file import load_gains_file
+    from jaxquad.physics.param_keys import outer_keys_of_mapping, parse_assignments, with_values
     from jaxquad.physics.presets import check_vehicle, vehicle_params
+    from jaxquad.spec.values import read_toml
 
     check_vehicle(args.vehicle, "--vehicle")
     params = vehicle_params(args.vehicle)
+    file_keys = []
     if args.gains:
-        gains = load_gains_file(args.gains, settings.controller, params.gains, args.vehicle)
-        params = dataclasses.replace(params, gains=gains)
+        params = load_gains_file(args.gains, settings.controller, params, args.vehicle)
+        file_keys = outer_keys_of_mapping(read_toml(args.gains))
     overrides = parse_assignments(args.set, params)
+    check_reference_keys(file_keys, settings)
     check_reference_keys(overrides, settings)
     check_gain_keys(overrides, settings.controller)
     params = with_values(params, overrides)

@@ -73,8 +73,13 @@ _REF = {
     "leg_T": ("s", "duration of each waypoint leg"),
 }
 _OUTER = {
-    "kp_xy": ("1/s^2", "outer loop: horizontal position gain"),
-    "kd_xy": ("1/s", "outer loop: horizontal velocity gain"),
+    "kp_xy": ("1/s^2", "outer loop: horizontal position gain (pd, pid)"),
+    "kd_xy": ("1/s", "outer loop: horizontal velocity gain (pd, pid)"),
+    "ki_xy": ("1/s^3", "outer loop: integral gain on horizontal position (pid)"),
+    "lambda_xy": ("m^(1/2)/s^(3/2)", "outer loop: super-twisting proportional gain (st)"),
+    "alpha_xy": ("m/s^3", "outer loop: super-twisting integral gain (st)"),
+    "c_xy": ("1/s", "outer loop: sliding-variable slope, sigma = de + c e (st)"),
+    "i_max": ("m/s^2", "outer loop: bound of the integral term's acceleration (pid, st)"),
     "kp_z": ("1/s^2", "outer loop: altitude gain (commanded acceleration)"),
     "kd_z": ("1/s", "outer loop: vertical velocity gain"),
     "tilt_max": ("rad", "outer loop: limit of the angle set-points"),

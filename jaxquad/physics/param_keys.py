@@ -127,7 +127,8 @@ def gains_from_mapping(table: dict, base: Gains | None = None) -> Gains:
     table = table.get("gains", table)
     flat = {}
     for channel, entries in table.items():
-        if channel == "tuned_for":  # provenance written by the tuner, not a gain
+        # provenance written by the tuner, and the outer loop's gains (outer_from_mapping)
+        if channel in ("tuned_for", "outer"):
             continue
         if channel not in CHANNELS or not isinstance(entries, dict):
             raise ConfigError(
@@ -139,6 +140,32 @@ def gains_from_mapping(table: dict, base: Gains | None = None) -> Gains:
                 raise ConfigError(public_name(key), f"value {value!r} is not a number")
             flat[key] = float(value)
     return with_values(params, flat).gains
+
+
+def outer_keys_of_mapping(table: dict) -> list[str]:
+    """Canonical ``outer.*`` keys of a gains file's ``[outer]`` table (``kp_xy = 4.0``: the
+    outer loop's gains, written when ``jaxquad tune`` tuned the x, y channels)."""
+    entries = table.get("gains", table).get("outer", {})
+    if not isinstance(entries, dict):
+        raise ConfigError("outer", "must be a table of outer-loop gains, e.g. kp_xy = 4.0")
+    keys = []
+    for name, value in entries.items():
+        key = canonical_key(f"outer.{name}")
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ConfigError(public_name(key), f"value {value!r} is not a number")
+        keys.append(key)
+    return keys
+
+
+def with_gains_table(table: dict, base: Params) -> Params:
+    """``base`` with a gains file's channel gains (:func:`gains_from_mapping`) and its
+    ``[outer]`` gains (:func:`outer_keys_of_mapping`) applied."""
+    import dataclasses
+
+    out = dataclasses.replace(base, gains=gains_from_mapping(table, base.gains))
+    entries = table.get("gains", table).get("outer", {})
+    keys = outer_keys_of_mapping(table)
+    return with_values(out, {k: float(entries[k.split(".", 1)[1]]) for k in keys})
 
 
 def changed_leaves(params: Params) -> list[tuple[str, Any]]:

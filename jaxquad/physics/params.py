@@ -160,13 +160,23 @@ class OuterGains:
     """Outer position loop (position references only; :mod:`jaxquad.references.outer_loop`).
 
     Attributes:
-        kp_xy [1/s^2], kd_xy [1/s]: PD gains on horizontal position; kp_z, kd_z: on altitude
+        kp_xy [1/s^2], kd_xy [1/s]: PD gains on horizontal position (``pd``, ``pid``);
+        ki_xy [1/s^3]: the integral gain of ``pid`` (2: with kp = kd = 4 the ideal loop's
+        poles are -2.84 and -0.58 +/- 0.61j, damping 0.69); lambda_xy [m^(1/2)/s^(3/2)],
+        alpha_xy [m/s^3], c_xy [1/s]: the super-twisting position loop ``st`` (sliding
+        variable de + c e); i_max [m/s^2]: the most acceleration the integral term of
+        ``pid`` or ``st`` may command (5: about a tilt of 0.47 rad). kp_z, kd_z: on altitude
         (for the commanded vertical acceleration of the inversion). tilt_max [rad]: limit of
         the angle set-points. wn [rad/s], zeta: command filter of the set-points.
     """
 
     kp_xy: Any = 4.0
     kd_xy: Any = 4.0
+    ki_xy: Any = 2.0
+    lambda_xy: Any = 1.0
+    alpha_xy: Any = 2.0
+    c_xy: Any = 2.0
+    i_max: Any = 5.0
     kp_z: Any = 4.0
     kd_z: Any = 4.0
     tilt_max: Any = 0.6
@@ -220,7 +230,8 @@ _RANGES: dict[str, Range] = {
     "w_max": Range(positive, "> 0 (inf = no limit)", True),
     "u_max": Range(positive, "> 0 (inf = no saturation logic)", True),
     "eps": POSITIVE,
-    **{k: NON_NEGATIVE for k in ("kp_xy", "kd_xy", "kp_z", "kd_z")},
+    **{k: NON_NEGATIVE for k in ("kp_xy", "kd_xy", "kp_z", "kd_z", "ki_xy")},
+    **{k: NON_NEGATIVE for k in ("lambda_xy", "alpha_xy", "c_xy", "i_max")},
     "tilt_max": Range(lambda v: (v > 0) & (v < 1.5707963), "in (0, pi/2)"),
     "wn": POSITIVE,
     "zeta": POSITIVE,

@@ -1,9 +1,29 @@
 """Outer loop for position references: position error -> commanded acceleration -> angle
 set-points for the inner super-twisting loops (SPEC 8), tilt-limited and command-filtered.
 
-1. **Commanded acceleration** (PD on position, gains as leaves, feed-forward of the path's
-   acceleration, and the model's drag compensated):
-   a_i = dd{p_i}_ref + kp (p_i,ref - p_i) + kd (d{p_i}_ref - d{p_i}) + k_i/m d{p_i}, i = x, y, z.
+1. **Commanded acceleration** per horizontal axis i = x, y, with e = p_i,ref - p_i and
+   de = d{p_i}_ref - d{p_i}, the path's acceleration fed forward and the model's drag
+   compensated (+ k_i/m d{p_i}); the loop is ``Settings.outer`` (:data:`OUTER_LOOPS`):
+
+   * ``pd``:  a_i = dd{p_i}_ref + kp e + kd de.
+   * ``pid``: a_i = dd{p_i}_ref + kp e + kd de + clip(ki I_i, +/- i_max), dI_i/dt = e.
+   * ``st``:  a super-twisting loop in the paper's form (eq 3.3 on the sliding variable
+     sigma = de + c e of a double integrator): a_i = dd{p_i}_ref + c de
+     + lambda |sigma|^(1/2) sign(sigma) + clip(alpha I_i, +/- i_max), dI_i/dt = sign(sigma).
+     Along the loop d sigma = -lambda |sigma|^(1/2) sign(sigma) + w, dw = -alpha sign(sigma)
+     - d{delta}, with delta the acceleration the command misses (wind, drag mismatch, the
+     inner loop's lag): condition (3.4) with k = 1 (:func:`jaxquad.stability.outer.condition`).
+
+   Altitude is PD in every loop (a_z = dd{z}_ref + kp_z e_z + kd_z de_z + k3/m dz): it only
+   sets the thrust direction; the z channel's own super-twisting loop tracks z_ref (SPEC 5)
+   and rejects a steady vertical force by its own integral term.
+
+   **Anti-windup** of the integral loops (conditional integration): I_i is held while the
+   tilt limit clips a set-point, while the thrust the command needs exceeds what the rotors
+   give (m sqrt(ax^2 + ay^2 + (az + g)^2) > 4 b w_max^2, the model's b and the plant's
+   w_max; never with w_max = inf), and while the integral term sits at its bound
+   ``outer.i_max`` [m/s^2] with the integrand pushing it further out. The integral term
+   itself is clipped to +/- i_max, so no state can command more than i_max of acceleration.
 2. **Inversion** of eqs 2.17-2.19 without drag (the drag is in a already), for yaw psi_d:
    theta_d = atan((ax cpsi + ay spsi) / (az + g)),
    phi_d = atan(cos(theta_d) (ax spsi - ay cpsi) / (az + g)),
@@ -16,10 +36,15 @@ set-points for the inner super-twisting loops (SPEC 8), tilt-limited and command
    explicit Euler at the controller rate; (r_f, d{r_f}, dd{r_f}) are the reference, rate and
    acceleration the inner loop's sliding variable and equivalent control need (SPEC 5). The
    filter replaces the derivatives the inner loops would otherwise take of a signal that
-   depends on the measured state.
+   depends on the measured state. The integrals I_x, I_y advance by explicit Euler too.
 
-The altitude channel keeps its own super-twisting loop on z_ref (SPEC 5); yaw follows
-psi_d = 0 (``yaw = "constant"``) or the path's heading atan2(dy, dx) (``yaw = "path"``).
+The steady state in a constant horizontal force per mass delta (a wind's drag): ``pd`` stops
+where kp e = -delta, an offset e = -delta/kp [m]; ``pid`` and ``st`` at e = 0, their integral
+term equal to -delta (while |delta| < i_max). tests/test_outer_loops.py checks both against
+the closed form.
+
+Yaw follows psi_d = 0 (``yaw = "constant"``) or the path's heading atan2(dy, dx)
+(``yaw = "path"``).
 """
 
 from __future__ import annotations
@@ -28,22 +53,70 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from jaxquad.control.super_twisting import signed_sqrt
 
-class FilterState(NamedTuple):
-    """Command-filter states of the two angle set-points [rad, rad/s]."""
+#: The outer loops by name (``Settings.outer``), and the outer gains each reads.
+OUTER_LOOPS = {
+    "pd": ("kp_xy", "kd_xy"),
+    "pid": ("kp_xy", "kd_xy", "ki_xy", "i_max"),
+    "st": ("lambda_xy", "alpha_xy", "c_xy", "i_max"),
+}
+#: The outer gains every loop reads (altitude, tilt limit, command filter).
+COMMON_GAINS = ("kp_z", "kd_z", "tilt_max", "wn", "zeta")
+
+
+class OuterState(NamedTuple):
+    """What the outer loop carries: the command filter of the two angle set-points
+    [rad, rad/s] and the integrals of the horizontal loop (``pid``: of the position error
+    [m s]; ``st``: of sign(sigma) [s]; ``pd``: unused, zero)."""
 
     phi: float
     dphi: float
     theta: float
     dtheta: float
+    ix: float
+    iy: float
 
 
-def commanded_acceleration(p, dp, ddp, s, outer, model):
-    """(ax, ay, az) [m/s^2] for path p, dp, ddp (Path) and state s."""
-    ax = ddp.x + outer.kp_xy * (p.x - s.x) + outer.kd_xy * (dp.x - s.dx) + model.k1 / model.m * s.dx
-    ay = ddp.y + outer.kp_xy * (p.y - s.y) + outer.kd_xy * (dp.y - s.dy) + model.k2 / model.m * s.dy
+def _horizontal(law: str, e, de, dd_ref, integral, outer):
+    """One horizontal axis: the commanded acceleration without the drag compensation
+    [m/s^2], the integrand of its integral state, and the integral term (0 for ``pd``)."""
+    if law == "pd":
+        zero = jnp.zeros_like(e)
+        return dd_ref + outer.kp_xy * e + outer.kd_xy * de, zero, zero
+    if law == "pid":
+        term = jnp.clip(outer.ki_xy * integral, -outer.i_max, outer.i_max)
+        return dd_ref + outer.kp_xy * e + outer.kd_xy * de + term, e, term
+    sigma = de + outer.c_xy * e
+    term = jnp.clip(outer.alpha_xy * integral, -outer.i_max, outer.i_max)
+    a = dd_ref + outer.c_xy * de + outer.lambda_xy * signed_sqrt(sigma) + term
+    return a, jnp.sign(sigma), term
+
+
+def commanded_acceleration(law: str, p, dp, ddp, s, z: OuterState, outer, model):
+    """(ax, ay, az) [m/s^2] for path p, dp, ddp (Path), state s and outer state z, with
+    the integrands (d I_x/dt, d I_y/dt) before anti-windup and the integral terms."""
+    ax, rx, tx = _horizontal(law, p.x - s.x, dp.x - s.dx, ddp.x, z.ix, outer)
+    ay, ry, ty = _horizontal(law, p.y - s.y, dp.y - s.dy, ddp.y, z.iy, outer)
+    ax = ax + model.k1 / model.m * s.dx
+    ay = ay + model.k2 / model.m * s.dy
     az = ddp.z + outer.kp_z * (p.z - s.z) + outer.kd_z * (dp.z - s.dz) + model.k3 / model.m * s.dz
-    return ax, ay, az
+    return (ax, ay, az), (rx, ry), (tx, ty)
+
+
+def held_integrands(integrands, terms, saturated, outer):
+    """Conditional integration: each integrand, zero while the tilt or thrust limit is
+    active (``saturated``) or while its term sits at +/- i_max and the integrand pushes out."""
+    return tuple(
+        jnp.where(saturated | ((jnp.abs(t) >= outer.i_max) & (r * t > 0)), 0.0, r)
+        for r, t in zip(integrands, terms)
+    )
+
+
+def thrust_limited(thrust_per_mass, model, plant):
+    """Whether the thrust a command needs [N] exceeds the rotors' 4 b w_max^2 (never with
+    w_max = inf)."""
+    return model.m * thrust_per_mass > 4.0 * model.b * plant.w_max * plant.w_max
 
 
 def inversion(ax, ay, az, psi, g):
@@ -66,7 +139,7 @@ def forward(phi, theta, psi, thrust, g):
     )
 
 
-def filter_acceleration(f: FilterState, phi_d, theta_d, wn, zeta):
+def filter_acceleration(f: OuterState, phi_d, theta_d, wn, zeta):
     """Second derivatives of the filtered set-points (the filter's right-hand side)."""
     return (
         wn * wn * (phi_d - f.phi) - 2.0 * zeta * wn * f.dphi,
@@ -74,8 +147,14 @@ def filter_acceleration(f: FilterState, phi_d, theta_d, wn, zeta):
     )
 
 
-def euler_step(f: FilterState, ddphi, ddtheta, dt) -> FilterState:
-    """The command filter after dt, given its accelerations (:func:`filter_acceleration`)."""
-    return FilterState(
-        f.phi + dt * f.dphi, f.dphi + dt * ddphi, f.theta + dt * f.dtheta, f.dtheta + dt * ddtheta
+def euler_step(f: OuterState, ddphi, ddtheta, rates, dt) -> OuterState:
+    """The outer state after dt, given the filter's accelerations (:func:`filter_acceleration`)
+    and the integrands ``rates`` = (d I_x/dt, d I_y/dt) after anti-windup."""
+    return OuterState(
+        f.phi + dt * f.dphi,
+        f.dphi + dt * ddphi,
+        f.theta + dt * f.dtheta,
+        f.dtheta + dt * ddtheta,
+        f.ix + dt * rates[0],
+        f.iy + dt * rates[1],
     )

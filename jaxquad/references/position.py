@@ -2,8 +2,9 @@
 (:mod:`jaxquad.references.base`).
 
 The inner references come from
-:mod:`jaxquad.references.outer_loop` (PD on position, inversion, tilt limit, command filter);
-the carry holds the command filter, the x and y tracking indices, the time spent at the
+:mod:`jaxquad.references.outer_loop` (the outer loop ``pd``, ``pid`` or ``st`` on position,
+inversion, tilt limit, command filter); the carry holds the command filter and the outer
+loop's integrals, the x and y tracking indices, the time spent at the
 tilt limit and, for ``hold``, the gust-rejection indices
 (:mod:`jaxquad.references.gust_rejection`); a run fails (``Reason.POSITION_ERROR``) when
 |p_ref - p| exceeds ``max_position_error``.
@@ -24,7 +25,7 @@ from jaxquad.references import gust_rejection, outer_loop
 from jaxquad.references import paths as trajectory
 from jaxquad.references.base import Sampled
 from jaxquad.references.derivatives import with_derivatives as time_derivatives
-from jaxquad.references.outer_loop import FilterState
+from jaxquad.references.outer_loop import OuterState
 
 
 class Axes(NamedTuple):
@@ -38,7 +39,7 @@ class Axes(NamedTuple):
 class PositionCarry(NamedTuple):
     """What a position reference carries from sample to sample (scalar leaves)."""
 
-    filter: FilterState  # command filter of the angle set-points
+    filter: OuterState  # command filter of the angle set-points, the outer loop's integrals
     x: ix.ChannelAccumulator  # tracking indices of the x position error
     y: ix.ChannelAccumulator  # ... and of y
     tilt_time: Any  # time with the tilt limit active [s]
@@ -59,15 +60,21 @@ def _freeze(keep, new, old):
     return jax.tree.map(lambda a, b: jnp.where(keep, a, b), new, old)
 
 
-def inner_references(kind: str, yaw: str, t, s: State, f: FilterState, params: Params):
+def inner_references(
+    kind: str, yaw: str, t, s: State, f: OuterState, params: Params, outer: str = "pd"
+):
     """Inner-loop references from a position reference (:mod:`jaxquad.references.outer_loop`).
 
-    A pure function of time, the (measured) state and the command-filter state, so the
-    stability module can differentiate it along the flow.
+    A pure function of time, the (measured) state and the outer state, so the stability
+    module can differentiate it along the flow.
+
+    Args:
+        outer: the outer loop (``Settings.outer``: ``pd``, ``pid`` or ``st``).
 
     Returns:
-        (r, dr, ddr) for the channels z, phi, theta, psi; the filter's acceleration
-        (ddphi, ddtheta); and whether the tilt limit clipped the set-points.
+        (r, dr, ddr) for the channels z, phi, theta, psi (ddr's phi and theta: the filter's
+        acceleration); whether the tilt limit clipped the set-points; and the integrands
+        (d I_x/dt, d I_y/dt) after anti-windup.
     """
     o = params.outer
     p, dp, ddp = trajectory.with_derivatives(kind, t, params.ref)
@@ -76,16 +83,22 @@ def inner_references(kind: str, yaw: str, t, s: State, f: FilterState, params: P
     else:  # a constant heading: 0, or the reference's own (hold: ref.psi)
         psi_d = trajectory.constant_heading(kind, t, params.ref)
         dpsi_d = ddpsi_d = jnp.zeros_like(t)
-    ax, ay, az = outer_loop.commanded_acceleration(p, dp, ddp, s, o, params.model)
-    phi_raw, theta_raw, _ = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
+    (ax, ay, az), integrands, terms = outer_loop.commanded_acceleration(
+        outer, p, dp, ddp, s, f, o, params.model
+    )
+    phi_raw, theta_raw, thrust = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
     limited = (jnp.abs(phi_raw) > o.tilt_max) | (jnp.abs(theta_raw) > o.tilt_max)
+    rates = (jnp.zeros_like(ax),) * 2
+    if outer != "pd":
+        saturated = limited | outer_loop.thrust_limited(thrust, params.model, params.plant)
+        rates = outer_loop.held_integrands(integrands, terms, saturated, o)
     phi_d = jnp.clip(phi_raw, -o.tilt_max, o.tilt_max)
     theta_d = jnp.clip(theta_raw, -o.tilt_max, o.tilt_max)
     ddphi, ddtheta = outer_loop.filter_acceleration(f, phi_d, theta_d, o.wn, o.zeta)
     r = Channels(p.z, f.phi, f.theta, psi_d)
     dr = Channels(dp.z, f.dphi, f.dtheta, dpsi_d)
     ddr = Channels(ddp.z, ddphi, ddtheta, ddpsi_d)
-    return r, dr, ddr, limited
+    return r, dr, ddr, limited, rates
 
 
 def _path_heading(kind: str, t, s: State, params: Params):
@@ -110,6 +123,7 @@ class PositionReferences:
         kind: the path's name. yaw: ``"constant"`` or ``"path"``. start: ``"trajectory"``
         or ``"rest"``. max_position_error: failure bound on |p_ref - p| [m].
         position_tolerance: the error [m] within which an axis counts as on its path.
+        outer: the outer loop (:data:`~jaxquad.references.outer_loop.OUTER_LOOPS`).
         dt: the plant step [s] (the recovery time's resolution). recovery_band: the band [m]
         of the recovery time (``hold``: :mod:`jaxquad.references.gust_rejection`).
     """
@@ -121,6 +135,7 @@ class PositionReferences:
     position_tolerance: float = 0.5
     dt: float = 1e-3
     recovery_band: float = gust_rejection.RECOVERY_BAND
+    outer: str = "pd"
 
     @property
     def gust(self) -> bool:
@@ -132,7 +147,12 @@ class PositionReferences:
         acc = ix.init_channel(dtype)
         gust = gust_rejection.init_gust(params, dtype) if self.gust else ()
         return PositionCarry(
-            FilterState(zero, zero, zero, zero), acc, acc, zero, Axes(zero, zero, zero), gust
+            OuterState(zero, zero, zero, zero, zero, zero),
+            acc,
+            acc,
+            zero,
+            Axes(zero, zero, zero),
+            gust,
         )
 
     def initial_state(self, s0: State, params: Params) -> State:
@@ -153,10 +173,13 @@ class PositionReferences:
 
     def sample(self, t, seen: State, carry: PositionCarry, params: Params, dt) -> Sampled:
         """Inner references at sample time t from the measured state; ``pending`` holds the
-        command filter advanced by dt [s] and whether the tilt limit was active."""
-        r, dr, ddr, limited = inner_references(self.kind, self.yaw, t, seen, carry.filter, params)
-        filt = outer_loop.euler_step(carry.filter, ddr.phi, ddr.theta, dt)
-        return Sampled(r, dr, ddr, (filt, limited))
+        outer state (command filter, integrals) advanced by dt [s] and whether the tilt limit
+        was active."""
+        r, dr, ddr, limited, rates = inner_references(
+            self.kind, self.yaw, t, seen, carry.filter, params, self.outer
+        )
+        filt = outer_loop.euler_step(carry.filter, ddr.phi, ddr.theta, rates, dt)
+        return Sampled(r, dr, ddr, (filt, limited, rates))
 
     def at_step(self, t, s: State, params: Params) -> StepReference:
         path = trajectory.POSITION_REFERENCES[self.kind](t, params.ref)
@@ -192,7 +215,7 @@ class PositionReferences:
     def settle(self, out: PositionCarry, before: PositionCarry, sampled: Sampled, keep, dt):
         """The filter advances, and the tilt-limit time grows, only while ``keep`` (the
         variant alive through the whole interval)."""
-        filt, limited = sampled.pending
+        filt, limited, _ = sampled.pending
         return out._replace(
             filter=_freeze(keep, filt, before.filter),
             tilt_time=out.tilt_time + jnp.where(keep & limited, dt, 0.0),
@@ -202,7 +225,7 @@ class PositionReferences:
         """Channel references at t_end and the position fields of the Result."""
         f = carry.filter
         path = trajectory.POSITION_REFERENCES[self.kind](t_end, params.ref)
-        psi_end = inner_references(self.kind, self.yaw, t_end, s, f, params)[0].psi
+        psi_end = inner_references(self.kind, self.yaw, t_end, s, f, params, self.outer)[0].psi
         extra = dict(
             position_metrics=(ix.finalize_channel(carry.x, T), ix.finalize_channel(carry.y, T)),
             tilt_limited=carry.tilt_time > 0,
@@ -218,13 +241,15 @@ class PositionReferences:
         return Channels(path.z, f.phi, f.theta, psi_end), extra
 
     def flow(self, carry: PositionCarry, sampled: Sampled, params: Params):
-        """The inner references as a function of (t, s, filter), the filter, and its rate."""
+        """The inner references as a function of (t, s, outer state), the outer state, and
+        its rate."""
 
         def refs(t, st, z):
-            return inner_references(self.kind, self.yaw, t, st, z, params)[:3]
+            return inner_references(self.kind, self.yaw, t, st, z, params, self.outer)[:3]
 
         f = carry.filter
-        return refs, f, FilterState(f.dphi, sampled.ddr.phi, f.dtheta, sampled.ddr.theta)
+        rx, ry = sampled.pending[2]
+        return refs, f, OuterState(f.dphi, sampled.ddr.phi, f.dtheta, sampled.ddr.theta, rx, ry)
 
     def path(self, t, params: Params):
         return trajectory.POSITION_REFERENCES[self.kind](t, params.ref)

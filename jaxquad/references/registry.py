@@ -28,6 +28,7 @@ def make_references(settings):
             settings.position_tolerance,
             settings.dt,
             settings.recovery_band,
+            settings.outer,
         )
     return AngleReferences(settings.reference, settings.dt)
 
@@ -42,9 +43,11 @@ REFERENCE_LEAVES = {
 }
 
 
-def check_reference_keys(keys, settings) -> None:
+def check_reference_keys(keys, settings, outer_loops=None) -> None:
     """Refuse keys the run's reference would silently ignore: a ``ref.*`` leaf the reference
-    does not read, an ``outer.*`` gain without a position reference (no outer loop).
+    does not read, an ``outer.*`` gain without a position reference (no outer loop), and an
+    ``outer.*`` gain that none of the flown outer loops reads (``outer_loops``: default the
+    settings' own; a study with a ``settings.outer`` axis passes every loop on it).
 
     Raises:
         ConfigError naming the key and what the reference reads.
@@ -65,3 +68,21 @@ def check_reference_keys(keys, settings) -> None:
                 f"not read by reference {settings.reference!r}: the outer loop flies only "
                 f"position references ({', '.join(POSITION_REFERENCES)})",
             )
+        if group == "outer":
+            _check_outer_gain(key, rest, list(outer_loops or [settings.outer]))
+
+
+def _check_outer_gain(key: str, name: str, loops: list[str]) -> None:
+    """Refuse an outer-loop gain that none of ``loops`` reads (:data:`OUTER_LOOPS`)."""
+    from jaxquad.errors import ConfigError
+    from jaxquad.references.outer_loop import COMMON_GAINS, OUTER_LOOPS
+
+    if name in COMMON_GAINS or any(name in OUTER_LOOPS[loop] for loop in loops):
+        return
+    reads = sorted({g for loop in loops for g in OUTER_LOOPS[loop]} | set(COMMON_GAINS))
+    readers = [loop for loop, gains in OUTER_LOOPS.items() if name in gains]
+    raise ConfigError(
+        key,
+        f"not read by the outer loop {' or '.join(map(repr, loops))} (read by "
+        f"{', '.join(readers) or 'none'}; it reads: {', '.join(f'outer.{g}' for g in reads)})",
+    )

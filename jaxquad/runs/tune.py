@@ -202,6 +202,8 @@ def _tune_and_compare(spec: TuneSpec, folder, study: FolderStudy, devices, basel
         "spec": spec.sweep.path,
         "jaxquad": package_version("jaxquad"),
     }
+    if spec.settings.position:  # which outer loop flew the tuning
+        tuned_for["outer"] = spec.settings.outer
     if spec.sweep.vehicle != "paper":  # off the default only: the paper's files read as before
         tuned_for["vehicle"] = spec.sweep.vehicle
     folder.commit(

@@ -15,6 +15,7 @@ import numpy as np
 from jaxquad.control.registry import CONTROLLERS, LAW_ALIASES
 from jaxquad.errors import ConfigError
 from jaxquad.references.gust_rejection import RECOVERY_BAND
+from jaxquad.references.outer_loop import OUTER_LOOPS
 from jaxquad.references.paths import HEADINGS
 from jaxquad.references.registry import POSITION_REFERENCES, REFERENCES
 
@@ -44,6 +45,11 @@ class Settings:
             references ``"helix"``, ``"oblique-helix"``, ``"oblique-helix-v"``, ``"waypoints"``
             and ``"hold"`` (hold the point ``ref.x, ref.y, ref.z`` at heading ``ref.psi``)
             flown with the outer loop of :mod:`jaxquad.references.outer_loop`.
+        outer: position references: the outer loop (:mod:`jaxquad.references.outer_loop`):
+            ``"pid"`` (default: PD plus an integral of the position error with anti-windup,
+            so a steady wind leaves no offset), ``"pd"`` (no integral: a steady horizontal
+            force per mass delta leaves an offset delta/kp_xy) or ``"st"`` (a super-twisting
+            position loop, gains ``outer.lambda_xy``, ``outer.alpha_xy``, ``outer.c_xy``).
         yaw: position references: ``"constant"`` (psi_d = 0; ``hold``: ``ref.psi``) or
             ``"path"`` (heading; not for ``hold``, a point has none).
         start: position references: ``"trajectory"`` (on the path at t = 0, with its
@@ -127,6 +133,7 @@ class Settings:
     noise: bool = False
     stability: bool = False
     stability_q: float = 0.5
+    outer: str = "pid"
     yaw: str = "constant"
     start: str = "trajectory"
     max_position_error: float = 100.0
@@ -260,6 +267,7 @@ class Settings:
             ("yaw", ("constant", "path")),
             ("start", ("trajectory", "rest")),
             ("rates", RATES),
+            ("outer", tuple(OUTER_LOOPS)),
         ):
             if getattr(self, name) not in allowed:
                 raise ConfigError(
@@ -356,7 +364,7 @@ _FLAGS = (
     "payload",
     "aero",
 )
-_CHOICES = ("controller", "reference", "aero_moment", "yaw", "start", "rates")
+_CHOICES = ("controller", "reference", "aero_moment", "yaw", "start", "rates", "outer")
 #: Largest time [s] (horizon, step) or distance [m] a setting may take: far inside float32.
 MAX_TIME = 1e9
 #: Most plant steps (T/dt) one run may take: 1e8 steps of one vehicle take minutes, and the

@@ -67,17 +67,25 @@ def check_keys_read(
     for key in fixed:
         if key in grid:
             raise spec_error(path, f"[fixed] {public_key(key)}", "is also a [grid] axis")
+    if "settings.outer" in grid and not settings.position:
+        raise spec_error(
+            path,
+            "[grid] settings.outer",
+            f"not read by reference {settings.reference!r}: the outer loop flies only "
+            "position references",
+        )
     named = [("[fixed]", k) for k in fixed] + [("[grid]", k) for k in grid]
     # a gain is refused only when no controller of the study reads it
     controllers = list(grid.get("settings.controller", [settings.controller]))
     for key in file_gains:
         try:
+            check_reference_keys([key], settings, grid.get("settings.outer"))
             _check_gain_read(key, controllers)
         except ConfigError as exc:
             raise spec_error(path, "gains_file", f"{public_key(key)}: {reason(exc)}") from None
     for where, key in named + [("[montecarlo.fields]", d.key) for d in mc]:
         try:
-            check_reference_keys([key], settings)
+            check_reference_keys([key], settings, grid.get("settings.outer"))
             _check_gain_read(key, controllers)
         except ConfigError as exc:
             raise spec_error(path, f"{where} {public_key(key)}", reason(exc)) from None

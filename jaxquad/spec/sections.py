@@ -12,7 +12,12 @@ from typing import Any
 import numpy as np
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.param_keys import canonical_key, gains_from_mapping, with_values
+from jaxquad.physics.param_keys import (
+    canonical_key,
+    outer_keys_of_mapping,
+    with_gains_table,
+    with_values,
+)
 from jaxquad.physics.params import Params, validate
 from jaxquad.sim.features import check_horizon, features_for_keys, with_features
 from jaxquad.sim.settings import Settings
@@ -52,6 +57,7 @@ SETTINGS_KEYS = (
     "stability_q",
     "rates",
     "latency_buffer",
+    "outer",
 )
 
 
@@ -97,12 +103,29 @@ def parse_settings(raw: dict, path: str) -> Settings:
     kwargs = {k: raw[k] for k in SETTINGS_KEYS if k in raw}
     if "controller" in kwargs and "law" in kwargs:
         raise spec_error(path, "law", "give controller or law (its older name), not both")
+    _check_outer_given(
+        kwargs.get("reference", Settings.reference), "outer" in kwargs, path, "outer"
+    )
     try:
         return Settings(**kwargs)
     except ConfigError as exc:
         raise spec_error(path, exc.field.replace("settings.", ""), reason(exc)) from None
     except TypeError as exc:
         raise spec_error(path, "settings", str(exc)) from None
+
+
+def _check_outer_given(reference: str, given: bool, path: str, where: str) -> None:
+    """Refuse an outer loop (``outer`` or a ``settings.outer`` axis) for an angle reference,
+    which no outer loop flies."""
+    from jaxquad.references.registry import POSITION_REFERENCES
+
+    if given and reference not in POSITION_REFERENCES:
+        raise spec_error(
+            path,
+            where,
+            f"not read by reference {reference!r}: the outer loop flies only position "
+            f"references ({', '.join(POSITION_REFERENCES)})",
+        )
 
 
 def parse_vehicle(raw: dict, path: str) -> tuple[str, Params]:
@@ -126,16 +149,17 @@ def parse_gains_file(raw: dict, path: str, base: Params | None = None) -> tuple[
     gpath = os.path.join(os.path.dirname(path), name)
     try:
         table = read_toml(gpath)
-        gains = gains_from_mapping(table, base.gains)
+        params = with_gains_table(table, base)
+        outer = outer_keys_of_mapping(table)
     except ConfigError as exc:
         raise spec_error(path, "gains_file", str(exc)) from None
     keys = [
         canonical_key(f"gains.{ch}.{name}", base)
         for ch, names in table.get("gains", table).items()
-        if ch != "tuned_for" and isinstance(names, dict)
+        if ch not in ("tuned_for", "outer") and isinstance(names, dict)
         for name in names
     ]
-    return dataclasses.replace(base, gains=gains), keys
+    return params, keys + outer
 
 
 def parse_fixed(raw: dict, base: Params, path: str, dtype) -> tuple[dict, Params]:

@@ -10,6 +10,8 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
                                    #   after it
     controller = "st-equivalent"   # Settings fields: controller (or law = "equivalent"),
     reference = "attitude"         #   reference, T, dt, dt_ctrl, aero_moment, x64
+    outer = "pid"                  # position references: the outer loop (pid, pd, st;
+                                   #   jaxquad.references.outer_loop)
     T = 10.0
     dt = 1e-3
     seed = 0                       # Monte Carlo sampling and measurement-noise seed
@@ -31,6 +33,7 @@ A spec describes a study; :func:`load_spec` reads and checks it before anything 
     "settings.dt_ctrl" = [1e-3, 2e-3, 5e-3]              # controller sample time [s] (static:
                                                          #   one compiled function per value)
     "settings.controller" = ["st-equivalent", "smc"]     # controllers (static, names)
+    "settings.outer" = ["pd", "pid", "st"]               # outer loops (position references)
 
     [montecarlo]                   # M plants (per grid cell, when there is a grid)
     samples = 64
@@ -198,10 +201,13 @@ class SweepSpec:
     def digest(self) -> str:
         """sha256 of the spec's canonical content and of the resolved base parameters' leaves
         that differ from the defaults (so an edited ``gains_file`` or another vehicle counts
-        as another spec, and a leaf added to the tree at a neutral default does not): what a
-        resume must match."""
+        as another spec, and a leaf added to the tree at a neutral default does not), and for
+        a position reference of its outer loop: what a resume must match."""
         base = repr(changed_leaves(self.base))
-        return hashlib.sha256((self.source + base).encode()).hexdigest()
+        # the outer loop that flies a position reference, given or by default (a spec
+        # written when the default was another loop is another study)
+        outer = f"outer={self.settings.outer}" if self.settings.position else ""
+        return hashlib.sha256((self.source + base + outer).encode()).hexdigest()
 
 
 def load_spec(path: str) -> SweepSpec:

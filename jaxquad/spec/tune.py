@@ -87,7 +87,13 @@ from jaxquad.sim.batch import check_seed
 from jaxquad.sim.settings import POSITION_REFERENCES, Settings
 from jaxquad.spec.sections import MAX_SAMPLES
 from jaxquad.spec.sweep import SweepSpec, parse_spec
-from jaxquad.spec.tune_options import GAIN_NAMES, TuneOptions, tune_error
+from jaxquad.spec.tune_options import (
+    DEFAULT_OUTER_GAINS,
+    GAIN_NAMES,
+    OUTER_GAIN_NAMES,
+    TuneOptions,
+    tune_error,
+)
 from jaxquad.spec.values import integer, non_negative, public_key, read_toml, section, spec_error
 
 #: The indices an objective may weight (SPEC 9), per channel.
@@ -127,13 +133,20 @@ class TuneSpec:
         return validation_seed(self.options, self.sweep.seed)
 
     @property
+    def inner_channels(self) -> tuple[str, ...]:
+        """The tuned channels of the inner loops (z, phi, theta, psi; not x, y)."""
+        return tuple(ch for ch in self.options.channels if ch in CHANNELS)
+
+    @property
     def keys(self) -> list[str]:
-        """Canonical dotted keys of the tuned gains, e.g. ``gains.z.lam``: channel major."""
-        return [
-            f"gains.{ch}.{GAIN_NAMES[g]}"
-            for ch in self.options.channels
-            for g in self.options.gains
+        """Canonical dotted keys of the tuned gains, e.g. ``gains.z.lam``: channel major,
+        then, with x or y tuned, the outer loop's (``outer.kp_xy``, ...)."""
+        inner = [
+            f"gains.{ch}.{GAIN_NAMES[g]}" for ch in self.inner_channels for g in self.options.gains
         ]
+        if not {"x", "y"} & set(self.options.channels):
+            return inner
+        return inner + [f"outer.{OUTER_GAIN_NAMES[g]}" for g in self.options.outer_gains]
 
 
 def load_tune_spec(path: str) -> TuneSpec:
@@ -166,6 +179,7 @@ def parse_tune_spec(raw: dict, path: str = "tune.toml") -> TuneSpec:
             "a tuning spec tunes one controller; give it as controller = NAME",
         )
     options = _gains_for_controller(options, "gains" in tune, sweep.settings.controller, name)
+    options = _outer_gains(options, sweep, name)
     if not sweep.mc:
         raise ConfigError(
             f"{name}: [montecarlo]", "a tuning spec needs training plants ([montecarlo.fields])"
@@ -258,6 +272,41 @@ def _gains_for_controller(
     except ConfigError as exc:
         raise tune_error(name, "gains", str(exc).split(": ", 1)[1]) from None
     return options
+
+
+def _outer_gains(options: TuneOptions, sweep: SweepSpec, name: str) -> TuneOptions:
+    """x, y in ``[tune] channels`` only for a position reference and one outer loop; the
+    outer gains tuned (``outer_gains``, default the loop's own) each read by that loop."""
+    from jaxquad.references.outer_loop import OUTER_LOOPS
+
+    xy = {"x", "y"} & set(options.channels)
+    if not xy:
+        if options.outer_gains is not None:
+            raise tune_error(name, "outer_gains", "needs x or y in [tune] channels")
+        return options
+    if not sweep.settings.position:
+        raise tune_error(
+            name,
+            "channels",
+            f"{', '.join(sorted(xy))}: the outer loop's channels exist only for position "
+            f"references, not {sweep.settings.reference!r}",
+        )
+    if "settings.outer" in sweep.grid:
+        raise ConfigError(
+            f"{name}: [grid] settings.outer",
+            "a tuning spec tunes one outer loop; give it as outer = NAME",
+        )
+    loop = sweep.settings.outer
+    chosen = options.outer_gains or DEFAULT_OUTER_GAINS[loop]
+    for g in chosen:
+        if OUTER_GAIN_NAMES[g] not in OUTER_LOOPS[loop]:
+            reads = [k for k, leaf in OUTER_GAIN_NAMES.items() if leaf in OUTER_LOOPS[loop]]
+            raise tune_error(
+                name,
+                "outer_gains",
+                f"{g}: not read by the outer loop {loop!r}; allowed: {', '.join(reads)}",
+            )
+    return dataclasses.replace(options, outer_gains=tuple(chosen))
 
 
 def parse_weights(objective: dict, reference, name: str) -> dict[str, dict[str, float]]:

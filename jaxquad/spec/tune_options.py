@@ -12,9 +12,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from jaxquad.errors import ConfigError
-from jaxquad.physics.params import ChannelGains
 from jaxquad.physics.state import CHANNELS
 from jaxquad.spec.optimiser import check_optimizer, optax_chain
+from jaxquad.spec.tune_names import (  # noqa: F401 (re-exported: the names [tune] reads)
+    DEFAULT_OUTER_GAINS,
+    GAIN_NAMES,
+    OUTER_GAIN_NAMES,
+    TUNED_CHANNELS,
+)
 from jaxquad.spec.values import (
     boolean,
     choice,
@@ -41,17 +46,6 @@ MAX_STARTS = 1024
 MAX_VALIDATION_PLANTS = 100_000
 #: Most rollouts of a global search (a typo beyond this, not a budget).
 MAX_GLOBAL_ROLLOUTS = 100_000_000
-
-
-#: Public gain names of ``[tune] gains`` -> leaf names of ChannelGains: every gain but the
-#: output limit u_max (tuned in log space, so it must be finite and positive; it is a design
-#: limit, not a tuning knob). Which of them the chosen controller reads is checked with the
-#: sweep's settings (:func:`parse_tune_spec`).
-GAIN_NAMES = {
-    ("lambda" if f.name == "lam" else f.name): f.name
-    for f in dataclasses.fields(ChannelGains)
-    if f.name != "u_max"
-}
 
 
 class Gradient(enum.StrEnum):
@@ -205,7 +199,13 @@ class TuneOptions:
     the error messages; numbers keep the type the TOML gave them (int or float).
 
     Attributes:
-        channels: channels whose gains move, a subset of z, phi, theta, psi.
+        channels: channels whose gains move, a subset of z, phi, theta, psi and, for
+            position references, x and y (either or both: the outer loop's horizontal gains,
+            shared by the two axes, ``outer_gains``).
+        outer_gains: with x or y in ``channels``: which outer-loop gains move (``kp``,
+            ``kd``, ``ki``, ``lambda``, ``alpha``, ``c``: the keys ``outer.<name>_xy``), each
+            read by the spec's outer loop; None: the loop's own (pd: kp, kd; pid: kp, kd,
+            ki; st: lambda, alpha).
         gains: public names of the gains that move in every tuned channel: lambda, alpha, c.
         steps: optimiser iterations, integer >= 1 (fewer after an early stop).
         optimizer: name of an optax optimiser (``optax.<name>(learning_rate)``); unused when
@@ -257,6 +257,7 @@ class TuneOptions:
 
     channels: tuple[str, ...] = tuple(CHANNELS)
     gains: tuple[str, ...] = ("lambda", "alpha")
+    outer_gains: tuple[str, ...] | None = None
     steps: int = 60
     optimizer: str = "adam"
     learning_rate: float = 0.1
@@ -318,6 +319,7 @@ class TuneOptions:
                 **raw,
                 "channels": tuple(raw["channels"]),
                 "gains": tuple(raw["gains"]),
+                "outer_gains": None if raw["outer_gains"] is None else tuple(raw["outer_gains"]),
                 "statistic": Statistic(raw["statistic"]),
                 "gradient": Gradient(raw["gradient"]),
                 "chain": None if chain is None else tuple(dict(c) for c in chain),
@@ -360,8 +362,9 @@ def _checks() -> dict:
     gradients = [g.value for g in Gradient]
     statistics = [st.value for st in Statistic]
     return {
-        "channels": lambda v, n, w: names(v, CHANNELS, n, w, "channel"),
+        "channels": lambda v, n, w: names(v, TUNED_CHANNELS, n, w, "channel"),
         "gains": lambda v, n, w: names(v, GAIN_NAMES, n, w, "gain"),
+        "outer_gains": lambda v, n, w: v is None or names(v, OUTER_GAIN_NAMES, n, w, "gain"),
         "steps": lambda v, n, w: integer(v, n, w, 1, MAX_STEPS),
         "optimizer": lambda v, n, w: None,  # built with the learning rate: check_optimizer
         "learning_rate": positive,

@@ -23,9 +23,9 @@ from jaxquad.physics.param_keys import canonical_key, with_values
 from jaxquad.physics.params import Params, validate
 
 #: Static settings that a grid axis may vary; each value compiles its own function.
-STATIC_AXES = ("settings.dt_ctrl", "settings.controller")
+STATIC_AXES = ("settings.dt_ctrl", "settings.controller", "settings.outer")
 #: Static axes whose values are names (strings), not numbers.
-NAMED_AXES = ("settings.controller",)
+NAMED_AXES = ("settings.controller", "settings.outer")
 
 
 def static_value(key: str, value):

@@ -22,8 +22,9 @@ def write_gains_toml(
     tuned_for: dict | None = None,
     controller: str | None = None,
 ) -> None:
-    """Every gain the controller reads, per channel (tuned values, the rest from ``base``):
-    the file ``jaxquad simulate --gains`` and sweep specs' ``gains_file`` read.
+    """Every gain the controller reads, per channel (tuned values, the rest from ``base``),
+    and the tuned outer-loop gains (``outer.*`` keys) as an ``[outer]`` table: the file
+    ``jaxquad simulate --gains`` and sweep specs' ``gains_file`` read.
 
     Args:
         keys: canonical dotted keys of the tuned gains (``gains.z.lam``, ...); gains: their
@@ -40,6 +41,8 @@ def write_gains_toml(
         controller = (tuned_for or {}).get("controller", "st-equivalent")
     names = gain_names(controller)
     values = dict(zip(keys, gains))
+    outer = {k: float(v) for k, v in values.items() if k.startswith("outer.")}
+    values = {k: v for k, v in values.items() if not k.startswith("outer.")}
     read = {canonical_key(f"gains.z.{n}").split(".")[-1] for n in names}
     stray = sorted(k for k in values if k.split(".")[-1] not in read)
     if stray:
@@ -59,6 +62,10 @@ def write_gains_toml(
             key = canonical_key(f"gains.{ch}.{name}")
             v = float(values.get(key, get(base, key)))
             lines.append(f"{name} = {'inf' if math.isinf(v) else repr(v)}")
+        lines.append("")
+    if outer:  # the tuned outer-loop gains (x, y tuned): outer.kp_xy -> [outer] kp_xy
+        lines.append("[outer]")
+        lines += [f"{k.split('.', 1)[1]} = {v!r}" for k, v in outer.items()]
         lines.append("")
     with open(path, "w") as fh:
         fh.write("\n".join(lines))

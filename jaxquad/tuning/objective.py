@@ -128,7 +128,7 @@ def penalised_objective(result, params: Params, spec: TuneSpec):
         q = spec.settings.stability_q
         j = j + opts.stability_weight * sum(
             stability_deficit(getattr(result.stability, ch), getattr(params.gains, ch), q)
-            for ch in opts.channels
+            for ch in spec.inner_channels
         )
     return jnp.where(result.diverged, jax.lax.stop_gradient(j), j)
 
@@ -366,7 +366,7 @@ def stability_share(
         sharding=batch_sharding(devices)[0],
     )
     cols = res.stability_columns(with_values(spec.sweep.base, ov).gains, settings.stability_q)
-    holds = np.all([cols[f"{ch}.cond_holds"] for ch in spec.options.channels], axis=0)
+    holds = np.all([cols[f"{ch}.cond_holds"] for ch in spec.inner_channels], axis=0)
     return np.mean((holds & ~np.asarray(res.diverged)).reshape(gain_sets.shape[0], -1), axis=1)
 
 

@@ -72,7 +72,9 @@ def options_identity(options) -> str:
     """The ``[tune]`` options as the identity reads them: their repr, without the method
     options (:data:`METHOD_OPTIONS`) when the method is the single-start gradient and
     they hold those values."""
-    text = repr(options)
+    # outer_gains, None unless the outer loop is tuned: absent from the identity then, so
+    # that a tuning of the inner loops keeps the identity it had before the option existed
+    text = repr(options).replace(" outer_gains=None,", "")
     values = {k: getattr(options, k) for k in METHOD_OPTIONS}
     if values != METHOD_OPTIONS:
         return text
