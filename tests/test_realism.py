@@ -362,6 +362,7 @@ def test_each_configuration_flies_its_airframe_reference_and_controller():
         "aero": True,  # the preset's own coefficients
         "reference": "hold",
         "controller": "st-implicit",
+        "outer": "pid",  # the default outer loop, written into the configuration
     }
     tuned = runs[f"paper_hold_{TUNED}"]
     assert tuned.raw["controller"] == "st-equivalent" and "gains_file" in tuned.raw

@@ -20,11 +20,18 @@ from jaxquad.reports import realism_text as text  # noqa: E402
 from jaxquad.reports.markdown import md_table  # noqa: E402
 from jaxquad.reports.realism_gust import gust_lines  # noqa: E402
 from jaxquad.reports.realism_limits import MODEL_LIMITS  # noqa: E402
+from jaxquad.reports.realism_outer import outer_lines  # noqa: E402
 from jaxquad.spec.values import read_toml  # noqa: E402
 from jaxquad.studies import realism_faults as rf  # noqa: E402
 from jaxquad.studies import realism_paired as rp  # noqa: E402
 from jaxquad.studies import realism_tables as rt  # noqa: E402
-from jaxquad.studies.realism import PAPER_AERO  # noqa: E402
+from jaxquad.studies.realism import (  # noqa: E402
+    OUTER_COMPARED,
+    OUTER_CONTROLLER,
+    OUTER_TAG,
+    PAPER_AERO,
+)
+from jaxquad.studies.realism_outer import outer_paired  # noqa: E402
 from jaxquad.studies.realism_tables import BOUNDARY, CONFIG, LATENCY, MEAN, W20  # noqa: E402
 
 #: The top-level files of the report (besides one sweep folder per configuration).
@@ -36,6 +43,7 @@ REALISM_FILES = (
     "effects.csv",
     "gust.csv",
     "gust_paired.csv",
+    "outer.csv",
     "faults.csv",
     "faults.png",
     "payload.csv",
@@ -150,7 +158,7 @@ def write_files(
     """The report's top-level files into ``stage`` (``flights``: every wind-study flight,
     as :func:`jaxquad.runs.realism.wind_runs` returns them)."""
     tables = compute_tables(flights)
-    for name in ("aero", "boundary", "cells", "effects", "gust", "gust_paired", "ranking"):
+    for name in ("aero", "boundary", "cells", "effects", "gust", "gust_paired", "outer", "ranking"):
         tables[name].to_csv(os.path.join(stage, f"{name}.csv"), index=False)
     _boundary_figure(tables["boundary"], os.path.join(stage, "boundary.png"))
     faults.to_csv(os.path.join(stage, "faults.csv"), index=False)
@@ -162,8 +170,8 @@ def write_files(
 
 def compute_tables(flights: pd.DataFrame) -> dict:
     """Every table of the report, from the wind study's flights: boundary, cells, effects
-    (paired), ranking, aero (paired), gust, gust_paired (its paired comparisons), outcomes,
-    calm."""
+    (paired), ranking, aero (paired), gust, gust_paired (its paired comparisons), outer
+    (the outer loops, paired), outcomes, calm."""
     effects = rp.effects_paired(flights)
     return {
         "boundary": rt.failure_boundary(flights),
@@ -173,6 +181,7 @@ def compute_tables(flights: pd.DataFrame) -> dict:
         "aero": rp.aero_paired(flights),
         "gust": rt.gust_table(flights),
         "gust_paired": rp.gust_paired(flights),
+        "outer": outer_paired(flights),
         "outcomes": rt.outcome_table(flights),
         "calm": rt.calm_cell(flights),
     }
@@ -226,7 +235,8 @@ def _what_ran(flights: pd.DataFrame, raw: dict, spec_path: str) -> list[str]:
     folders = ", ".join(f"`{f}/`" for f in dict.fromkeys(flights["folder"]))
     return [
         f"`{spec_path}` flown for {flights['folder'].nunique()} configurations (airframe x "
-        f"reference x controller), each an ordinary sweep folder whose summary says exactly "
+        f"reference x controller, and {OUTER_CONTROLLER} with the outer loops "
+        f"{', '.join(OUTER_COMPARED)}), each an ordinary sweep folder whose summary says exactly "
         f"what was run: {folders}.",
         "",
         f"* mean wind along x `{MEAN}`: {_levels(flights, MEAN)} m/s; Dryden turbulence "
@@ -242,6 +252,16 @@ def _what_ran(flights: pd.DataFrame, raw: dict, spec_path: str) -> list[str]:
         + ", ".join(f"`{k}` = {v:g}" for k, v in PAPER_AERO.items())
         + "; `crazyflie (aero)`: the preset with its own (docs/vehicles.md)",
     ]
+
+
+def _default_outer(flights: pd.DataFrame) -> str:
+    """The outer loop the position configurations flew by default (their ``outer`` column
+    where the controller label names no other loop)."""
+    if "outer" not in flights:  # flights of configurations that wrote no outer loop
+        return "none"
+    plain = flights[~flights["controller"].str.contains(OUTER_TAG) & (flights["outer"] != "")]
+    loops = sorted(set(plain["outer"]))
+    return ", ".join(loops) if loops else "none"
 
 
 def _judged(flights: pd.DataFrame) -> str:
@@ -291,6 +311,10 @@ def _readme(flights, tables, faults, payload, raw: dict, spec_path: str) -> str:
         md_table(_labelled(tables["gust"])),
         "",
         *gust_lines(tables["gust"], tables["gust_paired"]),
+        "",
+        "### What the outer loop changes",
+        "",
+        *outer_lines(tables["outer"], _default_outer(flights)),
         "",
         "### How the flights ended",
         "",

@@ -11,7 +11,9 @@ Writes to the output folder (default ``reports/realism/``):
   cells' 95 % Wilson intervals contain 50 %); ``cells.csv``: every cell's count of plants
   not converged, its n and Wilson interval; ``effects.csv`` and ``ranking.csv``: the main
   effects and the largest against the next, ``aero.csv``: with aerodynamics against without,
-  each paired over the plants (:mod:`jaxquad.studies.realism_paired`); ``gust.csv``;
+  each paired over the plants (:mod:`jaxquad.studies.realism_paired`); ``gust.csv`` and
+  ``gust_paired.csv``; ``outer.csv``: the default outer loop against the others
+  (:mod:`jaxquad.studies.realism_outer`);
 * ``faults.png``, ``faults.csv``: one rotor's thrust cut at t_f, first channel out of bounds
   and time to failure; ``payload.png``, ``payload.csv``: the pick-up and drop transients
   (each on every vehicle of :data:`jaxquad.studies.realism_faults.VEHICLES`);

@@ -5,8 +5,11 @@ latency, a 1-cosine gust on x, Monte Carlo plants per cell), flown once per
 :class:`Configuration`: airframe (:data:`AIRFRAMES`: the paper's vehicle without and with
 aerodynamics, the Crazyflie preset with its own) x reference (:data:`REFERENCES`) x
 controller (:data:`CONTROLLERS`), plus st-equivalent with the tuned gains of
-``reports/tuning/tune_equivalent/gains.toml`` on the paper's vehicle (:data:`TUNED`). Each
-configuration is an ordinary sweep spec (its own folder, ``<airframe>_<reference>_<controller>``).
+``reports/tuning/tune_equivalent/gains.toml`` on the paper's vehicle (:data:`TUNED`), and
+st-equivalent with each other outer loop of :data:`OUTER_COMPARED` (labelled
+``st-equivalent-outer-pd``, ...; the others fly the default outer loop, ``Settings.outer``). Each
+configuration is an ordinary sweep spec (its own folder, ``<airframe>_<reference>_<controller>``),
+its outer loop written into it.
 
 Its tables: :mod:`jaxquad.studies.realism_tables`; the rotor-fault and payload studies:
 :mod:`jaxquad.studies.realism_faults`.
@@ -34,6 +37,25 @@ REFERENCES = ("hold", "helix")
 CONTROLLERS = ("st-equivalent", "st-implicit", "smc", "pid")
 #: The label of st-equivalent with the tuned gains (paper's vehicle without aerodynamics).
 TUNED = "st-equivalent-tuned"
+#: The outer loops flown besides the default, on every airframe and reference, by
+#: :data:`OUTER_CONTROLLER` (:mod:`jaxquad.references.outer_loop`): the comparison that says
+#: what the integral loop changes against the PD loop of before, and against super-twisting.
+OUTER_COMPARED = ("pd", "st")
+#: The controller that flies :data:`OUTER_COMPARED`.
+OUTER_CONTROLLER = "st-equivalent"
+#: What joins the controller and the loop in a label (``st-equivalent-outer-pd``).
+OUTER_TAG = "-outer-"
+
+
+def outer_label(loop: str) -> str:
+    """The controller label of :data:`OUTER_CONTROLLER` flown with the outer loop ``loop``."""
+    return f"{OUTER_CONTROLLER}{OUTER_TAG}{loop}"
+
+
+def split_label(label: str) -> tuple[str, str | None]:
+    """(controller, outer loop or None for the default) of a configuration's label."""
+    controller, _, loop = label.partition(OUTER_TAG)
+    return ("st-equivalent" if controller == TUNED else controller), (loop or None)
 
 
 @dataclass(frozen=True)
@@ -88,16 +110,23 @@ class Configuration:
             "aero": self.airframe.has_aero,
             "reference": self.reference,
             "controller": self.controller,
+            "outer": self.raw.get("outer", ""),
         }
 
 
 def _configuration(raw: dict, airframe: Airframe, reference: str, controller: str, **extra):
+    from jaxquad.references.registry import POSITION_REFERENCES
+    from jaxquad.sim.settings import Settings
+
     fixed = {**raw.get("fixed", {}), **airframe.aero}
+    name, loop = split_label(controller)
+    if reference in POSITION_REFERENCES:  # written: the default is part of what ran
+        extra["outer"] = loop or raw.get("outer", Settings.outer)
     spec = dict(
         raw,
         vehicle=airframe.vehicle,
         reference=reference,
-        controller=controller if controller != TUNED else "st-equivalent",
+        controller=name,
         name=f"{airframe.name}_{reference}_{controller}",
         fixed=fixed,
         **extra,
@@ -131,6 +160,8 @@ def configurations(spec_path: str = SPEC, tuned_gains: str | None = TUNED_GAINS)
         for reference in REFERENCES:
             for controller in CONTROLLERS:
                 runs.append(_configuration(raw, airframe, reference, controller))
+            for loop in OUTER_COMPARED:
+                runs.append(_configuration(raw, airframe, reference, outer_label(loop)))
             if airframe.name == "paper" and tuned_gains and os.path.exists(tuned_gains):
                 rel = os.path.relpath(tuned_gains, os.path.dirname(os.path.abspath(spec_path)))
                 runs.append(_configuration(raw, airframe, reference, TUNED, gains_file=rel))
