@@ -137,3 +137,30 @@ def test_the_x_and_y_channels_tune_the_outer_loop_gains():
     angles = {**raw, "reference": "attitude", "objective": {"z": {"ITAE": 1.0}}}
     with pytest.raises(ConfigError, match=r"\[tune\] channels.*position references"):
         parse_tune_spec(angles, "t.toml")
+
+
+def test_the_st_loop_condition_bounds_the_wind_drag_rate_by_hand():
+    from jaxquad.physics.param_keys import with_values
+    from jaxquad.stability.outer import outer_condition
+
+    # a 2 m/s 1-cosine gust over 0.5 s on a 3 m/s mean: |dw/dt| <= pi 2 / 0.5
+    p = with_values(
+        P,
+        {
+            "wind.mean.x": 3.0,
+            "wind.gust.x.amp": 2.0,
+            "wind.gust.x.duration": 0.5,
+            "outer.lambda_xy": 50.0,
+            "outer.alpha_xy": 15.0,
+        },
+    )
+    out = outer_condition(p, q=0.5)
+    drag = P.plant.k1 / P.plant.m
+    C = drag * np.pi * 2.0 / 0.5  # model = plant: no mismatch term
+    assert out["C"] == pytest.approx(C, rel=1e-12) and out["max_h"] == pytest.approx(drag * 5.0)
+    # SPEC 10 with k = 1: lambda_min = sqrt(2 / (alpha - C)) (alpha + C) (1 + q) / (1 - q)
+    lam_min = np.sqrt(2.0 / (15.0 - C)) * (15.0 + C) * 1.5 / 0.5
+    assert out["lambda_min"] == pytest.approx(lam_min, rel=1e-12) and out["holds"]
+    assert not outer_condition(with_values(p, {"outer.alpha_xy": 0.9 * C}))["holds"]
+    turbulent = outer_condition(with_values(p, {"wind.turbulence.w20": 6.0}))
+    assert not turbulent["holds"] and "turbulence" in turbulent["assumes"]

@@ -335,6 +335,11 @@ def output_dict(
         out["inert"] = [public_name(k) for k in inert]
     if args.gains:
         out["gains_file"] = args.gains
+    if settings.position and settings.outer == "st" and params is not None:
+        from jaxquad.stability.outer import outer_condition
+
+        # (3.4) for the position loop, a priori from the run's wind and vehicle
+        out["outer_stability"] = outer_condition(params, settings.stability_q)
     return out
 
 
