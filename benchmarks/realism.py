@@ -5,7 +5,8 @@ The standard workload of ``throughput.py`` (jax32, batch sharded over all cores,
 ``throughput.REALISM`` (mean wind, Dryden turbulence, a gust, a 5-sample sensor delay,
 noise, bias, quantisation), with its wind alone (``throughput.WIND``) and with that wind and
 the aerodynamics of the airspeed (``throughput.AERO``: RotorPy's Hummingbird coefficients),
-each in a fresh process, alternating; writes the ``realism`` section of
+and that flown as a position hold through the default outer loop (the integral loop,
+``throughput.SETTING_EXTRAS``), each in a fresh process, alternating; writes the ``realism`` section of
 ``reports/benchmarks.md`` (``--out`` elsewhere to leave it)::
 
     python benchmarks/realism.py [--n 10000] [--repeats 3] [--out reports/benchmarks.md]
@@ -34,6 +35,7 @@ def main() -> None:
         "wind + sensing": "jax32@st-equivalent#realism",
         "wind": "jax32@st-equivalent#wind",
         "wind + aerodynamics": "jax32@st-equivalent#wind+aero",
+        "wind + aerodynamics, hold (outer pid)": "jax32@st-equivalent#wind+aero+hold",
     }
     rows = {}
     for label, impl in list(configs.items()) * 2:  # alternating: drift of the machine shows
@@ -50,7 +52,9 @@ def main() -> None:
         "realism workload (`throughput.REALISM`: wind mean + Dryden + gust, 5-sample sensor "
         "delay, noise, bias, quantisation), its wind alone (`throughput.WIND`), and that wind "
         "with the aerodynamics of the airspeed (`throughput.AERO`: RotorPy's Hummingbird "
-        "coefficients); two processes each, alternating, best of their "
+        "coefficients), and that as a position hold through the default outer loop (`pid`: "
+        "the outer loop, its integral and the command filter on top); two processes each, "
+        "alternating, best of their "
         f"medians of {args.repeats} runs.",
         "",
         "| workload | variant-steps/s | / standard | compile [s] | peak RSS [MB] |",

@@ -95,6 +95,10 @@ AERO = {
 }
 #: The extra workloads by the name after ``#`` (joined with ``+``: ``#wind+aero``).
 EXTRAS = {"realism": REALISM, "wind": WIND, "aero": AERO}
+#: Extras that change the settings, not the parameters: ``#hold`` flies the position hold
+#: through the default outer loop (``Settings.outer``, the integral loop) instead of the
+#: attitude reference.
+SETTING_EXTRAS = {"hold": {"reference": "hold"}}
 
 
 def workload_parser(doc: str):
@@ -140,9 +144,14 @@ def worker(impl: str, n: int, T: float, repeats: int) -> dict:
             sharding, ndev = None, 1
         ov = standard_overrides(n, plant)
         if extra:
+            import dataclasses
+
             import numpy as np
 
             for part in extra.split("+"):
+                if part in SETTING_EXTRAS:
+                    settings = dataclasses.replace(settings, **SETTING_EXTRAS[part])
+                    continue
                 ov.update({k: np.full(n, v) for k, v in EXTRAS[part].items()})
 
         def run():

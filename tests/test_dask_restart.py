@@ -63,3 +63,12 @@ def test_a_worker_replaced_mid_run_still_counts(tmp_path, monkeypatch):
     summary = open(os.path.join(tmp_path, "dask", "summary.md")).read()
     line = re.search(r"^\* chunk .*$", summary, re.M).group(0)
     assert f"devices {len(returned)} (Dask workers that returned parts" in line, line
+
+
+def test_the_device_line_counts_what_this_run_computed():
+    from jaxquad.reports.sweep import _devices_text
+
+    assert _devices_text(3, False) == "devices 3"
+    assert _devices_text(2, True).startswith("devices 2 (Dask workers that returned parts")
+    # a resume that reused every part computed nothing here: no device is claimed
+    assert _devices_text(0, True) == "devices: none in this run (Dask: every part was reused)"

@@ -130,6 +130,16 @@ def _cells_shown(cells: pd.DataFrame, spec: SweepSpec) -> pd.DataFrame:
 _DASK_DEVICES = " (Dask workers that returned parts, one device each)"
 
 
+def _devices_text(devices: int, dask: bool) -> str:
+    """``devices N``; on Dask the workers that returned parts in this run (none when every
+    part was reused from an earlier run)."""
+    if not dask:
+        return f"devices {devices}"
+    if devices == 0:
+        return "devices: none in this run (Dask: every part was reused)"
+    return f"devices {devices}{_DASK_DEVICES}"
+
+
 def _run_lines(
     spec: SweepSpec,
     n: int,
@@ -163,7 +173,7 @@ def _run_lines(
             if spec.grid and spec.mc
             else ""
         ),
-        f"* chunk {chunk}, devices {devices}{_DASK_DEVICES if dask else ''}, seed {spec.seed}",
+        f"* chunk {chunk}, {_devices_text(devices, dask)}, seed {spec.seed}",
         *_parts_line(s),
     ]
     if elapsed is not None and not simulated:
