@@ -60,7 +60,7 @@ def test_the_default_loop_against_pd_is_lower_where_its_offset_is_and_says_so():
         row = table[table["comparison"] == comparison].iloc[0]
         assert row["ratio"] == 1.0 and row["verdict"] == "not distinguishable"
     text = "\n".join(outer_lines(table, "pid"))
-    assert "final |x error| in a steady wind (median) lower" in text
+    assert "final |x error| in a steady mean wind (each plant" in text and ") lower (" in text
     assert "peak deviation after the gust in still air (median) not distinguishable" in text
 
 
@@ -71,7 +71,10 @@ def test_equal_offsets_flip_the_sentence_to_not_distinguishable():
     table = outer_paired(_study(same, noisy))
     row = table[table["comparison"] == "offset"].iloc[0]
     assert row["ci95 lo"] <= 1 <= row["ci95 hi"] and row["verdict"] == "not distinguishable"
-    assert "steady wind (median) not distinguishable" in "\n".join(outer_lines(table, "pid"))
+    assert (
+        "over plants; a wind beyond the tilt limit drifts the vehicle off whatever the loop) not distinguishable"
+        in "\n".join(outer_lines(table, "pid"))
+    )
 
 
 def test_each_compared_loop_is_a_configuration_that_writes_its_loop():

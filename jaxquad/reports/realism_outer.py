@@ -15,7 +15,9 @@ from jaxquad.studies.realism_paired import as_paired
 _WORDS = {"better": "lower", "worse": "higher", "not distinguishable": "not distinguishable"}
 _NAMES = {
     "share": "the share not converged over the grid",
-    "offset": "the final |x error| in a steady wind (median)",
+    "offset": "the final |x error| in a steady mean wind (each plant's mean over the mean "
+    "winds flown without turbulence, the median over plants; a wind beyond the tilt limit "
+    "drifts the vehicle off whatever the loop)",
     "peak": "the peak deviation after the gust in still air (median)",
     "chattering": "the pitch input's chattering in still air (median)",
 }

@@ -32,7 +32,7 @@ from jaxquad.studies.realism_tables import LATENCY, MEAN, PLANT, W20
 #: The comparisons and their statistics' names.
 STATISTICS = {
     "share": f"{SHARE} over the grid",
-    "offset": "median final |x error| in a steady wind [m]",
+    "offset": "median over plants of the mean final |x error| over the steady winds [m]",
     "peak": "median peak deviation after the gust in still air [m]",
     "chattering": "median theta.chattering in still air [N m/s]",
 }
