@@ -164,3 +164,37 @@ def test_the_st_loop_condition_bounds_the_wind_drag_rate_by_hand():
     assert not outer_condition(with_values(p, {"outer.alpha_xy": 0.9 * C}))["holds"]
     turbulent = outer_condition(with_values(p, {"wind.turbulence.w20": 6.0}))
     assert not turbulent["holds"] and "turbulence" in turbulent["assumes"]
+
+
+def test_the_readme_hold_in_wind_runs_as_written_and_pd_keeps_its_closed_form_offset(capsys):
+    import json
+    import os
+    import re
+
+    from jaxquad.cli import main
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    readme = open(os.path.join(root, "README.md")).read()
+    line = re.search(
+        r"\.venv/bin/jaxquad (simulate --vehicle crazyflie --reference hold[^\n]*)", readme
+    )
+    args = line.group(1).split()
+    assert main([*args, "--json"]) == 0  # converged
+    out = json.loads(capsys.readouterr().out)
+    assert out["settings"]["outer"] == "pid" and abs(out["position_error"]["x"]) < 0.01
+    assert main([*args, "--outer", "pd", "--json"]) == 0
+    e = json.loads(capsys.readouterr().out)["position_error"]["x"]
+    assert abs(e) > 10 * abs(out["position_error"]["x"])
+    # the same flight from Python: PD at rest, kp e is the horizontal acceleration the thrust
+    # gives (eq 2.17 with the vertical balance cphi cth T = g, at the held heading)
+    from jaxquad.physics.param_keys import with_values
+    from jaxquad.physics.presets import vehicle_params
+    from jaxquad.sim.batch import simulate
+
+    params = with_values(vehicle_params("crazyflie"), {"wind.mean.x": 3.0})
+    r = simulate(params, Settings(reference="hold", outer="pd", T=8.0))
+    assert float(r.position_error.x) == pytest.approx(e, rel=1e-6)
+    f = r.final_state
+    g = float(params.model.g)
+    ax, _, _ = outer_loop.forward(f.phi, f.theta, f.psi, g / (np.cos(f.phi) * np.cos(f.theta)), 0)
+    assert params.outer.kp_xy * e == pytest.approx(float(ax), rel=2e-2)

@@ -348,7 +348,9 @@ def _write_plot(args, result, out: dict, settings: Settings) -> None:
     from jaxquad.reports.plotting import plot_rollout
 
     title = (
-        f"controller={settings.controller}, reference={settings.reference}, dt={settings.dt:g} s"
+        f"controller={settings.controller}, reference={settings.reference}, "
+        + (f"outer={settings.outer}, " if settings.position else "")
+        + f"dt={settings.dt:g} s"
     )
     if args.vehicle != "paper":
         title = f"vehicle={args.vehicle}, {title}"

@@ -34,7 +34,8 @@ def format_table(out: dict, settings: Settings) -> str:
     vehicle = f"vehicle={out['vehicle']}  " if "vehicle" in out else ""
     lines = [
         f"{vehicle}controller={settings.controller}  reference={settings.reference}  "
-        f"T={settings.T:g} s  "
+        + (f"outer={settings.outer}  " if settings.position else "")
+        + f"T={settings.T:g} s  "
         f"dt={settings.dt:g} s  dt_ctrl={settings.dt_ctrl:g} s  "
         f"{'float64' if settings.x64 else 'float32'}",
         head,

@@ -164,7 +164,13 @@ def _run_lines(
         f"* spec: `{spec.path}` (sha256 `{spec.digest()[:16]}`)",
         *vehicle_lines(spec.vehicle),
         f"* {_static_text(spec, 'settings.controller', f'controller `{s.controller}`')}, "
-        f"reference `{s.reference}`, T = {s.T:g} s, dt = {s.dt:g} s, "
+        f"reference `{s.reference}`, "
+        + (
+            f"{_static_text(spec, 'settings.outer', f'outer loop `{s.outer}`')}, "
+            if s.position
+            else ""
+        )
+        + f"T = {s.T:g} s, dt = {s.dt:g} s, "
         f"{_static_text(spec, 'settings.dt_ctrl', f'dt_ctrl = {s.dt_ctrl:g} s')}, "
         f"aero moment `{s.aero_moment}`, {'float64' if s.x64 else 'float32'}",
         f"* {n} variants"
