@@ -180,8 +180,9 @@ def _setup_lines(spec: TuneSpec, result: TuneResult, comparison: Comparison) -> 
     )
     lines = [
         *vehicle_lines(spec.sweep.vehicle),
-        f"* law `{s.controller}`, reference `{s.reference}`, T = {s.T:g} s, dt = {s.dt:g} s, "
-        f"{'float64' if s.x64 else 'float32'}",
+        f"* law `{s.controller}`, reference `{s.reference}`, "
+        + (f"outer loop `{s.outer}`, " if s.position else "")
+        + f"T = {s.T:g} s, dt = {s.dt:g} s, {'float64' if s.x64 else 'float32'}",
         f"* tuned: {', '.join(public_key(k) for k in spec.keys)} (log space)",
         f"* objective per plant: {objective} + {o.diverged_penalty:g}*diverged; over plants: "
         f"{o.statistic.value}" + (f" at level {o.cvar_level:g}" if o.cvar else ""),
