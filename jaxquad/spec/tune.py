@@ -4,8 +4,13 @@ A tuning spec is a sweep spec (law, reference, T, dt, seed, ``[fixed]``, ``[mont
 the training plants) plus::
 
     [tune]
-    channels = ["z", "phi", "theta", "psi"]     # which channels' gains move
+    channels = ["z", "phi", "theta", "psi"]     # which channels' gains move (position
+                                                #   references: "x", "y" too, the outer loop's)
     gains = ["lambda", "alpha"]                 # which gains ("c" too, if wanted)
+    outer_gains = ["kp", "kd", "ki"]            # with x or y: the outer loop's gains that
+                                                #   move (outer.<name>_xy; default the loop's
+                                                #   own: pd kp, kd; pid kp, kd, ki; st lambda,
+                                                #   alpha)
     steps = 60                                  # optimiser iterations (early stop on plateau)
     optimizer = "adam"                          # any optax optimiser by name: adam, sgd, adamw, ...
     learning_rate = 0.1                         # in log-gain units
