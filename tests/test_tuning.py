@@ -509,7 +509,7 @@ def test_tune_options_are_typed_and_keep_the_toml_defaults():
     assert spec.options.gradient.settings_smooth == "straight-through"
     assert spec.options.statistic is Statistic.MEAN
     assert list(TUNE_DEFAULTS) == [
-        "channels", "gains", "steps", "optimizer", "learning_rate", "clip", "resample",
+        "channels", "gains", "outer_gains", "steps", "optimizer", "learning_rate", "clip", "resample",
         "statistic", "cvar_level", "eps_start", "eps_end", "patience", "min_improvement",
         "diverged_penalty", "random_search_box", "init_candidates", "stability_weight",
         "gradient", "backtrack", "backtrack_factor", "chain", "adversary", "method", "starts",

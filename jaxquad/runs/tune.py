@@ -171,11 +171,6 @@ class FolderStudy:
         self.bar.done = self.bar.start_done = at.next
         return at
 
-    def batch_done(self) -> None:
-        """One batch of a derivative-free search has ended: one step of the bar (its
-        position is recorded once, when the search returns)."""
-        self.bar.advance(1)
-
     def record(self, at, game) -> None:
         """Commit the position and the history after an iteration; the bar to its count."""
         self.folder.commit(STATE, lambda tmp: save_position(tmp, at, game))

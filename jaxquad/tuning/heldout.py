@@ -31,7 +31,7 @@ from jaxquad.spec.tune_options import Method, Statistic
 from jaxquad.tuning import baselines as tune_baselines
 from jaxquad.tuning import sensitivity as tune_sensitivity
 from jaxquad.tuning.comparison import SEARCH_ROWS, Comparison, judged
-from jaxquad.tuning.loop import TuneResult, _tune
+from jaxquad.tuning.loop import TuneResult, run
 from jaxquad.tuning.objective import (
     draw_plants,
     evaluate_per_plant,
@@ -334,15 +334,15 @@ def plain_tuning(spec: TuneSpec, budget: int, statistic: str, devices=None) -> T
     many iterations as fit ``budget`` rollouts (an iteration: the gradient's B, the true
     score's B unless the gradient's forward pass is it, the validation plants; after the
     multi-start's); it may stop earlier on patience, as any run of the tuner."""
-    from jaxquad.tuning.loop import iteration_rollouts
+    from jaxquad.tuning.search import gradient
 
     o = spec.options
     b = spec.sweep.samples
     start = (o.init_candidates + 1) * b if o.init_candidates else 0
     options = dataclasses.replace(o, adversary=None, statistic=Statistic(statistic))
-    steps = max(1, round((budget - start) / iteration_rollouts(options, b)))
+    steps = max(1, round((budget - start) / gradient.iteration_rollouts(options, b)))
     options = dataclasses.replace(options, steps=steps)
-    return _tune(dataclasses.replace(spec, options=options), None, devices)
+    return run(dataclasses.replace(spec, options=options), gradient.make, None, devices)
 
 
 def _plain_label(spec: TuneSpec, statistic: str) -> str:

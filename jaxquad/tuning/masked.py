@@ -9,7 +9,7 @@ formed on its own (rows do not interact: row n's gains reach only J_n, so one re
 gives all N, or G forward tangents do), and a row that diverged or whose gradient is not
 finite is replaced by zero *before* the rows are summed: it contributes its value (the
 diverged penalty) to S and nothing to the step. The rows so masked are counted, and
-:mod:`jaxquad.tuning.loop` records them per step (``masked`` in ``history.parquet``).
+:mod:`jaxquad.tuning.search` records them per step (``masked`` in ``history.parquet``).
 
 The per-row objective (:func:`jaxquad.tuning.objective.make_per_row` with
 ``with_diverged=True``) already holds a diverged plant's J constant

@@ -1,6 +1,6 @@
 """What a tuning returns (:class:`TuneResult`, data only) and the smooth law's width at each
 iteration (:func:`eps_at`): shared by every method (:mod:`jaxquad.tuning.loop`,
-:mod:`jaxquad.tuning.methods`)."""
+:mod:`jaxquad.tuning.search`)."""
 
 from __future__ import annotations
 
@@ -28,9 +28,10 @@ class TuneResult:
         rounds: the adversary's :class:`~jaxquad.tuning.adversary.Round` s (min-max tuning;
             empty without ``[tune] adversary``).
         marks: (rollouts, wall time [s]) so far after each history entry.
-        global_search: the global phase of ``cmaes`` and ``cmaes-gradient``: its best
-            training objective (true law) after each batch against rollouts and wall time
-            (:meth:`~jaxquad.tuning.baselines.SearchResult.curve`); empty otherwise.
+        global_search: the derivative-free search of ``cmaes``, ``sep-cmaes``,
+            ``tpe-cmaes`` and ``cmaes-gradient`` (its first phase): its best training
+            objective (true law) after each batch against the rollouts and wall time so far
+            (:meth:`~jaxquad.tuning.search.base.Search.global_search`); empty otherwise.
     """
 
     keys: list

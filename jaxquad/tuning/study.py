@@ -3,12 +3,13 @@
 (:func:`save_position`, :func:`load_position`), and the history table of one row per
 iteration and start (:func:`history_table`, ``OUT/history.parquet``).
 
-The loop (:func:`jaxquad.tuning.loop.tune`) hands a :class:`Position` to its ``study``
+The loop (:func:`jaxquad.tuning.loop.run`) hands a :class:`Position` to its ``study``
 after every iteration; :mod:`jaxquad.runs.tune` writes it into the study folder. What is
-saved is everything the next iteration reads: the iterate and its optimiser state, the best
-iterate with its state and gradient (backtracking), the patience and skip counters, the
-step scale, the rollouts and wall time so far, the history, whether the run stopped early,
-and with ``[tune] adversary`` the pool of adversarial plants and the rounds. The training
+saved is everything the next iteration reads: the loop's choice, patience and budget, the
+search's state (:meth:`jaxquad.tuning.search.base.Search.state`: an iterate and its
+optimiser state, a sampler's replay), the rollouts and wall time so far, the history,
+whether the run has ended, and with ``[tune] adversary`` the pool of adversarial plants and
+the rounds. The training
 plants of iteration k are drawn from the seed ``seed + 1000 + k`` (no random state to
 save), so a run resumed after iteration k continues exactly as if it had not stopped.
 """
@@ -50,11 +51,12 @@ class Position:
     """Where a tuning stands after ``next`` iterations.
 
     Attributes:
-        search: the loop's optimiser state (:class:`jaxquad.tuning.search_state.Search`).
+        search: the loop's state (:func:`jaxquad.tuning.loop.run`: its choice, patience
+            and budget, and the search's ``state()`` under ``search.<name>``).
         rollouts: rollouts spent so far (the multi-start's included).
         history: the loop's history entries (:class:`~jaxquad.tuning.loop.TuneResult`).
         next: the iteration to run next (iterations done).
-        done: whether the run stopped early (patience).
+        done: whether the run has ended (early stop, its steps or its budget).
         wall_s: wall time so far [s] (every session's, compilation included).
         marks: (rollouts, wall_s) after each iteration, for the history table.
     """
@@ -79,14 +81,18 @@ def json_default(x):
 
 
 def _split(search) -> tuple[dict, dict]:
-    """(scalars, {field: leaves}) of the loop's search state (pytrees as leaf arrays)."""
+    """(plain JSON values, {name: leaves}) of the loop's state (a dict, or a dataclass's
+    fields; pytrees as leaf arrays)."""
+    if isinstance(search, dict):
+        items = search.items()
+    else:
+        items = ((f.name, getattr(search, f.name)) for f in dataclasses.fields(search))
     scalars, trees = {}, {}
-    for f in dataclasses.fields(search):
-        v = getattr(search, f.name)
-        if v is None or isinstance(v, (int, float)):
-            scalars[f.name] = v
+    for name, v in items:
+        if v is None or isinstance(v, (int, float, str, list, dict)):
+            scalars[name] = v
         else:
-            trees[f.name] = [np.asarray(leaf) for leaf in jax.tree.leaves(v)]
+            trees[name] = [np.asarray(leaf) for leaf in jax.tree.leaves(v)]
     return scalars, trees
 
 
@@ -116,7 +122,8 @@ def save_position(path: str, position: Position, game=None) -> None:
 def load_position(path: str, templates: dict, make_search, game=None) -> Position:
     """The :class:`Position` :func:`save_position` wrote. ``templates``: {field: a pytree of
     that field's structure} (the optimiser state's, the iterate's); ``make_search``: the
-    search state's class; ``game``: the adversary, whose pool and rounds are restored."""
+    search state's class (or ``dict``); ``game``: the adversary, whose pool and rounds are
+    restored."""
     from jaxquad.tuning.adversary import Round
 
     with np.load(path, allow_pickle=False) as data:

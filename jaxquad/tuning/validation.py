@@ -1,17 +1,17 @@
 """The fixed validation batch on which every tuning method chooses its result and stops.
 
-The training plants steer a search. Were they also to choose its result, the result would
-be the iterate luckiest on them: with ``resample = true`` each iterate is scored on its own
+The training plants steer a search. Were they also to choose its result, the result would be
+the iterate luckiest on them: with ``resample = true`` each iterate is scored on its own
 batch, so the best score is partly the best batch (issue 41: kept at 0.1234 on its batch,
-0.1278 held out). Every method (:mod:`jaxquad.tuning.loop`, :mod:`jaxquad.tuning.multistart`,
-the searches of :mod:`jaxquad.tuning.baselines`) therefore scores its candidates for the
-result on one fixed batch of ``[tune] validation_plants`` plants drawn with their own seed
-(:attr:`jaxquad.spec.tune.TuneSpec.validation_seed`; the spec refuses a seed that any
-training batch or the held-out plants use), with the true law and the spec's statistic:
-``val_score`` in ``history.parquet``. The result is the candidate of least ``val_score``;
-patience counts iterations without a relative improvement of ``min_improvement`` in the
-best ``val_score``. The held-out plants are flown once, on the result
-(:mod:`jaxquad.tuning.heldout`).
+0.1278 held out). The tuning loop (:func:`jaxquad.tuning.loop.run`, for every method's
+search) and the baselines' searches (:mod:`jaxquad.tuning.baselines`) therefore score the
+candidates for the result on one fixed batch of ``[tune] validation_plants`` plants drawn
+with their own seed (:attr:`jaxquad.spec.tune.TuneSpec.validation_seed`; the spec refuses a
+seed that any training batch or the held-out plants use), with the true law and the spec's
+statistic: ``val_score`` in ``history.parquet``. The result is the candidate of least
+``val_score``; patience counts iterations without a relative improvement of
+``min_improvement`` in the best ``val_score``. The held-out plants are flown once, on the
+result (:mod:`jaxquad.tuning.heldout`).
 
 The validation plants share the training plants' distributions and their measurement-noise
 and turbulence streams (the variant index picks them; row n of both batches draws the same

@@ -24,7 +24,7 @@ for bit (:mod:`jaxquad.tuning.study`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -78,11 +78,12 @@ class Search:
     patience: int | None = None
     budget: int | None = None
     game: object = None
-    curve: dict = field(default_factory=dict)
 
-    def start(self) -> int:
+    def start(self, nested) -> int:
         """A fresh run's first phase (a screen of the box, a global search); returns its
-        rollouts. Not called on a resumed run."""
+        rollouts. Not called on a resumed run. ``nested(search)``: runs another search
+        through the same loop (no study) and returns its
+        :class:`~jaxquad.tuning.result.TuneResult`."""
         return 0
 
     def done(self, k: int, room: int | None) -> bool:
@@ -111,6 +112,11 @@ class Search:
     def line(self, k: int, entries: list) -> str | None:
         """The progress line of iteration k (its entries with ``val_score``), or None."""
         return None
+
+    def global_search(self, history: list, marks: list) -> dict:
+        """The global phase's best training objective against rollouts and wall time
+        (:attr:`~jaxquad.tuning.result.TuneResult.global_search`; empty: none)."""
+        return {}
 
     def state(self) -> dict:
         """Everything the next iteration reads: name -> a pytree of arrays (an optimiser's
