@@ -75,12 +75,15 @@ def test_the_integrand_is_held_while_a_limit_is_active_or_the_term_at_its_bound(
 
 def test_the_thrust_limit_is_what_the_rotors_give_and_never_without_a_limit():
     model, plant = P.model, P.plant
-    assert not bool(outer_loop.thrust_limited(1e6, model, plant))  # w_max = inf
+    assert not bool(outer_loop.thrust_limited(1e6, 0.0, 0.0, model, plant))  # w_max = inf
     w_max = 400.0
     limited_plant = plant.__class__(**{**plant.__dict__, "w_max": w_max})
     most = 4 * model.b * w_max**2 / model.m  # thrust per mass the rotors give
-    assert bool(outer_loop.thrust_limited(most * 1.001, model, limited_plant))
-    assert not bool(outer_loop.thrust_limited(most * 0.999, model, limited_plant))
+    # a horizontal command of 0.6 of it: the vertical part that makes the whole the most
+    ax = 0.6 * most
+    az = np.sqrt(most**2 - ax**2) - model.g
+    assert bool(outer_loop.thrust_limited(ax * 1.001, 0.0, az, model, limited_plant))
+    assert not bool(outer_loop.thrust_limited(ax * 0.999, 0.0, az, model, limited_plant))
 
 
 def test_an_outer_gain_no_flown_loop_reads_is_refused_naming_the_key():

@@ -113,10 +113,14 @@ def held_integrands(integrands, terms, saturated, outer):
     )
 
 
-def thrust_limited(thrust_per_mass, model, plant):
-    """Whether the thrust a command needs [N] exceeds the rotors' 4 b w_max^2 (never with
-    w_max = inf)."""
-    return model.m * thrust_per_mass > 4.0 * model.b * plant.w_max * plant.w_max
+def thrust_limited(ax, ay, az, model, plant):
+    """Whether the thrust the command (ax, ay, az) needs, m sqrt(ax^2 + ay^2 + (az + g)^2)
+    [N], exceeds the rotors' 4 b w_max^2 (never with w_max = inf); compared squared, so no
+    square root is taken in the step."""
+    up = jnp.maximum(az + model.g, 1e-3)  # as the inversion keeps a free fall upright
+    need = model.m * model.m * (ax * ax + ay * ay + up * up)
+    most = 4.0 * model.b * plant.w_max * plant.w_max
+    return need > most * most
 
 
 def inversion(ax, ay, az, psi, g):

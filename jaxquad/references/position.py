@@ -86,11 +86,11 @@ def inner_references(
     (ax, ay, az), integrands, terms = outer_loop.commanded_acceleration(
         outer, p, dp, ddp, s, f, o, params.model
     )
-    phi_raw, theta_raw, thrust = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
+    phi_raw, theta_raw, _ = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
     limited = (jnp.abs(phi_raw) > o.tilt_max) | (jnp.abs(theta_raw) > o.tilt_max)
     rates = (jnp.zeros_like(ax),) * 2
     if outer != "pd":
-        saturated = limited | outer_loop.thrust_limited(thrust, params.model, params.plant)
+        saturated = limited | outer_loop.thrust_limited(ax, ay, az, params.model, params.plant)
         rates = outer_loop.held_integrands(integrands, terms, saturated, o)
     phi_d = jnp.clip(phi_raw, -o.tilt_max, o.tilt_max)
     theta_d = jnp.clip(theta_raw, -o.tilt_max, o.tilt_max)
