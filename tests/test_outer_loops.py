@@ -62,15 +62,24 @@ def test_every_loop_stops_where_its_closed_form_says(flown):
     assert np.all(np.abs(np.asarray(ay)) < 1e-4 * DELTA)
 
 
-def test_the_integrand_is_held_while_a_limit_is_active_or_the_term_at_its_bound():
+def test_the_integrand_is_held_while_a_limit_is_active_and_the_integral_clamped():
     o = P.outer
-    rates = (np.array([0.3, 0.3, 0.3, -0.3]), np.array([0.3, 0.3, 0.3, -0.3]))
-    terms = (np.array([0.0, 0.0, o.i_max, o.i_max]), np.array([0.0, 0.0, o.i_max, o.i_max]))
-    saturated = np.array([False, True, False, False])
-    held = outer_loop.held_integrands(rates, terms, saturated, o)
-    # free; held by a limit; at the bound pushing out: held; at the bound pulling in: free
-    for h in held:
-        assert np.asarray(h).tolist() == [0.3, 0.0, 0.0, -0.3]
+    rates = (np.array([0.3, 0.3]), np.array([-0.3, -0.3]))
+    held = outer_loop.held_integrands(rates, np.array([False, True]))
+    assert [np.asarray(h).tolist() for h in held] == [[0.3, 0.0], [-0.3, 0.0]]
+    # the clamp i_max / ki: at its bound the integral stops while pushed out and moves
+    # back at once when the integrand turns; the term ki I never exceeds i_max
+    bound = outer_loop.integral_bound("pid", o)
+    assert bound == pytest.approx(o.i_max / o.ki_xy)
+    assert outer_loop.integral_bound("st", o) == pytest.approx(o.i_max / o.alpha_xy)
+    assert outer_loop.integral_bound("pd", o) is None
+    z = outer_loop.OuterState(0.0, 0.0, 0.0, 0.0, bound, -bound)
+    out = outer_loop.euler_step(z, 0.0, 0.0, (1.0, -1.0), 0.01, bound)
+    assert (float(out.ix), float(out.iy)) == (bound, -bound)
+    back = outer_loop.euler_step(z, 0.0, 0.0, (-1.0, 1.0), 0.01, bound)
+    assert float(back.ix) == pytest.approx(bound - 0.01) and float(back.iy) == pytest.approx(
+        0.01 - bound
+    )
 
 
 def test_the_thrust_limit_is_what_the_rotors_give_and_never_without_a_limit():

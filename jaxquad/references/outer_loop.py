@@ -6,10 +6,10 @@ set-points for the inner super-twisting loops (SPEC 8), tilt-limited and command
    compensated (+ k_i/m d{p_i}); the loop is ``Settings.outer`` (:data:`OUTER_LOOPS`):
 
    * ``pd``:  a_i = dd{p_i}_ref + kp e + kd de.
-   * ``pid``: a_i = dd{p_i}_ref + kp e + kd de + clip(ki I_i, +/- i_max), dI_i/dt = e.
+   * ``pid``: a_i = dd{p_i}_ref + kp e + kd de + ki I_i, dI_i/dt = e.
    * ``st``:  a super-twisting loop in the paper's form (eq 3.3 on the sliding variable
      sigma = de + c e of a double integrator): a_i = dd{p_i}_ref + c de
-     + lambda |sigma|^(1/2) sign(sigma) + clip(alpha I_i, +/- i_max), dI_i/dt = sign(sigma).
+     + lambda |sigma|^(1/2) sign(sigma) + alpha I_i, dI_i/dt = sign(sigma).
      Along the loop d sigma = -lambda |sigma|^(1/2) sign(sigma) + w, dw = -alpha sign(sigma)
      - d{delta}, with delta the acceleration the command misses (wind, drag mismatch, the
      inner loop's lag): condition (3.4) with k = 1 (:func:`jaxquad.stability.outer.condition`).
@@ -18,12 +18,13 @@ set-points for the inner super-twisting loops (SPEC 8), tilt-limited and command
    sets the thrust direction; the z channel's own super-twisting loop tracks z_ref (SPEC 5)
    and rejects a steady vertical force by its own integral term.
 
-   **Anti-windup** of the integral loops (conditional integration): I_i is held while the
-   tilt limit clips a set-point, while the thrust the command needs exceeds what the rotors
-   give (m sqrt(ax^2 + ay^2 + (az + g)^2) > 4 b w_max^2, the model's b and the plant's
-   w_max; never with w_max = inf), and while the integral term sits at its bound
-   ``outer.i_max`` [m/s^2] with the integrand pushing it further out. The integral term
-   itself is clipped to +/- i_max, so no state can command more than i_max of acceleration.
+   **Anti-windup** of the integral loops: I_i is held while the tilt limit clips a
+   set-point and while the thrust the command needs exceeds what the rotors give
+   (m sqrt(ax^2 + ay^2 + (az + g)^2) > 4 b w_max^2, the model's b and the plant's w_max;
+   compiled only where a w_max is finite, ``Settings.rotor_limit``), and I_i is clamped to
+   +/- i_max / k (k = ki or alpha), so the integral term never commands more than
+   ``outer.i_max`` [m/s^2]: at its bound it stops while the integrand pushes out and moves
+   back at once when the integrand turns.
 2. **Inversion** of eqs 2.17-2.19 without drag (the drag is in a already), for yaw psi_d:
    theta_d = atan((ax cpsi + ay spsi) / (az + g)),
    phi_d = atan(cos(theta_d) (ax spsi - ay cpsi) / (az + g)),
@@ -85,10 +86,10 @@ def _horizontal(law: str, e, de, dd_ref, integral, outer):
         zero = jnp.zeros_like(e)
         return dd_ref + outer.kp_xy * e + outer.kd_xy * de, zero, zero
     if law == "pid":
-        term = jnp.clip(outer.ki_xy * integral, -outer.i_max, outer.i_max)
+        term = outer.ki_xy * integral
         return dd_ref + outer.kp_xy * e + outer.kd_xy * de + term, e, term
     sigma = de + outer.c_xy * e
-    term = jnp.clip(outer.alpha_xy * integral, -outer.i_max, outer.i_max)
+    term = outer.alpha_xy * integral
     a = dd_ref + outer.c_xy * de + outer.lambda_xy * signed_sqrt(sigma) + term
     return a, jnp.sign(sigma), term
 
@@ -104,13 +105,17 @@ def commanded_acceleration(law: str, p, dp, ddp, s, z: OuterState, outer, model)
     return (ax, ay, az), (rx, ry), (tx, ty)
 
 
-def held_integrands(integrands, terms, saturated, outer):
-    """Conditional integration: each integrand, zero while the tilt or thrust limit is
-    active (``saturated``) or while its term sits at +/- i_max and the integrand pushes out."""
-    return tuple(
-        jnp.where(saturated | ((jnp.abs(t) >= outer.i_max) & (r * t > 0)), 0.0, r)
-        for r, t in zip(integrands, terms)
-    )
+def held_integrands(integrands, saturated):
+    """Each integrand, zero while the tilt or thrust limit is active (``saturated``)."""
+    return tuple(jnp.where(saturated, 0.0, r) for r in integrands)
+
+
+def integral_bound(law: str, outer):
+    """The clamp of the integral states, i_max / k (k = ki_xy or alpha_xy; inf for k = 0),
+    or None for ``pd`` (no integral)."""
+    if law == "pd":
+        return None
+    return outer.i_max / (outer.ki_xy if law == "pid" else outer.alpha_xy)
 
 
 def thrust_limited(ax, ay, az, model, plant):
@@ -151,14 +156,18 @@ def filter_acceleration(f: OuterState, phi_d, theta_d, wn, zeta):
     )
 
 
-def euler_step(f: OuterState, ddphi, ddtheta, rates, dt) -> OuterState:
-    """The outer state after dt, given the filter's accelerations (:func:`filter_acceleration`)
-    and the integrands ``rates`` = (d I_x/dt, d I_y/dt) after anti-windup."""
+def euler_step(f: OuterState, ddphi, ddtheta, rates, dt, bound=None) -> OuterState:
+    """The outer state after dt, given the filter's accelerations (:func:`filter_acceleration`),
+    the integrands ``rates`` = (d I_x/dt, d I_y/dt) after anti-windup and the integrals'
+    clamp ``bound`` (:func:`integral_bound`; None: no integral)."""
+    ix, iy = f.ix + dt * rates[0], f.iy + dt * rates[1]
+    if bound is not None:
+        ix, iy = jnp.clip(ix, -bound, bound), jnp.clip(iy, -bound, bound)
     return OuterState(
         f.phi + dt * f.dphi,
         f.dphi + dt * ddphi,
         f.theta + dt * f.dtheta,
         f.dtheta + dt * ddtheta,
-        f.ix + dt * rates[0],
-        f.iy + dt * rates[1],
+        ix,
+        iy,
     )

@@ -61,7 +61,14 @@ def _freeze(keep, new, old):
 
 
 def inner_references(
-    kind: str, yaw: str, t, s: State, f: OuterState, params: Params, outer: str = "pd"
+    kind: str,
+    yaw: str,
+    t,
+    s: State,
+    f: OuterState,
+    params: Params,
+    outer: str = "pd",
+    rotor_limit: bool = True,
 ):
     """Inner-loop references from a position reference (:mod:`jaxquad.references.outer_loop`).
 
@@ -70,6 +77,8 @@ def inner_references(
 
     Args:
         outer: the outer loop (``Settings.outer``: ``pd``, ``pid`` or ``st``).
+        rotor_limit: whether the thrust-limit check of the anti-windup is compiled
+            (``Settings.rotor_limit``; off only where every w_max is inf).
 
     Returns:
         (r, dr, ddr) for the channels z, phi, theta, psi (ddr's phi and theta: the filter's
@@ -83,15 +92,19 @@ def inner_references(
     else:  # a constant heading: 0, or the reference's own (hold: ref.psi)
         psi_d = trajectory.constant_heading(kind, t, params.ref)
         dpsi_d = ddpsi_d = jnp.zeros_like(t)
-    (ax, ay, az), integrands, terms = outer_loop.commanded_acceleration(
+    (ax, ay, az), integrands, _ = outer_loop.commanded_acceleration(
         outer, p, dp, ddp, s, f, o, params.model
     )
     phi_raw, theta_raw, _ = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
     limited = (jnp.abs(phi_raw) > o.tilt_max) | (jnp.abs(theta_raw) > o.tilt_max)
     rates = (jnp.zeros_like(ax),) * 2
     if outer != "pd":
-        saturated = limited | outer_loop.thrust_limited(ax, ay, az, params.model, params.plant)
-        rates = outer_loop.held_integrands(integrands, terms, saturated, o)
+        saturated = limited
+        if rotor_limit:
+            saturated = saturated | outer_loop.thrust_limited(
+                ax, ay, az, params.model, params.plant
+            )
+        rates = outer_loop.held_integrands(integrands, saturated)
     phi_d = jnp.clip(phi_raw, -o.tilt_max, o.tilt_max)
     theta_d = jnp.clip(theta_raw, -o.tilt_max, o.tilt_max)
     ddphi, ddtheta = outer_loop.filter_acceleration(f, phi_d, theta_d, o.wn, o.zeta)
@@ -124,6 +137,7 @@ class PositionReferences:
         or ``"rest"``. max_position_error: failure bound on |p_ref - p| [m].
         position_tolerance: the error [m] within which an axis counts as on its path.
         outer: the outer loop (:data:`~jaxquad.references.outer_loop.OUTER_LOOPS`).
+        rotor_limit: compile the anti-windup's thrust-limit check (``Settings.rotor_limit``).
         dt: the plant step [s] (the recovery time's resolution). recovery_band: the band [m]
         of the recovery time (``hold``: :mod:`jaxquad.references.gust_rejection`).
     """
@@ -136,6 +150,7 @@ class PositionReferences:
     dt: float = 1e-3
     recovery_band: float = gust_rejection.RECOVERY_BAND
     outer: str = "pd"
+    rotor_limit: bool = True
 
     @property
     def gust(self) -> bool:
@@ -176,9 +191,10 @@ class PositionReferences:
         outer state (command filter, integrals) advanced by dt [s] and whether the tilt limit
         was active."""
         r, dr, ddr, limited, rates = inner_references(
-            self.kind, self.yaw, t, seen, carry.filter, params, self.outer
+            self.kind, self.yaw, t, seen, carry.filter, params, self.outer, self.rotor_limit
         )
-        filt = outer_loop.euler_step(carry.filter, ddr.phi, ddr.theta, rates, dt)
+        bound = outer_loop.integral_bound(self.outer, params.outer)
+        filt = outer_loop.euler_step(carry.filter, ddr.phi, ddr.theta, rates, dt, bound)
         return Sampled(r, dr, ddr, (filt, limited, rates))
 
     def at_step(self, t, s: State, params: Params) -> StepReference:
@@ -225,7 +241,9 @@ class PositionReferences:
         """Channel references at t_end and the position fields of the Result."""
         f = carry.filter
         path = trajectory.POSITION_REFERENCES[self.kind](t_end, params.ref)
-        psi_end = inner_references(self.kind, self.yaw, t_end, s, f, params, self.outer)[0].psi
+        psi_end = inner_references(
+            self.kind, self.yaw, t_end, s, f, params, self.outer, self.rotor_limit
+        )[0].psi
         extra = dict(
             position_metrics=(ix.finalize_channel(carry.x, T), ix.finalize_channel(carry.y, T)),
             tilt_limited=carry.tilt_time > 0,
@@ -245,7 +263,9 @@ class PositionReferences:
         its rate."""
 
         def refs(t, st, z):
-            return inner_references(self.kind, self.yaw, t, st, z, params, self.outer)[:3]
+            return inner_references(
+                self.kind, self.yaw, t, st, z, params, self.outer, self.rotor_limit
+            )[:3]
 
         f = carry.filter
         rx, ry = sampled.pending[2]

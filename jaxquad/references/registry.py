@@ -29,6 +29,7 @@ def make_references(settings):
             settings.dt,
             settings.recovery_band,
             settings.outer,
+            settings.rotor_limit,
         )
     return AngleReferences(settings.reference, settings.dt)
 

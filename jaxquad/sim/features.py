@@ -2,7 +2,8 @@
 parameters and the horizon.
 
 The loop's optional parts (disturbance, noise, wind, realistic sensing, actuator faults,
-payload) are static :class:`~jaxquad.sim.settings.Settings` flags, so the default loop
+payload, aerodynamics, and the outer loops' thrust-limit check where a rotor limit is finite)
+are static :class:`~jaxquad.sim.settings.Settings` flags, so the default loop
 compiles without them. :func:`with_features` turns on those the (concrete) parameters use;
 :func:`features_for_keys` those a tuner or falsifier will vary. :func:`check_horizon`
 refuses times and latencies that do not fit the run, before anything is compiled.
@@ -31,6 +32,8 @@ def with_features(params: Params, settings: Settings) -> Settings:
     """``settings`` with every optional part the parameters use turned on (never off), and
     the delay line long enough for the largest latency of any variant."""
     on = {name: True for name, (uses, _) in FEATURES.items() if uses(params)}
+    if np.isfinite(np.asarray(params.plant.w_max)).any():
+        on["rotor_limit"] = True
     buffer = max(settings.latency_buffer, max_latency(params))
     changes = {k: v for k, v in on.items() if not getattr(settings, k)}
     if buffer != settings.latency_buffer:
@@ -46,6 +49,8 @@ def features_for_keys(keys, settings: Settings, latency: int = 0) -> Settings:
         for name, (_, prefixes) in FEATURES.items()
         if not getattr(settings, name) and any(k.startswith(prefixes) for k in keys)
     }
+    if not settings.rotor_limit and "plant.w_max" in keys:
+        changes["rotor_limit"] = True
     if latency > settings.latency_buffer:
         changes["latency_buffer"] = int(latency)
     return dataclasses.replace(settings, **changes) if changes else settings

@@ -104,6 +104,10 @@ class Settings:
             a coefficient is non-zero or an ``aero.*`` key is varied; off, the plant is the
             plain model's (not to be confused with ``aero_moment``, the shape of its
             rotational friction).
+        rotor_limit: a finite rotor speed limit may bind (``plant.w_max`` finite in some
+            variant, or varied): the integral outer loops then hold their integral while
+            the thrust a command needs exceeds 4 b w_max^2 (off: that check is not compiled,
+            every w_max being inf); :func:`~jaxquad.sim.features.with_features` turns it on.
         stability: accumulate the a-posteriori bounds of condition (3.4) in the carry
             (:mod:`jaxquad.stability.a_posteriori`); ``stability_q`` is the q used when U_M is infinite.
         guard_nonfinite: a plant step that would make the state or an index sum non-finite
@@ -149,6 +153,7 @@ class Settings:
     actuation: bool = False
     payload: bool = False
     aero: bool = False
+    rotor_limit: bool = False
 
     def __post_init__(self):
         if self.dt_ctrl is None:
@@ -363,6 +368,7 @@ _FLAGS = (
     "actuation",
     "payload",
     "aero",
+    "rotor_limit",
 )
 _CHOICES = ("controller", "reference", "aero_moment", "yaw", "start", "rates", "outer")
 #: Largest time [s] (horizon, step) or distance [m] a setting may take: far inside float32.
