@@ -51,7 +51,7 @@ def _malloc_trim() -> None:
 
 #: Within one test file (whose tests share shapes and compiled programs) the caches are kept
 #: up to this much; past it they are cleared anyway.
-_CLEAR_WITHIN_FILE_MB = 1500
+_CLEAR_WITHIN_FILE_MB = 2500
 
 
 def pytest_runtest_teardown(item, nextitem):

@@ -37,16 +37,17 @@ def test_a_plant_whose_gradient_overflows_is_masked_not_the_whole_step():
     theta = jnp.asarray(initial_log_gains(spec), jnp.float32)
     eps = jnp.float32(0.05)
     plants = {"plant.m": jnp.asarray([1.0, 1.1, 0.02], jnp.float32)}
-    _, plain = jax.value_and_grad(make_objective(spec, smooth, 1))(theta, plants, eps)
+    plain_objective = jax.jit(jax.value_and_grad(make_objective(spec, smooth, 1)))
+    plain_value, plain = plain_objective(theta, plants, eps)
     assert not np.isfinite(np.asarray(plain)).any()  # what the mask is for
     value, grad, n_masked = masked.single_start(spec, smooth, 1)(theta, plants, eps)
     good = {"plant.m": plants["plant.m"][:2]}
-    _, good_grad = jax.value_and_grad(make_objective(spec, smooth, 1))(theta, good, eps)
+    _, good_grad = plain_objective(theta, good, eps)
     assert int(n_masked) == 1
     assert np.isfinite(np.asarray(grad)).all()
     np.testing.assert_allclose(np.asarray(grad), 2 / 3 * np.asarray(good_grad), rtol=1e-4)
     # the masked plant still counts in the value: the statistic over all three
-    assert float(value) == pytest.approx(float(make_objective(spec, smooth, 1)(theta, plants, eps)))
+    assert float(value) == pytest.approx(float(plain_value))
 
     # the K starts' version: per start, the same masking
     both = jnp.stack([theta, theta + 0.1])

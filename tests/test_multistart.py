@@ -50,11 +50,10 @@ def test_starts_gradient_is_each_starts_own_forward_equals_reverse_and_differenc
         np.testing.assert_allclose(np.asarray(grad[k]), np.asarray(g), rtol=1e-9, atol=1e-14)
     np.testing.assert_allclose(np.asarray(f_values), np.asarray(values), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(f_grad), np.asarray(grad), rtol=1e-8, atol=1e-14)
-    objective = jax.jit(ms.make_starts_objective(spec, smooth))
     h = 1e-5
-    for i in range(theta.shape[1]):  # start 1, every gain
+    for i in range(theta.shape[1]):  # start 1, every gain; the values of the reverse program
         e = jnp.zeros_like(theta).at[1, i].set(h)
-        fd = (objective(theta + e, plants, eps)[1] - objective(theta - e, plants, eps)[1]) / 2 / h
+        fd = (reverse(theta + e, plants, eps)[0][1] - reverse(theta - e, plants, eps)[0][1]) / 2 / h
         assert float(grad[1, i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-10), i
 
 

@@ -45,84 +45,23 @@ def _objective(spec, smooth=True):
     return make_objective(spec, settings)
 
 
-def test_gradient_matches_central_finite_differences_on_the_smooth_law():
-    spec = _spec()
-    f = _objective(spec)
-    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
-    theta = jnp.asarray(initial_log_gains(spec))
-    eps = jnp.asarray(0.05)
-    g = jax.grad(f)(theta, plants, eps)
-    h = 1e-5
-    for i in range(theta.shape[0]):
-        e = jnp.zeros_like(theta).at[i].set(h)
-        fd = (f(theta + e, plants, eps) - f(theta - e, plants, eps)) / (2 * h)
-        assert float(g[i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-10), i
+_TINY_VALUE_AND_GRAD = {}
 
 
-def test_vmap_of_the_gradient_over_plants_equals_per_plant_gradients():
-    spec = _spec()
-    f = _objective(spec)
-    plants = draw_plants(spec, 3, 1)
-    theta = jnp.asarray(initial_log_gains(spec))
-    eps = jnp.asarray(0.05)
-
-    def per_plant(th, m):
-        return f(th, {"plant.m": m[None]}, eps)
-
-    # jitted: one plant is one device, where the objective is not jitted itself, and an
-    # unjitted grad re-traces the rollout's scan and compiles it anew at every call
-    # (~13 s and ~300 MB each; benchmarks/README.md, item 22)
-    batched = jax.jit(jax.vmap(jax.grad(per_plant), in_axes=(None, 0)))(
-        theta, jnp.asarray(plants["plant.m"])
-    )
-    single_grad = jax.jit(jax.grad(per_plant))
-    for i, m in enumerate(plants["plant.m"]):
-        single = single_grad(theta, jnp.asarray(m))
-        np.testing.assert_allclose(batched[i], single, rtol=1e-10, atol=1e-14)
+def _tiny_value_and_grad():
+    """``jax.jit(jax.value_and_grad(...))`` of the tiny spec's smooth objective on all local
+    devices, built once: the finite-difference test and the split-over-devices test (3
+    plants, the mean) fly the same program, compiled once (~15 s on 2 cores)."""
+    if not _TINY_VALUE_AND_GRAD:
+        _TINY_VALUE_AND_GRAD["f"] = jax.jit(jax.value_and_grad(_objective(_spec())))
+    return _TINY_VALUE_AND_GRAD["f"]
 
 
-@pytest.mark.parametrize("n_plants, statistic", [(3, "mean"), (8, "cvar")])
-def test_objective_split_over_devices_equals_one_device(n_plants, statistic):
-    # the suite runs with 4 CPU devices: 3 plants are padded to 4 (a padding row leaking into
-    # the mean would change it), 8 split evenly (CVaR); value and gradient must equal the
-    # one-device computation
-    if len(jax.local_devices()) < 4:
-        pytest.skip("needs the suite's 4 forced CPU devices (XLA_FLAGS overridden)")
-    spec = _spec(
-        tune={
-            "channels": ["z", "phi"],
-            "gains": ["lambda", "alpha"],
-            "statistic": statistic,
-            "cvar_level": 0.5,
-        }
-    )
-    settings = dataclasses.replace(spec.sweep.settings, smooth=True)
-    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, n_plants, 2).items()}
-    theta = jnp.asarray(initial_log_gains(spec))
-    eps = jnp.asarray(0.05)
-    # jitted, as the tuner calls them (the one-device objective is not jitted itself)
-    v1, g1 = jax.jit(jax.value_and_grad(make_objective(spec, settings, devices=1)))(
-        theta, plants, eps
-    )
-    v4, g4 = jax.jit(jax.value_and_grad(make_objective(spec, settings)))(theta, plants, eps)
-    np.testing.assert_allclose(v4, v1, rtol=1e-12)
-    np.testing.assert_allclose(g4, g1, rtol=1e-10, atol=1e-14)
-    sets = np.exp(np.stack([initial_log_gains(spec), initial_log_gains(spec) + 0.3]))
-    np.testing.assert_allclose(
-        evaluate(spec, sets, plants), evaluate(spec, sets, plants, devices=1), rtol=1e-12
-    )
-
-
-@pytest.mark.parametrize("smooth", [True, False])
-def test_gradient_is_finite_when_sigma_starts_at_zero(smooth):
-    # hover at the starting altitude, level: e = de = 0, so sigma = 0 in every channel
-    spec = _spec(reference="hover", fixed={"ref.z": 0.0})
-    f = _objective(spec, smooth=smooth)
-    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
-    g = jax.grad(f)(jnp.asarray(initial_log_gains(spec)), plants, jnp.asarray(0.05))
-    assert np.all(np.isfinite(np.asarray(g)))
-
-
+# ------------------------------------------------------------------ the tuner's runs
+# These tests fly the tuner itself and share its compiled programs (kept by what they
+# compute), so they come first in the file, together: a file starts with the fewest
+# programs in memory (tests/conftest.py clears them between files past its limit), so the
+# clear past its in-file limit falls after them, among tests that compile their own.
 def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_the_folder(
     tmp_path,
 ):
@@ -130,8 +69,11 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
 
     spec = _spec()
     lines = []
-    a, held = run_tuning(spec, str(tmp_path), progress=lines.append, seeds=2)
+    # b first: the tuner's programs are compiled before a's wall clock starts, so the CMA-ES
+    # row given a's wall time (twice, --seeds 2) searches for the run's seconds, not for the
+    # compilation's
     b = tune(spec, progress=None)
+    a, held = run_tuning(spec, str(tmp_path), progress=lines.append, seeds=2)
     np.testing.assert_array_equal(a.gains, b.gains)
     plants = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
     before, after = evaluate(spec, np.stack([np.exp(initial_log_gains(spec)), a.gains]), plants)
@@ -238,27 +180,6 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     assert "| - |" in summary.split("| tuned gains |")[1].split("\n")[0]  # deterministic
 
 
-def test_bad_tuning_specs_name_the_key():
-    with pytest.raises(ConfigError, match=r"\[tune\] gains: unknown gain 'beta'"):
-        _spec(tune={"gains": ["beta"]})
-    with pytest.raises(ConfigError, match=r"\[objective.z\] ITTE: unknown index"):
-        _spec(objective={"z": {"ITTE": 1.0}})
-    with pytest.raises(ConfigError, match=r"\[tune\] statistic"):
-        _spec(tune={"statistic": "median"})
-
-
-def test_straight_through_gradient_flies_the_true_law_and_stays_finite():
-    spec = _spec(law="paper", tune={"channels": ["z", "phi"], "gradient": "straight-through"})
-    true = _objective(spec, smooth=False)
-    ste = _objective(spec, smooth="straight-through")
-    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
-    theta = jnp.asarray(initial_log_gains(spec))
-    eps = jnp.asarray(0.01)
-    assert float(ste(theta, plants, eps)) == float(true(theta, plants, eps))  # the true law
-    grad = jax.grad(ste)(theta, plants, eps)
-    assert np.all(np.isfinite(np.asarray(grad))) and float(jnp.abs(grad).max()) > 0
-
-
 def test_backtracking_retries_a_rejected_step_shorter_from_the_best_iterate():
     # A learning rate this large overshoots, so some steps are rejected by the true law.
     spec = _spec(
@@ -298,6 +219,232 @@ def test_backtracking_retries_a_rejected_step_shorter_from_the_best_iterate():
     assert after <= before
     # the result is the iterate the true law judged best
     np.testing.assert_allclose(res.gains, res.history[int(np.argmin(trues))]["gains"], rtol=1e-12)
+
+
+# ------------------------------------------------------------------ tuning as a study
+# The run flags (steps, plants, baselines) checked before anything compiles and in the
+# folder's identity, history.parquet, and a tuning interrupted midway that resumes to the
+# same gains and history bit for bit: the real tuner on the tiny spec's shapes (here, to
+# share this file's compiled programs), the held-out comparison replaced by a stand-in
+# (the small tuning run above runs the real one).
+@pytest.fixture
+def no_compare(monkeypatch):
+    monkeypatch.setattr(tuning, "compare", stand_in_comparison)
+
+
+def test_run_flags_are_checked_first_and_only_a_changed_value_changes_the_identity(tmp_path):
+    spec = parse_tune_spec(tiny_tune_raw())
+    for kwargs, name in (
+        ({"steps": 0}, "steps="),
+        ({"plants": 2.5}, "plants="),
+        ({"baselines": "tpe"}, "baselines="),
+    ):
+        with pytest.raises(ConfigError, match=f"^{name}: value"):
+            tuning.run_tuning(spec, str(tmp_path / "out"), progress=None, **kwargs)
+    assert not os.path.exists(tmp_path / "out")  # refused before OUT was touched
+    with pytest.raises(ConfigError, match="^--plants: value 0 is out of range"):
+        run_flags(spec, plants=0, cli=True)
+    plain = tune_identity(spec)
+    assert plain == tune_identity(spec, flags=run_flags(spec, steps=6, plants=3))  # the spec's
+    assert plain == tune_identity(spec, baselines="all")
+    assert tune_identity(spec, baselines=False) == tune_identity(spec, baselines="none")
+    three = tune_identity(spec, flags=run_flags(spec, steps=3))
+    assert three["spec_sha256"] != plain["spec_sha256"] and three["flags"] == {"steps": 3}
+    assert "flags" not in plain
+    # --seeds: another run only when not 1
+    assert tune_identity(spec, seeds=1) == plain
+    two = tune_identity(spec, seeds=2)
+    assert two["flags"] == {"seeds": 2} and two["spec_sha256"] != plain["spec_sha256"]
+    with pytest.raises(ConfigError, match="^seeds=: value 0 is out of range"):
+        tuning.run_tuning(spec, str(tmp_path / "out"), progress=None, seeds=0)
+    cma = tune_identity(spec, baselines="cmaes")["spec_sha256"]
+    assert cma not in (plain["spec_sha256"], tune_identity(spec, baselines=False)["spec_sha256"])
+
+
+def test_an_interrupted_tuning_resumes_to_the_same_gains_and_history(tmp_path, no_compare):
+    spec = parse_tune_spec(tiny_tune_raw(backtrack=True, resample=True))
+    kw = dict(steps=4, baselines="none", report=False)
+    whole, _ = tuning.run_tuning(spec, str(tmp_path / "whole"), progress=None, **kw)
+    out = str(tmp_path / "cut")
+    with pytest.raises(KeyboardInterrupt):  # killed in iteration 2, after 0 and 1 were saved
+        tuning.run_tuning(spec, out, progress=interrupt_at(2), **kw)
+    manifest = json.load(open(os.path.join(out, "manifest.json")))
+    assert {"history.parquet", "tune-state.npz"} <= set(manifest["files"])
+    assert len(pd.read_parquet(os.path.join(out, "history.parquet"))) == 2
+    with pytest.raises(ConfigError, match="use resume=True to continue it"):
+        tuning.run_tuning(spec, out, progress=None, **kw)
+    with pytest.raises(ConfigError, match="holds a run of a different spec"):  # not steps=4's
+        tuning.run_tuning(spec, out, progress=None, resume=True, report=False)
+    lines = []
+    resumed, _ = tuning.run_tuning(spec, out, progress=lines.append, resume=True, **kw)
+    assert lines[0] == "resumed after iteration 1 of 4" and lines[1].startswith("step   2 ")
+    np.testing.assert_array_equal(resumed.gains, whole.gains)
+    assert resumed.history == whole.history and resumed.rollouts == whole.rollouts
+    a = pd.read_parquet(tmp_path / "whole" / "history.parquet")
+    b = pd.read_parquet(os.path.join(out, "history.parquet"))
+    pd.testing.assert_frame_equal(a.drop(columns="wall_s"), b.drop(columns="wall_s"))
+    assert b["wall_s"].is_monotonic_increasing
+
+
+def _toml(raw: dict) -> str:
+    """The tiny spec's mapping as TOML (scalars, lists, tables, inline tables of fields)."""
+
+    def value(v):
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        return json.dumps(v) if not isinstance(v, bool) else str(v).lower()
+
+    lines, tables = [], []
+    for k, v in raw.items():
+        (tables if isinstance(v, dict) else lines).append((k, v))
+    text = [f"{k} = {value(v)}" for k, v in lines]
+
+    def table(name, t):
+        text.append(f"[{name}]")
+        subs = [(k, v) for k, v in t.items() if isinstance(v, dict)]
+        text.extend(f"{k} = {value(v)}" for k, v in t.items() if not isinstance(v, dict))
+        for k, v in subs:
+            table(f"{name}.{json.dumps(k) if '.' in k else k}", v)
+
+    for k, v in tables:
+        table(k, v)
+    return "\n".join(text) + "\n"
+
+
+def test_the_command_line_tune_writes_the_history_with_its_flags(tmp_path, no_compare, capsys):
+    from jaxquad.cli import main
+
+    raw = tiny_tune_raw()
+    raw["montecarlo"]["samples"] = 2  # --plants 3: the tiny spec's shapes
+    path = tmp_path / "t.toml"
+    path.write_text(_toml(raw))
+    out = tmp_path / "out"
+    argv = ["tune", str(path), "--steps", "3", "--plants", "3", "--baselines", "none"]
+    assert main([*argv, "--out", str(out)]) == 0
+    table = pd.read_parquet(out / "history.parquet")
+    assert list(table["iteration"]) == [0, 1, 2] and set(table["start"]) == {0}
+    assert list(table.columns[:6]) == [
+        "iteration",
+        "start",
+        "gains.z.lambda",
+        "gains.z.alpha",
+        "gains.phi.lambda",
+        "gains.phi.alpha",
+    ]
+    # 2 x 3 training plants and 3 validation plants a step
+    assert list(table["rollouts"]) == [9 * (k + 1) for k in range(3)]
+    assert table["val_score"].notna().all() and (table["masked"] == 0).all()
+    assert {"objective", "true_score", "wall_s"} <= set(table.columns)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["identity"]["flags"] == {"steps": 3, "plants": 3}
+    assert "history.parquet" in manifest["files"] and (out / "convergence.png").exists()
+    assert main(["tune", str(path), "--steps", "0", "--out", str(tmp_path / "x")]) == 2
+    assert "--steps: value 0 is out of range" in capsys.readouterr().err
+    assert main(["tune", str(path), "--seeds", "0", "--out", str(tmp_path / "y")]) == 2
+    assert "--seeds: value 0 is out of range; allowed: integer 1 .. 100" in capsys.readouterr().err
+    assert not (tmp_path / "y").exists()  # refused before OUT was touched
+
+
+# ------------------------------------------------------------------ the objective and its parts
+
+
+def test_gradient_matches_central_finite_differences_on_the_smooth_law():
+    spec = _spec()
+    f = _tiny_value_and_grad()
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
+    theta = jnp.asarray(initial_log_gains(spec))
+    eps = jnp.asarray(0.05)
+    _, g = f(theta, plants, eps)
+    h = 1e-5
+    for i in range(theta.shape[0]):
+        e = jnp.zeros_like(theta).at[i].set(h)
+        fd = (f(theta + e, plants, eps)[0] - f(theta - e, plants, eps)[0]) / (2 * h)
+        assert float(g[i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-10), i
+
+
+def test_vmap_of_the_gradient_over_plants_equals_per_plant_gradients():
+    spec = _spec()
+    f = _objective(spec)
+    plants = draw_plants(spec, 3, 1)
+    theta = jnp.asarray(initial_log_gains(spec))
+    eps = jnp.asarray(0.05)
+
+    def per_plant(th, m):
+        return f(th, {"plant.m": m[None]}, eps)
+
+    # jitted: one plant is one device, where the objective is not jitted itself, and an
+    # unjitted grad re-traces the rollout's scan and compiles it anew at every call
+    # (~13 s and ~300 MB each; benchmarks/README.md, item 22)
+    batched = jax.jit(jax.vmap(jax.grad(per_plant), in_axes=(None, 0)))(
+        theta, jnp.asarray(plants["plant.m"])
+    )
+    single_grad = jax.jit(jax.grad(per_plant))
+    for i, m in enumerate(plants["plant.m"]):
+        single = single_grad(theta, jnp.asarray(m))
+        np.testing.assert_allclose(batched[i], single, rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize("n_plants, statistic", [(3, "mean"), (8, "cvar")])
+def test_objective_split_over_devices_equals_one_device(n_plants, statistic):
+    # the suite runs with 4 CPU devices: 3 plants are padded to 4 (a padding row leaking into
+    # the mean would change it), 8 split evenly (CVaR); value and gradient must equal the
+    # one-device computation
+    if len(jax.local_devices()) < 4:
+        pytest.skip("needs the suite's 4 forced CPU devices (XLA_FLAGS overridden)")
+    # the tiny spec's tune table (z and phi, lambda and alpha, the mean), its statistic set
+    tune = tiny_tune_raw()["tune"]
+    spec = _spec(tune={**tune, "statistic": statistic, "cvar_level": 0.5})
+    settings = dataclasses.replace(spec.sweep.settings, smooth=True)
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, n_plants, 2).items()}
+    theta = jnp.asarray(initial_log_gains(spec))
+    eps = jnp.asarray(0.05)
+    # jitted, as the tuner calls them (the one-device objective is not jitted itself); the
+    # mean's on all devices is the finite-difference test's program (the tiny spec's)
+    v1, g1 = jax.jit(jax.value_and_grad(make_objective(spec, settings, devices=1)))(
+        theta, plants, eps
+    )
+    if statistic == "mean":
+        all_devices = _tiny_value_and_grad()
+    else:
+        all_devices = jax.jit(jax.value_and_grad(make_objective(spec, settings)))
+    v4, g4 = all_devices(theta, plants, eps)
+    np.testing.assert_allclose(v4, v1, rtol=1e-12)
+    np.testing.assert_allclose(g4, g1, rtol=1e-10, atol=1e-14)
+    sets = np.exp(np.stack([initial_log_gains(spec), initial_log_gains(spec) + 0.3]))
+    np.testing.assert_allclose(
+        evaluate(spec, sets, plants), evaluate(spec, sets, plants, devices=1), rtol=1e-12
+    )
+
+
+@pytest.mark.parametrize("smooth", [True, False])
+def test_gradient_is_finite_when_sigma_starts_at_zero(smooth):
+    # hover at the starting altitude, level: e = de = 0, so sigma = 0 in every channel
+    spec = _spec(reference="hover", fixed={"ref.z": 0.0})
+    f = _objective(spec, smooth=smooth)
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
+    g = jax.grad(f)(jnp.asarray(initial_log_gains(spec)), plants, jnp.asarray(0.05))
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_bad_tuning_specs_name_the_key():
+    with pytest.raises(ConfigError, match=r"\[tune\] gains: unknown gain 'beta'"):
+        _spec(tune={"gains": ["beta"]})
+    with pytest.raises(ConfigError, match=r"\[objective.z\] ITTE: unknown index"):
+        _spec(objective={"z": {"ITTE": 1.0}})
+    with pytest.raises(ConfigError, match=r"\[tune\] statistic"):
+        _spec(tune={"statistic": "median"})
+
+
+def test_straight_through_gradient_flies_the_true_law_and_stays_finite():
+    spec = _spec(law="paper", tune={"channels": ["z", "phi"], "gradient": "straight-through"})
+    true = _objective(spec, smooth=False)
+    ste = _objective(spec, smooth="straight-through")
+    plants = {k: jnp.asarray(v) for k, v in draw_plants(spec, 3, 0).items()}
+    theta = jnp.asarray(initial_log_gains(spec))
+    eps = jnp.asarray(0.01)
+    value, grad = jax.value_and_grad(ste)(theta, plants, eps)
+    assert float(value) == float(true(theta, plants, eps))  # the true law
+    assert np.all(np.isfinite(np.asarray(grad))) and float(jnp.abs(grad).max()) > 0
 
 
 # Targets: the reductions against Table I that the single-start gradient's gains (`--method
@@ -588,127 +735,3 @@ def test_the_verdict_says_plainly_when_the_tuner_did_not_pay_off():
     assert "are not distinguishable from them" in noise[0] and "did better" not in noise[1]
     assert noise[1].startswith("The tuned gains are not distinguishable from random search")
     assert "(95 % CI 0.95-1.05 over 64 plants): not distinguishable" in noise[1]
-
-
-# ------------------------------------------------------------------ tuning as a study
-# The run flags (steps, plants, baselines) checked before anything compiles and in the
-# folder's identity, history.parquet, and a tuning interrupted midway that resumes to the
-# same gains and history bit for bit: the real tuner on the tiny spec's shapes (here, to
-# share this file's compiled programs), the held-out comparison replaced by a stand-in
-# (the test above runs the real one).
-@pytest.fixture
-def no_compare(monkeypatch):
-    monkeypatch.setattr(tuning, "compare", stand_in_comparison)
-
-
-def test_run_flags_are_checked_first_and_only_a_changed_value_changes_the_identity(tmp_path):
-    spec = parse_tune_spec(tiny_tune_raw())
-    for kwargs, name in (
-        ({"steps": 0}, "steps="),
-        ({"plants": 2.5}, "plants="),
-        ({"baselines": "tpe"}, "baselines="),
-    ):
-        with pytest.raises(ConfigError, match=f"^{name}: value"):
-            tuning.run_tuning(spec, str(tmp_path / "out"), progress=None, **kwargs)
-    assert not os.path.exists(tmp_path / "out")  # refused before OUT was touched
-    with pytest.raises(ConfigError, match="^--plants: value 0 is out of range"):
-        run_flags(spec, plants=0, cli=True)
-    plain = tune_identity(spec)
-    assert plain == tune_identity(spec, flags=run_flags(spec, steps=6, plants=3))  # the spec's
-    assert plain == tune_identity(spec, baselines="all")
-    assert tune_identity(spec, baselines=False) == tune_identity(spec, baselines="none")
-    three = tune_identity(spec, flags=run_flags(spec, steps=3))
-    assert three["spec_sha256"] != plain["spec_sha256"] and three["flags"] == {"steps": 3}
-    assert "flags" not in plain
-    # --seeds: another run only when not 1
-    assert tune_identity(spec, seeds=1) == plain
-    two = tune_identity(spec, seeds=2)
-    assert two["flags"] == {"seeds": 2} and two["spec_sha256"] != plain["spec_sha256"]
-    with pytest.raises(ConfigError, match="^seeds=: value 0 is out of range"):
-        tuning.run_tuning(spec, str(tmp_path / "out"), progress=None, seeds=0)
-    cma = tune_identity(spec, baselines="cmaes")["spec_sha256"]
-    assert cma not in (plain["spec_sha256"], tune_identity(spec, baselines=False)["spec_sha256"])
-
-
-def test_an_interrupted_tuning_resumes_to_the_same_gains_and_history(tmp_path, no_compare):
-    spec = parse_tune_spec(tiny_tune_raw(backtrack=True, resample=True))
-    kw = dict(steps=4, baselines="none", report=False)
-    whole, _ = tuning.run_tuning(spec, str(tmp_path / "whole"), progress=None, **kw)
-    out = str(tmp_path / "cut")
-    with pytest.raises(KeyboardInterrupt):  # killed in iteration 2, after 0 and 1 were saved
-        tuning.run_tuning(spec, out, progress=interrupt_at(2), **kw)
-    manifest = json.load(open(os.path.join(out, "manifest.json")))
-    assert {"history.parquet", "tune-state.npz"} <= set(manifest["files"])
-    assert len(pd.read_parquet(os.path.join(out, "history.parquet"))) == 2
-    with pytest.raises(ConfigError, match="use resume=True to continue it"):
-        tuning.run_tuning(spec, out, progress=None, **kw)
-    with pytest.raises(ConfigError, match="holds a run of a different spec"):  # not steps=4's
-        tuning.run_tuning(spec, out, progress=None, resume=True, report=False)
-    lines = []
-    resumed, _ = tuning.run_tuning(spec, out, progress=lines.append, resume=True, **kw)
-    assert lines[0] == "resumed after iteration 1 of 4" and lines[1].startswith("step   2 ")
-    np.testing.assert_array_equal(resumed.gains, whole.gains)
-    assert resumed.history == whole.history and resumed.rollouts == whole.rollouts
-    a = pd.read_parquet(tmp_path / "whole" / "history.parquet")
-    b = pd.read_parquet(os.path.join(out, "history.parquet"))
-    pd.testing.assert_frame_equal(a.drop(columns="wall_s"), b.drop(columns="wall_s"))
-    assert b["wall_s"].is_monotonic_increasing
-
-
-def _toml(raw: dict) -> str:
-    """The tiny spec's mapping as TOML (scalars, lists, tables, inline tables of fields)."""
-
-    def value(v):
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
-        return json.dumps(v) if not isinstance(v, bool) else str(v).lower()
-
-    lines, tables = [], []
-    for k, v in raw.items():
-        (tables if isinstance(v, dict) else lines).append((k, v))
-    text = [f"{k} = {value(v)}" for k, v in lines]
-
-    def table(name, t):
-        text.append(f"[{name}]")
-        subs = [(k, v) for k, v in t.items() if isinstance(v, dict)]
-        text.extend(f"{k} = {value(v)}" for k, v in t.items() if not isinstance(v, dict))
-        for k, v in subs:
-            table(f"{name}.{json.dumps(k) if '.' in k else k}", v)
-
-    for k, v in tables:
-        table(k, v)
-    return "\n".join(text) + "\n"
-
-
-def test_the_command_line_tune_writes_the_history_with_its_flags(tmp_path, no_compare, capsys):
-    from jaxquad.cli import main
-
-    raw = tiny_tune_raw()
-    raw["montecarlo"]["samples"] = 2  # --plants 3: the tiny spec's shapes
-    path = tmp_path / "t.toml"
-    path.write_text(_toml(raw))
-    out = tmp_path / "out"
-    argv = ["tune", str(path), "--steps", "3", "--plants", "3", "--baselines", "none"]
-    assert main([*argv, "--out", str(out)]) == 0
-    table = pd.read_parquet(out / "history.parquet")
-    assert list(table["iteration"]) == [0, 1, 2] and set(table["start"]) == {0}
-    assert list(table.columns[:6]) == [
-        "iteration",
-        "start",
-        "gains.z.lambda",
-        "gains.z.alpha",
-        "gains.phi.lambda",
-        "gains.phi.alpha",
-    ]
-    # 2 x 3 training plants and 3 validation plants a step
-    assert list(table["rollouts"]) == [9 * (k + 1) for k in range(3)]
-    assert table["val_score"].notna().all() and (table["masked"] == 0).all()
-    assert {"objective", "true_score", "wall_s"} <= set(table.columns)
-    manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["identity"]["flags"] == {"steps": 3, "plants": 3}
-    assert "history.parquet" in manifest["files"] and (out / "convergence.png").exists()
-    assert main(["tune", str(path), "--steps", "0", "--out", str(tmp_path / "x")]) == 2
-    assert "--steps: value 0 is out of range" in capsys.readouterr().err
-    assert main(["tune", str(path), "--seeds", "0", "--out", str(tmp_path / "y")]) == 2
-    assert "--seeds: value 0 is out of range; allowed: integer 1 .. 100" in capsys.readouterr().err
-    assert not (tmp_path / "y").exists()  # refused before OUT was touched
