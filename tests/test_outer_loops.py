@@ -210,3 +210,23 @@ def test_the_readme_hold_in_wind_runs_as_written_and_pd_keeps_its_closed_form_of
     g = float(params.model.g)
     ax, _, _ = outer_loop.forward(f.phi, f.theta, f.psi, g / (np.cos(f.phi) * np.cos(f.theta)), 0)
     assert params.outer.kp_xy * e == pytest.approx(float(ax), rel=2e-2)
+
+
+def test_a_replay_line_flies_the_outer_loop_of_its_run(capsys):
+    import json
+
+    from jaxquad.cli import main
+    from jaxquad.physics.presets import vehicle_params
+    from jaxquad.reports.simulate_line import simulate_line
+    from jaxquad.sim.features import with_features
+
+    params = vehicle_params("crazyflie")  # a finite w_max: with_features sets rotor_limit
+    settings = with_features(params, Settings(reference="hold", outer="st", T=0.5))
+    assert settings.rotor_limit
+    line = simulate_line(settings, params, "crazyflie")
+    assert "--outer st" in line.split(" --set")[0]
+    assert "--outer" not in simulate_line(
+        with_features(params, Settings(reference="hold")), params, "crazyflie"
+    )
+    assert main([*line.split()[1:], "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["settings"]["outer"] == "st"

@@ -38,6 +38,7 @@ _NOT_RESULTS = {
     "guard_nonfinite",
     "latency_buffer",
     "law",
+    "rotor_limit",  # with_features turns it on from plant.w_max, as the parts of FEATURES
     *FEATURES,
 }
 #: Settings with a flag of their own in ``jaxquad simulate``.
@@ -54,6 +55,7 @@ _FLAGGED = {
     "position_tolerance",
     "recovery_band",
     "rates",
+    "outer",
 }
 
 
@@ -95,7 +97,7 @@ def simulate_line(
     ]
     if settings.dt_ctrl is not None and settings.dt_ctrl != settings.dt:
         parts.append(f"--dt-ctrl {settings.dt_ctrl:g}")
-    for name in ("aero_moment", "rates", *(("yaw", "start") if position else ())):
+    for name in ("aero_moment", "rates", *(("outer", "yaw", "start") if position else ())):
         if getattr(settings, name) != getattr(defaults, name):
             parts.append(f"--{name.replace('_', '-')} {getattr(settings, name)}")
     if settings.x64:
