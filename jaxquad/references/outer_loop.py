@@ -81,28 +81,25 @@ class OuterState(NamedTuple):
 
 def _horizontal(law: str, e, de, dd_ref, integral, outer):
     """One horizontal axis: the commanded acceleration without the drag compensation
-    [m/s^2], the integrand of its integral state, and the integral term (0 for ``pd``)."""
+    [m/s^2] and the integrand of its integral state (0 for ``pd``)."""
     if law == "pd":
-        zero = jnp.zeros_like(e)
-        return dd_ref + outer.kp_xy * e + outer.kd_xy * de, zero, zero
+        return dd_ref + outer.kp_xy * e + outer.kd_xy * de, jnp.zeros_like(e)
     if law == "pid":
-        term = outer.ki_xy * integral
-        return dd_ref + outer.kp_xy * e + outer.kd_xy * de + term, e, term
+        return dd_ref + outer.kp_xy * e + outer.kd_xy * de + outer.ki_xy * integral, e
     sigma = de + outer.c_xy * e
-    term = outer.alpha_xy * integral
-    a = dd_ref + outer.c_xy * de + outer.lambda_xy * signed_sqrt(sigma) + term
-    return a, jnp.sign(sigma), term
+    a = dd_ref + outer.c_xy * de + outer.lambda_xy * signed_sqrt(sigma) + outer.alpha_xy * integral
+    return a, jnp.sign(sigma)
 
 
 def commanded_acceleration(law: str, p, dp, ddp, s, z: OuterState, outer, model):
     """(ax, ay, az) [m/s^2] for path p, dp, ddp (Path), state s and outer state z, with
-    the integrands (d I_x/dt, d I_y/dt) before anti-windup and the integral terms."""
-    ax, rx, tx = _horizontal(law, p.x - s.x, dp.x - s.dx, ddp.x, z.ix, outer)
-    ay, ry, ty = _horizontal(law, p.y - s.y, dp.y - s.dy, ddp.y, z.iy, outer)
+    the integrands (d I_x/dt, d I_y/dt) before anti-windup."""
+    ax, rx = _horizontal(law, p.x - s.x, dp.x - s.dx, ddp.x, z.ix, outer)
+    ay, ry = _horizontal(law, p.y - s.y, dp.y - s.dy, ddp.y, z.iy, outer)
     ax = ax + model.k1 / model.m * s.dx
     ay = ay + model.k2 / model.m * s.dy
     az = ddp.z + outer.kp_z * (p.z - s.z) + outer.kd_z * (dp.z - s.dz) + model.k3 / model.m * s.dz
-    return (ax, ay, az), (rx, ry), (tx, ty)
+    return (ax, ay, az), (rx, ry)
 
 
 def held_integrands(integrands, saturated):

@@ -92,7 +92,7 @@ def inner_references(
     else:  # a constant heading: 0, or the reference's own (hold: ref.psi)
         psi_d = trajectory.constant_heading(kind, t, params.ref)
         dpsi_d = ddpsi_d = jnp.zeros_like(t)
-    (ax, ay, az), integrands, _ = outer_loop.commanded_acceleration(
+    (ax, ay, az), integrands = outer_loop.commanded_acceleration(
         outer, p, dp, ddp, s, f, o, params.model
     )
     phi_raw, theta_raw, _ = outer_loop.inversion(ax, ay, az, psi_d, params.model.g)
