@@ -10,13 +10,21 @@ included). One process, rows one after another, so that the machine's noise is s
     python benchmarks/tuner_methods.py                                  # both shipped specs
     python benchmarks/tuner_methods.py --specs tune_paper --rollouts 6400 --methods cmaes tpe-cmaes
 
-``--equal-wall K``: instead, for K seeds of the searches, the first of ``--methods``
-(a derivative-free method) with ``--rollouts`` against CMA-ES given the same wall time (the
-held-out comparison's "equal wall time" row), and the ratio of their held-out objectives
-(< 1: the method is better), with its geometric mean over specs and seeds::
+``--equal-wall K``: instead, for K seeds of the searches, the first of ``--methods`` (a
+derivative-free method with ``--rollouts``, or a gradient method with the spec's
+``steps``) against ``--against`` (CMA-ES, or sep-CMA-ES) given the same wall time (the
+held-out comparison's "equal wall time" row), both choosing on the validation plants, and
+the ratio of their held-out objectives (< 1: the method is better) with its paired 95 %
+interval over the held-out plants, and the ratios' geometric mean over specs and seeds.
+``--specs`` takes shipped names or paths (``benchmarks/specs/`` holds two specs of its
+own). A single-start gradient on fixed plants draws nothing at random: it runs once and
+its wall time is given to each seed of the rival::
 
     python benchmarks/tuner_methods.py --equal-wall 3 --rollouts 6400 --methods sep-cmaes \
         --specs tune_equivalent tune_paper tune_hold_wind tune_smc_sat
+    python benchmarks/tuner_methods.py --equal-wall 3 --methods gradient --against sep-cmaes \
+        --specs tune_equivalent tune_paper tune_hold_wind tune_smc_sat \
+        benchmarks/specs/tune_step_lag.toml benchmarks/specs/tune_pid_attitude.toml
 """
 
 from __future__ import annotations
@@ -38,12 +46,15 @@ def main() -> None:
     ap.add_argument("--methods", nargs="+", default=["cmaes", "tpe-cmaes", "cmaes-gradient", "tpe"])
     ap.add_argument("--steps", type=int, default=10, help="gradient iterations (polish)")
     ap.add_argument("--equal-wall", type=int, default=0, metavar="K")
+    ap.add_argument(
+        "--against", choices=["cmaes", "sep-cmaes"], default="cmaes", help="--equal-wall's rival"
+    )
     args = ap.parse_args()
     from jaxquad.cli.common import use_all_cores
 
     use_all_cores()
     if args.equal_wall:
-        return equal_wall(args.specs, args.rollouts, args.equal_wall, args.methods[0])
+        return equal_wall(args.specs, args.rollouts, args.equal_wall, args.methods[0], args.against)
     import numpy as np
 
     from jaxquad.spec.tune import load_tune_spec
@@ -88,8 +99,30 @@ def main() -> None:
             )
 
 
-def equal_wall(specs: list, rollouts: int, seeds: int, method: str) -> None:
-    """The ``--equal-wall`` rows (module docstring)."""
+def _spec_path(name: str) -> str:
+    """A shipped spec's name (``sweeps/<name>.toml``) or a path to a spec file."""
+    return name if name.endswith(".toml") else os.path.join(ROOT, "sweeps", f"{name}.toml")
+
+
+def _deterministic(spec) -> bool:
+    """Whether ``spec``'s search draws nothing at random: a single-start gradient on fixed
+    training plants without random start candidates or an adversary, whose every seed is
+    the same run."""
+    o = spec.options
+    return (
+        o.method.value == "gradient"
+        and not o.init_candidates
+        and not o.resample
+        and o.adversary is None
+    )
+
+
+def equal_wall(specs: list, rollouts: int, seeds: int, method: str, against: str) -> None:
+    """The ``--equal-wall`` rows (module docstring): ``method`` as the spec sets it up
+    (its ``steps``, or ``rollouts`` for a derivative-free one), then ``against`` (``cmaes``
+    or ``sep-cmaes``) given the same wall time, both choosing on the validation plants; the
+    ratio of their held-out objectives with its paired 95 % interval over the held-out
+    plants."""
     import math
 
     import numpy as np
@@ -99,37 +132,52 @@ def equal_wall(specs: list, rollouts: int, seeds: int, method: str) -> None:
     from jaxquad.tuning import methods
     from jaxquad.tuning.baselines import cmaes_search
     from jaxquad.tuning.loop import tune
-    from jaxquad.tuning.objective import draw_plants, evaluate
+    from jaxquad.tuning.objective import draw_plants, evaluate_per_plant, initial_log_gains
+    from jaxquad.tuning.pairs import against_tuned, statistic
+    from jaxquad.tuning.validation import Validation
 
     print(
-        f"{'spec':16s} {'seed':>4s} {method:>10s} {'wall [s]':>8s} {'CMA-ES':>10s} "
-        f"{'rollouts':>8s} {'ratio':>6s}"
+        f"{'spec':18s} {'seed':>4s} {method:>12s} {'wall [s]':>8s} {'1st it [s]':>10s} "
+        f"{against:>10s} {'rollouts':>8s} {'ratio':>6s} {'95 % interval':>15s} verdict",
+        flush=True,
     )
     ratios = []
     for name in specs:
-        spec0 = load_tune_spec(os.path.join(ROOT, "sweeps", f"{name}.toml"))
+        spec0 = load_tune_spec(_spec_path(name))
         options = dataclasses.replace(
             spec0.options, method=Method(method), global_rollouts=rollouts
         )
         spec = dataclasses.replace(spec0, options=options)
         train = draw_plants(spec, spec.sweep.samples, spec.sweep.seed)
         held = draw_plants(spec, spec.heldout_samples, spec.heldout_seed)
+        f, _ = statistic(spec)
+        r = None
         for k in range(seeds):
             methods.TPE_CMAES_SEEDS = (16 + 100 * k, 17 + 100 * k)
             methods.CMAES_SEED = 10 + 100 * k
-            r = tune(spec, progress=None)
+            if r is None or not _deterministic(spec):
+                r = tune(spec, progress=None, seed_shift=1000 * k)
+                first = float(r.history[0]["wall_s"]) if r.history else math.nan
             cma = cmaes_search(
                 spec,
-                100 * rollouts,
+                100 * max(rollouts, r.rollouts),
                 train,
                 seed=spec.sweep.seed + 14 + 100 * k,
                 wall_budget=r.wall_s,
+                separable=against == "sep-cmaes",
+                validation=Validation(spec),
             )
-            a, b = evaluate(spec, np.stack([r.gains, cma.gains]), held)
+            per = evaluate_per_plant(
+                spec, np.stack([np.exp(initial_log_gains(spec)), r.gains, cma.gains]), held
+            )
+            pair = against_tuned(spec, ["initial", method, against], per)[1]
+            start, a, b = (float(f(np.asarray(row, float))) for row in per)
             ratios.append(a / b)
+            lo, hi = pair.ci95
             print(
-                f"{name:16s} {k:4d} {a:10.5g} {r.wall_s:8.1f} {b:10.5g} {cma.rollouts:8d} "
-                f"{a / b:6.3f}",
+                f"{name[-18:]:18s} {k:4d} {a:12.5g} {r.wall_s:8.1f} {first:10.1f} {b:10.5g} "
+                f"{cma.rollouts:8d} {a / b:6.3f} [{lo:6.3f}, {hi:6.3f}] {pair.verdict}; "
+                f"start {start:.5g} ({a / start:.1%} of it), {len(r.history)} iterations",
                 flush=True,
             )
     print(

@@ -101,31 +101,38 @@ def test_small_tuning_run_lowers_the_true_objective_is_reproducible_and_writes_t
     summary = (tmp_path / "summary.md").read_text()
     assert "| tuned gains |" in summary and "gradient `smooth` of width eps 0.05 -> 0.01" in summary
     # the baselines beside random search: CMA-ES at the tuner's budget, 3x, 10x and for the
-    # tuner's wall time, TPE at the tuner's budget and 3x
+    # tuner's wall time, sep-CMA-ES for the tuner's wall time (a gradient method's goal),
+    # TPE at the tuner's budget and 3x
     same, ten = held.rollouts[2], held.rollouts[3]
     assert (same, ten) == (a.rollouts, 10 * a.rollouts)  # a.rollouts is a multiple of 3 plants
-    equal = held.rollouts[7]
+    equal, sep_equal = held.rollouts[7], held.rollouts[8]
     assert held.labels[4:] == [
         f"CMA-ES, {same} rollouts",
         f"CMA-ES, {3 * same} rollouts",
         f"CMA-ES, {ten} rollouts",
         f"CMA-ES, equal wall time ({equal} rollouts)",
+        f"sep-CMA-ES, equal wall time ({sep_equal} rollouts)",
         f"TPE (optuna), {same} rollouts",
         f"TPE (optuna), {3 * same} rollouts",
     ]
     # each search's budget on the training plants, and a validation batch per new best
     V = spec.options.validation_plants
     budgets = np.array([same, 3 * same, ten, same, 3 * same])
-    extra = np.array(held.rollouts[4:7] + held.rollouts[8:10]) - budgets
+    extra = np.array(held.rollouts[4:7] + held.rollouts[9:11]) - budgets
     assert (extra >= V).all() and (extra % V == 0).all(), extra
-    assert held.rollouts[7] == equal
-    assert len(held.wall_s) == 10 and held.wall_s[1] == a.wall_s and min(held.wall_s[2:]) > 0
-    # CMA-ES given the tuner's wall time stops at the first generation past it
-    cma_equal = held.curves[held.labels[7]]
-    # (or it spent its whole budget of 100x the tuner's on the training plants, with the
+    assert len(held.wall_s) == 11 and held.wall_s[1] == a.wall_s and min(held.wall_s[2:]) > 0
+    # CMA-ES and sep-CMA-ES given the tuner's wall time stop at the first generation past it
+    # (or spent their whole budget of 100x the tuner's on the training plants, with the
     # validation batches on top)
-    assert cma_equal["wall_s"][-1] >= a.wall_s or equal >= 100 * same
-    assert all(w < a.wall_s for w in cma_equal["wall_s"][:-1])
+    for row, spent in ((7, equal), (8, sep_equal)):
+        curve = held.curves[held.labels[row]]
+        assert curve["wall_s"][-1] >= a.wall_s or spent >= 100 * same
+        assert all(w < a.wall_s for w in curve["wall_s"][:-1])
+    # the gradient's goal, decided by the pair against sep-CMA-ES at equal wall time
+    pair = next(p for p in held.paired if p["baseline"] == held.labels[8])
+    lo, hi = pair["ci95"]
+    head = "Goal met" if hi <= 1.25 else "Goal not met" if lo > 1.25 else "Goal not decided"
+    assert held.gradient_goal.startswith(head) and held.gradient_goal in summary
     assert held.wall_target.startswith("Target") and held.wall_target in summary
     assert held.random_search_wall_s == pytest.approx(held.wall_s[2] + held.wall_s[3])
     # every row scored on the same held-out plants with the true law
@@ -584,19 +591,46 @@ def test_any_optax_chain_is_configurable_and_bad_ones_name_the_transform():
     ]
     spec = _spec(tune={"chain": chain})
     opt = build_optimiser(spec.options)
-    # the chain behaves as the same optax chain built by hand
+    # the chain behaves as the same optax chain built by hand, acting on the log-gains in
+    # units of ln(box): gradient times L in, parameters divided by L, update times L out
     ref = optax.chain(
         optax.clip_by_global_norm(1.0), optax.add_decayed_weights(1e-4), optax.adam(0.05, b1=0.8)
     )
+    L = np.log(spec.options.random_search_box)
     g, p = jnp.asarray([3.0, -4.0]), jnp.asarray([0.5, 2.0])
     with jax.numpy_dtype_promotion("standard"):  # optax mixes its int32 count with floats
         u1, _ = opt.update(g, opt.init(p), p)
-        u2, _ = ref.update(g, ref.init(p), p)
-    np.testing.assert_allclose(u1, u2, rtol=1e-12)
+        u2, _ = ref.update(L * g, ref.init(p / L), p / L)
+    np.testing.assert_allclose(u1, L * u2, rtol=1e-12)
     with pytest.raises(ConfigError, match=r"chain\[1\] transform: unknown optax transform 'adamm'"):
         _spec(tune={"chain": [chain[0], {"transform": "adamm"}]})
     with pytest.raises(ConfigError, match=r"chain\[0\] adam: bad arguments"):
         _spec(tune={"chain": [{"transform": "adam", "learning_rat": 0.1}]})
+
+
+@pytest.mark.parametrize("box", [3.0, 30.0])
+def test_learning_rate_and_clip_are_in_units_of_the_box(box):
+    # Adam's first step is lr * sign(g) per coordinate (closed form, up to its eps); in box
+    # units it moves each log-gain by lr * ln(box), whatever the gradient's size, and the
+    # clipping norm is applied to the gradient in box units, ln(box) * dJ/dtheta
+    spec = _spec(tune={"learning_rate": 0.2, "clip": 1.0, "random_search_box": box})
+    opt = build_optimiser(spec.options)
+    L = np.log(box)
+    g, p = jnp.asarray([0.3, -40.0]), jnp.asarray([0.5, 2.0])
+    with jax.numpy_dtype_promotion("standard"):
+        u, _ = opt.update(g, opt.init(p), p)
+    np.testing.assert_allclose(u, -0.2 * L * np.sign(g), rtol=1e-4)
+    # plain gradient descent: du = -lr * clip(L g), so theta moves by L * du
+    sgd = build_optimiser(
+        _spec(
+            tune={"optimizer": "sgd", "learning_rate": 0.5, "clip": 1.0, "random_search_box": box}
+        ).options
+    )
+    for scale, norm in [(1e-3, 0.5 * L * L * 1e-3 * np.hypot(3, 4)), (10.0, 0.5 * L)]:
+        gs = scale * jnp.asarray([3.0, -4.0])
+        with jax.numpy_dtype_promotion("standard"):
+            us, _ = sgd.update(gs, sgd.init(p), p)
+        assert float(optax.tree.norm(us)) == pytest.approx(norm, rel=1e-6)
 
 
 def test_stability_deficit_of_a_run_that_never_updated_its_bounds_is_zero_not_nan():

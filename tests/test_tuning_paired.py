@@ -199,3 +199,37 @@ def test_only_a_tuner_that_draws_at_random_runs_more_seeds(options, drawn):
     labels = [lab for lab, _ in ROWS]
     sets = _Sets(labels, [None] * len(labels), [0] * len(labels), [0.0] * len(labels))
     assert _stochastic_rows(spec, sets) == [1] * drawn + list(range(2, len(labels)))
+
+
+@pytest.mark.parametrize(
+    "ratio, head",
+    [
+        (1.1, "Goal met"),
+        (1.4, "Goal not met"),
+        (("noise", 1.25), "Goal not decided by these plants"),
+    ],
+)
+def test_a_gradient_methods_goal_is_decided_by_the_pair_against_sep_cmaes(tmp_path, ratio, head):
+    # the tuned gains against sep-CMA-ES given the tuner's wall time: an interval wholly
+    # at or below 1.25 meets the goal, wholly above misses it, one across 1.25 decides
+    # nothing; without that row (a derivative-free tuner) there is no such sentence
+    spec = _spec()
+    rows = ROWS[:8] + [("sep-CMA-ES, equal wall time (30 rollouts)", 30)] + ROWS[8:]
+    t = _tuned()
+    per = [t / 0.5, t] + [t * 1.5] * (len(rows) - 2)
+    per[8] = noisy(t, ratio[1]) if isinstance(ratio, tuple) else t / ratio
+    gains = [np.array([60.0, 1.0, 15.0, 5.0]) * (1 + 0.1 * i) for i in range(len(rows))]
+    wall = [0.0, 10.0, 1.0, 9.0, 2.0, 20.0, 60.0, 10.5, 10.4, 4.0, 30.0]
+    sets = _Sets([lab for lab, _ in rows], gains, [r for _, r in rows], wall)
+    result = TuneResult(list(spec.keys), gains[1], [], rollouts=18, wall_s=10.0)
+    held = judged(spec, result, sets, np.array(per))
+    pair = next(p for p in held.paired if p["baseline"] == rows[8][0])
+    lo, hi = pair["ci95"]
+    assert held.gradient_goal.startswith(head + " (a gradient method within 1.25x")
+    assert f"ratio {pair['ratio']:.4g} (95 % CI {lo:.4g}-{hi:.4g}" in held.gradient_goal
+    assert "in the same 10.0 s" in held.gradient_goal
+    if head == "Goal not decided by these plants":
+        assert lo <= 1.25 < hi
+    assert held.gradient_goal in _summary(tmp_path, spec, result, held)
+    _, plain = _comparison(spec, {0: 0.5})
+    assert plain.gradient_goal == ""

@@ -336,8 +336,10 @@ def _minmax_lines(spec: TuneSpec, comparison: Comparison) -> list[str]:
 
 def _target_lines(comparison: Comparison) -> list[str]:
     """The answers to the targets against the baselines
-    (:func:`~jaxquad.tuning.verdicts.wall_time_target`, :func:`~jaxquad.tuning.verdicts.cmaes_target`)."""
-    return [t for t in (comparison.wall_target, comparison.target) if t for t in (t, "")]
+    (:func:`~jaxquad.tuning.verdicts.wall_time_target`, :func:`~jaxquad.tuning.verdicts.cmaes_target`,
+    for a gradient method :func:`~jaxquad.tuning.verdicts.gradient_goal`)."""
+    texts = (comparison.gradient_goal, comparison.wall_target, comparison.target)
+    return [t for t in texts if t for t in (t, "")]
 
 
 def _heldout_table(comparison: Comparison) -> list[str]:

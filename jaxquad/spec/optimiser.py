@@ -34,13 +34,41 @@ def check_optimizer(raw: dict, name: str) -> None:
 
 def build_optimiser(options) -> optax.GradientTransformation:
     """``[tune] chain`` as an optax chain, or clip_by_global_norm(clip) + optimizer(lr), of
-    ``options`` (a :class:`~jaxquad.spec.tune_options.TuneOptions`)."""
+    ``options`` (a :class:`~jaxquad.spec.tune_options.TuneOptions`), acting in units of the
+    search box (:func:`in_box_units`, ``ln(random_search_box)``): a learning rate of 0.1
+    is a tenth of the box's half-width whatever the box."""
     if options.chain is None:
-        return optax.chain(
+        inner = optax.chain(
             optax.clip_by_global_norm(options.clip),
             getattr(optax, options.optimizer)(options.learning_rate),
         )
-    return optax_chain(options.chain)
+    else:
+        inner = optax_chain(options.chain)
+    return in_box_units(inner, float(np.log(options.random_search_box)))
+
+
+def in_box_units(inner: optax.GradientTransformation, unit: float) -> optax.GradientTransformation:
+    """``inner`` applied to the log-gains theta measured in ``unit`` (u = theta / unit):
+    the gradient it sees is unit * dJ/dtheta, the parameters u, and its update du moves
+    theta by unit * du. So a learning rate, a clipping norm or a weight decay means the
+    same fraction of the box on every spec; with the default box (30, unit ln 30 = 3.40)
+    Adam's first step moves each log-gain by 3.4 times its learning rate.
+
+    Why: tuned gains lie up to ln(box) from the start (on ``tune_equivalent`` c goes from 3
+    to 34-78, 2.4-3.3 in log units), so a step sized in log-gain units would have to be
+    re-chosen with every box to cross it in a few dozen iterations."""
+
+    def to_u(tree):
+        return None if tree is None else optax.tree.scale(1.0 / unit, tree)
+
+    def init(params):
+        return inner.init(to_u(params))
+
+    def update(grads, state, params=None):
+        updates, state = inner.update(optax.tree.scale(unit, grads), state, to_u(params))
+        return optax.tree.scale(unit, updates), state
+
+    return optax.GradientTransformation(init, update)
 
 
 def optax_chain(chain, name: str = "tune.toml") -> optax.GradientTransformation:

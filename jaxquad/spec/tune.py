@@ -13,9 +13,11 @@ the training plants) plus::
                                                 #   alpha)
     steps = 60                                  # optimiser iterations (early stop on plateau)
     optimizer = "adam"                          # any optax optimiser by name: adam, sgd, adamw, ...
-    learning_rate = 0.1                         # in log-gain units
-    clip = 1.0                                  # global-norm gradient clipping
-    # or any optax chain, which then replaces clip + optimizer (learning rates inside):
+    learning_rate = 0.1                         # in box units: ln(random_search_box) per
+                                                #   unit of log-gain (0.34 at the default box)
+    clip = 1.0                                  # global-norm gradient clipping (box units)
+    # or any optax chain, which then replaces clip + optimizer (learning rates inside, in
+    # box units too):
     # chain = [{ transform = "clip_by_global_norm", max_norm = 1.0 },
     #          { transform = "add_decayed_weights", weight_decay = 1e-4 },
     #          { transform = "adam", learning_rate = 0.05, b1 = 0.8 }]

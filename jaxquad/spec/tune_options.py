@@ -210,8 +210,9 @@ class TuneOptions:
         steps: optimiser iterations, integer >= 1 (fewer after an early stop).
         optimizer: name of an optax optimiser (``optax.<name>(learning_rate)``); unused when
             ``chain`` is given.
-        learning_rate: step size of ``optimizer`` in log-gain units, > 0.
-        clip: global-norm clipping of the gradient in log-gain units, > 0.
+        learning_rate: step size of ``optimizer`` in box units (a log-gain divided by
+            ``ln(random_search_box)``: :func:`jaxquad.spec.optimiser.in_box_units`), > 0.
+        clip: global-norm clipping of the gradient in box units, > 0.
         resample: draw new training plants at every step (else the spec's plants throughout).
         statistic: mean, or CVaR at ``cvar_level``, of the per-plant objectives.
         cvar_level: CVaR level a in [0, 1): the mean of the worst ceil((1 - a) B) plants.
@@ -233,7 +234,7 @@ class TuneOptions:
         backtrack_factor: the step-length factor of a retry, in (0, 1); an accepted step
             grows it back by 1/sqrt(factor), up to 1.
         chain: optax transforms ``({"transform": name, <arguments>}, ...)`` that replace
-            ``clip`` + ``optimizer``, or None.
+            ``clip`` + ``optimizer`` (acting in box units too), or None.
         adversary: :class:`Adversary`, the min-max tuning's falsification steps, or None
             (plain robust tuning).
         method: :class:`Method`, how the gains are searched (:mod:`jaxquad.tuning.methods`).

@@ -17,10 +17,19 @@ from jaxquad.spec.values import public_key
 from jaxquad.tuning import pairs as tune_pairs
 from jaxquad.tuning.objective import robust_statistic
 from jaxquad.tuning.result import TuneResult
-from jaxquad.tuning.verdicts import cmaes_target, minmax_verdict, verdict, wall_time_target
+from jaxquad.tuning.verdicts import (
+    cmaes_target,
+    gradient_goal,
+    minmax_verdict,
+    verdict,
+    wall_time_target,
+)
 
-#: The label prefixes of the rows that are searches with a seed (random search, CMA-ES, TPE).
-SEARCH_ROWS = ("random search", "CMA-ES", "TPE")
+#: The label prefixes of the rows that are searches with a seed (random search, CMA-ES,
+#: sep-CMA-ES, TPE).
+SEARCH_ROWS = ("random search", "CMA-ES", "sep-CMA-ES", "TPE")
+#: The label prefix of the sep-CMA-ES run a gradient method is judged against.
+SEP_CMAES_EQUAL_WALL = "sep-CMA-ES, equal wall time"
 
 
 @dataclass(frozen=True)
@@ -66,6 +75,9 @@ class Comparison:
             deterministic (the initial gains, a plain gradient run).
         sensitivity: the tuned gains' 1-D scans across the box on the held-out plants
             (:meth:`~jaxquad.tuning.sensitivity.Scan.as_dict`; empty when not scanned).
+        gradient_goal: for a gradient method with the baselines, :func:`gradient_goal`'s
+            sentence against the sep-CMA-ES run given the tuner's wall time (empty
+            otherwise).
     """
 
     labels: list[str]
@@ -89,6 +101,7 @@ class Comparison:
     seeds: int = 1
     seed_spread: dict = dataclasses.field(default_factory=dict)
     sensitivity: dict = dataclasses.field(default_factory=dict)
+    gradient_goal: str = ""
 
 
 def judged(
@@ -162,7 +175,17 @@ def _sentences(spec, result, sets, values, per, by_row: dict, iterations) -> dic
         if o.adversary is None
         else minmax_verdict(spec, per, rollouts, iterations or [0, 0, 0]),
         "wall_target": _wall_target(labels, values, sets.wall, by_row),
+        "gradient_goal": _gradient_goal(labels, values, sets.wall, by_row),
     }
+
+
+def _gradient_goal(labels: list, values: np.ndarray, wall: list, by_row: dict) -> str:
+    """:func:`gradient_goal` of the tuned gains (row 1) against the sep-CMA-ES row given the
+    tuner's wall time; empty when there is none (no gradient method, or no baselines)."""
+    for j, lab in enumerate(labels):
+        if lab.startswith(SEP_CMAES_EQUAL_WALL):
+            return gradient_goal(float(values[1]), float(wall[1]), float(values[j]), by_row[j])
+    return ""
 
 
 def _wall_target(labels: list, values: np.ndarray, wall: list, by_row: dict) -> str:

@@ -30,7 +30,7 @@ from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Method, Statistic
 from jaxquad.tuning import baselines as tune_baselines
 from jaxquad.tuning import sensitivity as tune_sensitivity
-from jaxquad.tuning.comparison import SEARCH_ROWS, Comparison, judged
+from jaxquad.tuning.comparison import SEARCH_ROWS, SEP_CMAES_EQUAL_WALL, Comparison, judged
 from jaxquad.tuning.loop import TuneResult, run
 from jaxquad.tuning.objective import (
     draw_plants,
@@ -57,6 +57,8 @@ BASELINES = (
 #: The CMA-ES run given the tuner's wall time instead of a rollout budget (seed offset 14):
 #: the comparison at equal wall time; its rollouts are whatever that time bought.
 EQUAL_WALL_SEED = 14
+#: The same for sep-CMA-ES, run beside it when the tuner is a gradient method.
+SEP_EQUAL_WALL_SEED = 15
 #: Seed k of a stochastic search (``seeds`` > 1) adds k times this to each of its seeds
 #: (k = 0: the run the table shows, the seeds above).
 SEED_STRIDE = 1000
@@ -259,6 +261,25 @@ def _equal_wall(
         progress(f"{label}: training objective {found.objective:.5g}, {seconds:.0f} s")
     sets.add(label, found.gains, found.rollouts, seconds)
     sets.curves[label] = found.curve()
+    if spec.options.method.gradient_steps:
+        # a gradient method is judged against the default method (its goal:
+        # jaxquad.tuning.verdicts.gradient_goal), given the same wall time
+        found, seconds = _timed(
+            tune_baselines.cmaes_search,
+            spec,
+            100 * budget1,
+            train,
+            seed=spec.sweep.seed + SEP_EQUAL_WALL_SEED + shift,
+            devices=devices,
+            wall_budget=wall,
+            validation=_validation(spec, devices),
+            separable=True,
+        )
+        label = f"{SEP_CMAES_EQUAL_WALL} ({found.rollouts} rollouts)"
+        if progress:
+            progress(f"{label}: training objective {found.objective:.5g}, {seconds:.0f} s")
+        sets.add(label, found.gains, found.rollouts, seconds)
+        sets.curves[label] = found.curve()
 
 
 def _validation(spec: TuneSpec, devices):

@@ -97,6 +97,7 @@ def run(
     ``study``, ``seed_shift``: as :func:`tune`'s."""
     search = factory(spec, devices, progress, seed_shift)
     validation = Validation(spec, devices)
+    search.prepare = lambda thetas: validation.prepare(portable.exp(np.asarray(thetas, float)))
     o = spec.options
     t0 = time.time()
     at, books = _restored(spec, search, study, progress)

@@ -41,14 +41,25 @@ class Validation:
         self.spec, self.devices = spec, devices
         self.plants = draw_plants(spec, spec.options.validation_plants, spec.validation_seed)
         self.rollouts = 0
+        self._ahead = {}  # what prepare() scored: the gains' bytes -> values
 
     def score(self, gains: np.ndarray) -> np.ndarray:
         """(K,) true-law robust objectives of the (K, G) ``gains`` (not logs) on the
         validation plants; a non-finite one as +inf (it can never be chosen)."""
         gains = np.atleast_2d(np.asarray(gains, float))
-        values = evaluate(self.spec, gains, self.plants, devices=self.devices)
+        values = self._ahead.pop(gains.tobytes(), None)
+        if values is None:
+            values = evaluate(self.spec, gains, self.plants, devices=self.devices)
         self.rollouts += gains.shape[0] * self.spec.options.validation_plants
         return np.where(np.isfinite(values), values, math.inf)
+
+    def prepare(self, gains: np.ndarray) -> None:
+        """Score ``gains`` ahead of the :meth:`score` call that asks for exactly these
+        (compiling the validation batch on the way): a gradient method runs this beside the
+        compilation of its first gradient (:func:`jaxquad._xla.overlap.compile_beside`).
+        The rollouts are counted when :meth:`score` takes the values."""
+        gains = np.atleast_2d(np.asarray(gains, float))
+        self._ahead[gains.tobytes()] = evaluate(self.spec, gains, self.plants, devices=self.devices)
 
 
 @dataclass

@@ -180,6 +180,36 @@ def wall_time_target(tuned: float, tuned_wall: float, baselines: list) -> str:
     return f"{head} (equal wall time): " + "; ".join(parts) + "."
 
 
+#: A gradient method's goal: a held-out objective within this factor of sep-CMA-ES's at
+#: equal wall time (the default method, given the gradient's own wall time).
+GRADIENT_GOAL = 1.25
+
+
+def gradient_goal(tuned: float, tuned_wall: float, rival: float, pair: Paired) -> str:
+    """The sentence on a gradient method's goal: is its held-out objective within
+    :data:`GRADIENT_GOAL` of sep-CMA-ES's given the same wall time?
+
+    Args:
+        tuned, rival: held-out objectives of the tuned gains and of sep-CMA-ES (equal wall).
+        tuned_wall: the tuner's wall time [s] (compilation included), sep-CMA-ES's budget.
+        pair: the paired comparison tuned / sep-CMA-ES over the held-out plants.
+
+    Decided by the pair's 95 % interval: met when it lies wholly at or below the goal,
+    not met when wholly above, otherwise not decided by these plants."""
+    lo, hi = pair.ci95
+    if hi <= GRADIENT_GOAL:
+        head = "Goal met"
+    elif lo > GRADIENT_GOAL:
+        head = "Goal not met"
+    else:
+        head = "Goal not decided by these plants"
+    return (
+        f"{head} (a gradient method within {GRADIENT_GOAL:g}x of sep-CMA-ES at equal wall "
+        f"time): the tuned gains {tuned:.5g} held-out against sep-CMA-ES's {rival:.5g} in the "
+        f"same {tuned_wall:.1f} s, paired {pair.text()}."
+    )
+
+
 def verdict(spec: TuneSpec, values: np.ndarray, pairs: tuple[Paired, Paired]) -> list[str]:
     """What a user must be told about a tuning that did not pay off, with what to change:
     empty when the tuned gains are ``better`` (paired) than both the initial gains and

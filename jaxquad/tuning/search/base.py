@@ -72,12 +72,15 @@ class Search:
     without a relative improvement of ``min_improvement`` in the best ``val_score`` before
     the loop stops (None: never); ``budget``: training rollouts the search may spend (None:
     no budget; its ``done`` decides); ``game``: the min-max adversary whose pool and rounds
-    the study saves (None: none)."""
+    the study saves (None: none); ``prepare``: see the attribute."""
 
     name: str
     patience: int | None = None
     budget: int | None = None
     game: object = None
+    #: Set by the loop: ``prepare(thetas)`` scores (K, G) log-gains on the validation plants
+    #: ahead of the loop asking (a gradient search runs it beside its first compilation).
+    prepare: object = None
 
     def start(self, nested) -> int:
         """A fresh run's first phase (a screen of the box, a global search); returns its

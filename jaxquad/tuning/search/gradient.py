@@ -24,6 +24,7 @@ import optax
 from jaxquad import portable
 from jaxquad._xla import compiler
 from jaxquad._xla.kept import kept
+from jaxquad._xla.overlap import compile_beside
 from jaxquad.spec.optimiser import build_optimiser
 from jaxquad.spec.tune import TuneSpec
 from jaxquad.spec.tune_options import Gradient, TuneOptions
@@ -112,6 +113,7 @@ class GradientSearch(Search):
         self.judge = {key: jnp.asarray(v, self.dtype) for key, v in self.fixed.items()}
         self.step = None  # gradient_step.Step: start() or load()
         self._now = None  # what tell() found, for judged() and advance()
+        self._compiled = False  # the first tell() compiles its programs side by side
 
     def start(self, nested) -> int:
         start, rollouts = _multi_start(
@@ -140,6 +142,9 @@ class GradientSearch(Search):
         # the batch's split, a sharding the first call did not see, which would compile
         # both functions a second time)
         theta = jnp.asarray(np.asarray(self.step.theta), dtype)
+        on = self.judge if opts.backtrack else plants  # the true score's plants
+        if not self._compiled:
+            self._compile(candidates, theta, plants, on, jnp.asarray(eps, dtype))
         value, grad, n_masked = self.value_and_grad(theta, plants, jnp.asarray(eps, dtype))
         spent = b
         if _value_is_true_score(opts, self.game):
@@ -147,7 +152,6 @@ class GradientSearch(Search):
         else:
             # (the variant indices given: the adversary's scores of as many starts then
             # reuse this compiled function)
-            on = self.judge if opts.backtrack else plants
             per = self.true_per_plant(theta, on, jnp.asarray(eps, dtype), self.rows)
             true_value = float(robust_statistic(per, opts.statistic, opts.cvar_level))
             spent += b
@@ -156,6 +160,19 @@ class GradientSearch(Search):
         self._now = dict(theta=theta, eps=eps, plants=plants, per=per, entry=entry)
         self._now.update(grad=grad, finite=finite, improved=False)
         return Told([Row(np.asarray(self.step.theta, float), entry)], spent)
+
+    def _compile(self, candidates, theta, plants, on, eps) -> None:
+        """The first iteration's programs: the gradient compiled here while another thread
+        scores the candidates on the validation plants (``prepare``) and compiles the true
+        score (:func:`jaxquad._xla.overlap.compile_beside`; on this 2-core machine the
+        first iteration of ``tune_equivalent`` took 22.8 s one after another)."""
+        self._compiled = True
+        beside = []
+        if not _value_is_true_score(self.spec.options, self.game):
+            beside.append(lambda: self.true_per_plant.lower(theta, on, eps, self.rows).compile())
+        if self.prepare is not None:
+            beside.append(lambda: self.prepare(candidates))
+        compile_beside(self.value_and_grad, (theta, plants, eps), beside, self.spec.settings.x64)
 
     def judged(self, k: int, val: np.ndarray, improved: np.ndarray) -> Feedback:
         now = self._now
