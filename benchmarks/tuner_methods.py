@@ -157,7 +157,7 @@ def equal_wall(specs: list, rollouts: int, seeds: int, method: str, against: str
             methods.CMAES_SEED = 10 + 100 * k
             if r is None or not _deterministic(spec):
                 r = tune(spec, progress=None, seed_shift=1000 * k)
-                first = float(r.history[0]["wall_s"]) if r.history else math.nan
+                first = float(r.marks[0][1]) if r.marks else math.nan
             cma = cmaes_search(
                 spec,
                 100 * max(rollouts, r.rollouts),
