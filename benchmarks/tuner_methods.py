@@ -16,6 +16,7 @@ derivative-free method with ``--rollouts``, or a gradient method with the spec's
 held-out comparison's "equal wall time" row), both choosing on the validation plants, and
 the ratio of their held-out objectives (< 1: the method is better) with its paired 95 %
 interval over the held-out plants, and the ratios' geometric mean over specs and seeds.
+Every run starts cold (``jax.clear_caches()``): each pays its own compilation.
 ``--specs`` takes shipped names or paths (``benchmarks/specs/`` holds two specs of its
 own). A single-start gradient on fixed plants draws nothing at random: it runs once and
 its wall time is given to each seed of the rival::
@@ -105,16 +106,19 @@ def _spec_path(name: str) -> str:
 
 
 def _deterministic(spec) -> bool:
-    """Whether ``spec``'s search draws nothing at random: a single-start gradient on fixed
-    training plants without random start candidates or an adversary, whose every seed is
-    the same run."""
+    """Whether ``spec``'s search draws nothing from its seed: a single-start gradient
+    without random start candidates or an adversary (its resampled training batches
+    come from the spec's seed), whose every seed is the same run."""
     o = spec.options
-    return (
-        o.method.value == "gradient"
-        and not o.init_candidates
-        and not o.resample
-        and o.adversary is None
-    )
+    return o.method.value == "gradient" and not o.init_candidates and o.adversary is None
+
+
+def _cold() -> None:
+    """Forget every compiled program, so that each run below pays its own compilation,
+    as a user's first run does."""
+    import jax
+
+    jax.clear_caches()
 
 
 def equal_wall(specs: list, rollouts: int, seeds: int, method: str, against: str) -> None:
@@ -156,8 +160,10 @@ def equal_wall(specs: list, rollouts: int, seeds: int, method: str, against: str
             methods.TPE_CMAES_SEEDS = (16 + 100 * k, 17 + 100 * k)
             methods.CMAES_SEED = 10 + 100 * k
             if r is None or not _deterministic(spec):
+                _cold()
                 r = tune(spec, progress=None, seed_shift=1000 * k)
                 first = float(r.marks[0][1]) if r.marks else math.nan
+            _cold()
             cma = cmaes_search(
                 spec,
                 100 * max(rollouts, r.rollouts),
