@@ -14,7 +14,8 @@ the training plants) plus::
     steps = 60                                  # optimiser iterations (early stop on plateau)
     optimizer = "adam"                          # any optax optimiser by name: adam, sgd, adamw, ...
     learning_rate = 0.1                         # in box units: ln(random_search_box) per
-                                                #   unit of log-gain (0.34 at the default box)
+                                                #   unit of log-gain (0.34 at the default box;
+                                                #   0.03 where many gains move at once)
     clip = 1.0                                  # global-norm gradient clipping (box units)
     # or any optax chain, which then replaces clip + optimizer (learning rates inside, in
     # box units too):
