@@ -244,38 +244,25 @@ def _baselines(
 def _equal_wall(
     spec: TuneSpec, sets: _Sets, train: dict, budget1: int, devices, progress, shift: int = 0
 ):
-    """CMA-ES for the tuner's wall time (``sets.wall[1]``; at most 100x its rollouts)."""
-    wall = sets.wall[1]
-    found, seconds = _timed(
-        tune_baselines.cmaes_search,
-        spec,
-        100 * budget1,
-        train,
-        seed=spec.sweep.seed + EQUAL_WALL_SEED + shift,
-        devices=devices,
-        wall_budget=wall,
-        validation=_validation(spec, devices),
-    )
-    label = f"CMA-ES, equal wall time ({found.rollouts} rollouts)"
-    if progress:
-        progress(f"{label}: training objective {found.objective:.5g}, {seconds:.0f} s")
-    sets.add(label, found.gains, found.rollouts, seconds)
-    sets.curves[label] = found.curve()
+    """CMA-ES for the tuner's wall time (``sets.wall[1]``; at most 100x its rollouts), and
+    for a gradient method sep-CMA-ES too: the default method, against which its goal is
+    judged (:func:`jaxquad.tuning.verdicts.gradient_goal`)."""
+    runs = [("CMA-ES, equal wall time", EQUAL_WALL_SEED, False)]
     if spec.options.method.gradient_steps:
-        # a gradient method is judged against the default method (its goal:
-        # jaxquad.tuning.verdicts.gradient_goal), given the same wall time
+        runs.append((SEP_CMAES_EQUAL_WALL, SEP_EQUAL_WALL_SEED, True))
+    for head, offset, separable in runs:
         found, seconds = _timed(
             tune_baselines.cmaes_search,
             spec,
             100 * budget1,
             train,
-            seed=spec.sweep.seed + SEP_EQUAL_WALL_SEED + shift,
+            seed=spec.sweep.seed + offset + shift,
             devices=devices,
-            wall_budget=wall,
+            wall_budget=sets.wall[1],
             validation=_validation(spec, devices),
-            separable=True,
+            separable=separable,
         )
-        label = f"{SEP_CMAES_EQUAL_WALL} ({found.rollouts} rollouts)"
+        label = f"{head} ({found.rollouts} rollouts)"
         if progress:
             progress(f"{label}: training objective {found.objective:.5g}, {seconds:.0f} s")
         sets.add(label, found.gains, found.rollouts, seconds)
