@@ -54,9 +54,9 @@ def in_box_units(inner: optax.GradientTransformation, unit: float) -> optax.Grad
     same fraction of the box on every spec; with the default box (30, unit ln 30 = 3.40)
     Adam's first step moves each log-gain by 3.4 times its learning rate.
 
-    Why: tuned gains lie up to ln(box) from the start (on ``tune_equivalent`` c goes from 3
-    to 34-78, 2.4-3.3 in log units), so a step sized in log-gain units would have to be
-    re-chosen with every box to cross it in a few dozen iterations."""
+    Why: tuned gains lie up to ln(box) from the start, so a step sized in log-gain units
+    would have to be re-chosen with every box to cross it in a few dozen iterations
+    (benchmarks/README.md, note 41)."""
 
     def to_u(tree):
         return None if tree is None else optax.tree.scale(1.0 / unit, tree)

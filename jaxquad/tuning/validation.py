@@ -49,7 +49,7 @@ class Validation:
         gains = np.atleast_2d(np.asarray(gains, float))
         values = self._ahead.pop(gains.tobytes(), None)
         if values is None:
-            values = evaluate(self.spec, gains, self.plants, devices=self.devices)
+            values = self._evaluate(gains)
         self.rollouts += gains.shape[0] * self.spec.options.validation_plants
         return np.where(np.isfinite(values), values, math.inf)
 
@@ -59,7 +59,10 @@ class Validation:
         compilation of its first gradient (:func:`jaxquad._xla.overlap.compile_beside`).
         The rollouts are counted when :meth:`score` takes the values."""
         gains = np.atleast_2d(np.asarray(gains, float))
-        self._ahead[gains.tobytes()] = evaluate(self.spec, gains, self.plants, devices=self.devices)
+        self._ahead[gains.tobytes()] = self._evaluate(gains)
+
+    def _evaluate(self, gains: np.ndarray) -> np.ndarray:
+        return evaluate(self.spec, gains, self.plants, devices=self.devices)
 
 
 @dataclass

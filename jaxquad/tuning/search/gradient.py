@@ -142,17 +142,18 @@ class GradientSearch(Search):
         # the batch's split, a sharding the first call did not see, which would compile
         # both functions a second time)
         theta = jnp.asarray(np.asarray(self.step.theta), dtype)
+        width = jnp.asarray(eps, dtype)
         on = self.judge if opts.backtrack else plants  # the true score's plants
         if not self._compiled:
-            self._compile(candidates, theta, plants, on, jnp.asarray(eps, dtype))
-        value, grad, n_masked = self.value_and_grad(theta, plants, jnp.asarray(eps, dtype))
+            self._compile(candidates, theta, plants, on, width)
+        value, grad, n_masked = self.value_and_grad(theta, plants, width)
         spent = b
         if _value_is_true_score(opts, self.game):
             per, true_value = None, float(value)
         else:
             # (the variant indices given: the adversary's scores of as many starts then
             # reuse this compiled function)
-            per = self.true_per_plant(theta, on, jnp.asarray(eps, dtype), self.rows)
+            per = self.true_per_plant(theta, on, width, self.rows)
             true_value = float(robust_statistic(per, opts.statistic, opts.cvar_level))
             spent += b
         entry, finite = _entry(k, value, true_value, grad, eps, self.step)
@@ -164,8 +165,8 @@ class GradientSearch(Search):
     def _compile(self, candidates, theta, plants, on, eps) -> None:
         """The first iteration's programs: the gradient compiled here while another thread
         scores the candidates on the validation plants (``prepare``) and compiles the true
-        score (:func:`jaxquad._xla.overlap.compile_beside`; on this 2-core machine the
-        first iteration of ``tune_equivalent`` took 22.8 s one after another)."""
+        score (:func:`jaxquad._xla.overlap.compile_beside`; what it saves:
+        benchmarks/README.md, note 41)."""
         self._compiled = True
         beside = []
         if not _value_is_true_score(self.spec.options, self.game):
